@@ -1,0 +1,4 @@
+//! # calib
+//!
+//! The multispectral circle-grid detector and the intrinsic and joint extrinsic calibration of
+//! the rig's RGB, thermal and UV cameras from one board all three spectra see.

@@ -1,0 +1,9 @@
+//! # registration
+//!
+//! Cross-spectral alignment and fusion of one RGB-D + thermal + UV frame into a
+//! [`FusedCloud`] (the paper's eqs. 1-7, with visibility and motion compensation), and ICP
+//! odometry of fused clouds against a local map.
+
+pub mod cloud;
+
+pub use cloud::{flags, FusedCloud};
