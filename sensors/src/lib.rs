@@ -7,6 +7,7 @@
 //! Conventions: ROS optical frames (z forward, x right, y down); poses named `a_from_b`;
 //! metres, kelvin and seconds.
 
+pub mod board;
 pub mod camera;
 pub mod dataset;
 pub mod error;
@@ -20,6 +21,7 @@ pub mod stamp;
 pub mod sync;
 pub mod trajectory;
 
+pub use board::{Board, Pattern};
 pub use camera::{Distortion, PinholeCamera, UndistortLut, UndistortMap};
 pub use error::{Result, SensorError};
 pub use frames::{ColorFrame, DepthFrame, Image, RgbdFrame, SensorMessage, SyncedFrame, ThermalFrame, UvFrame};

@@ -409,7 +409,7 @@ mod tests {
         let text = serde_json::to_string(&rig.to_json()).expect("json");
         let back = Rig::from_json_str(&text, "mem").expect("parses");
         assert_eq!(back.thermal.as_ref().expect("th").extra["rms_px"], json!(0.12));
-        let d = back.thermal.expect("th").cam_from_rgb.inverse() * rig.thermal.expect("th").cam_from_rgb;
+        let d = back.thermal.expect("th").cam_from_rgb.inverse() * rig.thermal.as_ref().expect("th").cam_from_rgb;
         assert!(d.translation.vector.norm() < 1e-12 && d.rotation.angle() < 1e-9);
     }
 
@@ -419,7 +419,7 @@ mod tests {
         let y = rig.opencv_yaml(Spectrum::Thermal).expect("has thermal");
         let c = Rig::camera_from_opencv_yaml(&y, "th.yaml").expect("parses");
         assert_eq!(c.camera, rig.thermal.as_ref().expect("th").camera);
-        let d = c.cam_from_rgb.inverse() * rig.thermal.expect("th").cam_from_rgb;
+        let d = c.cam_from_rgb.inverse() * rig.thermal.as_ref().expect("th").cam_from_rgb;
         assert!(d.translation.vector.norm() < 1e-12 && d.rotation.angle() < 1e-9);
         assert!(rig.ros_camera_info_yaml(Spectrum::Rgb).expect("rgb").contains("distortion_model: plumb_bob"));
     }
