@@ -53,6 +53,11 @@ impl BagWriter {
     /// Starts a bag at `path` with the rig's `topics`; thermal frames are written as radiometric
     /// mono16 counts of `thermal_kelvin_per_count` kelvin.
     pub fn create(path: &Path, topics: &Topics, thermal_kelvin_per_count: f64) -> Result<BagWriter> {
+        Self::create_with_chunk_size(path, topics, thermal_kelvin_per_count, CHUNK_SIZE_BYTES)
+    }
+
+    /// As [`BagWriter::create`], with chunks of about `chunk_size_bytes` (uncompressed) each.
+    pub fn create_with_chunk_size(path: &Path, topics: &Topics, thermal_kelvin_per_count: f64, chunk_size_bytes: u64) -> Result<BagWriter> {
         if !(thermal_kelvin_per_count.is_finite() && thermal_kelvin_per_count > 0.0) {
             return Err(SensorError::field(path.display().to_string(), "thermal_kelvin_per_count", format!("{thermal_kelvin_per_count} is not a positive number")));
         }
@@ -64,7 +69,7 @@ impl BagWriter {
             .profile("ros2")
             .library(concat!("spectramap-sensors ", env!("CARGO_PKG_VERSION")))
             .compression(Some(Compression::Zstd))
-            .chunk_size(Some(CHUNK_SIZE_BYTES))
+            .chunk_size(Some(chunk_size_bytes))
             .create(BufWriter::new(file))
             .map_err(|e| mcap_err(&part, e))?;
         let image_schema = writer.add_schema(IMAGE_SCHEMA_NAME, "ros2msg", image_schema().as_bytes()).map_err(|e| mcap_err(&part, e))?;
