@@ -237,7 +237,7 @@ fn reads_the_tum_bag_written_by_the_ros2_python_tooling() {
     assert_eq!((colors, depths), (58, 58));
     assert!(!src.is_partial(), "{:?}", src.damage());
     let d = first_depth.expect("depth");
-    assert!((d.stamp.secs() - 1_341_841_278.8427).abs() < 1e-3, "first stamp {}", d.stamp);
+    assert!((d.stamp.secs() - 1_341_841_278.842_7).abs() < 1e-3, "first stamp {}", d.stamp);
     let mut valid: Vec<f32> = d.image.data.iter().copied().filter(|&z| z > 0.0).collect();
     valid.sort_by(f32::total_cmp);
     let median = valid[valid.len() / 2];

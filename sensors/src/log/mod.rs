@@ -22,3 +22,20 @@ pub use bag_reader::{Damage, RawBagReader};
 pub use bag_source::BagSource;
 pub use bag_writer::BagWriter;
 pub use topics::Topics;
+
+use std::path::Path;
+
+use crate::error::{Result, SensorError};
+use crate::source::FrameSource;
+
+/// Opens a recording as a frame source: a dataset folder (TUM layout) if `path` is a directory,
+/// else an MCAP bag; thermal counts are scaled by `thermal_kelvin_per_count` kelvin.
+pub fn open_source(path: &Path, topics: &Topics, thermal_kelvin_per_count: f64) -> Result<Box<dyn FrameSource>> {
+    if path.is_dir() {
+        Ok(Box::new(crate::dataset::DatasetSource::open(path, thermal_kelvin_per_count)?))
+    } else if path.exists() {
+        Ok(Box::new(BagSource::open(path, topics, thermal_kelvin_per_count)?))
+    } else {
+        Err(SensorError::io(path, std::io::Error::new(std::io::ErrorKind::NotFound, "no such recording (MCAP file or dataset folder)")))
+    }
+}
