@@ -5,5 +5,6 @@
 //! odometry of fused clouds against a local map.
 
 pub mod cloud;
+pub mod ply;
 
 pub use cloud::{flags, FusedCloud};
