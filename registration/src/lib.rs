@@ -5,6 +5,7 @@
 //! odometry of fused clouds against a local map.
 
 pub mod cloud;
+pub mod fusion;
 pub mod ply;
 
 pub use cloud::{flags, FusedCloud};

@@ -1,0 +1,141 @@
+//! The paper's eqs. 1-3 in f32: points of the RGB frame mapped into a thermal or UV camera
+//! (`p_cam = cam_from_rgb * p_rgb`), projected with that camera's distortion, and its image
+//! sampled bilinearly at its own resolution.
+
+use nalgebra::{Isometry3, Point2};
+use sensors::PinholeCamera;
+
+/// Margin on the image-corner radius beyond which the distortion polynomial is not trusted
+/// (it folds back far outside the calibrated field of view).
+const FOV_MARGIN: f64 = 1.3;
+
+/// A camera of the rig ready for fast projection of RGB-frame points (f32, row-major rigid map).
+#[derive(Debug, Clone, Copy)]
+pub struct TargetCamera {
+    /// Image width in pixels.
+    pub width: usize,
+    /// Image height in pixels.
+    pub height: usize,
+    fx: f32,
+    fy: f32,
+    cx: f32,
+    cy: f32,
+    k: [f32; 5],
+    /// Largest squared normalised radius a projected point may have.
+    r2_max: f32,
+    /// Rotation rows and translation of cam_from_rgb (metres).
+    r: [[f32; 3]; 3],
+    t: [f32; 3],
+}
+
+impl TargetCamera {
+    /// A target camera with intrinsics `camera` sitting at `cam_from_rgb`.
+    pub fn new(camera: &PinholeCamera, cam_from_rgb: &Isometry3<f64>) -> Self {
+        let (w, h) = (camera.width as f64, camera.height as f64);
+        let r2_max = [(-0.5, -0.5), (w - 0.5, -0.5), (-0.5, h - 0.5), (w - 0.5, h - 0.5)]
+            .iter()
+            .map(|&(u, v)| camera.pixel_to_normalized(Point2::new(u, v)).norm_squared())
+            .fold(0.0f64, f64::max)
+            * FOV_MARGIN
+            * FOV_MARGIN;
+        let mut c = TargetCamera {
+            width: camera.width as usize,
+            height: camera.height as usize,
+            fx: camera.fx as f32,
+            fy: camera.fy as f32,
+            cx: camera.cx as f32,
+            cy: camera.cy as f32,
+            k: camera.distortion.map(|d| d as f32),
+            r2_max: r2_max as f32,
+            r: [[0.0; 3]; 3],
+            t: [0.0; 3],
+        };
+        c.set_pose(cam_from_rgb);
+        c
+    }
+
+    /// Replaces cam_from_rgb (e.g. with motion compensation folded in).
+    pub fn set_pose(&mut self, cam_from_rgb: &Isometry3<f64>) {
+        let m = cam_from_rgb.to_homogeneous();
+        for i in 0..3 {
+            for j in 0..3 {
+                self.r[i][j] = m[(i, j)] as f32;
+            }
+            self.t[i] = m[(i, 3)] as f32;
+        }
+    }
+
+    /// Projects a point of the RGB frame (metres) to `[u, v, z]`: the pixel in this camera (with
+    /// distortion) and the depth along its optical axis; `None` behind the camera or outside the
+    /// trusted field of view.
+    #[inline]
+    pub fn project(&self, p: [f32; 3]) -> Option<[f32; 3]> {
+        let r = &self.r;
+        let x = r[0][0] * p[0] + r[0][1] * p[1] + r[0][2] * p[2] + self.t[0];
+        let y = r[1][0] * p[0] + r[1][1] * p[1] + r[1][2] * p[2] + self.t[1];
+        let z = r[2][0] * p[0] + r[2][1] * p[1] + r[2][2] * p[2] + self.t[2];
+        if !(z > 0.0) {
+            return None;
+        }
+        let iz = 1.0 / z;
+        let (xn, yn) = (x * iz, y * iz);
+        let r2 = xn * xn + yn * yn;
+        if r2 > self.r2_max {
+            return None;
+        }
+        let [k1, k2, p1, p2, k3] = self.k;
+        let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+        let xd = xn * radial + 2.0 * p1 * xn * yn + p2 * (r2 + 2.0 * xn * xn);
+        let yd = yn * radial + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xn * yn;
+        Some([self.fx * xd + self.cx, self.fy * yd + self.cy, z])
+    }
+
+    /// Whether a sub-pixel position can be sampled bilinearly (inside the outermost pixel centres).
+    #[inline]
+    pub fn contains(&self, u: f32, v: f32) -> bool {
+        u >= 0.0 && v >= 0.0 && u <= (self.width - 1) as f32 && v <= (self.height - 1) as f32
+    }
+}
+
+/// Bilinear sample of a row-major `width`-wide image at (u, v), pixel centres at integers; the
+/// caller guarantees [`TargetCamera::contains`]. NaN when any of the four neighbours is NaN.
+#[inline]
+pub fn bilinear(data: &[f32], width: usize, height: usize, u: f32, v: f32) -> f32 {
+    let (u0, v0) = (u as usize, v as usize); // u, v >= 0, so truncation is floor
+    let (u1, v1) = ((u0 + 1).min(width - 1), (v0 + 1).min(height - 1));
+    let (a, b) = (u - u0 as f32, v - v0 as f32);
+    let (r0, r1) = (v0 * width, v1 * width);
+    let top = data[r0 + u0] + a * (data[r0 + u1] - data[r0 + u0]);
+    let bottom = data[r1 + u0] + a * (data[r1 + u1] - data[r1 + u0]);
+    top + b * (bottom - top)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Point3, Vector3};
+
+    #[test]
+    fn f32_projection_matches_the_f64_camera_model() {
+        let cam = PinholeCamera::ideal(160, 120, 147.0, 147.2, 80.4, 59.1).with_distortion([-0.31, 0.12, 0.0015, 0.002, -0.02]);
+        let pose = Isometry3::new(Vector3::new(-0.04, 0.01, 0.003), Vector3::new(0.01, -0.02, 0.005));
+        let t = TargetCamera::new(&cam, &pose);
+        for p in [[0.1f32, -0.2, 1.5], [-0.5, 0.3, 2.0], [0.0, 0.0, 0.7]] {
+            let q = pose * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            let want = cam.project(&q).expect("in front");
+            let got = t.project(p).expect("in view");
+            assert!((got[0] as f64 - want.x).abs() < 1e-3 && (got[1] as f64 - want.y).abs() < 1e-3, "{got:?} vs {want}");
+            assert!((got[2] as f64 - q.z).abs() < 1e-5);
+        }
+        assert!(t.project([0.0, 0.0, -1.0]).is_none());
+        assert!(t.project([100.0, 0.0, 0.1]).is_none(), "far outside the field of view");
+    }
+
+    #[test]
+    fn bilinear_is_exact_on_a_plane() {
+        let (w, h) = (5usize, 4usize);
+        let data: Vec<f32> = (0..w * h).map(|i| (i % w) as f32 * 2.0 + (i / w) as f32 * 3.0).collect();
+        assert!((bilinear(&data, w, h, 1.25, 2.5) - (2.5 + 7.5)).abs() < 1e-5);
+        assert!((bilinear(&data, w, h, 4.0, 3.0) - 17.0).abs() < 1e-5);
+    }
+}

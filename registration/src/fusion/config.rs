@@ -1,0 +1,174 @@
+//! Settings of one-frame fusion: the `[fusion]` section of `spectramap.toml`. Every default is
+//! written once, here.
+
+use serde::{Deserialize, Serialize};
+
+/// How a highlight threshold (the paper's eq. 7) is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ThresholdMode {
+    /// The fixed value of the config (`thermal_threshold_k`, `uv_threshold`).
+    Fixed,
+    /// From the frame itself: thermal = robust ambient + `thermal_delta_k`; UV = robust z-score.
+    Auto,
+}
+
+/// Highlighting per eq. 7: which points are "hot" and which are UV traces.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HighlightConfig {
+    /// Thermal threshold mode (default `auto`).
+    pub thermal_mode: ThresholdMode,
+    /// Fixed thermal threshold v_thres_thermal, kelvin (default 303.15 K = 30 °C).
+    pub thermal_threshold_k: f32,
+    /// Auto mode: kelvin above the frame's robust ambient (median) temperature (default 3.0 K).
+    pub thermal_delta_k: f32,
+    /// UV threshold mode (default `auto`).
+    pub uv_mode: ThresholdMode,
+    /// Fixed UV threshold v_thres_uv on the UV score (default 3.0 score units).
+    pub uv_threshold: f32,
+    /// Auto mode: robust z-score (median + z * 1.4826 * MAD of the frame's UV score) above which
+    /// a point is a UV trace (default 4.0).
+    pub uv_z: f32,
+    /// Auto mode: smallest spread (1.4826 * MAD) used, in score units, so that a nearly uniform
+    /// frame does not highlight its noise (default 0.25).
+    pub uv_min_spread: f32,
+    /// Every how many pixels the robust statistics are sampled (default 4; 1 = every pixel).
+    pub stats_stride: usize,
+}
+
+impl Default for HighlightConfig {
+    fn default() -> Self {
+        HighlightConfig {
+            thermal_mode: ThresholdMode::Auto,
+            thermal_threshold_k: 303.15,
+            thermal_delta_k: 3.0,
+            uv_mode: ThresholdMode::Auto,
+            uv_threshold: 3.0,
+            uv_z: 4.0,
+            uv_min_spread: 0.25,
+            stats_stride: 4,
+        }
+    }
+}
+
+/// How the sharpened UV image is normalised before thresholding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum UvNormalisation {
+    /// score = (sharpened - local mean) / max(local std, `min_std`): a local z-score.
+    LocalContrast,
+    /// score = sharpened / max(local mean, `min_std`) - 1: brightness relative to a flat field.
+    FlatField,
+    /// score = sharpened (no normalisation).
+    None,
+}
+
+/// UV preprocessing: the paper's Laplacian high-pass plus a normalisation for weak indoor UV.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct UvPreprocessConfig {
+    /// Weight w of the Laplacian sharpening `I - w * laplacian(I)` (default 1.0; 0 = off).
+    pub laplacian_weight: f32,
+    /// Normalisation (default `local-contrast`).
+    pub normalisation: UvNormalisation,
+    /// Side of the blocks the local statistics are gathered on, pixels (default 16); the local
+    /// window is 3x3 blocks (48 px), interpolated bilinearly between block centres.
+    pub block_px: usize,
+    /// Floor of the local std (or mean for flat-field), in UV counts (default 2.0).
+    pub min_std: f32,
+}
+
+impl Default for UvPreprocessConfig {
+    fn default() -> Self {
+        UvPreprocessConfig { laplacian_weight: 1.0, normalisation: UvNormalisation::LocalContrast, block_px: 16, min_std: 2.0 }
+    }
+}
+
+/// Alignment, visibility, normals and highlighting of one frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FusionConfig {
+    /// Nearest depth used, metres (default 0.1 m); nearer readings are "bad points".
+    pub min_depth_m: f32,
+    /// Farthest depth used, metres (default 10.0 m).
+    pub max_depth_m: f32,
+    /// Visibility: a point is hidden from a camera when it lies farther than the nearest point
+    /// projected near it by more than `occlusion_abs_m + occlusion_rel * depth` (default 0.02 m).
+    pub occlusion_abs_m: f32,
+    /// Depth-proportional part of the occlusion tolerance (default 0.02, i.e. 2 cm per metre).
+    pub occlusion_rel: f32,
+    /// Normals: pixel step of the central differences on the depth image (default 2).
+    pub normal_step_px: usize,
+    /// Normals: a neighbour further than this fraction of the depth is across an edge and not
+    /// used (default 0.05).
+    pub normal_max_jump_rel: f32,
+    /// Compensate the rig's motion during the thermal/UV skew when poses are given (default true).
+    pub motion_compensation: bool,
+    /// UV preprocessing.
+    pub uv: UvPreprocessConfig,
+    /// Highlighting (eq. 7).
+    pub highlight: HighlightConfig,
+}
+
+impl Default for FusionConfig {
+    fn default() -> Self {
+        FusionConfig {
+            min_depth_m: 0.1,
+            max_depth_m: 10.0,
+            occlusion_abs_m: 0.02,
+            occlusion_rel: 0.02,
+            normal_step_px: 2,
+            normal_max_jump_rel: 0.05,
+            motion_compensation: true,
+            uv: UvPreprocessConfig::default(),
+            highlight: HighlightConfig::default(),
+        }
+    }
+}
+
+impl FusionConfig {
+    /// Checks the values make sense; the message names the field (`fusion.<field>`).
+    pub fn validate(&self) -> super::Result<()> {
+        let bad = |field: &str, why: String| Err(super::FusionError::Config { field: format!("fusion.{field}"), reason: why });
+        if !(self.min_depth_m >= 0.0 && self.max_depth_m > self.min_depth_m) {
+            return bad("max_depth_m", format!("depth range [{}, {}] m is empty", self.min_depth_m, self.max_depth_m));
+        }
+        if !(self.occlusion_abs_m >= 0.0 && self.occlusion_rel >= 0.0) {
+            return bad("occlusion_abs_m", "occlusion tolerances must be >= 0".into());
+        }
+        if self.normal_step_px == 0 || self.normal_step_px > 16 {
+            return bad("normal_step_px", format!("must be 1..=16, got {}", self.normal_step_px));
+        }
+        if self.uv.block_px < 2 || self.uv.block_px > 256 {
+            return bad("uv.block_px", format!("must be 2..=256, got {}", self.uv.block_px));
+        }
+        if !(self.uv.min_std > 0.0) {
+            return bad("uv.min_std", format!("must be > 0, got {}", self.uv.min_std));
+        }
+        if self.highlight.stats_stride == 0 {
+            return bad("highlight.stats_stride", "must be >= 1".into());
+        }
+        if !self.highlight.thermal_threshold_k.is_finite() || !self.highlight.thermal_delta_k.is_finite() {
+            return bad("highlight.thermal_threshold_k", "must be finite".into());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn toml_round_trip_and_partial_sections() {
+        let text = toml::to_string(&FusionConfig::default()).expect("serialise");
+        let back: FusionConfig = toml::from_str(&text).expect("parse");
+        assert_eq!(back, FusionConfig::default());
+        let part: FusionConfig = toml::from_str("occlusion_rel = 0.05\n[highlight]\nthermal_mode = \"fixed\"\n").expect("parse");
+        assert_eq!(part.occlusion_rel, 0.05);
+        assert_eq!(part.highlight.thermal_mode, ThresholdMode::Fixed);
+        assert_eq!(part.uv, UvPreprocessConfig::default());
+        assert!(toml::from_str::<FusionConfig>("occlusion = 1\n").is_err());
+    }
+}

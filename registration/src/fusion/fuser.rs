@@ -1,0 +1,410 @@
+//! The one-frame fuser: eqs. 1-3 (unproject, map, project), visibility, normals, sampling and
+//! eq. 7 highlighting, with every buffer allocated once in [`Fuser::new`].
+
+use nalgebra::Isometry3;
+use rayon::prelude::*;
+use sensors::{DepthFrame, RgbdFrame, Rig, SyncedFrame, ThermalFrame, UndistortLut, UvFrame};
+
+use super::align::{bilinear, TargetCamera};
+use super::config::FusionConfig;
+use super::error::{FusionError, Result};
+use super::highlight::{ThresholdPicker, Thresholds};
+use super::motion::MotionCompensation;
+use super::normals::normal_at;
+use super::uv_preprocess::UvPreprocessor;
+use super::visibility::ZBuffer;
+use crate::cloud::{flags, FusedCloud};
+
+/// The images of one frame to fuse: an RGB-D frame and the thermal / UV frames paired with it.
+#[derive(Debug, Clone, Copy)]
+pub struct FuseInput<'a> {
+    /// Colour and aligned depth (the reference).
+    pub rgbd: &'a RgbdFrame,
+    /// The paired thermal frame, if any.
+    pub thermal: Option<&'a ThermalFrame>,
+    /// The paired UV frame, if any.
+    pub uv: Option<&'a UvFrame>,
+}
+
+impl<'a> From<&'a SyncedFrame> for FuseInput<'a> {
+    fn from(f: &'a SyncedFrame) -> Self {
+        FuseInput { rgbd: &f.rgbd, thermal: f.thermal.as_ref(), uv: f.uv.as_ref() }
+    }
+}
+
+/// What one call of [`Fuser::fuse`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FusionStats {
+    /// RGB pixels (entries of the cloud).
+    pub pixels: usize,
+    /// Points with valid depth.
+    pub with_depth: usize,
+    /// Points the thermal camera observed (in view, visible, finite reading).
+    pub seen_thermal: usize,
+    /// Points in the thermal view but hidden by a nearer surface.
+    pub occluded_thermal: usize,
+    /// Points the UV camera observed.
+    pub seen_uv: usize,
+    /// Points in the UV view but hidden by a nearer surface.
+    pub occluded_uv: usize,
+    /// Points above the thermal threshold.
+    pub hot: usize,
+    /// Points above the UV threshold.
+    pub uv_highlight: usize,
+    /// Thermal stamp minus RGB-D stamp used, seconds (None without thermal).
+    pub thermal_skew_s: Option<f64>,
+    /// UV stamp minus RGB-D stamp used, seconds (None without UV).
+    pub uv_skew_s: Option<f64>,
+    /// Whether the rig's motion during the thermal skew was compensated.
+    pub thermal_motion_compensated: bool,
+    /// Whether the rig's motion during the UV skew was compensated.
+    pub uv_motion_compensated: bool,
+    /// The eq. 7 thresholds used.
+    pub thresholds: Thresholds,
+}
+
+/// Per-row counts summed across threads.
+#[derive(Debug, Clone, Copy, Default)]
+struct Counts {
+    with_depth: usize,
+    seen_thermal: usize,
+    occluded_thermal: usize,
+    seen_uv: usize,
+    occluded_uv: usize,
+    hot: usize,
+    uv_highlight: usize,
+}
+
+impl Counts {
+    fn add(a: Counts, b: Counts) -> Counts {
+        Counts {
+            with_depth: a.with_depth + b.with_depth,
+            seen_thermal: a.seen_thermal + b.seen_thermal,
+            occluded_thermal: a.occluded_thermal + b.occluded_thermal,
+            seen_uv: a.seen_uv + b.seen_uv,
+            occluded_uv: a.occluded_uv + b.occluded_uv,
+            hot: a.hot + b.hot,
+            uv_highlight: a.uv_highlight + b.uv_highlight,
+        }
+    }
+}
+
+/// A thermal or UV camera of the rig with its z-buffer.
+#[derive(Debug)]
+struct Target {
+    /// The camera at its calibrated cam_from_rgb.
+    cam_from_rgb: Isometry3<f64>,
+    /// The camera used for this frame (motion compensation folded in).
+    camera: TargetCamera,
+    zbuf: ZBuffer,
+}
+
+impl Target {
+    fn new(rc: &sensors::RigCamera) -> Self {
+        let camera = TargetCamera::new(&rc.camera, &rc.cam_from_rgb);
+        Target { cam_from_rgb: rc.cam_from_rgb, camera, zbuf: ZBuffer::new(camera.width, camera.height) }
+    }
+
+    /// Folds `rgb_then_from_rgb` (motion during the skew) into the projection; returns whether it did.
+    fn set_motion(&mut self, rgb_then_from_rgb: Option<Isometry3<f64>>) -> bool {
+        let pose = match rgb_then_from_rgb {
+            Some(m) => self.cam_from_rgb * m,
+            None => self.cam_from_rgb,
+        };
+        self.camera.set_pose(&pose);
+        rgb_then_from_rgb.is_some()
+    }
+}
+
+/// Fuses RGB-D, thermal and UV frames of one rig into [`FusedCloud`]s; holds the RGB
+/// undistortion LUT, the projections, z-buffers and UV scratch images, reused frame to frame.
+#[derive(Debug)]
+pub struct Fuser {
+    config: FusionConfig,
+    width: usize,
+    height: usize,
+    lut: UndistortLut,
+    thermal: Option<Target>,
+    uv: Option<Target>,
+    uv_pre: Option<UvPreprocessor>,
+    picker: ThresholdPicker,
+    /// Per RGB pixel: `[u, v, z]` in the thermal / UV camera (NaN when not projected).
+    proj_thermal: Vec<[f32; 3]>,
+    proj_uv: Vec<[f32; 3]>,
+}
+
+impl Fuser {
+    /// A fuser for `rig` (precomputes the RGB undistortion LUT and allocates every buffer).
+    pub fn new(rig: &Rig, config: &FusionConfig) -> Result<Self> {
+        config.validate()?;
+        let (width, height) = (rig.rgb.camera.width as usize, rig.rgb.camera.height as usize);
+        let n = width * height;
+        let uv_pre = rig.uv.as_ref().map(|c| UvPreprocessor::new(c.camera.width as usize, c.camera.height as usize, &config.uv));
+        let max_target = [rig.thermal.as_ref(), rig.uv.as_ref()].iter().flatten().map(|c| c.camera.width as usize * c.camera.height as usize).max().unwrap_or(0);
+        Ok(Fuser {
+            config: config.clone(),
+            width,
+            height,
+            lut: rig.rgb.camera.undistort_lut(),
+            thermal: rig.thermal.as_ref().map(Target::new),
+            uv: rig.uv.as_ref().map(Target::new),
+            uv_pre,
+            picker: ThresholdPicker::new(max_target),
+            proj_thermal: vec![[f32::NAN; 3]; n],
+            proj_uv: vec![[f32::NAN; 3]; n],
+        })
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &FusionConfig {
+        &self.config
+    }
+
+    /// Fuses one frame into `cloud` (resized to the RGB image if needed, otherwise overwritten in
+    /// place). `motion` moves points across the thermal/UV skew when poses are known.
+    pub fn fuse(&mut self, input: FuseInput<'_>, motion: Option<&MotionCompensation>, cloud: &mut FusedCloud) -> Result<FusionStats> {
+        self.check_sizes(&input)?;
+        let (w, h) = (self.width, self.height);
+        if cloud.len() != w * h || cloud.width as usize != w || cloud.normal.len() != w * h {
+            cloud.resize(w as u32, h as u32);
+        }
+        cloud.stamp = input.rgbd.stamp();
+        let rgbd_stamp = input.rgbd.stamp();
+        let thermal_in = input.thermal.filter(|_| self.thermal.is_some());
+        let uv_in = input.uv.filter(|_| self.uv.is_some());
+        cloud.thermal_skew_s = thermal_in.map(|t| t.stamp.secs_since(rgbd_stamp));
+        cloud.uv_skew_s = uv_in.map(|u| u.stamp.secs_since(rgbd_stamp));
+
+        // Motion during the skews, folded into each camera's cam_from_rgb.
+        let motion = motion.filter(|_| self.config.motion_compensation);
+        let th_moved = self.thermal.as_mut().is_some_and(|t| t.set_motion(motion.and_then(|m| m.rgb_at_thermal_from_rgb)));
+        let uv_moved = self.uv.as_mut().is_some_and(|t| t.set_motion(motion.and_then(|m| m.rgb_at_uv_from_rgb)));
+
+        // Eq. 7 thresholds: thermal from the kelvin image; UV after preprocessing (below).
+        let mut thresholds = Thresholds::default();
+        if let Some(t) = thermal_in {
+            (thresholds.thermal_k, thresholds.ambient_k) = self.picker.thermal(&self.config.highlight, &t.kelvin.data);
+        }
+
+        let cfg = &self.config;
+        let (lut, proj_th, proj_uv) = (&self.lut, &mut self.proj_thermal, &mut self.proj_uv);
+        let th_target = self.thermal.as_mut().filter(|_| thermal_in.is_some());
+        let uv_target = self.uv.as_mut().filter(|_| uv_in.is_some());
+        if let Some(t) = th_target {
+            t.zbuf.clear();
+        }
+        if let Some(t) = uv_target {
+            t.zbuf.clear();
+        }
+        let th_cam = self.thermal.as_ref().filter(|_| thermal_in.is_some());
+        let uv_cam = self.uv.as_ref().filter(|_| uv_in.is_some());
+
+        // Pass A (eqs. 1-3), in parallel with the UV preprocessing: unproject each valid depth
+        // pixel, project it into the thermal and UV cameras, and splat its depth there.
+        let uv_pre = self.uv_pre.as_mut().filter(|_| uv_in.is_some());
+        let depth = &input.rgbd.depth.image.data;
+        let colour = &input.rgbd.color.image.data;
+        let (zmin, zmax) = (cfg.min_depth_m, cfg.max_depth_m);
+        rayon::join(
+            || {
+                if let (Some(pre), Some(u)) = (uv_pre, uv_in) {
+                    pre.process(&u.intensity.data);
+                }
+            },
+            || {
+                (
+                    cloud.position.par_chunks_mut(w),
+                    cloud.rgb.par_chunks_mut(w),
+                    cloud.flags.par_chunks_mut(w),
+                    proj_th.par_chunks_mut(w),
+                    proj_uv.par_chunks_mut(w),
+                )
+                    .into_par_iter()
+                    .enumerate()
+                    .for_each(|(v, (pos, rgb, fl, pth, puv))| {
+                        let row = v * w;
+                        rgb.copy_from_slice(&colour[row..row + w]);
+                        for u in 0..w {
+                            let z = depth[row + u];
+                            if !(DepthFrame::is_valid(z) && z >= zmin && z <= zmax) {
+                                pos[u] = [f32::NAN; 3];
+                                fl[u] = 0;
+                                continue;
+                            }
+                            let p = lut.unproject(u, v, z);
+                            pos[u] = p;
+                            fl[u] = flags::VALID_DEPTH;
+                            pth[u] = project_and_splat(th_cam, p);
+                            puv[u] = project_and_splat(uv_cam, p);
+                        }
+                    });
+            },
+        );
+        if let (Some(pre), Some(_)) = (self.uv_pre.as_ref(), uv_in) {
+            thresholds.uv = self.picker.uv(&self.config.highlight, pre.score());
+        }
+
+        // Pass B: normals, visibility test, bilinear sampling, eq. 7 flags.
+        let cfg = &self.config;
+        let th = thermal_in.zip(self.thermal.as_ref());
+        let uvs = uv_in.zip(self.uv.as_ref()).zip(self.uv_pre.as_ref());
+        let (proj_th, proj_uv) = (&self.proj_thermal, &self.proj_uv);
+        let (step, jump) = (cfg.normal_step_px, cfg.normal_max_jump_rel);
+        let (tol_abs, tol_rel) = (cfg.occlusion_abs_m, cfg.occlusion_rel);
+        let thr_t = thresholds.thermal_k.unwrap_or(f32::INFINITY);
+        let thr_u = thresholds.uv.unwrap_or(f32::INFINITY);
+        let position = &cloud.position;
+        let counts = (
+            cloud.normal.par_chunks_mut(w),
+            cloud.temperature.par_chunks_mut(w),
+            cloud.uv.par_chunks_mut(w),
+            cloud.uv_score.par_chunks_mut(w),
+            cloud.flags.par_chunks_mut(w),
+        )
+            .into_par_iter()
+            .enumerate()
+            .map(|(v, (nrm, temp, uvr, uvs_out, fl))| {
+                let mut c = Counts::default();
+                let row = v * w;
+                for u in 0..w {
+                    nrm[u] = [f32::NAN; 3];
+                    temp[u] = f32::NAN;
+                    uvr[u] = f32::NAN;
+                    uvs_out[u] = f32::NAN;
+                    if fl[u] & flags::VALID_DEPTH == 0 {
+                        continue;
+                    }
+                    c.with_depth += 1;
+                    let mut f = fl[u];
+                    if let Some(n) = normal_at(position, w, h, u, v, step, jump) {
+                        nrm[u] = n;
+                        f |= flags::HAS_NORMAL;
+                    }
+                    if let Some((frame, target)) = th {
+                        match sample(target, &frame.kelvin.data, proj_th[row + u], tol_abs, tol_rel) {
+                            Sample::Seen(k) => {
+                                temp[u] = k;
+                                f |= flags::SEEN_THERMAL;
+                                c.seen_thermal += 1;
+                                if k > thr_t {
+                                    f |= flags::HOT;
+                                    c.hot += 1;
+                                }
+                            }
+                            Sample::Occluded => c.occluded_thermal += 1,
+                            Sample::Outside => {}
+                        }
+                    }
+                    if let Some(((frame, target), pre)) = uvs {
+                        let p = proj_uv[row + u];
+                        match sample(target, &frame.intensity.data, p, tol_abs, tol_rel) {
+                            Sample::Seen(x) => {
+                                let s = bilinear(pre.score(), target.camera.width, target.camera.height, p[0], p[1]);
+                                uvr[u] = x;
+                                uvs_out[u] = s;
+                                f |= flags::SEEN_UV;
+                                c.seen_uv += 1;
+                                if s > thr_u {
+                                    f |= flags::UV_HIGHLIGHT;
+                                    c.uv_highlight += 1;
+                                }
+                            }
+                            Sample::Occluded => c.occluded_uv += 1,
+                            Sample::Outside => {}
+                        }
+                    }
+                    fl[u] = f;
+                }
+                c
+            })
+            .reduce(Counts::default, Counts::add);
+
+        Ok(FusionStats {
+            pixels: w * h,
+            with_depth: counts.with_depth,
+            seen_thermal: counts.seen_thermal,
+            occluded_thermal: counts.occluded_thermal,
+            seen_uv: counts.seen_uv,
+            occluded_uv: counts.occluded_uv,
+            hot: counts.hot,
+            uv_highlight: counts.uv_highlight,
+            thermal_skew_s: cloud.thermal_skew_s,
+            uv_skew_s: cloud.uv_skew_s,
+            thermal_motion_compensated: th_moved && thermal_in.is_some(),
+            uv_motion_compensated: uv_moved && uv_in.is_some(),
+            thresholds,
+        })
+    }
+
+    fn check_sizes(&self, input: &FuseInput<'_>) -> Result<()> {
+        let (w, h) = (self.width as u32, self.height as u32);
+        let check = |image: &'static str, camera: &'static str, got: (u32, u32), want: (u32, u32)| {
+            if got != want {
+                return Err(FusionError::SizeMismatch { image, camera, got_w: got.0, got_h: got.1, want_w: want.0, want_h: want.1 });
+            }
+            Ok(())
+        };
+        let c = &input.rgbd.color.image;
+        let d = &input.rgbd.depth.image;
+        check("colour", "rgb", (c.width, c.height), (w, h))?;
+        check("depth", "rgb", (d.width, d.height), (w, h))?;
+        if c.data.len() != (w * h) as usize || d.data.len() != (w * h) as usize {
+            return Err(FusionError::SizeMismatch { image: "colour/depth", camera: "rgb", got_w: c.data.len() as u32, got_h: 1, want_w: w * h, want_h: 1 });
+        }
+        if let (Some(t), Some(target)) = (input.thermal, self.thermal.as_ref()) {
+            let want = (target.camera.width as u32, target.camera.height as u32);
+            check("thermal", "thermal", (t.kelvin.width, t.kelvin.height), want)?;
+            if t.kelvin.data.len() != (want.0 * want.1) as usize {
+                return Err(FusionError::SizeMismatch { image: "thermal", camera: "thermal", got_w: t.kelvin.data.len() as u32, got_h: 1, want_w: want.0 * want.1, want_h: 1 });
+            }
+        }
+        if let (Some(t), Some(target)) = (input.uv, self.uv.as_ref()) {
+            let want = (target.camera.width as u32, target.camera.height as u32);
+            check("uv", "uv", (t.intensity.width, t.intensity.height), want)?;
+            if t.intensity.data.len() != (want.0 * want.1) as usize {
+                return Err(FusionError::SizeMismatch { image: "uv", camera: "uv", got_w: t.intensity.data.len() as u32, got_h: 1, want_w: want.0 * want.1, want_h: 1 });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Projects an RGB-frame point into a target camera (`[u, v, z]`, NaN when not projected) and
+/// splats its depth into the camera's z-buffer.
+#[inline]
+fn project_and_splat(target: Option<&Target>, p: [f32; 3]) -> [f32; 3] {
+    match target.and_then(|t| t.camera.project(p).map(|q| (t, q))) {
+        Some((t, q)) => {
+            t.zbuf.splat(q[0], q[1], q[2]);
+            q
+        }
+        None => [f32::NAN; 3],
+    }
+}
+
+/// The outcome of sampling a target image for one point.
+enum Sample {
+    /// Visible, with the bilinear sample.
+    Seen(f32),
+    /// In view but hidden by a nearer surface.
+    Occluded,
+    /// Outside the image, behind the camera, or no finite reading.
+    Outside,
+}
+
+#[inline]
+fn sample(target: &Target, data: &[f32], p: [f32; 3], tol_abs: f32, tol_rel: f32) -> Sample {
+    let cam = &target.camera;
+    if !cam.contains(p[0], p[1]) {
+        return Sample::Outside; // also NaN projections
+    }
+    if !target.zbuf.is_visible(p[0], p[1], p[2], tol_abs + tol_rel * p[2]) {
+        return Sample::Occluded;
+    }
+    let x = bilinear(data, cam.width, cam.height, p[0], p[1]);
+    if x.is_finite() {
+        Sample::Seen(x)
+    } else {
+        Sample::Outside
+    }
+}

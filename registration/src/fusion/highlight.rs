@@ -1,0 +1,104 @@
+//! Highlighting per the paper's eq. 7: a point is "hot" when its temperature exceeds
+//! v_thres_thermal and a UV trace when its UV score exceeds v_thres_uv. Thresholds are fixed or
+//! taken from the frame: thermal = robust ambient (median) + delta; UV = median + z * robust
+//! spread (1.4826 * MAD) of the score.
+
+use super::config::{HighlightConfig, ThresholdMode};
+
+/// Scale from the median absolute deviation to the standard deviation of a normal distribution.
+const MAD_TO_SIGMA: f32 = 1.4826;
+
+/// Thresholds chosen for one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Thresholds {
+    /// v_thres_thermal, kelvin (None without a thermal frame or without finite pixels).
+    pub thermal_k: Option<f32>,
+    /// Robust ambient temperature of the thermal frame (median), kelvin.
+    pub ambient_k: Option<f32>,
+    /// v_thres_uv, in UV score units (None without a UV frame).
+    pub uv: Option<f32>,
+}
+
+/// Picks eq. 7's thresholds from the config and the frame, reusing `scratch` for the statistics.
+#[derive(Debug, Clone, Default)]
+pub struct ThresholdPicker {
+    scratch: Vec<f32>,
+}
+
+impl ThresholdPicker {
+    /// A picker with buffers for images of up to `max_pixels` pixels.
+    pub fn new(max_pixels: usize) -> Self {
+        ThresholdPicker { scratch: Vec::with_capacity(max_pixels) }
+    }
+
+    /// The thermal threshold (and ambient) from a kelvin image, every `stride`-th pixel sampled.
+    pub fn thermal(&mut self, config: &HighlightConfig, kelvin: &[f32]) -> (Option<f32>, Option<f32>) {
+        let ambient = self.median_of(kelvin, config.stats_stride).map(|(m, _)| m);
+        let thr = match config.thermal_mode {
+            ThresholdMode::Fixed => Some(config.thermal_threshold_k),
+            ThresholdMode::Auto => ambient.map(|a| a + config.thermal_delta_k),
+        };
+        (thr, ambient)
+    }
+
+    /// The UV threshold from the UV score image.
+    pub fn uv(&mut self, config: &HighlightConfig, score: &[f32]) -> Option<f32> {
+        match config.uv_mode {
+            ThresholdMode::Fixed => Some(config.uv_threshold),
+            ThresholdMode::Auto => {
+                let (median, mad) = self.median_of(score, config.stats_stride)?;
+                Some(median + config.uv_z * (MAD_TO_SIGMA * mad).max(config.uv_min_spread))
+            }
+        }
+    }
+
+    /// Median and median absolute deviation of the finite values of every `stride`-th entry.
+    fn median_of(&mut self, values: &[f32], stride: usize) -> Option<(f32, f32)> {
+        self.scratch.clear();
+        self.scratch.extend(values.iter().step_by(stride.max(1)).copied().filter(|x| x.is_finite()));
+        if self.scratch.is_empty() {
+            return None;
+        }
+        let mid = self.scratch.len() / 2;
+        let median = *self.scratch.select_nth_unstable_by(mid, f32::total_cmp).1;
+        for x in self.scratch.iter_mut() {
+            *x = (*x - median).abs();
+        }
+        let mad = *self.scratch.select_nth_unstable_by(mid, f32::total_cmp).1;
+        Some((median, mad))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn auto_thermal_is_ambient_plus_delta_despite_a_hot_spot() {
+        let mut img = vec![294.0f32; 1000];
+        for x in img.iter_mut().take(100) {
+            *x = 309.0; // a hand print on 10 % of the frame
+        }
+        img[500] = f32::NAN;
+        let cfg = HighlightConfig { stats_stride: 1, ..Default::default() };
+        let (thr, amb) = ThresholdPicker::new(1000).thermal(&cfg, &img);
+        assert_eq!(amb, Some(294.0));
+        assert_eq!(thr, Some(297.0));
+        let fixed = HighlightConfig { thermal_mode: ThresholdMode::Fixed, ..cfg.clone() };
+        assert_eq!(ThresholdPicker::default().thermal(&fixed, &img).0, Some(303.15));
+        assert_eq!(ThresholdPicker::default().thermal(&cfg, &[f32::NAN; 4]), (None, None));
+    }
+
+    #[test]
+    fn auto_uv_is_a_robust_z_score() {
+        // 100 each of 0..=10 (median 5, MAD 3) plus ten bright traces that must not move it.
+        let mut s: Vec<f32> = (0..1100).map(|i| (i % 11) as f32).collect();
+        s.extend([100.0f32; 10]);
+        let cfg = HighlightConfig { stats_stride: 1, ..Default::default() };
+        let thr = ThresholdPicker::default().uv(&cfg, &s).expect("threshold");
+        assert!((thr - (5.0 + 4.0 * 1.4826 * 3.0)).abs() < 1e-4, "{thr}");
+        // A uniform score falls back to the minimum spread.
+        let flat = ThresholdPicker::default().uv(&cfg, &[0.0; 50]).expect("threshold");
+        assert!((flat - 4.0 * 0.25).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,77 @@
+//! Surface normals from the organised cloud of the depth image: the cross product of central
+//! differences along the image rows and columns, skipping neighbours across depth edges.
+
+/// The unit normal at pixel (u, v) of an organised `width` x `height` cloud (RGB frame, metres),
+/// facing the camera; `None` without enough valid neighbours on the same surface.
+/// `step` is the pixel offset of the differences, `max_jump_rel` the largest depth change
+/// (as a fraction of the depth) a neighbour may have to count as the same surface.
+#[inline]
+pub fn normal_at(position: &[[f32; 3]], width: usize, height: usize, u: usize, v: usize, step: usize, max_jump_rel: f32) -> Option<[f32; 3]> {
+    let p = position[v * width + u];
+    if !p[2].is_finite() {
+        return None;
+    }
+    let max_jump = max_jump_rel * p[2];
+    let near = |uu: usize, vv: usize| -> Option<[f32; 3]> {
+        let q = position[vv * width + uu];
+        (q[2].is_finite() && (q[2] - p[2]).abs() <= max_jump).then_some(q)
+    };
+    // One-sided difference when a side is missing or across an edge.
+    let diff = |a: Option<[f32; 3]>, b: Option<[f32; 3]>| -> Option<[f32; 3]> {
+        let (a, b) = match (a, b) {
+            (Some(a), Some(b)) => (a, b),
+            (Some(a), None) => (a, p),
+            (None, Some(b)) => (p, b),
+            (None, None) => return None,
+        };
+        Some([a[0] - b[0], a[1] - b[1], a[2] - b[2]])
+    };
+    let right = (u + step < width).then(|| near(u + step, v)).flatten();
+    let left = (u >= step).then(|| near(u - step, v)).flatten();
+    let down = (v + step < height).then(|| near(u, v + step)).flatten();
+    let up = (v >= step).then(|| near(u, v - step)).flatten();
+    let dx = diff(right, left)?;
+    let dy = diff(down, up)?;
+    let mut n = [dx[1] * dy[2] - dx[2] * dy[1], dx[2] * dy[0] - dx[0] * dy[2], dx[0] * dy[1] - dx[1] * dy[0]];
+    let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+    if !(len > 0.0) {
+        return None;
+    }
+    // Face the camera: the normal points against the viewing ray.
+    let s = if n[0] * p[0] + n[1] * p[1] + n[2] * p[2] > 0.0 { -1.0 / len } else { 1.0 / len };
+    for c in n.iter_mut() {
+        *c *= s;
+    }
+    Some(n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plane_normal_faces_the_camera_and_edges_are_skipped() {
+        // A plane z = 2 + 0.5 x seen by a unit-focal camera on a 9x9 grid.
+        let (w, h) = (9usize, 9usize);
+        let mut pos = vec![[f32::NAN; 3]; w * h];
+        for v in 0..h {
+            for u in 0..w {
+                let (xn, yn) = ((u as f32 - 4.0) * 0.05, (v as f32 - 4.0) * 0.05);
+                let z = 2.0 / (1.0 - 0.5 * xn);
+                pos[v * w + u] = [xn * z, yn * z, z];
+            }
+        }
+        let n = normal_at(&pos, w, h, 4, 4, 2, 0.05).expect("normal");
+        let want = [0.5f32, 0.0, -1.0];
+        let l = (want[0] * want[0] + want[2] * want[2]).sqrt();
+        for k in 0..3 {
+            assert!((n[k] - want[k] / l).abs() < 1e-4, "{n:?}");
+        }
+        // Corner pixel: one-sided differences still work.
+        assert!(normal_at(&pos, w, h, 0, 0, 2, 0.05).is_some());
+        // An isolated point has no normal.
+        let mut lone = vec![[f32::NAN; 3]; w * h];
+        lone[40] = [0.0, 0.0, 1.0];
+        assert!(normal_at(&lone, w, h, 4, 4, 1, 0.05).is_none());
+    }
+}
