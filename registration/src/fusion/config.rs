@@ -31,7 +31,7 @@ pub struct HighlightConfig {
     /// a point is a UV trace (default 4.0).
     pub uv_z: f32,
     /// Auto mode: smallest spread (1.4826 * MAD) used, in score units, so that a nearly uniform
-    /// frame does not highlight its noise (default 0.25).
+    /// frame does not highlight its noise (default 0.5).
     pub uv_min_spread: f32,
     /// Every how many pixels the robust statistics are sampled (default 4; 1 = every pixel).
     pub stats_stride: usize,
@@ -46,7 +46,7 @@ impl Default for HighlightConfig {
             uv_mode: ThresholdMode::Auto,
             uv_threshold: 3.0,
             uv_z: 4.0,
-            uv_min_spread: 0.25,
+            uv_min_spread: 0.5,
             stats_stride: 4,
         }
     }

@@ -99,6 +99,6 @@ mod tests {
         assert!((thr - (5.0 + 4.0 * 1.4826 * 3.0)).abs() < 1e-4, "{thr}");
         // A uniform score falls back to the minimum spread.
         let flat = ThresholdPicker::default().uv(&cfg, &[0.0; 50]).expect("threshold");
-        assert!((flat - 4.0 * 0.25).abs() < 1e-6);
+        assert!((flat - 4.0 * 0.5).abs() < 1e-6);
     }
 }
