@@ -1,0 +1,495 @@
+//! One voxel's statistics: geometry (hits, centroid, mean normal, mean colour), temperature
+//! (Welford mean and variance, min, max, first and last seen, a recency-weighted mean, times hot)
+//! and UV (mean intensity and score, max score, times highlighted, first and last seen).
+//!
+//! Every spectral count is a count of *frames*: a voxel is updated once per integrated frame
+//! with the mean of the points of that frame that fell into it. So `thermal.count` is the number
+//! of frames in which the voxel was inside the thermal camera's view and visible (SEEN_THERMAL),
+//! `thermal.hot_count` the number of those frames in which it was hot, and likewise for UV:
+//! `highlighted / count` is a true ratio of frames, not of points.
+//!
+//! Storage is quantised to 60 bytes where it loses nothing that matters: centroid offsets as
+//! u16 fixed point (1/65535 voxel), normals as i16 fixed point, min/max in centikelvin (u16), the
+//! variance, the recency-weighted mean's offset and the UV means as f16, counts as saturating u16,
+//! stamps as f32 seconds since the map's start. Means of the temperature stay f32 (0.01 K at 300 K).
+
+use half::f16;
+
+/// Kelvin per unit of the stored min/max temperature (centikelvin).
+const CK: f32 = 0.01;
+
+/// One frame's aggregate of the points that fell into one voxel (built by the integrator).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FrameSample {
+    /// Points with valid depth in the voxel this frame.
+    pub points: u32,
+    /// Sum of the points' offsets from the voxel's minimum corner, in voxel units.
+    pub offset_sum: [f32; 3],
+    /// Points with a usable normal.
+    pub normal_points: u32,
+    /// Sum of their unit normals (world frame).
+    pub normal_sum: [f32; 3],
+    /// Sum of the points' RGB colours (0-255 per channel).
+    pub rgb_sum: [f32; 3],
+    /// Points the thermal camera observed (SEEN_THERMAL with a finite temperature).
+    pub thermal_points: u32,
+    /// Sum of their temperatures, kelvin.
+    pub temperature_sum: f64,
+    /// Of those, points flagged HOT.
+    pub hot_points: u32,
+    /// Points the UV camera observed (SEEN_UV with a finite score).
+    pub uv_points: u32,
+    /// Sum of their UV intensities (the UV image's units).
+    pub uv_sum: f64,
+    /// Sum of their UV scores.
+    pub uv_score_sum: f64,
+    /// Largest UV score among them.
+    pub uv_score_max: f32,
+    /// Of those, points flagged UV_HIGHLIGHT.
+    pub highlight_points: u32,
+}
+
+/// Temperature statistics of one voxel, decoded to SI units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ThermalStats {
+    /// Frames in which the thermal camera saw the voxel (in view and visible).
+    pub count: u16,
+    /// Mean over those frames, kelvin.
+    pub mean_k: f32,
+    /// Population variance over those frames, kelvin^2.
+    pub variance_k2: f32,
+    /// Lowest frame temperature, kelvin (0.01 K resolution).
+    pub min_k: f32,
+    /// Highest frame temperature, kelvin (0.01 K resolution).
+    pub max_k: f32,
+    /// First frame seen, seconds since the map's start.
+    pub first_seen_s: f32,
+    /// Last frame seen, seconds since the map's start.
+    pub last_seen_s: f32,
+    /// Recency-weighted mean, kelvin: old frames are down-weighted by exp(-age / time constant).
+    pub recent_mean_k: f32,
+    /// Frames in which the voxel was hot (at least the vote fraction of its points flagged HOT).
+    pub hot_count: u16,
+}
+
+/// UV statistics of one voxel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UvStats {
+    /// Frames in which the UV camera saw the voxel (in view and visible).
+    pub count: u16,
+    /// Mean UV intensity over those frames (the UV image's units).
+    pub mean_intensity: f32,
+    /// Mean UV score over those frames.
+    pub mean_score: f32,
+    /// Largest UV score seen.
+    pub max_score: f32,
+    /// Frames in which the voxel was highlighted (at least the vote fraction of its points flagged UV_HIGHLIGHT).
+    pub highlighted: u16,
+    /// First frame seen, seconds since the map's start.
+    pub first_seen_s: f32,
+    /// Last frame seen, seconds since the map's start.
+    pub last_seen_s: f32,
+}
+
+impl UvStats {
+    /// Highlighted frames / observed frames (0 when never observed).
+    pub fn highlight_ratio(&self) -> f32 {
+        if self.count == 0 { 0.0 } else { self.highlighted as f32 / self.count as f32 }
+    }
+}
+
+impl ThermalStats {
+    /// Hot frames / observed frames (0 when never observed).
+    pub fn hot_ratio(&self) -> f32 {
+        if self.count == 0 { 0.0 } else { self.hot_count as f32 / self.count as f32 }
+    }
+}
+
+/// How frame samples update a voxel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UpdateParams {
+    /// Time constant of the recency-weighted temperature mean, seconds.
+    pub recency_time_constant_s: f32,
+    /// Fraction of a voxel's observed points that must be flagged HOT / UV_HIGHLIGHT for the frame to count as hot / highlighted.
+    pub vote_fraction: f32,
+}
+
+/// The stored, quantised statistics of one occupied voxel (60 bytes).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Voxel {
+    pub(crate) t_mean_k: f32,
+    pub(crate) t_first_s: f32,
+    pub(crate) t_last_s: f32,
+    pub(crate) uv_first_s: f32,
+    pub(crate) uv_last_s: f32,
+    pub(crate) hits: u16,
+    pub(crate) centroid: [u16; 3],
+    pub(crate) normal: [i16; 3],
+    pub(crate) t_count: u16,
+    pub(crate) t_hot: u16,
+    pub(crate) t_min_ck: u16,
+    pub(crate) t_max_ck: u16,
+    pub(crate) t_recent_delta: f16,
+    pub(crate) t_var: f16,
+    pub(crate) uv_count: u16,
+    pub(crate) uv_highlighted: u16,
+    pub(crate) uv_mean: f16,
+    pub(crate) uv_score_mean: f16,
+    pub(crate) uv_score_max: f16,
+    pub(crate) rgb: [u8; 3],
+}
+
+/// Bytes of one voxel in memory and in the `.smap` file.
+pub const VOXEL_BYTES: usize = 59;
+
+impl Default for Voxel {
+    fn default() -> Self {
+        Voxel {
+            t_mean_k: 0.0,
+            t_first_s: 0.0,
+            t_last_s: 0.0,
+            uv_first_s: 0.0,
+            uv_last_s: 0.0,
+            hits: 0,
+            centroid: [32768; 3],
+            normal: [0; 3],
+            t_count: 0,
+            t_hot: 0,
+            t_min_ck: 0,
+            t_max_ck: 0,
+            t_recent_delta: f16::ZERO,
+            t_var: f16::ZERO,
+            uv_count: 0,
+            uv_highlighted: 0,
+            uv_mean: f16::ZERO,
+            uv_score_mean: f16::ZERO,
+            uv_score_max: f16::ZERO,
+            rgb: [0; 3],
+        }
+    }
+}
+
+fn sat_add(a: u16, b: u32) -> u16 {
+    (a as u32 + b).min(u16::MAX as u32) as u16
+}
+
+fn ck(k: f32) -> u16 {
+    (k / CK).round().clamp(0.0, u16::MAX as f32) as u16
+}
+
+/// A deterministic dither in [0, 1) from a voxel's key and its hit count, so that colour
+/// means rounded to 8 bits stay unbiased instead of sticking.
+fn dither(seed: u64) -> f32 {
+    let mut z = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 40) as f32 / (1u64 << 24) as f32
+}
+
+impl Voxel {
+    /// Point hits (saturating at 65535).
+    pub fn hits(&self) -> u16 {
+        self.hits
+    }
+
+    /// Mean position of the points inside the voxel, as an offset from its minimum corner in voxel units ([0, 1]^3).
+    pub fn centroid_offset(&self) -> [f32; 3] {
+        self.centroid.map(|c| c as f32 / 65535.0)
+    }
+
+    /// Mean surface normal (unit, world frame), or None if no point had a normal or they cancel out.
+    pub fn normal(&self) -> Option<[f32; 3]> {
+        let n = self.normal.map(|c| c as f32 / 32767.0);
+        let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        if len < 1e-3 {
+            None
+        } else {
+            Some(n.map(|c| c / len))
+        }
+    }
+
+    /// Length of the un-normalised mean normal (1 when all normals agree, near 0 when they disagree).
+    pub fn normal_agreement(&self) -> f32 {
+        let n = self.normal.map(|c| c as f32 / 32767.0);
+        (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt()
+    }
+
+    /// Mean RGB colour.
+    pub fn rgb(&self) -> [u8; 3] {
+        self.rgb
+    }
+
+    /// Temperature statistics.
+    pub fn thermal(&self) -> ThermalStats {
+        ThermalStats {
+            count: self.t_count,
+            mean_k: self.t_mean_k,
+            variance_k2: self.t_var.to_f32(),
+            min_k: self.t_min_ck as f32 * CK,
+            max_k: self.t_max_ck as f32 * CK,
+            first_seen_s: self.t_first_s,
+            last_seen_s: self.t_last_s,
+            recent_mean_k: self.t_mean_k + self.t_recent_delta.to_f32(),
+            hot_count: self.t_hot,
+        }
+    }
+
+    /// UV statistics.
+    pub fn uv(&self) -> UvStats {
+        UvStats {
+            count: self.uv_count,
+            mean_intensity: self.uv_mean.to_f32(),
+            mean_score: self.uv_score_mean.to_f32(),
+            max_score: self.uv_score_max.to_f32(),
+            highlighted: self.uv_highlighted,
+            first_seen_s: self.uv_first_s,
+            last_seen_s: self.uv_last_s,
+        }
+    }
+
+    /// Folds one frame's sample (taken at `t_s` seconds since the map's start) into the voxel.
+    /// `seed` identifies the voxel (for the colour dither).
+    pub fn update(&mut self, s: &FrameSample, t_s: f32, p: &UpdateParams, seed: u64) {
+        if s.points == 0 {
+            return;
+        }
+        self.update_geometry(s, seed);
+        if s.thermal_points > 0 {
+            self.update_thermal(s, t_s, p);
+        }
+        if s.uv_points > 0 {
+            self.update_uv(s, t_s, p);
+        }
+    }
+
+    fn update_geometry(&mut self, s: &FrameSample, seed: u64) {
+        let new_hits = sat_add(self.hits, s.points);
+        // Weight of this frame in the running mean; once saturated the mean becomes a slow moving average.
+        let w = if new_hits == u16::MAX { s.points as f32 / u16::MAX as f32 } else { s.points as f32 / new_hits as f32 };
+        let w = w.min(1.0);
+        let n = s.points as f32;
+        for k in 0..3 {
+            let old = self.centroid[k] as f32 / 65535.0;
+            let new = old + w * (s.offset_sum[k] / n - old);
+            self.centroid[k] = (new.clamp(0.0, 1.0) * 65535.0).round() as u16;
+            let old_c = self.rgb[k] as f32;
+            let new_c = old_c + w * (s.rgb_sum[k] / n - old_c);
+            let d = dither(seed ^ ((self.hits as u64) << 48) ^ ((k as u64) << 40));
+            self.rgb[k] = (new_c + d).floor().clamp(0.0, 255.0) as u8;
+        }
+        if s.normal_points > 0 {
+            let nn = s.normal_points as f32;
+            for k in 0..3 {
+                let old = self.normal[k] as f32 / 32767.0;
+                let new = old + w * (s.normal_sum[k] / nn - old);
+                self.normal[k] = (new.clamp(-1.0, 1.0) * 32767.0).round() as i16;
+            }
+        }
+        self.hits = new_hits;
+    }
+
+    fn update_thermal(&mut self, s: &FrameSample, t_s: f32, p: &UpdateParams) {
+        let x = (s.temperature_sum / s.thermal_points as f64) as f32;
+        let hot = s.hot_points as f32 >= p.vote_fraction * s.thermal_points as f32;
+        if self.t_count == 0 {
+            self.t_mean_k = x;
+            self.t_var = f16::ZERO;
+            self.t_min_ck = ck(x);
+            self.t_max_ck = ck(x);
+            self.t_first_s = t_s;
+            self.t_last_s = t_s;
+            self.t_recent_delta = f16::ZERO;
+            self.t_count = 1;
+            self.t_hot = hot as u16;
+            return;
+        }
+        let n_old = self.t_count as f32;
+        let n = (n_old + 1.0).min(u16::MAX as f32);
+        let recent_old = self.t_mean_k + self.t_recent_delta.to_f32();
+        // Welford on the frame temperatures.
+        let d = x - self.t_mean_k;
+        let mean = self.t_mean_k + d / n;
+        let m2 = self.t_var.to_f32() * n_old + d * (x - mean);
+        self.t_mean_k = mean;
+        self.t_var = f16::from_f32((m2 / n).max(0.0));
+        self.t_min_ck = self.t_min_ck.min(ck(x));
+        self.t_max_ck = self.t_max_ck.max(ck(x));
+        // Recency weighting: the old estimate decays with the time since it was last updated,
+        // but never faster than the plain mean would move (so it equals the mean over a short burst).
+        let dt = (t_s - self.t_last_s).max(0.0);
+        let tau = p.recency_time_constant_s.max(1e-3);
+        let alpha = (1.0 - (-dt / tau).exp()).max(1.0 / n);
+        let recent = recent_old + alpha * (x - recent_old);
+        self.t_recent_delta = f16::from_f32(recent - mean);
+        self.t_first_s = self.t_first_s.min(t_s);
+        self.t_last_s = self.t_last_s.max(t_s);
+        self.t_count = sat_add(self.t_count, 1);
+        self.t_hot = sat_add(self.t_hot, hot as u32);
+    }
+
+    fn update_uv(&mut self, s: &FrameSample, t_s: f32, p: &UpdateParams) {
+        let np = s.uv_points as f64;
+        let intensity = (s.uv_sum / np) as f32;
+        let score = (s.uv_score_sum / np) as f32;
+        let lit = s.highlight_points as f32 >= p.vote_fraction * s.uv_points as f32;
+        if self.uv_count == 0 {
+            self.uv_mean = f16::from_f32(intensity);
+            self.uv_score_mean = f16::from_f32(score);
+            self.uv_score_max = f16::from_f32(s.uv_score_max);
+            self.uv_first_s = t_s;
+            self.uv_last_s = t_s;
+            self.uv_count = 1;
+            self.uv_highlighted = lit as u16;
+            return;
+        }
+        let n = (self.uv_count as f32 + 1.0).min(u16::MAX as f32);
+        let m = self.uv_mean.to_f32();
+        self.uv_mean = f16::from_f32(m + (intensity - m) / n);
+        let m = self.uv_score_mean.to_f32();
+        self.uv_score_mean = f16::from_f32(m + (score - m) / n);
+        if s.uv_score_max > self.uv_score_max.to_f32() {
+            self.uv_score_max = f16::from_f32(s.uv_score_max);
+        }
+        self.uv_first_s = self.uv_first_s.min(t_s);
+        self.uv_last_s = self.uv_last_s.max(t_s);
+        self.uv_count = sat_add(self.uv_count, 1);
+        self.uv_highlighted = sat_add(self.uv_highlighted, lit as u32);
+    }
+
+    /// Appends the voxel's [`VOXEL_BYTES`] little-endian bytes to `out` (the `.smap` encoding).
+    pub fn encode(&self, out: &mut Vec<u8>) {
+        for f in [self.t_mean_k, self.t_first_s, self.t_last_s, self.uv_first_s, self.uv_last_s] {
+            out.extend_from_slice(&f.to_le_bytes());
+        }
+        let u16s = [
+            self.hits,
+            self.centroid[0],
+            self.centroid[1],
+            self.centroid[2],
+            self.normal[0] as u16,
+            self.normal[1] as u16,
+            self.normal[2] as u16,
+            self.t_count,
+            self.t_hot,
+            self.t_min_ck,
+            self.t_max_ck,
+            self.t_recent_delta.to_bits(),
+            self.t_var.to_bits(),
+            self.uv_count,
+            self.uv_highlighted,
+            self.uv_mean.to_bits(),
+            self.uv_score_mean.to_bits(),
+            self.uv_score_max.to_bits(),
+        ];
+        for u in u16s {
+            out.extend_from_slice(&u.to_le_bytes());
+        }
+        out.extend_from_slice(&self.rgb);
+    }
+
+    /// Decodes a voxel from exactly [`VOXEL_BYTES`] bytes (the inverse of [`Voxel::encode`]).
+    pub fn decode(b: &[u8; VOXEL_BYTES]) -> Voxel {
+        let f = |i: usize| f32::from_le_bytes([b[4 * i], b[4 * i + 1], b[4 * i + 2], b[4 * i + 3]]);
+        let u = |i: usize| u16::from_le_bytes([b[20 + 2 * i], b[21 + 2 * i]]);
+        Voxel {
+            t_mean_k: f(0),
+            t_first_s: f(1),
+            t_last_s: f(2),
+            uv_first_s: f(3),
+            uv_last_s: f(4),
+            hits: u(0),
+            centroid: [u(1), u(2), u(3)],
+            normal: [u(4) as i16, u(5) as i16, u(6) as i16],
+            t_count: u(7),
+            t_hot: u(8),
+            t_min_ck: u(9),
+            t_max_ck: u(10),
+            t_recent_delta: f16::from_bits(u(11)),
+            t_var: f16::from_bits(u(12)),
+            uv_count: u(13),
+            uv_highlighted: u(14),
+            uv_mean: f16::from_bits(u(15)),
+            uv_score_mean: f16::from_bits(u(16)),
+            uv_score_max: f16::from_bits(u(17)),
+            rgb: [b[56], b[57], b[58]],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params() -> UpdateParams {
+        UpdateParams { recency_time_constant_s: 30.0, vote_fraction: 0.5 }
+    }
+
+    fn thermal_sample(t: f64, hot: bool) -> FrameSample {
+        FrameSample { points: 4, offset_sum: [2.0; 3], thermal_points: 4, temperature_sum: 4.0 * t, hot_points: if hot { 4 } else { 0 }, ..Default::default() }
+    }
+
+    #[test]
+    fn voxel_is_at_most_60_bytes() {
+        assert!(std::mem::size_of::<Voxel>() <= 60, "{}", std::mem::size_of::<Voxel>());
+    }
+
+    #[test]
+    fn welford_matches_direct_mean_and_variance() {
+        let xs = [300.0, 301.5, 299.25, 305.0, 300.75, 302.0];
+        let mut v = Voxel::default();
+        for (i, x) in xs.iter().enumerate() {
+            v.update(&thermal_sample(*x, *x > 303.0), i as f32 * 0.1, &params(), 7);
+        }
+        let t = v.thermal();
+        let mean = xs.iter().sum::<f64>() / xs.len() as f64;
+        let var = xs.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / xs.len() as f64;
+        assert_eq!(t.count, 6);
+        assert!((t.mean_k as f64 - mean).abs() < 1e-3, "{} vs {mean}", t.mean_k);
+        assert!((t.variance_k2 as f64 - var).abs() < 0.01 * var, "{} vs {var}", t.variance_k2);
+        assert!((t.min_k - 299.25).abs() < 0.006 && (t.max_k - 305.0).abs() < 0.006);
+        assert_eq!(t.hot_count, 1);
+        assert_eq!(t.first_seen_s, 0.0);
+        assert!((t.last_seen_s - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn recency_mean_follows_a_late_revisit() {
+        let mut v = Voxel::default();
+        for i in 0..20 {
+            v.update(&thermal_sample(306.0, true), i as f32 * 0.1, &params(), 1);
+        }
+        // Five minutes later the hand print has cooled to ambient.
+        v.update(&thermal_sample(296.0, false), 300.0, &params(), 1);
+        let t = v.thermal();
+        assert!((t.recent_mean_k - 296.0).abs() < 0.05, "{}", t.recent_mean_k);
+        assert!(t.mean_k > 305.0);
+    }
+
+    #[test]
+    fn colour_mean_stays_unbiased_with_many_hits() {
+        let mut v = Voxel::default();
+        for i in 0..2000u32 {
+            let c = if i % 2 == 0 { 100.0 } else { 103.0 };
+            let s = FrameSample { points: 3, offset_sum: [1.5; 3], rgb_sum: [3.0 * c; 3], ..Default::default() };
+            v.update(&s, 0.0, &params(), 99);
+        }
+        let c = v.rgb()[0] as f32;
+        assert!((c - 101.5).abs() <= 2.0, "{c}");
+    }
+
+    #[test]
+    fn encode_decode_is_exact() {
+        let mut v = Voxel::default();
+        v.update(&thermal_sample(301.0, true), 1.0, &params(), 3);
+        let s = FrameSample { points: 2, offset_sum: [0.2, 1.0, 1.8], normal_points: 2, normal_sum: [0.0, -2.0, 0.0], rgb_sum: [20.0, 40.0, 60.0], uv_points: 2, uv_sum: 300.0, uv_score_sum: 1.2, uv_score_max: 0.7, highlight_points: 2, ..Default::default() };
+        v.update(&s, 2.0, &params(), 3);
+        let mut b = Vec::new();
+        v.encode(&mut b);
+        assert_eq!(b.len(), VOXEL_BYTES);
+        let arr: [u8; VOXEL_BYTES] = b.as_slice().try_into().unwrap();
+        assert_eq!(Voxel::decode(&arr), v);
+        assert_eq!(v.normal().unwrap(), [0.0, -1.0, 0.0]);
+    }
+}
