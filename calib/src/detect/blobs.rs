@@ -1,0 +1,324 @@
+//! Blob candidates: connected regions of a locally normalised image below (dark holes) or above
+//! (bright holes) a z-score threshold, kept when they look like a filled ellipse; and the
+//! sub-pixel centre of a hole as the intensity-weighted centroid over an elliptical window with a
+//! fitted background plane (robust to vignetting and blur).
+
+use nalgebra::{Matrix2, Matrix3, Point2, Vector2, Vector3};
+use sensors::Image;
+
+/// Which way the holes contrast with the plate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Polarity {
+    /// Dark holes on a bright plate (RGB, UV, and thermal with a heated plate).
+    DarkOnBright,
+    /// Bright holes on a dark plate.
+    BrightOnDark,
+}
+
+impl Polarity {
+    /// Both polarities, the usual one first.
+    pub const BOTH: [Polarity; 2] = [Polarity::DarkOnBright, Polarity::BrightOnDark];
+
+    fn sign(self) -> f32 {
+        match self {
+            Polarity::DarkOnBright => 1.0,
+            Polarity::BrightOnDark => -1.0,
+        }
+    }
+}
+
+/// A blob candidate: centre and shape in pixels.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Blob {
+    /// Centre in pixels (pixel centres at integers).
+    pub centre: Point2<f64>,
+    /// Area in pixels.
+    pub area: f64,
+    /// Covariance of the blob's pixels (px²); a filled ellipse of semi-axes a, b has eigenvalues a²/4, b²/4.
+    pub cov: Matrix2<f64>,
+    /// In how many thresholds and scales the blob was found.
+    pub support: usize,
+}
+
+impl Blob {
+    /// Radius of the circle of the same area, pixels.
+    pub fn radius(&self) -> f64 {
+        (self.area / std::f64::consts::PI).sqrt()
+    }
+}
+
+/// Limits on blob candidates.
+#[derive(Debug, Clone)]
+pub struct BlobLimits {
+    /// Smallest area in pixels.
+    pub min_area: f64,
+    /// Largest area in pixels.
+    pub max_area: f64,
+    /// z-score thresholds (positive; applied with the polarity's sign).
+    pub thresholds: Vec<f32>,
+}
+
+/// Finds blob candidates of one polarity in the normalised images (one per window size).
+pub fn find_blobs(normalised: &[Image<f32>], polarity: Polarity, limits: &BlobLimits) -> Vec<Blob> {
+    let mut raw = Vec::new();
+    for z in normalised {
+        for &t in &limits.thresholds {
+            components(z, polarity.sign(), t, limits, &mut raw);
+        }
+    }
+    merge(raw)
+}
+
+/// Connected components (4-neighbourhood) of `sign * z < -t` that pass the shape tests.
+fn components(z: &Image<f32>, sign: f32, t: f32, limits: &BlobLimits, out: &mut Vec<Blob>) {
+    let (w, h) = (z.width as usize, z.height as usize);
+    let inside = |i: usize| sign * z.data[i] < -t;
+    let mut seen = vec![false; w * h];
+    let mut stack = Vec::new();
+    for start in 0..w * h {
+        if seen[start] || !inside(start) {
+            continue;
+        }
+        seen[start] = true;
+        stack.push(start);
+        let (mut n, mut sx, mut sy, mut sxx, mut syy, mut sxy) = (0.0f64, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let mut border = false;
+        while let Some(i) = stack.pop() {
+            let (u, v) = (i % w, i / w);
+            let (x, y) = (u as f64, v as f64);
+            n += 1.0;
+            sx += x;
+            sy += y;
+            sxx += x * x;
+            syy += y * y;
+            sxy += x * y;
+            if u == 0 || v == 0 || u == w - 1 || v == h - 1 {
+                border = true;
+            }
+            let mut visit = |j: usize| {
+                if !seen[j] && inside(j) {
+                    seen[j] = true;
+                    stack.push(j);
+                }
+            };
+            if u > 0 {
+                visit(i - 1);
+            }
+            if u + 1 < w {
+                visit(i + 1);
+            }
+            if v > 0 {
+                visit(i - w);
+            }
+            if v + 1 < h {
+                visit(i + w);
+            }
+        }
+        if border || n < limits.min_area || n > limits.max_area {
+            continue;
+        }
+        let (mx, my) = (sx / n, sy / n);
+        // Pixel-quantised moments: add the 1/12 px² of a unit square.
+        let cov = Matrix2::new(sxx / n - mx * mx + 1.0 / 12.0, sxy / n - mx * my, sxy / n - mx * my, syy / n - my * my + 1.0 / 12.0);
+        if !is_elliptic(n, &cov) {
+            continue;
+        }
+        out.push(Blob { centre: Point2::new(mx, my), area: n, cov, support: 1 });
+    }
+}
+
+/// Whether a region of `area` pixels with covariance `cov` fills the ellipse its moments describe.
+fn is_elliptic(area: f64, cov: &Matrix2<f64>) -> bool {
+    let eig = cov.symmetric_eigenvalues();
+    let (l1, l2) = (eig[0].max(eig[1]), eig[0].min(eig[1]));
+    if l2 <= 0.0 {
+        return false;
+    }
+    let (a, b) = (2.0 * l1.sqrt(), 2.0 * l2.sqrt());
+    let fill = area / (std::f64::consts::PI * a * b);
+    let (lo, hi) = if area < 20.0 { (0.45, 1.8) } else { (0.75, 1.25) };
+    (lo..=hi).contains(&fill) && b / a > 0.15
+}
+
+/// Merges candidates of all thresholds and scales whose centres fall inside each other.
+fn merge(mut raw: Vec<Blob>) -> Vec<Blob> {
+    raw.sort_by(|a, b| b.area.total_cmp(&a.area));
+    let mut groups: Vec<Vec<Blob>> = Vec::new();
+    for b in raw {
+        let r = b.radius();
+        match groups.iter_mut().find(|g| {
+            let head = &g[0];
+            (head.centre - b.centre).norm() < 0.6 * head.radius().min(r).max(1.0) && b.area > 0.25 * head.area
+        }) {
+            Some(g) => g.push(b),
+            None => groups.push(vec![b]),
+        }
+    }
+    groups
+        .into_iter()
+        .map(|mut g| {
+            g.sort_by(|a, b| a.area.total_cmp(&b.area));
+            let mid = g.len() / 2;
+            let mut best = g[mid].clone();
+            best.support = g.len();
+            best
+        })
+        .collect()
+}
+
+/// The refined centre of one hole.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refined {
+    /// Sub-pixel centre (area centroid of the imaged hole), pixels.
+    pub centre: Point2<f64>,
+    /// Covariance of the hole's weighted pixels (px²).
+    pub cov: Matrix2<f64>,
+    /// Plate-minus-hole contrast in grey units.
+    pub contrast: f64,
+}
+
+/// Refines a hole centre: the intensity-weighted centroid of "hole-ness" `(plane - I) / contrast`
+/// over an elliptical window of `window` times the hole's size, where `plane` is a background
+/// plane fitted to the ring just outside the hole. `None` if the window leaves the image or the
+/// hole has no contrast.
+pub fn refine_centre(img: &Image<f32>, polarity: Polarity, start: &Blob, window: f64, iterations: usize) -> Option<Refined> {
+    let sign = polarity.sign() as f64;
+    let (w, h) = (img.width as i64, img.height as i64);
+    let mut c = start.centre.coords;
+    let mut cov = start.cov;
+    let mut contrast = 0.0;
+    for _ in 0..iterations.max(1) {
+        // Ellipse metric: |L^-1 (x - c)| = 1 on the hole's boundary (semi-axes 2 sqrt(eig)).
+        let shape = cov * 4.0;
+        let inv = shape.try_inverse()?;
+        let eig = shape.symmetric_eigenvalues();
+        let (a_max, a_min) = (eig[0].max(eig[1]).sqrt(), eig[0].min(eig[1]).sqrt());
+        if !(a_min > 0.3) {
+            return None;
+        }
+        // The hole with 1.5 px of blur; the background ring from there out to the window.
+        let hole_out = 1.1 + 1.5 / a_min;
+        let ring_in = hole_out.min(0.5 * (1.0 + window));
+        let reach = (window.max(hole_out) * a_max).ceil() as i64 + 1;
+        let (cu, cv) = (c.x.round() as i64, c.y.round() as i64);
+        let mut pix = Vec::new();
+        for v in (cv - reach).max(0)..=(cv + reach).min(h - 1) {
+            for u in (cu - reach).max(0)..=(cu + reach).min(w - 1) {
+                let d = Vector2::new(u as f64, v as f64) - c;
+                let rho = (d.transpose() * inv * d)[0].sqrt();
+                if rho <= window.max(hole_out) {
+                    pix.push((d, rho, sign * img.data[(v * w + u) as usize] as f64));
+                }
+            }
+        }
+        // The hole with its blur must lie inside the image.
+        let hole_reach = hole_out * a_max;
+        if c.x - hole_reach < 0.0 || c.y - hole_reach < 0.0 || c.x + hole_reach > (w - 1) as f64 || c.y + hole_reach > (h - 1) as f64 {
+            return None;
+        }
+        // Background plane a + b dx + c dy on the ring, refitted without its darkest third
+        // (the plate's edge or a neighbouring hole).
+        let ring: Vec<_> = pix.iter().filter(|p| p.1 >= ring_in).collect();
+        let mut plane = fit_plane(&ring)?;
+        let at = |pl: &Vector3<f64>, d: &Vector2<f64>| pl[0] + pl[1] * d.x + pl[2] * d.y;
+        if ring.len() >= 12 {
+            let mut res: Vec<f64> = ring.iter().map(|p| p.2 - at(&plane, &p.0)).collect();
+            res.sort_by(f64::total_cmp);
+            let cut = res[res.len() / 3];
+            let kept: Vec<_> = ring.iter().copied().filter(|p| p.2 - at(&plane, &p.0) >= cut).collect();
+            plane = fit_plane(&kept)?;
+        }
+        let core: Vec<f64> = {
+            let v: Vec<f64> = pix.iter().filter(|p| p.1 <= 0.5).map(|p| p.2 - at(&plane, &p.0)).collect();
+            if v.is_empty() { pix.iter().filter(|p| p.1 <= 1.0).map(|p| p.2 - at(&plane, &p.0)).collect() } else { v }
+        };
+        contrast = -core.iter().copied().fold(f64::INFINITY, f64::min);
+        if !(contrast.is_finite() && contrast > 0.0) {
+            return None;
+        }
+        let (mut sw, mut s) = (0.0, Vector2::zeros());
+        let mut sc = Matrix2::zeros();
+        for (d, rho, x) in &pix {
+            if *rho > hole_out {
+                continue;
+            }
+            let wgt = ((at(&plane, d) - x) / contrast).clamp(0.0, 1.0);
+            sw += wgt;
+            s += wgt * d;
+            sc += wgt * d * d.transpose();
+        }
+        if sw <= 0.5 {
+            return None;
+        }
+        let mean = s / sw;
+        let new_cov = sc / sw - mean * mean.transpose() + Matrix2::identity() / 12.0;
+        c += mean;
+        if new_cov.determinant() > 0.0 {
+            cov = new_cov;
+        }
+    }
+    Some(Refined { centre: Point2::from(c), cov, contrast })
+}
+
+/// Least-squares plane `a + b dx + c dy` through (offset, _, value) samples; a constant below 6 samples.
+fn fit_plane(ring: &[&(Vector2<f64>, f64, f64)]) -> Option<Vector3<f64>> {
+    if ring.len() < 3 {
+        return None;
+    }
+    if ring.len() < 6 {
+        let mut v: Vec<f64> = ring.iter().map(|p| p.2).collect();
+        v.sort_by(f64::total_cmp);
+        return Some(Vector3::new(v[v.len() / 2], 0.0, 0.0));
+    }
+    let mut ata = Matrix3::zeros();
+    let mut atb = Vector3::zeros();
+    for (d, _, x) in ring {
+        let a = Vector3::new(1.0, d.x, d.y);
+        ata += a * a.transpose();
+        atb += a * *x;
+    }
+    ata.try_inverse().map(|m| m * atb)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::detect::normalise::normalise_multiscale;
+
+    /// A disc of radius `r` at `c`, anti-aliased by 8x8 supersampling, on a sloped background.
+    fn disc(w: u32, h: u32, c: (f64, f64), r: f64) -> Image<f32> {
+        let mut img = Image::filled(w, h, 0.0f32);
+        for v in 0..h as usize {
+            for u in 0..w as usize {
+                let mut cover = 0.0;
+                for sy in 0..8 {
+                    for sx in 0..8 {
+                        let x = u as f64 - 0.5 + (sx as f64 + 0.5) / 8.0;
+                        let y = v as f64 - 0.5 + (sy as f64 + 0.5) / 8.0;
+                        if (x - c.0).powi(2) + (y - c.1).powi(2) < r * r {
+                            cover += 1.0 / 64.0;
+                        }
+                    }
+                }
+                let bg = 150.0 + 1.5 * u as f64; // vignetting-like slope
+                img.data[v * w as usize + u] = (bg * (1.0 - 0.7 * cover)) as f32;
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn small_disc_centre_is_sub_pixel() {
+        let c = (20.37, 17.81);
+        let img = disc(40, 36, c, 2.6);
+        let z = normalise_multiscale(&img, &[6, 4]);
+        let limits = BlobLimits { min_area: 3.0, max_area: 400.0, thresholds: vec![0.5, 1.0] };
+        let blobs = find_blobs(&z, Polarity::DarkOnBright, &limits);
+        assert_eq!(blobs.len(), 1, "{blobs:?}");
+        assert!(find_blobs(&z, Polarity::BrightOnDark, &limits).iter().all(|b| (b.centre - blobs[0].centre).norm() > 2.0));
+        let r = refine_centre(&img, Polarity::DarkOnBright, &blobs[0], 2.5, 4).expect("refines");
+        let err = (r.centre - Point2::new(c.0, c.1)).norm();
+        assert!(err < 0.05, "centre error {err} px");
+    }
+}

@@ -1,0 +1,385 @@
+//! Robust ordering of hole candidates into the board's grid, in OpenCV's object-point order.
+//!
+//! Both layouts are square lattices: the symmetric grid directly, the asymmetric one rotated by
+//! 45 degrees with spacing s√2 (its holes sit where `X + Y` is even in units of `s`). From seed
+//! holes the lattice is grown hole by hole, each step predicted from the steps already taken next
+//! to it (so strong lens distortion and perspective are followed locally). The grown lattice is
+//! then matched to the board's lattice under every unimodular change of basis and translation;
+//! a view is accepted only when the board is covered and the match is unique up to the fixed
+//! orientation rule, never guessed.
+
+use std::collections::{HashMap, VecDeque};
+
+use nalgebra::{Matrix2, Point2, Vector2};
+use sensors::{Board, Pattern};
+
+use super::blobs::Blob;
+
+/// Seeds tried at most (the best-supported candidates first).
+const MAX_SEEDS: usize = 40;
+/// Candidates kept at most (by support) before ordering.
+const MAX_CANDIDATES: usize = 600;
+/// A predicted hole must lie within this fraction of the local step.
+const STEP_TOLERANCE: f64 = 0.3;
+/// Neighbouring holes' areas may differ at most by this factor.
+const AREA_RATIO: f64 = 3.0;
+
+/// Why a view's candidates could not be ordered into the board's grid.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GridFailure {
+    /// Fewer candidates than the board has holes.
+    TooFewCandidates {
+        /// Candidates found.
+        found: usize,
+    },
+    /// A partial grid that runs to the image border: the board is partly outside.
+    PartlyOutside {
+        /// Holes in the largest grid found.
+        found: usize,
+    },
+    /// Only part of the grid could be ordered.
+    Incomplete {
+        /// Holes in the largest grid found.
+        found: usize,
+    },
+    /// More than one placement of the board fits the lattice.
+    Ambiguous {
+        /// Number of distinct placements.
+        placements: usize,
+    },
+}
+
+impl GridFailure {
+    /// The reason in words, for reports and errors.
+    pub fn describe(&self, board_len: usize) -> String {
+        match self {
+            GridFailure::TooFewCandidates { found } => format!("only {found} hole candidates found, the board has {board_len}"),
+            GridFailure::PartlyOutside { found } => {
+                format!("board partly outside the image: a grid of {found} of {board_len} holes runs to the image border")
+            }
+            GridFailure::Incomplete { found } => format!("only {found} of {board_len} holes could be ordered into a consistent grid"),
+            GridFailure::Ambiguous { placements } => format!("the grid fits the board in {placements} ways; ordering would be a guess"),
+        }
+    }
+}
+
+/// The board's lattice coordinates of each hole (OpenCV order).
+fn board_lattice(board: &Board) -> Vec<(i32, i32)> {
+    let [per_row, rows] = board.pattern_size;
+    let mut out = Vec::with_capacity(board.len());
+    for i in 0..rows as i32 {
+        for j in 0..per_row as i32 {
+            out.push(match board.pattern {
+                Pattern::SymmetricCircles => (j, i),
+                Pattern::AsymmetricCircles => {
+                    let x = 2 * j + i % 2;
+                    ((x + i) / 2, (i - x) / 2)
+                }
+            });
+        }
+    }
+    out
+}
+
+/// Orders candidates into the board: `Ok(indices)` gives, for each board hole in OpenCV order,
+/// the index of its blob.
+pub fn order_grid(blobs: &[Blob], board: &Board, width: u32, height: u32) -> Result<Vec<usize>, GridFailure> {
+    let n = board.len();
+    if blobs.len() < n {
+        return Err(GridFailure::TooFewCandidates { found: blobs.len() });
+    }
+    let mut order: Vec<usize> = (0..blobs.len()).collect();
+    order.sort_by(|&a, &b| blobs[b].support.cmp(&blobs[a].support).then(blobs[b].area.total_cmp(&blobs[a].area)));
+    order.truncate(MAX_CANDIDATES);
+    let pts: Vec<&Blob> = order.iter().map(|&i| &blobs[i]).collect();
+
+    let target = board_lattice(board);
+    let mut best_partial: Option<Lattice> = None;
+    let mut tried = 0;
+    let mut ambiguous = None;
+    for seed in 0..pts.len() {
+        if tried >= MAX_SEEDS {
+            break;
+        }
+        let Some((a, b)) = seed_basis(&pts, seed) else { continue };
+        tried += 1;
+        let lattice = grow(&pts, seed, a, b);
+        if lattice.cells.len() >= n {
+            match place(&lattice, &pts, &target) {
+                Placement::One(assign) => return Ok(assign.into_iter().map(|k| order[k]).collect()),
+                Placement::Many(p) => ambiguous = Some(p),
+                Placement::None => {}
+            }
+        }
+        if best_partial.as_ref().is_none_or(|l| lattice.cells.len() > l.cells.len()) {
+            best_partial = Some(lattice);
+        }
+    }
+    if let Some(placements) = ambiguous {
+        return Err(GridFailure::Ambiguous { placements });
+    }
+    let Some(l) = best_partial else { return Err(GridFailure::Incomplete { found: 0 }) };
+    let found = l.cells.len().min(n);
+    // Does the partial grid run to the border? (a hole within one step of the edge)
+    let step = l.step;
+    let near_border = l.cells.values().any(|&k| {
+        let c = pts[k].centre;
+        c.x < step || c.y < step || c.x > width as f64 - 1.0 - step || c.y > height as f64 - 1.0 - step
+    });
+    if near_border && found > 1 {
+        Err(GridFailure::PartlyOutside { found })
+    } else {
+        Err(GridFailure::Incomplete { found })
+    }
+}
+
+/// The two shortest independent steps from a seed to its neighbours (a reduced lattice basis).
+fn seed_basis(pts: &[&Blob], seed: usize) -> Option<(Vector2<f64>, Vector2<f64>)> {
+    let c = pts[seed].centre;
+    let r = pts[seed].radius();
+    let mut near: Vec<Vector2<f64>> = pts
+        .iter()
+        .enumerate()
+        .filter(|&(k, p)| k != seed && area_ok(pts[seed], p))
+        .map(|(_, p)| p.centre - c)
+        .filter(|d| d.norm() > 1.5 * r)
+        .collect();
+    near.sort_by(|x, y| x.norm_squared().total_cmp(&y.norm_squared()));
+    near.truncate(8);
+    let a = *near.first()?;
+    let b = near.iter().skip(1).find(|d| {
+        let s = (a.x * d.y - a.y * d.x).abs() / (a.norm() * d.norm());
+        s > 0.5 && d.norm() < 2.0 * a.norm()
+    })?;
+    Some((a, *b))
+}
+
+fn area_ok(a: &Blob, b: &Blob) -> bool {
+    let r = a.area / b.area;
+    r < AREA_RATIO && r > 1.0 / AREA_RATIO
+}
+
+/// A grown lattice: lattice cell to candidate index.
+struct Lattice {
+    cells: HashMap<(i32, i32), usize>,
+    /// The seed's step length in pixels.
+    step: f64,
+}
+
+/// Grows a lattice from a seed with basis steps `a` (+m) and `b` (+n).
+fn grow(pts: &[&Blob], seed: usize, a: Vector2<f64>, b: Vector2<f64>) -> Lattice {
+    let mut cells: HashMap<(i32, i32), usize> = HashMap::new();
+    let mut used = vec![false; pts.len()];
+    cells.insert((0, 0), seed);
+    used[seed] = true;
+    let mut queue = VecDeque::from([(0, 0)]);
+    while let Some((m, n)) = queue.pop_front() {
+        let here = cells[&(m, n)];
+        for (dm, dn, basis) in [(1, 0, a), (-1, 0, -a), (0, 1, b), (0, -1, -b)] {
+            let to = (m + dm, n + dn);
+            if cells.contains_key(&to) {
+                continue;
+            }
+            let step = local_step(&cells, pts, (m, n), (dm, dn)).unwrap_or(basis);
+            let predicted = pts[here].centre + step;
+            let tol = STEP_TOLERANCE * step.norm();
+            let hit = pts
+                .iter()
+                .enumerate()
+                .filter(|&(k, p)| !used[k] && area_ok(pts[here], p))
+                .map(|(k, p)| (k, (p.centre - predicted).norm()))
+                .filter(|&(_, d)| d < tol)
+                .min_by(|x, y| x.1.total_cmp(&y.1));
+            if let Some((k, _)) = hit {
+                used[k] = true;
+                cells.insert(to, k);
+                queue.push_back(to);
+            }
+        }
+    }
+    Lattice { cells, step: a.norm().min(b.norm()) }
+}
+
+/// The step along lattice direction `e` at `at`, averaged from the steps already taken along `e`
+/// at `at` (backwards) and at its two neighbours across `e` (forwards and backwards).
+fn local_step(cells: &HashMap<(i32, i32), usize>, pts: &[&Blob], at: (i32, i32), e: (i32, i32)) -> Option<Vector2<f64>> {
+    let pos = |c: (i32, i32)| cells.get(&c).map(|&k| pts[k].centre);
+    let add = |c: (i32, i32), k: i32| (c.0 + k * e.0, c.1 + k * e.1);
+    let across = (e.1, e.0);
+    let mut sum = Vector2::zeros();
+    let mut count = 0.0;
+    let mut take = |from: (i32, i32), to: (i32, i32), weight: f64| {
+        if let (Some(p), Some(q)) = (pos(from), pos(to)) {
+            sum += weight * (q - p);
+            count += weight;
+        }
+    };
+    take(add(at, -1), at, 2.0);
+    for s in [-1, 1] {
+        let side = (at.0 + s * across.0, at.1 + s * across.1);
+        take(side, add(side, 1), 1.0);
+        take(add(side, -1), side, 0.5);
+    }
+    (count > 0.0).then(|| sum / count)
+}
+
+enum Placement {
+    None,
+    One(Vec<usize>),
+    Many(usize),
+}
+
+/// Matches the grown lattice to the board's lattice: every unimodular basis change with entries
+/// in {-1, 0, 1}, every translation putting a board hole on a grown cell. Mirror-image matches
+/// are used only when no direct one exists; a remaining 180-degree (or 90-degree) ambiguity of a
+/// symmetric grid is resolved by the rule "the board's +x axis points as far to the image's right
+/// as possible" (then "as far down"), the same for every camera of the rig.
+fn place(l: &Lattice, pts: &[&Blob], target: &[(i32, i32)]) -> Placement {
+    let mut found: Vec<Vec<usize>> = Vec::new();
+    let base = target[0];
+    let vals: [i32; 3] = [-1, 0, 1];
+    for &t00 in &vals {
+        for &t01 in &vals {
+            for &t10 in &vals {
+                for &t11 in &vals {
+                    if (t00 * t11 - t01 * t10).abs() != 1 {
+                        continue;
+                    }
+                    let map: HashMap<(i32, i32), usize> =
+                        l.cells.iter().map(|(&(m, n), &k)| ((t00 * m + t01 * n, t10 * m + t11 * n), k)).collect();
+                    for &anchor in map.keys() {
+                        let (dx, dy) = (anchor.0 - base.0, anchor.1 - base.1);
+                        let assign: Option<Vec<usize>> = target.iter().map(|&(u, v)| map.get(&(u + dx, v + dy)).copied()).collect();
+                        if let Some(a) = assign {
+                            if !found.contains(&a) {
+                                found.push(a);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    if found.is_empty() {
+        return Placement::None;
+    }
+    // Keep direct (not mirrored) placements if any.
+    let oriented: Vec<(Vec<usize>, Matrix2<f64>)> = found.into_iter().map(|a| { let m = board_axes(&a, pts, target); (a, m) }).collect();
+    let direct: Vec<_> = oriented.iter().filter(|(_, m)| m.determinant() > 0.0).cloned().collect();
+    let pool = if direct.is_empty() { oriented } else { direct };
+    // Different hole sets would be a real ambiguity (a lattice larger than the board).
+    let mut sets: Vec<Vec<usize>> = pool.iter().map(|(a, _)| { let mut s = a.clone(); s.sort(); s }).collect();
+    sets.dedup();
+    sets.sort();
+    sets.dedup();
+    if sets.len() > 1 {
+        return Placement::Many(sets.len());
+    }
+    let best = pool.into_iter().max_by(|(_, m1), (_, m2)| {
+        let key = |m: &Matrix2<f64>| {
+            let x = Vector2::new(m[(0, 0)], m[(1, 0)]).normalize();
+            (x.x * 1e3).round() + x.y * 1e-3
+        };
+        key(m1).total_cmp(&key(m2))
+    });
+    match best {
+        Some((a, _)) => Placement::One(a),
+        None => Placement::None,
+    }
+}
+
+/// Least-squares affine map's 2x2 part from board lattice (u, v) to image pixels for an assignment,
+/// expressed along the board's X axis (u - v) and Y axis (u + v) for the rotated lattice: the
+/// columns are the image directions of board +X and +Y.
+fn board_axes(assign: &[usize], pts: &[&Blob], target: &[(i32, i32)]) -> Matrix2<f64> {
+    let n = assign.len() as f64;
+    let obj: Vec<Vector2<f64>> = target.iter().map(|&(u, v)| Vector2::new(u as f64, v as f64)).collect();
+    let img: Vec<Point2<f64>> = assign.iter().map(|&k| pts[k].centre).collect();
+    let om = obj.iter().sum::<Vector2<f64>>() / n;
+    let im = img.iter().map(|p| p.coords).sum::<Vector2<f64>>() / n;
+    let (mut soo, mut sio) = (Matrix2::zeros(), Matrix2::zeros());
+    for (o, i) in obj.iter().zip(&img) {
+        let (o, i) = (o - om, i.coords - im);
+        soo += o * o.transpose();
+        sio += i * o.transpose();
+    }
+    let a = sio * soo.try_inverse().unwrap_or_else(Matrix2::identity);
+    // Board X and Y directions in lattice coordinates: symmetric (1,0),(0,1) are the same as
+    // the identity; for the rotated lattice X = (1,-1)/2... both keep the determinant's sign, and
+    // the +X direction is a.column(0) - a.column(1) for the rotated one. Symmetric boards have
+    // target[1] - target[0] = (1, 0).
+    let e = (target[1].0 - target[0].0, target[1].1 - target[0].1);
+    if e == (1, 0) {
+        a
+    } else {
+        // Asymmetric: board +X (2 units of s between row neighbours) is lattice (1, -1).
+        let x = a * Vector2::new(1.0, -1.0);
+        let y = a * Vector2::new(1.0, 1.0);
+        Matrix2::from_columns(&[x, y])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn blob(x: f64, y: f64) -> Blob {
+        Blob { centre: Point2::new(x, y), area: 20.0, cov: Matrix2::identity() * 1.5, support: 3 }
+    }
+
+    fn project(board: &Board, rot: f64, extra: &[(f64, f64)]) -> (Vec<Blob>, Vec<usize>) {
+        let (c, s) = (rot.cos(), rot.sin());
+        let mut blobs: Vec<Blob> = board
+            .object_points()
+            .iter()
+            .map(|p| {
+                let (x, y) = (p.x * 1000.0, p.y * 1000.0);
+                // mild perspective
+                let w = 1.0 + 0.0006 * x;
+                blob(300.0 + (c * x - s * y) / w, 100.0 + (s * x + c * y) / w)
+            })
+            .collect();
+        let truth: Vec<usize> = (0..blobs.len()).collect();
+        for &(x, y) in extra {
+            blobs.push(blob(x, y));
+        }
+        // Shuffle deterministically.
+        let mut idx: Vec<usize> = (0..blobs.len()).collect();
+        idx.sort_by_key(|&i| (i * 7919) % 101);
+        let shuffled: Vec<Blob> = idx.iter().map(|&i| blobs[i].clone()).collect();
+        let truth_in_shuffled = truth.iter().map(|&t| idx.iter().position(|&i| i == t).expect("present")).collect();
+        (shuffled, truth_in_shuffled)
+    }
+
+    #[test]
+    fn asymmetric_grid_is_ordered_like_opencv() {
+        let board = Board::default();
+        for rot in [0.0, 0.4, -0.5, 2.0, 3.0] {
+            let (blobs, truth) = project(&board, rot, &[(20.0, 30.0), (700.0, 500.0), (310.0, 90.0)]);
+            let got = order_grid(&blobs, &board, 1000, 1000).expect("ordered");
+            assert_eq!(got, truth, "rotation {rot}");
+        }
+    }
+
+    #[test]
+    fn symmetric_grid_orientation_rule() {
+        let board = Board { pattern: Pattern::SymmetricCircles, pattern_size: [4, 3], spacing_m: 0.09, hole_diameter_m: 0.06 };
+        let (blobs, truth) = project(&board, 0.2, &[]);
+        assert_eq!(order_grid(&blobs, &board, 1000, 1000).expect("ordered"), truth);
+        // Upside down: the rule picks the ordering with +x to the right, i.e. reversed.
+        let (blobs, truth) = project(&board, std::f64::consts::PI - 0.2, &[]);
+        let got = order_grid(&blobs, &board, 1000, 1000).expect("ordered");
+        let rev: Vec<usize> = truth.iter().rev().copied().collect();
+        assert_eq!(got, rev);
+    }
+
+    #[test]
+    fn missing_hole_is_rejected_with_reason() {
+        let board = Board::default();
+        let (mut blobs, _) = project(&board, 0.1, &[(20.0, 30.0)]);
+        blobs.remove(5);
+        let e = order_grid(&blobs, &board, 1000, 1000).unwrap_err();
+        assert!(matches!(e, GridFailure::Incomplete { .. } | GridFailure::TooFewCandidates { .. }), "{e:?}");
+        assert!(!e.describe(44).is_empty());
+    }
+}
