@@ -8,12 +8,14 @@
 //! - [`records`]: MCAP record layout and body parsers (no I/O).
 //! - [`bag_reader`]: [`RawBagReader`], streaming, damage-tolerant messages in log-time order.
 //! - [`bag_source`]: [`BagSource`], the rig's frames from a bag.
+//! - [`info`]: what `spectramap info` reports about a recording.
 
 pub mod bag_reader;
 pub mod bag_source;
 pub mod bag_writer;
 pub mod cdr;
 pub mod image_codec;
+pub mod info;
 pub mod records;
 pub mod ros_msgs;
 pub mod topics;

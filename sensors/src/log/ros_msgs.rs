@@ -108,6 +108,38 @@ impl ImageMsg {
     }
 }
 
+/// An image message's header, size and encoding, without its pixels.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct ImageMeta {
+    /// Stamp and frame.
+    pub header: Header,
+    /// Rows.
+    pub height: u32,
+    /// Columns.
+    pub width: u32,
+    /// Pixel encoding.
+    pub encoding: String,
+    /// Row length in bytes.
+    pub step: u32,
+    /// Bytes of pixel data present.
+    pub data_len: usize,
+}
+
+impl ImageMeta {
+    /// Decodes everything but the pixels (which are only measured); never panics on garbage.
+    pub fn decode(payload: &[u8]) -> Result<Self, CdrError> {
+        let mut r = CdrReader::new(payload)?;
+        let header = Header::decode(&mut r)?;
+        let height = r.u32("height")?;
+        let width = r.u32("width")?;
+        let encoding = r.string("encoding")?;
+        r.u8("is_bigendian")?;
+        let step = r.u32("step")?;
+        let data_len = r.bytes("data")?.len();
+        Ok(ImageMeta { header, height, width, encoding, step, data_len })
+    }
+}
+
 /// `sensor_msgs/RegionOfInterest`.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct RegionOfInterest {
