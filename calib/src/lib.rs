@@ -8,3 +8,6 @@ pub mod error;
 
 pub use error::{CalibError, Result};
 pub mod dataset;
+pub mod bundle;
+pub mod lm;
+pub mod projection;
