@@ -5,5 +5,6 @@
 //! odometry of fused clouds against a local map.
 
 pub mod cloud;
+pub mod odometry;
 
 pub use cloud::{flags, FusedCloud};

@@ -1,0 +1,170 @@
+//! Gauss-Newton on SE(3) (KISS-ICP's `AlignPointsToMap`, with several residuals and a prior):
+//! each iteration moves the frame points by the current `world_from_rgb`, takes the nearest map
+//! point within the correspondence threshold, stacks the robustly weighted residuals, adds the
+//! constant-velocity prior, solves the 6x6 normal equations and applies the update on the left.
+
+use nalgebra::{Isometry3, Matrix6, Point3, Vector3, Vector6};
+use rayon::prelude::*;
+
+use super::kernel::RobustKernel;
+use super::local_map::LocalMap;
+use super::preprocess::FramePoint;
+use super::residuals::Residual;
+
+/// Points per parallel work item.
+const CHUNK: usize = 256;
+
+/// The constant-velocity prior: the predicted pose and the information of a deviation from it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionPrior {
+    /// Predicted `world_from_rgb`.
+    pub predicted: Isometry3<f64>,
+    /// Information (inverse variance) of translation (1/m²) and rotation (1/rad²) deviations.
+    pub information: Vector6<f64>,
+}
+
+/// What one Gauss-Newton run found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Alignment {
+    /// Estimated `world_from_rgb`.
+    pub world_from_rgb: Isometry3<f64>,
+    /// Iterations run.
+    pub iterations: usize,
+    /// Points that had a correspondence within the threshold at the last iteration.
+    pub correspondences: usize,
+    /// Points registered.
+    pub points: usize,
+    /// Sum of squared point-to-plane residuals of the correspondences, m².
+    pub geometric_sse: f64,
+    /// Hessian of the point-to-plane term alone (translation, rotation).
+    pub hessian_geometric: Matrix6<f64>,
+    /// Hessian of all terms, prior excluded.
+    pub hessian: Matrix6<f64>,
+}
+
+/// Gauss-Newton over a local map with a set of residual terms.
+pub struct GaussNewton<'a> {
+    /// The map registered against.
+    pub map: &'a LocalMap,
+    /// Residual terms (point-to-plane first, then photometric, thermal).
+    pub residuals: &'a [&'a dyn Residual],
+    /// The motion prior, if any.
+    pub prior: Option<MotionPrior>,
+    /// Stop when the update norm is below this (metres + radians).
+    pub min_update: f64,
+}
+
+#[derive(Clone)]
+struct Accum {
+    h: Matrix6<f64>,
+    b: Vector6<f64>,
+    hg: Matrix6<f64>,
+    n: usize,
+    sse: f64,
+}
+
+impl Accum {
+    fn zero() -> Self {
+        Accum { h: Matrix6::zeros(), b: Vector6::zeros(), hg: Matrix6::zeros(), n: 0, sse: 0.0 }
+    }
+    fn merge(mut self, o: Accum) -> Accum {
+        self.h += o.h;
+        self.b += o.b;
+        self.hg += o.hg;
+        self.n += o.n;
+        self.sse += o.sse;
+        self
+    }
+}
+
+impl GaussNewton<'_> {
+    /// Registers `points` (RGB frame) starting at `initial`, matching within `threshold_m`
+    /// metres over `radius_voxels` map voxels around each point, for at most `max_iterations`.
+    pub fn align(&self, points: &[FramePoint], initial: Isometry3<f64>, threshold_m: f64, radius_voxels: i32, max_iterations: usize) -> Alignment {
+        let mut pose = initial;
+        let mut last = Accum::zero();
+        let mut iterations = 0;
+        for _ in 0..max_iterations {
+            iterations += 1;
+            last = self.linearize(points, &pose, threshold_m, radius_voxels);
+            let mut h = last.h;
+            let mut b = last.b;
+            if let Some(prior) = &self.prior {
+                let e = pose_error(&pose, &prior.predicted);
+                for k in 0..6 {
+                    h[(k, k)] += prior.information[k];
+                    b[k] += prior.information[k] * e[k];
+                }
+            }
+            if last.n < 6 {
+                break;
+            }
+            let Some(dx) = solve(&h, &b) else { break };
+            let update = Isometry3::new(Vector3::new(dx[0], dx[1], dx[2]), Vector3::new(dx[3], dx[4], dx[5]));
+            pose = update * pose;
+            if dx.norm() < self.min_update {
+                break;
+            }
+        }
+        Alignment {
+            world_from_rgb: pose,
+            iterations,
+            correspondences: last.n,
+            points: points.len(),
+            geometric_sse: last.sse,
+            hessian_geometric: last.hg,
+            hessian: last.h,
+        }
+    }
+
+    fn linearize(&self, points: &[FramePoint], pose: &Isometry3<f64>, threshold_m: f64, radius_voxels: i32) -> Accum {
+        let pose32 = pose.cast::<f32>();
+        let thr2 = (threshold_m * threshold_m) as f32;
+        let kernels: Vec<_> = self.residuals.iter().map(|r| (r.kernel(), r.weight2(), r.is_geometric())).collect();
+        points
+            .par_chunks(CHUNK)
+            .map(|chunk| {
+                let mut acc = Accum::zero();
+                for p in chunk {
+                    let q32 = (pose32 * Point3::from(p.position)).coords;
+                    let Some((target, d2)) = self.map.nearest(&q32, radius_voxels) else { continue };
+                    if d2 > thr2 {
+                        continue;
+                    }
+                    let q = (pose * Point3::from(p.position.cast::<f64>())).coords;
+                    acc.n += 1;
+                    for (res, (kernel, w2, geometric)) in self.residuals.iter().zip(&kernels) {
+                        let Some(l) = res.linearize(p, &q, target) else { continue };
+                        let w = kernel.weight(l.r) * w2;
+                        let jw = l.j * w;
+                        let outer = jw * l.j.transpose();
+                        acc.h += outer;
+                        acc.b += jw * l.r;
+                        if *geometric {
+                            acc.hg += outer;
+                            acc.sse += l.r * l.r;
+                        }
+                    }
+                }
+                acc
+            })
+            .reduce(Accum::zero, Accum::merge)
+    }
+}
+
+/// The 6-vector (translation, rotation vector) of `pose · predicted⁻¹`.
+fn pose_error(pose: &Isometry3<f64>, predicted: &Isometry3<f64>) -> Vector6<f64> {
+    let d = pose * predicted.inverse();
+    let t = d.translation.vector;
+    let r = d.rotation.scaled_axis();
+    Vector6::new(t.x, t.y, t.z, r.x, r.y, r.z)
+}
+
+/// Solves `H dx = -b` (Cholesky, falling back to LU); `None` when singular.
+fn solve(h: &Matrix6<f64>, b: &Vector6<f64>) -> Option<Vector6<f64>> {
+    let dx = match h.cholesky() {
+        Some(c) => c.solve(&(-b)),
+        None => h.lu().solve(&(-b))?,
+    };
+    dx.iter().all(|v| v.is_finite()).then_some(dx)
+}

@@ -1,0 +1,213 @@
+//! The local map: a voxel hash of recent points in the world frame (KISS-ICP's `VoxelHashMap`),
+//! a few points per voxel, each with its normal, intensity and intensity gradient. Voxels far
+//! from the rig or not refreshed for a while are dropped, and the number of voxels is capped,
+//! so the cost of a frame does not grow with the length of the walk.
+
+use nalgebra::{Isometry3, Vector3};
+
+use super::config::LocalMapConfig;
+use super::preprocess::FramePoint;
+use super::voxel_key::{voxel_key, VoxelHashMap, VoxelKey};
+
+/// One point of the local map, in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MapPoint {
+    /// Position, metres.
+    pub position: Vector3<f32>,
+    /// Unit surface normal.
+    pub normal: Vector3<f32>,
+    /// Grey intensity in [0, 1].
+    pub intensity: f32,
+    /// Intensity gradient in the tangent plane, per metre.
+    pub gradient: Vector3<f32>,
+    /// Temperature, kelvin (NaN when unknown).
+    pub temperature: f32,
+    /// Temperature gradient in the tangent plane, kelvin per metre.
+    pub temperature_gradient: Vector3<f32>,
+}
+
+#[derive(Debug, Clone)]
+struct Voxel {
+    points: Vec<MapPoint>,
+    /// Index of the integrated frame that last touched the voxel.
+    last_frame: u64,
+}
+
+/// The voxel hash of recent points.
+#[derive(Debug, Clone)]
+pub struct LocalMap {
+    cfg: LocalMapConfig,
+    inv_voxel: f32,
+    /// Points closer than this to an existing point of their voxel are not added, metres.
+    min_spacing2: f32,
+    voxels: VoxelHashMap<Voxel>,
+    frames: u64,
+}
+
+impl LocalMap {
+    /// An empty map.
+    pub fn new(cfg: LocalMapConfig) -> Self {
+        let vs = cfg.voxel_size_m as f32;
+        let spacing = vs / (cfg.max_points_per_voxel as f32).sqrt();
+        LocalMap { inv_voxel: 1.0 / vs, min_spacing2: spacing * spacing, cfg, voxels: VoxelHashMap::default(), frames: 0 }
+    }
+
+    /// Edge of a voxel, metres.
+    pub fn voxel_size(&self) -> f32 {
+        1.0 / self.inv_voxel
+    }
+
+    /// Whether the map holds no point.
+    pub fn is_empty(&self) -> bool {
+        self.voxels.is_empty()
+    }
+
+    /// Number of occupied voxels.
+    pub fn voxel_count(&self) -> usize {
+        self.voxels.len()
+    }
+
+    /// Number of points.
+    pub fn point_count(&self) -> usize {
+        self.voxels.values().map(|v| v.points.len()).sum()
+    }
+
+    /// Number of frames integrated so far.
+    pub fn frames_integrated(&self) -> u64 {
+        self.frames
+    }
+
+    /// Drops every point (after the map can no longer be trusted).
+    pub fn clear(&mut self) {
+        self.voxels.clear();
+    }
+
+    /// Adds a frame's points (RGB frame, with normals) seen from `world_from_rgb`, then drops far,
+    /// old and surplus voxels.
+    pub fn integrate(&mut self, points: &[FramePoint], world_from_rgb: &Isometry3<f64>) {
+        self.frames += 1;
+        let frame = self.frames;
+        let pose = world_from_rgb.cast::<f32>();
+        let rot = pose.rotation;
+        let max_pts = self.cfg.max_points_per_voxel;
+        for p in points.iter().filter(|p| p.has_normal()) {
+            let position = pose * nalgebra::Point3::from(p.position);
+            let mp = MapPoint {
+                position: position.coords,
+                normal: rot * p.normal,
+                intensity: p.intensity,
+                gradient: rot * p.gradient,
+                temperature: p.temperature,
+                temperature_gradient: rot * p.temperature_gradient,
+            };
+            let voxel = self.voxels.entry(voxel_key(&mp.position, self.inv_voxel)).or_insert_with(|| Voxel { points: Vec::with_capacity(max_pts.min(8)), last_frame: frame });
+            voxel.last_frame = frame;
+            if voxel.points.len() < max_pts && voxel.points.iter().all(|q| (q.position - mp.position).norm_squared() >= self.min_spacing2) {
+                voxel.points.push(mp);
+            }
+        }
+        self.prune(&world_from_rgb.translation.vector.cast::<f32>());
+    }
+
+    /// Drops voxels farther than the configured distance from `origin`, older than the
+    /// configured age, and the oldest ones beyond the voxel cap.
+    fn prune(&mut self, origin: &Vector3<f32>) {
+        let max_d2 = (self.cfg.max_distance_m * self.cfg.max_distance_m) as f32;
+        let frame = self.frames;
+        let max_age = self.cfg.max_age_frames;
+        let vs = self.voxel_size();
+        self.voxels.retain(|k, v| {
+            let c = Vector3::new(k[0] as f32 + 0.5, k[1] as f32 + 0.5, k[2] as f32 + 0.5) * vs;
+            frame - v.last_frame <= max_age && (c - origin).norm_squared() <= max_d2
+        });
+        if self.voxels.len() > self.cfg.max_voxels {
+            let mut ages: Vec<u64> = self.voxels.values().map(|v| v.last_frame).collect();
+            let excess = self.voxels.len() - self.cfg.max_voxels;
+            let (_, cut, _) = ages.select_nth_unstable(excess);
+            let cut = *cut;
+            let older = self.voxels.values().filter(|v| v.last_frame < cut).count();
+            let mut ties_to_drop = excess - older;
+            self.voxels.retain(|_, v| {
+                if v.last_frame < cut {
+                    false
+                } else if v.last_frame == cut && ties_to_drop > 0 {
+                    ties_to_drop -= 1;
+                    false
+                } else {
+                    true
+                }
+            });
+        }
+    }
+
+    /// The map point nearest to `q` (world, metres) among the voxels within `radius_voxels` of
+    /// its voxel (1: the 27-neighbourhood), with its squared distance.
+    #[inline]
+    pub fn nearest(&self, q: &Vector3<f32>, radius_voxels: i32) -> Option<(&MapPoint, f32)> {
+        let k = voxel_key(q, self.inv_voxel);
+        let mut best: Option<(&MapPoint, f32)> = None;
+        let r = radius_voxels.max(0);
+        for dx in -r..=r {
+            for dy in -r..=r {
+                for dz in -r..=r {
+                    let key: VoxelKey = [k[0] + dx, k[1] + dy, k[2] + dz];
+                    if let Some(v) = self.voxels.get(&key) {
+                        for p in &v.points {
+                            let d2 = (p.position - q).norm_squared();
+                            if best.is_none_or(|(_, b)| d2 < b) {
+                                best = Some((p, d2));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        best
+    }
+
+    /// Every point of the map (for display and export).
+    pub fn points(&self) -> impl Iterator<Item = &MapPoint> + '_ {
+        self.voxels.values().flat_map(|v| v.points.iter())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pt(x: f32, y: f32, z: f32) -> FramePoint {
+        FramePoint {
+            position: Vector3::new(x, y, z),
+            normal: Vector3::new(0.0, 0.0, -1.0),
+            intensity: 0.5,
+            gradient: Vector3::zeros(),
+            temperature: f32::NAN,
+            temperature_gradient: Vector3::zeros(),
+        }
+    }
+
+    #[test]
+    fn nearest_finds_the_closest_point_and_far_voxels_are_dropped() {
+        let cfg = LocalMapConfig { voxel_size_m: 0.1, max_distance_m: 1.0, ..Default::default() };
+        let mut map = LocalMap::new(cfg);
+        map.integrate(&[pt(0.0, 0.0, 0.5), pt(0.3, 0.0, 0.5)], &Isometry3::identity());
+        let (p, d2) = map.nearest(&Vector3::new(0.02, 0.0, 0.5), 1).expect("a neighbour");
+        assert!((p.position.x - 0.0).abs() < 1e-6 && (d2 - 0.0004).abs() < 1e-6);
+        assert!(map.nearest(&Vector3::new(0.6, 0.0, 0.5), 1).is_none());
+        // Moving the rig 2 m away drops everything that was seen.
+        map.integrate(&[], &Isometry3::translation(2.0, 0.0, 0.0));
+        assert!(map.is_empty());
+    }
+
+    #[test]
+    fn voxel_cap_keeps_the_newest() {
+        let cfg = LocalMapConfig { voxel_size_m: 0.1, max_voxels: 5, max_distance_m: 100.0, ..Default::default() };
+        let mut map = LocalMap::new(cfg);
+        for i in 0..20 {
+            map.integrate(&[pt(i as f32 * 0.1 + 0.05, 0.05, 0.05)], &Isometry3::identity());
+        }
+        assert_eq!(map.voxel_count(), 5);
+        assert!(map.nearest(&Vector3::new(1.95, 0.05, 0.05), 1).is_some());
+        assert!(map.nearest(&Vector3::new(0.05, 0.05, 0.05), 1).is_none());
+    }
+}

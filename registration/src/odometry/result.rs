@@ -1,0 +1,104 @@
+//! What the odometry returns: the registration with its quality measures, and the per-frame
+//! tracking result with the tracking state.
+
+use nalgebra::Isometry3;
+use sensors::Stamp;
+
+use super::degeneracy::DegenerateDirection;
+
+/// One frame-to-map registration and its quality.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IcpResult {
+    /// The estimated pose, mapping local-map (world) points into the RGB frame.
+    pub rgb_from_map: Isometry3<f64>,
+    /// Fraction of registered points with a correspondence within the threshold, in [0, 1].
+    pub fitness: f64,
+    /// RMS point-to-plane distance of the correspondences, metres.
+    pub inlier_rmse: f64,
+    /// Gauss-Newton iterations over all coarse-to-fine stages.
+    pub iterations: usize,
+    /// Directions the geometry left weakly constrained (empty when well conditioned).
+    pub degenerate_directions: Vec<DegenerateDirection>,
+    /// Correspondence threshold used by the fine stage, metres.
+    pub threshold_m: f64,
+    /// Points registered in the fine stage.
+    pub points: usize,
+}
+
+/// Why a frame was or was not used.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FrameQuality {
+    /// The first frame with depth: it starts the map at the start pose.
+    First,
+    /// Registered well and integrated.
+    Good,
+    /// Too few points with depth to register (e.g. an empty depth frame).
+    TooFewPoints {
+        /// Registration points the frame had.
+        points: usize,
+    },
+    /// Too few registered points found a correspondence.
+    PoorFitness {
+        /// The fitness reached.
+        fitness: f64,
+    },
+    /// The correspondences are too far from their planes.
+    HighRmse {
+        /// The inlier RMSE reached, metres.
+        inlier_rmse: f64,
+    },
+}
+
+impl FrameQuality {
+    /// Whether the frame's pose is trusted (first or good).
+    pub fn is_good(self) -> bool {
+        matches!(self, FrameQuality::First | FrameQuality::Good)
+    }
+}
+
+/// Tracking state after a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrackingState {
+    /// No frame with depth seen yet.
+    Initializing,
+    /// The last frame registered well.
+    Tracking,
+    /// Registration has failed since the frame stamped `since`; the pose is coasting on the
+    /// constant-velocity model until a good frame re-acquires the map.
+    Lost {
+        /// Stamp of the first failed frame.
+        since: Stamp,
+    },
+}
+
+/// A stretch of frames during which tracking was lost.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TrackingLoss {
+    /// Stamp of the first failed frame.
+    pub start: Stamp,
+    /// Stamp of the last failed frame.
+    pub last_failed: Stamp,
+    /// Stamp of the good frame that re-acquired tracking (`None` while still lost).
+    pub recovered: Option<Stamp>,
+    /// Number of failed frames.
+    pub frames: usize,
+}
+
+/// The odometry's answer for one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackResult {
+    /// Stamp of the RGB-D frame.
+    pub stamp: Stamp,
+    /// Pose of the RGB camera in the world (the registered one, or the prediction when lost).
+    pub world_from_rgb: Isometry3<f64>,
+    /// The registration, when one was run.
+    pub icp: Option<IcpResult>,
+    /// How the frame was judged.
+    pub quality: FrameQuality,
+    /// Whether the frame's points were added to the local map.
+    pub integrated: bool,
+    /// Tracking state after this frame.
+    pub state: TrackingState,
+    /// Wall-clock time spent on this frame, seconds.
+    pub seconds: f64,
+}

@@ -1,0 +1,249 @@
+//! The odometry driver: preprocess → predict → threshold → coarse-to-fine registration →
+//! quality gate → integrate, as in KISS-ICP's `RegisterFrame`, plus tracking-loss handling.
+
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Vector3, Vector6};
+use sensors::Stamp;
+
+use super::config::{OdometryConfig, TrackingConfig};
+use super::degeneracy::degenerate_directions;
+use super::error::Result;
+use super::gauss_newton::{Alignment, GaussNewton, MotionPrior};
+use super::kernel::Kernel;
+use super::local_map::LocalMap;
+use super::preprocess::{Preprocessed, Preprocessor};
+use super::residuals::{Channel, Photometric, PointToPlane, Residual};
+use super::result::{FrameQuality, IcpResult, TrackResult, TrackingLoss, TrackingState};
+use super::threshold::AdaptiveThreshold;
+use crate::cloud::FusedCloud;
+
+/// Largest gap between frames over which the constant-velocity model is trusted, seconds.
+const MAX_PREDICTION_GAP_S: f64 = 2.0;
+
+/// Frame-to-local-map ICP odometry.
+pub struct Odometry {
+    cfg: OdometryConfig,
+    preprocessor: Preprocessor,
+    map: LocalMap,
+    threshold: AdaptiveThreshold,
+    start: Isometry3<f64>,
+    /// Last two trusted poses with their stamps (newest last).
+    trusted: Vec<(Stamp, Isometry3<f64>)>,
+    state: TrackingState,
+    losses: Vec<TrackingLoss>,
+}
+
+impl Odometry {
+    /// An odometry whose world frame is the first RGB-D frame's camera frame.
+    pub fn new(cfg: OdometryConfig) -> Result<Self> {
+        Self::with_start_pose(cfg, Isometry3::identity())
+    }
+
+    /// An odometry whose first RGB-D frame sits at `world_from_rgb`.
+    pub fn with_start_pose(cfg: OdometryConfig, world_from_rgb: Isometry3<f64>) -> Result<Self> {
+        cfg.validate()?;
+        Ok(Odometry {
+            preprocessor: Preprocessor::new(cfg.preprocess.clone(), cfg.local_map.voxel_size_m, cfg.loss.photometric_weight > 0.0 || cfg.loss.thermal_weight > 0.0),
+            map: LocalMap::new(cfg.local_map.clone()),
+            threshold: AdaptiveThreshold::new(cfg.threshold.clone()),
+            start: world_from_rgb,
+            trusted: Vec::with_capacity(2),
+            state: TrackingState::Initializing,
+            losses: Vec::new(),
+            cfg,
+        })
+    }
+
+    /// The local map.
+    pub fn map(&self) -> &LocalMap {
+        &self.map
+    }
+
+    /// The tracking state.
+    pub fn state(&self) -> TrackingState {
+        self.state
+    }
+
+    /// Every tracking loss so far, with its stamps.
+    pub fn losses(&self) -> &[TrackingLoss] {
+        &self.losses
+    }
+
+    /// Tracks one fused frame: its pose in the world, the registration's quality, and whether it
+    /// was added to the local map.
+    pub fn track(&mut self, cloud: &FusedCloud) -> TrackResult {
+        let t0 = Instant::now();
+        let stamp = cloud.stamp;
+        // 1. Downsample: fine points for the map, coarser ones to register.
+        let frame = self.preprocessor.preprocess(cloud);
+        // 2. Predict the pose with the constant-velocity model.
+        let predicted = self.predict(stamp);
+        let mut result = TrackResult { stamp, world_from_rgb: predicted, icp: None, quality: FrameQuality::TooFewPoints { points: frame.register_points.len() }, integrated: false, state: self.state, seconds: 0.0 };
+        if frame.register_points.len() < self.cfg.tracking.min_points {
+            self.fail(stamp, &mut result);
+        } else if self.map.is_empty() {
+            // First frame with depth (or first after the map was lost): start the map here.
+            let pose = if self.trusted.is_empty() { self.start } else { predicted };
+            self.accept(stamp, pose, &frame, FrameQuality::First, &mut result);
+        } else {
+            // 3. Threshold from the recent motion; wide when re-acquiring after a loss.
+            let recovering = matches!(self.state, TrackingState::Lost { .. });
+            let threshold = if recovering { self.threshold.initial() } else { self.threshold.value() };
+            // 4. Coarse-to-fine registration against the local map.
+            let (alignment, iterations) = self.register(&frame, predicted, threshold, recovering);
+            let icp = self.icp_result(&alignment, iterations, threshold);
+            let quality = judge(&self.cfg.tracking, &icp);
+            let pose = alignment.world_from_rgb;
+            result.icp = Some(icp);
+            if quality.is_good() {
+                if !recovering {
+                    self.threshold.update(&(predicted.inverse() * pose));
+                }
+                // 5. Integrate the frame into the local map.
+                self.accept(stamp, pose, &frame, quality, &mut result);
+            } else {
+                result.quality = quality;
+                self.fail(stamp, &mut result);
+            }
+        }
+        result.state = self.state;
+        result.seconds = t0.elapsed().as_secs_f64();
+        result
+    }
+
+    fn accept(&mut self, stamp: Stamp, pose: Isometry3<f64>, frame: &Preprocessed, quality: FrameQuality, result: &mut TrackResult) {
+        self.map.integrate(&frame.map_points, &pose);
+        if self.trusted.len() == 2 {
+            self.trusted.remove(0);
+        }
+        self.trusted.push((stamp, pose));
+        if let TrackingState::Lost { .. } = self.state {
+            if let Some(loss) = self.losses.last_mut() {
+                loss.recovered = Some(stamp);
+            }
+        }
+        self.state = TrackingState::Tracking;
+        result.world_from_rgb = pose;
+        result.quality = quality;
+        result.integrated = true;
+    }
+
+    fn fail(&mut self, stamp: Stamp, result: &mut TrackResult) {
+        match self.state {
+            TrackingState::Lost { .. } => {
+                if let Some(loss) = self.losses.last_mut() {
+                    loss.last_failed = stamp;
+                    loss.frames += 1;
+                }
+            }
+            TrackingState::Tracking => {
+                self.state = TrackingState::Lost { since: stamp };
+                self.losses.push(TrackingLoss { start: stamp, last_failed: stamp, recovered: None, frames: 1 });
+            }
+            TrackingState::Initializing => {}
+        }
+        if self.trusted.is_empty() {
+            result.world_from_rgb = self.start;
+        }
+    }
+
+    /// Constant velocity: the last trusted motion, scaled to the time since the last trusted frame.
+    fn predict(&self, stamp: Stamp) -> Isometry3<f64> {
+        match self.trusted.as_slice() {
+            [] => self.start,
+            [(_, p)] => *p,
+            [(s0, p0), (s1, p1)] => {
+                let dt_prev = s1.secs_since(*s0);
+                let dt = stamp.secs_since(*s1);
+                let delta = p0.inverse() * p1; // rgb0_from_rgb1, in the body frame
+                let scale = if dt_prev > 0.0 && dt > 0.0 && dt <= MAX_PREDICTION_GAP_S { dt / dt_prev } else { 1.0 };
+                p1 * scale_motion(&delta, scale.min(10.0))
+            }
+            _ => self.start,
+        }
+    }
+
+    fn register(&self, frame: &Preprocessed, predicted: Isometry3<f64>, threshold: f64, recovering: bool) -> (Alignment, usize) {
+        let l = &self.cfg.loss;
+        let geometric_scale = |thr: f64| (thr * l.geometric_kernel_fraction).max(l.min_geometric_kernel_m);
+        let photometric = Photometric { channel: Channel::Intensity, weight: l.photometric_weight, kernel: Kernel::new(l.photometric_kernel, l.photometric_kernel_scale) };
+        let thermal = Photometric { channel: Channel::Temperature, weight: l.thermal_weight, kernel: Kernel::new(l.photometric_kernel, l.thermal_kernel_k) };
+        let prior = (!recovering && l.prior_translation_weight + l.prior_rotation_weight > 0.0).then(|| {
+            let (t, r) = (l.prior_translation_weight, l.prior_rotation_weight);
+            MotionPrior { predicted, information: Vector6::new(t, t, t, r, r, r) }
+        });
+        let vs = self.map.voxel_size() as f64;
+        let crit = &self.cfg.convergence;
+        let mut pose = predicted;
+        let mut iterations = 0;
+        // Coarse stage: fewer points, twice the threshold, a wider voxel neighbourhood.
+        if crit.coarse_iterations > 0 && !frame.coarse_points.is_empty() {
+            let thr = (2.0 * threshold).min(self.cfg.threshold.max_m.max(threshold));
+            let radius = ((thr / vs).ceil() as i32).clamp(1, 3);
+            let p2p = PointToPlane { kernel: Kernel::new(l.geometric_kernel, geometric_scale(thr)) };
+            let terms = residual_set(&p2p, &photometric, &thermal);
+            let gn = GaussNewton { map: &self.map, residuals: &terms, prior, min_update: crit.min_update };
+            let a = gn.align(&frame.coarse_points, pose, thr, radius, crit.coarse_iterations);
+            iterations += a.iterations;
+            if a.correspondences >= 6 {
+                pose = a.world_from_rgb;
+            }
+        }
+        // Fine stage.
+        let radius = ((threshold / vs).ceil() as i32).clamp(1, 2);
+        let p2p = PointToPlane { kernel: Kernel::new(l.geometric_kernel, geometric_scale(threshold)) };
+        let terms = residual_set(&p2p, &photometric, &thermal);
+        let gn = GaussNewton { map: &self.map, residuals: &terms, prior, min_update: crit.min_update };
+        let a = gn.align(&frame.register_points, pose, threshold, radius, crit.fine_iterations);
+        iterations += a.iterations;
+        (a, iterations)
+    }
+
+    fn icp_result(&self, a: &Alignment, iterations: usize, threshold: f64) -> IcpResult {
+        let fitness = if a.points == 0 { 0.0 } else { a.correspondences as f64 / a.points as f64 };
+        let inlier_rmse = if a.correspondences == 0 { f64::INFINITY } else { (a.geometric_sse / a.correspondences as f64).sqrt() };
+        let range = self.cfg.threshold.range_m.min(self.cfg.preprocess.max_range_m) / 2.0;
+        IcpResult {
+            rgb_from_map: a.world_from_rgb.inverse(),
+            fitness,
+            inlier_rmse,
+            iterations,
+            degenerate_directions: degenerate_directions(&a.hessian_geometric, &a.hessian, range, self.cfg.tracking.degeneracy_ratio),
+            threshold_m: threshold,
+            points: a.points,
+        }
+    }
+}
+
+/// The active residual terms: point-to-plane always, photometric and thermal when weighted.
+fn residual_set<'a>(p2p: &'a PointToPlane, photometric: &'a Photometric, thermal: &'a Photometric) -> Vec<&'a dyn Residual> {
+    let mut v: Vec<&dyn Residual> = vec![p2p];
+    if photometric.weight > 0.0 {
+        v.push(photometric);
+    }
+    if thermal.weight > 0.0 {
+        v.push(thermal);
+    }
+    v
+}
+
+/// The quality gate of a registration.
+fn judge(cfg: &TrackingConfig, icp: &IcpResult) -> FrameQuality {
+    if icp.fitness < cfg.min_fitness {
+        FrameQuality::PoorFitness { fitness: icp.fitness }
+    } else if !(icp.inlier_rmse <= cfg.max_inlier_rmse_m) {
+        FrameQuality::HighRmse { inlier_rmse: icp.inlier_rmse }
+    } else {
+        FrameQuality::Good
+    }
+}
+
+/// `delta` scaled along its screw by `s` (translation and rotation angle times `s`).
+fn scale_motion(delta: &Isometry3<f64>, s: f64) -> Isometry3<f64> {
+    if (s - 1.0).abs() < 1e-9 {
+        return *delta;
+    }
+    let t: Vector3<f64> = delta.translation.vector * s;
+    Isometry3::new(t, delta.rotation.scaled_axis() * s)
+}
