@@ -38,7 +38,7 @@ pub fn voxel_of(b: BlockIndex, local: u16) -> VoxelIndex {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Block {
     pub(crate) mask: [u64; 8],
-    pub(crate) voxels: Vec<Voxel>,
+    pub(crate) voxels: Box<[Voxel]>,
 }
 
 impl Block {
@@ -46,7 +46,7 @@ impl Block {
     /// None if the counts disagree.
     pub fn from_parts(mask: [u64; 8], voxels: Vec<Voxel>) -> Option<Block> {
         let n: u32 = mask.iter().map(|w| w.count_ones()).sum();
-        (n as usize == voxels.len()).then_some(Block { mask, voxels })
+        (n as usize == voxels.len()).then(|| Block { mask, voxels: voxels.into_boxed_slice() })
     }
 
     /// The occupancy mask (bit `l` set when the voxel with local index `l` is occupied).
@@ -135,7 +135,7 @@ impl Block {
             }
         }
         self.mask = new_mask;
-        self.voxels = voxels;
+        self.voxels = voxels.into_boxed_slice();
     }
 }
 
@@ -187,7 +187,6 @@ mod tests {
         add2[7] = 1 << 63;
         b.occupy(&add2);
         assert_eq!(b.len(), 4);
-        assert_eq!(b.voxels.capacity(), 4);
         assert_eq!(b.get(5).unwrap().hits, 7);
         assert_eq!(b.get(193).unwrap().hits, 9);
         assert_eq!(b.get(0).unwrap().hits, 0);

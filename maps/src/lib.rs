@@ -10,9 +10,11 @@
 
 pub mod block;
 pub mod error;
+pub mod file;
 pub mod hash;
 pub mod integrate;
 pub mod map;
+pub mod query;
 pub mod voxel;
 
 pub use block::{Block, BlockIndex, VoxelIndex};
@@ -20,3 +22,4 @@ pub use error::{MapError, Result};
 pub use integrate::{IntegrationStats, Integrator};
 pub use map::{MapConfig, MapMeta, VoxelMap};
 pub use voxel::{ThermalStats, UvStats, Voxel};
+pub use query::{QueryConfig, Region, RegionKind, Surface};

@@ -190,6 +190,12 @@ impl VoxelMap {
             return i as usize;
         }
         let i = self.blocks.len();
+        if self.blocks.len() == self.blocks.capacity() {
+            // Grow by a quarter rather than doubling: the block table is part of every voxel's memory cost.
+            let more = self.blocks.len() / 4 + 64;
+            self.blocks.reserve_exact(more);
+            self.keys.reserve_exact(more);
+        }
         self.blocks.push(Block::default());
         self.keys.push(b);
         self.index.insert(b, i as u32);
@@ -202,9 +208,9 @@ impl VoxelMap {
         self.blocks[i] = block;
     }
 
-    /// Bytes of memory the map holds: voxels, masks, block table and hash index (capacity, not length).
+    /// Bytes of memory the map holds: voxels (allocated exactly), masks, block table and hash index (their capacity, not length).
     pub fn memory_bytes(&self) -> usize {
-        let voxels: usize = self.blocks.iter().map(|b| b.voxels.capacity() * std::mem::size_of::<Voxel>()).sum();
+        let voxels: usize = self.blocks.iter().map(|b| b.voxels.len() * std::mem::size_of::<Voxel>()).sum();
         let blocks = self.blocks.capacity() * std::mem::size_of::<Block>();
         let keys = self.keys.capacity() * std::mem::size_of::<BlockIndex>();
         // hashbrown: one control byte plus the (key, value) slot per bucket; buckets = capacity * 8/7 rounded to a power of two.

@@ -8,8 +8,9 @@
 //! `thermal.hot_count` the number of those frames in which it was hot, and likewise for UV:
 //! `highlighted / count` is a true ratio of frames, not of points.
 //!
-//! Storage is quantised to 60 bytes where it loses nothing that matters: centroid offsets as
-//! u16 fixed point (1/65535 voxel), normals as i16 fixed point, min/max in centikelvin (u16), the
+//! Storage is quantised to 56 bytes where it loses nothing that matters: centroid offsets as
+//! u8 fixed point (1/255 voxel, 40 um at 1 cm, far below depth noise; rounded with a
+//! deterministic dither so the running mean stays unbiased), normals as i16 fixed point, min/max in centikelvin (u16), the
 //! variance, the recency-weighted mean's offset and the UV means as f16, counts as saturating u16,
 //! stamps as f32 seconds since the map's start. Means of the temperature stay f32 (0.01 K at 300 K).
 
@@ -114,7 +115,7 @@ pub struct UpdateParams {
     pub vote_fraction: f32,
 }
 
-/// The stored, quantised statistics of one occupied voxel (60 bytes).
+/// The stored, quantised statistics of one occupied voxel (56 bytes).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Voxel {
@@ -124,7 +125,6 @@ pub struct Voxel {
     pub(crate) uv_first_s: f32,
     pub(crate) uv_last_s: f32,
     pub(crate) hits: u16,
-    pub(crate) centroid: [u16; 3],
     pub(crate) normal: [i16; 3],
     pub(crate) t_count: u16,
     pub(crate) t_hot: u16,
@@ -137,11 +137,12 @@ pub struct Voxel {
     pub(crate) uv_mean: f16,
     pub(crate) uv_score_mean: f16,
     pub(crate) uv_score_max: f16,
+    pub(crate) centroid: [u8; 3],
     pub(crate) rgb: [u8; 3],
 }
 
 /// Bytes of one voxel in memory and in the `.smap` file.
-pub const VOXEL_BYTES: usize = 59;
+pub const VOXEL_BYTES: usize = 56;
 
 impl Default for Voxel {
     fn default() -> Self {
@@ -152,7 +153,7 @@ impl Default for Voxel {
             uv_first_s: 0.0,
             uv_last_s: 0.0,
             hits: 0,
-            centroid: [32768; 3],
+            centroid: [128; 3],
             normal: [0; 3],
             t_count: 0,
             t_hot: 0,
@@ -196,7 +197,7 @@ impl Voxel {
 
     /// Mean position of the points inside the voxel, as an offset from its minimum corner in voxel units ([0, 1]^3).
     pub fn centroid_offset(&self) -> [f32; 3] {
-        self.centroid.map(|c| c as f32 / 65535.0)
+        self.centroid.map(|c| c as f32 / 255.0)
     }
 
     /// Mean surface normal (unit, world frame), or None if no point had a normal or they cancel out.
@@ -271,12 +272,13 @@ impl Voxel {
         let w = w.min(1.0);
         let n = s.points as f32;
         for k in 0..3 {
-            let old = self.centroid[k] as f32 / 65535.0;
+            let d = dither(seed ^ ((self.hits as u64) << 48) ^ ((k as u64) << 40));
+            let old = self.centroid[k] as f32 / 255.0;
             let new = old + w * (s.offset_sum[k] / n - old);
-            self.centroid[k] = (new.clamp(0.0, 1.0) * 65535.0).round() as u16;
+            self.centroid[k] = (new.clamp(0.0, 1.0) * 255.0 + d).floor().min(255.0) as u8;
             let old_c = self.rgb[k] as f32;
             let new_c = old_c + w * (s.rgb_sum[k] / n - old_c);
-            let d = dither(seed ^ ((self.hits as u64) << 48) ^ ((k as u64) << 40));
+            let d = dither(seed ^ ((self.hits as u64) << 48) ^ ((k as u64 + 3) << 40));
             self.rgb[k] = (new_c + d).floor().clamp(0.0, 255.0) as u8;
         }
         if s.normal_points > 0 {
@@ -365,9 +367,6 @@ impl Voxel {
         }
         let u16s = [
             self.hits,
-            self.centroid[0],
-            self.centroid[1],
-            self.centroid[2],
             self.normal[0] as u16,
             self.normal[1] as u16,
             self.normal[2] as u16,
@@ -386,6 +385,7 @@ impl Voxel {
         for u in u16s {
             out.extend_from_slice(&u.to_le_bytes());
         }
+        out.extend_from_slice(&self.centroid);
         out.extend_from_slice(&self.rgb);
     }
 
@@ -400,20 +400,20 @@ impl Voxel {
             uv_first_s: f(3),
             uv_last_s: f(4),
             hits: u(0),
-            centroid: [u(1), u(2), u(3)],
-            normal: [u(4) as i16, u(5) as i16, u(6) as i16],
-            t_count: u(7),
-            t_hot: u(8),
-            t_min_ck: u(9),
-            t_max_ck: u(10),
-            t_recent_delta: f16::from_bits(u(11)),
-            t_var: f16::from_bits(u(12)),
-            uv_count: u(13),
-            uv_highlighted: u(14),
-            uv_mean: f16::from_bits(u(15)),
-            uv_score_mean: f16::from_bits(u(16)),
-            uv_score_max: f16::from_bits(u(17)),
-            rgb: [b[56], b[57], b[58]],
+            normal: [u(1) as i16, u(2) as i16, u(3) as i16],
+            t_count: u(4),
+            t_hot: u(5),
+            t_min_ck: u(6),
+            t_max_ck: u(7),
+            t_recent_delta: f16::from_bits(u(8)),
+            t_var: f16::from_bits(u(9)),
+            uv_count: u(10),
+            uv_highlighted: u(11),
+            uv_mean: f16::from_bits(u(12)),
+            uv_score_mean: f16::from_bits(u(13)),
+            uv_score_max: f16::from_bits(u(14)),
+            centroid: [b[50], b[51], b[52]],
+            rgb: [b[53], b[54], b[55]],
         }
     }
 }
@@ -431,8 +431,8 @@ mod tests {
     }
 
     #[test]
-    fn voxel_is_at_most_60_bytes() {
-        assert!(std::mem::size_of::<Voxel>() <= 60, "{}", std::mem::size_of::<Voxel>());
+    fn voxel_is_56_bytes() {
+        assert!(std::mem::size_of::<Voxel>() == VOXEL_BYTES, "{}", std::mem::size_of::<Voxel>());
     }
 
     #[test]

@@ -1,0 +1,67 @@
+//! Coverage: how much of the mapped surface the thermal and the UV camera observed, and the
+//! unobserved patches as regions, so an inspector knows where the scan is blind rather than clean.
+
+use serde::{Deserialize, Serialize};
+
+use crate::block::VoxelIndex;
+use crate::map::VoxelMap;
+use crate::query::area::surface_area;
+use crate::query::region::{geometry, Region, RegionKind};
+use crate::query::{cluster::clusters, finish, QueryConfig};
+
+/// The coverage answer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Coverage {
+    /// Area of all mapped surface, m^2.
+    pub surface_m2: f64,
+    /// Area the thermal camera observed at least once, m^2.
+    pub thermal_observed_m2: f64,
+    /// `thermal_observed_m2` as a percentage of `surface_m2`.
+    pub thermal_percent: f64,
+    /// Area the UV camera observed at least once, m^2.
+    pub uv_observed_m2: f64,
+    /// `uv_observed_m2` as a percentage of `surface_m2`.
+    pub uv_percent: f64,
+    /// Unobserved patches of at least `min_area_m2` (kind `unobserved`), largest first.
+    pub regions: Vec<Region>,
+}
+
+/// Sum of the areas of the surface-connected clusters of `voxels`.
+fn clustered_area(map: &VoxelMap, voxels: &[VoxelIndex], min_dot: f32) -> f64 {
+    clusters(map, voxels, min_dot).iter().map(|c| surface_area(map, c).0).sum()
+}
+
+/// Coverage of the thermal and UV cameras over the mapped surface.
+pub fn coverage(map: &VoxelMap, cfg: &QueryConfig) -> Coverage {
+    let min_dot = cfg.min_normal_dot();
+    let all: Vec<VoxelIndex> = map.voxels().map(|(i, _)| i).collect();
+    let thermal: Vec<VoxelIndex> = map.voxels().filter(|(_, v)| v.thermal().count > 0).map(|(i, _)| i).collect();
+    let uv: Vec<VoxelIndex> = map.voxels().filter(|(_, v)| v.uv().count > 0).map(|(i, _)| i).collect();
+    let blind: Vec<VoxelIndex> = map.voxels().filter(|(_, v)| v.thermal().count == 0 || v.uv().count == 0).map(|(i, _)| i).collect();
+    let surface = clustered_area(map, &all, min_dot);
+    let t = clustered_area(map, &thermal, min_dot).min(surface);
+    let u = clustered_area(map, &uv, min_dot).min(surface);
+    let pct = |a: f64| if surface > 0.0 { 100.0 * a / surface } else { 0.0 };
+    let regions = clusters(map, &blind, min_dot)
+        .into_iter()
+        .map(|vs| {
+            let (mut no_t, mut no_u) = (false, false);
+            for v in vs.iter().filter_map(|i| map.voxel(*i)) {
+                no_t |= v.thermal().count == 0;
+                no_u |= v.uv().count == 0;
+            }
+            let mut r = geometry(map, RegionKind::Unobserved, vs);
+            r.confidence = 1.0;
+            r.blind_to = Some(
+                match (no_t, no_u) {
+                    (true, true) => "thermal+uv",
+                    (true, false) => "thermal",
+                    _ => "uv",
+                }
+                .to_string(),
+            );
+            r
+        })
+        .collect();
+    Coverage { surface_m2: surface, thermal_observed_m2: t, thermal_percent: pct(t), uv_observed_m2: u, uv_percent: pct(u), regions: finish(regions, cfg.min_area_m2) }
+}

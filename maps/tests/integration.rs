@@ -1,0 +1,147 @@
+//! Integration of synthetic fused clouds: areas, ratio statistics with a glancing view, heat
+//! traces, coverage and spatial queries.
+
+mod common;
+
+use common::{look_at, render, ring_poses, Scene};
+use maps::query::{self, spatial};
+use maps::{Integrator, MapConfig, QueryConfig, RegionKind, Surface, VoxelMap};
+use sensors::Stamp;
+
+fn build(scene: &Scene, poses: &[nalgebra::Isometry3<f64>]) -> VoxelMap {
+    let mut map = VoxelMap::new(MapConfig::default()).unwrap();
+    let mut integ = Integrator::new();
+    for (k, p) in poses.iter().enumerate() {
+        let cloud = render(scene, p, 320, 240, 260.0, Stamp::from_secs(10.0 + k as f64 * 0.1), true);
+        let stats = integ.integrate(&mut map, &cloud, p).unwrap();
+        assert!(stats.points_integrated > 0);
+    }
+    map
+}
+
+#[test]
+fn a_uv_disc_seen_from_many_poses_is_one_region_of_the_right_area() {
+    let scene = Scene::floor();
+    let map = build(&scene, &ring_poses(12, 0.8));
+    let regions = query::contaminated(&map, &QueryConfig::default());
+    assert_eq!(regions.len(), 1, "{regions:#?}");
+    let r = &regions[0];
+    let truth = std::f64::consts::PI * 0.1 * 0.1;
+    assert!((r.area_m2 - truth).abs() < 0.1 * truth, "area {} vs {truth}", r.area_m2);
+    assert_eq!(r.kind, RegionKind::Uv);
+    assert_eq!(r.surface, Surface::Floor);
+    assert!((r.centroid[0]).abs() < 0.01 && (r.centroid[1] - 1.0).abs() < 0.01 && (r.centroid[2] - 2.0).abs() < 0.01, "{:?}", r.centroid);
+    assert!(r.bbox_min[0] <= -0.09 && r.bbox_max[0] >= 0.09);
+    assert!(r.confidence > 0.5 && r.observations >= 10, "{} {}", r.confidence, r.observations);
+    assert!(r.mean_uv_score.unwrap() > 0.7 && (r.max_uv_score.unwrap() - 0.9).abs() < 0.01);
+    assert!(r.first_seen_s <= 0.01 && r.last_seen_s > 1.0);
+}
+
+#[test]
+fn tilted_plane_area_is_measured_from_normals() {
+    // A wall tilted 30 degrees about the vertical axis, stain of radius 8 cm.
+    let a = 30f64.to_radians();
+    let n = [-a.sin(), 0.0, -a.cos()];
+    let center = [0.0, 0.5, 2.0];
+    let d = n[0] * center[0] + n[1] * center[1] + n[2] * center[2];
+    let scene = Scene { normal: n, d, stains: vec![common::Disc { center, radius: 0.08 }], warm: vec![], ambient_k: 295.0, warm_k: 300.0 };
+    let poses: Vec<_> = (0..8).map(|k| look_at([-0.3 + 0.08 * k as f64, 0.3, 0.6], center, [0.0, -1.0, 0.0])).collect();
+    let map = build(&scene, &poses);
+    let regions = query::contaminated(&map, &QueryConfig::default());
+    assert_eq!(regions.len(), 1);
+    let truth = std::f64::consts::PI * 0.08 * 0.08;
+    assert!((regions[0].area_m2 - truth).abs() < 0.1 * truth, "area {} vs {truth}", regions[0].area_m2);
+    assert_eq!(regions[0].surface, Surface::Wall);
+}
+
+#[test]
+fn ratio_statistics_stay_true_with_many_views_and_one_glancing_view() {
+    let scene = Scene::floor();
+    let poses = ring_poses(20, 0.6);
+    let mut map = VoxelMap::new(MapConfig::default()).unwrap();
+    let mut integ = Integrator::new();
+    for (k, p) in poses.iter().enumerate() {
+        let cloud = render(&scene, p, 320, 240, 260.0, Stamp::from_secs(k as f64 * 0.1), true);
+        integ.integrate(&mut map, &cloud, p).unwrap();
+    }
+    // A glancing view (20 degrees above the floor, full resolution): the stain is in view but
+    // too oblique to be highlighted, and many more pixels fall into each voxel.
+    let glance = look_at([-1.2, 1.005 - 1.2 * 20f64.to_radians().tan(), 2.0], [0.0, 1.005, 2.0], [0.0, -1.0, 0.0]);
+    let cloud = render(&scene, &glance, 640, 480, 525.0, Stamp::from_secs(5.0), false);
+    integ.integrate(&mut map, &cloud, &glance).unwrap();
+    let centre = map.voxel_index_of([0.005, 1.005, 2.005]);
+    let v = map.voxel(centre).expect("stain centre voxel");
+    let uv = v.uv();
+    // Counted once per frame, no matter how many pixels fell in the voxel.
+    assert_eq!(uv.count, 21, "{uv:?}");
+    assert_eq!(uv.highlighted, 20);
+    assert!((uv.highlight_ratio() - 20.0 / 21.0).abs() < 1e-6);
+    assert_eq!(uv.last_seen_s, 5.0);
+    let regions = query::contaminated(&map, &QueryConfig::default());
+    assert_eq!(regions.len(), 1);
+    let truth = std::f64::consts::PI * 0.01;
+    assert!((regions[0].area_m2 - truth).abs() < 0.1 * truth, "area {}", regions[0].area_m2);
+}
+
+#[test]
+fn heat_trace_is_found_against_the_robust_ambient() {
+    let scene = Scene::floor();
+    let map = build(&scene, &ring_poses(10, 0.8));
+    let regions = query::heat(&map, &QueryConfig::default());
+    assert_eq!(regions.len(), 1, "{regions:#?}");
+    let r = &regions[0];
+    assert_eq!(r.kind, RegionKind::Heat);
+    assert!((r.ambient_k.unwrap() - 295.0).abs() < 0.01);
+    assert!((r.peak_temperature_k.unwrap() - 303.0).abs() < 0.02);
+    let truth = std::f64::consts::PI * 0.06 * 0.06;
+    assert!((r.area_m2 - truth).abs() < 0.15 * truth, "area {} vs {truth}", r.area_m2);
+    assert!((r.centroid[0] - 0.4).abs() < 0.01);
+}
+
+#[test]
+fn coverage_reports_what_the_cameras_missed() {
+    let scene = Scene::floor();
+    let poses = ring_poses(6, 0.8);
+    let mut map = VoxelMap::new(MapConfig::default()).unwrap();
+    let mut integ = Integrator::new();
+    for (k, p) in poses.iter().enumerate() {
+        let mut cloud = render(&scene, p, 320, 240, 260.0, Stamp::from_secs(k as f64), true);
+        if k == 0 {
+            // The first frame's UV camera saw nothing: the surface only it mapped is UV-blind.
+            for f in cloud.flags.iter_mut() {
+                *f &= !registration::flags::SEEN_UV;
+            }
+        }
+        integ.integrate(&mut map, &cloud, p).unwrap();
+    }
+    let cov = query::coverage(&map, &QueryConfig::default());
+    assert!(cov.surface_m2 > 0.5, "{}", cov.surface_m2);
+    assert!((cov.thermal_percent - 100.0).abs() < 1e-6);
+    assert!(cov.uv_percent < 100.0 && cov.uv_percent > 10.0, "{}", cov.uv_percent);
+    assert!(!cov.regions.is_empty());
+    assert!(cov.regions.iter().all(|r| r.blind_to.as_deref() == Some("uv")));
+    let blind: f64 = cov.regions.iter().map(|r| r.area_m2).sum();
+    assert!((blind + cov.uv_observed_m2 - cov.surface_m2).abs() < 0.05 * cov.surface_m2, "{blind} + {} vs {}", cov.uv_observed_m2, cov.surface_m2);
+}
+
+#[test]
+fn spatial_queries_find_voxels_rays_and_nearest_regions() {
+    let scene = Scene::floor();
+    let map = build(&scene, &ring_poses(8, 0.8));
+    let regions = query::contaminated(&map, &QueryConfig::default());
+    // Ray from the first camera straight down at the stain centre.
+    let hit = spatial::raycast(&map, [0.0, 0.0, 2.0], [0.0, 1.0, 0.0], 5.0).expect("hits the floor");
+    assert!((hit.distance_m - 1.0).abs() < 0.011, "{hit:?}");
+    assert_eq!(hit.voxel[1], 99.max(hit.voxel[1]));
+    assert!(spatial::raycast(&map, [0.0, 0.0, 2.0], [0.0, -1.0, 0.0], 5.0).is_none());
+    let in_ball = spatial::voxels_in_sphere(&map, [0.0, 1.0, 2.0], 0.05);
+    assert!(in_ball.len() > 50 && in_ball.len() < 200, "{}", in_ball.len());
+    let in_box = spatial::voxels_in_box(&map, [-0.05, 0.9, 1.95], [0.05, 1.1, 2.05]);
+    assert!(in_box.len() >= 100 && in_box.len() <= 250, "{}", in_box.len());
+    assert_eq!(spatial::regions_in_sphere(&regions, [0.0, 1.0, 2.0], 0.01).len(), 1);
+    assert!(spatial::regions_in_box(&regions, [1.0, 0.0, 0.0], [2.0, 0.5, 1.0]).is_empty());
+    let loc = spatial::RegionLocator::new(&map, &regions);
+    let near = loc.nearest([0.5, 1.0, 2.0]).unwrap();
+    assert_eq!(near.region_id, 1);
+    assert!((near.distance_m - 0.4).abs() < 0.02, "{near:?}");
+}
