@@ -273,3 +273,47 @@ fn our_cdr_is_byte_identical_to_the_python_tooling() {
     }
     assert_eq!((images, infos), (116, 58));
 }
+
+/// Writes the frames with the mcap crate directly, with the given chunk compression.
+fn write_with_compression(path: &Path, msgs: &[SensorMessage], compression: Option<mcap::Compression>) {
+    use sensors::log::image_codec::{encode_color, encode_depth, encode_thermal, encode_uv};
+    use sensors::log::ros_msgs::image_schema;
+    let file = std::io::BufWriter::new(std::fs::File::create(path).expect("create"));
+    let mut w = mcap::WriteOptions::new().profile("ros2").compression(compression).chunk_size(Some(20_000)).create(file).expect("writer");
+    let schema = w.add_schema("sensor_msgs/msg/Image", "ros2msg", image_schema().as_bytes()).expect("schema");
+    let t = Topics::default();
+    let mut ids = std::collections::HashMap::new();
+    for (i, m) in msgs.iter().enumerate() {
+        let (topic, img) = match m {
+            SensorMessage::Color(f) => (&t.color, encode_color(f, "rgb_optical_frame")),
+            SensorMessage::Depth(f) => (&t.depth, encode_depth(f, "rgb_optical_frame")),
+            SensorMessage::Thermal(f) => (&t.thermal, encode_thermal(f, "thermal_optical_frame", 0.01)),
+            SensorMessage::Uv(f) => (&t.uv, encode_uv(f, "uv_optical_frame")),
+        };
+        let id = *ids.entry(topic.clone()).or_insert_with(|| w.add_channel(schema, topic, "cdr", &Default::default()).expect("channel"));
+        let time = m.stamp().0 as u64;
+        let header = mcap::records::MessageHeader { channel_id: id, sequence: i as u32, log_time: time, publish_time: time };
+        w.write_to_known_channel(&header, &img.encode()).expect("write");
+    }
+    w.finish().expect("finish");
+}
+
+#[test]
+fn lz4_and_uncompressed_chunks_read() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let msgs = frames(12);
+    for (name, c) in [("lz4", Some(mcap::Compression::Lz4)), ("none", None), ("zstd", Some(mcap::Compression::Zstd))] {
+        let path = dir.path().join(format!("{name}.mcap"));
+        write_with_compression(&path, &msgs, c);
+        let (got, src) = read_all(&path);
+        assert!(!src.is_partial(), "{name}: {:?}", src.damage());
+        assert_eq!(got, sorted(&msgs), "{name}");
+        // The same without the summary: the linear scan.
+        let bytes = std::fs::read(&path).expect("read");
+        let cut = dir.path().join(format!("{name}-cut.mcap"));
+        std::fs::write(&cut, &bytes[..bytes.len() - 1]).expect("write");
+        let (got, src) = read_all(&cut);
+        assert!(!src.raw().is_indexed());
+        assert_eq!(got, sorted(&msgs), "{name} linear");
+    }
+}
