@@ -54,19 +54,11 @@ pub struct Args {
     pub topic_uv_info: Option<String>,
 }
 
-/// The `[topics]` and `[sync]` tables of a config file (other tables belong to other stages).
+/// The `[topics]` and `[sync]` sections of a `spectramap.toml` (the whole file is validated:
+/// unknown keys are refused by name).
 pub fn load_config(path: &Path) -> anyhow::Result<(Topics, SyncConfig)> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    let table: toml::Table = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: not valid TOML: {e}", path.display()))?;
-    let topics = match table.get("topics") {
-        Some(v) => v.clone().try_into::<Topics>().map_err(|e| anyhow::anyhow!("{}: [topics]: {}", path.display(), e.message()))?,
-        None => Topics::default(),
-    };
-    let sync = match table.get("sync") {
-        Some(v) => v.clone().try_into::<SyncConfig>().map_err(|e| anyhow::anyhow!("{}: [sync]: {}", path.display(), e.message()))?,
-        None => SyncConfig::default(),
-    };
-    Ok((topics, sync))
+    let cfg = crate::config::SpectramapConfig::load(path)?;
+    Ok((cfg.topics, cfg.sync))
 }
 
 impl Args {
@@ -120,12 +112,12 @@ mod tests {
     fn config_topics_are_read_and_unknown_keys_named() {
         let dir = tempfile::tempdir().expect("tempdir");
         let p = dir.path().join("spectramap.toml");
-        std::fs::write(&p, "[topics]\ncolor = \"/c\"\n[sync]\nmax_thermal_skew_s = 0.1\n[maps]\nvoxel_m = 0.05\n").expect("write");
+        std::fs::write(&p, "[topics]\ncolor = \"/c\"\n[sync]\nmax_thermal_skew_s = 0.1\n").expect("write");
         let (t, s) = load_config(&p).expect("load");
         assert_eq!((t.color.as_str(), t.uv.as_str()), ("/c", "/uv/image_raw"));
         assert_eq!(s.max_thermal_skew_s, 0.1);
         std::fs::write(&p, "[topics]\ncolour = \"/c\"\n").expect("write");
         let e = load_config(&p).expect_err("unknown key").to_string();
-        assert!(e.contains("colour") && e.contains("[topics]"), "{e}");
+        assert!(e.contains("colour") && e.contains("spectramap.toml"), "{e}");
     }
 }
