@@ -370,7 +370,24 @@ impl Synchronizer {
                 }
                 continue;
             }
+            self.prune_partners();
             self.pull();
+        }
+    }
+
+    /// Drops thermal and UV frames that no RGB-D frame still to come can be paired with, so the
+    /// buffers stay bounded even when colour or depth is missing for a long stretch.
+    fn prune_partners(&mut self) {
+        let Some(now) = self.now else { return };
+        let earliest = [self.ready.front().map(|f| f.stamp()), self.colors.front().map(|c| c.stamp)].into_iter().flatten().min();
+        // A colour frame not yet seen has a stamp of at least `now - max_rgbd_skew`.
+        let horizon = earliest.unwrap_or(Stamp(now.0 - ns(self.config.max_rgbd_skew_s))).0;
+        let (tmax, umax) = (ns(self.config.max_thermal_skew_s), ns(self.config.max_uv_skew_s));
+        while self.thermals.front().is_some_and(|f| f.stamp.0 < horizon - tmax) {
+            self.thermals.pop_front();
+        }
+        while self.uvs.front().is_some_and(|f| f.stamp.0 < horizon - umax) {
+            self.uvs.pop_front();
         }
     }
 
@@ -522,6 +539,19 @@ mod tests {
         assert_eq!(frames.len(), 2);
         assert_eq!(s.warnings(), &[SyncWarning::ColorWithoutDepth { topic: "/camera/color/image_raw".into(), stamp: Stamp(33 * MS) }]);
         assert!((s.stats().rgbd_skew.max_s - 0.001).abs() < 1e-12);
+    }
+
+    #[test]
+    fn buffers_stay_bounded_without_rgbd() {
+        let mut msgs: Vec<SensorMessage> = (0..2000).map(|i| thermal(i * 115)).collect();
+        msgs.extend((0..2000).map(|i| uv(i * 33)));
+        let mut s = Synchronizer::new(Box::new(VecSource::new(msgs)), SyncConfig::default());
+        while !s.exhausted {
+            s.prune_partners();
+            s.pull();
+            assert!(s.thermals.len() <= 2 && s.uvs.len() <= 3, "{} thermal, {} uv buffered", s.thermals.len(), s.uvs.len());
+        }
+        assert!(s.next_frame().is_none());
     }
 
     impl VecSource {
