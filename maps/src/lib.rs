@@ -9,12 +9,15 @@
 //! (the first RGB camera frame unless a pose says otherwise; ROS optical axes).
 
 pub mod block;
+pub mod colour;
 pub mod error;
+pub mod export;
 pub mod file;
 pub mod hash;
 pub mod integrate;
 pub mod map;
 pub mod query;
+pub mod render;
 pub mod voxel;
 
 pub use block::{Block, BlockIndex, VoxelIndex};
@@ -23,3 +26,5 @@ pub use integrate::{IntegrationStats, Integrator};
 pub use map::{MapConfig, MapMeta, VoxelMap};
 pub use voxel::{ThermalStats, UvStats, Voxel};
 pub use query::{QueryConfig, Region, RegionKind, Surface};
+pub use colour::ColorMode;
+pub use render::{RenderConfig, View};
