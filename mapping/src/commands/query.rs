@@ -102,11 +102,20 @@ pub fn run(args: Args, _quiet: bool) -> anyhow::Result<u8> {
                 "uv_percent": c.uv_percent,
             });
         }
-        println!("{}", serde_json::to_string_pretty(&doc)?);
+        emit(&format!("{}\n", serde_json::to_string_pretty(&doc)?))?;
     } else {
-        print!("{}", table(&regions, cov.as_ref()));
+        emit(&table(&regions, cov.as_ref()))?;
     }
     Ok(exit::OK)
+}
+
+/// Writes to stdout; a closed pipe (`| head`) is not an error.
+fn emit(text: &str) -> anyhow::Result<()> {
+    use std::io::Write;
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        r => Ok(r?),
+    }
 }
 
 /// The human-readable table of regions (and coverage).
