@@ -317,3 +317,23 @@ fn lz4_and_uncompressed_chunks_read() {
         assert_eq!(got, sorted(&msgs), "{name} linear");
     }
 }
+
+#[test]
+fn images_disagreeing_with_their_camera_info_are_errors_and_the_stream_goes_on() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("sizes.mcap");
+    let mut w = BagWriter::create(&path, &Topics::default(), 0.01).expect("create");
+    let t = 1_700_000_000_000_000_000i64;
+    w.write_camera_info(Spectrum::Thermal, &PinholeCamera::ideal(160, 120, 150.0, 150.0, 80.0, 60.0), Stamp(t)).expect("info");
+    for (i, (wd, ht)) in [(160u32, 120u32), (80, 60), (160, 120)].into_iter().enumerate() {
+        let f = ThermalFrame { stamp: Stamp(t + 1 + i as i64), kelvin: Image::filled(wd, ht, 300.0) };
+        w.write(&SensorMessage::Thermal(f)).expect("write");
+    }
+    w.finish().expect("finish");
+    let mut src = BagSource::open(&path, &Topics::default(), 0.01).expect("open");
+    let results: Vec<_> = std::iter::from_fn(|| src.next_message()).collect();
+    assert_eq!(results.len(), 3);
+    assert!(results[0].is_ok() && results[2].is_ok());
+    let e = results[1].as_ref().expect_err("80x60 against 160x120").to_string();
+    assert!(e.contains("/thermal/image_raw @ 1700000000.000000") && e.contains("80x60") && e.contains("160x120"), "{e}");
+}

@@ -44,6 +44,15 @@ fn info_on_the_tum_bag_reports_58_frames_per_image_topic() {
     assert_eq!(json["topics"]["/camera/rgb/image_color"]["encoding"], "rgb8");
     assert!(json["sync"]["rgbd_frames"].is_number());
 
+    // Checked against rigs: the TUM intrinsics agree, a 320x240 rig with another focal length does not.
+    let mut checked = info.clone();
+    checked.check_rig(&sensors::Rig::rgbd_only(PinholeCamera::ideal(640, 480, 535.4, 539.2, 320.1, 247.6)), &topics);
+    assert_eq!(checked.rig_check, Some(vec![]));
+    checked.check_rig(&sensors::Rig::rgbd_only(PinholeCamera::ideal(320, 240, 270.0, 270.0, 160.0, 120.0)), &topics);
+    let v = checked.rig_check.expect("checked");
+    assert!(v.iter().any(|m| m.contains("/camera/rgb/image_color images are 640x480 but the rig's rgb camera is 320x240")), "{v:?}");
+    assert!(v.iter().any(|m| m.contains("/camera/rgb/camera_info says fx 535.4")), "{v:?}");
+
     // Under the default topic names nothing is used, and info says which topics to remap.
     let plain = describe(path, &Topics::default(), &SyncConfig::default()).expect("describe");
     assert!(plain.missing.iter().any(|m| m.contains("/camera/rgb/image_color") && m.contains("remap")), "{:?}", plain.missing);

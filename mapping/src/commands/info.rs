@@ -28,6 +28,9 @@ pub struct Args {
     /// A spectramap.toml whose `[topics]` table names the topics (and `[sync]` the skews).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// A rig file to check the recording against (image sizes, camera_info intrinsics).
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
     /// Colour image topic [default: /camera/color/image_raw].
     #[arg(long)]
     pub topic_color: Option<String>,
@@ -92,7 +95,13 @@ pub fn run(args: Args, _quiet: bool) -> anyhow::Result<u8> {
     if !args.log.exists() {
         anyhow::bail!("{}: no such recording (an MCAP file or a dataset folder)", args.log.display());
     }
-    let info = describe(&args.log, &topics, &sync)?;
+    // SensorError's message already names the file and the cause: no chain to print.
+    let flat = |e: sensors::SensorError| anyhow::anyhow!("{e}");
+    let rig = args.rig.as_deref().map(sensors::Rig::load).transpose().map_err(flat)?;
+    let mut info = describe(&args.log, &topics, &sync).map_err(flat)?;
+    if let Some(rig) = &rig {
+        info.check_rig(rig, &topics);
+    }
     let text = if args.json { serde_json::to_string_pretty(&info)? + "\n" } else { info.to_text() };
     let mut out = std::io::stdout().lock();
     if let Err(e) = out.write_all(text.as_bytes()).and_then(|_| out.flush()) {

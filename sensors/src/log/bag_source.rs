@@ -47,6 +47,30 @@ impl BagSource {
         &self.reader
     }
 
+    /// An image whose size disagrees with the latest camera_info of its camera.
+    fn size_disagreement(&self, role: TopicRole, img: &ImageMsg, what: &str) -> Option<SensorError> {
+        let of = match role {
+            TopicRole::Color => InfoOf::Color,
+            TopicRole::Depth => InfoOf::Depth,
+            TopicRole::Thermal => InfoOf::Thermal,
+            TopicRole::Uv => InfoOf::Uv,
+            TopicRole::Info(_) => return None,
+        };
+        let info = self.infos.get(&of).or_else(|| if of == InfoOf::Depth { self.infos.get(&InfoOf::Color) } else { None })?;
+        // A camera_info of 0x0 says nothing about the size.
+        if info.width == 0 || info.height == 0 || (info.width, info.height) == (img.width, img.height) {
+            return None;
+        }
+        Some(SensorError::SizeMismatch {
+            what: what.to_owned(),
+            camera: format!("{} (per its camera_info)", of.name()),
+            got_w: img.width,
+            got_h: img.height,
+            want_w: info.width,
+            want_h: info.height,
+        })
+    }
+
     fn decode(&mut self, m: RawMessage, role: TopicRole) -> Option<Result<SensorMessage>> {
         let what = |stamp: Stamp| format!("{} @ {stamp}", m.channel.topic);
         if m.channel.message_encoding != "cdr" {
@@ -69,6 +93,9 @@ impl BagSource {
             Err(e) => return Some(Err(SensorError::BadMessage { what: what(Stamp(m.log_time as i64)), reason: format!("Image: {e}") })),
         };
         let w = what(img.header.stamp);
+        if let Some(e) = self.size_disagreement(role, &img, &w) {
+            return Some(Err(e));
+        }
         Some(match role {
             TopicRole::Color => decode_color(&img, &w).map(SensorMessage::Color),
             TopicRole::Depth => decode_depth(&img, &w).map(SensorMessage::Depth),

@@ -87,6 +87,51 @@ pub struct LogInfo {
     pub damage: Vec<String>,
     /// Whether part of the log was unreadable.
     pub partial: bool,
+    /// Disagreements between the recording and a rig file, if one was checked (empty = agrees).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rig_check: Option<Vec<String>>,
+}
+
+/// camera_info focal lengths may differ from the rig's by this fraction before it is reported.
+pub const RIG_FOCAL_TOLERANCE: f64 = 0.02;
+/// camera_info principal points may differ from the rig's by this many pixels before it is reported.
+pub const RIG_CENTRE_TOLERANCE_PX: f64 = 5.0;
+
+impl LogInfo {
+    /// Compares image sizes and camera_info intrinsics with `rig` and records what disagrees.
+    pub fn check_rig(&mut self, rig: &crate::rig::Rig, topics: &Topics) {
+        use crate::rig::Spectrum;
+        let mut out = Vec::new();
+        let streams = [("color", &topics.color, Spectrum::Rgb), ("depth", &topics.depth, Spectrum::Rgb), ("thermal", &topics.thermal, Spectrum::Thermal), ("uv", &topics.uv, Spectrum::Uv)];
+        for (name, topic, s) in streams {
+            let key = if self.kind == "dataset" { name.replace("color", "rgb") } else { topic.clone() };
+            let Some(t) = self.topics.get(&key) else { continue };
+            let Some(cam) = rig.camera(s).map(|c| &c.camera) else {
+                out.push(format!("{key} has {} frames but the rig has no {} camera", t.count, s.name()));
+                continue;
+            };
+            if let (Some(w), Some(h)) = (t.width, t.height) {
+                if (w, h) != (cam.width, cam.height) {
+                    out.push(format!("{key} images are {w}x{h} but the rig's {} camera is {}x{}", s.name(), cam.width, cam.height));
+                }
+            }
+            let Some(ci) = self.camera_info.get(name) else { continue };
+            let Some([_, _, fx, fy, cx, cy]) = ci.intrinsics else { continue };
+            let off_f = |a: f64, b: f64| (a - b).abs() > RIG_FOCAL_TOLERANCE * b.abs();
+            if off_f(fx, cam.fx) || off_f(fy, cam.fy) || (cx - cam.cx).abs() > RIG_CENTRE_TOLERANCE_PX || (cy - cam.cy).abs() > RIG_CENTRE_TOLERANCE_PX {
+                out.push(format!(
+                    "{} says fx {fx} fy {fy} cx {cx} cy {cy}; the rig's {} camera has fx {} fy {} cx {} cy {}",
+                    ci.topic,
+                    s.name(),
+                    cam.fx,
+                    cam.fy,
+                    cam.cx,
+                    cam.cy
+                ));
+            }
+        }
+        self.rig_check = Some(out);
+    }
 }
 
 #[derive(Default)]
@@ -335,6 +380,7 @@ fn finish(
         missing,
         partial: !damage.is_empty(),
         damage,
+        rig_check: None,
     })
 }
 
@@ -385,6 +431,15 @@ impl LogInfo {
         }
         for m in &self.missing {
             let _ = writeln!(o, "missing: {m}");
+        }
+        match &self.rig_check {
+            Some(v) if v.is_empty() => {
+                let _ = writeln!(o, "rig: image sizes and camera_info agree with the rig file");
+            }
+            Some(v) => v.iter().for_each(|m| {
+                let _ = writeln!(o, "rig: {m}");
+            }),
+            None => {}
         }
         if self.missing.is_empty() && self.damage.is_empty() {
             let _ = writeln!(o, "ready to map: colour, depth, thermal and UV all present");
