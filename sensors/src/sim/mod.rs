@@ -20,3 +20,22 @@ pub use board_render::{render_board_view, BoardRenderConfig, CalibView};
 pub use calibration::{calibration_poses, calibration_set, calibration_set_with, write_calibration_set, CalibrationSet};
 pub use rig_model::default_rig;
 pub use sensor_models::SensorModelConfig;
+pub mod builder;
+pub mod fields;
+pub mod raycast;
+pub mod scene;
+pub mod toilet;
+pub mod walk;
+pub mod ward;
+pub mod ground_truth;
+pub mod simulator;
+
+pub use fields::{Decal, DecalKind, Material};
+pub use ground_truth::{load_regions, write_ground_truth, GroundTruthRegion, RegionKind};
+pub use raycast::TruthImage;
+pub use scene::Scene;
+pub use simulator::{scene_by_name, RenderMode, SimConfig, Simulator};
+pub use walk::{Walk, WalkConfig};
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,129 @@
+//! Ray casts a camera's image of a scene: per pixel the true depth, surface point, normal,
+//! albedo-times-light, temperature and UV fluorescence (rayon across rows).
+
+use nalgebra::{Isometry3, Point2, Point3, Vector3};
+use rayon::prelude::*;
+
+use super::fields::sample_surface;
+use super::scene::Scene;
+use crate::camera::PinholeCamera;
+
+/// Farthest distance a ray is traced, metres.
+pub const MAX_RAY_M: f64 = 20.0;
+
+/// Unit viewing rays of every pixel centre of a camera (camera frame), computed once.
+#[derive(Debug, Clone)]
+pub struct RayLut {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Unit ray for pixel (u, v) at `v * width + u`.
+    pub dirs: Vec<Vector3<f64>>,
+}
+
+impl RayLut {
+    /// The rays of `camera` (undistorted with its own model).
+    pub fn new(camera: &PinholeCamera) -> Self {
+        let mut dirs = Vec::with_capacity((camera.width * camera.height) as usize);
+        for v in 0..camera.height {
+            for u in 0..camera.width {
+                dirs.push(camera.ray(Point2::new(u as f64, v as f64)));
+            }
+        }
+        RayLut { width: camera.width, height: camera.height, dirs }
+    }
+}
+
+/// Which surface quantities to evaluate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Channels {
+    /// Shaded RGB radiance.
+    pub rgb: bool,
+    /// Temperature.
+    pub thermal: bool,
+    /// UV fluorescence under the rig's UV torch.
+    pub uv: bool,
+}
+
+/// Ground truth of one camera image: what each pixel's ray hits and what the surface emits.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TruthImage {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// True depth along the optical axis, metres (NaN where the ray hits nothing).
+    pub depth_m: Vec<f32>,
+    /// Cosine of the angle between the ray and the surface normal (0 where nothing is hit).
+    pub cos_incidence: Vec<f32>,
+    /// World point hit, metres.
+    pub point: Vec<[f32; 3]>,
+    /// Index of the object hit (`u32::MAX` where nothing is hit).
+    pub object: Vec<u32>,
+    /// Shaded linear RGB radiance, 0-1 (zeros when not requested).
+    pub rgb: Vec<[f32; 3]>,
+    /// Surface temperature, kelvin (NaN when not requested).
+    pub kelvin: Vec<f32>,
+    /// UV fluorescence strength 0-1 times the UV torch irradiance (1 at 1 m, normal incidence).
+    pub uv: Vec<f32>,
+}
+
+/// Ray casts `scene` from a camera at `world_from_cam` at simulation time `t_s` seconds.
+pub fn render_truth(scene: &Scene, lut: &RayLut, world_from_cam: &Isometry3<f64>, t_s: f64, ch: Channels) -> TruthImage {
+    let (w, h) = (lut.width as usize, lut.height as usize);
+    let origin = Point3::from(world_from_cam.translation.vector);
+    let fwd = world_from_cam.rotation * Vector3::z();
+    type Px = (f32, f32, [f32; 3], u32, [f32; 3], f32, f32);
+    let rows: Vec<Vec<Px>> = (0..h)
+        .into_par_iter()
+        .map(|v| {
+            (0..w)
+                .map(|u| {
+                    let dir = world_from_cam.rotation * lut.dirs[v * w + u];
+                    let Some(hit) = scene.cast(&origin, &dir, MAX_RAY_M) else {
+                        return (f32::NAN, 0.0, [0.0; 3], u32::MAX, [0.0; 3], f32::NAN, 0.0);
+                    };
+                    let obj = &scene.objects[hit.object as usize];
+                    let s = sample_surface(&obj.material, &obj.world_from_local, hit.object as u64 * 7919 + 17, &scene.decals, scene.ambient_kelvin, &hit.point, &hit.normal, t_s, ch.rgb);
+                    let cos_i = (-dir.dot(&hit.normal)).max(0.0);
+                    let rgb = if ch.rgb {
+                        let to_light = scene.light - hit.point;
+                        let dl2 = to_light.norm_squared().max(0.25);
+                        let direct = (hit.normal.dot(&to_light.normalize())).max(0.0) * 2.2 / dl2;
+                        let shade = 0.35 + 0.65 * direct.min(1.4);
+                        s.albedo.map(|a| (a * shade) as f32)
+                    } else {
+                        [0.0; 3]
+                    };
+                    let uv = if ch.uv { (s.uv * cos_i / hit.distance.max(0.3).powi(2)) as f32 } else { 0.0 };
+                    let kelvin = if ch.thermal { s.kelvin as f32 } else { f32::NAN };
+                    let z = (hit.distance * dir.dot(&fwd)) as f32;
+                    (z, cos_i as f32, hit.point.coords.map(|c| c as f32).into(), hit.object, rgb, kelvin, uv)
+                })
+                .collect()
+        })
+        .collect();
+    let n = w * h;
+    let mut t = TruthImage {
+        width: lut.width,
+        height: lut.height,
+        depth_m: Vec::with_capacity(n),
+        cos_incidence: Vec::with_capacity(n),
+        point: Vec::with_capacity(n),
+        object: Vec::with_capacity(n),
+        rgb: Vec::with_capacity(n),
+        kelvin: Vec::with_capacity(n),
+        uv: Vec::with_capacity(n),
+    };
+    for (z, c, p, o, rgb, k, uv) in rows.into_iter().flatten() {
+        t.depth_m.push(z);
+        t.cos_incidence.push(c);
+        t.point.push(p);
+        t.object.push(o);
+        t.rgb.push(rgb);
+        t.kelvin.push(k);
+        t.uv.push(uv);
+    }
+    t
+}

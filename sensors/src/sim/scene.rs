@@ -1,0 +1,187 @@
+//! A scene: analytic shapes (cuboids, cylinders, balls) with materials and decals, ray cast with
+//! parry3d's shapes and BVH. World frame: x and y horizontal along the room's walls, z up,
+//! origin at a floor corner of the room; metres.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use parry3d::bounding_volume::Aabb;
+use parry3d::partitioning::{Bvh, BvhBuildStrategy};
+use parry3d::query::{Ray, RayCast};
+use parry3d::shape::{Ball, Cuboid, Cylinder};
+
+use super::fields::{Decal, Material};
+
+/// One analytic shape in its own local frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Shape {
+    /// A box with the given half extents along local x, y, z (metres).
+    Cuboid {
+        /// Half extents in metres.
+        half: [f64; 3],
+    },
+    /// A cylinder along local y with half height and radius in metres.
+    Cylinder {
+        /// Half height along local y, metres.
+        half_height: f64,
+        /// Radius, metres.
+        radius: f64,
+    },
+    /// A ball of the given radius in metres.
+    Ball {
+        /// Radius in metres.
+        radius: f64,
+    },
+}
+
+/// An object of the scene: a shape placed in the world with a material.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneObject {
+    /// Human-readable name (`wall_north`, `bowl`, ...).
+    pub name: String,
+    /// The shape in its local frame.
+    pub shape: Shape,
+    /// Where the shape sits: maps local points to world points.
+    pub world_from_local: Isometry3<f64>,
+    /// Albedo, temperature and fluorescence of its surface.
+    pub material: Material,
+}
+
+/// A ray hit on the scene's surface.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hit {
+    /// Distance along the (unit) ray, metres.
+    pub distance: f64,
+    /// The world point hit, metres.
+    pub point: Point3<f64>,
+    /// Outward unit surface normal in the world frame.
+    pub normal: Vector3<f64>,
+    /// Index of the object in [`Scene::objects`].
+    pub object: u32,
+}
+
+/// A room: objects, decals (hand prints, stains, drips), ambient temperature and lights.
+pub struct Scene {
+    /// The scene's name (`toilet`, `ward`).
+    pub name: String,
+    /// The objects (walls, floor, fixtures).
+    pub objects: Vec<SceneObject>,
+    /// Hand prints, stains and drip streaks laid on the surfaces.
+    pub decals: Vec<Decal>,
+    /// Room interior: `[min, max]` corners of the air volume, metres.
+    pub room: [Point3<f64>; 2],
+    /// Ambient air and wall temperature, kelvin.
+    pub ambient_kelvin: f64,
+    /// The ceiling light position, world metres.
+    pub light: Point3<f64>,
+    /// Points of interest the hand-held walk looks at (world metres), in visiting order.
+    pub look_targets: Vec<Point3<f64>>,
+    /// A flat tiled wall patch without fixtures the walk faces for a while: (centre, inward normal).
+    pub flat_wall: (Point3<f64>, Vector3<f64>),
+    parry: Vec<(parry3d::math::Pose, ParryShape)>,
+    bvh: Bvh,
+}
+
+impl std::fmt::Debug for Scene {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Scene").field("name", &self.name).field("objects", &self.objects.len()).field("decals", &self.decals.len()).finish()
+    }
+}
+
+#[derive(Debug, Clone)]
+enum ParryShape {
+    Cuboid(Cuboid),
+    Cylinder(Cylinder),
+    Ball(Ball),
+}
+
+impl ParryShape {
+    fn as_ray_cast(&self) -> &dyn RayCast {
+        match self {
+            ParryShape::Cuboid(s) => s,
+            ParryShape::Cylinder(s) => s,
+            ParryShape::Ball(s) => s,
+        }
+    }
+
+    fn aabb(&self, pose: &parry3d::math::Pose) -> Aabb {
+        use parry3d::bounding_volume::BoundingVolume;
+        let a = match self {
+            ParryShape::Cuboid(s) => s.aabb(pose),
+            ParryShape::Cylinder(s) => s.aabb(pose),
+            ParryShape::Ball(s) => s.aabb(pose),
+        };
+        a.loosened(1e-4)
+    }
+}
+
+/// Conversion to parry's glam-based `f32` vector.
+fn to_glam(v: &Vector3<f64>) -> parry3d::math::Vector {
+    parry3d::math::Vector::new(v.x as f32, v.y as f32, v.z as f32)
+}
+
+impl Scene {
+    /// Builds the scene and its BVH.
+    pub fn new(
+        name: &str,
+        objects: Vec<SceneObject>,
+        decals: Vec<Decal>,
+        room: [Point3<f64>; 2],
+        ambient_kelvin: f64,
+        light: Point3<f64>,
+        look_targets: Vec<Point3<f64>>,
+        flat_wall: (Point3<f64>, Vector3<f64>),
+    ) -> Self {
+        let parry: Vec<(parry3d::math::Pose, ParryShape)> = objects
+            .iter()
+            .map(|o| {
+                let pose: parry3d::math::Pose = o.world_from_local.cast::<f32>().into();
+                let shape = match o.shape {
+                    Shape::Cuboid { half } => ParryShape::Cuboid(Cuboid::new(to_glam(&Vector3::from(half)))),
+                    Shape::Cylinder { half_height, radius } => ParryShape::Cylinder(Cylinder::new(half_height as f32, radius as f32)),
+                    Shape::Ball { radius } => ParryShape::Ball(Ball::new(radius as f32)),
+                };
+                (pose, shape)
+            })
+            .collect();
+        let aabbs: Vec<Aabb> = parry.iter().map(|(p, s)| s.aabb(p)).collect();
+        let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &aabbs);
+        Scene { name: name.into(), objects, decals, room, ambient_kelvin, light, look_targets, flat_wall, parry, bvh }
+    }
+
+    /// The nearest surface hit by the ray from `origin` along unit `dir` within `max_m` metres.
+    pub fn cast(&self, origin: &Point3<f64>, dir: &Vector3<f64>, max_m: f64) -> Option<Hit> {
+        let ray = Ray::new(to_glam(&origin.coords), to_glam(dir));
+        let (leaf, _) = self.bvh.cast_ray(&ray, max_m as f32, |i, best| {
+            let (pose, shape) = &self.parry[i as usize];
+            shape.as_ray_cast().cast_ray(pose, &ray, best, true)
+        })?;
+        let (pose, shape) = &self.parry[leaf as usize];
+        let hit = shape.as_ray_cast().cast_ray_and_get_normal(pose, &ray, max_m as f32, true)?;
+        let n = Vector3::new(hit.normal.x as f64, hit.normal.y as f64, hit.normal.z as f64);
+        let normal = if n.dot(dir) > 0.0 { -n } else { n };
+        let distance = hit.time_of_impact as f64;
+        Some(Hit { distance, point: origin + dir * distance, normal: normal.normalize(), object: leaf })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::fields::Material;
+
+    #[test]
+    fn casts_hit_the_nearest_shape_with_its_normal() {
+        let objs = vec![
+            SceneObject { name: "wall".into(), shape: Shape::Cuboid { half: [0.05, 2.0, 2.0] }, world_from_local: Isometry3::translation(3.05, 0.0, 0.0), material: Material::paint([0.8; 3]) },
+            SceneObject { name: "ball".into(), shape: Shape::Ball { radius: 0.25 }, world_from_local: Isometry3::translation(2.0, 0.0, 0.0), material: Material::paint([0.5; 3]) },
+        ];
+        let s = Scene::new("t", objs, vec![], [Point3::origin(), Point3::new(3.0, 1.0, 1.0)], 295.15, Point3::new(0.0, 0.0, 1.0), vec![], (Point3::origin(), Vector3::x()));
+        let h = s.cast(&Point3::origin(), &Vector3::x(), 10.0).expect("hits");
+        assert_eq!(h.object, 1);
+        assert!((h.distance - 1.75).abs() < 1e-5 && (h.normal + Vector3::x()).norm() < 1e-5);
+        let d = Vector3::new(1.0, 0.5, 0.0).normalize();
+        let h = s.cast(&Point3::origin(), &d, 10.0).expect("hits");
+        assert_eq!(h.object, 0);
+        assert!((h.point.x - 3.0).abs() < 1e-5);
+        assert!(s.cast(&Point3::origin(), &-Vector3::x(), 10.0).is_none());
+    }
+}
