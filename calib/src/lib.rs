@@ -11,3 +11,15 @@ pub mod dataset;
 pub mod bundle;
 pub mod lm;
 pub mod projection;
+pub mod bias;
+pub mod zhang;
+pub mod config;
+pub mod intrinsics;
+pub mod extrinsics;
+pub mod pipeline;
+pub mod report;
+
+pub use config::CalibConfig;
+pub use pipeline::{calibrate_rig, CalibInput, CalibResult};
+pub use report::CalibReport;
+pub mod evaluate;

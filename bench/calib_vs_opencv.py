@@ -1,0 +1,209 @@
+#!/usr/bin/env python3
+"""spectramap calibrate vs OpenCV on the very same images, side by side.
+
+OpenCV: findCirclesGrid with a SimpleBlobDetector tuned per camera (small minArea for the
+160x120 thermal camera, both polarities tried), calibrateCamera (k1 k2 p1 p2 k3), and
+stereoCalibrate (intrinsics fixed, RGB first) for cam_from_rgb. spectramap: the
+`spectramap calibrate` binary on the same folders. Errors are against the simulator's ground
+truth (`DIR/gt/rig.json`). With --discocal it also compares detection on the 24 real thermal
+images of /work/shared/data/discocal_circle_grid/tir (4x3 symmetric grid).
+
+    pip install opencv-python-headless numpy
+    cargo build --release -p mapping
+    cargo run --release -p sensors --example calib_views -- /tmp/simcal 25 1
+    python3 bench/calib_vs_opencv.py --sim /tmp/simcal --spectramap $CARGO_TARGET_DIR/release/spectramap \
+        --discocal /work/shared/data/discocal_circle_grid/tir
+"""
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import cv2
+import numpy as np
+
+CAMS = ["rgb", "thermal", "uv"]
+
+
+def object_points(board):
+    per_row, rows = board["pattern_size"]
+    s = board["spacing_m"]
+    pts = []
+    for i in range(rows):
+        for j in range(per_row):
+            x = (2 * j + i % 2) * s if board["pattern"] == "asymmetric_circles" else j * s
+            pts.append((x, i * s, 0.0))
+    return np.array(pts, np.float32)
+
+
+def to8(img):
+    img = img.astype(np.float64)
+    lo, hi = img.min(), img.max()
+    return np.zeros(img.shape, np.uint8) if hi <= lo else ((img - lo) * 255.0 / (hi - lo)).astype(np.uint8)
+
+
+def detector(shape, dark):
+    p = cv2.SimpleBlobDetector_Params()
+    small = max(shape) <= 200
+    p.minThreshold, p.maxThreshold, p.thresholdStep = 5, 250, 5
+    p.minRepeatability = 2
+    p.minDistBetweenBlobs = 2 if small else 5
+    p.filterByColor, p.blobColor = True, 0 if dark else 255
+    p.filterByArea, p.minArea, p.maxArea = True, (3 if small else 15), shape[0] * shape[1] / 20
+    p.filterByCircularity, p.minCircularity = True, 0.5
+    p.filterByConvexity, p.minConvexity = True, 0.8
+    p.filterByInertia, p.minInertiaRatio = True, 0.1
+    return cv2.SimpleBlobDetector_create(p)
+
+
+def find_grid(img8, board):
+    size = tuple(board["pattern_size"])
+    flags = cv2.CALIB_CB_ASYMMETRIC_GRID if board["pattern"] == "asymmetric_circles" else cv2.CALIB_CB_SYMMETRIC_GRID
+    for dark in (True, False):
+        det = detector(img8.shape, dark)
+        for extra in (0, cv2.CALIB_CB_CLUSTERING):
+            ok, centres = cv2.findCirclesGrid(img8, size, flags=flags | extra, blobDetector=det)
+            if ok:
+                return centres.reshape(-1, 2)
+    return None
+
+
+def read(path):
+    img = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise SystemExit(f"{path}: unreadable")
+    if img.ndim == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    return to8(img) if img.dtype != np.uint8 else img
+
+
+def rot_err_deg(r_est, r_gt):
+    c = (np.trace(r_est.T @ r_gt) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
+def opencv_side(sim, board):
+    obj = object_points(board)
+    found, sizes, rates = {}, {}, {}
+    for cam in CAMS:
+        d = os.path.join(sim, "calib", cam)
+        files = sorted(f for f in os.listdir(d) if f.endswith(".png"))
+        found[cam] = {}
+        for f in files:
+            img = read(os.path.join(d, f))
+            sizes[cam] = (img.shape[1], img.shape[0])
+            c = find_grid(img, board)
+            if c is not None:
+                found[cam][os.path.splitext(f)[0]] = c.astype(np.float32)
+        rates[cam] = len(found[cam]) / max(1, len(files))
+    res = {}
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-12)
+    for cam in CAMS:
+        stems = sorted(found[cam])
+        if len(stems) < 4:
+            res[cam] = dict(rate=rates[cam])
+            continue
+        rms, k, dist, _, _ = cv2.calibrateCamera([obj] * len(stems), [found[cam][s] for s in stems], sizes[cam], None, None, criteria=crit)
+        res[cam] = dict(rate=rates[cam], rms=rms, K=k, D=dist.ravel())
+    for cam in ("thermal", "uv"):
+        if "K" not in res.get(cam, {}) or "K" not in res.get("rgb", {}):
+            continue
+        shared = sorted(set(found["rgb"]) & set(found[cam]))
+        if len(shared) < 3:
+            continue
+        out = cv2.stereoCalibrate([obj] * len(shared), [found["rgb"][s] for s in shared], [found[cam][s] for s in shared],
+                                  res["rgb"]["K"], res["rgb"]["D"], res[cam]["K"], res[cam]["D"], sizes["rgb"],
+                                  flags=cv2.CALIB_FIX_INTRINSIC, criteria=crit)
+        res[cam]["R"], res[cam]["T"] = out[5], out[6].ravel()
+    return res
+
+
+def spectramap_side(sim, exe):
+    tmp = tempfile.mkdtemp()
+    out, rep = os.path.join(tmp, "rig.json"), os.path.join(tmp, "report")
+    cmd = [exe, "--quiet", "calibrate", "--board", os.path.join(sim, "calib", "board.json")]
+    for cam in CAMS:
+        cmd += [f"--{cam}", os.path.join(sim, "calib", cam)]
+    cmd += ["--out", out, "--report", rep]
+    t0 = time.time()
+    subprocess.run(cmd, check=True)
+    secs = time.time() - t0
+    rig = json.load(open(out))
+    report = json.load(open(os.path.join(rep, "report.json")))
+    res = {}
+    for c in report["cameras"]:
+        cam = c["camera"]
+        j = rig["cameras"][cam]
+        k = np.array([[j["fx"], 0, j["cx"]], [0, j["fy"], j["cy"]], [0, 0, 1]])
+        r = dict(rate=c["detected"] / max(1, c["images"]), rms=c["rms_px"], K=k)
+        if "cam_from_rgb" in j:
+            m = np.array(j["cam_from_rgb"])
+            r["R"], r["T"] = m[:3, :3], m[:3, 3]
+        res[cam] = r
+    return res, secs
+
+
+def errors(r, gt_cam):
+    e = dict(rate=r.get("rate"), rms=r.get("rms"))
+    if "K" in r:
+        k = r["K"]
+        e["focal"] = 100 * max(abs(k[0, 0] - gt_cam["fx"]) / gt_cam["fx"], abs(k[1, 1] - gt_cam["fy"]) / gt_cam["fy"])
+        e["pp"] = float(np.hypot(k[0, 2] - gt_cam["cx"], k[1, 2] - gt_cam["cy"]))
+    if "R" in r and "cam_from_rgb" in gt_cam:
+        m = np.array(gt_cam["cam_from_rgb"])
+        e["t"] = 1000 * float(np.linalg.norm(np.asarray(r["T"]) - m[:3, 3]))
+        e["R"] = rot_err_deg(np.asarray(r["R"]), m[:3, :3])
+    return e
+
+
+def fmt(v, p):
+    return "-" if v is None else f"{v:.{p}f}"
+
+
+def discocal(folder, exe):
+    board = {"pattern": "symmetric_circles", "pattern_size": [4, 3], "spacing_m": 0.09, "hole_diameter_m": 0.06}
+    files = sorted(f for f in os.listdir(folder) if f.endswith(".png"))
+    cv_ok = sum(find_grid(read(os.path.join(folder, f)), board) is not None for f in files)
+    tmp = tempfile.mkdtemp()
+    bj = os.path.join(tmp, "board.json")
+    json.dump(board, open(bj, "w"))
+    subprocess.run([exe, "--quiet", "calibrate", "--board", bj, "--thermal", folder, "--out", os.path.join(tmp, "k.json"),
+                    "--report", os.path.join(tmp, "rep")], check=True)
+    rep = json.load(open(os.path.join(tmp, "rep", "report.json")))["cameras"][0]
+    return len(files), cv_ok, rep["detected"], rep["rms_px"]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sim", required=True, help="folder with calib/{rgb,thermal,uv}, calib/board.json, gt/rig.json")
+    ap.add_argument("--spectramap", required=True, help="path to the spectramap binary")
+    ap.add_argument("--discocal", help="folder of the real discocal thermal images (optional)")
+    a = ap.parse_args()
+    board = json.load(open(os.path.join(a.sim, "calib", "board.json")))
+    gt = json.load(open(os.path.join(a.sim, "gt", "rig.json")))["cameras"]
+    t0 = time.time()
+    cv = opencv_side(a.sim, board)
+    cv_secs = time.time() - t0
+    sm, sm_secs = spectramap_side(a.sim, a.spectramap)
+    print(f"| camera | metric | spectramap | OpenCV {cv2.__version__} |")
+    print("|---|---|---|---|")
+    for cam in CAMS:
+        es, eo = errors(sm.get(cam, {}), gt[cam]), errors(cv.get(cam, {}), gt[cam])
+        rows = [("detection rate %", "rate", 1, 100.0), ("RMS px", "rms", 3, 1.0), ("focal error %", "focal", 3, 1.0),
+                ("principal point error px", "pp", 2, 1.0)]
+        if cam != "rgb":
+            rows += [("cam_from_rgb translation error mm", "t", 2, 1.0), ("cam_from_rgb rotation error deg", "R", 3, 1.0)]
+        for label, key, p, scale in rows:
+            g = lambda e: None if e.get(key) is None else e[key] * scale
+            print(f"| {cam} | {label} | {fmt(g(es), p)} | {fmt(g(eo), p)} |")
+    print(f"\nwall time: spectramap {sm_secs:.1f} s (whole command incl. PNG decoding and report), OpenCV {cv_secs:.1f} s")
+    if a.discocal:
+        n, cv_ok, sm_ok, rms = discocal(a.discocal, a.spectramap)
+        print(f"\nreal thermal (discocal, {n} images, 4x3 symmetric): spectramap detects {sm_ok}/{n} (RMS {rms:.3f} px), OpenCV {cv_ok}/{n}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,32 @@
+//! Calibrates a simulated calibration set and compares with its ground truth:
+//! `cargo run --release -p calib --example eval_sim -- DIR` where DIR holds `calib/{rgb,thermal,uv}`,
+//! `calib/board.json` and `gt/rig.json` (as `cargo run -p sensors --example calib_views -- DIR` writes).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use calib::{calibrate_rig, CalibConfig, CalibInput};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let dir = PathBuf::from(std::env::args().nth(1).ok_or("usage: eval_sim DIR")?);
+    let board = sensors::Board::load(&dir.join("calib/board.json"))?;
+    let truth = sensors::Rig::load(&dir.join("gt/rig.json"))?;
+    let t0 = Instant::now();
+    let input = CalibInput {
+        board,
+        rgb: calib::dataset::load_folder(&dir.join("calib/rgb"), "rgb")?,
+        thermal: calib::dataset::load_folder(&dir.join("calib/thermal"), "thermal")?,
+        uv: calib::dataset::load_folder(&dir.join("calib/uv"), "uv")?,
+    };
+    let t1 = Instant::now();
+    let result = calibrate_rig(&input, &CalibConfig::default())?;
+    let t2 = Instant::now();
+    println!("{}", calib::evaluate::table(&calib::evaluate::compare(&result, &truth)));
+    println!("load {:.2} s, calibrate {:.2} s", (t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64());
+    for c in &result.report.cameras {
+        for v in c.views.iter().filter(|v| !v.used) {
+            println!("{} {}: {}", c.camera, v.stem, v.reason.as_deref().unwrap_or(""));
+        }
+    }
+    Ok(())
+}

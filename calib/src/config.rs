@@ -1,0 +1,40 @@
+//! Settings of the calibration, every field with its default.
+
+use serde::{Deserialize, Serialize};
+
+use crate::detect::DetectConfig;
+use crate::lm::LmCriteria;
+
+/// Settings of `calibrate_rig`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CalibConfig {
+    /// The board detector's settings.
+    pub detect: DetectConfig,
+    /// Fewest usable views per camera; fewer is refused (default 4).
+    pub min_views: usize,
+    /// A view is an outlier when its RMS exceeds this multiple of the median view RMS (default 3).
+    pub outlier_factor: f64,
+    /// ... and also exceeds this many pixels (default 0.5).
+    pub outlier_min_px: f64,
+    /// Most views dropped as outliers per camera (default 5).
+    pub max_outlier_rounds: usize,
+    /// Remove the perspective bias of circle centroids with the first estimate (default true).
+    pub correct_perspective_bias: bool,
+    /// Stopping rules of Levenberg-Marquardt.
+    pub lm: LmCriteria,
+}
+
+impl Default for CalibConfig {
+    fn default() -> Self {
+        CalibConfig {
+            detect: DetectConfig::default(),
+            min_views: 4,
+            outlier_factor: 3.0,
+            outlier_min_px: 0.5,
+            max_outlier_rounds: 5,
+            correct_perspective_bias: true,
+            lm: LmCriteria::default(),
+        }
+    }
+}
