@@ -68,7 +68,7 @@ impl TargetCamera {
     /// Projects a point of the RGB frame (metres) to `[u, v, z]`: the pixel in this camera (with
     /// distortion) and the depth along its optical axis; `None` behind the camera or outside the
     /// trusted field of view.
-    #[inline]
+    #[inline(always)]
     pub fn project(&self, p: [f32; 3]) -> Option<[f32; 3]> {
         let r = &self.r;
         let x = r[0][0] * p[0] + r[0][1] * p[1] + r[0][2] * p[2] + self.t[0];

@@ -33,8 +33,9 @@ pub struct HighlightConfig {
     /// Auto mode: smallest spread (1.4826 * MAD) used, in score units, so that a nearly uniform
     /// frame does not highlight its noise (default 0.5).
     pub uv_min_spread: f32,
-    /// Every how many pixels the robust statistics are sampled (default 4; 1 = every pixel).
-    pub stats_stride: usize,
+    /// Most pixels the robust statistics (median, MAD) are computed on; larger images are
+    /// sampled evenly (default 16384).
+    pub stats_max_samples: usize,
 }
 
 impl Default for HighlightConfig {
@@ -47,7 +48,7 @@ impl Default for HighlightConfig {
             uv_threshold: 3.0,
             uv_z: 4.0,
             uv_min_spread: 0.5,
-            stats_stride: 4,
+            stats_max_samples: 16384,
         }
     }
 }
@@ -146,8 +147,8 @@ impl FusionConfig {
         if !(self.uv.min_std > 0.0) {
             return bad("uv.min_std", format!("must be > 0, got {}", self.uv.min_std));
         }
-        if self.highlight.stats_stride == 0 {
-            return bad("highlight.stats_stride", "must be >= 1".into());
+        if self.highlight.stats_max_samples < 16 {
+            return bad("highlight.stats_max_samples", format!("must be >= 16, got {}", self.highlight.stats_max_samples));
         }
         if !self.highlight.thermal_threshold_k.is_finite() || !self.highlight.thermal_delta_k.is_finite() {
             return bad("highlight.thermal_threshold_k", "must be finite".into());

@@ -3,6 +3,9 @@
 
 use nalgebra::Isometry3;
 use rayon::prelude::*;
+/// Most bands (parallel tasks) of pass 1.
+const MAX_BANDS: usize = 16;
+
 use sensors::{DepthFrame, RgbdFrame, Rig, SyncedFrame, ThermalFrame, UndistortLut, UvFrame};
 
 use super::align::{bilinear, TargetCamera};
@@ -12,7 +15,7 @@ use super::highlight::{ThresholdPicker, Thresholds};
 use super::motion::MotionCompensation;
 use super::normals::normal_at;
 use super::uv_preprocess::UvPreprocessor;
-use super::visibility::ZBuffer;
+use super::visibility::{splat, ZBuffer};
 use crate::cloud::{flags, FusedCloud};
 
 /// The images of one frame to fuse: an RGB-D frame and the thermal / UV frames paired with it.
@@ -100,9 +103,9 @@ struct Target {
 }
 
 impl Target {
-    fn new(rc: &sensors::RigCamera) -> Self {
+    fn new(rc: &sensors::RigCamera, bands: usize) -> Self {
         let camera = TargetCamera::new(&rc.camera, &rc.cam_from_rgb);
-        Target { cam_from_rgb: rc.cam_from_rgb, camera, zbuf: ZBuffer::new(camera.width, camera.height) }
+        Target { cam_from_rgb: rc.cam_from_rgb, camera, zbuf: ZBuffer::new(camera.width, camera.height, bands) }
     }
 
     /// Folds `rgb_then_from_rgb` (motion during the skew) into the projection; returns whether it did.
@@ -123,14 +126,16 @@ pub struct Fuser {
     config: FusionConfig,
     width: usize,
     height: usize,
+    /// Horizontal bands of the RGB image pass 1 runs in parallel (one z-buffer each).
+    bands: usize,
     lut: UndistortLut,
     thermal: Option<Target>,
     uv: Option<Target>,
     uv_pre: Option<UvPreprocessor>,
     picker: ThresholdPicker,
-    /// Per RGB pixel: `[u, v, z]` in the thermal / UV camera (NaN when not projected).
-    proj_thermal: Vec<[f32; 3]>,
-    proj_uv: Vec<[f32; 3]>,
+    /// Zero-size z-buffers standing in for a camera that is absent from a frame.
+    idle_th: ZBuffer,
+    idle_uv: ZBuffer,
 }
 
 impl Fuser {
@@ -138,20 +143,21 @@ impl Fuser {
     pub fn new(rig: &Rig, config: &FusionConfig) -> Result<Self> {
         config.validate()?;
         let (width, height) = (rig.rgb.camera.width as usize, rig.rgb.camera.height as usize);
-        let n = width * height;
         let uv_pre = rig.uv.as_ref().map(|c| UvPreprocessor::new(c.camera.width as usize, c.camera.height as usize, &config.uv));
+        let bands = rayon::current_num_threads().clamp(1, MAX_BANDS).min(height.max(1));
         let max_target = [rig.thermal.as_ref(), rig.uv.as_ref()].iter().flatten().map(|c| c.camera.width as usize * c.camera.height as usize).max().unwrap_or(0);
         Ok(Fuser {
             config: config.clone(),
             width,
             height,
+            bands,
             lut: rig.rgb.camera.undistort_lut(),
-            thermal: rig.thermal.as_ref().map(Target::new),
-            uv: rig.uv.as_ref().map(Target::new),
+            thermal: rig.thermal.as_ref().map(|c| Target::new(c, bands)),
+            uv: rig.uv.as_ref().map(|c| Target::new(c, bands)),
             uv_pre,
             picker: ThresholdPicker::new(max_target),
-            proj_thermal: vec![[f32::NAN; 3]; n],
-            proj_uv: vec![[f32::NAN; 3]; n],
+            idle_th: ZBuffer::new(0, 0, bands),
+            idle_uv: ZBuffer::new(0, 0, bands),
         })
     }
 
@@ -186,25 +192,34 @@ impl Fuser {
             (thresholds.thermal_k, thresholds.ambient_k) = self.picker.thermal(&self.config.highlight, &t.kelvin.data);
         }
 
-        let cfg = &self.config;
-        let (lut, proj_th, proj_uv) = (&self.lut, &mut self.proj_thermal, &mut self.proj_uv);
-        let th_target = self.thermal.as_mut().filter(|_| thermal_in.is_some());
-        let uv_target = self.uv.as_mut().filter(|_| uv_in.is_some());
-        if let Some(t) = th_target {
-            t.zbuf.clear();
-        }
-        if let Some(t) = uv_target {
-            t.zbuf.clear();
-        }
-        let th_cam = self.thermal.as_ref().filter(|_| thermal_in.is_some());
-        let uv_cam = self.uv.as_ref().filter(|_| uv_in.is_some());
-
         // Pass A (eqs. 1-3), in parallel with the UV preprocessing: unproject each valid depth
-        // pixel, project it into the thermal and UV cameras, and splat its depth there.
-        let uv_pre = self.uv_pre.as_mut().filter(|_| uv_in.is_some());
+        // pixel, project it into the thermal and UV cameras, and splat its depth there; one
+        // z-buffer per band of rows, merged afterwards.
+        let cfg = &self.config;
+        let use_th = thermal_in.is_some() && self.thermal.is_some();
+        let use_uv = uv_in.is_some() && self.uv.is_some();
+        let (th_cam, zb_th) = match self.thermal.as_mut().filter(|_| use_th) {
+            Some(t) => {
+                t.zbuf.clear();
+                (Some(t.camera), &mut t.zbuf)
+            }
+            None => (None, &mut self.idle_th),
+        };
+        let (uv_cam, zb_uv) = match self.uv.as_mut().filter(|_| use_uv) {
+            Some(t) => {
+                t.zbuf.clear();
+                (Some(t.camera), &mut t.zbuf)
+            }
+            None => (None, &mut self.idle_uv),
+        };
+        let (wth, wuv) = (zb_th.width(), zb_uv.width());
+        let (bands_th, bands_uv) = (zb_th.bands_mut(), zb_uv.bands_mut());
+        let uv_pre = self.uv_pre.as_mut().filter(|_| use_uv);
+        let lut = &self.lut;
         let depth = &input.rgbd.depth.image.data;
         let colour = &input.rgbd.color.image.data;
         let (zmin, zmax) = (cfg.min_depth_m, cfg.max_depth_m);
+        let band_px = h.div_ceil(self.bands) * w;
         rayon::join(
             || {
                 if let (Some(pre), Some(u)) = (uv_pre, uv_in) {
@@ -213,33 +228,40 @@ impl Fuser {
             },
             || {
                 (
-                    cloud.position.par_chunks_mut(w),
-                    cloud.rgb.par_chunks_mut(w),
-                    cloud.flags.par_chunks_mut(w),
-                    proj_th.par_chunks_mut(w),
-                    proj_uv.par_chunks_mut(w),
+                    cloud.position.par_chunks_mut(band_px),
+                    cloud.rgb.par_chunks_mut(band_px),
+                    cloud.flags.par_chunks_mut(band_px),
+                    bands_th.par_iter_mut(),
+                    bands_uv.par_iter_mut(),
                 )
                     .into_par_iter()
                     .enumerate()
-                    .for_each(|(v, (pos, rgb, fl, pth, puv))| {
-                        let row = v * w;
-                        rgb.copy_from_slice(&colour[row..row + w]);
-                        for u in 0..w {
-                            let z = depth[row + u];
+                    .for_each(|(b, (pos, rgb, fl, zth, zuv))| {
+                        let first = b * band_px;
+                        rgb.copy_from_slice(&colour[first..first + rgb.len()]);
+                        for (k, z) in depth[first..first + pos.len()].iter().enumerate() {
+                            let z = *z;
                             if !(DepthFrame::is_valid(z) && z >= zmin && z <= zmax) {
-                                pos[u] = [f32::NAN; 3];
-                                fl[u] = 0;
+                                pos[k] = [f32::NAN; 3];
+                                fl[k] = 0;
                                 continue;
                             }
-                            let p = lut.unproject(u, v, z);
-                            pos[u] = p;
-                            fl[u] = flags::VALID_DEPTH;
-                            pth[u] = project_and_splat(th_cam, p);
-                            puv[u] = project_and_splat(uv_cam, p);
+                            let i = first + k;
+                            let p = lut.unproject(i % w, i / w, z);
+                            pos[k] = p;
+                            fl[k] = flags::VALID_DEPTH;
+                            project_and_splat(th_cam.as_ref(), zth, wth, p);
+                            project_and_splat(uv_cam.as_ref(), zuv, wuv, p);
                         }
                     });
             },
         );
+        if let Some(t) = self.thermal.as_mut().filter(|_| use_th) {
+            t.zbuf.merge();
+        }
+        if let Some(t) = self.uv.as_mut().filter(|_| use_uv) {
+            t.zbuf.merge();
+        }
         if let (Some(pre), Some(_)) = (self.uv_pre.as_ref(), uv_in) {
             thresholds.uv = self.picker.uv(&self.config.highlight, pre.score());
         }
@@ -248,7 +270,6 @@ impl Fuser {
         let cfg = &self.config;
         let th = thermal_in.zip(self.thermal.as_ref());
         let uvs = uv_in.zip(self.uv.as_ref()).zip(self.uv_pre.as_ref());
-        let (proj_th, proj_uv) = (&self.proj_thermal, &self.proj_uv);
         let (step, jump) = (cfg.normal_step_px, cfg.normal_max_jump_rel);
         let (tol_abs, tol_rel) = (cfg.occlusion_abs_m, cfg.occlusion_rel);
         let thr_t = thresholds.thermal_k.unwrap_or(f32::INFINITY);
@@ -281,7 +302,7 @@ impl Fuser {
                         f |= flags::HAS_NORMAL;
                     }
                     if let Some((frame, target)) = th {
-                        match sample(target, &frame.kelvin.data, proj_th[row + u], tol_abs, tol_rel) {
+                        match sample(target, &frame.kelvin.data, target.camera.project(position[row + u]), tol_abs, tol_rel) {
                             Sample::Seen(k) => {
                                 temp[u] = k;
                                 f |= flags::SEEN_THERMAL;
@@ -296,8 +317,8 @@ impl Fuser {
                         }
                     }
                     if let Some(((frame, target), pre)) = uvs {
-                        let p = proj_uv[row + u];
-                        match sample(target, &frame.intensity.data, p, tol_abs, tol_rel) {
+                        let p = target.camera.project(position[row + u]).unwrap_or([f32::NAN; 3]);
+                        match sample(target, &frame.intensity.data, Some(p), tol_abs, tol_rel) {
                             Sample::Seen(x) => {
                                 let s = bilinear(pre.score(), target.camera.width, target.camera.height, p[0], p[1]);
                                 uvr[u] = x;
@@ -369,16 +390,13 @@ impl Fuser {
     }
 }
 
-/// Projects an RGB-frame point into a target camera (`[u, v, z]`, NaN when not projected) and
-/// splats its depth into the camera's z-buffer.
-#[inline]
-fn project_and_splat(target: Option<&Target>, p: [f32; 3]) -> [f32; 3] {
-    match target.and_then(|t| t.camera.project(p).map(|q| (t, q))) {
-        Some((t, q)) => {
-            t.zbuf.splat(q[0], q[1], q[2]);
-            q
-        }
-        None => [f32::NAN; 3],
+/// Projects an RGB-frame point into a target camera and splats its depth into the band's
+/// z-buffer (`width` pixels wide). Pass 2 projects again rather than storing the projections:
+/// recomputing is cheaper than the memory traffic.
+#[inline(always)]
+fn project_and_splat(camera: Option<&TargetCamera>, zbuf: &mut [f32], width: usize, p: [f32; 3]) {
+    if let Some(q) = camera.and_then(|c| c.project(p)) {
+        splat(zbuf, width, q[0], q[1], q[2]);
     }
 }
 
@@ -392,12 +410,12 @@ enum Sample {
     Outside,
 }
 
-#[inline]
-fn sample(target: &Target, data: &[f32], p: [f32; 3], tol_abs: f32, tol_rel: f32) -> Sample {
+#[inline(always)]
+fn sample(target: &Target, data: &[f32], p: Option<[f32; 3]>, tol_abs: f32, tol_rel: f32) -> Sample {
     let cam = &target.camera;
-    if !cam.contains(p[0], p[1]) {
-        return Sample::Outside; // also NaN projections
-    }
+    let Some(p) = p.filter(|p| cam.contains(p[0], p[1])) else {
+        return Sample::Outside;
+    };
     if !target.zbuf.is_visible(p[0], p[1], p[2], tol_abs + tol_rel * p[2]) {
         return Sample::Occluded;
     }

@@ -31,9 +31,9 @@ impl ThresholdPicker {
         ThresholdPicker { scratch: Vec::with_capacity(max_pixels) }
     }
 
-    /// The thermal threshold (and ambient) from a kelvin image, every `stride`-th pixel sampled.
+    /// The thermal threshold (and ambient) from a kelvin image.
     pub fn thermal(&mut self, config: &HighlightConfig, kelvin: &[f32]) -> (Option<f32>, Option<f32>) {
-        let ambient = self.median_of(kelvin, config.stats_stride).map(|(m, _)| m);
+        let ambient = self.median_of(kelvin, config.stats_max_samples).map(|(m, _)| m);
         let thr = match config.thermal_mode {
             ThresholdMode::Fixed => Some(config.thermal_threshold_k),
             ThresholdMode::Auto => ambient.map(|a| a + config.thermal_delta_k),
@@ -46,16 +46,18 @@ impl ThresholdPicker {
         match config.uv_mode {
             ThresholdMode::Fixed => Some(config.uv_threshold),
             ThresholdMode::Auto => {
-                let (median, mad) = self.median_of(score, config.stats_stride)?;
+                let (median, mad) = self.median_of(score, config.stats_max_samples)?;
                 Some(median + config.uv_z * (MAD_TO_SIGMA * mad).max(config.uv_min_spread))
             }
         }
     }
 
-    /// Median and median absolute deviation of the finite values of every `stride`-th entry.
-    fn median_of(&mut self, values: &[f32], stride: usize) -> Option<(f32, f32)> {
+    /// Median and median absolute deviation of the finite values among at most `max_samples`
+    /// entries taken evenly.
+    fn median_of(&mut self, values: &[f32], max_samples: usize) -> Option<(f32, f32)> {
+        let stride = values.len().div_ceil(max_samples.max(1)).max(1);
         self.scratch.clear();
-        self.scratch.extend(values.iter().step_by(stride.max(1)).copied().filter(|x| x.is_finite()));
+        self.scratch.extend(values.iter().step_by(stride).copied().filter(|x| x.is_finite()));
         if self.scratch.is_empty() {
             return None;
         }
@@ -80,7 +82,7 @@ mod tests {
             *x = 309.0; // a hand print on 10 % of the frame
         }
         img[500] = f32::NAN;
-        let cfg = HighlightConfig { stats_stride: 1, ..Default::default() };
+        let cfg = HighlightConfig { stats_max_samples: 1 << 20, ..Default::default() };
         let (thr, amb) = ThresholdPicker::new(1000).thermal(&cfg, &img);
         assert_eq!(amb, Some(294.0));
         assert_eq!(thr, Some(297.0));
@@ -94,7 +96,7 @@ mod tests {
         // 100 each of 0..=10 (median 5, MAD 3) plus ten bright traces that must not move it.
         let mut s: Vec<f32> = (0..1100).map(|i| (i % 11) as f32).collect();
         s.extend([100.0f32; 10]);
-        let cfg = HighlightConfig { stats_stride: 1, ..Default::default() };
+        let cfg = HighlightConfig { stats_max_samples: 1 << 20, ..Default::default() };
         let thr = ThresholdPicker::default().uv(&cfg, &s).expect("threshold");
         assert!((thr - (5.0 + 4.0 * 1.4826 * 3.0)).abs() < 1e-4, "{thr}");
         // A uniform score falls back to the minimum spread.

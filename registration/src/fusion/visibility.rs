@@ -1,60 +1,95 @@
 //! Visibility of the RGB camera's points from another camera of the rig: a z-buffer at that
 //! camera's resolution (pass 1 splats the nearest depth, pass 2 tests each point against the
 //! four pixels it is sampled from), with a tolerance that grows with depth.
-
-use std::sync::atomic::{AtomicU32, Ordering};
+//!
+//! Pass 1 runs in parallel over horizontal bands of the RGB image, each splatting into its own
+//! buffer (no atomics); [`ZBuffer::merge`] then takes the per-pixel minimum into band 0.
 
 use rayon::prelude::*;
 
-/// Depth of an empty z-buffer pixel (as f32 bits; positive floats order like their bits).
-const EMPTY: u32 = 0x7f80_0000; // +inf
+/// Pixels per parallel task when clearing and merging.
+const CHUNK: usize = 8192;
 
-/// A z-buffer of nearest depths (metres along the target camera's axis), shared across threads.
-#[derive(Debug, Default)]
+/// Nearest depths (metres along the target camera's axis) of one camera, one buffer per band.
+#[derive(Debug, Default, Clone)]
 pub struct ZBuffer {
     width: usize,
     height: usize,
-    depth: Vec<AtomicU32>,
+    bands: Vec<Vec<f32>>,
 }
 
 impl ZBuffer {
-    /// A cleared z-buffer of `width` x `height` pixels.
-    pub fn new(width: usize, height: usize) -> Self {
-        ZBuffer { width, height, depth: (0..width * height).map(|_| AtomicU32::new(EMPTY)).collect() }
+    /// A cleared z-buffer of `width` x `height` pixels with `bands` splat buffers (>= 1).
+    pub fn new(width: usize, height: usize, bands: usize) -> Self {
+        ZBuffer { width, height, bands: (0..bands.max(1)).map(|_| vec![f32::INFINITY; width * height]).collect() }
     }
 
-    /// Empties every pixel (no allocation).
+    /// Image width in pixels.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Empties every band (no allocation).
     pub fn clear(&mut self) {
-        self.depth.par_chunks_mut(4096).for_each(|c| c.iter_mut().for_each(|d| *d.get_mut() = EMPTY));
-    }
-
-    /// Pass 1: records a point at sub-pixel (u, v) with depth `z` > 0 in its nearest pixel.
-    #[inline]
-    pub fn splat(&self, u: f32, v: f32, z: f32) {
-        if !(u > -0.5 && v > -0.5) {
-            return;
-        }
-        let (iu, iv) = ((u + 0.5) as usize, (v + 0.5) as usize);
-        if iu < self.width && iv < self.height {
-            self.depth[iv * self.width + iu].fetch_min(z.to_bits(), Ordering::Relaxed);
+        for b in self.bands.iter_mut() {
+            b.par_chunks_mut(CHUNK).for_each(|c| c.fill(f32::INFINITY));
         }
     }
 
-    /// The nearest depth recorded at a pixel (infinity if none).
-    #[inline]
-    pub fn nearest(&self, iu: usize, iv: usize) -> f32 {
-        f32::from_bits(self.depth[iv * self.width + iu].load(Ordering::Relaxed))
+    /// The splat buffers, one per band of pass 1.
+    pub fn bands_mut(&mut self) -> &mut [Vec<f32>] {
+        &mut self.bands
+    }
+
+    /// Takes the per-pixel minimum of all bands into band 0 (call between the two passes).
+    pub fn merge(&mut self) {
+        if let Some((first, rest)) = self.bands.split_first_mut() {
+            if rest.is_empty() {
+                return;
+            }
+            first.par_chunks_mut(CHUNK).enumerate().for_each(|(k, out)| {
+                for other in rest.iter() {
+                    for (o, x) in out.iter_mut().zip(&other[k * CHUNK..]) {
+                        *o = o.min(*x);
+                    }
+                }
+            });
+        }
     }
 
     /// Pass 2: whether a point at sub-pixel (u, v) (inside the image) with depth `z` is the
     /// surface the camera sees there: no nearer point by more than `tol` metres was splatted into
-    /// any of the four pixels a bilinear sample at (u, v) reads.
+    /// any of the four pixels a bilinear sample at (u, v) reads. Call after [`Self::merge`].
     #[inline]
     pub fn is_visible(&self, u: f32, v: f32, z: f32, tol: f32) -> bool {
+        let d = &self.bands[0];
         let (u0, v0) = (u as usize, v as usize);
         let (u1, v1) = ((u0 + 1).min(self.width - 1), (v0 + 1).min(self.height - 1));
-        let zmin = self.nearest(u0, v0).min(self.nearest(u1, v0)).min(self.nearest(u0, v1)).min(self.nearest(u1, v1));
+        let (r0, r1) = (v0 * self.width, v1 * self.width);
+        let zmin = d[r0 + u0].min(d[r0 + u1]).min(d[r1 + u0]).min(d[r1 + u1]);
         z <= zmin + tol
+    }
+
+    /// The nearest depth recorded at a pixel (infinity if none), after [`Self::merge`].
+    pub fn nearest(&self, iu: usize, iv: usize) -> f32 {
+        self.bands[0][iv * self.width + iu]
+    }
+}
+
+/// Pass 1: records a point at sub-pixel (u, v) with depth `z` > 0 in its nearest pixel of one
+/// band's buffer (`width` pixels wide; an empty buffer ignores every point).
+#[inline]
+pub fn splat(band: &mut [f32], width: usize, u: f32, v: f32, z: f32) {
+    if !(u > -0.5 && v > -0.5) || width == 0 {
+        return;
+    }
+    let (iu, iv) = ((u + 0.5) as usize, (v + 0.5) as usize);
+    if iu < width {
+        if let Some(d) = band.get_mut(iv * width + iu) {
+            if z < *d {
+                *d = z;
+            }
+        }
     }
 }
 
@@ -64,15 +99,21 @@ mod tests {
 
     #[test]
     fn nearer_surface_hides_farther_points_but_not_itself() {
-        let mut zb = ZBuffer::new(8, 6);
-        zb.splat(3.2, 2.9, 2.0);
-        zb.splat(3.4, 3.1, 1.0);
+        let mut zb = ZBuffer::new(8, 6, 2);
+        let w = zb.width();
+        {
+            let bands = zb.bands_mut();
+            splat(&mut bands[0], w, 3.2, 2.9, 2.0);
+            splat(&mut bands[1], w, 3.4, 3.1, 1.0);
+            splat(&mut bands[1], w, -3.0, 100.0, 0.5); // outside: ignored
+            splat(&mut bands[1], w, 100.0, 1.0, 0.5);
+        }
+        zb.merge();
         assert_eq!(zb.nearest(3, 3), 1.0);
         assert!(zb.is_visible(3.1, 3.0, 1.01, 0.02));
         assert!(!zb.is_visible(3.1, 3.0, 2.0, 0.02));
         assert!(zb.is_visible(6.0, 1.0, 5.0, 0.0), "empty pixels hide nothing");
         zb.clear();
         assert!(zb.is_visible(3.1, 3.0, 2.0, 0.0));
-        zb.splat(-3.0, 100.0, 1.0); // outside: ignored
     }
 }
