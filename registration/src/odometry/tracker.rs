@@ -22,6 +22,7 @@ use crate::cloud::FusedCloud;
 const MAX_PREDICTION_GAP_S: f64 = 2.0;
 
 /// Frame-to-local-map ICP odometry.
+#[derive(Debug, Clone)]
 pub struct Odometry {
     cfg: OdometryConfig,
     preprocessor: Preprocessor,

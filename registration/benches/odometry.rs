@@ -1,0 +1,58 @@
+//! Time per 640x480 frame of the odometry alone (preprocessing, registration, integration),
+//! on the real 7-Scenes depth frames (depth only) and a simulated textured room (with the
+//! photometric term). `cargo bench -p registration --bench odometry`.
+
+#[path = "../tests/support/datasets.rs"]
+mod datasets;
+#[path = "../tests/support/scene.rs"]
+mod scene;
+
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
+use registration::odometry::{Odometry, OdometryConfig};
+use registration::FusedCloud;
+use sensors::PinholeCamera;
+
+/// Frames tracked before the measured one (to fill the local map).
+const WARM_UP: usize = 10;
+
+fn warm(cfg: OdometryConfig, clouds: &[FusedCloud]) -> Odometry {
+    let mut odo = Odometry::new(cfg).expect("valid config");
+    for c in clouds {
+        odo.track(c);
+    }
+    odo
+}
+
+fn bench(c: &mut Criterion) {
+    let mut group = c.benchmark_group("odometry_640x480");
+    group.sample_size(30);
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/7scenes_tsdf_demo");
+    match datasets::seven_scenes(std::path::Path::new(dir), WARM_UP + 1) {
+        Ok(seq) => {
+            let lut = seq.camera.undistort_lut();
+            let clouds: Vec<FusedCloud> = (0..seq.frames.len()).map(|i| seq.cloud(&lut, i).expect("readable frame")).collect();
+            let mut cfg = OdometryConfig::default();
+            cfg.loss.photometric_weight = 0.0;
+            let odo = warm(cfg, &clouds[..WARM_UP]);
+            let frame = &clouds[WARM_UP];
+            group.bench_function("7scenes_depth_only", |b| b.iter_batched(|| odo.clone(), |mut o| o.track(frame), BatchSize::LargeInput));
+        }
+        Err(e) => println!("skipping 7scenes: {e} (the shared data is absent)"),
+    }
+    let cam = PinholeCamera::ideal(640, 480, 525.0, 525.0, 319.5, 239.5);
+    let traj = scene::room_walk(60, 15.0);
+    let clouds: Vec<FusedCloud> = traj.stamps.iter().zip(&traj.world_from_rgb).take(WARM_UP + 1).map(|(s, p)| scene::Scene::room().render(&cam, p, *s)).collect();
+    let odo = {
+        let mut o = Odometry::with_start_pose(OdometryConfig::default(), traj.world_from_rgb[0]).expect("valid config");
+        for c in &clouds[..WARM_UP] {
+            o.track(c);
+        }
+        o
+    };
+    let frame = &clouds[WARM_UP];
+    group.bench_function("sim_room_photometric", |b| b.iter_batched(|| odo.clone(), |mut o| o.track(frame), BatchSize::LargeInput));
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,106 @@
+//! Evaluates the odometry on a real RGB-D sequence: ATE and RPE against its ground truth and
+//! the time per frame.
+//!
+//! `cargo run --release -p registration --example eval_odometry -- <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric]`
+
+#[path = "../tests/support/datasets.rs"]
+mod datasets;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use registration::odometry::{Odometry, OdometryConfig};
+use sensors::trajectory::evaluate;
+use sensors::Trajectory;
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().collect();
+    if args.len() < 3 {
+        eprintln!("usage: eval_odometry <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric]");
+        return ExitCode::from(2);
+    }
+    let mut frames = usize::MAX;
+    let mut out: Option<PathBuf> = None;
+    let mut geometric = false;
+    let mut it = args[3..].iter();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--frames" => frames = it.next().and_then(|s| s.parse().ok()).unwrap_or(usize::MAX),
+            "--out" => out = it.next().map(PathBuf::from),
+            "--geometric" => geometric = true,
+            other => {
+                eprintln!("unknown argument {other}");
+                return ExitCode::from(2);
+            }
+        }
+    }
+    let dir = PathBuf::from(&args[2]);
+    let seq = match args[1].as_str() {
+        "7scenes" => datasets::seven_scenes(&dir, frames),
+        "tum" => datasets::tum_cubeslam(&dir, frames),
+        other => Err(format!("unknown dataset kind {other} (7scenes or tum)")),
+    };
+    let seq = match seq {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let mut cfg = OdometryConfig::default();
+    let depth_only = seq.frames.iter().all(|f| f.1.is_none());
+    if depth_only || geometric {
+        cfg.loss.photometric_weight = 0.0;
+    }
+    if seq.name.starts_with("tum") {
+        // Keyframes 0.67 s apart: a wide first search.
+        cfg.threshold.initial_m = 0.3;
+        cfg.threshold.max_m = 0.5;
+    }
+    let lut = seq.camera.undistort_lut();
+    let start = seq.ground_truth.world_from_rgb[0];
+    let mut odo = match Odometry::with_start_pose(cfg, start) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let mut est = Trajectory::default();
+    let mut times = Vec::new();
+    let mut bad = 0;
+    for i in 0..seq.frames.len() {
+        let cloud = match seq.cloud(&lut, i) {
+            Ok(c) => c,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(1);
+            }
+        };
+        let r = odo.track(&cloud);
+        times.push(r.seconds * 1e3);
+        if !r.quality.is_good() {
+            bad += 1;
+            eprintln!("frame {i} ({}): {:?}", r.stamp, r.quality);
+        }
+        est.push(r.stamp, r.world_from_rgb);
+    }
+    if let Some(p) = &out {
+        if let Err(e) = est.save(p) {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    }
+    let mut sorted = times.clone();
+    sorted.sort_by(|a, b| a.total_cmp(b));
+    let median = sorted[sorted.len() / 2];
+    let mean = times.iter().sum::<f64>() / times.len() as f64;
+    match evaluate(&est, &seq.ground_truth, 1e-3) {
+        Some(e) => println!(
+            "{}: {} frames, {} not tracked, ATE RMSE {:.4} m (max {:.4}), RPE {:.4} m / {:.3} deg per frame, odometry {:.2} ms median, {:.2} ms mean per frame",
+            seq.name, e.matched, bad, e.ate_rmse_m, e.ate_max_m, e.rpe_trans_rmse_m, e.rpe_rot_rmse_deg, median, mean
+        ),
+        None => println!("{}: too few frames matched the ground truth", seq.name),
+    }
+    ExitCode::SUCCESS
+}

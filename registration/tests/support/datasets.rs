@@ -1,0 +1,95 @@
+//! Test/bench/example helper: the real RGB-D sequences in `shared/data`, read into fused clouds
+//! (through `rgbd::cloud_from_rgbd`) with their ground-truth trajectories.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion};
+use registration::FusedCloud;
+use sensors::{PinholeCamera, Stamp, Trajectory};
+
+#[path = "rgbd.rs"]
+mod rgbd;
+
+/// A sequence of RGB-D frames on disk with ground truth.
+pub struct Sequence {
+    /// Dataset name.
+    pub name: String,
+    /// Camera of depth and colour.
+    pub camera: PinholeCamera,
+    /// Depth PNG path, colour path (None: depth only) and stamp of each frame.
+    pub frames: Vec<(PathBuf, Option<PathBuf>, Stamp)>,
+    /// Depth units per metre.
+    pub depth_per_m: f32,
+    /// Ground truth, world_from_rgb.
+    pub ground_truth: Trajectory,
+}
+
+/// The 7-Scenes redkitchen subset (depth only: its colour is not registered to depth).
+pub fn seven_scenes(dir: &Path, max_frames: usize) -> Result<Sequence, String> {
+    let camera = PinholeCamera::ideal(640, 480, 585.0, 585.0, 320.0, 240.0);
+    let mut frames = Vec::new();
+    let mut gt = Trajectory::default();
+    for i in 0..max_frames {
+        let depth = dir.join(format!("frame-{i:06}.depth.png"));
+        let pose = dir.join(format!("frame-{i:06}.pose.txt"));
+        if !depth.exists() {
+            break;
+        }
+        let text = std::fs::read_to_string(&pose).map_err(|e| format!("{}: {e}", pose.display()))?;
+        let v: Vec<f64> = text.split_whitespace().map(|t| t.parse::<f64>()).collect::<Result<_, _>>().map_err(|e| format!("{}: {e}", pose.display()))?;
+        if v.len() < 16 {
+            return Err(format!("{}: expected 16 numbers, got {}", pose.display(), v.len()));
+        }
+        let m = Matrix4::from_row_slice(&v[..16]);
+        let r: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
+        let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&r));
+        let stamp = Stamp::from_secs(i as f64 / 30.0);
+        gt.push(stamp, Isometry3::from_parts(Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]), rot));
+        frames.push((depth, None, stamp));
+    }
+    if frames.is_empty() {
+        return Err(format!("{}: no frame-000000.depth.png", dir.display()));
+    }
+    Ok(Sequence { name: "7scenes_tsdf_demo".into(), camera, frames, depth_per_m: 1000.0, ground_truth: gt })
+}
+
+/// The TUM fr3/cabinet keyframes of cube_slam (colour registered to depth; 0.67 s apart).
+pub fn tum_cubeslam(dir: &Path, max_frames: usize) -> Result<Sequence, String> {
+    let camera = PinholeCamera::ideal(640, 480, 535.4, 539.2, 320.1, 247.6);
+    let gt_path = dir.join("truth_cam_poses.txt");
+    let gt = Trajectory::load(&gt_path).map_err(|e| e.to_string())?;
+    let mut frames = Vec::new();
+    let mut truth = Trajectory::default();
+    for (i, (s, p)) in gt.stamps.iter().zip(&gt.world_from_rgb).enumerate().take(max_frames) {
+        let depth = dir.join(format!("depth/{i:04}_depth_raw.png"));
+        let rgb = dir.join(format!("rgb/{i:04}_rgb_raw.jpg"));
+        if !depth.exists() {
+            return Err(format!("{} is missing", depth.display()));
+        }
+        frames.push((depth, Some(rgb), *s));
+        truth.push(*s, *p);
+    }
+    Ok(Sequence { name: "tum_fr3_cabinet_cubeslam".into(), camera, frames, depth_per_m: 5000.0, ground_truth: truth })
+}
+
+impl Sequence {
+    /// Loads frame `i` as a fused cloud.
+    pub fn cloud(&self, lut: &sensors::UndistortLut, i: usize) -> Result<FusedCloud, String> {
+        let (dpath, cpath, stamp) = &self.frames[i];
+        let d = image::open(dpath).map_err(|e| format!("{}: {e}", dpath.display()))?.into_luma16();
+        if d.width() != self.camera.width || d.height() != self.camera.height {
+            return Err(format!("{}: {}x{} is not the camera's size", dpath.display(), d.width(), d.height()));
+        }
+        let depth: Vec<f32> = d.as_raw().iter().map(|&v| v as f32 / self.depth_per_m).collect();
+        let rgb: Option<Vec<[u8; 3]>> = match cpath {
+            Some(c) => {
+                let img = image::open(c).map_err(|e| format!("{}: {e}", c.display()))?.into_rgb8();
+                Some(img.pixels().map(|p| p.0).collect())
+            }
+            None => None,
+        };
+        Ok(rgbd::cloud_from_rgbd(lut, &depth, rgb.as_deref(), *stamp))
+    }
+}
