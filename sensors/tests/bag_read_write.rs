@@ -275,11 +275,11 @@ fn our_cdr_is_byte_identical_to_the_python_tooling() {
 }
 
 /// Writes the frames with the mcap crate directly, with the given chunk compression.
-fn write_with_compression(path: &Path, msgs: &[SensorMessage], compression: Option<mcap::Compression>) {
+fn write_with_compression(path: &Path, msgs: &[SensorMessage], compression: Option<mcap::Compression>, chunked: bool) {
     use sensors::log::image_codec::{encode_color, encode_depth, encode_thermal, encode_uv};
     use sensors::log::ros_msgs::image_schema;
     let file = std::io::BufWriter::new(std::fs::File::create(path).expect("create"));
-    let mut w = mcap::WriteOptions::new().profile("ros2").compression(compression).chunk_size(Some(20_000)).create(file).expect("writer");
+    let mut w = mcap::WriteOptions::new().profile("ros2").compression(compression).chunk_size(Some(20_000)).use_chunks(chunked).create(file).expect("writer");
     let schema = w.add_schema("sensor_msgs/msg/Image", "ros2msg", image_schema().as_bytes()).expect("schema");
     let t = Topics::default();
     let mut ids = std::collections::HashMap::new();
@@ -299,12 +299,14 @@ fn write_with_compression(path: &Path, msgs: &[SensorMessage], compression: Opti
 }
 
 #[test]
-fn lz4_and_uncompressed_chunks_read() {
+fn lz4_uncompressed_and_unchunked_bags_read() {
     let dir = tempfile::tempdir().expect("tempdir");
     let msgs = frames(12);
-    for (name, c) in [("lz4", Some(mcap::Compression::Lz4)), ("none", None), ("zstd", Some(mcap::Compression::Zstd))] {
+    for (name, c, chunked) in
+        [("lz4", Some(mcap::Compression::Lz4), true), ("none", None, true), ("zstd", Some(mcap::Compression::Zstd), true), ("unchunked", None, false)]
+    {
         let path = dir.path().join(format!("{name}.mcap"));
-        write_with_compression(&path, &msgs, c);
+        write_with_compression(&path, &msgs, c, chunked);
         let (got, src) = read_all(&path);
         assert!(!src.is_partial(), "{name}: {:?}", src.damage());
         assert_eq!(got, sorted(&msgs), "{name}");
