@@ -1,10 +1,114 @@
-//! `spectramap odometry` (placeholder until its issue lands; it refuses to run rather than pretend).
+//! `spectramap odometry`: track a log with the ICP odometry (fuse each RGB-D frame, register it
+//! against the local map) and write the trajectory in TUM format; with `--gt`, score it.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use registration::fusion::Fuser;
+use registration::odometry::Odometry;
+use registration::FusedCloud;
+use sensors::sync::Synchronizer;
+use sensors::trajectory::evaluate;
+use sensors::{Rig, Trajectory};
+
+use crate::config::SpectramapConfig;
+use crate::exit;
+
+/// Largest stamp difference between an estimated and a ground-truth pose that pairs them, seconds.
+const GT_MATCH_TOL_S: f64 = 0.02;
 
 /// Arguments of `spectramap odometry`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+#[command(after_help = "Example:\n  spectramap odometry out/sim/log.mcap --rig out/sim/gt/rig.json --out traj.tum \\\n      --gt out/sim/gt/groundtruth.tum\n\nA depth-only log (no thermal/UV topics) works the same; for the TUM bag, remap the topics\nin a config file ([topics] rgb = \"/camera/rgb/image_color\", depth = \"/camera/depth_registered/image_raw\").")]
+pub struct Args {
+    /// The log: a ROS 2 bag (.mcap) or a dataset folder.
+    pub log: PathBuf,
+    /// The rig file (JSON).
+    #[arg(long)]
+    pub rig: PathBuf,
+    /// Where to write the trajectory (TUM: stamp tx ty tz qx qy qz qw, world_from_rgb, one line
+    /// per RGB-D frame). Written atomically.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Configuration (spectramap.toml); its [topics], [sync], [fusion] and [odometry] sections are used.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Ground-truth trajectory (TUM): prints ATE RMSE (rigid Umeyama alignment, no scale) and RPE.
+    #[arg(long)]
+    pub gt: Option<PathBuf>,
+}
 
 /// Runs `spectramap odometry`.
-pub fn run(_args: Args, _quiet: bool) -> anyhow::Result<u8> {
-    anyhow::bail!("`spectramap odometry` is not implemented in this build yet")
+pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
+    let rig = Rig::load(&args.rig)?;
+    let config = match &args.config {
+        Some(p) => SpectramapConfig::load(p)?,
+        None => SpectramapConfig::default(),
+    };
+    let gt = args.gt.as_deref().map(Trajectory::load).transpose()?;
+    let source = sensors::log::open_source(&args.log, &config.topics, rig.thermal_kelvin_per_count)
+        .with_context(|| format!("cannot open the log {}", args.log.display()))?;
+    let mut sync = Synchronizer::new(source, config.sync.clone()).with_topics(&config.topics);
+    let mut fuser = Fuser::new(&rig, &config.fusion)?;
+    let mut odometry = Odometry::new(config.odometry.clone())?;
+    let mut cloud = FusedCloud::default();
+    let mut traj = Trajectory::default();
+    let (mut frames, mut good, mut degenerate, mut skipped) = (0usize, 0usize, 0usize, 0usize);
+    let mut track_s = Vec::new();
+    let t0 = Instant::now();
+    for frame in sync.by_ref() {
+        if let Err(e) = fuser.fuse((&frame).into(), None, &mut cloud) {
+            // A frame that cannot be fused (e.g. its size disagrees with the rig) gets no pose.
+            if skipped == 0 {
+                tracing::warn!("frame {} at {}: {e}; such frames are skipped", frame.index, frame.rgbd.stamp());
+            }
+            skipped += 1;
+            continue;
+        }
+        let r = odometry.track(&cloud);
+        frames += 1;
+        track_s.push(r.seconds);
+        if r.quality.is_good() {
+            good += 1;
+        } else {
+            tracing::info!("frame {} at {}: not integrated ({:?})", frame.index, r.stamp, r.quality);
+        }
+        if r.icp.as_ref().is_some_and(|i| i.degenerate_directions.iter().any(|d| !d.constrained_by_appearance)) {
+            degenerate += 1;
+        }
+        traj.push(r.stamp, r.world_from_rgb);
+    }
+    if frames == 0 {
+        anyhow::bail!("{}: no RGB-D frame could be tracked ({skipped} skipped)", args.log.display());
+    }
+    traj.save(&args.out).with_context(|| format!("writing the trajectory {}", args.out.display()))?;
+    track_s.sort_by(|a, b| a.total_cmp(b));
+    let median_ms = 1e3 * track_s[track_s.len() / 2];
+    if !quiet {
+        for w in sync.warnings() {
+            eprintln!("warning: {w}");
+        }
+    }
+    println!(
+        "wrote {}: {frames} frames ({good} tracked, {skipped} skipped, {degenerate} geometrically degenerate and not held by appearance), odometry {median_ms:.1} ms per frame (median), {:.1} s total",
+        args.out.display(),
+        t0.elapsed().as_secs_f64()
+    );
+    for l in odometry.losses() {
+        match l.recovered {
+            Some(r) => println!("tracking lost at {} for {} frames (last failed {}), recovered at {r}", l.start, l.frames, l.last_failed),
+            None => println!("tracking lost at {} for {} frames, not recovered by the end", l.start, l.frames),
+        }
+    }
+    if let Some(gt) = &gt {
+        match evaluate(&traj, gt, GT_MATCH_TOL_S) {
+            Some(e) => println!(
+                "ATE RMSE {:.4} m (max {:.4} m) over {} poses; RPE {:.4} m, {:.3} deg per frame",
+                e.ate_rmse_m, e.ate_max_m, e.matched, e.rpe_trans_rmse_m, e.rpe_rot_rmse_deg
+            ),
+            None => println!("ATE not available: fewer than 3 poses matched the ground truth within {GT_MATCH_TOL_S} s"),
+        }
+    }
+    Ok(if sync.is_partial() { exit::PARTIAL } else { exit::OK })
 }
