@@ -1,7 +1,7 @@
 //! Evaluates the odometry on a real RGB-D sequence: ATE and RPE against its ground truth and
 //! the time per frame.
 //!
-//! `cargo run --release -p registration --example eval_odometry -- <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric]`
+//! `cargo run --release -p registration --example eval_odometry -- <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse]`
 
 #[path = "../tests/support/datasets.rs"]
 mod datasets;
@@ -16,18 +16,22 @@ use sensors::Trajectory;
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 3 {
-        eprintln!("usage: eval_odometry <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric]");
+        eprintln!("usage: eval_odometry <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse]");
         return ExitCode::from(2);
     }
     let mut frames = usize::MAX;
     let mut out: Option<PathBuf> = None;
     let mut geometric = false;
+    let mut verbose = false;
+    let mut no_coarse = false;
     let mut it = args[3..].iter();
     while let Some(a) = it.next() {
         match a.as_str() {
             "--frames" => frames = it.next().and_then(|s| s.parse().ok()).unwrap_or(usize::MAX),
             "--out" => out = it.next().map(PathBuf::from),
             "--geometric" => geometric = true,
+            "--verbose" => verbose = true,
+            "--no-coarse" => no_coarse = true,
             other => {
                 eprintln!("unknown argument {other}");
                 return ExitCode::from(2);
@@ -51,6 +55,9 @@ fn main() -> ExitCode {
     let depth_only = seq.frames.iter().all(|f| f.1.is_none());
     if depth_only || geometric {
         cfg.loss.photometric_weight = 0.0;
+    }
+    if no_coarse {
+        cfg.convergence.coarse_iterations = 0;
     }
     if seq.name.starts_with("tum") {
         // Keyframes 0.67 s apart: a wide first search.
@@ -79,6 +86,12 @@ fn main() -> ExitCode {
         };
         let r = odo.track(&cloud);
         times.push(r.seconds * 1e3);
+        if verbose {
+            let gt = seq.ground_truth.world_from_rgb[i];
+            let err = (start.inverse() * r.world_from_rgb).translation.vector - (start.inverse() * gt).translation.vector;
+            let icp = r.icp.as_ref().map(|x| format!("fitness {:.3} rmse {:.4} it {} thr {:.3} pts {} degenerate {}", x.fitness, x.inlier_rmse, x.iterations, x.threshold_m, x.points, x.degenerate_directions.len()));
+            println!("{i} {:?} {} err {:.4} m {:.1} ms", r.quality, icp.unwrap_or_default(), err.norm(), r.seconds * 1e3);
+        }
         if !r.quality.is_good() {
             bad += 1;
             eprintln!("frame {i} ({}): {:?}", r.stamp, r.quality);

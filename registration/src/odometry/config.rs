@@ -185,17 +185,17 @@ impl Default for LossParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ConvergenceCriteria {
-    /// Most iterations of the coarse stage (default 10; 0 skips the coarse stage).
+    /// Most iterations of the coarse stage (default 8; 0 skips the coarse stage).
     pub coarse_iterations: usize,
-    /// Most iterations of the fine stage (default 20).
+    /// Most iterations of the fine stage (default 15).
     pub fine_iterations: usize,
-    /// Stop when the update is below this, metres + radians (default 1e-4).
+    /// Stop when the update is below this, metres + radians (default 2e-4).
     pub min_update: f64,
 }
 
 impl Default for ConvergenceCriteria {
     fn default() -> Self {
-        ConvergenceCriteria { coarse_iterations: 10, fine_iterations: 20, min_update: 1e-4 }
+        ConvergenceCriteria { coarse_iterations: 8, fine_iterations: 15, min_update: 2e-4 }
     }
 }
 
@@ -205,7 +205,7 @@ impl Default for ConvergenceCriteria {
 pub struct TrackingConfig {
     /// Fewest registration points for a frame to be tracked (default 100).
     pub min_points: usize,
-    /// Least fraction of registration points with a correspondence for a good frame (default 0.3).
+    /// Least fraction of registration points with a correspondence for a good frame (default 0.5).
     pub min_fitness: f64,
     /// Largest inlier point-to-plane RMSE of a good frame, metres (default 0.03).
     pub max_inlier_rmse_m: f64,
@@ -216,7 +216,7 @@ pub struct TrackingConfig {
 
 impl Default for TrackingConfig {
     fn default() -> Self {
-        TrackingConfig { min_points: 100, min_fitness: 0.3, max_inlier_rmse_m: 0.03, degeneracy_ratio: 0.02 }
+        TrackingConfig { min_points: 100, min_fitness: 0.5, max_inlier_rmse_m: 0.03, degeneracy_ratio: 0.02 }
     }
 }
 

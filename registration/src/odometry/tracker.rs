@@ -27,6 +27,8 @@ pub struct Odometry {
     cfg: OdometryConfig,
     preprocessor: Preprocessor,
     map: LocalMap,
+    /// The same map on a coarser voxel grid, for the coarse stage's wider reach.
+    coarse_map: LocalMap,
     threshold: AdaptiveThreshold,
     start: Isometry3<f64>,
     /// Last two trusted poses with their stamps (newest last).
@@ -47,6 +49,7 @@ impl Odometry {
         Ok(Odometry {
             preprocessor: Preprocessor::new(cfg.preprocess.clone(), cfg.local_map.voxel_size_m, cfg.loss.photometric_weight > 0.0 || cfg.loss.thermal_weight > 0.0),
             map: LocalMap::new(cfg.local_map.clone()),
+            coarse_map: LocalMap::new(coarse_map_config(&cfg)),
             threshold: AdaptiveThreshold::new(cfg.threshold.clone()),
             start: world_from_rgb,
             trusted: Vec::with_capacity(2),
@@ -115,6 +118,7 @@ impl Odometry {
 
     fn accept(&mut self, stamp: Stamp, pose: Isometry3<f64>, frame: &Preprocessed, quality: FrameQuality, result: &mut TrackResult) {
         self.map.integrate(&frame.map_points, &pose);
+        self.coarse_map.integrate(&frame.register_points, &pose);
         if self.trusted.len() == 2 {
             self.trusted.remove(0);
         }
@@ -174,25 +178,24 @@ impl Odometry {
             let (t, r) = (l.prior_translation_weight, l.prior_rotation_weight);
             MotionPrior { predicted, information: Vector6::new(t, t, t, r, r, r) }
         });
-        let vs = self.map.voxel_size() as f64;
         let crit = &self.cfg.convergence;
         let mut pose = predicted;
         let mut iterations = 0;
-        // Coarse stage: fewer points, twice the threshold, a wider voxel neighbourhood.
-        if crit.coarse_iterations > 0 && !frame.coarse_points.is_empty() {
+        // Coarse stage: fewer points against the coarse map, twice the threshold, so that the
+        // 27-neighbourhood reaches further.
+        if crit.coarse_iterations > 0 && !frame.coarse_points.is_empty() && !self.coarse_map.is_empty() {
             let thr = (2.0 * threshold).min(self.cfg.threshold.max_m.max(threshold));
-            let radius = ((thr / vs).ceil() as i32).clamp(1, 3);
             let p2p = PointToPlane { kernel: Kernel::new(l.geometric_kernel, geometric_scale(thr)) };
             let terms = residual_set(&p2p, &photometric, &thermal);
-            let gn = GaussNewton { map: &self.map, residuals: &terms, prior, min_update: crit.min_update };
-            let a = gn.align(&frame.coarse_points, pose, thr, radius, crit.coarse_iterations);
+            let gn = GaussNewton { map: &self.coarse_map, residuals: &terms, prior, min_update: crit.min_update };
+            let a = gn.align(&frame.coarse_points, pose, thr, 1, crit.coarse_iterations);
             iterations += a.iterations;
             if a.correspondences >= 6 {
                 pose = a.world_from_rgb;
             }
         }
-        // Fine stage.
-        let radius = ((threshold / vs).ceil() as i32).clamp(1, 2);
+        // Fine stage: the 27-neighbourhood of the fine map.
+        let radius = 1;
         let p2p = PointToPlane { kernel: Kernel::new(l.geometric_kernel, geometric_scale(threshold)) };
         let terms = residual_set(&p2p, &photometric, &thermal);
         let gn = GaussNewton { map: &self.map, residuals: &terms, prior, min_update: crit.min_update };
@@ -215,6 +218,13 @@ impl Odometry {
             points: a.points,
         }
     }
+}
+
+/// The coarse map: voxels `coarse_voxel_factor` times the fine ones, otherwise the same.
+fn coarse_map_config(cfg: &OdometryConfig) -> super::config::LocalMapConfig {
+    let mut c = cfg.local_map.clone();
+    c.voxel_size_m *= cfg.preprocess.coarse_voxel_factor;
+    c
 }
 
 /// The active residual terms: point-to-plane always, photometric and thermal when weighted.

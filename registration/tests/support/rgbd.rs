@@ -9,6 +9,8 @@ use sensors::{Stamp, UndistortLut};
 
 /// Largest relative depth difference between neighbours used for a normal.
 const NORMAL_MAX_JUMP: f32 = 0.05;
+/// Pixel offset of the central differences giving a normal (wide enough to see past Kinect depth quantisation).
+const NORMAL_STEP: usize = 3;
 
 /// `depth` in metres (0 or NaN invalid) and `rgb`, row-major on the LUT's grid, to a fused cloud.
 pub fn cloud_from_rgbd(lut: &UndistortLut, depth: &[f32], rgb: Option<&[[u8; 3]]>, stamp: Stamp) -> FusedCloud {
@@ -33,11 +35,12 @@ pub fn cloud_from_rgbd(lut: &UndistortLut, depth: &[f32], rgb: Option<&[[u8; 3]]
         p[2].is_finite().then_some(p)
     };
     let mut normals = vec![[f32::NAN; 3]; w * h];
-    for v in 1..h.saturating_sub(1) {
-        for u in 1..w.saturating_sub(1) {
+    let k = NORMAL_STEP;
+    for v in k..h.saturating_sub(k) {
+        for u in k..w.saturating_sub(k) {
             let Some(p) = at(&c, u, v) else { continue };
-            let (Some(a), Some(b), Some(d), Some(e)) = (at(&c, u + 1, v), at(&c, u - 1, v), at(&c, u, v + 1), at(&c, u, v - 1)) else { continue };
-            if [a, b, d, e].iter().any(|q| (q[2] - p[2]).abs() > NORMAL_MAX_JUMP * p[2]) {
+            let (Some(a), Some(b), Some(d), Some(e)) = (at(&c, u + k, v), at(&c, u - k, v), at(&c, u, v + k), at(&c, u, v - k)) else { continue };
+            if [a, b, d, e].iter().any(|q| (q[2] - p[2]).abs() > NORMAL_MAX_JUMP * p[2] * k as f32) {
                 continue;
             }
             let du = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
