@@ -1,0 +1,102 @@
+//! Voxel map figures (docs/performance.md, "Voxel map"):
+//! integration of one 640x480 (307,200-point) fused frame; save and load of a 1 M-voxel map;
+//! one query over 1 M voxels; and bytes per occupied voxel (printed, not timed).
+//!
+//! `cargo bench -p maps --bench map`
+
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use maps::{file, query, Integrator, MapConfig, QueryConfig, VoxelMap};
+use registration::{flags, FusedCloud};
+use sensors::Stamp;
+
+/// A 1000 x 1000-point cloud laying one point in each voxel of a 10 m x 10 m floor (1 M voxels),
+/// with 1 % of it UV-highlighted (20 cm squares) and 1 % warm.
+fn floor_grid(stamp: f64, highlight: bool) -> FusedCloud {
+    let n = 1000u32;
+    let mut c = FusedCloud::new(n, n);
+    c.stamp = Stamp::from_secs(stamp);
+    for j in 0..n {
+        for i in 0..n {
+            let k = (j * n + i) as usize;
+            let (x, z) = (-5.0 + (i as f32 + 0.5) * 0.01, 0.5 + (j as f32 + 0.5) * 0.01);
+            c.position[k] = [x, 1.005, z];
+            c.normal[k] = [0.0, -1.0, 0.0];
+            c.rgb[k] = [(i % 256) as u8, (j % 256) as u8, 100];
+            let stain = (i / 20) % 10 == 0 && (j / 20) % 10 == 0 && (i % 20) < 20 && ((i / 20) * 7 + (j / 20)) % 10 == 0;
+            let warm = (i / 20) % 10 == 5 && (j / 20) % 10 == 5;
+            c.temperature[k] = if warm { 304.0 } else { 295.0 + ((i * 7 + j * 3) % 10) as f32 * 0.01 };
+            c.uv[k] = if stain { 800.0 } else { 100.0 };
+            c.uv_score[k] = if stain { 0.9 } else { 0.1 };
+            let mut f = flags::VALID_DEPTH | flags::HAS_NORMAL | flags::SEEN_THERMAL | flags::SEEN_UV;
+            if warm {
+                f |= flags::HOT;
+            }
+            if stain && highlight {
+                f |= flags::UV_HIGHLIGHT;
+            }
+            c.flags[k] = f;
+        }
+    }
+    c
+}
+
+fn million_voxel_map() -> VoxelMap {
+    let cfg = MapConfig { max_depth_m: 20.0, ..MapConfig::default() };
+    let mut map = VoxelMap::new(cfg).expect("config");
+    let mut integ = Integrator::new();
+    let id = nalgebra::Isometry3::identity();
+    for k in 0..4 {
+        integ.integrate(&mut map, &floor_grid(k as f64, true), &id).expect("integrate");
+    }
+    map
+}
+
+fn bench_integrate(c: &mut Criterion) {
+    let scene = common::Scene::floor();
+    let poses = common::ring_poses(8, 0.8);
+    let mut map = VoxelMap::new(MapConfig::default()).expect("config");
+    let mut integ = Integrator::new();
+    let clouds: Vec<FusedCloud> = poses.iter().enumerate().map(|(k, p)| common::render(&scene, p, 640, 480, 525.0, Stamp::from_secs(k as f64 * 0.1), true)).collect();
+    for (cl, p) in clouds.iter().zip(&poses) {
+        integ.integrate(&mut map, cl, p).expect("integrate");
+    }
+    let valid = clouds[0].valid_count();
+    eprintln!("integration frame: {} points ({} with depth); warm map {} voxels, {:.1} bytes/voxel", clouds[0].len(), valid, map.len(), map.memory_bytes() as f64 / map.len() as f64);
+    let mut k = 0usize;
+    c.bench_function("integrate_frame_640x480", |b| {
+        b.iter(|| {
+            k = (k + 1) % clouds.len();
+            black_box(integ.integrate(&mut map, &clouds[k], &poses[k]).expect("integrate"))
+        })
+    });
+}
+
+fn bench_file_and_queries(c: &mut Criterion) {
+    let map = million_voxel_map();
+    eprintln!("1M map: {} voxels in {} blocks, {:.2} bytes/voxel in memory", map.len(), map.block_count(), map.memory_bytes() as f64 / map.len() as f64);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("million.smap");
+    file::save(&map, &path).expect("save");
+    eprintln!("1M map file: {} bytes", std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0));
+    let mut g = c.benchmark_group("map_1m");
+    g.sample_size(10).measurement_time(Duration::from_secs(8));
+    g.bench_function("save", |b| b.iter(|| file::save(black_box(&map), &path).expect("save")));
+    g.bench_function("load", |b| b.iter(|| black_box(file::load(&path).expect("load"))));
+    let q = QueryConfig::default();
+    let n = query::contaminated(&map, &q).len();
+    let h = query::heat(&map, &q).len();
+    eprintln!("1M map: {n} contaminated regions, {h} heat traces");
+    g.bench_function("query_contaminated", |b| b.iter(|| black_box(query::contaminated(&map, &q))));
+    g.bench_function("query_heat", |b| b.iter(|| black_box(query::heat(&map, &q))));
+    g.bench_function("query_coverage", |b| b.iter(|| black_box(query::coverage(&map, &q))));
+    g.finish();
+}
+
+criterion_group!(benches, bench_integrate, bench_file_and_queries);
+criterion_main!(benches);
