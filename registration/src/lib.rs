@@ -6,6 +6,7 @@
 
 pub mod cloud;
 pub mod fusion;
+pub mod odometry;
 pub mod ply;
 
 pub use cloud::{flags, FusedCloud};

@@ -273,3 +273,67 @@ fn our_cdr_is_byte_identical_to_the_python_tooling() {
     }
     assert_eq!((images, infos), (116, 58));
 }
+
+/// Writes the frames with the mcap crate directly, with the given chunk compression.
+fn write_with_compression(path: &Path, msgs: &[SensorMessage], compression: Option<mcap::Compression>) {
+    use sensors::log::image_codec::{encode_color, encode_depth, encode_thermal, encode_uv};
+    use sensors::log::ros_msgs::image_schema;
+    let file = std::io::BufWriter::new(std::fs::File::create(path).expect("create"));
+    let mut w = mcap::WriteOptions::new().profile("ros2").compression(compression).chunk_size(Some(20_000)).create(file).expect("writer");
+    let schema = w.add_schema("sensor_msgs/msg/Image", "ros2msg", image_schema().as_bytes()).expect("schema");
+    let t = Topics::default();
+    let mut ids = std::collections::HashMap::new();
+    for (i, m) in msgs.iter().enumerate() {
+        let (topic, img) = match m {
+            SensorMessage::Color(f) => (&t.color, encode_color(f, "rgb_optical_frame")),
+            SensorMessage::Depth(f) => (&t.depth, encode_depth(f, "rgb_optical_frame")),
+            SensorMessage::Thermal(f) => (&t.thermal, encode_thermal(f, "thermal_optical_frame", 0.01)),
+            SensorMessage::Uv(f) => (&t.uv, encode_uv(f, "uv_optical_frame")),
+        };
+        let id = *ids.entry(topic.clone()).or_insert_with(|| w.add_channel(schema, topic, "cdr", &Default::default()).expect("channel"));
+        let time = m.stamp().0 as u64;
+        let header = mcap::records::MessageHeader { channel_id: id, sequence: i as u32, log_time: time, publish_time: time };
+        w.write_to_known_channel(&header, &img.encode()).expect("write");
+    }
+    w.finish().expect("finish");
+}
+
+#[test]
+fn lz4_and_uncompressed_chunks_read() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let msgs = frames(12);
+    for (name, c) in [("lz4", Some(mcap::Compression::Lz4)), ("none", None), ("zstd", Some(mcap::Compression::Zstd))] {
+        let path = dir.path().join(format!("{name}.mcap"));
+        write_with_compression(&path, &msgs, c);
+        let (got, src) = read_all(&path);
+        assert!(!src.is_partial(), "{name}: {:?}", src.damage());
+        assert_eq!(got, sorted(&msgs), "{name}");
+        // The same without the summary: the linear scan.
+        let bytes = std::fs::read(&path).expect("read");
+        let cut = dir.path().join(format!("{name}-cut.mcap"));
+        std::fs::write(&cut, &bytes[..bytes.len() - 1]).expect("write");
+        let (got, src) = read_all(&cut);
+        assert!(!src.raw().is_indexed());
+        assert_eq!(got, sorted(&msgs), "{name} linear");
+    }
+}
+
+#[test]
+fn images_disagreeing_with_their_camera_info_are_errors_and_the_stream_goes_on() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("sizes.mcap");
+    let mut w = BagWriter::create(&path, &Topics::default(), 0.01).expect("create");
+    let t = 1_700_000_000_000_000_000i64;
+    w.write_camera_info(Spectrum::Thermal, &PinholeCamera::ideal(160, 120, 150.0, 150.0, 80.0, 60.0), Stamp(t)).expect("info");
+    for (i, (wd, ht)) in [(160u32, 120u32), (80, 60), (160, 120)].into_iter().enumerate() {
+        let f = ThermalFrame { stamp: Stamp(t + 1 + i as i64), kelvin: Image::filled(wd, ht, 300.0) };
+        w.write(&SensorMessage::Thermal(f)).expect("write");
+    }
+    w.finish().expect("finish");
+    let mut src = BagSource::open(&path, &Topics::default(), 0.01).expect("open");
+    let results: Vec<_> = std::iter::from_fn(|| src.next_message()).collect();
+    assert_eq!(results.len(), 3);
+    assert!(results[0].is_ok() && results[2].is_ok());
+    let e = results[1].as_ref().expect_err("80x60 against 160x120").to_string();
+    assert!(e.contains("/thermal/image_raw @ 1700000000.000000") && e.contains("80x60") && e.contains("160x120"), "{e}");
+}
