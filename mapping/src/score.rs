@@ -73,6 +73,20 @@ impl RegionBox {
         })
     }
 
+    /// The region moved by a rigid transform (its box grown to hold the moved corners).
+    pub fn transformed(&self, t: &nalgebra::Isometry3<f64>) -> Self {
+        let (lo, hi) = (self.bbox_min, self.bbox_max);
+        let mut bmin = Vector3::repeat(f64::INFINITY);
+        let mut bmax = Vector3::repeat(f64::NEG_INFINITY);
+        for k in 0..8 {
+            let c = Vector3::new(if k & 1 == 0 { lo.x } else { hi.x }, if k & 2 == 0 { lo.y } else { hi.y }, if k & 4 == 0 { lo.z } else { hi.z });
+            let m = t.transform_point(&c.into()).coords;
+            bmin = bmin.inf(&m);
+            bmax = bmax.sup(&m);
+        }
+        RegionBox { kind: self.kind.clone(), centroid: t.transform_point(&self.centroid.into()).coords, area_m2: self.area_m2, bbox_min: bmin, bbox_max: bmax }
+    }
+
     fn near(&self, p: &Vector3<f64>) -> bool {
         (0..3).all(|i| p[i] >= self.bbox_min[i] - MATCH_MARGIN_M && p[i] <= self.bbox_max[i] + MATCH_MARGIN_M)
     }

@@ -108,19 +108,33 @@ pub struct TrajectoryError {
     pub rpe_rot_rmse_deg: f64,
 }
 
-/// Compares `est` with `gt`, matching stamps within `tol_s` seconds; `None` with fewer than 3 matches.
-pub fn evaluate(est: &Trajectory, gt: &Trajectory, tol_s: f64) -> Option<TrajectoryError> {
-    let pairs: Vec<(Isometry3<f64>, Isometry3<f64>)> = est
-        .stamps
-        .iter()
-        .zip(&est.world_from_rgb)
-        .filter_map(|(s, e)| gt.nearest(*s, tol_s).map(|(_, g)| (*e, *g)))
-        .collect();
+/// Poses of `est` and `gt` matched by stamp within `tol_s` seconds.
+fn matched(est: &Trajectory, gt: &Trajectory, tol_s: f64) -> Vec<(Isometry3<f64>, Isometry3<f64>)> {
+    est.stamps.iter().zip(&est.world_from_rgb).filter_map(|(s, e)| gt.nearest(*s, tol_s).map(|(_, g)| (*e, *g))).collect()
+}
+
+fn positions(pairs: &[(Isometry3<f64>, Isometry3<f64>)]) -> (Vec<Point3<f64>>, Vec<Point3<f64>>) {
+    pairs.iter().map(|(e, g)| (Point3::from(e.translation.vector), Point3::from(g.translation.vector))).unzip()
+}
+
+/// The rigid transform `gt_world_from_est_world` that best aligns `est` with `gt` (Umeyama over
+/// positions matched within `tol_s` seconds); `None` with fewer than 3 matches.
+pub fn alignment(est: &Trajectory, gt: &Trajectory, tol_s: f64) -> Option<Isometry3<f64>> {
+    let pairs = matched(est, gt, tol_s);
     if pairs.len() < 3 {
         return None;
     }
-    let a: Vec<Point3<f64>> = pairs.iter().map(|(e, _)| Point3::from(e.translation.vector)).collect();
-    let b: Vec<Point3<f64>> = pairs.iter().map(|(_, g)| Point3::from(g.translation.vector)).collect();
+    let (a, b) = positions(&pairs);
+    Some(umeyama_rigid(&a, &b))
+}
+
+/// Compares `est` with `gt`, matching stamps within `tol_s` seconds; `None` with fewer than 3 matches.
+pub fn evaluate(est: &Trajectory, gt: &Trajectory, tol_s: f64) -> Option<TrajectoryError> {
+    let pairs = matched(est, gt, tol_s);
+    if pairs.len() < 3 {
+        return None;
+    }
+    let (a, b) = positions(&pairs);
     let gt_from_est = umeyama_rigid(&a, &b);
     let errs: Vec<f64> = a.iter().zip(&b).map(|(p, q)| (gt_from_est * p - q).norm()).collect();
     let ate_rmse_m = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt();

@@ -124,7 +124,14 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
     let mut regions = maps::query::contaminated(&map, &config.query);
     regions.extend(maps::query::heat(&map, &config.query));
     let coverage = maps::query::coverage(&map, &config.query);
-    let found: Vec<RegionBox> = regions.iter().filter_map(|r| serde_json::to_value(r).ok()).filter_map(|v| RegionBox::from_json(&v)).collect();
+    // The map's world is the first camera frame; the truth's is the room's: align by the trajectories.
+    let gt_from_map = sensors::trajectory::alignment(&traj, &gt_traj, 0.005).unwrap_or_else(nalgebra::Isometry3::identity);
+    let found: Vec<RegionBox> = regions
+        .iter()
+        .filter_map(|r| serde_json::to_value(r).ok())
+        .filter_map(|v| RegionBox::from_json(&v))
+        .map(|r| r.transformed(&gt_from_map))
+        .collect();
     let truth_json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(sim_dir.join("gt/regions.json"))?)?;
     let truth: Vec<RegionBox> = truth_json["regions"].as_array().into_iter().flatten().filter_map(RegionBox::from_json).collect();
     let scores = [score_regions("uv", &truth, &found), score_regions("heat", &truth, &found)];
