@@ -98,7 +98,9 @@ pub fn regions(scene: &Scene) -> Vec<GroundTruthRegion> {
                 let start = on_plane + d.normal * 0.05;
                 if let Some(hit) = scene.cast(&start, &-d.normal, 0.1) {
                     if d.plane_coords(&hit.point, &hit.normal).is_some() {
-                        acc.add(&hit.point);
+                        // On flat surfaces keep the exact analytic point (the f32 cast is ~1e-7 m off).
+                        let p = if (hit.point - on_plane).norm() < 1e-4 { on_plane } else { hit.point };
+                        acc.add(&p);
                     }
                 }
             }

@@ -123,6 +123,11 @@ impl std::fmt::Debug for Simulator {
     }
 }
 
+/// The stamp `t` seconds after `start` seconds since the epoch, exact to the nanosecond.
+fn stamp_at(start: f64, t: f64) -> Stamp {
+    Stamp(Stamp::from_secs(start).0 + (t * 1e9).round() as i64)
+}
+
 fn clock(start: f64, offset: f64, hz: f64, end: f64) -> Vec<Stamp> {
     let mut v = Vec::new();
     let mut k = 0usize;
@@ -131,7 +136,7 @@ fn clock(start: f64, offset: f64, hz: f64, end: f64) -> Vec<Stamp> {
         if t > end {
             break;
         }
-        v.push(Stamp::from_secs(start + t));
+        v.push(stamp_at(start, t));
         k += 1;
     }
     v
@@ -158,7 +163,7 @@ impl Simulator {
         let log_s = cfg.frames.saturating_sub(1) as f64 / cfg.rgbd_hz;
         let walk_s = if cfg.walk_duration_s > 0.0 { cfg.walk_duration_s } else { (log_s + 1.0 / cfg.rgbd_hz).max(8.0) };
         let walk = Walk::new(&scene, walk_s, cfg.seed, &cfg.walk);
-        let rgbd_stamps: Vec<Stamp> = (0..cfg.frames).map(|i| Stamp::from_secs(cfg.start_secs + i as f64 / cfg.rgbd_hz)).collect();
+        let rgbd_stamps: Vec<Stamp> = (0..cfg.frames).map(|i| stamp_at(cfg.start_secs, i as f64 / cfg.rgbd_hz)).collect();
         let (thermal_stamps, uv_stamps) = if cfg.frames == 0 {
             (Vec::new(), Vec::new())
         } else {
@@ -201,7 +206,7 @@ impl Simulator {
 
     /// Simulation time of a stamp, seconds since the first RGB-D frame.
     pub fn sim_time(&self, stamp: Stamp) -> f64 {
-        stamp.secs() - self.cfg.start_secs
+        stamp.secs_since(Stamp::from_secs(self.cfg.start_secs))
     }
 
     /// Ground truth `world_from_rgb` at any stamp.
