@@ -36,4 +36,14 @@ fn real_thermal_detection_rate() {
     }
     println!("spectramap detected the board in {ok}/{} real thermal images (OpenCV findCirclesGrid: 11/24)", views.len());
     assert!(ok >= 20, "detected only {ok}");
+
+    // Calibrate the thermal camera alone from the same images.
+    let input = calib::CalibInput { board: board(), thermal: views, ..Default::default() };
+    let result = calib::calibrate_rig(&input, &calib::CalibConfig::default()).expect("calibrates");
+    assert!(result.rig.is_none(), "no RGB camera: intrinsics only");
+    let th = &result.cameras[&sensors::Spectrum::Thermal];
+    let rms = th.extra["rms_px"].as_f64().expect("rms");
+    println!("real thermal: fx {:.2} fy {:.2} cx {:.2} cy {:.2} k {:?}, RMS {rms:.3} px over {} views", th.camera.fx, th.camera.fy, th.camera.cx, th.camera.cy, th.camera.distortion, th.extra["views_used"]);
+    assert!(rms < 1.0, "RMS {rms} px");
+    assert!((th.camera.fx - th.camera.fy).abs() < 0.05 * th.camera.fx);
 }

@@ -3,7 +3,7 @@
 //! sub-pixel centre of a hole as the intensity-weighted centroid over an elliptical window with a
 //! fitted background plane (robust to vignetting and blur).
 
-use nalgebra::{Matrix2, Matrix3, Point2, Vector2, Vector3};
+use nalgebra::{Matrix2, Point2, Vector2};
 use sensors::Image;
 
 /// Which way the holes contrast with the plate.
@@ -20,6 +20,7 @@ impl Polarity {
     /// Both polarities, the usual one first.
     pub const BOTH: [Polarity; 2] = [Polarity::DarkOnBright, Polarity::BrightOnDark];
 
+    #[allow(dead_code)]
     fn sign(self) -> f32 {
         match self {
             Polarity::DarkOnBright => 1.0,
@@ -59,21 +60,22 @@ pub struct BlobLimits {
     pub thresholds: Vec<f32>,
 }
 
-/// Finds blob candidates of one polarity in the normalised images (one per window size).
-pub fn find_blobs(normalised: &[Image<f32>], polarity: Polarity, limits: &BlobLimits) -> Vec<Blob> {
+/// Finds blob candidates in hole-score images (one per window size, see
+/// [`super::normalise::hole_scores`]).
+pub fn find_blobs(scores: &[Image<f32>], limits: &BlobLimits) -> Vec<Blob> {
     let mut raw = Vec::new();
-    for z in normalised {
+    for z in scores {
         for &t in &limits.thresholds {
-            components(z, polarity.sign(), t, limits, &mut raw);
+            components(z, t, limits, &mut raw);
         }
     }
     merge(raw)
 }
 
-/// Connected components (4-neighbourhood) of `sign * z < -t` that pass the shape tests.
-fn components(z: &Image<f32>, sign: f32, t: f32, limits: &BlobLimits, out: &mut Vec<Blob>) {
+/// Connected components (4-neighbourhood) of `score > t` that pass the shape tests.
+fn components(z: &Image<f32>, t: f32, limits: &BlobLimits, out: &mut Vec<Blob>) {
     let (w, h) = (z.width as usize, z.height as usize);
-    let inside = |i: usize| sign * z.data[i] < -t;
+    let inside = |i: usize| z.data[i] > t;
     let mut seen = vec![false; w * h];
     let mut stack = Vec::new();
     for start in 0..w * h {
@@ -141,18 +143,42 @@ fn is_elliptic(area: f64, cov: &Matrix2<f64>) -> bool {
     (lo..=hi).contains(&fill) && b / a > 0.15
 }
 
-/// Merges candidates of all thresholds and scales whose centres fall inside each other.
+/// Merges candidates of all thresholds and scales whose centres fall inside each other
+/// (bucketed on a grid so noisy images with many small regions stay fast).
 fn merge(mut raw: Vec<Blob>) -> Vec<Blob> {
     raw.sort_by(|a, b| b.area.total_cmp(&a.area));
+    let cell = raw.iter().map(|b| 0.5 * b.radius()).fold(8.0, f64::max);
+    let key = |p: &Point2<f64>| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
+    let mut buckets: std::collections::HashMap<(i64, i64), Vec<usize>> = std::collections::HashMap::new();
     let mut groups: Vec<Vec<Blob>> = Vec::new();
     for b in raw {
         let r = b.radius();
-        match groups.iter_mut().find(|g| {
-            let head = &g[0];
-            (head.centre - b.centre).norm() < 0.6 * head.radius().min(r).max(1.0) && b.area > 0.25 * head.area
-        }) {
-            Some(g) => g.push(b),
-            None => groups.push(vec![b]),
+        let (kx, ky) = key(&b.centre);
+        let mut hit = None;
+        let mut inside_bigger = false;
+        'search: for dx in -2..=2 {
+            for dy in -2..=2 {
+                for &g in buckets.get(&(kx + dx, ky + dy)).map(|v| v.as_slice()).unwrap_or(&[]) {
+                    let head = &groups[g][0];
+                    let dist = (head.centre - b.centre).norm();
+                    if dist < 0.6 * head.radius().min(r).max(1.0) && b.area > 0.25 * head.area {
+                        hit = Some(g);
+                        break 'search;
+                    }
+                    // A fragment inside a much larger blob (part of a big hole seen at a small scale).
+                    if dist < head.radius() && b.area <= 0.25 * head.area {
+                        inside_bigger = true;
+                    }
+                }
+            }
+        }
+        match hit {
+            Some(g) => groups[g].push(b),
+            None if inside_bigger => {}
+            None => {
+                buckets.entry((kx, ky)).or_default().push(groups.len());
+                groups.push(vec![b]);
+            }
         }
     }
     groups
@@ -178,18 +204,18 @@ pub struct Refined {
     pub contrast: f64,
 }
 
-/// Refines a hole centre: the intensity-weighted centroid of "hole-ness" `(plane - I) / contrast`
-/// over an elliptical window of `window` times the hole's size, where `plane` is a background
-/// plane fitted to the ring just outside the hole. `None` if the window leaves the image or the
-/// hole has no contrast.
-pub fn refine_centre(img: &Image<f32>, polarity: Polarity, start: &Blob, window: f64, iterations: usize) -> Option<Refined> {
-    let sign = polarity.sign() as f64;
-    let (w, h) = (img.width as i64, img.height as i64);
+/// Refines a hole centre: the centroid of the hole's depth below its surroundings (see
+/// [`super::normalise::hole_depth`], holes positive), weighted by `depth / contrast` clamped to
+/// [0, 1], over the hole's ellipse grown by 1.5 px of blur (and within `max_reach_px` of the
+/// centre, half the way to the nearest neighbour), iterated. The depth is zero on the
+/// plate and off the plate, so neither vignetting nor the plate's edge pulls the centre. `None`
+/// if the hole leaves the image or has no contrast.
+pub fn refine_centre(depth: &Image<f32>, start: &Blob, max_reach_px: f64, iterations: usize) -> Option<Refined> {
+    let (w, h) = (depth.width as i64, depth.height as i64);
     let mut c = start.centre.coords;
     let mut cov = start.cov;
     let mut contrast = 0.0;
     for _ in 0..iterations.max(1) {
-        // Ellipse metric: |L^-1 (x - c)| = 1 on the hole's boundary (semi-axes 2 sqrt(eig)).
         let shape = cov * 4.0;
         let inv = shape.try_inverse()?;
         let eig = shape.symmetric_eigenvalues();
@@ -197,53 +223,33 @@ pub fn refine_centre(img: &Image<f32>, polarity: Polarity, start: &Blob, window:
         if !(a_min > 0.3) {
             return None;
         }
-        // The hole with 1.5 px of blur; the background ring from there out to the window.
         let hole_out = 1.1 + 1.5 / a_min;
-        let ring_in = hole_out.min(0.5 * (1.0 + window));
-        let reach = (window.max(hole_out) * a_max).ceil() as i64 + 1;
+        let reach = (hole_out * a_max).min(max_reach_px);
+        let edge = a_max + 1.0; // the hole itself must be inside the image; its blur tail may be clipped
+        if c.x - edge < 0.0 || c.y - edge < 0.0 || c.x + edge > (w - 1) as f64 || c.y + edge > (h - 1) as f64 {
+            return None;
+        }
+        let r = reach.ceil() as i64 + 1;
         let (cu, cv) = (c.x.round() as i64, c.y.round() as i64);
         let mut pix = Vec::new();
-        for v in (cv - reach).max(0)..=(cv + reach).min(h - 1) {
-            for u in (cu - reach).max(0)..=(cu + reach).min(w - 1) {
+        for v in (cv - r).max(0)..=(cv + r).min(h - 1) {
+            for u in (cu - r).max(0)..=(cu + r).min(w - 1) {
                 let d = Vector2::new(u as f64, v as f64) - c;
                 let rho = (d.transpose() * inv * d)[0].sqrt();
-                if rho <= window.max(hole_out) {
-                    pix.push((d, rho, sign * img.data[(v * w + u) as usize] as f64));
+                if rho <= hole_out && d.norm() <= max_reach_px {
+                    pix.push((d, rho, depth.data[(v * w + u) as usize] as f64));
                 }
             }
         }
-        // The hole with its blur must lie inside the image.
-        let hole_reach = hole_out * a_max;
-        if c.x - hole_reach < 0.0 || c.y - hole_reach < 0.0 || c.x + hole_reach > (w - 1) as f64 || c.y + hole_reach > (h - 1) as f64 {
-            return None;
-        }
-        // Background plane a + b dx + c dy on the ring, refitted without its darkest third
-        // (the plate's edge or a neighbouring hole).
-        let ring: Vec<_> = pix.iter().filter(|p| p.1 >= ring_in).collect();
-        let mut plane = fit_plane(&ring)?;
-        let at = |pl: &Vector3<f64>, d: &Vector2<f64>| pl[0] + pl[1] * d.x + pl[2] * d.y;
-        if ring.len() >= 12 {
-            let mut res: Vec<f64> = ring.iter().map(|p| p.2 - at(&plane, &p.0)).collect();
-            res.sort_by(f64::total_cmp);
-            let cut = res[res.len() / 3];
-            let kept: Vec<_> = ring.iter().copied().filter(|p| p.2 - at(&plane, &p.0) >= cut).collect();
-            plane = fit_plane(&kept)?;
-        }
-        let core: Vec<f64> = {
-            let v: Vec<f64> = pix.iter().filter(|p| p.1 <= 0.5).map(|p| p.2 - at(&plane, &p.0)).collect();
-            if v.is_empty() { pix.iter().filter(|p| p.1 <= 1.0).map(|p| p.2 - at(&plane, &p.0)).collect() } else { v }
-        };
-        contrast = -core.iter().copied().fold(f64::INFINITY, f64::min);
+        let core = pix.iter().filter(|p| p.1 <= 1.0 || p.0.norm() <= 1.0).map(|p| p.2).fold(f64::NEG_INFINITY, f64::max);
+        contrast = core;
         if !(contrast.is_finite() && contrast > 0.0) {
             return None;
         }
         let (mut sw, mut s) = (0.0, Vector2::zeros());
         let mut sc = Matrix2::zeros();
-        for (d, rho, x) in &pix {
-            if *rho > hole_out {
-                continue;
-            }
-            let wgt = ((at(&plane, d) - x) / contrast).clamp(0.0, 1.0);
+        for (d, _, x) in &pix {
+            let wgt = (x / contrast).clamp(0.0, 1.0);
             sw += wgt;
             s += wgt * d;
             sc += wgt * d * d.transpose();
@@ -261,30 +267,10 @@ pub fn refine_centre(img: &Image<f32>, polarity: Polarity, start: &Blob, window:
     Some(Refined { centre: Point2::from(c), cov, contrast })
 }
 
-/// Least-squares plane `a + b dx + c dy` through (offset, _, value) samples; a constant below 6 samples.
-fn fit_plane(ring: &[&(Vector2<f64>, f64, f64)]) -> Option<Vector3<f64>> {
-    if ring.len() < 3 {
-        return None;
-    }
-    if ring.len() < 6 {
-        let mut v: Vec<f64> = ring.iter().map(|p| p.2).collect();
-        v.sort_by(f64::total_cmp);
-        return Some(Vector3::new(v[v.len() / 2], 0.0, 0.0));
-    }
-    let mut ata = Matrix3::zeros();
-    let mut atb = Vector3::zeros();
-    for (d, _, x) in ring {
-        let a = Vector3::new(1.0, d.x, d.y);
-        ata += a * a.transpose();
-        atb += a * *x;
-    }
-    ata.try_inverse().map(|m| m * atb)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::detect::normalise::normalise_multiscale;
+    use crate::detect::normalise::hole_scores;
 
     /// A disc of radius `r` at `c`, anti-aliased by 8x8 supersampling, on a sloped background.
     fn disc(w: u32, h: u32, c: (f64, f64), r: f64) -> Image<f32> {
@@ -312,12 +298,12 @@ mod tests {
     fn small_disc_centre_is_sub_pixel() {
         let c = (20.37, 17.81);
         let img = disc(40, 36, c, 2.6);
-        let z = normalise_multiscale(&img, &[6, 4]);
-        let limits = BlobLimits { min_area: 3.0, max_area: 400.0, thresholds: vec![0.5, 1.0] };
-        let blobs = find_blobs(&z, Polarity::DarkOnBright, &limits);
+        let limits = BlobLimits { min_area: 3.0, max_area: 400.0, thresholds: vec![0.35, 0.5, 0.65] };
+        let blobs = find_blobs(&hole_scores(&img, &[6, 4], true), &limits);
         assert_eq!(blobs.len(), 1, "{blobs:?}");
-        assert!(find_blobs(&z, Polarity::BrightOnDark, &limits).iter().all(|b| (b.centre - blobs[0].centre).norm() > 2.0));
-        let r = refine_centre(&img, Polarity::DarkOnBright, &blobs[0], 2.5, 4).expect("refines");
+        assert!(find_blobs(&hole_scores(&img, &[6, 4], false), &limits).iter().all(|b| (b.centre - blobs[0].centre).norm() > 2.0));
+        let depth = crate::detect::normalise::hole_depth(&img, 6, true);
+        let r = refine_centre(&depth, &blobs[0], 8.0, 4).expect("refines");
         let err = (r.centre - Point2::new(c.0, c.1)).norm();
         assert!(err < 0.05, "centre error {err} px");
     }

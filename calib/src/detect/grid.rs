@@ -104,6 +104,11 @@ pub fn order_grid(blobs: &[Blob], board: &Board, width: u32, height: u32) -> Res
         let Some((a, b)) = seed_basis(&pts, seed) else { continue };
         tried += 1;
         let lattice = grow(&pts, seed, a, b);
+        if std::env::var_os("SPECTRAMAP_DEBUG_GRID").is_some() {
+            let mut cells: Vec<_> = lattice.cells.keys().copied().collect();
+            cells.sort();
+            eprintln!("seed {seed} basis {a:?} {b:?}: {} cells {cells:?}", cells.len());
+        }
         if lattice.cells.len() >= n {
             match place(&lattice, &pts, &target) {
                 Placement::One(assign) => return Ok(assign.into_iter().map(|k| order[k]).collect()),
@@ -269,11 +274,24 @@ fn place(l: &Lattice, pts: &[&Blob], target: &[(i32, i32)]) -> Placement {
     let pool = if direct.is_empty() { oriented } else { direct };
     // Different hole sets would be a real ambiguity (a lattice larger than the board).
     let mut sets: Vec<Vec<usize>> = pool.iter().map(|(a, _)| { let mut s = a.clone(); s.sort(); s }).collect();
-    sets.dedup();
     sets.sort();
     sets.dedup();
+    let mut pool = pool;
     if sets.len() > 1 {
-        return Placement::Many(sets.len());
+        // A lattice larger than the board: take the placement whose holes were found at clearly
+        // more thresholds and scales (real holes) than any other; otherwise it is ambiguous.
+        let support = |s: &Vec<usize>| s.iter().map(|&k| pts[k].support as f64 * pts[k].area.sqrt()).sum::<f64>();
+        let mut scored: Vec<(f64, &Vec<usize>)> = sets.iter().map(|s| (support(s), s)).collect();
+        scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+        if scored[0].0 < 1.2 * scored[1].0 {
+            return Placement::Many(sets.len());
+        }
+        let best = scored[0].1.clone();
+        pool.retain(|(a, _)| {
+            let mut s = a.clone();
+            s.sort();
+            s == best
+        });
     }
     let best = pool.into_iter().max_by(|(_, m1), (_, m2)| {
         let key = |m: &Matrix2<f64>| {

@@ -22,17 +22,15 @@ pub use blobs::Polarity;
 pub struct DetectConfig {
     /// Smallest hole area in pixels (default 3: a 160x120 thermal camera's holes are a few pixels wide).
     pub min_area_px: f64,
-    /// z-score thresholds of the locally normalised image (default [0.4, 0.8, 1.2]).
+    /// Hole-score thresholds (1 = a hole's full depth; default [0.35, 0.5, 0.65]).
     pub thresholds: Vec<f32>,
     /// Iterations of the weighted-centroid refinement (default 4).
     pub refine_iterations: usize,
-    /// Largest refinement window, in hole radii (default 2.5).
-    pub max_window: f64,
 }
 
 impl Default for DetectConfig {
     fn default() -> Self {
-        DetectConfig { min_area_px: 3.0, thresholds: vec![0.4, 0.8, 1.2], refine_iterations: 4, max_window: 2.5 }
+        DetectConfig { min_area_px: 3.0, thresholds: vec![0.35, 0.5, 0.65], refine_iterations: 4 }
     }
 }
 
@@ -54,7 +52,6 @@ pub fn detect_board(img: &Image<f32>, board: &Board, config: &DetectConfig) -> R
         return Err(format!("image {}x{} is too small", img.width, img.height));
     }
     let windows = normalise::default_half_windows(img.width, img.height);
-    let z = normalise::normalise_multiscale(img, &windows);
     let limits = blobs::BlobLimits {
         min_area: config.min_area_px,
         max_area: (img.width as f64 * img.height as f64) / board.len() as f64,
@@ -62,7 +59,12 @@ pub fn detect_board(img: &Image<f32>, board: &Board, config: &DetectConfig) -> R
     };
     let mut reasons = Vec::new();
     for polarity in Polarity::BOTH {
-        let cands = blobs::find_blobs(&z, polarity, &limits);
+        let scores = normalise::hole_scores(img, &windows, polarity == Polarity::DarkOnBright);
+        let cands = blobs::find_blobs(&scores, &limits);
+        if std::env::var_os("SPECTRAMAP_DEBUG_BLOBS").is_some() {
+            let list: Vec<String> = cands.iter().map(|b| format!("{:.1},{:.1},{:.0},{}", b.centre.x, b.centre.y, b.area, b.support)).collect();
+            eprintln!("BLOBS {polarity:?} {}", list.join(" "));
+        }
         match grid::order_grid(&cands, board, img.width, img.height) {
             Ok(order) => {
                 let ordered: Vec<&blobs::Blob> = order.iter().map(|&k| &cands[k]).collect();
@@ -81,24 +83,18 @@ pub fn detect_board(img: &Image<f32>, board: &Board, config: &DetectConfig) -> R
     Err(reasons.into_iter().next().map(|(_, r)| r).unwrap_or_else(|| "no board found".into()))
 }
 
-/// Sub-pixel centres of ordered holes; the window of each is half the way to its nearest neighbour.
+/// Sub-pixel centres of ordered holes, on the hole-depth image at a square just larger than the holes.
 fn refine_all(img: &Image<f32>, polarity: Polarity, ordered: &[&blobs::Blob], config: &DetectConfig) -> Result<Detection, String> {
+    let mut radii: Vec<f64> = ordered.iter().map(|b| 2.0 * b.cov.symmetric_eigenvalues().max().max(0.0).sqrt()).collect();
+    radii.sort_by(f64::total_cmp);
+    let r_big = radii.last().copied().unwrap_or(2.0);
+    let depth = normalise::hole_depth(img, (1.5 * r_big + 3.0).ceil() as usize, polarity == Polarity::DarkOnBright);
     let mut centres = Vec::with_capacity(ordered.len());
     let mut shapes = Vec::with_capacity(ordered.len());
     for (k, b) in ordered.iter().enumerate() {
-        let inv = (b.cov * 4.0).try_inverse().ok_or_else(|| format!("hole {k} has a degenerate shape"))?;
-        let nearest = ordered
-            .iter()
-            .enumerate()
-            .filter(|&(j, _)| j != k)
-            .map(|(_, o)| {
-                let d = o.centre - b.centre;
-                (d.transpose() * inv * d)[0].sqrt()
-            })
-            .fold(f64::INFINITY, f64::min);
-        let window = (0.5 * nearest).clamp(1.2, config.max_window);
-        let r = blobs::refine_centre(img, polarity, b, window, config.refine_iterations)
-            .ok_or_else(|| format!("hole {k} at ({:.1}, {:.1}) px is too close to the image border or has no contrast", b.centre.x, b.centre.y))?;
+        let nearest = ordered.iter().enumerate().filter(|&(j, _)| j != k).map(|(_, o)| (o.centre - b.centre).norm()).fold(f64::INFINITY, f64::min);
+        let r = blobs::refine_centre(&depth, b, 0.5 * nearest, config.refine_iterations)
+            .ok_or_else(|| format!("hole {k} at ({:.1}, {:.1}) px (area {:.0} px) is too close to the image border or has no contrast", b.centre.x, b.centre.y, b.area))?;
         if (r.centre - b.centre).norm() > 0.5 * b.radius().max(1.0) + 1.0 {
             return Err(format!("hole {k} at ({:.1}, {:.1}) px moved {:.1} px while refining: not a clean hole", b.centre.x, b.centre.y, (r.centre - b.centre).norm()));
         }

@@ -1,79 +1,128 @@
-//! Local contrast normalisation: each pixel as a z-score against the mean and standard deviation
-//! of a square window around it, so vignetting, a warm background or weak contrast do not need
-//! one global threshold.
+//! Local contrast normalisation by morphological top-hat: a grey closing (dilate, then erode)
+//! with a square larger than a hole fills the holes with the plate's own level, wherever the plate
+//! is (vignetted corners, next to its dark edge, on a warm background). `closing - I` is then the
+//! depth of each hole below its own surroundings, divided by the deepest value nearby, so a hole
+//! scores about 1 at its centre and 0.5 on its (blurred) rim whatever the contrast.
+
+use std::collections::VecDeque;
 
 use sensors::Image;
 
-/// Smallest standard deviation (in input grey units) used as a divisor, so flat regions stay near 0.
-const MIN_STD_FRACTION: f64 = 1e-3;
+/// The contrast floor, as a fraction of the image's robust grey range (1st to 99th percentile).
+const MIN_CONTRAST_FRACTION: f64 = 0.1;
+/// ... and as a multiple of the measured pixel noise.
+const MIN_CONTRAST_NOISE: f64 = 8.0;
 
-/// Summed-area tables of an image and of its square, for O(1) window means and variances.
-struct Integral {
-    w: usize,
-    h: usize,
-    sum: Vec<f64>,
-    sq: Vec<f64>,
-}
-
-impl Integral {
-    fn new(img: &Image<f32>) -> Self {
-        let (w, h) = (img.width as usize, img.height as usize);
-        let mut sum = vec![0.0; (w + 1) * (h + 1)];
-        let mut sq = vec![0.0; (w + 1) * (h + 1)];
-        for v in 0..h {
-            let (mut rs, mut rq) = (0.0, 0.0);
-            for u in 0..w {
-                let x = img.data[v * w + u] as f64;
-                rs += x;
-                rq += x * x;
-                sum[(v + 1) * (w + 1) + u + 1] = sum[v * (w + 1) + u + 1] + rs;
-                sq[(v + 1) * (w + 1) + u + 1] = sq[v * (w + 1) + u + 1] + rq;
+/// Sliding max (or min with `max = false`) of half-width `r` along rows (`horizontal`) or columns.
+fn sliding(img: &Image<f32>, r: usize, max: bool, horizontal: bool) -> Image<f32> {
+    let (w, h) = (img.width as usize, img.height as usize);
+    let (len, lines) = if horizontal { (w, h) } else { (h, w) };
+    let idx = |line: usize, k: usize| if horizontal { line * w + k } else { k * w + line };
+    let better = |a: f32, b: f32| if max { a >= b } else { a <= b };
+    let mut out = img.clone();
+    let mut dq: VecDeque<usize> = VecDeque::new();
+    for line in 0..lines {
+        dq.clear();
+        let mut next = 0;
+        for k in 0..len {
+            let hi = (k + r).min(len - 1);
+            while next <= hi {
+                let x = img.data[idx(line, next)];
+                while dq.back().is_some_and(|&b| better(x, img.data[idx(line, b)])) {
+                    dq.pop_back();
+                }
+                dq.push_back(next);
+                next += 1;
+            }
+            while dq.front().is_some_and(|&f| f + r < k) {
+                dq.pop_front();
+            }
+            if let Some(&f) = dq.front() {
+                out.data[idx(line, k)] = img.data[idx(line, f)];
             }
         }
-        Integral { w, h, sum, sq }
     }
-
-    /// Mean and variance over the window of half-size `r` around (u, v), clipped to the image.
-    fn stats(&self, u: usize, v: usize, r: usize) -> (f64, f64) {
-        let (u0, v0) = (u.saturating_sub(r), v.saturating_sub(r));
-        let (u1, v1) = ((u + r + 1).min(self.w), (v + r + 1).min(self.h));
-        let s = self.w + 1;
-        let a = |t: &Vec<f64>| t[v1 * s + u1] - t[v0 * s + u1] - t[v1 * s + u0] + t[v0 * s + u0];
-        let n = ((u1 - u0) * (v1 - v0)) as f64;
-        let mean = a(&self.sum) / n;
-        let var = (a(&self.sq) / n - mean * mean).max(0.0);
-        (mean, var)
-    }
+    out
 }
 
-/// The image normalised at several window half-sizes (pixels): one z-score image per window.
-pub fn normalise_multiscale(img: &Image<f32>, half_windows: &[usize]) -> Vec<Image<f32>> {
-    let integral = Integral::new(img);
-    let (lo, hi) = img.data.iter().fold((f32::MAX, f32::MIN), |(a, b), &x| (a.min(x), b.max(x)));
-    let min_std = ((hi - lo).max(1e-6) as f64) * MIN_STD_FRACTION;
+fn filter2(img: &Image<f32>, r: usize, max: bool) -> Image<f32> {
+    sliding(&sliding(img, r, max, true), r, max, false)
+}
+
+/// A 3x3 box blur (edges clamped): cuts the sensor noise before holes are cut out.
+pub fn box3(img: &Image<f32>) -> Image<f32> {
+    let (w, h) = (img.width as usize, img.height as usize);
+    let mut out = img.clone();
+    for v in 0..h {
+        for u in 0..w {
+            let mut s = 0.0;
+            for dv in [-1i64, 0, 1] {
+                for du in [-1i64, 0, 1] {
+                    let uu = (u as i64 + du).clamp(0, w as i64 - 1) as usize;
+                    let vv = (v as i64 + dv).clamp(0, h as i64 - 1) as usize;
+                    s += img.data[vv * w + uu];
+                }
+            }
+            out.data[v * w + u] = s / 9.0;
+        }
+    }
+    out
+}
+
+/// The contrast floor of an image: the larger of a fraction of its robust range and a multiple
+/// of its pixel noise (median absolute deviation from the 3x3 mean).
+fn contrast_floor(img: &Image<f32>) -> f32 {
+    let step = (img.data.len() / 20_000).max(1);
+    let mut sample: Vec<f32> = img.data.iter().step_by(step).copied().filter(|x| x.is_finite()).collect();
+    sample.sort_by(f32::total_cmp);
+    let range = match sample.len() {
+        0 => 1.0,
+        n => sample[n - 1 - n / 100] - sample[n / 100],
+    };
+    let smooth = box3(img);
+    let mut dev: Vec<f32> = img.data.iter().zip(&smooth.data).step_by(step).map(|(a, b)| (a - b).abs()).collect();
+    dev.sort_by(f32::total_cmp);
+    let noise = dev.get(dev.len() / 2).copied().unwrap_or(0.0) * 1.4826 / 3.0; // after the 3x3 blur
+    ((range as f64 * MIN_CONTRAST_FRACTION).max(noise as f64 * MIN_CONTRAST_NOISE)).max(1e-6) as f32
+}
+
+/// Hole scores at several square half-sizes (pixels): `sign * (closing - I)` (dark holes) or
+/// `I - opening` (bright holes, `dark = false`), divided by the largest score nearby (floored).
+pub fn hole_scores(img: &Image<f32>, half_windows: &[usize], dark: bool) -> Vec<Image<f32>> {
+    let floor = contrast_floor(img);
     half_windows
         .iter()
         .map(|&r| {
-            let (w, h) = (img.width as usize, img.height as usize);
-            let mut out = Vec::with_capacity(w * h);
-            for v in 0..h {
-                for u in 0..w {
-                    let (mean, var) = integral.stats(u, v, r);
-                    out.push(((img.data[v * w + u] as f64 - mean) / var.sqrt().max(min_std)) as f32);
-                }
+            let depth = hole_depth(img, r, dark);
+            let peak = filter2(&depth, r, true);
+            let mut out = depth.clone();
+            for (o, p) in out.data.iter_mut().zip(&peak.data) {
+                *o /= p.max(floor);
             }
-            Image { width: img.width, height: img.height, data: out }
+            out
         })
         .collect()
 }
 
-/// Window half-sizes for an image: from a third of the larger side down to a few pixels, so both
+/// Depth of the holes below their surroundings: `closing - I` for dark holes, `I - opening` for
+/// bright ones (of the 3x3-smoothed image), with a square of half-size `r` pixels larger than a hole.
+pub fn hole_depth(img: &Image<f32>, r: usize, dark: bool) -> Image<f32> {
+    let smooth = box3(img);
+    let closed = if dark { filter2(&filter2(&smooth, r, true), r, false) } else { filter2(&filter2(&smooth, r, false), r, true) };
+    let mut depth = smooth.clone();
+    for (d, (c, x)) in depth.data.iter_mut().zip(closed.data.iter().zip(&smooth.data)) {
+        *d = if dark { c - x } else { x - c }.max(0.0);
+    }
+    depth
+}
+
+/// Square half-sizes for an image: from a sixth of the larger side down to 3 pixels, so both
 /// large holes (hundreds of pixels) and a 160x120 thermal camera's few-pixel holes are covered.
 pub fn default_half_windows(width: u32, height: u32) -> Vec<usize> {
     let big = width.max(height) as usize;
     let mut out = Vec::new();
-    let mut r = (big / 6).max(4);
-    while r >= 4 {
+    let mut r = (big / 6).max(3);
+    while r >= 3 {
         out.push(r);
         r /= 2;
     }
@@ -85,19 +134,19 @@ mod tests {
     use super::*;
 
     #[test]
-    fn vignetting_is_removed() {
-        // A ramp from 50 to 200 with a dark square: the square is strongly negative everywhere.
+    fn holes_score_high_next_to_a_dark_edge_and_under_vignetting() {
+        // A plate on a dark background, brightness ramping 80 -> 200, a hole 2 px from its edge.
         let (w, h) = (64u32, 48u32);
-        let mut img = Image::filled(w, h, 0.0f32);
-        for v in 0..h as usize {
-            for u in 0..w as usize {
-                let base = 50.0 + 150.0 * u as f32 / w as f32;
-                let hole = (28..36).contains(&u) && (20..28).contains(&v);
-                img.data[v * w as usize + u] = if hole { base * 0.5 } else { base };
+        let mut img = Image::filled(w, h, 10.0f32);
+        for v in 8..40usize {
+            for u in 10..60usize {
+                let base = 80.0 + 120.0 * u as f32 / w as f32;
+                let hole = (u as f32 - 15.0).powi(2) + (v as f32 - 24.0).powi(2) < 9.0;
+                img.data[v * w as usize + u] = if hole { 20.0 } else { base };
             }
         }
-        let z = &normalise_multiscale(&img, &[8])[0];
-        assert!(*z.at(31, 23) < -1.5, "hole z = {}", z.at(31, 23));
-        assert!(z.at(5, 5).abs() < 1.0 && z.at(60, 40).abs() < 1.0);
+        let s = &hole_scores(&img, &[8], true)[0];
+        assert!(*s.at(15, 24) > 0.8, "hole score {}", s.at(15, 24));
+        assert!(*s.at(40, 20) < 0.1 && *s.at(3, 3) < 0.1, "plate {} background {}", s.at(40, 20), s.at(3, 3));
     }
 }
