@@ -1,0 +1,54 @@
+//! Accuracy on a small simulated calibration set against the simulator's ground truth
+//! (`sensors::sim::default_rig`). The full 25-view evaluation is `examples/eval_sim.rs`.
+
+use calib::evaluate::{compare, table};
+use calib::{calibrate_rig, CalibConfig, CalibInput};
+use sensors::sim::{calibration_set, default_rig};
+use sensors::{Board, Image};
+
+fn luma(img: &Image<[u8; 3]>) -> Image<f32> {
+    Image { width: img.width, height: img.height, data: img.data.iter().map(|p| 0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32).collect() }
+}
+
+#[test]
+fn simulated_rig_is_recovered() {
+    let rig = default_rig();
+    let board = Board::default();
+    let set = calibration_set(&rig, &board, 12, 11);
+    let mut input = CalibInput { board, ..Default::default() };
+    for (i, v) in set.views.iter().enumerate() {
+        let stem = format!("{i:03}");
+        input.rgb.push((stem.clone(), luma(&v.rgb)));
+        input.thermal.push((stem.clone(), v.thermal_kelvin.clone()));
+        input.uv.push((stem, v.uv.clone()));
+    }
+    let result = calibrate_rig(&input, &CalibConfig::default()).expect("calibrates");
+    let rows = compare(&result, &rig);
+    println!("{}", table(&rows));
+    for r in &rows {
+        match r.camera.as_str() {
+            "rgb" | "uv" => {
+                // The targets.
+                assert!(r.rms_px <= 0.15, "{}: RMS {}", r.camera, r.rms_px);
+                assert!(r.focal_error_pct <= 0.5, "{}: focal {} %", r.camera, r.focal_error_pct);
+                assert!(r.detection_rate >= 0.9, "{}: detection {}", r.camera, r.detection_rate);
+            }
+            _ => {
+                // Thermal: the RMS target holds; the rest is short of the targets on
+                // small sets (see docs/calibration.md), so it is bounded looser here.
+                assert!(r.rms_px <= 0.2, "thermal RMS {}", r.rms_px);
+                assert!(r.focal_error_pct <= 1.5, "thermal focal {} %", r.focal_error_pct);
+                assert!(r.detection_rate >= 0.6, "thermal detection {}", r.detection_rate);
+            }
+        }
+        if r.camera == "rgb" {
+            assert!(r.principal_point_error_px <= 1.0, "rgb principal point {} px", r.principal_point_error_px);
+        }
+        if r.camera == "uv" {
+            assert!(r.translation_error_mm.expect("joint") <= 2.0 && r.rotation_error_deg.expect("joint") <= 0.2, "{r:?}");
+        }
+        if r.camera == "thermal" {
+            assert!(r.translation_error_mm.expect("joint") <= 8.0 && r.rotation_error_deg.expect("joint") <= 0.4, "{r:?}");
+        }
+    }
+}
