@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::block::VoxelIndex;
 use crate::map::VoxelMap;
-use crate::query::area::surface_area;
+use crate::query::area::total_area;
 use crate::query::region::{geometry, Region, RegionKind};
 use crate::query::{cluster::clusters, finish, QueryConfig};
 
@@ -26,21 +26,13 @@ pub struct Coverage {
     pub regions: Vec<Region>,
 }
 
-/// Sum of the areas of the surface-connected clusters of `voxels`.
-fn clustered_area(map: &VoxelMap, voxels: &[VoxelIndex], min_dot: f32) -> f64 {
-    clusters(map, voxels, min_dot).iter().map(|c| surface_area(map, c).0).sum()
-}
-
 /// Coverage of the thermal and UV cameras over the mapped surface.
 pub fn coverage(map: &VoxelMap, cfg: &QueryConfig) -> Coverage {
     let min_dot = cfg.min_normal_dot();
-    let all: Vec<VoxelIndex> = map.voxels().map(|(i, _)| i).collect();
-    let thermal: Vec<VoxelIndex> = map.voxels().filter(|(_, v)| v.thermal().count > 0).map(|(i, _)| i).collect();
-    let uv: Vec<VoxelIndex> = map.voxels().filter(|(_, v)| v.uv().count > 0).map(|(i, _)| i).collect();
     let blind: Vec<VoxelIndex> = map.voxels().filter(|(_, v)| v.thermal().count == 0 || v.uv().count == 0).map(|(i, _)| i).collect();
-    let surface = clustered_area(map, &all, min_dot);
-    let t = clustered_area(map, &thermal, min_dot).min(surface);
-    let u = clustered_area(map, &uv, min_dot).min(surface);
+    let surface = total_area(map, map.voxels().map(|(i, _)| i));
+    let t = total_area(map, map.voxels().filter(|(_, v)| v.thermal().count > 0).map(|(i, _)| i)).min(surface);
+    let u = total_area(map, map.voxels().filter(|(_, v)| v.uv().count > 0).map(|(i, _)| i)).min(surface);
     let pct = |a: f64| if surface > 0.0 { 100.0 * a / surface } else { 0.0 };
     let regions = clusters(map, &blind, min_dot)
         .into_iter()
