@@ -165,6 +165,22 @@ impl VoxelMap {
         self.blocks().flat_map(|(k, b)| b.iter().map(move |(l, v)| (voxel_of(k, l), v)))
     }
 
+    /// Indices of the voxels for which `keep` holds, scanning blocks in parallel (rayon), in block order.
+    pub fn select(&self, keep: impl Fn(&Voxel) -> bool + Sync) -> Vec<VoxelIndex> {
+        use rayon::prelude::*;
+        self.keys
+            .par_iter()
+            .zip(self.blocks.par_iter())
+            .fold(Vec::new, |mut out, (k, b)| {
+                out.extend(b.iter().filter(|(_, v)| keep(v)).map(|(l, _)| voxel_of(*k, l)));
+                out
+            })
+            .reduce(Vec::new, |mut a, mut b| {
+                a.append(&mut b);
+                a
+            })
+    }
+
     /// World position of the centre of voxel `v`, metres.
     pub fn voxel_center(&self, v: VoxelIndex) -> [f32; 3] {
         let s = self.voxel_size();

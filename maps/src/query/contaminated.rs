@@ -8,13 +8,10 @@ use crate::query::{cluster::clusters, finish, QueryConfig};
 
 /// Voxels that pass the contamination test.
 pub fn contaminated_voxels(map: &VoxelMap, cfg: &QueryConfig) -> Vec<VoxelIndex> {
-    map.voxels()
-        .filter(|(_, v)| {
-            let uv = v.uv();
-            uv.count as u32 >= cfg.min_observations && uv.highlight_ratio() >= cfg.tau
-        })
-        .map(|(i, _)| i)
-        .collect()
+    map.select(|v| {
+        let uv = v.uv();
+        uv.count as u32 >= cfg.min_observations && uv.highlight_ratio() >= cfg.tau
+    })
 }
 
 /// UV-contaminated regions of at least `cfg.min_area_m2`, largest first, ids from 1.

@@ -47,13 +47,10 @@ pub fn ambient_k(map: &VoxelMap, min_observations: u32) -> Option<f32> {
 /// Voxels warmer than `ambient + delta` by the configured statistic.
 pub fn hot_voxels(map: &VoxelMap, cfg: &QueryConfig, ambient: f32) -> Vec<VoxelIndex> {
     let limit = ambient + cfg.delta_k;
-    map.voxels()
-        .filter(|(_, v)| {
-            let t = v.thermal();
-            t.count as u32 >= cfg.min_observations && cfg.heat_statistic.of(&t) >= limit
-        })
-        .map(|(i, _)| i)
-        .collect()
+    map.select(|v| {
+        let t = v.thermal();
+        t.count as u32 >= cfg.min_observations && cfg.heat_statistic.of(&t) >= limit
+    })
 }
 
 /// Heat-trace regions of at least `cfg.min_area_m2`, largest first, ids from 1.
