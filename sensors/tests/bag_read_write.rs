@@ -339,3 +339,22 @@ fn images_disagreeing_with_their_camera_info_are_errors_and_the_stream_goes_on()
     let e = results[1].as_ref().expect_err("80x60 against 160x120").to_string();
     assert!(e.contains("/thermal/image_raw @ 1700000000.000000") && e.contains("80x60") && e.contains("160x120"), "{e}");
 }
+
+#[test]
+fn garbage_uncompressed_size_is_damage_not_a_huge_allocation() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let msgs = frames(30);
+    let path = write_bag(dir.path(), &msgs, 32 * 1024);
+    let mut bytes = std::fs::read(&path).expect("read");
+    let offsets = chunk_offsets(&bytes);
+    // Chunk body: start u64, end u64, uncompressed_size u64 (after the 9-byte record prefix).
+    let at = offsets[1] as usize + 9 + 16;
+    bytes[at..at + 8].copy_from_slice(&((1u64 << 30) - 1).to_le_bytes());
+    let broken = dir.path().join("size.mcap");
+    std::fs::write(&broken, &bytes).expect("write");
+    let (got, src) = read_all(&broken);
+    assert_eq!(src.damage().len(), 1, "{:?}", src.damage());
+    assert_eq!(src.damage()[0].offset, offsets[1]);
+    assert!(src.damage()[0].what.contains("header says 1073741823"), "{}", src.damage()[0]);
+    assert_eq!(got.last(), sorted(&msgs).last());
+}

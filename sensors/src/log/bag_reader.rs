@@ -99,7 +99,9 @@ impl Ord for Pending {
 }
 
 /// Largest chunk (decompressed) the reader accepts, bytes; beyond it a length is taken as garbage.
-pub const MAX_CHUNK_BYTES: u64 = 1 << 32;
+pub const MAX_CHUNK_BYTES: u64 = 1 << 30;
+/// Largest summary section the reader accepts, bytes (a bag of 10^5 chunks has a few MB).
+pub const MAX_SUMMARY_BYTES: u64 = 64 << 20;
 const RESYNC_WINDOW: usize = 1 << 20;
 const RESYNC_PEEK: usize = 64;
 
@@ -214,6 +216,9 @@ impl RawBagReader {
         }
         if footer.summary_start < 8 || footer.summary_start > footer_pos {
             return Err(format!("summary offset {} is outside the file", footer.summary_start));
+        }
+        if footer_pos - footer.summary_start > MAX_SUMMARY_BYTES {
+            return Err(format!("summary section of {} bytes is implausible", footer_pos - footer.summary_start));
         }
         let summary = self.read_at(footer.summary_start, footer_pos - footer.summary_start).map_err(|e| e.to_string())?;
         if footer.summary_crc != 0 {
@@ -529,14 +534,27 @@ fn decompress(h: &ChunkHeader, stored: &[u8], cut: bool) -> std::result::Result<
         ("", false) => Ok((stored.to_vec(), true)),
         ("", true) => Ok((stored.to_vec(), false)),
         ("zstd", false) => {
-            let out = zstd::bulk::decompress(stored, size).map_err(|e| e.to_string())?;
+            // The frame's own content size, when it records one, must agree before `size` bytes
+            // are allocated; otherwise decode as a stream so a garbage size allocates nothing.
+            let out = match zstd::zstd_safe::get_frame_content_size(stored) {
+                Ok(Some(n)) if n != h.uncompressed_size => return Err(format!("zstd frame holds {n} bytes, chunk header says {size}")),
+                Ok(Some(_)) => zstd::bulk::decompress(stored, size).map_err(|e| e.to_string())?,
+                _ => {
+                    let mut out = Vec::with_capacity(size.min(stored.len().saturating_mul(64)));
+                    zstd::stream::read::Decoder::with_buffer(stored)
+                        .and_then(|d| d.take(h.uncompressed_size + 1).read_to_end(&mut out))
+                        .map_err(|e| e.to_string())?;
+                    out
+                }
+            };
             if out.len() != size {
                 return Err(format!("gives {} bytes, header says {size}", out.len()));
             }
             Ok((out, true))
         }
         ("lz4", false) => {
-            let mut out = Vec::with_capacity(size);
+            // lz4 expands at most ~255x: a garbage size must not become a huge allocation.
+            let mut out = Vec::with_capacity(size.min(stored.len().saturating_mul(255)));
             lz4::Decoder::new(stored).and_then(|mut d| d.read_to_end(&mut out)).map_err(|e| e.to_string())?;
             if out.len() != size {
                 return Err(format!("gives {} bytes, header says {size}", out.len()));
