@@ -6,13 +6,12 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum MapError {
     /// A file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The underlying I/O error.
-        #[source]
-        source: std::io::Error,
+        /// The underlying I/O error (in the message, not chained, so it prints once).
+        cause: std::io::Error,
     },
     /// The file does not start with the `.smap` magic bytes.
     #[error("{path}: not a spectramap map (.smap): the first bytes are {found:02x?}, expected {expected:02x?}")]
@@ -99,7 +98,7 @@ pub enum MapError {
 impl MapError {
     /// An I/O error on `path`.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        MapError::Io { path: path.into(), source }
+        MapError::Io { path: path.into(), cause: source }
     }
 }
 

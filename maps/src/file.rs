@@ -67,7 +67,7 @@ pub fn save(map: &VoxelMap, path: &Path) -> Result<()> {
 pub fn save_via(map: &VoxelMap, path: &Path, write: impl FnOnce(&mut dyn Write, &[u8]) -> std::io::Result<()>) -> Result<()> {
     let bytes = encode(map);
     sensors::fsutil::write_atomic_with(path, |w| write(w, &bytes)).map_err(|e| match e {
-        sensors::SensorError::Io { path, source } => MapError::Io { path, source },
+        sensors::SensorError::Io { path, cause } => MapError::Io { path, cause },
         other => MapError::io(path, std::io::Error::other(other.to_string())),
     })
 }

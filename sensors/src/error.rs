@@ -6,13 +6,12 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum SensorError {
     /// A file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The underlying I/O error.
-        #[source]
-        source: std::io::Error,
+        /// The underlying I/O error (in the message, not chained, so it prints once).
+        cause: std::io::Error,
     },
     /// A rig or camera file is malformed: a field is missing, has the wrong type or a nonsense value.
     #[error("{file}: field `{field}`: {reason}")]
@@ -80,7 +79,7 @@ pub type Result<T, E = SensorError> = std::result::Result<T, E>;
 impl SensorError {
     /// An I/O error on `path`.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        SensorError::Io { path: path.into(), source }
+        SensorError::Io { path: path.into(), cause: source }
     }
 
     /// A bad field in `file`.

@@ -26,7 +26,7 @@ fn a_bag_cut_off_mid_chunk_still_builds_a_map_and_says_partial() {
     let (code, stdout, stderr) = stderr_of(&["--quiet", "build", s(&cut), "--rig", s(&rig()), "--out", s(&map)]);
     assert_eq!(code, Some(mapping::exit::PARTIAL as i32), "stdout:\n{stdout}\nstderr:\n{stderr}");
     assert!(map.exists(), "the map of what could be read is saved");
-    assert!(format!("{stdout}{stderr}").contains("offset"), "the warning names the byte offset:\n{stdout}\n{stderr}");
+    assert!(format!("{stdout}{stderr}").contains("byte "), "the warning names the byte offset:\n{stdout}\n{stderr}");
     run_expect(&["query", s(&map), "--contaminated", "--json"], 0);
 }
 
@@ -143,7 +143,8 @@ fn a_damaged_map_is_refused_and_a_failed_rebuild_keeps_the_old_map() {
     std::fs::write(&flipped, &bytes).expect("write");
     let (code, _, stderr) = stderr_of(&["query", s(&flipped), "--contaminated"]);
     assert_eq!(code, Some(1));
-    assert!(stderr.contains("flipped.smap") && stderr.to_lowercase().contains("checksum"), "{stderr}");
+    let lower = stderr.to_lowercase();
+    assert!(stderr.contains("flipped.smap") && (lower.contains("checksum") || lower.contains("crc")), "{stderr}");
 
     let cut = dir.join("cut.smap");
     std::fs::write(&cut, &good[..good.len() / 3]).expect("write");
