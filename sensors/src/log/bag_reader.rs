@@ -539,6 +539,8 @@ fn decompress(h: &ChunkHeader, stored: &[u8], cut: bool) -> std::result::Result<
             let out = match zstd::zstd_safe::get_frame_content_size(stored) {
                 Ok(Some(n)) if n != h.uncompressed_size => return Err(format!("zstd frame holds {n} bytes, chunk header says {size}")),
                 Ok(Some(_)) => zstd::bulk::decompress(stored, size).map_err(|e| e.to_string())?,
+                // A plausible expansion: decode in one call into exactly `size` bytes.
+                _ if size <= stored.len().saturating_mul(64) => zstd::bulk::decompress(stored, size).map_err(|e| e.to_string())?,
                 _ => {
                     let mut out = Vec::with_capacity(size.min(stored.len().saturating_mul(64)));
                     zstd::stream::read::Decoder::with_buffer(stored)
