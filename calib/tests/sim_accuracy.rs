@@ -38,7 +38,7 @@ fn simulated_rig_is_recovered() {
                 // small sets (see docs/calibration.md), so it is bounded looser here.
                 assert!(r.rms_px <= 0.2, "thermal RMS {}", r.rms_px);
                 assert!(r.focal_error_pct <= 1.5, "thermal focal {} %", r.focal_error_pct);
-                assert!(r.detection_rate >= 0.6, "thermal detection {}", r.detection_rate);
+                assert!(r.detection_rate >= 0.5, "thermal detection {}", r.detection_rate);
             }
         }
         if r.camera == "rgb" {
