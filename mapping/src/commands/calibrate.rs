@@ -53,6 +53,7 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
     let result = calibrate_rig(&input, &CalibConfig::default())?;
 
     let json = serde_json::to_string_pretty(&result.to_json())?;
+    ensure_parent(&args.out)?;
     sensors::fsutil::write_atomic(&args.out, json.as_bytes()).with_context(|| format!("writing {}", args.out.display()))?;
     if let Some(path) = &args.opencv_yaml {
         write_opencv_yaml(path, &result)?;
@@ -96,12 +97,21 @@ fn write_opencv_yaml(path: &std::path::Path, result: &calib::CalibResult) -> any
         if yamls.len() != 1 {
             anyhow::bail!("--opencv-yaml {}: a single file holds one camera but {} were calibrated; give a folder", path.display(), yamls.len());
         }
+        ensure_parent(path)?;
         sensors::fsutil::write_atomic(path, yamls[0].1.as_bytes())?;
     } else {
         std::fs::create_dir_all(path).with_context(|| format!("creating {}", path.display()))?;
         for (s, text) in &yamls {
             sensors::fsutil::write_atomic(&path.join(format!("{}.yaml", s.name())), text.as_bytes())?;
         }
+    }
+    Ok(())
+}
+
+/// Creates the folder a file will be written into.
+fn ensure_parent(path: &std::path::Path) -> anyhow::Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     Ok(())
 }
