@@ -20,13 +20,6 @@ impl Polarity {
     /// Both polarities, the usual one first.
     pub const BOTH: [Polarity; 2] = [Polarity::DarkOnBright, Polarity::BrightOnDark];
 
-    #[allow(dead_code)]
-    fn sign(self) -> f32 {
-        match self {
-            Polarity::DarkOnBright => 1.0,
-            Polarity::BrightOnDark => -1.0,
-        }
-    }
 }
 
 /// A blob candidate: centre and shape in pixels.

@@ -104,11 +104,6 @@ pub fn order_grid(blobs: &[Blob], board: &Board, width: u32, height: u32) -> Res
         let Some((a, b)) = seed_basis(&pts, seed) else { continue };
         tried += 1;
         let lattice = grow(&pts, seed, a, b);
-        if std::env::var_os("SPECTRAMAP_DEBUG_GRID").is_some() {
-            let mut cells: Vec<_> = lattice.cells.keys().copied().collect();
-            cells.sort();
-            eprintln!("seed {seed} basis {a:?} {b:?}: {} cells {cells:?}", cells.len());
-        }
         if lattice.cells.len() >= n {
             match place(&lattice, &pts, &target) {
                 Placement::One(assign) => return Ok(assign.into_iter().map(|k| order[k]).collect()),

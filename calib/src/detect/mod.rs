@@ -61,10 +61,6 @@ pub fn detect_board(img: &Image<f32>, board: &Board, config: &DetectConfig) -> R
     for polarity in Polarity::BOTH {
         let scores = normalise::hole_scores(img, &windows, polarity == Polarity::DarkOnBright);
         let cands = blobs::find_blobs(&scores, &limits);
-        if std::env::var_os("SPECTRAMAP_DEBUG_BLOBS").is_some() {
-            let list: Vec<String> = cands.iter().map(|b| format!("{:.1},{:.1},{:.0},{}", b.centre.x, b.centre.y, b.area, b.support)).collect();
-            eprintln!("BLOBS {polarity:?} {}", list.join(" "));
-        }
         match grid::order_grid(&cands, board, img.width, img.height) {
             Ok(order) => {
                 let ordered: Vec<&blobs::Blob> = order.iter().map(|&k| &cands[k]).collect();
