@@ -3,6 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use rayon::prelude::*;
+
 use super::noise::SimRng;
 use crate::frames::Image;
 
@@ -73,7 +75,8 @@ pub fn gaussian_blur(img: &Image<f32>, sigma_px: f64) -> Image<f32> {
     let (w, h) = (img.width as i64, img.height as i64);
     let pass = |src: &[f32], horizontal: bool| -> Vec<f32> {
         let mut out = vec![0.0f32; src.len()];
-        for v in 0..h {
+        out.par_chunks_mut(w as usize).enumerate().for_each(|(v, row)| {
+            let v = v as i64;
             for u in 0..w {
                 let mut acc = 0.0f32;
                 for (k, kv) in kernel.iter().enumerate() {
@@ -81,9 +84,9 @@ pub fn gaussian_blur(img: &Image<f32>, sigma_px: f64) -> Image<f32> {
                     let (uu, vv) = if horizontal { ((u + d).clamp(0, w - 1), v) } else { (u, (v + d).clamp(0, h - 1)) };
                     acc += kv * src[(vv * w + uu) as usize];
                 }
-                out[(v * w + u) as usize] = acc;
+                row[u as usize] = acc;
             }
-        }
+        });
         out
     };
     let tmp = pass(&img.data, true);
@@ -110,28 +113,31 @@ pub fn vignetting(u: f64, v: f64, width: u32, height: u32, falloff: f64) -> f64 
 /// RGB camera response: blur, vignetting, read noise and 8-bit quantisation of a linear image in counts.
 pub fn rgb_response(linear: &Image<[f32; 3]>, cfg: &SensorModelConfig, seed: u64) -> Image<[u8; 3]> {
     let blurred = gaussian_blur3(linear, cfg.rgb_blur_px);
-    let w = linear.width as usize;
-    let mut out = Vec::with_capacity(linear.len());
-    let mut rng = SimRng::new(seed);
-    for (i, p) in blurred.data.iter().enumerate() {
-        let g = vignetting((i % w) as f64, (i / w) as f64, linear.width, linear.height, cfg.rgb_vignetting);
-        let mut px = [0u8; 3];
-        for c in 0..3 {
-            let val = p[c] as f64 * g + cfg.rgb_noise_counts * rng.normal();
-            px[c] = val.round().clamp(0.0, 255.0) as u8;
+    let w = (linear.width as usize).max(1);
+    let mut out = vec![[0u8; 3]; linear.len()];
+    out.par_chunks_mut(w).zip(blurred.data.par_chunks(w)).enumerate().for_each(|(v, (row, src))| {
+        let mut rng = SimRng::keyed(seed, 0x5C, v as u64);
+        for (u, (px, p)) in row.iter_mut().zip(src).enumerate() {
+            let g = vignetting(u as f64, v as f64, linear.width, linear.height, cfg.rgb_vignetting);
+            for c in 0..3 {
+                let val = p[c] as f64 * g + cfg.rgb_noise_counts * rng.normal();
+                px[c] = val.round().clamp(0.0, 255.0) as u8;
+            }
         }
-        out.push(px);
-    }
+    });
     Image { width: linear.width, height: linear.height, data: out }
 }
 
 /// Thermal camera response: optical blur then NETD noise, kelvin in, kelvin out.
 pub fn thermal_response(kelvin: &Image<f32>, cfg: &SensorModelConfig, seed: u64) -> Image<f32> {
     let mut out = gaussian_blur(kelvin, cfg.thermal_blur_px);
-    let mut rng = SimRng::new(seed);
-    for t in out.data.iter_mut() {
-        *t += (cfg.thermal_netd_k * rng.normal()) as f32;
-    }
+    let w = (out.width as usize).max(1);
+    out.data.par_chunks_mut(w).enumerate().for_each(|(v, row)| {
+        let mut rng = SimRng::keyed(seed, 0x7E, v as u64);
+        for t in row.iter_mut() {
+            *t += (cfg.thermal_netd_k * rng.normal()) as f32;
+        }
+    });
     out
 }
 
@@ -139,13 +145,16 @@ pub fn thermal_response(kelvin: &Image<f32>, cfg: &SensorModelConfig, seed: u64)
 /// noise on an expected signal in 8-bit counts; result clamped to `[0, 255]`.
 pub fn uv_response(expected: &Image<f32>, cfg: &SensorModelConfig, seed: u64) -> Image<f32> {
     let mut out = gaussian_blur(expected, cfg.uv_blur_px);
-    let mut rng = SimRng::new(seed);
-    for c in out.data.iter_mut() {
-        let signal = (*c as f64).max(0.0) + cfg.uv_dark_counts;
-        let shot_sigma = (signal / cfg.uv_electrons_per_count.max(1e-9)).sqrt() * cfg.uv_electrons_per_count;
-        let v = signal + shot_sigma * rng.normal() + cfg.uv_read_noise_counts * rng.normal();
-        *c = v.round().clamp(0.0, 255.0) as f32;
-    }
+    let w = (out.width as usize).max(1);
+    out.data.par_chunks_mut(w).enumerate().for_each(|(row_i, row)| {
+        let mut rng = SimRng::keyed(seed, 0x0F, row_i as u64);
+        for c in row.iter_mut() {
+            let signal = (*c as f64).max(0.0) + cfg.uv_dark_counts;
+            let shot_sigma = (signal / cfg.uv_electrons_per_count.max(1e-9)).sqrt() * cfg.uv_electrons_per_count;
+            let v = signal + shot_sigma * rng.normal() + cfg.uv_read_noise_counts * rng.normal();
+            *c = v.round().clamp(0.0, 255.0) as f32;
+        }
+    });
     out
 }
 
