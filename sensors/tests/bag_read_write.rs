@@ -275,11 +275,11 @@ fn our_cdr_is_byte_identical_to_the_python_tooling() {
 }
 
 /// Writes the frames with the mcap crate directly, with the given chunk compression.
-fn write_with_compression(path: &Path, msgs: &[SensorMessage], compression: Option<mcap::Compression>) {
+fn write_with_compression(path: &Path, msgs: &[SensorMessage], compression: Option<mcap::Compression>, chunked: bool) {
     use sensors::log::image_codec::{encode_color, encode_depth, encode_thermal, encode_uv};
     use sensors::log::ros_msgs::image_schema;
     let file = std::io::BufWriter::new(std::fs::File::create(path).expect("create"));
-    let mut w = mcap::WriteOptions::new().profile("ros2").compression(compression).chunk_size(Some(20_000)).create(file).expect("writer");
+    let mut w = mcap::WriteOptions::new().profile("ros2").compression(compression).chunk_size(Some(20_000)).use_chunks(chunked).create(file).expect("writer");
     let schema = w.add_schema("sensor_msgs/msg/Image", "ros2msg", image_schema().as_bytes()).expect("schema");
     let t = Topics::default();
     let mut ids = std::collections::HashMap::new();
@@ -299,12 +299,14 @@ fn write_with_compression(path: &Path, msgs: &[SensorMessage], compression: Opti
 }
 
 #[test]
-fn lz4_and_uncompressed_chunks_read() {
+fn lz4_uncompressed_and_unchunked_bags_read() {
     let dir = tempfile::tempdir().expect("tempdir");
     let msgs = frames(12);
-    for (name, c) in [("lz4", Some(mcap::Compression::Lz4)), ("none", None), ("zstd", Some(mcap::Compression::Zstd))] {
+    for (name, c, chunked) in
+        [("lz4", Some(mcap::Compression::Lz4), true), ("none", None, true), ("zstd", Some(mcap::Compression::Zstd), true), ("unchunked", None, false)]
+    {
         let path = dir.path().join(format!("{name}.mcap"));
-        write_with_compression(&path, &msgs, c);
+        write_with_compression(&path, &msgs, c, chunked);
         let (got, src) = read_all(&path);
         assert!(!src.is_partial(), "{name}: {:?}", src.damage());
         assert_eq!(got, sorted(&msgs), "{name}");
@@ -316,4 +318,43 @@ fn lz4_and_uncompressed_chunks_read() {
         assert!(!src.raw().is_indexed());
         assert_eq!(got, sorted(&msgs), "{name} linear");
     }
+}
+
+#[test]
+fn images_disagreeing_with_their_camera_info_are_errors_and_the_stream_goes_on() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("sizes.mcap");
+    let mut w = BagWriter::create(&path, &Topics::default(), 0.01).expect("create");
+    let t = 1_700_000_000_000_000_000i64;
+    w.write_camera_info(Spectrum::Thermal, &PinholeCamera::ideal(160, 120, 150.0, 150.0, 80.0, 60.0), Stamp(t)).expect("info");
+    for (i, (wd, ht)) in [(160u32, 120u32), (80, 60), (160, 120)].into_iter().enumerate() {
+        let f = ThermalFrame { stamp: Stamp(t + 1 + i as i64), kelvin: Image::filled(wd, ht, 300.0) };
+        w.write(&SensorMessage::Thermal(f)).expect("write");
+    }
+    w.finish().expect("finish");
+    let mut src = BagSource::open(&path, &Topics::default(), 0.01).expect("open");
+    let results: Vec<_> = std::iter::from_fn(|| src.next_message()).collect();
+    assert_eq!(results.len(), 3);
+    assert!(results[0].is_ok() && results[2].is_ok());
+    let e = results[1].as_ref().expect_err("80x60 against 160x120").to_string();
+    assert!(e.contains("/thermal/image_raw @ 1700000000.000000") && e.contains("80x60") && e.contains("160x120"), "{e}");
+}
+
+#[test]
+fn garbage_uncompressed_size_is_damage_not_a_huge_allocation() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let msgs = frames(30);
+    let path = write_bag(dir.path(), &msgs, 32 * 1024);
+    let mut bytes = std::fs::read(&path).expect("read");
+    let offsets = chunk_offsets(&bytes);
+    // Chunk body: start u64, end u64, uncompressed_size u64 (after the 9-byte record prefix).
+    let at = offsets[1] as usize + 9 + 16;
+    bytes[at..at + 8].copy_from_slice(&((1u64 << 30) - 1).to_le_bytes());
+    let broken = dir.path().join("size.mcap");
+    std::fs::write(&broken, &bytes).expect("write");
+    let (got, src) = read_all(&broken);
+    assert_eq!(src.damage().len(), 1, "{:?}", src.damage());
+    assert_eq!(src.damage()[0].offset, offsets[1]);
+    assert!(src.damage()[0].what.contains("header says 1073741823"), "{}", src.damage()[0]);
+    assert_eq!(got.last(), sorted(&msgs).last());
 }
