@@ -57,32 +57,50 @@ impl Default for HighlightConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum UvNormalisation {
-    /// score = (sharpened - local mean) / max(local std, `min_std`): a local z-score.
+    /// score = (sharpened - background) / sigma(background): a noise-aware z-score, sigma from
+    /// the frame's shot + read noise model sigma^2 = gain * level + read^2 (the default).
+    NoiseZ,
+    /// score = (sharpened - background) / local noise std (measured per block, robustly).
     LocalContrast,
-    /// score = sharpened / max(local mean, `min_std`) - 1: brightness relative to a flat field.
+    /// score = sharpened / max(background, `min_std`) - 1: brightness relative to a flat field.
     FlatField,
     /// score = sharpened (no normalisation).
     None,
 }
 
-/// UV preprocessing: the paper's Laplacian high-pass plus a normalisation for weak indoor UV.
+/// UV preprocessing: denoise, the paper's Laplacian sharpening, a robust local background and a
+/// normalisation for weak, noisy indoor UV.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct UvPreprocessConfig {
-    /// Weight w of the Laplacian sharpening `I - w * laplacian(I)` (default 1.0; 0 = off).
+    /// Radius of the box filter that denoises the UV image before the high-pass, pixels
+    /// (default 2, a 5x5 box; 0 = off).
+    pub denoise_radius_px: usize,
+    /// Weight w of the Laplacian sharpening `D - w * laplacian(D)` of the denoised image D
+    /// (default 0.5; 0 = off).
     pub laplacian_weight: f32,
-    /// Normalisation (default `local-contrast`).
+    /// Normalisation (default `noise-z`).
     pub normalisation: UvNormalisation,
-    /// Side of the blocks the local statistics are gathered on, pixels (default 16); the local
-    /// window is 3x3 blocks (48 px), interpolated bilinearly between block centres.
+    /// Side of the blocks the local background and noise are measured on, pixels (default 24);
+    /// the background of a pixel is a low percentile of the 3x3 blocks around it, interpolated
+    /// bilinearly between block centres, so that a trace does not raise it.
     pub block_px: usize,
-    /// Floor of the local std (or mean for flat-field), in UV counts (default 2.0).
+    /// Percentile (0-1) of the denoised values of 3x3 blocks taken as the background (default 0.3).
+    pub background_percentile: f32,
+    /// Floor of the noise std (or of the background for flat-field), UV counts (default 0.5).
     pub min_std: f32,
 }
 
 impl Default for UvPreprocessConfig {
     fn default() -> Self {
-        UvPreprocessConfig { laplacian_weight: 1.0, normalisation: UvNormalisation::LocalContrast, block_px: 16, min_std: 2.0 }
+        UvPreprocessConfig {
+            denoise_radius_px: 2,
+            laplacian_weight: 0.5,
+            normalisation: UvNormalisation::NoiseZ,
+            block_px: 24,
+            background_percentile: 0.3,
+            min_std: 0.5,
+        }
     }
 }
 
@@ -143,6 +161,15 @@ impl FusionConfig {
         }
         if self.uv.block_px < 2 || self.uv.block_px > 256 {
             return bad("uv.block_px", format!("must be 2..=256, got {}", self.uv.block_px));
+        }
+        if self.uv.denoise_radius_px > 16 {
+            return bad("uv.denoise_radius_px", format!("must be 0..=16, got {}", self.uv.denoise_radius_px));
+        }
+        if !(self.uv.background_percentile >= 0.0 && self.uv.background_percentile <= 1.0) {
+            return bad("uv.background_percentile", format!("must be in [0, 1], got {}", self.uv.background_percentile));
+        }
+        if !self.uv.laplacian_weight.is_finite() {
+            return bad("uv.laplacian_weight", "must be finite".into());
         }
         if !(self.uv.min_std > 0.0) {
             return bad("uv.min_std", format!("must be > 0, got {}", self.uv.min_std));

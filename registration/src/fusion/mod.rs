@@ -43,3 +43,4 @@ pub use error::{FusionError, Result};
 pub use fuser::{FuseInput, Fuser, FusionStats};
 pub use highlight::Thresholds;
 pub use motion::MotionCompensation;
+pub use uv_preprocess::UvNoiseModel;

@@ -1,14 +1,44 @@
-//! UV preprocessing, at the UV camera's resolution: the paper's Laplacian high-pass to sharpen,
-//! then a flat-field or local-contrast normalisation, because indoor UV is weak and uneven.
+//! UV preprocessing, at the UV camera's resolution, for weak and noisy indoor UV:
+//! 1. denoise with a small box filter (raw UV is shot-noise limited: a few counts of signal on
+//!    a ~2 count noise floor, so the paper's Laplacian on the raw image only amplifies noise),
+//! 2. the paper's Laplacian sharpening, on the denoised image, `S = D - w * laplacian(D)`,
+//! 3. a robust local background: a low percentile of D over the 3x3 blocks of `block_px` around
+//!    a pixel (a trace covering less than the rest of that window does not raise it),
+//!    interpolated bilinearly between block centres,
+//! 4. the frame's noise model sigma^2 = gain * level + read^2, fitted to the per-block variance
+//!    of horizontal pixel differences against the block mean (blocks inflated by edges are
+//!    rejected and the fit repeated),
+//! 5. the score `(S - background) / (sigma(background) * g)`, g being the std of the response
+//!    of steps 1-2 to unit white noise: a z-score in units of the background's noise.
 //!
-//! Local statistics are gathered on blocks of `block_px` pixels, pooled over 3x3 blocks, and
-//! interpolated bilinearly between block centres: O(pixels), no per-frame allocation.
+//! O(pixels), no per-frame allocation, deterministic (fixed chunking, sequential sums).
 
 use rayon::prelude::*;
 
 use super::config::{UvNormalisation, UvPreprocessConfig};
 
-/// Sharpens and normalises UV images of one size into a score image (reusing its buffers).
+/// A block whose variance exceeds this multiple of the first noise fit is left out of the second.
+const NOISE_FIT_OUTLIER_RATIO: f64 = 2.0;
+
+/// The frame's UV noise model: variance (counts^2) = `gain` * level (counts) + `read_var`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct UvNoiseModel {
+    /// Shot-noise gain, counts per count of signal (variance per count of level).
+    pub gain: f32,
+    /// Level-independent variance (read noise squared), counts^2.
+    pub read_var: f32,
+}
+
+impl UvNoiseModel {
+    /// The noise std of one raw pixel at `level` counts.
+    #[inline]
+    pub fn sigma(&self, level: f32) -> f32 {
+        (self.gain * level.max(0.0) + self.read_var).max(0.0).sqrt()
+    }
+}
+
+/// Denoises, sharpens and normalises UV images of one size into a score image (reusing its
+/// buffers).
 #[derive(Debug, Clone)]
 pub struct UvPreprocessor {
     config: UvPreprocessConfig,
@@ -16,17 +46,29 @@ pub struct UvPreprocessor {
     height: usize,
     grid_w: usize,
     grid_h: usize,
-    /// Per block: sum, sum of squares, count of finite pixels.
-    block_sum: Vec<f64>,
-    block_sq: Vec<f64>,
+    /// Horizontal box pass, then the denoised image D (row-major, UV counts).
+    tmp: Vec<f32>,
+    den: Vec<f32>,
+    /// Per block: mean raw level, variance of one raw pixel
+    /// (from horizontal differences), and the number of differences.
+    block_level: Vec<f32>,
+    block_var: Vec<f32>,
     block_n: Vec<u32>,
-    /// Per block centre: pooled local mean and std (UV counts).
-    grid_mean: Vec<f32>,
-    grid_std: Vec<f32>,
-    /// Per image column / row: lower grid index and weight of the upper one (outside [0, 1]
-    /// beyond the outer block centres, where the statistics are extrapolated).
+    /// Per block: its denoised samples (`scratch_len` each, `block_k` of them valid).
+    samples: Vec<f32>,
+    block_k: Vec<u32>,
+    scratch_len: usize,
+    /// Per grid row: scratch for the pooled percentile (the 3x3 blocks' samples).
+    scratch: Vec<f32>,
+    /// Per block centre: pooled background (counts) and noise std of the score's denominator.
+    grid_bg: Vec<f32>,
+    grid_sigma: Vec<f32>,
+    /// Per image column / row: lower grid index and weight of the upper one, in [0, 1].
     col_w: Vec<(usize, f32)>,
     row_w: Vec<(usize, f32)>,
+    /// Std of the denoise + sharpen response to unit white noise.
+    filter_gain: f32,
+    noise: UvNoiseModel,
     /// The score image (row-major, NaN where the UV image is NaN).
     score: Vec<f32>,
 }
@@ -36,11 +78,9 @@ impl UvPreprocessor {
     pub fn new(width: usize, height: usize, config: &UvPreprocessConfig) -> Self {
         let b = config.block_px.max(1);
         let (grid_w, grid_h) = (width.div_ceil(b).max(1), height.div_ceil(b).max(1));
-        // The pooled statistics of grid cell g describe the 3x3-block window around it, whose
-        // centre (a knot) is off the block centre at the borders: interpolate between knots,
-        // extrapolating linearly beyond the outer ones.
+        // Block centres are the interpolation knots; beyond the outer ones the value is held.
         let weights = |n: usize, g: usize| -> Vec<(usize, f32)> {
-            let knot = |i: usize| ((i.saturating_sub(1) * b) as f32 + (((i + 2) * b).min(n) as f32) - 1.0) / 2.0;
+            let knot = |i: usize| ((i * b) as f32 + (((i + 1) * b).min(n) as f32) - 1.0) / 2.0;
             (0..n)
                 .map(|x| {
                     if g < 2 {
@@ -51,24 +91,34 @@ impl UvPreprocessor {
                         i0 += 1;
                     }
                     let (k0, k1) = (knot(i0), knot(i0 + 1));
-                    (i0, if k1 > k0 { (x as f32 - k0) / (k1 - k0) } else { 0.0 })
+                    (i0, if k1 > k0 { ((x as f32 - k0) / (k1 - k0)).clamp(0.0, 1.0) } else { 0.0 })
                 })
                 .collect()
         };
         let cells = grid_w * grid_h;
+        let step = sample_step(b);
+        let scratch_len = b.div_ceil(step) * b.div_ceil(step);
         UvPreprocessor {
             config: config.clone(),
             width,
             height,
             grid_w,
             grid_h,
-            block_sum: vec![0.0; cells],
-            block_sq: vec![0.0; cells],
+            tmp: vec![0.0; width * height],
+            den: vec![0.0; width * height],
+            block_level: vec![f32::NAN; cells],
+            block_var: vec![f32::NAN; cells],
             block_n: vec![0; cells],
-            grid_mean: vec![0.0; cells],
-            grid_std: vec![0.0; cells],
+            samples: vec![0.0; scratch_len * cells],
+            block_k: vec![0; cells],
+            scratch_len,
+            scratch: vec![0.0; 9 * scratch_len * grid_h],
+            grid_bg: vec![f32::NAN; cells],
+            grid_sigma: vec![f32::NAN; cells],
             col_w: weights(width, grid_w),
             row_w: weights(height, grid_h),
+            filter_gain: filter_noise_gain(config.denoise_radius_px, config.laplacian_weight),
+            noise: UvNoiseModel::default(),
             score: vec![f32::NAN; width * height],
         }
     }
@@ -78,101 +128,291 @@ impl UvPreprocessor {
         &self.score
     }
 
+    /// The denoised image of the last processed frame (UV counts).
+    pub fn denoised(&self) -> &[f32] {
+        &self.den
+    }
+
+    /// The noise model fitted to the last processed frame.
+    pub fn noise_model(&self) -> UvNoiseModel {
+        self.noise
+    }
+
     /// Computes the score image of `intensity` (row-major, `width * height` UV counts).
     pub fn process(&mut self, intensity: &[f32]) {
         debug_assert_eq!(intensity.len(), self.width * self.height);
+        if self.width == 0 || self.height == 0 || intensity.len() != self.width * self.height {
+            self.score.fill(f32::NAN);
+            return;
+        }
+        self.denoise(intensity);
         self.block_statistics(intensity);
+        self.fit_noise();
         self.pool_blocks();
+        self.score_pass();
+    }
+
+    /// Step 1: separable box filter of radius `denoise_radius_px` (NaN pixels left out).
+    fn denoise(&mut self, intensity: &[f32]) {
+        let (w, h, r) = (self.width, self.height, self.config.denoise_radius_px);
+        if r == 0 {
+            self.den.copy_from_slice(intensity);
+            return;
+        }
+        self.tmp.par_chunks_mut(w).zip(intensity.par_chunks(w)).for_each(|(dst, src)| box_row(src, dst, r));
+        let tmp = &self.tmp;
+        self.den.par_chunks_mut(w).enumerate().for_each(|(v, out)| {
+            let (lo, hi) = (v.saturating_sub(r), (v + r).min(h - 1));
+            let centre = &intensity[v * w..(v + 1) * w];
+            for (u, o) in out.iter_mut().enumerate() {
+                let (mut s, mut n) = (0.0f32, 0u32);
+                for vv in lo..=hi {
+                    let x = tmp[vv * w + u];
+                    if x.is_finite() {
+                        s += x;
+                        n += 1;
+                    }
+                }
+                *o = if n > 0 && centre[u].is_finite() { s / n as f32 } else { f32::NAN };
+            }
+        });
+    }
+
+    /// Steps 3-4 per block: samples of D for the background, mean raw level, raw pixel variance.
+    fn block_statistics(&mut self, intensity: &[f32]) {
+        let (w, h, b, gw) = (self.width, self.height, self.config.block_px.max(1), self.grid_w);
+        let step = sample_step(b);
+        let den = &self.den;
+        (
+            self.block_level.par_chunks_mut(gw),
+            self.block_var.par_chunks_mut(gw),
+            self.block_n.par_chunks_mut(gw),
+            self.block_k.par_chunks_mut(gw),
+            self.samples.par_chunks_mut(self.scratch_len * gw),
+        )
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(by, (level, var, count, kept, samples))| {
+                let rows = by * b..((by + 1) * b).min(h);
+                for bx in 0..gw {
+                    let cols = bx * b..((bx + 1) * b).min(w);
+                    // Level and variance of horizontal differences over the whole block.
+                    let (mut sum, mut n_level, mut sq, mut n_diff) = (0.0f64, 0u32, 0.0f64, 0u32);
+                    for v in rows.clone() {
+                        let row = &intensity[v * w..(v + 1) * w];
+                        for u in cols.clone() {
+                            let x = row[u];
+                            if !x.is_finite() {
+                                continue;
+                            }
+                            sum += x as f64;
+                            n_level += 1;
+                            if let Some(&y) = row.get(u + 1).filter(|y| y.is_finite()) {
+                                let d = (y - x) as f64;
+                                sq += d * d;
+                                n_diff += 1;
+                            }
+                        }
+                    }
+                    // Background: a low percentile of the denoised samples.
+                    let per_block = samples.len() / gw;
+                    let scratch = &mut samples[bx * per_block..(bx + 1) * per_block];
+                    let mut k = 0;
+                    for v in rows.clone().step_by(step) {
+                        for u in cols.clone().step_by(step) {
+                            let x = den[v * w + u];
+                            if x.is_finite() && k < scratch.len() {
+                                scratch[k] = x;
+                                k += 1;
+                            }
+                        }
+                    }
+                    kept[bx] = k as u32;
+                    level[bx] = if n_level > 0 { (sum / n_level as f64) as f32 } else { f32::NAN };
+                    var[bx] = if n_diff > 0 { (sq / n_diff as f64 / 2.0) as f32 } else { f32::NAN };
+                    count[bx] = n_diff;
+                }
+            });
+    }
+
+    /// Step 4: least-squares fit of variance = gain * level + read_var over the blocks, repeated
+    /// once without the blocks whose variance exceeds twice the first fit (edges, traces).
+    fn fit_noise(&mut self) {
+        let min_n = (self.config.block_px * self.config.block_px / 4).max(2) as u32;
+        let mut model: Option<UvNoiseModel> = None;
+        for _pass in 0..2 {
+            let (mut s1, mut sx, mut sy, mut sxx, mut sxy) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+            for i in 0..self.block_var.len() {
+                let (x, y) = (self.block_level[i] as f64, self.block_var[i] as f64);
+                if self.block_n[i] < min_n || !x.is_finite() || !y.is_finite() {
+                    continue;
+                }
+                if let Some(m) = model {
+                    if y > NOISE_FIT_OUTLIER_RATIO * m.sigma(x as f32).powi(2) as f64 {
+                        continue;
+                    }
+                }
+                s1 += 1.0;
+                sx += x;
+                sy += y;
+                sxx += x * x;
+                sxy += x * y;
+            }
+            if s1 < 1.0 {
+                break;
+            }
+            let (mx, my) = (sx / s1, sy / s1);
+            let vxx = sxx / s1 - mx * mx;
+            let mut gain = if vxx > 1e-6 { (sxy / s1 - mx * my) / vxx } else { 0.0 };
+            let mut read = my - gain * mx;
+            if gain < 0.0 || read < 0.0 {
+                // The levels are too alike to separate shot from read noise: one constant.
+                gain = if read < 0.0 { my / mx.max(1e-6) } else { 0.0 };
+                read = if read < 0.0 { 0.0 } else { my };
+            }
+            model = Some(UvNoiseModel { gain: gain as f32, read_var: read as f32 });
+        }
+        let floor = self.config.min_std * self.config.min_std;
+        self.noise = model.unwrap_or(UvNoiseModel { gain: 0.0, read_var: floor });
+    }
+
+    /// Pools the blocks into grid values: background = the low percentile of the samples of the
+    /// 3x3 blocks around (a trace covering less than the rest of that window does not raise it);
+    /// sigma of the score's denominator per the normalisation mode.
+    fn pool_blocks(&mut self) {
+        let (gw, gh, len) = (self.grid_w, self.grid_h, self.scratch_len);
+        let pct = self.config.background_percentile.clamp(0.0, 1.0);
+        let (gain, min_std, mode, noise) = (self.filter_gain, self.config.min_std, self.config.normalisation, self.noise);
+        let (samples, kept, block_var) = (&self.samples, &self.block_k, &self.block_var);
+        (self.grid_bg.par_chunks_mut(gw), self.grid_sigma.par_chunks_mut(gw), self.scratch.par_chunks_mut(9 * len))
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(gy, (bg_row, sigma_row, scratch))| {
+                for gx in 0..gw {
+                    let (mut k, mut vars, mut nv) = (0usize, [0.0f32; 9], 0usize);
+                    for y in gy.saturating_sub(1)..(gy + 2).min(gh) {
+                        for x in gx.saturating_sub(1)..(gx + 2).min(gw) {
+                            let i = y * gw + x;
+                            let n = kept[i] as usize;
+                            scratch[k..k + n].copy_from_slice(&samples[i * len..i * len + n]);
+                            k += n;
+                            if block_var[i].is_finite() {
+                                vars[nv] = block_var[i];
+                                nv += 1;
+                            }
+                        }
+                    }
+                    let bg = if k == 0 {
+                        f32::NAN
+                    } else {
+                        let idx = (((k - 1) as f32 * pct).round() as usize).min(k - 1);
+                        *scratch[..k].select_nth_unstable_by(idx, f32::total_cmp).1
+                    };
+                    bg_row[gx] = bg;
+                    let sigma = match mode {
+                        UvNormalisation::LocalContrast if nv > 0 => vars[..nv].select_nth_unstable_by(nv / 2, f32::total_cmp).1.sqrt(),
+                        _ => noise.sigma(bg),
+                    };
+                    sigma_row[gx] = sigma.max(min_std) * gain;
+                }
+            });
+    }
+
+    /// Steps 2 and 5: Laplacian sharpening of D and the normalised score.
+    fn score_pass(&mut self) {
         let (w, h) = (self.width, self.height);
         let lw = self.config.laplacian_weight;
         let min_std = self.config.min_std;
         let mode = self.config.normalisation;
-        let (gw, col_w, row_w) = (self.grid_w, &self.col_w, &self.row_w);
-        let (gm, gs) = (&self.grid_mean, &self.grid_std);
+        let (gw, gh, col_w, row_w) = (self.grid_w, self.grid_h, &self.col_w, &self.row_w);
+        let (gb, gs) = (&self.grid_bg, &self.grid_sigma);
+        let den = &self.den;
         self.score.par_chunks_mut(w).enumerate().for_each(|(v, out)| {
             let (g0, b) = row_w[v];
-            let g1 = (g0 + 1).min(self.grid_h - 1);
+            let g1 = (g0 + 1).min(gh - 1);
             let (up, down) = (v.saturating_sub(1), (v + 1).min(h - 1));
-            let row = &intensity[v * w..(v + 1) * w];
-            let (row_up, row_down) = (&intensity[up * w..(up + 1) * w], &intensity[down * w..(down + 1) * w]);
+            let row = &den[v * w..(v + 1) * w];
+            let (row_up, row_down) = (&den[up * w..(up + 1) * w], &den[down * w..(down + 1) * w]);
             for u in 0..w {
                 let (left, right) = (u.saturating_sub(1), (u + 1).min(w - 1));
                 let c = row[u];
-                // Laplacian high-pass (4-neighbour), edges replicated.
+                // Laplacian (4-neighbour) of the denoised image, edges replicated.
                 let lap = row[left] + row[right] + row_up[u] + row_down[u] - 4.0 * c;
                 let s = c - lw * lap;
                 let (f0, a) = col_w[u];
                 let f1 = (f0 + 1).min(gw - 1);
-                // Means extrapolate linearly past the outer knots; spreads are held constant there.
-                let lerp = |g: &[f32], a: f32, b: f32| {
+                let lerp = |g: &[f32]| {
                     let top = g[g0 * gw + f0] + a * (g[g0 * gw + f1] - g[g0 * gw + f0]);
                     let bottom = g[g1 * gw + f0] + a * (g[g1 * gw + f1] - g[g1 * gw + f0]);
                     top + b * (bottom - top)
                 };
-                let mean = lerp(gm, a, b);
+                let bg = lerp(gb);
                 out[u] = match mode {
-                    UvNormalisation::LocalContrast => (s - mean) / lerp(gs, a.clamp(0.0, 1.0), b.clamp(0.0, 1.0)).max(min_std),
-                    UvNormalisation::FlatField => s / mean.max(min_std) - 1.0,
+                    UvNormalisation::NoiseZ | UvNormalisation::LocalContrast => (s - bg) / lerp(gs),
+                    UvNormalisation::FlatField => s / bg.max(min_std) - 1.0,
                     UvNormalisation::None => s,
                 };
             }
         });
     }
+}
 
-    fn block_statistics(&mut self, intensity: &[f32]) {
-        let (w, b, gw) = (self.width, self.config.block_px.max(1), self.grid_w);
-        let h = self.height;
-        (self.block_sum.par_chunks_mut(gw), self.block_sq.par_chunks_mut(gw), self.block_n.par_chunks_mut(gw))
-            .into_par_iter()
-            .enumerate()
-            .for_each(|(by, (sum, sq, n))| {
-                sum.fill(0.0);
-                sq.fill(0.0);
-                n.fill(0);
-                for v in by * b..((by + 1) * b).min(h) {
-                    let row = &intensity[v * w..(v + 1) * w];
-                    for (bx, chunk) in row.chunks(b).enumerate() {
-                        let (mut s, mut q, mut k) = (0.0f64, 0.0f64, 0u32);
-                        for &x in chunk {
-                            if x.is_finite() {
-                                s += x as f64;
-                                q += x as f64 * x as f64;
-                                k += 1;
-                            }
-                        }
-                        sum[bx] += s;
-                        sq[bx] += q;
-                        n[bx] += k;
-                    }
-                }
-            });
+/// Pixel step of the background samples in a block: at most 8x8 samples per block (64).
+fn sample_step(block_px: usize) -> usize {
+    block_px.div_ceil(8).max(1)
+}
+
+/// One row of a box filter of radius `r` (mean of the finite pixels of the window, clipped at
+/// the image border; NaN when none).
+fn box_row(src: &[f32], dst: &mut [f32], r: usize) {
+    let w = src.len();
+    let (mut s, mut n) = (0.0f32, 0u32);
+    for &x in &src[..(r + 1).min(w)] {
+        if x.is_finite() {
+            s += x;
+            n += 1;
+        }
     }
-
-    fn pool_blocks(&mut self) {
-        let (gw, gh) = (self.grid_w, self.grid_h);
-        for gy in 0..gh {
-            for gx in 0..gw {
-                let (mut s, mut q, mut k) = (0.0f64, 0.0f64, 0u64);
-                for y in gy.saturating_sub(1)..(gy + 2).min(gh) {
-                    for x in gx.saturating_sub(1)..(gx + 2).min(gw) {
-                        let i = y * gw + x;
-                        s += self.block_sum[i];
-                        q += self.block_sq[i];
-                        k += self.block_n[i] as u64;
-                    }
-                }
-                let i = gy * gw + gx;
-                if k == 0 {
-                    self.grid_mean[i] = f32::NAN;
-                    self.grid_std[i] = f32::NAN;
-                } else {
-                    let mean = s / k as f64;
-                    self.grid_mean[i] = mean as f32;
-                    self.grid_std[i] = (q / k as f64 - mean * mean).max(0.0).sqrt() as f32;
-                }
+    for u in 0..w {
+        dst[u] = if n > 0 { s / n as f32 } else { f32::NAN };
+        if let Some(&x) = src.get(u + r + 1) {
+            if x.is_finite() {
+                s += x;
+                n += 1;
+            }
+        }
+        if u >= r {
+            let x = src[u - r];
+            if x.is_finite() {
+                s -= x;
+                n -= 1;
             }
         }
     }
+}
+
+/// Std of `B - w * laplacian(B)` applied to unit white noise, B the box of radius `r`: the
+/// L2 norm of the combined kernel.
+fn filter_noise_gain(r: usize, w: f32) -> f32 {
+    let side = 2 * r + 3;
+    let box_at = |x: isize, y: isize| -> f32 {
+        let (r, n) = (r as isize, (2 * r + 1) as f32);
+        if x.abs() <= r && y.abs() <= r {
+            1.0 / (n * n)
+        } else {
+            0.0
+        }
+    };
+    let mut sq = 0.0f32;
+    let half = (side / 2) as isize;
+    for y in -half..=half {
+        for x in -half..=half {
+            let lap = box_at(x - 1, y) + box_at(x + 1, y) + box_at(x, y - 1) + box_at(x, y + 1) - 4.0 * box_at(x, y);
+            let k = box_at(x, y) - w * lap;
+            sq += k * k;
+        }
+    }
+    sq.sqrt()
 }
 
 #[cfg(test)]
@@ -183,28 +423,83 @@ mod tests {
         (0..w * h).map(|i| f(i % w, i / w)).collect()
     }
 
+    /// A deterministic standard normal sample from a pixel index (Box-Muller on a hash).
+    fn normal(i: usize) -> f32 {
+        let hash = |x: u64| {
+            let mut z = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (a, b) = (hash(2 * i as u64).max(1e-12), hash(2 * i as u64 + 1));
+        ((-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()) as f32
+    }
+
     #[test]
-    fn a_faint_spot_on_an_uneven_background_stands_out() {
-        let (w, h) = (96, 64);
-        // Background brightening 4x left to right (uneven UV lighting), slight sensor noise, and
-        // a faint 3x3 spot.
+    fn a_stain_on_an_unevenly_lit_background_stands_out() {
+        // UV lighting doubling left to right (5 to 10 counts), shot + read noise, and a 16x16 px
+        // stain of +8 counts.
+        let (w, h) = (192, 96);
+        let stain = |u: usize, v: usize| (120..136).contains(&u) && (40..56).contains(&v);
         let img = image(w, h, |u, v| {
-            let bg = 10.0 + 30.0 * u as f32 / w as f32 + ((u * 7 + v * 13) % 5) as f32 * 0.05;
-            let spot = if (20..23).contains(&u) && (30..33).contains(&v) { 6.0 } else { 0.0 };
-            bg + spot
+            let level = 5.0 + 5.0 * u as f32 / w as f32 + if stain(u, v) { 8.0 } else { 0.0 };
+            (level + (0.6 * level + 2.25f32).sqrt() * normal(7 + v * w + u)).round().max(0.0)
         });
-        let mut p = UvPreprocessor::new(w, h, &UvPreprocessConfig { min_std: 0.5, ..Default::default() });
+        let mut p = UvPreprocessor::new(w, h, &UvPreprocessConfig::default());
         p.process(&img);
         let s = p.score();
-        let spot = s[31 * w + 21];
-        let elsewhere = s.iter().enumerate().filter(|(i, _)| !((18..25).contains(&(i % w)) && (28..35).contains(&(i / w))));
-        let max_else = elsewhere.map(|(_, &x)| x).fold(f32::MIN, f32::max);
-        let arg = s.iter().enumerate().filter(|(i, _)| !((18..25).contains(&(i % w)) && (28..35).contains(&(i / w)))).max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| (i % w, i / w));
-        assert!(spot > 2.0 * max_else, "spot {spot} vs background max {max_else} at {arg:?}");
+        let centre = (44..52).flat_map(|v| (124..132).map(move |u| (u, v))).filter(|&(u, v)| s[v * w + u] > 4.0).count();
+        let far = |u: usize, v: usize| !((110..146).contains(&u) && (30..66).contains(&v));
+        let (mut n_out, mut false_pos) = (0, 0);
+        for v in 0..h {
+            for u in 0..w {
+                if far(u, v) {
+                    n_out += 1;
+                    false_pos += (s[v * w + u] > 4.0) as usize;
+                }
+            }
+        }
+        assert_eq!(centre, 64, "stain centre pixels above z = 4");
+        assert!((false_pos as f32) < 0.002 * n_out as f32, "{false_pos} of {n_out} background pixels above z = 4");
         // The same image processed twice gives the same score (no state leaks between frames).
         let before = s.to_vec();
         p.process(&img);
         assert_eq!(before, p.score());
+    }
+
+    #[test]
+    fn shot_noise_is_fitted_and_a_weak_stain_scores_high_while_noise_does_not() {
+        // Shot + read noise like the simulator's UV camera: variance = 0.6 * level + 1.5^2, on a
+        // background of 3.5 counts with a 30x30 px stain of 10 counts.
+        let (w, h) = (160, 128);
+        let stain = |u: usize, v: usize| (60..90).contains(&u) && (40..70).contains(&v);
+        let img = image(w, h, |u, v| {
+            let level = if stain(u, v) { 10.0 } else { 3.5 + 0.5 * v as f32 / h as f32 };
+            let sigma = (0.6 * level + 2.25f32).sqrt();
+            (level + sigma * normal(v * w + u)).round().max(0.0)
+        });
+        let mut p = UvPreprocessor::new(w, h, &UvPreprocessConfig::default());
+        p.process(&img);
+        let m = p.noise_model();
+        let sigma_bg = m.sigma(3.7);
+        assert!((sigma_bg - (0.6f32 * 3.7 + 2.25).sqrt()).abs() < 0.35, "{m:?}: sigma at 3.7 counts {sigma_bg}");
+        let s = p.score();
+        let inner = |u: usize, v: usize| (63..87).contains(&u) && (43..67).contains(&v);
+        let far = |u: usize, v: usize| !((52..98).contains(&u) && (32..78).contains(&v));
+        let (mut hit, mut n_in, mut false_pos, mut n_out) = (0, 0, 0, 0);
+        for v in 0..h {
+            for u in 0..w {
+                if inner(u, v) {
+                    n_in += 1;
+                    hit += (s[v * w + u] > 4.0) as usize;
+                } else if far(u, v) {
+                    n_out += 1;
+                    false_pos += (s[v * w + u] > 4.0) as usize;
+                }
+            }
+        }
+        assert!(hit as f32 > 0.98 * n_in as f32, "{hit} of {n_in} stain pixels above z = 4");
+        assert!((false_pos as f32) < 0.002 * n_out as f32, "{false_pos} of {n_out} clean pixels above z = 4");
     }
 
     #[test]
@@ -215,5 +510,12 @@ mod tests {
         let mut p = UvPreprocessor::new(w, h, &cfg);
         p.process(&img);
         assert!(p.score().iter().all(|x| x.abs() < 1e-5));
+    }
+
+    #[test]
+    fn the_filter_gain_is_the_kernel_norm() {
+        assert!((filter_noise_gain(0, 0.0) - 1.0).abs() < 1e-6);
+        assert!((filter_noise_gain(2, 0.0) - 0.2).abs() < 1e-6);
+        assert!((filter_noise_gain(0, 1.0) - (25.0f32 + 4.0).sqrt()).abs() < 1e-5);
     }
 }
