@@ -133,6 +133,10 @@ pub struct Fuser {
     uv: Option<Target>,
     uv_pre: Option<UvPreprocessor>,
     picker: ThresholdPicker,
+    /// Pass 1's projection of each RGB pixel into the thermal / UV camera ([u, v, z]; NaN when
+    /// not projected), read by pass 2 instead of projecting again.
+    proj_th: Vec<[f32; 3]>,
+    proj_uv: Vec<[f32; 3]>,
     /// Zero-size z-buffers standing in for a camera that is absent from a frame.
     idle_th: ZBuffer,
     idle_uv: ZBuffer,
@@ -156,6 +160,8 @@ impl Fuser {
             uv: rig.uv.as_ref().map(|c| Target::new(c, bands)),
             uv_pre,
             picker: ThresholdPicker::new(max_target),
+            proj_th: vec![[f32::NAN; 3]; width * height],
+            proj_uv: vec![[f32::NAN; 3]; width * height],
             idle_th: ZBuffer::new(0, 0, bands),
             idle_uv: ZBuffer::new(0, 0, bands),
         })
@@ -220,6 +226,7 @@ impl Fuser {
         let colour = &input.rgbd.color.image.data;
         let (zmin, zmax) = (cfg.min_depth_m, cfg.max_depth_m);
         let band_px = h.div_ceil(self.bands) * w;
+        let (proj_th, proj_uv) = (&mut self.proj_th, &mut self.proj_uv);
         rayon::join(
             || {
                 if let (Some(pre), Some(u)) = (uv_pre, uv_in) {
@@ -233,10 +240,12 @@ impl Fuser {
                     cloud.flags.par_chunks_mut(band_px),
                     bands_th.par_iter_mut(),
                     bands_uv.par_iter_mut(),
+                    proj_th.par_chunks_mut(band_px),
+                    proj_uv.par_chunks_mut(band_px),
                 )
                     .into_par_iter()
                     .enumerate()
-                    .for_each(|(b, (pos, rgb, fl, zth, zuv))| {
+                    .for_each(|(b, (pos, rgb, fl, zth, zuv, pth, puv))| {
                         let first = b * band_px;
                         rgb.copy_from_slice(&colour[first..first + rgb.len()]);
                         for (k, z) in depth[first..first + pos.len()].iter().enumerate() {
@@ -250,8 +259,8 @@ impl Fuser {
                             let p = lut.unproject(i % w, i / w, z);
                             pos[k] = p;
                             fl[k] = flags::VALID_DEPTH;
-                            project_and_splat(th_cam.as_ref(), zth, wth, p);
-                            project_and_splat(uv_cam.as_ref(), zuv, wuv, p);
+                            pth[k] = project_and_splat(th_cam.as_ref(), zth, wth, p);
+                            puv[k] = project_and_splat(uv_cam.as_ref(), zuv, wuv, p);
                         }
                     });
             },
@@ -275,6 +284,7 @@ impl Fuser {
         let thr_t = thresholds.thermal_k.unwrap_or(f32::INFINITY);
         let thr_u = thresholds.uv.unwrap_or(f32::INFINITY);
         let position = &cloud.position;
+        let (proj_th, proj_uv) = (&self.proj_th, &self.proj_uv);
         let counts = (
             cloud.normal.par_chunks_mut(w),
             cloud.temperature.par_chunks_mut(w),
@@ -302,7 +312,7 @@ impl Fuser {
                         f |= flags::HAS_NORMAL;
                     }
                     if let Some((frame, target)) = th {
-                        match sample(target, &frame.kelvin.data, target.camera.project(position[row + u]), tol_abs, tol_rel) {
+                        match sample(target, &frame.kelvin.data, Some(proj_th[row + u]), tol_abs, tol_rel) {
                             Sample::Seen(k) => {
                                 temp[u] = k;
                                 f |= flags::SEEN_THERMAL;
@@ -317,7 +327,7 @@ impl Fuser {
                         }
                     }
                     if let Some(((frame, target), pre)) = uvs {
-                        let p = target.camera.project(position[row + u]).unwrap_or([f32::NAN; 3]);
+                        let p = proj_uv[row + u];
                         match sample(target, &frame.intensity.data, Some(p), tol_abs, tol_rel) {
                             Sample::Seen(x) => {
                                 let s = bilinear(pre.score(), target.camera.width, target.camera.height, p[0], p[1]);
@@ -390,13 +400,17 @@ impl Fuser {
     }
 }
 
-/// Projects an RGB-frame point into a target camera and splats its depth into the band's
-/// z-buffer (`width` pixels wide). Pass 2 projects again rather than storing the projections:
-/// recomputing is cheaper than the memory traffic.
+/// Projects an RGB-frame point into a target camera, splats its depth into the band's z-buffer
+/// (`width` pixels wide) and returns the projection `[u, v, z]` (NaN when not projected) for
+/// pass 2.
 #[inline(always)]
-fn project_and_splat(camera: Option<&TargetCamera>, zbuf: &mut [f32], width: usize, p: [f32; 3]) {
-    if let Some(q) = camera.and_then(|c| c.project(p)) {
-        splat(zbuf, width, q[0], q[1], q[2]);
+fn project_and_splat(camera: Option<&TargetCamera>, zbuf: &mut [f32], width: usize, p: [f32; 3]) -> [f32; 3] {
+    match camera.and_then(|c| c.project(p)) {
+        Some(q) => {
+            splat(zbuf, width, q[0], q[1], q[2]);
+            q
+        }
+        None => [f32::NAN; 3],
     }
 }
 
