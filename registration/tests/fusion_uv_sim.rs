@@ -76,3 +76,38 @@ fn default_uv_highlighting_finds_the_toilet_stains_and_not_the_clean_tiles() {
         assert!((o.clean_hit as f64) <= 0.002 * o.clean as f64, "frame {frame}: {} of {} clean pixels highlighted", o.clean_hit, o.clean);
     }
 }
+
+#[test]
+fn fusing_the_first_toilet_frame_highlights_points_on_the_stains() {
+    use registration::fusion::{FuseInput, Fuser};
+    use registration::{cloud::flags, FusedCloud};
+    let sim = Simulator::new(SimConfig { frames: 2, seed: 1, ..SimConfig::default() }).expect("toilet scene");
+    let rgbd = sim.render_rgbd(0).expect("rgbd frame");
+    let uv = sim.render_uv(0).expect("uv frame");
+    let mut fuser = Fuser::new(sim.rig(), &FusionConfig::default()).expect("fuser");
+    let mut cloud = FusedCloud::default();
+    let stats = fuser.fuse(FuseInput { rgbd: &rgbd, thermal: None, uv: Some(&uv) }, None, &mut cloud).expect("fuse");
+    // Which RGB pixels see a decal (within 3 px, for the blur at stain edges and the skew).
+    let truth = sim.truth(Spectrum::Rgb, rgbd.stamp());
+    let (w, h) = (truth.width as usize, truth.height as usize);
+    let on_decal: Vec<bool> = (0..w * h)
+        .map(|i| {
+            truth.object[i] != u32::MAX && {
+                let p = nalgebra::Point3::new(truth.point[i][0] as f64, truth.point[i][1] as f64, truth.point[i][2] as f64);
+                sim.scene().decals.iter().any(|d| d.uv_at(&p, &d.normal) > 0.0)
+            }
+        })
+        .collect();
+    let near_decal = |u: usize, v: usize| (v.saturating_sub(3)..(v + 4).min(h)).any(|vv| (u.saturating_sub(3)..(u + 4).min(w)).any(|uu| on_decal[vv * w + uu]));
+    let (mut hits, mut on_stain) = (0usize, 0usize);
+    for (i, f) in cloud.flags.iter().enumerate() {
+        if f & flags::UV_HIGHLIGHT != 0 {
+            hits += 1;
+            on_stain += near_decal(i % w, i / w) as usize;
+        }
+    }
+    println!("{} UV-highlighted points (threshold {:?}), {on_stain} of them on a stain", stats.uv_highlight, stats.thresholds.uv);
+    assert_eq!(hits, stats.uv_highlight);
+    assert!(hits > 1000, "only {hits} points UV-highlighted");
+    assert!(on_stain as f64 >= 0.97 * hits as f64, "{on_stain} of {hits} highlighted points on a stain");
+}
