@@ -76,3 +76,50 @@ fn thermal_and_uv_samples_land_where_the_truth_projects() {
     assert!(th50 <= 0.5 && th95 <= 1.0, "thermal median {th50:.3} / p95 {th95:.3} RGB px");
     assert!(uv50 <= 0.5 && uv95 <= 1.0, "uv median {uv50:.3} / p95 {uv95:.3} RGB px");
 }
+
+#[test]
+fn no_point_hidden_from_the_thermal_camera_gets_a_temperature() {
+    let sim = Simulator::new(SimConfig { frames: 3, seed: 1, ..SimConfig::default() }).expect("toilet scene");
+    let rig = sim.rig().clone();
+    let th_cam = rig.thermal.as_ref().expect("thermal camera").camera.clone();
+    let (tw, thh) = (th_cam.width as usize, th_cam.height as usize);
+    let mut fuser = Fuser::new(&rig, &FusionConfig::default()).expect("fuser");
+    let (mut hidden, mut hidden_seen, mut checked) = (0usize, 0usize, 0usize);
+    for frame in 0..2 {
+        let rgbd = sim.render_rgbd(frame).expect("rgbd");
+        let s0 = rgbd.stamp();
+        let st = *sim.stamps(Spectrum::Thermal).iter().min_by_key(|s| (s.0 - s0.0).abs()).expect("a thermal stamp");
+        let t = sim.render_thermal(sim.stamps(Spectrum::Thermal).iter().position(|s| *s == st).expect("index")).expect("thermal");
+        let motion = MotionCompensation::from_world_poses(&sim.world_from_rgb(s0), Some(&sim.world_from_rgb(st)), None);
+        let mut cloud = FusedCloud::default();
+        fuser.fuse(FuseInput { rgbd: &rgbd, thermal: Some(&t), uv: None }, Some(&motion), &mut cloud).expect("fuse");
+        let truth = sim.truth(Spectrum::Rgb, s0);
+        let th_truth = sim.truth(Spectrum::Thermal, st);
+        let th_from_world = sim.world_from_camera(Spectrum::Thermal, st).inverse();
+        for i in 0..truth.object.len() {
+            if truth.object[i] == u32::MAX || cloud.flags[i] & flags::VALID_DEPTH == 0 {
+                continue;
+            }
+            let p = Point3::new(truth.point[i][0] as f64, truth.point[i][1] as f64, truth.point[i][2] as f64);
+            let q_cam = th_from_world * p;
+            let Some(q) = th_cam.project(&q_cam) else { continue };
+            if !(q.x >= 1.0 && q.y >= 1.0 && q.x < tw as f64 - 2.0 && q.y < thh as f64 - 2.0) {
+                continue;
+            }
+            checked += 1;
+            // Hidden: all four pixels a bilinear sample reads see a surface clearly nearer (5 cm).
+            let (u0, v0) = (q.x.floor() as usize, q.y.floor() as usize);
+            let nearer = |u: usize, v: usize| {
+                let d = th_truth.depth_m[v * tw + u] as f64;
+                d.is_finite() && d < q_cam.z - 0.05
+            };
+            if (v0..=v0 + 1).all(|v| (u0..=u0 + 1).all(|u| nearer(u, v))) {
+                hidden += 1;
+                hidden_seen += (cloud.flags[i] & flags::SEEN_THERMAL != 0) as usize;
+            }
+        }
+    }
+    println!("{checked} points in the thermal view, {hidden} hidden from it, {hidden_seen} of those got a temperature");
+    assert!(hidden >= 50, "the scene shows only {hidden} hidden points; the test sees too little occlusion");
+    assert_eq!(hidden_seen, 0, "hidden points that received a temperature");
+}
