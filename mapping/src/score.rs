@@ -8,6 +8,15 @@ use serde::Serialize;
 /// How far a found region's centroid may lie outside a true region's box and still match it, metres.
 const MATCH_MARGIN_M: f64 = 0.05;
 
+/// The rigid transform from the map's world (the first RGB-D frame's camera frame) into the
+/// truth's world: the true pose of the first estimated frame times the inverse of its estimated
+/// pose. (A Umeyama fit over a short, nearly straight walk leaves the roll about the path free.)
+pub fn gt_world_from_map(est: &sensors::Trajectory, gt: &sensors::Trajectory, tol_s: f64) -> Option<nalgebra::Isometry3<f64>> {
+    let (stamp, est0) = (est.stamps.first()?, est.world_from_rgb.first()?);
+    let (_, gt0) = gt.nearest(*stamp, tol_s)?;
+    Some(gt0 * est0.inverse())
+}
+
 /// Calibration error of one camera against the true rig.
 #[derive(Debug, Clone, Serialize)]
 pub struct CameraError {

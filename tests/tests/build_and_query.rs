@@ -38,7 +38,7 @@ fn build_then_query_finds_the_simulated_stains() {
     let truth: Vec<mapping::score::RegionBox> = truth["regions"].as_array().expect("array").iter().filter_map(mapping::score::RegionBox::from_json).collect();
     let est = sensors::Trajectory::load(&traj).expect("trajectory");
     let gt_traj = sensors::Trajectory::load(&gt).expect("gt trajectory");
-    let gt_from_map = sensors::trajectory::alignment(&est, &gt_traj, 0.005).expect("trajectories overlap");
+    let gt_from_map = mapping::score::gt_world_from_map(&est, &gt_traj, 0.005).expect("trajectories overlap");
     let found: Vec<mapping::score::RegionBox> =
         regions.iter().filter_map(mapping::score::RegionBox::from_json).map(|r| r.transformed(&gt_from_map)).collect();
     let score = mapping::score::score_regions("uv", &truth, &found);

@@ -124,8 +124,8 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
     let mut regions = maps::query::contaminated(&map, &config.query);
     regions.extend(maps::query::heat(&map, &config.query));
     let coverage = maps::query::coverage(&map, &config.query);
-    // The map's world is the first camera frame; the truth's is the room's: align by the trajectories.
-    let gt_from_map = sensors::trajectory::alignment(&traj, &gt_traj, 0.005).unwrap_or_else(nalgebra::Isometry3::identity);
+    // The map's world is the first camera frame; the truth's is the room's.
+    let gt_from_map = crate::score::gt_world_from_map(&traj, &gt_traj, 0.005).unwrap_or_else(nalgebra::Isometry3::identity);
     let found: Vec<RegionBox> = regions
         .iter()
         .filter_map(|r| serde_json::to_value(r).ok())
