@@ -1,7 +1,7 @@
 //! Evaluates the odometry on a real RGB-D sequence: ATE and RPE against its ground truth and
 //! the time per frame.
 //!
-//! `cargo run --release -p registration --example eval_odometry -- <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse]`
+//! `cargo run --release -p registration --example eval_odometry -- <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse] [--gradient-step PX] [--kernel-fraction F]`
 
 #[path = "../tests/support/datasets.rs"]
 mod datasets;
@@ -16,7 +16,7 @@ use sensors::Trajectory;
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 3 {
-        eprintln!("usage: eval_odometry <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse]");
+        eprintln!("usage: eval_odometry <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse] [--gradient-step PX] [--kernel-fraction F]");
         return ExitCode::from(2);
     }
     let mut frames = usize::MAX;
@@ -24,6 +24,8 @@ fn main() -> ExitCode {
     let mut geometric = false;
     let mut verbose = false;
     let mut no_coarse = false;
+    let mut gradient_step: Option<usize> = None;
+    let mut kernel_fraction: Option<f64> = None;
     let mut it = args[3..].iter();
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -32,6 +34,8 @@ fn main() -> ExitCode {
             "--geometric" => geometric = true,
             "--verbose" => verbose = true,
             "--no-coarse" => no_coarse = true,
+            "--gradient-step" => gradient_step = it.next().and_then(|s| s.parse().ok()),
+            "--kernel-fraction" => kernel_fraction = it.next().and_then(|s| s.parse().ok()),
             other => {
                 eprintln!("unknown argument {other}");
                 return ExitCode::from(2);
@@ -58,6 +62,12 @@ fn main() -> ExitCode {
     }
     if no_coarse {
         cfg.convergence.coarse_iterations = 0;
+    }
+    if let Some(s) = gradient_step {
+        cfg.preprocess.gradient_step_px = s;
+    }
+    if let Some(k) = kernel_fraction {
+        cfg.loss.geometric_kernel_fraction = k;
     }
     if seq.name.starts_with("tum") {
         // Keyframes 0.67 s apart: a wide first search.

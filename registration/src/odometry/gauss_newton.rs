@@ -148,7 +148,11 @@ impl GaussNewton<'_> {
                 }
                 acc
             })
-            .reduce(Accum::zero, Accum::merge)
+            // Chunk sums in chunk order, then added up sequentially: the same result whatever
+            // thread ran which chunk.
+            .collect::<Vec<Accum>>()
+            .into_iter()
+            .fold(Accum::zero(), Accum::merge)
     }
 }
 
