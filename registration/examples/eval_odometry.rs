@@ -86,6 +86,7 @@ fn main() -> ExitCode {
     let mut est = Trajectory::default();
     let mut times = Vec::new();
     let mut bad = 0;
+    let mut cpu_total = 0.0;
     for i in 0..seq.frames.len() {
         let cloud = match seq.cloud(&lut, i) {
             Ok(c) => c,
@@ -94,7 +95,11 @@ fn main() -> ExitCode {
                 return ExitCode::from(1);
             }
         };
+        let cpu0 = process_cpu_seconds();
         let r = odo.track(&cloud);
+        if let (Some(a), Some(b)) = (cpu0, process_cpu_seconds()) {
+            cpu_total += b - a;
+        }
         times.push(r.seconds * 1e3);
         if verbose {
             let gt = seq.ground_truth.world_from_rgb[i];
@@ -125,5 +130,18 @@ fn main() -> ExitCode {
         ),
         None => println!("{}: too few frames matched the ground truth", seq.name),
     }
+    println!("odometry CPU time (all threads, from /proc/self/stat): {:.2} ms per frame", cpu_total * 1e3 / times.len().max(1) as f64);
     ExitCode::SUCCESS
+}
+
+/// User + system CPU time of this process (all threads) from `/proc/self/stat`, seconds, at
+/// the kernel's 100 Hz tick; `None` off Linux.
+fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = f.get(11)?.parse().ok()?;
+    let stime: f64 = f.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
 }
