@@ -1,7 +1,7 @@
 //! Evaluates the odometry on a real RGB-D sequence: ATE and RPE against its ground truth and
 //! the time per frame.
 //!
-//! `cargo run --release -p registration --example eval_odometry -- <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse]`
+//! `cargo run --release -p registration --example eval_odometry -- <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse] [--gradient-step PX] [--kernel-fraction F]`
 
 #[path = "../tests/support/datasets.rs"]
 mod datasets;
@@ -16,7 +16,7 @@ use sensors::Trajectory;
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 3 {
-        eprintln!("usage: eval_odometry <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse]");
+        eprintln!("usage: eval_odometry <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse] [--gradient-step PX] [--kernel-fraction F]");
         return ExitCode::from(2);
     }
     let mut frames = usize::MAX;
@@ -24,6 +24,8 @@ fn main() -> ExitCode {
     let mut geometric = false;
     let mut verbose = false;
     let mut no_coarse = false;
+    let mut gradient_step: Option<usize> = None;
+    let mut kernel_fraction: Option<f64> = None;
     let mut it = args[3..].iter();
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -32,6 +34,8 @@ fn main() -> ExitCode {
             "--geometric" => geometric = true,
             "--verbose" => verbose = true,
             "--no-coarse" => no_coarse = true,
+            "--gradient-step" => gradient_step = it.next().and_then(|s| s.parse().ok()),
+            "--kernel-fraction" => kernel_fraction = it.next().and_then(|s| s.parse().ok()),
             other => {
                 eprintln!("unknown argument {other}");
                 return ExitCode::from(2);
@@ -59,6 +63,12 @@ fn main() -> ExitCode {
     if no_coarse {
         cfg.convergence.coarse_iterations = 0;
     }
+    if let Some(s) = gradient_step {
+        cfg.preprocess.gradient_step_px = s;
+    }
+    if let Some(k) = kernel_fraction {
+        cfg.loss.geometric_kernel_fraction = k;
+    }
     if seq.name.starts_with("tum") {
         // Keyframes 0.67 s apart: a wide first search.
         cfg.threshold.initial_m = 0.3;
@@ -76,6 +86,7 @@ fn main() -> ExitCode {
     let mut est = Trajectory::default();
     let mut times = Vec::new();
     let mut bad = 0;
+    let mut cpu_total = 0.0;
     for i in 0..seq.frames.len() {
         let cloud = match seq.cloud(&lut, i) {
             Ok(c) => c,
@@ -84,7 +95,11 @@ fn main() -> ExitCode {
                 return ExitCode::from(1);
             }
         };
+        let cpu0 = process_cpu_seconds();
         let r = odo.track(&cloud);
+        if let (Some(a), Some(b)) = (cpu0, process_cpu_seconds()) {
+            cpu_total += b - a;
+        }
         times.push(r.seconds * 1e3);
         if verbose {
             let gt = seq.ground_truth.world_from_rgb[i];
@@ -115,5 +130,18 @@ fn main() -> ExitCode {
         ),
         None => println!("{}: too few frames matched the ground truth", seq.name),
     }
+    println!("odometry CPU time (all threads, from /proc/self/stat): {:.2} ms per frame", cpu_total * 1e3 / times.len().max(1) as f64);
     ExitCode::SUCCESS
+}
+
+/// User + system CPU time of this process (all threads) from `/proc/self/stat`, seconds, at
+/// the kernel's 100 Hz tick; `None` off Linux.
+fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = f.get(11)?.parse().ok()?;
+    let stime: f64 = f.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
 }
