@@ -67,7 +67,7 @@ fn score(kind: &str, truth: &[&GroundTruthRegion], found: &[Region]) -> (f64, f6
 }
 
 #[test]
-#[ignore = "fails today: the fuser flags no UV_HIGHLIGHT on the simulated stains (see docs/performance.md, Voxel map); run with --ignored"]
+#[ignore = "fails today: UV recall 0.67 (4 of 6 stains; precision 1.0), heat recall 0.83, areas +17-30 %; run with --ignored"]
 fn simulated_stains_and_hand_prints_are_found_with_their_areas() {
     let (sim, map) = build(120);
     let truth = sim.regions();
