@@ -9,6 +9,9 @@ use crate::build_map::{build_map, BuildInput, BuildSummary};
 use crate::config::SpectramapConfig;
 use crate::exit;
 
+/// Largest stamp difference between an estimated and a ground-truth pose that pairs them, seconds.
+pub const GT_MATCH_TOL_S: f64 = 0.02;
+
 /// Arguments of `spectramap build`.
 #[derive(Debug, clap::Args)]
 #[command(after_help = "Example:\n  spectramap build out/sim/log.mcap --rig out/sim/gt/rig.json --out toilet.smap \\\n      --trajectory toilet.tum --gt out/sim/gt/groundtruth.tum\n\nRebuild with other settings (no re-recording): write `spectramap config --default > s.toml`,\nedit e.g. [map] voxel_size_m, and pass --config s.toml.")]
@@ -91,7 +94,7 @@ pub fn print_summary(s: &BuildSummary, out: &std::path::Path) {
 
 /// Prints ATE and RPE of `traj` against `gt`.
 pub fn print_ate(traj: &Trajectory, gt: &Trajectory) {
-    match sensors::trajectory::evaluate(traj, gt, 0.005) {
+    match sensors::trajectory::evaluate(traj, gt, GT_MATCH_TOL_S) {
         Some(e) => println!(
             "ATE RMSE {:.2} mm (max {:.2} mm) over {} poses; RPE {:.2} mm, {:.3} deg per frame",
             1e3 * e.ate_rmse_m,

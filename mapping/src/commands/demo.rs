@@ -233,7 +233,14 @@ fn report_md(
     for r in scores {
         m += &format!("| {} | {} | {} | {:.2} | {:.2} | {:.0} |\n", r.kind, r.truth, r.found, r.precision, r.recall, r.median_area_error_pct);
     }
-    m += &format!("\n{n_regions} regions in all. Coverage: {}\n", serde_json::to_string(coverage).unwrap_or_default());
+    m += &format!(
+        "\n{n_regions} regions in all. Coverage: {:.2} m² of mapped surface, {:.0} % observed by the thermal camera, {:.0} % by the UV camera; \
+         {} unobserved patches (`spectramap query map.smap --coverage`).\n",
+        coverage.surface_m2,
+        coverage.thermal_percent,
+        coverage.uv_percent,
+        coverage.regions.len()
+    );
     m += "\n## Files\n\n- `map.smap`: the voxel map (`spectramap query maps/demo/map.smap --contaminated`)\n- `trajectory.tum`: the rig's path\n\
           - `map_rgb.ply`, `map_rgb-thermal-uv.ply`: voxel centroids with statistics (CloudCompare, Open3D)\n\
           - `render_top.png`, `render_perspective.png`: the map with regions outlined\n- `regions.json`, `regions.csv`: the regions\n\

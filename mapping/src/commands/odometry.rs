@@ -9,14 +9,10 @@ use registration::fusion::Fuser;
 use registration::odometry::Odometry;
 use registration::FusedCloud;
 use sensors::sync::Synchronizer;
-use sensors::trajectory::evaluate;
 use sensors::{Rig, Trajectory};
 
 use crate::config::SpectramapConfig;
 use crate::exit;
-
-/// Largest stamp difference between an estimated and a ground-truth pose that pairs them, seconds.
-const GT_MATCH_TOL_S: f64 = 0.02;
 
 /// Arguments of `spectramap odometry`.
 #[derive(Debug, clap::Args)]
@@ -102,13 +98,7 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
         }
     }
     if let Some(gt) = &gt {
-        match evaluate(&traj, gt, GT_MATCH_TOL_S) {
-            Some(e) => println!(
-                "ATE RMSE {:.4} m (max {:.4} m) over {} poses; RPE {:.4} m, {:.3} deg per frame",
-                e.ate_rmse_m, e.ate_max_m, e.matched, e.rpe_trans_rmse_m, e.rpe_rot_rmse_deg
-            ),
-            None => println!("ATE not available: fewer than 3 poses matched the ground truth within {GT_MATCH_TOL_S} s"),
-        }
+        super::build::print_ate(&traj, gt);
     }
     Ok(if sync.is_partial() { exit::PARTIAL } else { exit::OK })
 }
