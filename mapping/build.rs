@@ -59,7 +59,11 @@ fn parse(text: &str, out: &mut BTreeMap<String, Struct>) {
                         fdoc.push(d.trim().to_string());
                     } else if let Some(decl) = f.strip_prefix("pub ") {
                         if let Some((n, ty)) = decl.split_once(':') {
-                            fields.push(Field { name: n.trim().to_string(), ty: ty.trim().trim_end_matches(',').to_string(), doc: fdoc.join(" ") });
+                            fields.push(Field {
+                                name: n.trim().to_string(),
+                                ty: ty.trim().trim_end_matches(',').to_string(),
+                                doc: fdoc.join(" "),
+                            });
                         }
                         fdoc.clear();
                     } else if !f.starts_with("#[") {

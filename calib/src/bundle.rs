@@ -62,7 +62,13 @@ fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
 
 impl<'a> Bundle<'a> {
     /// Lays out the parameters: free intrinsics, free extrinsics, then one pose per view.
-    pub fn new(object: &'a [Point3<f64>], observations: &'a [Observation], free_intrinsics: Vec<[bool; 9]>, free_extrinsics: Vec<bool>, views: usize) -> Self {
+    pub fn new(
+        object: &'a [Point3<f64>],
+        observations: &'a [Observation],
+        free_intrinsics: Vec<[bool; 9]>,
+        free_extrinsics: Vec<bool>,
+        views: usize,
+    ) -> Self {
         let mut dim = 0;
         let intr_cols = free_intrinsics
             .iter()
@@ -86,7 +92,12 @@ impl<'a> Bundle<'a> {
                 })
             })
             .collect();
-        let view_cols = (0..views).map(|_| { dim += 6; dim - 6 }).collect();
+        let view_cols = (0..views)
+            .map(|_| {
+                dim += 6;
+                dim - 6
+            })
+            .collect();
         Bundle { object, observations, free_intrinsics, free_extrinsics, views, intr_cols, extr_cols, view_cols, dim }
     }
 
@@ -225,7 +236,10 @@ mod tests {
         let mut obs = Vec::new();
         for v in 0..12 {
             let a = v as f64 * 0.5;
-            let b = Isometry3::new(Vector3::new(-0.06 + 0.02 * a.sin(), -0.17 + 0.03 * a.cos(), 0.6 + 0.02 * v as f64), Vector3::new(0.35 * a.cos(), 0.3 * a.sin(), 0.1 * a.sin()));
+            let b = Isometry3::new(
+                Vector3::new(-0.06 + 0.02 * a.sin(), -0.17 + 0.03 * a.cos(), 0.6 + 0.02 * v as f64),
+                Vector3::new(0.35 * a.cos(), 0.3 * a.sin(), 0.1 * a.sin()),
+            );
             for c in 0..2 {
                 let pose = truth_c[c] * b;
                 let pixels = object.iter().map(|x| project(&truth_k[c], &(pose * x).coords).expect("visible").uv).collect();

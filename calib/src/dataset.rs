@@ -99,10 +99,14 @@ mod tests {
         assert!(e.contains("000.png") && e.contains("not a readable image"), "{e}");
         std::fs::remove_file(dir.path().join("000.png")).expect("rm");
         image::GrayImage::new(16, 12).save(dir.path().join("000.png")).expect("save");
-        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(16, 10, image::Luma([30000u16])).save(dir.path().join("001.png")).expect("save");
+        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(16, 10, image::Luma([30000u16]))
+            .save(dir.path().join("001.png"))
+            .expect("save");
         let e = load_folder(dir.path(), "thermal").unwrap_err().to_string();
         assert!(e.contains("001.png") && e.contains("16x10") && e.contains("16x12"), "{e}");
-        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(16, 12, image::Luma([30000u16])).save(dir.path().join("001.png")).expect("save");
+        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(16, 12, image::Luma([30000u16]))
+            .save(dir.path().join("001.png"))
+            .expect("save");
         let v = load_folder(dir.path(), "thermal").expect("loads");
         assert_eq!(v[1].0, "001");
         assert_eq!(*v[1].1.at(3, 3), 30000.0);

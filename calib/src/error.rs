@@ -32,7 +32,9 @@ pub enum CalibError {
         want_h: u32,
     },
     /// A camera has fewer usable views than the calibration needs.
-    #[error("{camera} camera: only {usable} usable views of the board (need at least {needed}); refusing to write a poor calibration. {detail}")]
+    #[error(
+        "{camera} camera: only {usable} usable views of the board (need at least {needed}); refusing to write a poor calibration. {detail}"
+    )]
     TooFewViews {
         /// Which camera.
         camera: String,

@@ -1,8 +1,8 @@
 //! Errors of a calibration against ground truth (the simulator's rig): focal length and
 //! principal point errors per camera, cam_from_rgb translation and rotation errors, detection rate.
 
-use serde::Serialize;
 use sensors::{Rig, Spectrum};
+use serde::Serialize;
 
 use crate::pipeline::CalibResult;
 use crate::report::camera_report;
@@ -41,7 +41,8 @@ pub fn compare(result: &CalibResult, truth: &Rig) -> Vec<CameraErrors> {
             rms_px: rep.map(|r| r.rms_px).unwrap_or(f64::NAN),
             focal_error_pct: 100.0 * ((g.fx - w.fx).abs() / w.fx).max((g.fy - w.fy).abs() / w.fy),
             principal_point_error_px: ((g.cx - w.cx).powi(2) + (g.cy - w.cy).powi(2)).sqrt(),
-            translation_error_mm: joint.then(|| 1000.0 * (got.cam_from_rgb.translation.vector - want.cam_from_rgb.translation.vector).norm()),
+            translation_error_mm: joint
+                .then(|| 1000.0 * (got.cam_from_rgb.translation.vector - want.cam_from_rgb.translation.vector).norm()),
             rotation_error_deg: joint.then(|| d.rotation.angle().to_degrees()),
         });
     }
@@ -50,7 +51,8 @@ pub fn compare(result: &CalibResult, truth: &Rig) -> Vec<CameraErrors> {
 
 /// The errors as a Markdown table.
 pub fn table(rows: &[CameraErrors]) -> String {
-    let mut s = String::from("| camera | detected | RMS px | focal err % | pp err px | t err mm | R err deg |\n|---|---|---|---|---|---|---|\n");
+    let mut s =
+        String::from("| camera | detected | RMS px | focal err % | pp err px | t err mm | R err deg |\n|---|---|---|---|---|---|---|\n");
     let opt = |x: Option<f64>, p: usize| x.map(|v| format!("{v:.p$}")).unwrap_or_else(|| "-".into());
     for r in rows {
         s += &format!(

@@ -50,17 +50,27 @@ fn mean_pose(ps: &[Isometry3<f64>]) -> Option<Isometry3<f64>> {
 }
 
 /// Jointly refines `cams` (camera 0 must be the RGB camera); `names` name them in errors.
-pub fn calibrate_joint(names: &[&str], object: &[Point3<f64>], radius_m: f64, cams: &[&IntrinsicsResult], cfg: &CalibConfig) -> Result<JointResult> {
+pub fn calibrate_joint(
+    names: &[&str],
+    object: &[Point3<f64>],
+    radius_m: f64,
+    cams: &[&IntrinsicsResult],
+    cfg: &CalibConfig,
+) -> Result<JointResult> {
     let fail = |reason: String| CalibError::Failed { camera: "rig".into(), reason };
     let rgb = cams[0];
     let rgb_pose: BTreeMap<&str, Isometry3<f64>> = rgb.views.iter().map(|(s, p, _)| (s.as_str(), *p)).collect();
     // Start: eq. 6 per shared view, averaged.
     let mut cam_from_rgb = vec![Isometry3::identity()];
     for (c, r) in cams.iter().enumerate().skip(1) {
-        let per_view: Vec<Isometry3<f64>> = r.views.iter().filter_map(|(s, p, _)| rgb_pose.get(s.as_str()).map(|b| p * b.inverse())).collect();
+        let per_view: Vec<Isometry3<f64>> =
+            r.views.iter().filter_map(|(s, p, _)| rgb_pose.get(s.as_str()).map(|b| p * b.inverse())).collect();
         let start = mean_pose(&per_view).ok_or_else(|| CalibError::Failed {
             camera: names[c].into(),
-            reason: format!("no view where both {} and {} detected the board: cannot place {} relative to rgb (images pair by file stem)", names[0], names[c], names[c]),
+            reason: format!(
+                "no view where both {} and {} detected the board: cannot place {} relative to rgb (images pair by file stem)",
+                names[0], names[c], names[c]
+            ),
         })?;
         cam_from_rgb.push(start);
     }
@@ -73,7 +83,8 @@ pub fn calibrate_joint(names: &[&str], object: &[Point3<f64>], radius_m: f64, ca
     }
     let stems: Vec<String> = rgb_from_board.keys().cloned().collect();
     let view_index: BTreeMap<&str, usize> = stems.iter().enumerate().map(|(i, s)| (s.as_str(), i)).collect();
-    let raw: Vec<Vec<(usize, &Vec<Point2<f64>>)>> = cams.iter().map(|r| r.views.iter().map(|(s, _, px)| (view_index[s.as_str()], px)).collect()).collect();
+    let raw: Vec<Vec<(usize, &Vec<Point2<f64>>)>> =
+        cams.iter().map(|r| r.views.iter().map(|(s, _, px)| (view_index[s.as_str()], px)).collect()).collect();
 
     let mut state = BundleState {
         intrinsics: cams.iter().map(|r| r.intrinsics).collect(),
@@ -115,7 +126,11 @@ pub fn calibrate_joint(names: &[&str], object: &[Point3<f64>], radius_m: f64, ca
             if let Some(&(v, r)) = mine.iter().filter(|m| m.1 > limit).max_by(|a, b| a.1.total_cmp(&b.1)) {
                 if dropped[c].len() < cfg.max_outlier_rounds && mine.len() > cfg.min_views {
                     excluded[c].push(v);
-                    dropped[c].push(DroppedView { stem: stems[v].clone(), rms_px: r, reason: format!("joint outlier: RMS {r:.3} px > {limit:.3} px") });
+                    dropped[c].push(DroppedView {
+                        stem: stems[v].clone(),
+                        rms_px: r,
+                        reason: format!("joint outlier: RMS {r:.3} px > {limit:.3} px"),
+                    });
                     any = true;
                 }
             }

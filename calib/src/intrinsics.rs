@@ -44,12 +44,14 @@ pub struct IntrinsicsResult {
 }
 
 /// Detections minus the predicted perspective bias of each hole at the current estimate.
-pub fn debias(object: &[Point3<f64>], radius_m: f64, k: &Intrinsics, cam_from_board: &Isometry3<f64>, raw: &[Point2<f64>]) -> Vec<Point2<f64>> {
-    object
-        .iter()
-        .zip(raw)
-        .map(|(x, p)| p - centroid_offset(k, cam_from_board, x, radius_m).unwrap_or_else(Vector2::zeros))
-        .collect()
+pub fn debias(
+    object: &[Point3<f64>],
+    radius_m: f64,
+    k: &Intrinsics,
+    cam_from_board: &Isometry3<f64>,
+    raw: &[Point2<f64>],
+) -> Vec<Point2<f64>> {
+    object.iter().zip(raw).map(|(x, p)| p - centroid_offset(k, cam_from_board, x, radius_m).unwrap_or_else(Vector2::zeros)).collect()
 }
 
 /// Per observation RMS of a solved bundle, pixels.
@@ -77,17 +79,29 @@ pub fn parameter_std(rep: &LmReport) -> Option<nalgebra::DVector<f64>> {
 }
 
 /// Calibrates one camera from its views. `camera` names it in errors.
-pub fn calibrate_intrinsics(camera: &str, object: &[Point3<f64>], radius_m: f64, views: &ViewPoints, width: u32, height: u32, cfg: &CalibConfig) -> Result<IntrinsicsResult> {
+pub fn calibrate_intrinsics(
+    camera: &str,
+    object: &[Point3<f64>],
+    radius_m: f64,
+    views: &ViewPoints,
+    width: u32,
+    height: u32,
+    cfg: &CalibConfig,
+) -> Result<IntrinsicsResult> {
     let fail = |reason: String| CalibError::Failed { camera: camera.into(), reason };
     if views.len() < cfg.min_views {
         return Err(CalibError::TooFewViews { camera: camera.into(), usable: views.len(), needed: cfg.min_views, detail: String::new() });
     }
     // Zhang's start with the principal point at the image centre.
     let (cx, cy) = ((width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0);
-    let hs: Vec<Matrix3<f64>> = views.iter().map(|(s, p)| zhang::homography(object, p).ok_or_else(|| fail(format!("view {s}: degenerate homography")))).collect::<Result<_>>()?;
+    let hs: Vec<Matrix3<f64>> = views
+        .iter()
+        .map(|(s, p)| zhang::homography(object, p).ok_or_else(|| fail(format!("view {s}: degenerate homography"))))
+        .collect::<Result<_>>()?;
     let (fx, fy) = zhang::focal_from_homographies(&hs, cx, cy).unwrap_or((width as f64, width as f64));
     let k = Matrix3::new(fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0);
-    let mut poses: Vec<Isometry3<f64>> = hs.iter().map(|h| zhang::pose_from_homography(h, &k).unwrap_or_else(Isometry3::identity)).collect();
+    let mut poses: Vec<Isometry3<f64>> =
+        hs.iter().map(|h| zhang::pose_from_homography(h, &k).unwrap_or_else(Isometry3::identity)).collect();
     let mut intr: Intrinsics = [fx, fy, cx, cy, 0.0, 0.0, 0.0, 0.0, 0.0];
 
     let mut active: Vec<usize> = (0..views.len()).collect();
@@ -98,8 +112,13 @@ pub fn calibrate_intrinsics(camera: &str, object: &[Point3<f64>], radius_m: f64,
     let mut bias_rounds = 0;
     loop {
         round += 1;
-        let obs: Vec<Observation> = active.iter().enumerate().map(|(i, &v)| Observation { camera: 0, view: i, pixels: corrected[v].clone() }).collect();
-        let mut state = BundleState { intrinsics: vec![intr], cam_from_ref: vec![Isometry3::identity()], ref_from_board: active.iter().map(|&v| poses[v]).collect() };
+        let obs: Vec<Observation> =
+            active.iter().enumerate().map(|(i, &v)| Observation { camera: 0, view: i, pixels: corrected[v].clone() }).collect();
+        let mut state = BundleState {
+            intrinsics: vec![intr],
+            cam_from_ref: vec![Isometry3::identity()],
+            ref_from_board: active.iter().map(|&v| poses[v]).collect(),
+        };
         let mut last = None;
         for (stage, mask) in stage_masks.iter().enumerate() {
             if stage == 0 && round > 1 {
@@ -123,7 +142,11 @@ pub fn calibrate_intrinsics(camera: &str, object: &[Point3<f64>], radius_m: f64,
         let worst = rms.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, &r)| (i, r));
         if let Some((i, r)) = worst.filter(|&(_, r)| r > limit && dropped.len() < cfg.max_outlier_rounds) {
             let v = active.remove(i);
-            dropped.push(DroppedView { stem: views[v].0.clone(), rms_px: r, reason: format!("outlier: RMS {r:.3} px > {limit:.3} px ({}x the median {median:.3} px)", cfg.outlier_factor) });
+            dropped.push(DroppedView {
+                stem: views[v].0.clone(),
+                rms_px: r,
+                reason: format!("outlier: RMS {r:.3} px > {limit:.3} px ({}x the median {median:.3} px)", cfg.outlier_factor),
+            });
             if active.len() < cfg.min_views {
                 let detail = dropped.iter().map(|d| format!("{}: {}", d.stem, d.reason)).collect::<Vec<_>>().join("; ");
                 return Err(CalibError::TooFewViews { camera: camera.into(), usable: active.len(), needed: cfg.min_views, detail });

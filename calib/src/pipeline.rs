@@ -6,8 +6,8 @@ use std::collections::BTreeMap;
 
 use nalgebra::{Isometry3, Point2, Vector2};
 use rayon::prelude::*;
-use serde_json::json;
 use sensors::{Board, Image, Rig, RigCamera, Spectrum};
+use serde_json::json;
 
 use crate::config::CalibConfig;
 use crate::dataset::Views;
@@ -122,7 +122,14 @@ pub fn calibrate_rig(input: &CalibInput, cfg: &CalibConfig) -> Result<CalibResul
         let v = input.views(s);
         let (w, h) = (v[0].1.width, v[0].1.height);
         if let Some((stem, img)) = v.iter().find(|(_, i)| (i.width, i.height) != (w, h)) {
-            return Err(CalibError::SizeMismatch { camera: s.name().into(), file: stem.clone(), got_w: img.width, got_h: img.height, want_w: w, want_h: h });
+            return Err(CalibError::SizeMismatch {
+                camera: s.name().into(),
+                file: stem.clone(),
+                got_w: img.width,
+                got_h: img.height,
+                want_w: w,
+                want_h: h,
+            });
         }
         sizes.insert(s, (w, h));
         detections.insert(s, detect_all(v, board, cfg));
@@ -131,16 +138,26 @@ pub fn calibrate_rig(input: &CalibInput, cfg: &CalibConfig) -> Result<CalibResul
     // 2. Intrinsics per camera.
     let mut intr: BTreeMap<Spectrum, IntrinsicsResult> = BTreeMap::new();
     for &s in &present {
-        let found: ViewPoints = detections[&s].iter().filter_map(|(stem, d)| d.as_ref().ok().map(|d| (stem.clone(), d.centres.clone()))).collect();
+        let found: ViewPoints =
+            detections[&s].iter().filter_map(|(stem, d)| d.as_ref().ok().map(|d| (stem.clone(), d.centres.clone()))).collect();
         let (w, h) = sizes[&s];
         let r = calibrate_intrinsics(s.name(), &object, radius, &found, w, h, cfg).map_err(|e| match e {
             CalibError::TooFewViews { camera, usable, needed, detail } => {
-                let rejected: Vec<String> = detections[&s].iter().filter_map(|(stem, d)| d.as_ref().err().map(|r| format!("{stem}: {r}"))).take(8).collect();
-                let detail = [detail, format!("{} of {} images rejected by detection; {}", detections[&s].len() - found.len(), detections[&s].len(), rejected.join("; "))]
-                    .into_iter()
-                    .filter(|x| !x.is_empty())
-                    .collect::<Vec<_>>()
-                    .join(". ");
+                let rejected: Vec<String> =
+                    detections[&s].iter().filter_map(|(stem, d)| d.as_ref().err().map(|r| format!("{stem}: {r}"))).take(8).collect();
+                let detail = [
+                    detail,
+                    format!(
+                        "{} of {} images rejected by detection; {}",
+                        detections[&s].len() - found.len(),
+                        detections[&s].len(),
+                        rejected.join("; ")
+                    ),
+                ]
+                .into_iter()
+                .filter(|x| !x.is_empty())
+                .collect::<Vec<_>>()
+                .join(". ");
                 CalibError::TooFewViews { camera, usable, needed, detail }
             }
             e => e,
@@ -165,7 +182,15 @@ pub fn calibrate_rig(input: &CalibInput, cfg: &CalibConfig) -> Result<CalibResul
         let (w, h) = sizes[&s];
         let ir = &intr[&s];
         let (k, std, pose, rms, view_res, dropped_joint, pose_std) = match &joint {
-            Some(j) => (j.intrinsics[ci], j.intrinsics_std[ci], j.cam_from_rgb[ci], j.rms_px[ci], j.views[ci].clone(), j.dropped[ci].clone(), Some(j.cam_from_rgb_std[ci])),
+            Some(j) => (
+                j.intrinsics[ci],
+                j.intrinsics_std[ci],
+                j.cam_from_rgb[ci],
+                j.rms_px[ci],
+                j.views[ci].clone(),
+                j.dropped[ci].clone(),
+                Some(j.cam_from_rgb_std[ci]),
+            ),
             None => {
                 let res = ir
                     .views
@@ -173,7 +198,13 @@ pub fn calibrate_rig(input: &CalibInput, cfg: &CalibConfig) -> Result<CalibResul
                     .zip(&ir.view_rms)
                     .map(|((stem, p, px), (_, r))| {
                         let d = crate::intrinsics::debias(&object, radius, &ir.intrinsics, p, px);
-                        let res = object.iter().zip(&d).map(|(x, o)| crate::projection::project(&ir.intrinsics, &(p * x).coords).map(|q| q.uv - o).unwrap_or_else(Vector2::zeros)).collect();
+                        let res = object
+                            .iter()
+                            .zip(&d)
+                            .map(|(x, o)| {
+                                crate::projection::project(&ir.intrinsics, &(p * x).coords).map(|q| q.uv - o).unwrap_or_else(Vector2::zeros)
+                            })
+                            .collect();
                         (stem.clone(), *r, res)
                     })
                     .collect();

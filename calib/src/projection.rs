@@ -52,13 +52,7 @@ pub fn project(k: &Intrinsics, p: &Vector3<f64>) -> Option<Projection> {
     d_intrinsics[(1, 1)] = dy;
     d_intrinsics[(0, 2)] = 1.0;
     d_intrinsics[(1, 3)] = 1.0;
-    let ddist = [
-        [x * r2, y * r2],
-        [x * r4, y * r4],
-        [2.0 * x * y, r2 + 2.0 * y * y],
-        [r2 + 2.0 * x * x, 2.0 * x * y],
-        [x * r6, y * r6],
-    ];
+    let ddist = [[x * r2, y * r2], [x * r4, y * r4], [2.0 * x * y, r2 + 2.0 * y * y], [r2 + 2.0 * x * x, 2.0 * x * y], [x * r6, y * r6]];
     for (i, d) in ddist.iter().enumerate() {
         d_intrinsics[(0, 4 + i)] = fx * d[0];
         d_intrinsics[(1, 4 + i)] = fy * d[1];

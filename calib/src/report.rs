@@ -7,8 +7,8 @@ use std::path::Path;
 
 use image::{Rgb, RgbImage};
 use imageproc::drawing::{draw_filled_circle_mut, draw_hollow_circle_mut, draw_line_segment_mut};
-use serde::Serialize;
 use sensors::{Board, Image, Spectrum};
+use serde::Serialize;
 
 use crate::detect::Polarity;
 use crate::error::{CalibError, Result};
@@ -95,7 +95,8 @@ fn save(img: &RgbImage, path: &Path) -> Result<()> {
 /// Writes `dir/report.json`, `dir/<camera>/<stem>.png` and `dir/<camera>_coverage.png`.
 pub fn write_report(dir: &Path, input: &CalibInput, result: &CalibResult) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| CalibError::Write { path: dir.into(), reason: e.to_string() })?;
-    let text = serde_json::to_string_pretty(&result.report).map_err(|e| CalibError::Write { path: dir.join("report.json"), reason: e.to_string() })?;
+    let text = serde_json::to_string_pretty(&result.report)
+        .map_err(|e| CalibError::Write { path: dir.join("report.json"), reason: e.to_string() })?;
     sensors::fsutil::write_atomic(&dir.join("report.json"), text.as_bytes())?;
     for (s, overlays) in &result.overlays {
         let sub = dir.join(s.name());

@@ -43,7 +43,10 @@ fn real_thermal_detection_rate() {
     assert!(result.rig.is_none(), "no RGB camera: intrinsics only");
     let th = &result.cameras[&sensors::Spectrum::Thermal];
     let rms = th.extra["rms_px"].as_f64().expect("rms");
-    println!("real thermal: fx {:.2} fy {:.2} cx {:.2} cy {:.2} k {:?}, RMS {rms:.3} px over {} views", th.camera.fx, th.camera.fy, th.camera.cx, th.camera.cy, th.camera.distortion, th.extra["views_used"]);
+    println!(
+        "real thermal: fx {:.2} fy {:.2} cx {:.2} cy {:.2} k {:?}, RMS {rms:.3} px over {} views",
+        th.camera.fx, th.camera.fy, th.camera.cx, th.camera.cy, th.camera.distortion, th.extra["views_used"]
+    );
     assert!(rms < 1.0, "RMS {rms} px");
     assert!((th.camera.fx - th.camera.fy).abs() < 0.05 * th.camera.fx);
 }

@@ -7,7 +7,11 @@ use sensors::sim::{calibration_set, default_rig};
 use sensors::{Board, Image};
 
 fn luma(img: &Image<[u8; 3]>) -> Image<f32> {
-    Image { width: img.width, height: img.height, data: img.data.iter().map(|p| 0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32).collect() }
+    Image {
+        width: img.width,
+        height: img.height,
+        data: img.data.iter().map(|p| 0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32).collect(),
+    }
 }
 
 #[test]

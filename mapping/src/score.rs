@@ -88,12 +88,22 @@ impl RegionBox {
         let mut bmin = Vector3::repeat(f64::INFINITY);
         let mut bmax = Vector3::repeat(f64::NEG_INFINITY);
         for k in 0..8 {
-            let c = Vector3::new(if k & 1 == 0 { lo.x } else { hi.x }, if k & 2 == 0 { lo.y } else { hi.y }, if k & 4 == 0 { lo.z } else { hi.z });
+            let c = Vector3::new(
+                if k & 1 == 0 { lo.x } else { hi.x },
+                if k & 2 == 0 { lo.y } else { hi.y },
+                if k & 4 == 0 { lo.z } else { hi.z },
+            );
             let m = t.transform_point(&c.into()).coords;
             bmin = bmin.inf(&m);
             bmax = bmax.sup(&m);
         }
-        RegionBox { kind: self.kind.clone(), centroid: t.transform_point(&self.centroid.into()).coords, area_m2: self.area_m2, bbox_min: bmin, bbox_max: bmax }
+        RegionBox {
+            kind: self.kind.clone(),
+            centroid: t.transform_point(&self.centroid.into()).coords,
+            area_m2: self.area_m2,
+            bbox_min: bmin,
+            bbox_max: bmax,
+        }
     }
 
     fn near(&self, p: &Vector3<f64>) -> bool {
@@ -158,7 +168,8 @@ mod tests {
 
     #[test]
     fn precision_and_recall_count_matches() {
-        let truth = vec![r("uv", [0.0, 0.0, 0.0], 0.05, 0.01), r("uv", [1.0, 0.0, 0.0], 0.05, 0.01), r("heat", [0.0, 1.0, 0.0], 0.05, 0.01)];
+        let truth =
+            vec![r("uv", [0.0, 0.0, 0.0], 0.05, 0.01), r("uv", [1.0, 0.0, 0.0], 0.05, 0.01), r("heat", [0.0, 1.0, 0.0], 0.05, 0.01)];
         let found = vec![r("uv", [0.01, 0.0, 0.0], 0.04, 0.011), r("uv", [3.0, 0.0, 0.0], 0.04, 0.01)];
         let s = score_regions("uv", &truth, &found);
         assert_eq!((s.truth, s.found), (2, 2));

@@ -46,17 +46,38 @@ fn fuse_writes_a_ply_with_every_property_and_a_png() {
     let out = dir.path().join("frame.ply");
     let png = dir.path().join("frame.png");
     let s = |p: &std::path::Path| p.display().to_string();
-    let code = run(&[&s(&log), "--rig", &s(&rig), "--frame", "1", "--mode", "rgb-thermal-uv", "--out", &s(&out), "--png", &s(&png)]).expect("fuse runs");
+    let code = run(&[&s(&log), "--rig", &s(&rig), "--frame", "1", "--mode", "rgb-thermal-uv", "--out", &s(&out), "--png", &s(&png)])
+        .expect("fuse runs");
     assert_eq!(code, mapping::exit::OK);
 
     let ply = Ply::load(&out).expect("PLY reads back");
     let names: Vec<&str> = ply.columns.iter().map(|(n, _)| n.as_str()).collect();
-    for want in ["x", "y", "z", "nx", "ny", "nz", "red", "green", "blue", "temperature", "uv", "uv_score", "flags", "seen_thermal", "seen_uv", "hot", "uv_highlight"] {
+    for want in [
+        "x",
+        "y",
+        "z",
+        "nx",
+        "ny",
+        "nz",
+        "red",
+        "green",
+        "blue",
+        "temperature",
+        "uv",
+        "uv_score",
+        "flags",
+        "seen_thermal",
+        "seen_uv",
+        "hot",
+        "uv_highlight",
+    ] {
         assert!(names.contains(&want), "missing property {want} in {names:?}");
     }
     assert_eq!(ply.vertex_count, 640 * 480, "every pixel of the scene has depth");
     let header = ply.header();
-    assert!(header.contains("format binary_little_endian 1.0") && header.contains("property float x") && header.contains("property uchar red"));
+    assert!(
+        header.contains("format binary_little_endian 1.0") && header.contains("property float x") && header.contains("property uchar red")
+    );
     let Some(Column::F32(t)) = ply.column("temperature") else { panic!("temperature is float") };
     let observed = t.iter().filter(|k| k.is_finite()).count();
     assert!(observed > 290_000 && observed < t.len(), "hidden points have NaN temperature: {observed} of {}", t.len());

@@ -62,12 +62,19 @@ fn bench_integrate(c: &mut Criterion) {
     let poses = common::ring_poses(8, 0.8);
     let mut map = VoxelMap::new(MapConfig::default()).expect("config");
     let mut integ = Integrator::new();
-    let clouds: Vec<FusedCloud> = poses.iter().enumerate().map(|(k, p)| common::render(&scene, p, 640, 480, 525.0, Stamp::from_secs(k as f64 * 0.1), true)).collect();
+    let clouds: Vec<FusedCloud> =
+        poses.iter().enumerate().map(|(k, p)| common::render(&scene, p, 640, 480, 525.0, Stamp::from_secs(k as f64 * 0.1), true)).collect();
     for (cl, p) in clouds.iter().zip(&poses) {
         integ.integrate(&mut map, cl, p).expect("integrate");
     }
     let valid = clouds[0].valid_count();
-    eprintln!("integration frame: {} points ({} with depth); warm map {} voxels, {:.1} bytes/voxel", clouds[0].len(), valid, map.len(), map.memory_bytes() as f64 / map.len() as f64);
+    eprintln!(
+        "integration frame: {} points ({} with depth); warm map {} voxels, {:.1} bytes/voxel",
+        clouds[0].len(),
+        valid,
+        map.len(),
+        map.memory_bytes() as f64 / map.len() as f64
+    );
     let mut k = 0usize;
     c.bench_function("integrate_frame_640x480", |b| {
         b.iter(|| {
@@ -79,7 +86,12 @@ fn bench_integrate(c: &mut Criterion) {
 
 fn bench_file_and_queries(c: &mut Criterion) {
     let map = million_voxel_map();
-    eprintln!("1M map: {} voxels in {} blocks, {:.2} bytes/voxel in memory", map.len(), map.block_count(), map.memory_bytes() as f64 / map.len() as f64);
+    eprintln!(
+        "1M map: {} voxels in {} blocks, {:.2} bytes/voxel in memory",
+        map.len(),
+        map.block_count(),
+        map.memory_bytes() as f64 / map.len() as f64
+    );
     let dir = tempfile::tempdir().expect("tempdir");
     let path = dir.path().join("million.smap");
     file::save(&map, &path).expect("save");

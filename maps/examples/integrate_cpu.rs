@@ -29,7 +29,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let frames: usize = std::env::args().nth(1).map(|a| a.parse()).transpose()?.unwrap_or(200);
     let scene = common::Scene::floor();
     let poses = common::ring_poses(8, 0.8);
-    let clouds: Vec<_> = poses.iter().enumerate().map(|(k, p)| common::render(&scene, p, 640, 480, 525.0, Stamp::from_secs(k as f64 * 0.1), true)).collect();
+    let clouds: Vec<_> =
+        poses.iter().enumerate().map(|(k, p)| common::render(&scene, p, 640, 480, 525.0, Stamp::from_secs(k as f64 * 0.1), true)).collect();
     let mut map = VoxelMap::new(MapConfig::default())?;
     let mut integ = Integrator::new();
     for (c, p) in clouds.iter().zip(&poses) {

@@ -23,6 +23,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     map.meta_mut().source_hash = Some("synthetic".into());
     file::save(&map, std::path::Path::new(&out))?;
-    println!("wrote {out}: {} voxels in {} blocks, {:.1} bytes per voxel", map.len(), map.block_count(), map.memory_bytes() as f64 / map.len() as f64);
+    println!(
+        "wrote {out}: {} voxels in {} blocks, {:.1} bytes per voxel",
+        map.len(),
+        map.block_count(),
+        map.memory_bytes() as f64 / map.len() as f64
+    );
     Ok(())
 }

@@ -108,7 +108,8 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<VoxelMap> {
     let mut r = Reader { b: content, at: PREAMBLE, path };
     let header_len = r.u32()? as usize;
     let header = r.take(header_len, "header")?;
-    let meta: MapMeta = serde_json::from_slice(header).map_err(|e| r.err(PREAMBLE as u64 + 4, format!("header is not valid map metadata JSON: {e}")))?;
+    let meta: MapMeta =
+        serde_json::from_slice(header).map_err(|e| r.err(PREAMBLE as u64 + 4, format!("header is not valid map metadata JSON: {e}")))?;
     meta.config.validate().map_err(|e| r.err(PREAMBLE as u64 + 4, format!("header config: {e}")))?;
     let block_count = r.u64()?;
     let remaining = (content.len() - r.at) as u64;

@@ -124,7 +124,11 @@ impl Integrator {
         let t_s = map.seconds_since_start(cloud.stamp) as f32;
         let cfg = &map.meta.config;
         let xf = Xf {
-            r: [[m[(0, 0)] as f32, m[(0, 1)] as f32, m[(0, 2)] as f32], [m[(1, 0)] as f32, m[(1, 1)] as f32, m[(1, 2)] as f32], [m[(2, 0)] as f32, m[(2, 1)] as f32, m[(2, 2)] as f32]],
+            r: [
+                [m[(0, 0)] as f32, m[(0, 1)] as f32, m[(0, 2)] as f32],
+                [m[(1, 0)] as f32, m[(1, 1)] as f32, m[(1, 2)] as f32],
+                [m[(2, 0)] as f32, m[(2, 1)] as f32, m[(2, 2)] as f32],
+            ],
             t: [m[(0, 3)] as f32, m[(1, 3)] as f32, m[(2, 3)] as f32],
             inv_s: 1.0 / map.voxel_size(),
             max_depth: cfg.max_depth_m,
@@ -160,11 +164,13 @@ impl Integrator {
         }
         if any_missing {
             let index = &map.index;
-            self.point_slot[..n].par_chunks_mut(CHUNK).zip(self.point_local[..n].par_chunks_mut(CHUNK)).enumerate().for_each(|(c, (slots, locals))| {
-                if slots.contains(&MISSING) {
-                    bin_points(cloud, &xf, c * CHUNK, slots, locals, |key| index.get(&key).copied(), None);
-                }
-            });
+            self.point_slot[..n].par_chunks_mut(CHUNK).zip(self.point_local[..n].par_chunks_mut(CHUNK)).enumerate().for_each(
+                |(c, (slots, locals))| {
+                    if slots.contains(&MISSING) {
+                        bin_points(cloud, &xf, c * CHUNK, slots, locals, |key| index.get(&key).copied(), None);
+                    }
+                },
+            );
         }
 
         // 3. Group the point indices by block: a counting sort over the touched slots.
@@ -220,7 +226,9 @@ impl Integrator {
         let locals = &self.point_local[..n];
         let voxels = jobs
             .into_par_iter()
-            .map(|(block, key, pts)| SCRATCH.with(|s| integrate_block(block, key, pts, locals, cloud, &xf, &params, t_s, &mut s.borrow_mut())))
+            .map(|(block, key, pts)| {
+                SCRATCH.with(|s| integrate_block(block, key, pts, locals, cloud, &xf, &params, t_s, &mut s.borrow_mut()))
+            })
             .sum();
         map.meta.frames_integrated += 1;
         Ok(IntegrationStats { points_integrated: points, points_skipped: n - points, voxels_updated: voxels, blocks_touched })
@@ -252,7 +260,15 @@ fn check_cloud(c: &FusedCloud) -> Result<()> {
 /// Bins the points `start..start + slots.len()`: the slot of each point's block (from `lookup`),
 /// SKIP for points not integrated, MISSING for blocks `lookup` does not know (their keys go to
 /// `missing`); with `missing` None only MISSING entries are revisited.
-fn bin_points(cloud: &FusedCloud, xf: &Xf, start: usize, slots: &mut [u32], locals: &mut [u16], lookup: impl Fn(BlockIndex) -> Option<u32>, mut missing: Option<&mut Vec<BlockIndex>>) {
+fn bin_points(
+    cloud: &FusedCloud,
+    xf: &Xf,
+    start: usize,
+    slots: &mut [u32],
+    locals: &mut [u16],
+    lookup: impl Fn(BlockIndex) -> Option<u32>,
+    mut missing: Option<&mut Vec<BlockIndex>>,
+) {
     let mut last: Option<(BlockIndex, u32)> = None;
     for (j, (slot, local)) in slots.iter_mut().zip(locals.iter_mut()).enumerate() {
         if missing.is_none() && *slot != MISSING {
@@ -293,7 +309,17 @@ thread_local! {
 
 /// Folds one block's points (ascending point indices) into its voxels; returns the voxels updated.
 #[allow(clippy::too_many_arguments)]
-fn integrate_block(block: &mut Block, key: BlockIndex, pts: &[u32], locals: &[u16], cloud: &FusedCloud, xf: &Xf, params: &UpdateParams, t_s: f32, scratch: &mut [FrameSample]) -> usize {
+fn integrate_block(
+    block: &mut Block,
+    key: BlockIndex,
+    pts: &[u32],
+    locals: &[u16],
+    cloud: &FusedCloud,
+    xf: &Xf,
+    params: &UpdateParams,
+    t_s: f32,
+    scratch: &mut [FrameSample],
+) -> usize {
     let mut add = [0u64; 8];
     let base = [key[0] << BLOCK_SHIFT, key[1] << BLOCK_SHIFT, key[2] << BLOCK_SHIFT];
     for &i in pts {
@@ -305,7 +331,8 @@ fn integrate_block(block: &mut Block, key: BlockIndex, pts: &[u32], locals: &[u1
             add[w] |= b;
             *s = FrameSample { uv_score_max: f32::NEG_INFINITY, ..Default::default() };
         }
-        let corner = [(base[0] | (l as i32 & 7)) as f32, (base[1] | ((l as i32 >> 3) & 7)) as f32, (base[2] | ((l as i32 >> 6) & 7)) as f32];
+        let corner =
+            [(base[0] | (l as i32 & 7)) as f32, (base[1] | ((l as i32 >> 3) & 7)) as f32, (base[2] | ((l as i32 >> 6) & 7)) as f32];
         accumulate(s, i, cloud, xf, corner);
     }
     block.occupy(&add);

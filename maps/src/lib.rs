@@ -21,10 +21,10 @@ pub mod render;
 pub mod voxel;
 
 pub use block::{Block, BlockIndex, VoxelIndex};
+pub use colour::ColorMode;
 pub use error::{MapError, Result};
 pub use integrate::{IntegrationStats, Integrator};
 pub use map::{MapConfig, MapMeta, VoxelMap};
-pub use voxel::{ThermalStats, UvStats, Voxel};
 pub use query::{QueryConfig, Region, RegionKind, Surface};
-pub use colour::ColorMode;
 pub use render::{RenderConfig, View};
+pub use voxel::{ThermalStats, UvStats, Voxel};

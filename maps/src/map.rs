@@ -1,8 +1,8 @@
 //! The voxel map: a hash of sparse 8^3 blocks over a regular grid in the world frame, and the
 //! metadata a map file carries. Storage only; [`crate::integrate`] writes into it.
 
-use serde::{Deserialize, Serialize};
 use sensors::Stamp;
+use serde::{Deserialize, Serialize};
 
 use crate::block::{block_of, local_index, voxel_of, Block, BlockIndex, VoxelIndex};
 use crate::error::{MapError, Result};

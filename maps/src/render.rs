@@ -104,7 +104,13 @@ fn camera(map: &VoxelMap, view: View, pts: &[V3]) -> Camera {
     let c = [0, 1, 2].map(|k| pts.iter().map(|p| p[k]).sum::<f32>() / n);
     let extent = pts.iter().map(|p| dot(sub(*p, c), sub(*p, c))).fold(0.0f32, f32::max).sqrt().max(0.1);
     match view {
-        View::Top => Camera { right, down: ahead.map(|x| -x), forward: up.map(|x| -x), eye: [c[0] + up[0] * 100.0, c[1] + up[1] * 100.0, c[2] + up[2] * 100.0], perspective: false },
+        View::Top => Camera {
+            right,
+            down: ahead.map(|x| -x),
+            forward: up.map(|x| -x),
+            eye: [c[0] + up[0] * 100.0, c[1] + up[1] * 100.0, c[2] + up[2] * 100.0],
+            perspective: false,
+        },
         View::Perspective => {
             let a = 35f32.to_radians();
             // Look forward (along `ahead`) and down by 35 degrees, from behind the centre.
@@ -228,7 +234,9 @@ pub fn render(map: &VoxelMap, regions: &[Region], cfg: &RenderConfig, query: &Qu
             RegionKind::Unobserved => [160, 160, 160],
         };
         let members: crate::hash::KeyMap<u32, ()> = r.voxels.iter().filter_map(|v| index.get(v).map(|k| (*k, ()))).collect();
-        let inside = |x: i64, y: i64| x >= 0 && y >= 0 && x < w as i64 && y < h as i64 && members.contains_key(&owner[y as usize * w as usize + x as usize]);
+        let inside = |x: i64, y: i64| {
+            x >= 0 && y >= 0 && x < w as i64 && y < h as i64 && members.contains_key(&owner[y as usize * w as usize + x as usize])
+        };
         let (mut minx, mut miny) = (i64::MAX, i64::MAX);
         let mut edge = Vec::new();
         for y in 0..h as i64 {
@@ -269,10 +277,16 @@ pub fn render(map: &VoxelMap, regions: &[Region], cfg: &RenderConfig, query: &Qu
 }
 
 /// PNG bytes of [`render`].
-pub fn render_png_bytes(map: &VoxelMap, regions: &[Region], cfg: &RenderConfig, query: &QueryConfig) -> std::result::Result<Vec<u8>, image::ImageError> {
+pub fn render_png_bytes(
+    map: &VoxelMap,
+    regions: &[Region],
+    cfg: &RenderConfig,
+    query: &QueryConfig,
+) -> std::result::Result<Vec<u8>, image::ImageError> {
     let (w, h, px) = render(map, regions, cfg, query);
     let raw: Vec<u8> = px.into_iter().flatten().collect();
-    let img = image::RgbImage::from_raw(w, h, raw).ok_or_else(|| image::ImageError::Limits(image::error::LimitError::from_kind(image::error::LimitErrorKind::DimensionError)))?;
+    let img = image::RgbImage::from_raw(w, h, raw)
+        .ok_or_else(|| image::ImageError::Limits(image::error::LimitError::from_kind(image::error::LimitErrorKind::DimensionError)))?;
     let mut out = Cursor::new(Vec::new());
     img.write_to(&mut out, image::ImageFormat::Png)?;
     Ok(out.into_inner())

@@ -95,14 +95,22 @@ pub struct UvStats {
 impl UvStats {
     /// Highlighted frames / observed frames (0 when never observed).
     pub fn highlight_ratio(&self) -> f32 {
-        if self.count == 0 { 0.0 } else { self.highlighted as f32 / self.count as f32 }
+        if self.count == 0 {
+            0.0
+        } else {
+            self.highlighted as f32 / self.count as f32
+        }
     }
 }
 
 impl ThermalStats {
     /// Hot frames / observed frames (0 when never observed).
     pub fn hot_ratio(&self) -> f32 {
-        if self.count == 0 { 0.0 } else { self.hot_count as f32 / self.count as f32 }
+        if self.count == 0 {
+            0.0
+        } else {
+            self.hot_count as f32 / self.count as f32
+        }
     }
 }
 
@@ -427,7 +435,14 @@ mod tests {
     }
 
     fn thermal_sample(t: f64, hot: bool) -> FrameSample {
-        FrameSample { points: 4, offset_sum: [2.0; 3], thermal_points: 4, temperature_sum: 4.0 * t, hot_points: if hot { 4 } else { 0 }, ..Default::default() }
+        FrameSample {
+            points: 4,
+            offset_sum: [2.0; 3],
+            thermal_points: 4,
+            temperature_sum: 4.0 * t,
+            hot_points: if hot { 4 } else { 0 },
+            ..Default::default()
+        }
     }
 
     #[test]
@@ -483,7 +498,19 @@ mod tests {
     fn encode_decode_is_exact() {
         let mut v = Voxel::default();
         v.update(&thermal_sample(301.0, true), 1.0, &params(), 3);
-        let s = FrameSample { points: 2, offset_sum: [0.2, 1.0, 1.8], normal_points: 2, normal_sum: [0.0, -2.0, 0.0], rgb_sum: [20.0, 40.0, 60.0], uv_points: 2, uv_sum: 300.0, uv_score_sum: 1.2, uv_score_max: 0.7, highlight_points: 2, ..Default::default() };
+        let s = FrameSample {
+            points: 2,
+            offset_sum: [0.2, 1.0, 1.8],
+            normal_points: 2,
+            normal_sum: [0.0, -2.0, 0.0],
+            rgb_sum: [20.0, 40.0, 60.0],
+            uv_points: 2,
+            uv_sum: 300.0,
+            uv_score_sum: 1.2,
+            uv_score_max: 0.7,
+            highlight_points: 2,
+            ..Default::default()
+        };
         v.update(&s, 2.0, &params(), 3);
         let mut b = Vec::new();
         v.encode(&mut b);

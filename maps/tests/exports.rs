@@ -26,7 +26,9 @@ fn ply_has_positions_normals_colours_and_statistics() {
     export::write_ply(&m, &path, ColorMode::Thermal, &QueryConfig::default()).unwrap();
     let ply = registration::ply::Ply::load(&path).unwrap();
     assert_eq!(ply.vertex_count, m.len());
-    for name in ["x", "y", "z", "nx", "ny", "nz", "red", "green", "blue", "temperature_k", "uv_score", "uv_ratio", "hot_count", "thermal_count"] {
+    for name in
+        ["x", "y", "z", "nx", "ny", "nz", "red", "green", "blue", "temperature_k", "uv_score", "uv_ratio", "hot_count", "thermal_count"]
+    {
         assert!(ply.column(name).is_some(), "missing {name}");
     }
     let y = ply.column("y").unwrap().to_f32();

@@ -51,7 +51,13 @@ fn every_single_flipped_byte_is_detected() {
         let e = file::decode(&b, p).expect_err("corruption accepted");
         let msg = e.to_string();
         assert!(msg.contains("flip.smap"), "{msg}");
-        assert!(matches!(e, MapError::Checksum { .. } | MapError::BadMagic { .. } | MapError::UnsupportedVersion { .. } | MapError::Truncated { .. }), "byte {i}: {e}");
+        assert!(
+            matches!(
+                e,
+                MapError::Checksum { .. } | MapError::BadMagic { .. } | MapError::UnsupportedVersion { .. } | MapError::Truncated { .. }
+            ),
+            "byte {i}: {e}"
+        );
     }
 }
 

@@ -121,7 +121,12 @@ fn coverage_reports_what_the_cameras_missed() {
     assert!(!cov.regions.is_empty());
     assert!(cov.regions.iter().all(|r| r.blind_to.as_deref() == Some("uv")));
     let blind: f64 = cov.regions.iter().map(|r| r.area_m2).sum();
-    assert!((blind + cov.uv_observed_m2 - cov.surface_m2).abs() < 0.05 * cov.surface_m2, "{blind} + {} vs {}", cov.uv_observed_m2, cov.surface_m2);
+    assert!(
+        (blind + cov.uv_observed_m2 - cov.surface_m2).abs() < 0.05 * cov.surface_m2,
+        "{blind} + {} vs {}",
+        cov.uv_observed_m2,
+        cov.surface_m2
+    );
 }
 
 #[test]

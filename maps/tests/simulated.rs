@@ -96,7 +96,15 @@ fn simulated_stains_and_hand_prints_are_found_with_their_areas() {
             hl += u.highlighted as u64;
             sc += u.max_score as f64;
         }
-        eprintln!("  {}: {} voxels, mean uv count {:.1}, mean highlighted {:.1}, mean max score {:.3}, ratio histogram {:?}", t.id, vs.len(), cnt as f64 / vs.len().max(1) as f64, hl as f64 / vs.len().max(1) as f64, sc / vs.len().max(1) as f64, hist);
+        eprintln!(
+            "  {}: {} voxels, mean uv count {:.1}, mean highlighted {:.1}, mean max score {:.3}, ratio histogram {:?}",
+            t.id,
+            vs.len(),
+            cnt as f64 / vs.len().max(1) as f64,
+            hl as f64 / vs.len().max(1) as f64,
+            sc / vs.len().max(1) as f64,
+            hist
+        );
     }
     assert!(r_uv >= 0.9 && p_uv >= 0.9, "uv recall {r_uv} precision {p_uv}");
     assert!(r_h >= 0.9 && p_h >= 0.9, "heat recall {r_h} precision {p_h}");

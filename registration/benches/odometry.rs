@@ -41,7 +41,8 @@ fn bench(c: &mut Criterion) {
     }
     let cam = PinholeCamera::ideal(640, 480, 525.0, 525.0, 319.5, 239.5);
     let traj = scene::room_walk(60, 15.0);
-    let clouds: Vec<FusedCloud> = traj.stamps.iter().zip(&traj.world_from_rgb).take(WARM_UP + 1).map(|(s, p)| scene::Scene::room().render(&cam, p, *s)).collect();
+    let clouds: Vec<FusedCloud> =
+        traj.stamps.iter().zip(&traj.world_from_rgb).take(WARM_UP + 1).map(|(s, p)| scene::Scene::room().render(&cam, p, *s)).collect();
     let odo = {
         let mut o = Odometry::with_start_pose(OdometryConfig::default(), traj.world_from_rgb[0]).expect("valid config");
         for c in &clouds[..WARM_UP] {

@@ -104,7 +104,17 @@ fn main() -> ExitCode {
         if verbose {
             let gt = seq.ground_truth.world_from_rgb[i];
             let err = (start.inverse() * r.world_from_rgb).translation.vector - (start.inverse() * gt).translation.vector;
-            let icp = r.icp.as_ref().map(|x| format!("fitness {:.3} rmse {:.4} it {} thr {:.3} pts {} degenerate {}", x.fitness, x.inlier_rmse, x.iterations, x.threshold_m, x.points, x.degenerate_directions.len()));
+            let icp = r.icp.as_ref().map(|x| {
+                format!(
+                    "fitness {:.3} rmse {:.4} it {} thr {:.3} pts {} degenerate {}",
+                    x.fitness,
+                    x.inlier_rmse,
+                    x.iterations,
+                    x.threshold_m,
+                    x.points,
+                    x.degenerate_directions.len()
+                )
+            });
             println!("{i} {:?} {} err {:.4} m {:.1} ms", r.quality, icp.unwrap_or_default(), err.norm(), r.seconds * 1e3);
         }
         if !r.quality.is_good() {

@@ -30,8 +30,13 @@ fn thermal_and_uv_samples_land_where_the_truth_projects() {
     let su = sim.stamps(Spectrum::Uv)[0];
     let th_cam = rig.thermal.as_ref().expect("thermal camera").camera.clone();
     let uv_cam = rig.uv.as_ref().expect("uv camera").camera.clone();
-    let encode = |w: u32, h: u32, axis: usize, offset: f32| Image { width: w, height: h, data: (0..w * h).map(|i| offset + if axis == 0 { (i % w) as f32 } else { (i / w) as f32 }).collect() };
-    let motion = MotionCompensation::from_world_poses(&sim.world_from_rgb(s0), Some(&sim.world_from_rgb(st)), Some(&sim.world_from_rgb(su)));
+    let encode = |w: u32, h: u32, axis: usize, offset: f32| Image {
+        width: w,
+        height: h,
+        data: (0..w * h).map(|i| offset + if axis == 0 { (i % w) as f32 } else { (i / w) as f32 }).collect(),
+    };
+    let motion =
+        MotionCompensation::from_world_poses(&sim.world_from_rgb(s0), Some(&sim.world_from_rgb(st)), Some(&sim.world_from_rgb(su)));
     let mut fuser = Fuser::new(&rig, &FusionConfig::default()).expect("fuser");
     // Sampled positions: [thermal u, thermal v, uv u, uv v] per RGB pixel.
     let n = (rig.rgb.camera.width * rig.rgb.camera.height) as usize;
@@ -49,7 +54,8 @@ fn thermal_and_uv_samples_land_where_the_truth_projects() {
         }
     }
     let truth = sim.truth(Spectrum::Rgb, s0);
-    let (th_from_world, uv_from_world) = (sim.world_from_camera(Spectrum::Thermal, st).inverse(), sim.world_from_camera(Spectrum::Uv, su).inverse());
+    let (th_from_world, uv_from_world) =
+        (sim.world_from_camera(Spectrum::Thermal, st).inverse(), sim.world_from_camera(Spectrum::Uv, su).inverse());
     // Thermal / UV pixel errors scaled to RGB pixels by the focal length ratio.
     let (th_scale, uv_scale) = (rig.rgb.camera.fx / th_cam.fx, rig.rgb.camera.fx / uv_cam.fx);
     let (mut err_th, mut err_uv) = (Vec::new(), Vec::new());
@@ -72,7 +78,11 @@ fn thermal_and_uv_samples_land_where_the_truth_projects() {
     assert!(err_th.len() > 10_000 && err_uv.len() > 10_000, "too few points: {} thermal, {} uv", err_th.len(), err_uv.len());
     let (th50, th95) = (percentile(&mut err_th, 0.5), percentile(&mut err_th, 0.95));
     let (uv50, uv95) = (percentile(&mut err_uv, 0.5), percentile(&mut err_uv, 0.95));
-    println!("thermal: {} points, median {th50:.3} RGB px, p95 {th95:.3}; uv: {} points, median {uv50:.3}, p95 {uv95:.3}", err_th.len(), err_uv.len());
+    println!(
+        "thermal: {} points, median {th50:.3} RGB px, p95 {th95:.3}; uv: {} points, median {uv50:.3}, p95 {uv95:.3}",
+        err_th.len(),
+        err_uv.len()
+    );
     assert!(th50 <= 0.5 && th95 <= 1.0, "thermal median {th50:.3} / p95 {th95:.3} RGB px");
     assert!(uv50 <= 0.5 && uv95 <= 1.0, "uv median {uv50:.3} / p95 {uv95:.3} RGB px");
 }

@@ -98,7 +98,9 @@ fn fusing_the_first_toilet_frame_highlights_points_on_the_stains() {
             }
         })
         .collect();
-    let near_decal = |u: usize, v: usize| (v.saturating_sub(3)..(v + 4).min(h)).any(|vv| (u.saturating_sub(3)..(u + 4).min(w)).any(|uu| on_decal[vv * w + uu]));
+    let near_decal = |u: usize, v: usize| {
+        (v.saturating_sub(3)..(v + 4).min(h)).any(|vv| (u.saturating_sub(3)..(u + 4).min(w)).any(|uu| on_decal[vv * w + uu]))
+    };
     let (mut hits, mut on_stain) = (0usize, 0usize);
     for (i, f) in cloud.flags.iter().enumerate() {
         if f & flags::UV_HIGHLIGHT != 0 {

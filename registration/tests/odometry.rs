@@ -53,19 +53,26 @@ fn photometric_term_holds_the_slide_along_a_flat_wall() {
     let clouds = render_all(&Scene::flat_wall(), &cam, &gt);
     let (est, results) = run(test_config(), &clouds, gt.world_from_rgb[0]);
     let e = evaluate(&est, &gt, 1e-3).expect("stamps match");
-    let end_err = (est.world_from_rgb.last().expect("poses").translation.vector - gt.world_from_rgb.last().expect("poses").translation.vector).norm();
+    let end_err =
+        (est.world_from_rgb.last().expect("poses").translation.vector - gt.world_from_rgb.last().expect("poses").translation.vector).norm();
     println!("wall, photometric: {e:?}, end error {end_err} m");
     // The wall leaves translation along it and rotation about its normal to the appearance.
     let tracked: Vec<_> = results.iter().filter_map(|r| r.icp.as_ref()).collect();
     assert!(tracked.iter().all(|i| i.degenerate_directions.len() >= 3), "degeneracy not reported");
-    assert!(tracked.iter().all(|i| i.degenerate_directions.iter().all(|d| d.constrained_by_appearance)), "{:?}", tracked.iter().map(|i| &i.degenerate_directions).collect::<Vec<_>>());
+    assert!(
+        tracked.iter().all(|i| i.degenerate_directions.iter().all(|d| d.constrained_by_appearance)),
+        "{:?}",
+        tracked.iter().map(|i| &i.degenerate_directions).collect::<Vec<_>>()
+    );
     assert!(end_err < 0.01, "photometric odometry slid {end_err} m");
 
     // Geometry alone: the same frames, photometric term off; the slide goes unobserved.
     let mut geo = test_config();
     geo.loss.photometric_weight = 0.0;
     let (est_g, results_g) = run(geo, &clouds, gt.world_from_rgb[0]);
-    let end_err_g = (est_g.world_from_rgb.last().expect("poses").translation.vector - gt.world_from_rgb.last().expect("poses").translation.vector).norm();
+    let end_err_g = (est_g.world_from_rgb.last().expect("poses").translation.vector
+        - gt.world_from_rgb.last().expect("poses").translation.vector)
+        .norm();
     println!("wall, geometric only: end error {end_err_g} m");
     assert!(results_g.iter().filter_map(|r| r.icp.as_ref()).all(|i| i.degenerate_directions.iter().all(|d| !d.constrained_by_appearance)));
     assert!(end_err_g > 5.0 * end_err.max(0.002), "geometric ICP should slide on a flat wall: {end_err_g} vs {end_err}");
@@ -110,4 +117,3 @@ fn tracking_loss_after_empty_depth_frames_is_reported_and_recovered() {
     println!("after recovery: {e:?}");
     assert!(e.ate_rmse_m < 0.015, "ATE {} m", e.ate_rmse_m);
 }
-

@@ -20,7 +20,9 @@ fn simulated_toilet_walk_of_40_frames_tracks_within_a_few_millimetres() {
     for i in 0..40 {
         let rgbd = sim.render_rgbd(i).expect("frame in range");
         fuser.fuse(FuseInput { rgbd: &rgbd, thermal: None, uv: None }, None, &mut cloud).expect("fuse");
-        let o = odo.get_or_insert_with(|| Odometry::with_start_pose(OdometryConfig::default(), sim.world_from_rgb(cloud.stamp)).expect("valid config"));
+        let o = odo.get_or_insert_with(|| {
+            Odometry::with_start_pose(OdometryConfig::default(), sim.world_from_rgb(cloud.stamp)).expect("valid config")
+        });
         let r = o.track(&cloud);
         if !r.quality.is_good() {
             bad += 1;

@@ -30,7 +30,10 @@ fn write(path: &Path) {
     let mut k = 0;
     while k * 114_942_529 < PAIRS * 33_333_333 {
         let kelvin = (0..160 * 120).map(|p: i64| 293.0 + (p % 160) as f32 * 0.05).collect();
-        msgs.push(SensorMessage::Thermal(ThermalFrame { stamp: Stamp(t0 + k * 114_942_529), kelvin: Image::from_vec(160, 120, kelvin).expect("size") }));
+        msgs.push(SensorMessage::Thermal(ThermalFrame {
+            stamp: Stamp(t0 + k * 114_942_529),
+            kelvin: Image::from_vec(160, 120, kelvin).expect("size"),
+        }));
         k += 1;
     }
     msgs.sort_by_key(|m| m.stamp());

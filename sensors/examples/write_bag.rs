@@ -31,7 +31,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut k = 0i64;
     while k * 114_942_529 < 90 * 33_333_333 {
         let kelvin = (0..160 * 120).map(|p| 293.15 + if p % 160 > 70 && p % 160 < 90 { 15.0 } else { 0.0 }).collect();
-        msgs.push(SensorMessage::Thermal(ThermalFrame { stamp: Stamp(t0 + k * 114_942_529), kelvin: Image::from_vec(160, 120, kelvin).ok_or("size")? }));
+        msgs.push(SensorMessage::Thermal(ThermalFrame {
+            stamp: Stamp(t0 + k * 114_942_529),
+            kelvin: Image::from_vec(160, 120, kelvin).ok_or("size")?,
+        }));
         k += 1;
     }
     msgs.sort_by_key(|m| m.stamp());

@@ -82,7 +82,11 @@ impl Board {
             Pattern::SymmetricCircles => self.spacing_m,
         };
         if !(self.hole_diameter_m.is_finite() && self.hole_diameter_m > 0.0 && self.hole_diameter_m < min_gap) {
-            return Err(SensorError::field(file, "hole_diameter_m", format!("must be positive and smaller than the hole-to-hole distance {min_gap} m, got {}", self.hole_diameter_m)));
+            return Err(SensorError::field(
+                file,
+                "hole_diameter_m",
+                format!("must be positive and smaller than the hole-to-hole distance {min_gap} m, got {}", self.hole_diameter_m),
+            ));
         }
         Ok(())
     }
@@ -121,7 +125,8 @@ mod tests {
 
     #[test]
     fn bad_pattern_is_named() {
-        let e = serde_json::from_str::<Board>(r#"{"pattern":"hex","pattern_size":[4,11],"spacing_m":0.03,"hole_diameter_m":0.01}"#).unwrap_err();
+        let e = serde_json::from_str::<Board>(r#"{"pattern":"hex","pattern_size":[4,11],"spacing_m":0.03,"hole_diameter_m":0.01}"#)
+            .unwrap_err();
         assert!(e.to_string().contains("hex"));
         let b = Board { hole_diameter_m: 0.5, ..Board::default() };
         assert!(b.validate("board.json").unwrap_err().to_string().contains("hole_diameter_m"));

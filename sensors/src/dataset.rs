@@ -101,7 +101,10 @@ pub fn read_list(dir: &Path, stream: Stream) -> Result<Option<Vec<Entry>>> {
         let (Some(t), Some(p)) = (parts.next(), parts.next()) else {
             return Err(SensorError::BadLog { path: file.clone(), reason: format!("line {}: expected `stamp path`", n + 1) });
         };
-        let stamp = parse_stamp(t).ok_or_else(|| SensorError::BadLog { path: file.clone(), reason: format!("line {}: `{t}` is not a stamp in seconds", n + 1) })?;
+        let stamp = parse_stamp(t).ok_or_else(|| SensorError::BadLog {
+            path: file.clone(),
+            reason: format!("line {}: `{t}` is not a stamp in seconds", n + 1),
+        })?;
         out.push(Entry { stamp, path: PathBuf::from(p) });
     }
     out.sort_by_key(|e| e.stamp);
@@ -153,7 +156,10 @@ impl DatasetSource {
     /// thermal counts are scaled by `thermal_kelvin_per_count` kelvin.
     pub fn open(dir: &Path, thermal_kelvin_per_count: f64) -> Result<Self> {
         let need = |s: Stream| -> Result<Vec<Entry>> {
-            read_list(dir, s)?.ok_or_else(|| SensorError::BadLog { path: dir.to_owned(), reason: format!("no {}.txt: not a TUM RGB-D dataset folder", s.name()) })
+            read_list(dir, s)?.ok_or_else(|| SensorError::BadLog {
+                path: dir.to_owned(),
+                reason: format!("no {}.txt: not a TUM RGB-D dataset folder", s.name()),
+            })
         };
         let color = need(Stream::Color)?;
         let depth = need(Stream::Depth)?;
@@ -169,7 +175,12 @@ impl DatasetSource {
             }
         }
         items.sort_by_key(|(t, s, _)| (*t, *s));
-        Ok(DatasetSource { dir: dir.to_owned(), kelvin_per_count: thermal_kelvin_per_count, queue: items.into(), unpaired_color: color.len() - pairs.len() })
+        Ok(DatasetSource {
+            dir: dir.to_owned(),
+            kelvin_per_count: thermal_kelvin_per_count,
+            queue: items.into(),
+            unpaired_color: color.len() - pairs.len(),
+        })
     }
 
     /// Colour frames for which no depth frame lay within 20 ms (they are not yielded).
@@ -193,7 +204,10 @@ impl DatasetSource {
             }
             Stream::Depth => {
                 let DynamicImage::ImageLuma16(d) = &img else { return Err(wrong("16-bit grey depth PNG")) };
-                SensorMessage::Depth(DepthFrame { stamp, image: image(w, h, d.as_raw().iter().map(|&u| u as f32 / DEPTH_UNITS_PER_M).collect(), &what)? })
+                SensorMessage::Depth(DepthFrame {
+                    stamp,
+                    image: image(w, h, d.as_raw().iter().map(|&u| u as f32 / DEPTH_UNITS_PER_M).collect(), &what)?,
+                })
             }
             Stream::Thermal => {
                 let DynamicImage::ImageLuma16(t) = &img else {
@@ -203,11 +217,18 @@ impl DatasetSource {
                     });
                 };
                 let k = self.kelvin_per_count;
-                SensorMessage::Thermal(ThermalFrame { stamp, kelvin: image(w, h, t.as_raw().iter().map(|&c| (c as f64 * k) as f32).collect(), &what)? })
+                SensorMessage::Thermal(ThermalFrame {
+                    stamp,
+                    kelvin: image(w, h, t.as_raw().iter().map(|&c| (c as f64 * k) as f32).collect(), &what)?,
+                })
             }
             Stream::Uv => match &img {
-                DynamicImage::ImageLuma8(u) => SensorMessage::Uv(UvFrame { stamp, intensity: image(w, h, u.as_raw().iter().map(|&c| c as f32).collect(), &what)? }),
-                DynamicImage::ImageLuma16(u) => SensorMessage::Uv(UvFrame { stamp, intensity: image(w, h, u.as_raw().iter().map(|&c| c as f32).collect(), &what)? }),
+                DynamicImage::ImageLuma8(u) => {
+                    SensorMessage::Uv(UvFrame { stamp, intensity: image(w, h, u.as_raw().iter().map(|&c| c as f32).collect(), &what)? })
+                }
+                DynamicImage::ImageLuma16(u) => {
+                    SensorMessage::Uv(UvFrame { stamp, intensity: image(w, h, u.as_raw().iter().map(|&c| c as f32).collect(), &what)? })
+                }
                 _ => return Err(wrong("8- or 16-bit grey PNG")),
             },
         })
@@ -234,7 +255,11 @@ impl DatasetWriter {
     /// `thermal_kelvin_per_count` kelvin.
     pub fn create(dir: &Path, thermal_kelvin_per_count: f64) -> Result<Self> {
         if !(thermal_kelvin_per_count.is_finite() && thermal_kelvin_per_count > 0.0) {
-            return Err(SensorError::field(dir.display().to_string(), "thermal_kelvin_per_count", format!("{thermal_kelvin_per_count} is not a positive number")));
+            return Err(SensorError::field(
+                dir.display().to_string(),
+                "thermal_kelvin_per_count",
+                format!("{thermal_kelvin_per_count} is not a positive number"),
+            ));
         }
         for s in Stream::ALL {
             let d = dir.join(s.name());
@@ -248,11 +273,17 @@ impl DatasetWriter {
         let u16px = |x: f64| if x.is_nan() { 0 } else { x.round().clamp(0.0, 65535.0) as u16 };
         let (stream, img): (Stream, DynamicImage) = match msg {
             SensorMessage::Color(f) => {
-                let buf = ImageBuffer::<Rgb<u8>, _>::from_raw(f.image.width, f.image.height, f.image.data.iter().flatten().copied().collect());
+                let buf =
+                    ImageBuffer::<Rgb<u8>, _>::from_raw(f.image.width, f.image.height, f.image.data.iter().flatten().copied().collect());
                 (Stream::Color, buf.map(DynamicImage::ImageRgb8).ok_or_else(|| self.bad("colour frame size"))?)
             }
             SensorMessage::Depth(f) => {
-                let px = f.image.data.iter().map(|&z| if DepthFrame::is_valid(z) { u16px(z as f64 * DEPTH_UNITS_PER_M as f64) } else { 0 }).collect();
+                let px = f
+                    .image
+                    .data
+                    .iter()
+                    .map(|&z| if DepthFrame::is_valid(z) { u16px(z as f64 * DEPTH_UNITS_PER_M as f64) } else { 0 })
+                    .collect();
                 let buf = ImageBuffer::<Luma<u16>, _>::from_raw(f.image.width, f.image.height, px);
                 (Stream::Depth, buf.map(DynamicImage::ImageLuma16).ok_or_else(|| self.bad("depth frame size"))?)
             }
@@ -270,7 +301,8 @@ impl DatasetWriter {
         let stamp = format_stamp(msg.stamp());
         let rel = format!("{}/{stamp}.png", stream.name());
         let path = self.dir.join(&rel);
-        img.save_with_format(&path, image::ImageFormat::Png).map_err(|e| SensorError::BadLog { path: path.clone(), reason: e.to_string() })?;
+        img.save_with_format(&path, image::ImageFormat::Png)
+            .map_err(|e| SensorError::BadLog { path: path.clone(), reason: e.to_string() })?;
         self.lists[stream as usize].push(format!("{stamp} {rel}"));
         Ok(())
     }
@@ -328,8 +360,14 @@ mod tests {
         let t = Stamp(1_000_000_000_000);
         let msgs = vec![
             SensorMessage::Color(ColorFrame { stamp: t, image: Image::from_vec(2, 1, vec![[1, 2, 3], [4, 5, 6]]).expect("2x1") }),
-            SensorMessage::Depth(DepthFrame { stamp: Stamp(t.0 + 5_000_000), image: Image::from_vec(2, 1, vec![1.2346, 0.0]).expect("2x1") }),
-            SensorMessage::Thermal(ThermalFrame { stamp: Stamp(t.0 + 6_000_000), kelvin: Image::from_vec(1, 1, vec![300.5]).expect("1x1") }),
+            SensorMessage::Depth(DepthFrame {
+                stamp: Stamp(t.0 + 5_000_000),
+                image: Image::from_vec(2, 1, vec![1.2346, 0.0]).expect("2x1"),
+            }),
+            SensorMessage::Thermal(ThermalFrame {
+                stamp: Stamp(t.0 + 6_000_000),
+                kelvin: Image::from_vec(1, 1, vec![300.5]).expect("1x1"),
+            }),
             SensorMessage::Uv(UvFrame { stamp: Stamp(t.0 + 7_000_000), intensity: Image::from_vec(1, 1, vec![812.0]).expect("1x1") }),
         ];
         for m in &msgs {

@@ -128,8 +128,7 @@ impl Rig {
 
     /// Parses and validates rig JSON; `file` names the source in errors.
     pub fn from_json_str(text: &str, file: &str) -> Result<Self> {
-        let v: Value = serde_json::from_str(text)
-            .map_err(|e| SensorError::BadJson { file: file.into(), reason: e.to_string() })?;
+        let v: Value = serde_json::from_str(text).map_err(|e| SensorError::BadJson { file: file.into(), reason: e.to_string() })?;
         Self::from_json(&v, file)
     }
 
@@ -223,8 +222,7 @@ impl Rig {
             let open = rest.find("data:").and_then(|i| rest[i..].find('[').map(|j| i + j + 1));
             let open = open.ok_or_else(|| SensorError::field(file, key, "no `data: [...]`"))?;
             let close = rest[open..].find(']').ok_or_else(|| SensorError::field(file, key, "unterminated data"))?;
-            let vals: std::result::Result<Vec<f64>, _> =
-                rest[open..open + close].split(',').map(|s| s.trim().parse::<f64>()).collect();
+            let vals: std::result::Result<Vec<f64>, _> = rest[open..open + close].split(',').map(|s| s.trim().parse::<f64>()).collect();
             let vals = vals.map_err(|e| SensorError::field(file, format!("{key}.data"), e.to_string()))?;
             if vals.len() != n {
                 return Err(SensorError::field(file, format!("{key}.data"), format!("expected {n} numbers, got {}", vals.len())));
@@ -328,17 +326,28 @@ fn parse_camera(v: &Value, file: &str, prefix: &str, mounted: bool) -> Result<Ri
             .ok_or_else(|| SensorError::field(file, format!("{prefix}.{k}"), format!("must be a positive whole number of pixels, got {x}")))
     };
     let dist = req(o, file, prefix, "distortion")?;
-    let arr = dist
-        .as_array()
-        .ok_or_else(|| SensorError::field(file, format!("{prefix}.distortion"), "must be an array [k1, k2, p1, p2, k3]"))?;
+    let arr =
+        dist.as_array().ok_or_else(|| SensorError::field(file, format!("{prefix}.distortion"), "must be an array [k1, k2, p1, p2, k3]"))?;
     if !(arr.len() == 5 || arr.len() == 4) {
-        return Err(SensorError::field(file, format!("{prefix}.distortion"), format!("expected 5 coefficients [k1, k2, p1, p2, k3], got {}", arr.len())));
+        return Err(SensorError::field(
+            file,
+            format!("{prefix}.distortion"),
+            format!("expected 5 coefficients [k1, k2, p1, p2, k3], got {}", arr.len()),
+        ));
     }
     let mut distortion = [0.0; 5];
     for (i, x) in arr.iter().enumerate() {
         distortion[i] = num(x, file, &format!("{prefix}.distortion[{i}]"))?;
     }
-    let camera = PinholeCamera { width: size("width")?, height: size("height")?, fx: f("fx")?, fy: f("fy")?, cx: f("cx")?, cy: f("cy")?, distortion };
+    let camera = PinholeCamera {
+        width: size("width")?,
+        height: size("height")?,
+        fx: f("fx")?,
+        fy: f("fy")?,
+        cx: f("cx")?,
+        cy: f("cy")?,
+        distortion,
+    };
     camera.validate(file, prefix)?;
     let cam_from_rgb = if mounted {
         let field = format!("{prefix}.cam_from_rgb");

@@ -119,13 +119,21 @@ impl std::fmt::Display for SyncWarning {
                 write!(f, "{topic} @ {stamp}: stamp repeats the previous frame's; frame dropped")
             }
             SyncWarning::OutOfOrder { topic, stamp, previous } => {
-                write!(f, "{topic} @ {stamp}: stamp goes back {:.3} s before the previous frame ({previous}); frame dropped", previous.secs_since(*stamp))
+                write!(
+                    f,
+                    "{topic} @ {stamp}: stamp goes back {:.3} s before the previous frame ({previous}); frame dropped",
+                    previous.secs_since(*stamp)
+                )
             }
-            SyncWarning::Gap { topic, from, to, resumed: true } => write!(f, "{topic}: no frames for {:.2} s, from {from} to {to}", to.secs_since(*from)),
+            SyncWarning::Gap { topic, from, to, resumed: true } => {
+                write!(f, "{topic}: no frames for {:.2} s, from {from} to {to}", to.secs_since(*from))
+            }
             SyncWarning::Gap { topic, from, to, resumed: false } => {
                 write!(f, "{topic}: stream stops at {from}, {:.2} s before the log ends at {to}", to.secs_since(*from))
             }
-            SyncWarning::ColorWithoutDepth { topic, stamp } => write!(f, "{topic} @ {stamp}: no depth frame within the RGB-D skew; colour frame dropped"),
+            SyncWarning::ColorWithoutDepth { topic, stamp } => {
+                write!(f, "{topic} @ {stamp}: no depth frame within the RGB-D skew; colour frame dropped")
+            }
             SyncWarning::Unreadable { reason } => write!(f, "{reason}"),
         }
     }
@@ -519,7 +527,10 @@ mod tests {
         assert_eq!(frames.len(), 340);
         let gaps: Vec<&SyncWarning> = s.warnings().iter().filter(|w| matches!(w, SyncWarning::Gap { .. })).collect();
         assert_eq!(gaps.len(), 1, "{gaps:?}");
-        assert_eq!(gaps[0], &SyncWarning::Gap { topic: "/thermal/image_raw".into(), from: Stamp(0), to: Stamp(11_000 * MS), resumed: true });
+        assert_eq!(
+            gaps[0],
+            &SyncWarning::Gap { topic: "/thermal/image_raw".into(), from: Stamp(0), to: Stamp(11_000 * MS), resumed: true }
+        );
     }
 
     #[test]

@@ -56,7 +56,11 @@ impl Trajectory {
             let vals: std::result::Result<Vec<f64>, _> = line.split_whitespace().map(str::parse::<f64>).collect();
             let vals = vals.map_err(|e| SensorError::field(file, format!("line {}", n + 1), e.to_string()))?;
             if vals.len() != 8 {
-                return Err(SensorError::field(file, format!("line {}", n + 1), format!("expected 8 numbers (stamp tx ty tz qx qy qz qw), got {}", vals.len())));
+                return Err(SensorError::field(
+                    file,
+                    format!("line {}", n + 1),
+                    format!("expected 8 numbers (stamp tx ty tz qx qy qz qw), got {}", vals.len()),
+                ));
             }
             let q = Quaternion::new(vals[7], vals[4], vals[5], vals[6]);
             if !(q.norm() > 0.5 && q.norm() < 1.5) || vals.iter().any(|v| !v.is_finite()) {
@@ -148,7 +152,13 @@ pub fn evaluate(est: &Trajectory, gt: &Trajectory, tol_s: f64) -> Option<Traject
         sr += d.rotation.angle().to_degrees().powi(2);
     }
     let n = (pairs.len() - 1) as f64;
-    Some(TrajectoryError { matched: pairs.len(), ate_rmse_m, ate_max_m, rpe_trans_rmse_m: (st / n).sqrt(), rpe_rot_rmse_deg: (sr / n).sqrt() })
+    Some(TrajectoryError {
+        matched: pairs.len(),
+        ate_rmse_m,
+        ate_max_m,
+        rpe_trans_rmse_m: (st / n).sqrt(),
+        rpe_rot_rmse_deg: (sr / n).sqrt(),
+    })
 }
 
 /// The rigid transform `b_from_a` minimising Σ|T a_i - b_i|² (Umeyama 1991, scale fixed to 1).
@@ -180,7 +190,10 @@ mod tests {
         let mut t = Trajectory::default();
         for i in 0..n {
             let a = i as f64 * 0.05;
-            t.push(Stamp::from_secs(100.0 + i as f64 / 30.0), Isometry3::new(Vector3::new(a.cos(), a.sin(), 0.1 * a), Vector3::new(0.0, a, 0.02 * a)));
+            t.push(
+                Stamp::from_secs(100.0 + i as f64 / 30.0),
+                Isometry3::new(Vector3::new(a.cos(), a.sin(), 0.1 * a), Vector3::new(0.0, a, 0.02 * a)),
+            );
         }
         t
     }

@@ -29,12 +29,22 @@ fn frames(n: usize) -> Vec<SensorMessage> {
         let t = Stamp(t0 + i as i64 * 33_333_333);
         let px = |k: usize| ((k * 7 + i * 13) % 251) as u8;
         let color = Image::from_vec(w, h, (0..(w * h) as usize).map(|k| [px(k), px(k + 1), px(k + 2)]).collect()).expect("size");
-        let depth = Image::from_vec(w, h, (0..(w * h) as usize).map(|k| if k % 17 == 0 { 0.0 } else { 0.5 + ((k + i) % 300) as f32 * 0.001 }).collect()).expect("size");
+        let depth = Image::from_vec(
+            w,
+            h,
+            (0..(w * h) as usize).map(|k| if k % 17 == 0 { 0.0 } else { 0.5 + ((k + i) % 300) as f32 * 0.001 }).collect(),
+        )
+        .expect("size");
         out.push(SensorMessage::Color(ColorFrame { stamp: t, image: color }));
         out.push(SensorMessage::Depth(DepthFrame { stamp: t, image: depth }));
-        out.push(SensorMessage::Uv(UvFrame { stamp: Stamp(t.0 + 1_000_000), intensity: Image::from_vec(w, h, (0..(w * h) as usize).map(|k| ((k + i) % 4000) as f32).collect()).expect("size") }));
+        out.push(SensorMessage::Uv(UvFrame {
+            stamp: Stamp(t.0 + 1_000_000),
+            intensity: Image::from_vec(w, h, (0..(w * h) as usize).map(|k| ((k + i) % 4000) as f32).collect()).expect("size"),
+        }));
         if i % 3 == 0 {
-            let k = Image::from_vec(w / 4, h / 4, (0..((w / 4) * (h / 4)) as usize).map(|k| 290.0 + ((k + i) % 50) as f32 * 0.25).collect()).expect("size");
+            let k =
+                Image::from_vec(w / 4, h / 4, (0..((w / 4) * (h / 4)) as usize).map(|k| 290.0 + ((k + i) % 50) as f32 * 0.25).collect())
+                    .expect("size");
             out.push(SensorMessage::Thermal(ThermalFrame { stamp: Stamp(t.0 + 5_000_000), kelvin: k }));
         }
     }
@@ -279,7 +289,13 @@ fn write_with_compression(path: &Path, msgs: &[SensorMessage], compression: Opti
     use sensors::log::image_codec::{encode_color, encode_depth, encode_thermal, encode_uv};
     use sensors::log::ros_msgs::image_schema;
     let file = std::io::BufWriter::new(std::fs::File::create(path).expect("create"));
-    let mut w = mcap::WriteOptions::new().profile("ros2").compression(compression).chunk_size(Some(20_000)).use_chunks(chunked).create(file).expect("writer");
+    let mut w = mcap::WriteOptions::new()
+        .profile("ros2")
+        .compression(compression)
+        .chunk_size(Some(20_000))
+        .use_chunks(chunked)
+        .create(file)
+        .expect("writer");
     let schema = w.add_schema("sensor_msgs/msg/Image", "ros2msg", image_schema().as_bytes()).expect("schema");
     let t = Topics::default();
     let mut ids = std::collections::HashMap::new();
@@ -302,9 +318,12 @@ fn write_with_compression(path: &Path, msgs: &[SensorMessage], compression: Opti
 fn lz4_uncompressed_and_unchunked_bags_read() {
     let dir = tempfile::tempdir().expect("tempdir");
     let msgs = frames(12);
-    for (name, c, chunked) in
-        [("lz4", Some(mcap::Compression::Lz4), true), ("none", None, true), ("zstd", Some(mcap::Compression::Zstd), true), ("unchunked", None, false)]
-    {
+    for (name, c, chunked) in [
+        ("lz4", Some(mcap::Compression::Lz4), true),
+        ("none", None, true),
+        ("zstd", Some(mcap::Compression::Zstd), true),
+        ("unchunked", None, false),
+    ] {
         let path = dir.path().join(format!("{name}.mcap"));
         write_with_compression(&path, &msgs, c, chunked);
         let (got, src) = read_all(&path);

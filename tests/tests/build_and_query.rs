@@ -34,8 +34,10 @@ fn build_then_query_finds_the_simulated_stains() {
         }
     }
     // Every found region lies on a true stain.
-    let truth: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(simulated_walk().join("gt/regions.json")).expect("gt regions")).expect("json");
-    let truth: Vec<mapping::score::RegionBox> = truth["regions"].as_array().expect("array").iter().filter_map(mapping::score::RegionBox::from_json).collect();
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(simulated_walk().join("gt/regions.json")).expect("gt regions")).expect("json");
+    let truth: Vec<mapping::score::RegionBox> =
+        truth["regions"].as_array().expect("array").iter().filter_map(mapping::score::RegionBox::from_json).collect();
     let est = sensors::Trajectory::load(&traj).expect("trajectory");
     let gt_traj = sensors::Trajectory::load(&gt).expect("gt trajectory");
     let gt_from_map = mapping::score::gt_world_from_map(&est, &gt_traj, 0.005).expect("trajectories overlap");

@@ -124,7 +124,17 @@ fn a_wrong_typed_config_field_is_refused_with_the_field_named() {
     let dir = out_dir("badcfg");
     let cfg = dir.join("s.toml");
     std::fs::write(&cfg, "[fusion]\nmax_depth_m = \"far\"\n").expect("write");
-    let (code, _, stderr) = stderr_of(&["--quiet", "build", s(&simulated_walk().join("log.mcap")), "--rig", s(&rig()), "--out", s(&dir.join("m.smap")), "--config", s(&cfg)]);
+    let (code, _, stderr) = stderr_of(&[
+        "--quiet",
+        "build",
+        s(&simulated_walk().join("log.mcap")),
+        "--rig",
+        s(&rig()),
+        "--out",
+        s(&dir.join("m.smap")),
+        "--config",
+        s(&cfg),
+    ]);
     assert_eq!(code, Some(1));
     assert!(stderr.contains("max_depth_m") && stderr.contains("s.toml"), "{stderr}");
 }

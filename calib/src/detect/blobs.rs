@@ -19,7 +19,6 @@ pub enum Polarity {
 impl Polarity {
     /// Both polarities, the usual one first.
     pub const BOTH: [Polarity; 2] = [Polarity::DarkOnBright, Polarity::BrightOnDark];
-
 }
 
 /// A blob candidate: centre and shape in pixels.

@@ -264,11 +264,24 @@ fn place(l: &Lattice, pts: &[&Blob], target: &[(i32, i32)]) -> Placement {
         return Placement::None;
     }
     // Keep direct (not mirrored) placements if any.
-    let oriented: Vec<(Vec<usize>, Matrix2<f64>)> = found.into_iter().map(|a| { let m = board_axes(&a, pts, target); (a, m) }).collect();
+    let oriented: Vec<(Vec<usize>, Matrix2<f64>)> = found
+        .into_iter()
+        .map(|a| {
+            let m = board_axes(&a, pts, target);
+            (a, m)
+        })
+        .collect();
     let direct: Vec<_> = oriented.iter().filter(|(_, m)| m.determinant() > 0.0).cloned().collect();
     let pool = if direct.is_empty() { oriented } else { direct };
     // Different hole sets would be a real ambiguity (a lattice larger than the board).
-    let mut sets: Vec<Vec<usize>> = pool.iter().map(|(a, _)| { let mut s = a.clone(); s.sort(); s }).collect();
+    let mut sets: Vec<Vec<usize>> = pool
+        .iter()
+        .map(|(a, _)| {
+            let mut s = a.clone();
+            s.sort();
+            s
+        })
+        .collect();
     sets.sort();
     sets.dedup();
     let mut pool = pool;

@@ -11,8 +11,8 @@ pub mod grid;
 pub mod normalise;
 
 use nalgebra::{Matrix2, Point2};
-use serde::{Deserialize, Serialize};
 use sensors::{Board, Image};
+use serde::{Deserialize, Serialize};
 
 pub use blobs::Polarity;
 
@@ -88,11 +88,21 @@ fn refine_all(img: &Image<f32>, polarity: Polarity, ordered: &[&blobs::Blob], co
     let mut centres = Vec::with_capacity(ordered.len());
     let mut shapes = Vec::with_capacity(ordered.len());
     for (k, b) in ordered.iter().enumerate() {
-        let nearest = ordered.iter().enumerate().filter(|&(j, _)| j != k).map(|(_, o)| (o.centre - b.centre).norm()).fold(f64::INFINITY, f64::min);
-        let r = blobs::refine_centre(&depth, b, 0.5 * nearest, config.refine_iterations)
-            .ok_or_else(|| format!("hole {k} at ({:.1}, {:.1}) px (area {:.0} px) is too close to the image border or has no contrast", b.centre.x, b.centre.y, b.area))?;
+        let nearest =
+            ordered.iter().enumerate().filter(|&(j, _)| j != k).map(|(_, o)| (o.centre - b.centre).norm()).fold(f64::INFINITY, f64::min);
+        let r = blobs::refine_centre(&depth, b, 0.5 * nearest, config.refine_iterations).ok_or_else(|| {
+            format!(
+                "hole {k} at ({:.1}, {:.1}) px (area {:.0} px) is too close to the image border or has no contrast",
+                b.centre.x, b.centre.y, b.area
+            )
+        })?;
         if (r.centre - b.centre).norm() > 0.5 * b.radius().max(1.0) + 1.0 {
-            return Err(format!("hole {k} at ({:.1}, {:.1}) px moved {:.1} px while refining: not a clean hole", b.centre.x, b.centre.y, (r.centre - b.centre).norm()));
+            return Err(format!(
+                "hole {k} at ({:.1}, {:.1}) px moved {:.1} px while refining: not a clean hole",
+                b.centre.x,
+                b.centre.y,
+                (r.centre - b.centre).norm()
+            ));
         }
         centres.push(r.centre);
         shapes.push(r.cov);

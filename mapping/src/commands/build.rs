@@ -14,7 +14,9 @@ pub const GT_MATCH_TOL_S: f64 = 0.02;
 
 /// Arguments of `spectramap build`.
 #[derive(Debug, clap::Args)]
-#[command(after_help = "Example:\n  spectramap build out/sim/log.mcap --rig out/sim/gt/rig.json --out toilet.smap \\\n      --trajectory toilet.tum --gt out/sim/gt/groundtruth.tum\n\nRebuild with other settings (no re-recording): write `spectramap config --default > s.toml`,\nedit e.g. [map] voxel_size_m, and pass --config s.toml.")]
+#[command(
+    after_help = "Example:\n  spectramap build out/sim/log.mcap --rig out/sim/gt/rig.json --out toilet.smap \\\n      --trajectory toilet.tum --gt out/sim/gt/groundtruth.tum\n\nRebuild with other settings (no re-recording): write `spectramap config --default > s.toml`,\nedit e.g. [map] voxel_size_m, and pass --config s.toml."
+)]
 pub struct Args {
     /// The log: a ROS 2 bag (.mcap) or a dataset folder (TUM layout + thermal/ + uv/).
     pub log: PathBuf,

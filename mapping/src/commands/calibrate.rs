@@ -10,9 +10,11 @@ use crate::exit;
 
 /// Arguments of `spectramap calibrate`.
 #[derive(Debug, clap::Args)]
-#[command(after_help = "Example: spectramap calibrate --board calib/board.json --rgb calib/rgb --thermal calib/thermal --uv calib/uv --out rig.json --report calib_report\n\
+#[command(
+    after_help = "Example: spectramap calibrate --board calib/board.json --rgb calib/rgb --thermal calib/thermal --uv calib/uv --out rig.json --report calib_report\n\
 Images pair across folders by file stem (rgb/007.png with thermal/007.png). Any subset of the cameras works; \
-without --rgb the output holds intrinsics only (\"reference\": null).")]
+without --rgb the output holds intrinsics only (\"reference\": null)."
+)]
 pub struct Args {
     /// The board description (board.json: pattern, pattern_size, spacing_m, hole_diameter_m).
     #[arg(long)]
@@ -65,7 +67,15 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
         for c in &result.report.cameras {
             println!(
                 "{:8} {:>3}/{:<3} views detected, {:>3} used, RMS {:.3} px, fx {:.2} fy {:.2} cx {:.2} cy {:.2}",
-                c.camera, c.detected, c.images, c.used, c.rms_px, c.intrinsics["fx"], c.intrinsics["fy"], c.intrinsics["cx"], c.intrinsics["cy"]
+                c.camera,
+                c.detected,
+                c.images,
+                c.used,
+                c.rms_px,
+                c.intrinsics["fx"],
+                c.intrinsics["fy"],
+                c.intrinsics["cx"],
+                c.intrinsics["cy"]
             );
         }
         println!("wrote {}", args.out.display());
@@ -95,7 +105,11 @@ fn write_opencv_yaml(path: &std::path::Path, result: &calib::CalibResult) -> any
     let is_file = path.extension().is_some_and(|e| e == "yaml" || e == "yml");
     if is_file {
         if yamls.len() != 1 {
-            anyhow::bail!("--opencv-yaml {}: a single file holds one camera but {} were calibrated; give a folder", path.display(), yamls.len());
+            anyhow::bail!(
+                "--opencv-yaml {}: a single file holds one camera but {} were calibrated; give a folder",
+                path.display(),
+                yamls.len()
+            );
         }
         ensure_parent(path)?;
         sensors::fsutil::write_atomic(path, yamls[0].1.as_bytes())?;

@@ -146,7 +146,10 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
     }
     cli(&["export", p(&map_path), "--regions-csv", p(&out.join("regions.csv"))], true)?;
     for view in ["top", "perspective"] {
-        cli(&["render", p(&map_path), "--out", p(&out.join(format!("render_{view}.png"))), "--view", view, "--mode", "rgb-thermal-uv"], true)?;
+        cli(
+            &["render", p(&map_path), "--out", p(&out.join(format!("render_{view}.png"))), "--view", view, "--mode", "rgb-thermal-uv"],
+            true,
+        )?;
     }
     stages.push(Stage { name: "export", seconds: t.elapsed().as_secs_f64() });
 
@@ -173,7 +176,9 @@ fn summary_text(
         );
     }
     match ate {
-        Some(e) => t += &format!("  odometry    ATE {:.1} mm over {} frames ({:.1} frames/s build)\n", 1e3 * e.ate_rmse_m, e.matched, s.fps()),
+        Some(e) => {
+            t += &format!("  odometry    ATE {:.1} mm over {} frames ({:.1} frames/s build)\n", 1e3 * e.ate_rmse_m, e.matched, s.fps())
+        }
         None => t += "  odometry    ATE not available (too few poses matched)\n",
     }
     for r in scores {
@@ -205,7 +210,10 @@ fn report_md(
     );
     m += "## Calibration (rig.json vs sim/gt/rig.json)\n\n| camera | focal error % | principal point error px | translation error mm | rotation error deg |\n|---|---|---|---|---|\n";
     for c in calib {
-        m += &format!("| {} | {:.3} | {:.2} | {:.2} | {:.3} |\n", c.camera, c.focal_error_pct, c.principal_point_error_px, c.translation_error_mm, c.rotation_error_deg);
+        m += &format!(
+            "| {} | {:.3} | {:.2} | {:.2} | {:.3} |\n",
+            c.camera, c.focal_error_pct, c.principal_point_error_px, c.translation_error_mm, c.rotation_error_deg
+        );
     }
     m += "\n## Odometry (trajectory.tum vs sim/gt/groundtruth.tum)\n\n";
     match ate {
@@ -231,7 +239,10 @@ fn report_md(
     );
     m += "\n## Regions (regions.json vs sim/gt/regions.json)\n\nA found region matches a true one when its centroid lies inside the true region's box grown by 5 cm.\n\n| kind | true | found | precision | recall | median area error % |\n|---|---|---|---|---|---|\n";
     for r in scores {
-        m += &format!("| {} | {} | {} | {:.2} | {:.2} | {:.0} |\n", r.kind, r.truth, r.found, r.precision, r.recall, r.median_area_error_pct);
+        m += &format!(
+            "| {} | {} | {} | {:.2} | {:.2} | {:.0} |\n",
+            r.kind, r.truth, r.found, r.precision, r.recall, r.median_area_error_pct
+        );
     }
     m += &format!(
         "\n{n_regions} regions in all. Coverage: {:.2} m² of mapped surface, {:.0} % observed by the thermal camera, {:.0} % by the UV camera; \

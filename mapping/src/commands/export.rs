@@ -9,7 +9,9 @@ use crate::exit;
 
 /// Arguments of `spectramap export`.
 #[derive(Debug, clap::Args)]
-#[command(after_help = "Example: spectramap export room.smap --ply room.ply --mode rgb-thermal-uv --mcap room.mcap --regions-csv regions.csv")]
+#[command(
+    after_help = "Example: spectramap export room.smap --ply room.ply --mode rgb-thermal-uv --mcap room.mcap --regions-csv regions.csv"
+)]
 pub struct Args {
     /// The map (.smap).
     pub map: PathBuf,
@@ -35,7 +37,8 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
     if args.ply.is_none() && args.mcap.is_none() && args.regions_csv.is_none() {
         anyhow::bail!("say what to write: --ply, --mcap and/or --regions-csv");
     }
-    let mode = ColorMode::parse(&args.mode).ok_or_else(|| anyhow::anyhow!("--mode {}: expected rgb, thermal, uv or rgb-thermal-uv", args.mode))?;
+    let mode =
+        ColorMode::parse(&args.mode).ok_or_else(|| anyhow::anyhow!("--mode {}: expected rgb, thermal, uv or rgb-thermal-uv", args.mode))?;
     let cfg = query_config_from(args.config.as_deref())?;
     cfg.validate()?;
     let map = load_map(&args.map)?;

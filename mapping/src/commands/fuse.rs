@@ -20,12 +20,14 @@ const MAX_POSE_GAP_S: f64 = 0.5;
 
 /// Arguments of `spectramap fuse`.
 #[derive(Debug, clap::Args)]
-#[command(after_help = "Example: spectramap fuse walk.mcap --rig rig.json --frame 40 --mode rgb-thermal-uv --out frame.ply --png frame.png\n\n\
+#[command(
+    after_help = "Example: spectramap fuse walk.mcap --rig rig.json --frame 40 --mode rgb-thermal-uv --out frame.ply --png frame.png\n\n\
     PLY vertex properties: x y z nx ny nz (metres, RGB camera frame), red green blue (colours of --mode),\n\
     temperature (kelvin, NaN where the thermal camera did not observe the point), uv (UV intensity as\n\
     sampled, NaN likewise), uv_score (the processed UV value the threshold applies to), flags (bits:\n\
     1 valid depth, 2 seen by thermal, 4 seen by UV, 8 hot, 16 UV highlight, 32 has normal), and\n\
-    seen_thermal seen_uv hot uv_highlight (0/1 each).")]
+    seen_thermal seen_uv hot uv_highlight (0/1 each)."
+)]
 pub struct Args {
     /// The recording: a ROS 2 MCAP bag or a TUM-style dataset folder.
     pub log: PathBuf,
@@ -69,10 +71,20 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
     let frame = find_frame(&mut sync, args.frame, &args.log)?;
 
     let motion = trajectory.as_ref().and_then(|t| {
-        MotionCompensation::from_trajectory(t, frame.rgbd.stamp(), frame.thermal.as_ref().map(|f| f.stamp), frame.uv.as_ref().map(|f| f.stamp), MAX_POSE_GAP_S)
+        MotionCompensation::from_trajectory(
+            t,
+            frame.rgbd.stamp(),
+            frame.thermal.as_ref().map(|f| f.stamp),
+            frame.uv.as_ref().map(|f| f.stamp),
+            MAX_POSE_GAP_S,
+        )
     });
     if trajectory.is_some() && motion.is_none() {
-        tracing::warn!("the trajectory has no poses around frame {} (stamp {}); fusing without motion compensation", args.frame, frame.rgbd.stamp());
+        tracing::warn!(
+            "the trajectory has no poses around frame {} (stamp {}); fusing without motion compensation",
+            args.frame,
+            frame.rgbd.stamp()
+        );
     }
     let mut fuser = Fuser::new(&rig, &config.fusion).context("invalid [fusion] configuration")?;
     let mut cloud = FusedCloud::default();

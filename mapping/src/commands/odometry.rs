@@ -16,7 +16,9 @@ use crate::exit;
 
 /// Arguments of `spectramap odometry`.
 #[derive(Debug, clap::Args)]
-#[command(after_help = "Example:\n  spectramap odometry out/sim/log.mcap --rig out/sim/gt/rig.json --out traj.tum \\\n      --gt out/sim/gt/groundtruth.tum\n\nA depth-only log (no thermal/UV topics) works the same; for the TUM bag, remap the topics\nin a config file ([topics] rgb = \"/camera/rgb/image_color\", depth = \"/camera/depth_registered/image_raw\").")]
+#[command(
+    after_help = "Example:\n  spectramap odometry out/sim/log.mcap --rig out/sim/gt/rig.json --out traj.tum \\\n      --gt out/sim/gt/groundtruth.tum\n\nA depth-only log (no thermal/UV topics) works the same; for the TUM bag, remap the topics\nin a config file ([topics] rgb = \"/camera/rgb/image_color\", depth = \"/camera/depth_registered/image_raw\")."
+)]
 pub struct Args {
     /// The log: a ROS 2 bag (.mcap) or a dataset folder.
     pub log: PathBuf,

@@ -131,11 +131,21 @@ pub fn table(regions: &[Region], cov: Option<&Coverage>) -> String {
         s.push_str("no regions\n");
         return s;
     }
-    s.push_str(&format!("{:>4} {:<10} {:<6} {:>9} {:>26} {:>6} {:>6} {:>9} {:>9}  {}\n", "id", "kind", "on", "area cm2", "centroid x, y, z (m)", "obs", "conf", "first s", "last s", "detail"));
+    s.push_str(&format!(
+        "{:>4} {:<10} {:<6} {:>9} {:>26} {:>6} {:>6} {:>9} {:>9}  {}\n",
+        "id", "kind", "on", "area cm2", "centroid x, y, z (m)", "obs", "conf", "first s", "last s", "detail"
+    ));
     for r in regions {
         let detail = match r.kind {
-            maps::RegionKind::Uv => format!("UV score mean {:.2} max {:.2}", r.mean_uv_score.unwrap_or(f32::NAN), r.max_uv_score.unwrap_or(f32::NAN)),
-            maps::RegionKind::Heat => format!("peak {:.2} K, mean {:.2} K, ambient {:.2} K", r.peak_temperature_k.unwrap_or(f32::NAN), r.mean_temperature_k.unwrap_or(f32::NAN), r.ambient_k.unwrap_or(f32::NAN)),
+            maps::RegionKind::Uv => {
+                format!("UV score mean {:.2} max {:.2}", r.mean_uv_score.unwrap_or(f32::NAN), r.max_uv_score.unwrap_or(f32::NAN))
+            }
+            maps::RegionKind::Heat => format!(
+                "peak {:.2} K, mean {:.2} K, ambient {:.2} K",
+                r.peak_temperature_k.unwrap_or(f32::NAN),
+                r.mean_temperature_k.unwrap_or(f32::NAN),
+                r.ambient_k.unwrap_or(f32::NAN)
+            ),
             maps::RegionKind::Unobserved => format!("not seen by {}", r.blind_to.as_deref().unwrap_or("?")),
         };
         s.push_str(&format!(

@@ -36,7 +36,8 @@ pub struct Args {
 
 /// Runs `spectramap render`.
 pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
-    let mode = ColorMode::parse(&args.mode).ok_or_else(|| anyhow::anyhow!("--mode {}: expected rgb, thermal, uv or rgb-thermal-uv", args.mode))?;
+    let mode =
+        ColorMode::parse(&args.mode).ok_or_else(|| anyhow::anyhow!("--mode {}: expected rgb, thermal, uv or rgb-thermal-uv", args.mode))?;
     let view = if args.view == "perspective" { View::Perspective } else { View::Top };
     let cfg = query_config_from(args.config.as_deref())?;
     cfg.validate()?;

@@ -50,5 +50,6 @@ pub fn regions_csv(regions: &[Region]) -> String {
 
 /// Writes the regions as CSV to `path` (atomically).
 pub fn write_regions_csv(regions: &[Region], path: &Path) -> Result<()> {
-    sensors::fsutil::write_atomic(path, regions_csv(regions).as_bytes()).map_err(|e| MapError::Export { path: path.to_path_buf(), reason: e.to_string() })
+    sensors::fsutil::write_atomic(path, regions_csv(regions).as_bytes())
+        .map_err(|e| MapError::Export { path: path.to_path_buf(), reason: e.to_string() })
 }

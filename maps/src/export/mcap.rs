@@ -29,10 +29,13 @@ pub const FRAME_ID: &str = "map";
 const UINT8: u32 = 1;
 const FLOAT32: u32 = 7;
 
-const TIME: &str = r#"{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}}"#;
+const TIME: &str =
+    r#"{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}}"#;
 const VEC3: &str = r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}}"#;
-const QUAT: &str = r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}"#;
-const COLOR: &str = r#"{"type":"object","properties":{"r":{"type":"number"},"g":{"type":"number"},"b":{"type":"number"},"a":{"type":"number"}}}"#;
+const QUAT: &str =
+    r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}"#;
+const COLOR: &str =
+    r#"{"type":"object","properties":{"r":{"type":"number"},"g":{"type":"number"},"b":{"type":"number"},"a":{"type":"number"}}}"#;
 
 fn pose_schema() -> String {
     format!(r#"{{"type":"object","properties":{{"position":{VEC3},"orientation":{QUAT}}}}}"#)
@@ -145,7 +148,12 @@ pub fn scene_update_message(regions: &[Region], stamp_ns: u64) -> Value {
 }
 
 /// The MCAP bytes of the map and its regions.
-pub fn mcap_bytes(map: &VoxelMap, regions: &[Region], mode: ColorMode, query: &QueryConfig) -> std::result::Result<Vec<u8>, mcap::McapError> {
+pub fn mcap_bytes(
+    map: &VoxelMap,
+    regions: &[Region],
+    mode: ColorMode,
+    query: &QueryConfig,
+) -> std::result::Result<Vec<u8>, mcap::McapError> {
     let stamp = map.meta().start_stamp_ns.unwrap_or(0).max(0) as u64;
     let mut w = mcap::WriteOptions::new().profile("").create(Cursor::new(Vec::new()))?;
     let pc_schema = w.add_schema("foxglove.PointCloud", "jsonschema", point_cloud_schema().as_bytes())?;

@@ -76,7 +76,11 @@ pub fn map_ply(map: &VoxelMap, mode: ColorMode, query: &QueryConfig) -> std::res
         }
     }
     let mut ply = Ply::new(n);
-    ply.comment(format!("spectramap voxel map, voxel size {} m, colour mode {:?}, world frame = first RGB camera frame", map.voxel_size(), mode));
+    ply.comment(format!(
+        "spectramap voxel map, voxel size {} m, colour mode {:?}, world frame = first RGB camera frame",
+        map.voxel_size(),
+        mode
+    ));
     ply.add_vec3(["x", "y", "z"], &pos)?;
     ply.add_vec3(["nx", "ny", "nz"], &nrm)?;
     ply.add_rgb(["red", "green", "blue"], &rgb)?;

@@ -55,5 +55,12 @@ pub fn coverage(map: &VoxelMap, cfg: &QueryConfig) -> Coverage {
             r
         })
         .collect();
-    Coverage { surface_m2: surface, thermal_observed_m2: t, thermal_percent: pct(t), uv_observed_m2: u, uv_percent: pct(u), regions: finish(regions, cfg.min_area_m2) }
+    Coverage {
+        surface_m2: surface,
+        thermal_observed_m2: t,
+        thermal_percent: pct(t),
+        uv_observed_m2: u,
+        uv_percent: pct(u),
+        regions: finish(regions, cfg.min_area_m2),
+    }
 }

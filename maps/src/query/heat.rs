@@ -36,7 +36,8 @@ impl HeatStatistic {
 /// The map's robust ambient temperature, kelvin: the median mean temperature of voxels seen by
 /// the thermal camera in at least `min_observations` frames (None if there are none).
 pub fn ambient_k(map: &VoxelMap, min_observations: u32) -> Option<f32> {
-    let mut ts: Vec<f32> = map.voxels().map(|(_, v)| v.thermal()).filter(|t| t.count as u32 >= min_observations.max(1)).map(|t| t.mean_k).collect();
+    let mut ts: Vec<f32> =
+        map.voxels().map(|(_, v)| v.thermal()).filter(|t| t.count as u32 >= min_observations.max(1)).map(|t| t.mean_k).collect();
     if ts.is_empty() {
         return None;
     }

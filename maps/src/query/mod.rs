@@ -45,7 +45,14 @@ pub struct QueryConfig {
 
 impl Default for QueryConfig {
     fn default() -> Self {
-        QueryConfig { tau: 0.5, min_observations: 3, min_area_m2: 0.0004, delta_k: 2.0, heat_statistic: HeatStatistic::Mean, max_normal_angle_deg: 45.0 }
+        QueryConfig {
+            tau: 0.5,
+            min_observations: 3,
+            min_area_m2: 0.0004,
+            delta_k: 2.0,
+            heat_statistic: HeatStatistic::Mean,
+            max_normal_angle_deg: 45.0,
+        }
     }
 }
 

@@ -127,7 +127,11 @@ pub fn colourise_into(cloud: &FusedCloud, mode: ColourMode, out: &mut Vec<[u8; 3
             };
             let range = percentile_range(values, &cloud.flags, bit, RANGE_PERCENTILES);
             for i in 0..n {
-                out[i] = if cloud.flags[i] & bit != 0 && values[i].is_finite() { lerp_map(map, normalise(values[i], range)) } else { NOT_OBSERVED };
+                out[i] = if cloud.flags[i] & bit != 0 && values[i].is_finite() {
+                    lerp_map(map, normalise(values[i], range))
+                } else {
+                    NOT_OBSERVED
+                };
             }
         }
         ColourMode::RgbThermal | ColourMode::RgbUv | ColourMode::RgbThermalUv => {
@@ -151,7 +155,11 @@ pub fn colourise_into(cloud: &FusedCloud, mode: ColourMode, out: &mut Vec<[u8; 3
 
 /// Min and max of the finite values whose flags have `bit`.
 fn min_max(values: &[f32], fl: &[u8], bit: u8) -> (f32, f32) {
-    values.iter().zip(fl).filter(|(v, f)| **f & bit != 0 && v.is_finite()).fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), (v, _)| (lo.min(*v), hi.max(*v)))
+    values
+        .iter()
+        .zip(fl)
+        .filter(|(v, f)| **f & bit != 0 && v.is_finite())
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), (v, _)| (lo.min(*v), hi.max(*v)))
 }
 
 /// The `lo` and `hi` percentiles of the finite values whose flags have `bit`.
@@ -183,7 +191,11 @@ mod tests {
     fn hot_is_warm_uv_is_cool_rest_is_rgb() {
         let mut c = FusedCloud::new(3, 1);
         c.rgb = vec![[10, 20, 30]; 3];
-        c.flags = vec![flags::VALID_DEPTH | flags::SEEN_THERMAL | flags::HOT, flags::VALID_DEPTH | flags::SEEN_UV | flags::UV_HIGHLIGHT, flags::VALID_DEPTH];
+        c.flags = vec![
+            flags::VALID_DEPTH | flags::SEEN_THERMAL | flags::HOT,
+            flags::VALID_DEPTH | flags::SEEN_UV | flags::UV_HIGHLIGHT,
+            flags::VALID_DEPTH,
+        ];
         c.temperature = vec![310.0, 295.0, 295.0];
         c.uv_score = vec![0.0, 9.0, 0.0];
         let out = colourise(&c, ColourMode::RgbThermalUv);

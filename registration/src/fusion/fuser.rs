@@ -149,7 +149,12 @@ impl Fuser {
         let (width, height) = (rig.rgb.camera.width as usize, rig.rgb.camera.height as usize);
         let uv_pre = rig.uv.as_ref().map(|c| UvPreprocessor::new(c.camera.width as usize, c.camera.height as usize, &config.uv));
         let bands = rayon::current_num_threads().clamp(1, MAX_BANDS).min(height.max(1));
-        let max_target = [rig.thermal.as_ref(), rig.uv.as_ref()].iter().flatten().map(|c| c.camera.width as usize * c.camera.height as usize).max().unwrap_or(0);
+        let max_target = [rig.thermal.as_ref(), rig.uv.as_ref()]
+            .iter()
+            .flatten()
+            .map(|c| c.camera.width as usize * c.camera.height as usize)
+            .max()
+            .unwrap_or(0);
         Ok(Fuser {
             config: config.clone(),
             width,
@@ -380,20 +385,41 @@ impl Fuser {
         check("colour", "rgb", (c.width, c.height), (w, h))?;
         check("depth", "rgb", (d.width, d.height), (w, h))?;
         if c.data.len() != (w * h) as usize || d.data.len() != (w * h) as usize {
-            return Err(FusionError::SizeMismatch { image: "colour/depth", camera: "rgb", got_w: c.data.len() as u32, got_h: 1, want_w: w * h, want_h: 1 });
+            return Err(FusionError::SizeMismatch {
+                image: "colour/depth",
+                camera: "rgb",
+                got_w: c.data.len() as u32,
+                got_h: 1,
+                want_w: w * h,
+                want_h: 1,
+            });
         }
         if let (Some(t), Some(target)) = (input.thermal, self.thermal.as_ref()) {
             let want = (target.camera.width as u32, target.camera.height as u32);
             check("thermal", "thermal", (t.kelvin.width, t.kelvin.height), want)?;
             if t.kelvin.data.len() != (want.0 * want.1) as usize {
-                return Err(FusionError::SizeMismatch { image: "thermal", camera: "thermal", got_w: t.kelvin.data.len() as u32, got_h: 1, want_w: want.0 * want.1, want_h: 1 });
+                return Err(FusionError::SizeMismatch {
+                    image: "thermal",
+                    camera: "thermal",
+                    got_w: t.kelvin.data.len() as u32,
+                    got_h: 1,
+                    want_w: want.0 * want.1,
+                    want_h: 1,
+                });
             }
         }
         if let (Some(t), Some(target)) = (input.uv, self.uv.as_ref()) {
             let want = (target.camera.width as u32, target.camera.height as u32);
             check("uv", "uv", (t.intensity.width, t.intensity.height), want)?;
             if t.intensity.data.len() != (want.0 * want.1) as usize {
-                return Err(FusionError::SizeMismatch { image: "uv", camera: "uv", got_w: t.intensity.data.len() as u32, got_h: 1, want_w: want.0 * want.1, want_h: 1 });
+                return Err(FusionError::SizeMismatch {
+                    image: "uv",
+                    camera: "uv",
+                    got_w: t.intensity.data.len() as u32,
+                    got_h: 1,
+                    want_w: want.0 * want.1,
+                    want_h: 1,
+                });
             }
         }
         Ok(())

@@ -6,7 +6,15 @@
 /// `step` is the pixel offset of the differences, `max_jump_rel` the largest depth change
 /// (as a fraction of the depth) a neighbour may have to count as the same surface.
 #[inline]
-pub fn normal_at(position: &[[f32; 3]], width: usize, height: usize, u: usize, v: usize, step: usize, max_jump_rel: f32) -> Option<[f32; 3]> {
+pub fn normal_at(
+    position: &[[f32; 3]],
+    width: usize,
+    height: usize,
+    u: usize,
+    v: usize,
+    step: usize,
+    max_jump_rel: f32,
+) -> Option<[f32; 3]> {
     let p = position[v * width + u];
     if !p[2].is_finite() {
         return None;

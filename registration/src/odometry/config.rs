@@ -223,13 +223,28 @@ impl Default for TrackingConfig {
 impl OdometryConfig {
     /// Checks the values make sense; errors name the `odometry.*` field.
     pub fn validate(&self) -> Result<()> {
-        let pos = |name: &str, v: f64| if v.is_finite() && v > 0.0 { Ok(()) } else { Err(OdometryError::config(name, format!("must be a positive number, got {v}"))) };
-        let nonneg = |name: &str, v: f64| if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(OdometryError::config(name, format!("must be a non-negative number, got {v}"))) };
+        let pos = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(OdometryError::config(name, format!("must be a positive number, got {v}")))
+            }
+        };
+        let nonneg = |name: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(OdometryError::config(name, format!("must be a non-negative number, got {v}")))
+            }
+        };
         let p = &self.preprocess;
         pos("odometry.preprocess.min_range_m", p.min_range_m)?;
         pos("odometry.preprocess.max_range_m", p.max_range_m)?;
         if p.max_range_m <= p.min_range_m {
-            return Err(OdometryError::config("odometry.preprocess.max_range_m", format!("{} must exceed min_range_m {}", p.max_range_m, p.min_range_m)));
+            return Err(OdometryError::config(
+                "odometry.preprocess.max_range_m",
+                format!("{} must exceed min_range_m {}", p.max_range_m, p.min_range_m),
+            ));
         }
         if p.pixel_stride == 0 || p.gradient_step_px == 0 {
             return Err(OdometryError::config("odometry.preprocess.pixel_stride", "pixel_stride and gradient_step_px must be at least 1"));
@@ -242,7 +257,10 @@ impl OdometryConfig {
         pos("odometry.local_map.voxel_size_m", m.voxel_size_m)?;
         pos("odometry.local_map.max_distance_m", m.max_distance_m)?;
         if m.max_points_per_voxel == 0 || m.max_voxels == 0 || m.max_age_frames == 0 {
-            return Err(OdometryError::config("odometry.local_map.max_points_per_voxel", "max_points_per_voxel, max_voxels and max_age_frames must be at least 1"));
+            return Err(OdometryError::config(
+                "odometry.local_map.max_points_per_voxel",
+                "max_points_per_voxel, max_voxels and max_age_frames must be at least 1",
+            ));
         }
         let t = &self.threshold;
         pos("odometry.threshold.initial_m", t.initial_m)?;

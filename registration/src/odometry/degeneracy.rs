@@ -22,7 +22,12 @@ pub struct DegenerateDirection {
 
 /// The weak directions of `hessian_geometric` (ratio below `ratio`), checked against `hessian`;
 /// `range_m` scales rotations.
-pub fn degenerate_directions(hessian_geometric: &Matrix6<f64>, hessian: &Matrix6<f64>, range_m: f64, ratio: f64) -> Vec<DegenerateDirection> {
+pub fn degenerate_directions(
+    hessian_geometric: &Matrix6<f64>,
+    hessian: &Matrix6<f64>,
+    range_m: f64,
+    ratio: f64,
+) -> Vec<DegenerateDirection> {
     let s = Vector6::new(1.0, 1.0, 1.0, 1.0 / range_m, 1.0 / range_m, 1.0 / range_m);
     let scale = |h: &Matrix6<f64>| Matrix6::from_fn(|i, j| h[(i, j)] * s[i] * s[j]);
     let hg = scale(hessian_geometric);
@@ -39,7 +44,12 @@ pub fn degenerate_directions(hessian_geometric: &Matrix6<f64>, hessian: &Matrix6
             let v = eg.eigenvectors.column(k).into_owned();
             let full = (v.transpose() * hf * v)[(0, 0)] / max_g;
             let r = r.max(0.0);
-            out.push(DegenerateDirection { direction: [v[0], v[1], v[2], v[3], v[4], v[5]], eigenvalue_ratio: r, full_ratio: full, constrained_by_appearance: full >= 3.0 * r && full >= 0.1 * ratio });
+            out.push(DegenerateDirection {
+                direction: [v[0], v[1], v[2], v[3], v[4], v[5]],
+                eigenvalue_ratio: r,
+                full_ratio: full,
+                constrained_by_appearance: full >= 3.0 * r && full >= 0.1 * ratio,
+            });
         }
     }
     out

@@ -80,7 +80,14 @@ impl Accum {
 impl GaussNewton<'_> {
     /// Registers `points` (RGB frame) starting at `initial`, matching within `threshold_m`
     /// metres over `radius_voxels` map voxels around each point, for at most `max_iterations`.
-    pub fn align(&self, points: &[FramePoint], initial: Isometry3<f64>, threshold_m: f64, radius_voxels: i32, max_iterations: usize) -> Alignment {
+    pub fn align(
+        &self,
+        points: &[FramePoint],
+        initial: Isometry3<f64>,
+        threshold_m: f64,
+        radius_voxels: i32,
+        max_iterations: usize,
+    ) -> Alignment {
         let mut pose = initial;
         let mut last = Accum::zero();
         let mut iterations = 0;

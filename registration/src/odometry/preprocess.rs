@@ -123,7 +123,10 @@ impl<'a> Grid<'a> {
     fn new(cloud: &'a FusedCloud) -> Option<Self> {
         let (w, h) = (cloud.width as usize, cloud.height as usize);
         let n = w * h;
-        let ok = n > 0 && [cloud.position.len(), cloud.normal.len(), cloud.rgb.len(), cloud.temperature.len(), cloud.flags.len()].iter().all(|&l| l == n);
+        let ok = n > 0
+            && [cloud.position.len(), cloud.normal.len(), cloud.rgb.len(), cloud.temperature.len(), cloud.flags.len()]
+                .iter()
+                .all(|&l| l == n);
         ok.then_some(Grid { cloud, w, h })
     }
 
@@ -180,7 +183,9 @@ impl<'a> Grid<'a> {
             self.neighbour(u, v, 0, -s, p.z, jump),
         ];
         // Central differences where both sides exist, else one-sided.
-        let diff = |a: Option<(usize, usize, Vector3<f32>)>, b: Option<(usize, usize, Vector3<f32>)>| -> Option<((usize, usize, Vector3<f32>), (usize, usize, Vector3<f32>))> {
+        let diff = |a: Option<(usize, usize, Vector3<f32>)>,
+                    b: Option<(usize, usize, Vector3<f32>)>|
+         -> Option<((usize, usize, Vector3<f32>), (usize, usize, Vector3<f32>))> {
             match (a, b) {
                 (Some(a), Some(b)) => Some((a, b)),
                 (Some(a), None) => Some((a, (u, v, p))),
@@ -199,7 +204,11 @@ impl<'a> Grid<'a> {
                     let len = n.norm();
                     if len > 0.0 {
                         let n = n / len;
-                        if n.dot(&p) > 0.0 { -n } else { n }
+                        if n.dot(&p) > 0.0 {
+                            -n
+                        } else {
+                            n
+                        }
                     } else {
                         Vector3::repeat(f32::NAN)
                     }

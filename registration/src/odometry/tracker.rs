@@ -47,7 +47,11 @@ impl Odometry {
     pub fn with_start_pose(cfg: OdometryConfig, world_from_rgb: Isometry3<f64>) -> Result<Self> {
         cfg.validate()?;
         Ok(Odometry {
-            preprocessor: Preprocessor::new(cfg.preprocess.clone(), cfg.local_map.voxel_size_m, cfg.loss.photometric_weight > 0.0 || cfg.loss.thermal_weight > 0.0),
+            preprocessor: Preprocessor::new(
+                cfg.preprocess.clone(),
+                cfg.local_map.voxel_size_m,
+                cfg.loss.photometric_weight > 0.0 || cfg.loss.thermal_weight > 0.0,
+            ),
             map: LocalMap::new(cfg.local_map.clone()),
             coarse_map: LocalMap::new(coarse_map_config(&cfg)),
             threshold: AdaptiveThreshold::new(cfg.threshold.clone()),
@@ -83,7 +87,15 @@ impl Odometry {
         let frame = self.preprocessor.preprocess(cloud);
         // 2. Predict the pose with the constant-velocity model.
         let predicted = self.predict(stamp);
-        let mut result = TrackResult { stamp, world_from_rgb: predicted, icp: None, quality: FrameQuality::TooFewPoints { points: frame.register_points.len() }, integrated: false, state: self.state, seconds: 0.0 };
+        let mut result = TrackResult {
+            stamp,
+            world_from_rgb: predicted,
+            icp: None,
+            quality: FrameQuality::TooFewPoints { points: frame.register_points.len() },
+            integrated: false,
+            state: self.state,
+            seconds: 0.0,
+        };
         if frame.register_points.len() < self.cfg.tracking.min_points {
             self.fail(stamp, &mut result);
         } else if self.map.is_empty() {
@@ -172,8 +184,16 @@ impl Odometry {
     fn register(&self, frame: &Preprocessed, predicted: Isometry3<f64>, threshold: f64, recovering: bool) -> (Alignment, usize) {
         let l = &self.cfg.loss;
         let geometric_scale = |thr: f64| (thr * l.geometric_kernel_fraction).max(l.min_geometric_kernel_m);
-        let photometric = Photometric { channel: Channel::Intensity, weight: l.photometric_weight, kernel: Kernel::new(l.photometric_kernel, l.photometric_kernel_scale) };
-        let thermal = Photometric { channel: Channel::Temperature, weight: l.thermal_weight, kernel: Kernel::new(l.photometric_kernel, l.thermal_kernel_k) };
+        let photometric = Photometric {
+            channel: Channel::Intensity,
+            weight: l.photometric_weight,
+            kernel: Kernel::new(l.photometric_kernel, l.photometric_kernel_scale),
+        };
+        let thermal = Photometric {
+            channel: Channel::Temperature,
+            weight: l.thermal_weight,
+            kernel: Kernel::new(l.photometric_kernel, l.thermal_kernel_k),
+        };
         let prior = (!recovering && l.prior_translation_weight + l.prior_rotation_weight > 0.0).then(|| {
             let (t, r) = (l.prior_translation_weight, l.prior_rotation_weight);
             MotionPrior { predicted, information: Vector6::new(t, t, t, r, r, r) }

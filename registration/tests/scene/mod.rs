@@ -128,7 +128,12 @@ pub fn rgbd(rig: &Rig, scene: &Scene, stamp: Stamp) -> RgbdFrame {
 /// Renders an image of camera `camera` posed at `cam_from_rgb` (mapping the RGB frame at the
 /// RGB-D stamp into the camera) with `value(hit point in the RGB frame, surface)`; NaN where
 /// its ray hits nothing.
-pub fn render(camera: &PinholeCamera, cam_from_rgb: &Isometry3<f64>, scene: &Scene, value: impl Fn(&Point3<f64>, Surface) -> f32) -> Image<f32> {
+pub fn render(
+    camera: &PinholeCamera,
+    cam_from_rgb: &Isometry3<f64>,
+    scene: &Scene,
+    value: impl Fn(&Point3<f64>, Surface) -> f32,
+) -> Image<f32> {
     let rgb_from_cam = cam_from_rgb.inverse();
     let o = Point3::from(rgb_from_cam.translation.vector);
     let mut data = Vec::with_capacity((camera.width * camera.height) as usize);

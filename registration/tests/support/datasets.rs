@@ -38,7 +38,8 @@ pub fn seven_scenes(dir: &Path, max_frames: usize) -> Result<Sequence, String> {
             break;
         }
         let text = std::fs::read_to_string(&pose).map_err(|e| format!("{}: {e}", pose.display()))?;
-        let v: Vec<f64> = text.split_whitespace().map(|t| t.parse::<f64>()).collect::<Result<_, _>>().map_err(|e| format!("{}: {e}", pose.display()))?;
+        let v: Vec<f64> =
+            text.split_whitespace().map(|t| t.parse::<f64>()).collect::<Result<_, _>>().map_err(|e| format!("{}: {e}", pose.display()))?;
         if v.len() < 16 {
             return Err(format!("{}: expected 16 numbers, got {}", pose.display(), v.len()));
         }

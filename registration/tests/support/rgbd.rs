@@ -39,7 +39,9 @@ pub fn cloud_from_rgbd(lut: &UndistortLut, depth: &[f32], rgb: Option<&[[u8; 3]]
     for v in k..h.saturating_sub(k) {
         for u in k..w.saturating_sub(k) {
             let Some(p) = at(&c, u, v) else { continue };
-            let (Some(a), Some(b), Some(d), Some(e)) = (at(&c, u + k, v), at(&c, u - k, v), at(&c, u, v + k), at(&c, u, v - k)) else { continue };
+            let (Some(a), Some(b), Some(d), Some(e)) = (at(&c, u + k, v), at(&c, u - k, v), at(&c, u, v + k), at(&c, u, v - k)) else {
+                continue;
+            };
             if [a, b, d, e].iter().any(|q| (q[2] - p[2]).abs() > NORMAL_MAX_JUMP * p[2] * k as f32) {
                 continue;
             }

@@ -34,7 +34,9 @@ pub struct Scene {
 }
 
 fn hash(a: i64, b: i64, c: i64) -> f64 {
-    let mut x = (a as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (b as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F) ^ (c as u64).wrapping_mul(0x1656_67B1_9E37_79F9);
+    let mut x = (a as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (b as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+        ^ (c as u64).wrapping_mul(0x1656_67B1_9E37_79F9);
     x ^= x >> 31;
     x = x.wrapping_mul(0xBF58_476D_1CE4_E5B9);
     x ^= x >> 29;
@@ -60,7 +62,11 @@ impl Scene {
     /// One flat tiled wall at z = 1.2 m, far wider than the view: geometry alone cannot hold
     /// sliding along it.
     pub fn flat_wall() -> Self {
-        Scene { boxes: vec![SceneBox { min: Vector3::new(-50.0, -50.0, 1.2), max: Vector3::new(50.0, 50.0, 2.0), inside: false }], tile_m: 0.15, depth_noise_m: 0.001 }
+        Scene {
+            boxes: vec![SceneBox { min: Vector3::new(-50.0, -50.0, 1.2), max: Vector3::new(50.0, 50.0, 2.0), inside: false }],
+            tile_m: 0.15,
+            depth_noise_m: 0.001,
+        }
     }
 
     /// Distance along the unit ray and the face (axis, side) hit, if any.

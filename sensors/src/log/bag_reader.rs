@@ -124,7 +124,11 @@ pub struct RawBagReader {
 
 impl std::fmt::Debug for RawBagReader {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("RawBagReader").field("path", &self.path).field("len", &self.len).field("damage", &self.damage).finish_non_exhaustive()
+        f.debug_struct("RawBagReader")
+            .field("path", &self.path)
+            .field("len", &self.len)
+            .field("damage", &self.damage)
+            .finish_non_exhaustive()
     }
 }
 
@@ -135,7 +139,10 @@ impl RawBagReader {
         let len = file.metadata().map_err(|e| SensorError::io(path, e))?.len();
         let mut magic = [0u8; 8];
         if len < 8 || file.read_exact(&mut magic).is_err() || &magic != MAGIC {
-            return Err(SensorError::BadLog { path: path.to_owned(), reason: "not an MCAP file (the first 8 bytes are not the MCAP magic)".into() });
+            return Err(SensorError::BadLog {
+                path: path.to_owned(),
+                reason: "not an MCAP file (the first 8 bytes are not the MCAP magic)".into(),
+            });
         }
         let mut r = RawBagReader {
             path: path.to_owned(),
@@ -466,7 +473,8 @@ impl RawBagReader {
             Err(e) => return self.note(offset, format!("read failed: {e}")),
         };
         let Some(h) = records::parse_chunk_header(&body) else {
-            return self.note(offset, if cut { "bag is cut off inside a chunk header".to_owned() } else { "chunk header unreadable".to_owned() });
+            return self
+                .note(offset, if cut { "bag is cut off inside a chunk header".to_owned() } else { "chunk header unreadable".to_owned() });
         };
         let stored = &body[h.records_offset.min(body.len())..];
         if !cut && h.records_offset as u64 + h.records_len != n {
@@ -480,7 +488,10 @@ impl RawBagReader {
             Err(e) => return self.note(offset, format!("{} chunk does not decompress: {e}", display_compression(&h.compression))),
         };
         if complete && h.uncompressed_crc != 0 && crc32fast::hash(&records) != h.uncompressed_crc {
-            return self.note(offset, format!("chunk CRC mismatch (stored {:08x}, computed {:08x})", h.uncompressed_crc, crc32fast::hash(&records)));
+            return self.note(
+                offset,
+                format!("chunk CRC mismatch (stored {:08x}, computed {:08x})", h.uncompressed_crc, crc32fast::hash(&records)),
+            );
         }
         let got = self.parse_chunk_records(offset, &records, complete);
         if cut {

@@ -27,9 +27,18 @@ impl BagSource {
     /// `thermal_kelvin_per_count` kelvin.
     pub fn open(path: &Path, topics: &Topics, thermal_kelvin_per_count: f64) -> Result<Self> {
         if !(thermal_kelvin_per_count.is_finite() && thermal_kelvin_per_count > 0.0) {
-            return Err(SensorError::field(path.display().to_string(), "thermal_kelvin_per_count", format!("{thermal_kelvin_per_count} is not a positive number")));
+            return Err(SensorError::field(
+                path.display().to_string(),
+                "thermal_kelvin_per_count",
+                format!("{thermal_kelvin_per_count} is not a positive number"),
+            ));
         }
-        Ok(BagSource { reader: RawBagReader::open(path)?, topics: topics.clone(), kelvin_per_count: thermal_kelvin_per_count, infos: BTreeMap::new() })
+        Ok(BagSource {
+            reader: RawBagReader::open(path)?,
+            topics: topics.clone(),
+            kelvin_per_count: thermal_kelvin_per_count,
+            infos: BTreeMap::new(),
+        })
     }
 
     /// What could not be read so far: byte offset and what.
@@ -85,7 +94,9 @@ impl BagSource {
                     self.infos.insert(of, info);
                     return None;
                 }
-                Err(e) => return Some(Err(SensorError::BadMessage { what: what(Stamp(m.log_time as i64)), reason: format!("CameraInfo: {e}") })),
+                Err(e) => {
+                    return Some(Err(SensorError::BadMessage { what: what(Stamp(m.log_time as i64)), reason: format!("CameraInfo: {e}") }))
+                }
             }
         }
         let img = match ImageMsg::decode(&m.data) {

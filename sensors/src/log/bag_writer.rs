@@ -59,7 +59,11 @@ impl BagWriter {
     /// As [`BagWriter::create`], with chunks of about `chunk_size_bytes` (uncompressed) each.
     pub fn create_with_chunk_size(path: &Path, topics: &Topics, thermal_kelvin_per_count: f64, chunk_size_bytes: u64) -> Result<BagWriter> {
         if !(thermal_kelvin_per_count.is_finite() && thermal_kelvin_per_count > 0.0) {
-            return Err(SensorError::field(path.display().to_string(), "thermal_kelvin_per_count", format!("{thermal_kelvin_per_count} is not a positive number")));
+            return Err(SensorError::field(
+                path.display().to_string(),
+                "thermal_kelvin_per_count",
+                format!("{thermal_kelvin_per_count} is not a positive number"),
+            ));
         }
         let mut name = path.file_name().map(|n| n.to_os_string()).unwrap_or_else(|| "bag.mcap".into());
         name.push(".part");
@@ -73,7 +77,8 @@ impl BagWriter {
             .create(BufWriter::new(file))
             .map_err(|e| mcap_err(&part, e))?;
         let image_schema = writer.add_schema(IMAGE_SCHEMA_NAME, "ros2msg", image_schema().as_bytes()).map_err(|e| mcap_err(&part, e))?;
-        let info_schema = writer.add_schema(CAMERA_INFO_SCHEMA_NAME, "ros2msg", camera_info_schema().as_bytes()).map_err(|e| mcap_err(&part, e))?;
+        let info_schema =
+            writer.add_schema(CAMERA_INFO_SCHEMA_NAME, "ros2msg", camera_info_schema().as_bytes()).map_err(|e| mcap_err(&part, e))?;
         Ok(BagWriter {
             writer,
             path: path.to_owned(),
@@ -113,7 +118,9 @@ impl BagWriter {
         let (topic, image) = match msg {
             SensorMessage::Color(f) => (self.topics.color.clone(), encode_color(f, frame_id(Spectrum::Rgb))),
             SensorMessage::Depth(f) => (self.topics.depth.clone(), encode_depth(f, frame_id(Spectrum::Rgb))),
-            SensorMessage::Thermal(f) => (self.topics.thermal.clone(), encode_thermal(f, frame_id(Spectrum::Thermal), self.kelvin_per_count)),
+            SensorMessage::Thermal(f) => {
+                (self.topics.thermal.clone(), encode_thermal(f, frame_id(Spectrum::Thermal), self.kelvin_per_count))
+            }
             SensorMessage::Uv(f) => (self.topics.uv.clone(), encode_uv(f, frame_id(Spectrum::Uv))),
         };
         let schema = self.image_schema;
@@ -163,7 +170,10 @@ mod tests {
         let bytes = std::fs::read(&path).expect("read");
         let msgs: Vec<_> = mcap::MessageStream::new(&bytes).expect("stream").collect::<std::result::Result<_, _>>().expect("messages");
         let topics: Vec<&str> = msgs.iter().map(|m| m.channel.topic.as_str()).collect();
-        assert_eq!(topics, ["/camera/color/camera_info", "/camera/aligned_depth_to_color/camera_info", "/camera/color/image_raw", "/thermal/image_raw"]);
+        assert_eq!(
+            topics,
+            ["/camera/color/camera_info", "/camera/aligned_depth_to_color/camera_info", "/camera/color/image_raw", "/thermal/image_raw"]
+        );
         assert_eq!(msgs[2].log_time, 20);
         let schema = msgs[2].channel.schema.as_ref().expect("schema");
         assert_eq!((schema.name.as_str(), schema.encoding.as_str()), ("sensor_msgs/msg/Image", "ros2msg"));

@@ -128,10 +128,11 @@ pub struct CdrReader<'a> {
 impl<'a> CdrReader<'a> {
     /// A reader over `payload`, checking its little-endian encapsulation header.
     pub fn new(payload: &'a [u8]) -> Result<Self, CdrError> {
-        let head: [u8; 4] = payload
-            .get(..4)
-            .and_then(|h| h.try_into().ok())
-            .ok_or(CdrError::Truncated { field: "encapsulation header", len: payload.len(), need: 4 - payload.len().min(4) })?;
+        let head: [u8; 4] = payload.get(..4).and_then(|h| h.try_into().ok()).ok_or(CdrError::Truncated {
+            field: "encapsulation header",
+            len: payload.len(),
+            need: 4 - payload.len().min(4),
+        })?;
         // 00 01 = CDR_LE; the options bytes are ignored.
         if head[0] != 0 || head[1] != 1 {
             return Err(CdrError::Encapsulation(head));

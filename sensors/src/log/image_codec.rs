@@ -247,7 +247,15 @@ mod tests {
 
     #[test]
     fn bad_layouts_name_the_topic() {
-        let m = ImageMsg { header: Header::default(), height: 2, width: 2, encoding: "rgb8".into(), is_bigendian: 0, step: 6, data: vec![0; 11] };
+        let m = ImageMsg {
+            header: Header::default(),
+            height: 2,
+            width: 2,
+            encoding: "rgb8".into(),
+            is_bigendian: 0,
+            step: 6,
+            data: vec![0; 11],
+        };
         let e = decode_color(&m, "/camera/color/image_raw @ 2.5").expect_err("short");
         assert!(matches!(e, SensorError::BadMessage { .. }) && e.to_string().contains("/camera/color/image_raw @ 2.5"));
         let m = ImageMsg { step: 5, data: vec![0; 12], ..m };

@@ -102,7 +102,12 @@ impl LogInfo {
     pub fn check_rig(&mut self, rig: &crate::rig::Rig, topics: &Topics) {
         use crate::rig::Spectrum;
         let mut out = Vec::new();
-        let streams = [("color", &topics.color, Spectrum::Rgb), ("depth", &topics.depth, Spectrum::Rgb), ("thermal", &topics.thermal, Spectrum::Thermal), ("uv", &topics.uv, Spectrum::Uv)];
+        let streams = [
+            ("color", &topics.color, Spectrum::Rgb),
+            ("depth", &topics.depth, Spectrum::Rgb),
+            ("thermal", &topics.thermal, Spectrum::Thermal),
+            ("uv", &topics.uv, Spectrum::Uv),
+        ];
         for (name, topic, s) in streams {
             let key = if self.kind == "dataset" { name.replace("color", "rgb") } else { topic.clone() };
             let Some(t) = self.topics.get(&key) else { continue };
@@ -118,7 +123,11 @@ impl LogInfo {
             let Some(ci) = self.camera_info.get(name) else { continue };
             let Some([_, _, fx, fy, cx, cy]) = ci.intrinsics else { continue };
             let off_f = |a: f64, b: f64| (a - b).abs() > RIG_FOCAL_TOLERANCE * b.abs();
-            if off_f(fx, cam.fx) || off_f(fy, cam.fy) || (cx - cam.cx).abs() > RIG_CENTRE_TOLERANCE_PX || (cy - cam.cy).abs() > RIG_CENTRE_TOLERANCE_PX {
+            if off_f(fx, cam.fx)
+                || off_f(fy, cam.fy)
+                || (cx - cam.cx).abs() > RIG_CENTRE_TOLERANCE_PX
+                || (cy - cam.cy).abs() > RIG_CENTRE_TOLERANCE_PX
+            {
                 out.push(format!(
                     "{} says fx {fx} fy {fy} cx {cx} cy {cy}; the rig's {} camera has fx {} fy {} cx {} cy {}",
                     ci.topic,
@@ -156,7 +165,18 @@ impl Acc {
         let (s, e) = (self.start.unwrap_or_default(), self.end.unwrap_or_default());
         let span_s = e.secs_since(s);
         let rate_hz = if self.count > 1 && span_s > 0.0 { (self.count - 1) as f64 / span_s } else { 0.0 };
-        TopicInfo { count: self.count, encoding, width, height, rate_hz, start_s: s.secs(), end_s: e.secs(), span_s, schema: self.schema, role: self.role }
+        TopicInfo {
+            count: self.count,
+            encoding,
+            width,
+            height,
+            rate_hz,
+            start_s: s.secs(),
+            end_s: e.secs(),
+            span_s,
+            schema: self.schema,
+            role: self.role,
+        }
     }
 }
 
@@ -312,7 +332,17 @@ fn describe_dataset(dir: &Path, topics: &Topics, sync: &SyncConfig) -> Result<Lo
     let frames = items.into_iter().filter_map(|(t, r)| stamp_only(r, t)).collect();
     let camera_info = [InfoOf::Color, InfoOf::Depth, InfoOf::Thermal, InfoOf::Uv]
         .into_iter()
-        .map(|of| (of.name().to_owned(), CameraInfoSummary { topic: "(dataset folders carry no camera_info)".into(), present: false, intrinsics: None, distortion: None }))
+        .map(|of| {
+            (
+                of.name().to_owned(),
+                CameraInfoSummary {
+                    topic: "(dataset folders carry no camera_info)".into(),
+                    present: false,
+                    intrinsics: None,
+                    distortion: None,
+                },
+            )
+        })
         .collect();
     let names = Topics { color: "rgb".into(), depth: "depth".into(), thermal: "thermal".into(), uv: "uv".into(), ..topics.clone() };
     finish(dir, "dataset", &names, out, camera_info, frames, sync, Vec::new())
@@ -412,7 +442,12 @@ impl LogInfo {
         for (n, c) in &self.camera_info {
             match c.intrinsics {
                 Some([w, h, fx, fy, cx, cy]) => {
-                    let _ = writeln!(o, "  {n:<8} {}: {w}x{h} fx {fx} fy {fy} cx {cx} cy {cy}, {}", c.topic, c.distortion.as_deref().unwrap_or(""));
+                    let _ = writeln!(
+                        o,
+                        "  {n:<8} {}: {w}x{h} fx {fx} fy {fy} cx {cx} cy {cy}, {}",
+                        c.topic,
+                        c.distortion.as_deref().unwrap_or("")
+                    );
                 }
                 None => {
                     let _ = writeln!(o, "  {n:<8} {}: absent", c.topic);
@@ -420,9 +455,27 @@ impl LogInfo {
             }
         }
         let s = &self.sync.stats;
-        let _ = writeln!(o, "sync: {} RGB-D frames (depth skew median {:.1} ms, max {:.1} ms)", s.rgbd_frames, s.rgbd_skew.median_s * 1e3, s.rgbd_skew.max_s * 1e3);
-        let _ = writeln!(o, "  with thermal: {} (skew median {:.1} ms, max {:.1} ms)", s.with_thermal, s.thermal_skew.median_s * 1e3, s.thermal_skew.max_s * 1e3);
-        let _ = writeln!(o, "  with UV:      {} (skew median {:.1} ms, max {:.1} ms)", s.with_uv, s.uv_skew.median_s * 1e3, s.uv_skew.max_s * 1e3);
+        let _ = writeln!(
+            o,
+            "sync: {} RGB-D frames (depth skew median {:.1} ms, max {:.1} ms)",
+            s.rgbd_frames,
+            s.rgbd_skew.median_s * 1e3,
+            s.rgbd_skew.max_s * 1e3
+        );
+        let _ = writeln!(
+            o,
+            "  with thermal: {} (skew median {:.1} ms, max {:.1} ms)",
+            s.with_thermal,
+            s.thermal_skew.median_s * 1e3,
+            s.thermal_skew.max_s * 1e3
+        );
+        let _ = writeln!(
+            o,
+            "  with UV:      {} (skew median {:.1} ms, max {:.1} ms)",
+            s.with_uv,
+            s.uv_skew.median_s * 1e3,
+            s.uv_skew.max_s * 1e3
+        );
         for w in &self.sync.warnings {
             let _ = writeln!(o, "  warning: {w}");
         }

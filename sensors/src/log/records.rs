@@ -204,7 +204,15 @@ pub fn parse_chunk_header(body: &[u8]) -> Option<ChunkHeader> {
     }
     let compression = std::str::from_utf8(c.take(n)?).ok()?.to_owned();
     let records_len = c.u64()?;
-    Some(ChunkHeader { message_start_time, message_end_time, uncompressed_size, uncompressed_crc, compression, records_len, records_offset: c.pos() })
+    Some(ChunkHeader {
+        message_start_time,
+        message_end_time,
+        uncompressed_size,
+        uncompressed_crc,
+        compression,
+        records_len,
+        records_offset: c.pos(),
+    })
 }
 
 /// Whether bytes at a position look like the start of a real Chunk record (used to resynchronise
@@ -237,7 +245,12 @@ pub struct ChunkIndexRecord {
 /// Parses a ChunkIndex body.
 pub fn parse_chunk_index(body: &[u8]) -> Option<ChunkIndexRecord> {
     let mut c = Cursor::new(body);
-    Some(ChunkIndexRecord { message_start_time: c.u64()?, message_end_time: c.u64()?, chunk_start_offset: c.u64()?, chunk_length: c.u64()? })
+    Some(ChunkIndexRecord {
+        message_start_time: c.u64()?,
+        message_end_time: c.u64()?,
+        chunk_start_offset: c.u64()?,
+        chunk_length: c.u64()?,
+    })
 }
 
 /// The Footer record's body.

@@ -181,7 +181,8 @@ pub fn board_coverage(
                 let n_plate = (cov.plate / inv_n).round() as f64;
                 cov.plate_r2 = if n_plate > 0.0 { (r2_sum / n_plate) as f32 } else { 0.0 };
                 let d_rgb = rgb_from_cam.rotation * Vector3::new(xc.x, xc.y, 1.0);
-                let t = if d_rgb.z > 0.05 { (cfg.background_distance_m - rgb_origin.z) / d_rgb.z } else { cfg.background_distance_m * 20.0 };
+                let t =
+                    if d_rgb.z > 0.05 { (cfg.background_distance_m - rgb_origin.z) / d_rgb.z } else { cfg.background_distance_m * 20.0 };
                 cov.backdrop = [(rgb_origin.x + t * d_rgb.x) as f32, (rgb_origin.y + t * d_rgb.y) as f32];
                 row.push(cov);
             }
@@ -232,7 +233,8 @@ pub fn render_board_thermal(cov: &Image<PixelCoverage>, cfg: &BoardRenderConfig,
         .iter()
         .map(|c| {
             let plate = cfg.plate_rim_kelvin + (cfg.plate_centre_kelvin - cfg.plate_rim_kelvin) * (1.0 - c.plate_r2 as f64).max(0.0);
-            let bg = cfg.ambient_kelvin + cfg.background_structure_kelvin * (fbm2(c.backdrop[0] as f64 * 1.5, c.backdrop[1] as f64 * 1.5, seed ^ 0x7E) - 0.5);
+            let bg = cfg.ambient_kelvin
+                + cfg.background_structure_kelvin * (fbm2(c.backdrop[0] as f64 * 1.5, c.backdrop[1] as f64 * 1.5, seed ^ 0x7E) - 0.5);
             (c.plate as f64 * plate + c.hole as f64 * cfg.box_kelvin + c.background as f64 * bg) as f32
         })
         .collect();

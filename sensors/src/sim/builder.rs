@@ -7,7 +7,12 @@ use super::scene::{SceneObject, Shape};
 
 /// A box centred at `centre` with half extents `half` (metres), axis-aligned.
 pub fn cuboid(name: &str, centre: [f64; 3], half: [f64; 3], material: Material) -> SceneObject {
-    SceneObject { name: name.into(), shape: Shape::Cuboid { half }, world_from_local: Isometry3::translation(centre[0], centre[1], centre[2]), material }
+    SceneObject {
+        name: name.into(),
+        shape: Shape::Cuboid { half },
+        world_from_local: Isometry3::translation(centre[0], centre[1], centre[2]),
+        material,
+    }
 }
 
 /// A box from its min and max corners (metres), axis-aligned.
@@ -21,7 +26,8 @@ pub fn cuboid_between(name: &str, min: [f64; 3], max: [f64; 3], material: Materi
 pub fn cylinder(name: &str, a: [f64; 3], b: [f64; 3], radius: f64, material: Material) -> SceneObject {
     let (pa, pb) = (Point3::from(a), Point3::from(b));
     let axis = pb - pa;
-    let rot = UnitQuaternion::rotation_between(&Vector3::y(), &axis).unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+    let rot = UnitQuaternion::rotation_between(&Vector3::y(), &axis)
+        .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
     let centre = nalgebra::center(&pa, &pb);
     SceneObject {
         name: name.into(),
@@ -33,7 +39,12 @@ pub fn cylinder(name: &str, a: [f64; 3], b: [f64; 3], radius: f64, material: Mat
 
 /// A ball of `radius` at `centre` (metres).
 pub fn ball(name: &str, centre: [f64; 3], radius: f64, material: Material) -> SceneObject {
-    SceneObject { name: name.into(), shape: Shape::Ball { radius }, world_from_local: Isometry3::translation(centre[0], centre[1], centre[2]), material }
+    SceneObject {
+        name: name.into(),
+        shape: Shape::Ball { radius },
+        world_from_local: Isometry3::translation(centre[0], centre[1], centre[2]),
+        material,
+    }
 }
 
 /// The six 10 cm slabs bounding a room interior `[0, size]` (walls west/east along x, south/north along y).

@@ -42,7 +42,12 @@ pub struct CalibrationSet {
 pub fn board_visible_in_all(rig: &Rig, board: &Board, rgb_from_board: &Isometry3<f64>) -> bool {
     let r = 0.5 * board.hole_diameter_m;
     let [x0, y0, x1, y1] = plate_extent(board, 0.0);
-    let corners = [Point3::new(x0 - r, y0 - r, 0.0), Point3::new(x1 + r, y0 - r, 0.0), Point3::new(x0 - r, y1 + r, 0.0), Point3::new(x1 + r, y1 + r, 0.0)];
+    let corners = [
+        Point3::new(x0 - r, y0 - r, 0.0),
+        Point3::new(x1 + r, y0 - r, 0.0),
+        Point3::new(x0 - r, y1 + r, 0.0),
+        Point3::new(x1 + r, y1 + r, 0.0),
+    ];
     Spectrum::ALL.iter().filter_map(|&s| rig.camera(s)).all(|c| {
         let cam_from_board = c.cam_from_rgb * rgb_from_board;
         corners.iter().chain(board.object_points().iter()).all(|p| {
@@ -83,11 +88,13 @@ pub fn calibration_poses(rig: &Rig, board: &Board, n_views: usize, seed: u64) ->
             let (ax, ay) = (ax.clamp(-tilt, tilt), ay.clamp(-tilt, tilt));
             let roll = rng.range(-MAX_ROLL_DEG, MAX_ROLL_DEG).to_radians();
             let half_fov = 0.42 * shrink;
-            let dir = Vector3::new(target[0] * half_fov + 0.05 * rng.normal(), target[1] * half_fov * 0.75 + 0.05 * rng.normal(), 1.0).normalize();
+            let dir = Vector3::new(target[0] * half_fov + 0.05 * rng.normal(), target[1] * half_fov * 0.75 + 0.05 * rng.normal(), 1.0)
+                .normalize();
             let rot = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), ax)
                 * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), ay)
                 * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll);
-            let pose = Isometry3::from_parts(Translation3::from(dir * dist / dir.z), rot) * Isometry3::translation(-centre.x, -centre.y, 0.0);
+            let pose =
+                Isometry3::from_parts(Translation3::from(dir * dist / dir.z), rot) * Isometry3::translation(-centre.x, -centre.y, 0.0);
             if board_visible_in_all(rig, board, &pose) {
                 chosen = Some(pose);
                 break;
@@ -107,7 +114,8 @@ pub fn calibration_set(rig: &Rig, board: &Board, n_views: usize, seed: u64) -> C
 /// [`calibration_set`] with an explicit render configuration.
 pub fn calibration_set_with(rig: &Rig, board: &Board, n_views: usize, seed: u64, cfg: &BoardRenderConfig) -> CalibrationSet {
     let poses = calibration_poses(rig, board, n_views, seed);
-    let views = poses.par_iter().enumerate().map(|(i, pose)| render_board_view(rig, board, pose, cfg, hash3(seed, 0xB0A2D, i as u64))).collect();
+    let views =
+        poses.par_iter().enumerate().map(|(i, pose)| render_board_view(rig, board, pose, cfg, hash3(seed, 0xB0A2D, i as u64))).collect();
     CalibrationSet { board: board.clone(), views }
 }
 
@@ -128,24 +136,29 @@ where
 /// Writes an 8-bit RGB PNG.
 pub fn write_rgb_png(path: &Path, img: &Image<[u8; 3]>) -> Result<()> {
     let raw: Vec<u8> = img.data.iter().flatten().copied().collect();
-    let buf = image::RgbImage::from_raw(img.width, img.height, raw)
-        .ok_or_else(|| SensorError::BadMessage { what: path.display().to_string(), reason: "image size does not match its pixels".into() })?;
+    let buf = image::RgbImage::from_raw(img.width, img.height, raw).ok_or_else(|| SensorError::BadMessage {
+        what: path.display().to_string(),
+        reason: "image size does not match its pixels".into(),
+    })?;
     write_atomic(path, &png_bytes(buf, path)?)
 }
 
 /// Writes a 16-bit grey PNG of thermal radiometric counts (kelvin / `kelvin_per_count`).
 pub fn write_thermal_png(path: &Path, kelvin: &Image<f32>, kelvin_per_count: f64) -> Result<()> {
     let raw: Vec<u16> = kelvin.data.iter().map(|&k| (k as f64 / kelvin_per_count).round().clamp(0.0, 65535.0) as u16).collect();
-    let buf = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(kelvin.width, kelvin.height, raw)
-        .ok_or_else(|| SensorError::BadMessage { what: path.display().to_string(), reason: "image size does not match its pixels".into() })?;
+    let buf = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(kelvin.width, kelvin.height, raw).ok_or_else(|| {
+        SensorError::BadMessage { what: path.display().to_string(), reason: "image size does not match its pixels".into() }
+    })?;
     write_atomic(path, &png_bytes(buf, path)?)
 }
 
 /// Writes an 8-bit grey PNG of UV counts (clamped to 0-255).
 pub fn write_uv_png(path: &Path, counts: &Image<f32>) -> Result<()> {
     let raw: Vec<u8> = counts.data.iter().map(|&c| c.round().clamp(0.0, 255.0) as u8).collect();
-    let buf = image::GrayImage::from_raw(counts.width, counts.height, raw)
-        .ok_or_else(|| SensorError::BadMessage { what: path.display().to_string(), reason: "image size does not match its pixels".into() })?;
+    let buf = image::GrayImage::from_raw(counts.width, counts.height, raw).ok_or_else(|| SensorError::BadMessage {
+        what: path.display().to_string(),
+        reason: "image size does not match its pixels".into(),
+    })?;
     write_atomic(path, &png_bytes(buf, path)?)
 }
 
@@ -172,8 +185,10 @@ pub fn write_calibration_set(set: &CalibrationSet, kelvin_per_count: f64, dir: &
         Ok(())
     })?;
     set.board.save(&calib.join("board.json"))?;
-    let views: Vec<_> = set.views.iter().enumerate().map(|(i, v)| json!({"index": i, "rgb_from_board": isometry_to_rows(&v.rgb_from_board)})).collect();
-    let text = serde_json::to_string_pretty(&json!({ "views": views })).map_err(|e| SensorError::BadMessage { what: "calib_views.json".into(), reason: e.to_string() })?;
+    let views: Vec<_> =
+        set.views.iter().enumerate().map(|(i, v)| json!({"index": i, "rgb_from_board": isometry_to_rows(&v.rgb_from_board)})).collect();
+    let text = serde_json::to_string_pretty(&json!({ "views": views }))
+        .map_err(|e| SensorError::BadMessage { what: "calib_views.json".into(), reason: e.to_string() })?;
     write_atomic(&gt.join("calib_views.json"), text.as_bytes())
 }
 

@@ -193,7 +193,8 @@ pub fn load_regions(path: &Path) -> Result<Vec<GroundTruthRegion>> {
         regions: Vec<GroundTruthRegion>,
     }
     let text = std::fs::read_to_string(path).map_err(|e| SensorError::io(path, e))?;
-    let f: File = serde_json::from_str(&text).map_err(|e| SensorError::BadJson { file: path.display().to_string(), reason: e.to_string() })?;
+    let f: File =
+        serde_json::from_str(&text).map_err(|e| SensorError::BadJson { file: path.display().to_string(), reason: e.to_string() })?;
     Ok(f.regions)
 }
 

@@ -85,7 +85,17 @@ pub fn render_truth(scene: &Scene, lut: &RayLut, world_from_cam: &Isometry3<f64>
                         return (f32::NAN, 0.0, [0.0; 3], u32::MAX, [0.0; 3], f32::NAN, 0.0);
                     };
                     let obj = &scene.objects[hit.object as usize];
-                    let s = sample_surface(&obj.material, &obj.world_from_local, hit.object as u64 * 7919 + 17, &scene.decals, scene.ambient_kelvin, &hit.point, &hit.normal, t_s, ch.rgb);
+                    let s = sample_surface(
+                        &obj.material,
+                        &obj.world_from_local,
+                        hit.object as u64 * 7919 + 17,
+                        &scene.decals,
+                        scene.ambient_kelvin,
+                        &hit.point,
+                        &hit.normal,
+                        t_s,
+                        ch.rgb,
+                    );
                     let cos_i = (-dir.dot(&hit.normal)).max(0.0);
                     let rgb = if ch.rgb {
                         let to_light = scene.light - hit.point;

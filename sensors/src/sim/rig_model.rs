@@ -26,14 +26,11 @@ fn mount(centre_in_rgb: Vector3<f64>, roll_deg: f64, pitch_deg: f64, yaw_deg: f6
 /// HFOV 57 deg, 3.5 cm right, 1.5 deg yaw; UV 640x480 HFOV 55 deg, 4 cm left, -1.2 deg yaw.
 pub fn default_rig() -> Rig {
     let f_rgb = focal_for_hfov(640, 69.0);
-    let rgb = PinholeCamera::ideal(640, 480, f_rgb, f_rgb * 1.0007, 321.7, 238.4)
-        .with_distortion([0.082, -0.171, 0.0009, -0.0006, 0.061]);
+    let rgb = PinholeCamera::ideal(640, 480, f_rgb, f_rgb * 1.0007, 321.7, 238.4).with_distortion([0.082, -0.171, 0.0009, -0.0006, 0.061]);
     let f_th = focal_for_hfov(160, 57.0);
-    let thermal = PinholeCamera::ideal(160, 120, f_th, f_th * 0.9985, 80.9, 59.2)
-        .with_distortion([-0.284, 0.113, 0.0018, -0.0012, -0.016]);
+    let thermal = PinholeCamera::ideal(160, 120, f_th, f_th * 0.9985, 80.9, 59.2).with_distortion([-0.284, 0.113, 0.0018, -0.0012, -0.016]);
     let f_uv = focal_for_hfov(640, 55.0);
-    let uv = PinholeCamera::ideal(640, 480, f_uv, f_uv * 1.0012, 317.6, 243.1)
-        .with_distortion([0.113, -0.238, -0.0012, 0.0008, 0.097]);
+    let uv = PinholeCamera::ideal(640, 480, f_uv, f_uv * 1.0012, 317.6, 243.1).with_distortion([0.113, -0.238, -0.0012, 0.0008, 0.097]);
 
     let mut rig = Rig::rgbd_only(rgb);
     rig.thermal = Some(RigCamera::new(thermal, mount(Vector3::new(0.035, 0.006, -0.004), 0.4, -0.6, 1.5)));

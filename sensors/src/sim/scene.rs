@@ -171,10 +171,29 @@ mod tests {
     #[test]
     fn casts_hit_the_nearest_shape_with_its_normal() {
         let objs = vec![
-            SceneObject { name: "wall".into(), shape: Shape::Cuboid { half: [0.05, 2.0, 2.0] }, world_from_local: Isometry3::translation(3.05, 0.0, 0.0), material: Material::paint([0.8; 3]) },
-            SceneObject { name: "ball".into(), shape: Shape::Ball { radius: 0.25 }, world_from_local: Isometry3::translation(2.0, 0.0, 0.0), material: Material::paint([0.5; 3]) },
+            SceneObject {
+                name: "wall".into(),
+                shape: Shape::Cuboid { half: [0.05, 2.0, 2.0] },
+                world_from_local: Isometry3::translation(3.05, 0.0, 0.0),
+                material: Material::paint([0.8; 3]),
+            },
+            SceneObject {
+                name: "ball".into(),
+                shape: Shape::Ball { radius: 0.25 },
+                world_from_local: Isometry3::translation(2.0, 0.0, 0.0),
+                material: Material::paint([0.5; 3]),
+            },
         ];
-        let s = Scene::new("t", objs, vec![], [Point3::origin(), Point3::new(3.0, 1.0, 1.0)], 295.15, Point3::new(0.0, 0.0, 1.0), vec![], (Point3::origin(), Vector3::x()));
+        let s = Scene::new(
+            "t",
+            objs,
+            vec![],
+            [Point3::origin(), Point3::new(3.0, 1.0, 1.0)],
+            295.15,
+            Point3::new(0.0, 0.0, 1.0),
+            vec![],
+            (Point3::origin(), Vector3::x()),
+        );
         let h = s.cast(&Point3::origin(), &Vector3::x(), 10.0).expect("hits");
         assert_eq!(h.object, 1);
         assert!((h.distance - 1.75).abs() < 1e-5 && (h.normal + Vector3::x()).norm() < 1e-5);

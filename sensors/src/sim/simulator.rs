@@ -253,7 +253,10 @@ impl Simulator {
             let full = self.lut(s);
             let (w, h) = (full.width as usize, full.height as usize);
             let (hw, hh) = (w.div_ceil(2), h.div_ceil(2));
-            let dirs = (0..hh).flat_map(|v| (0..hw).map(move |u| (u, v))).map(|(u, v)| full.dirs[(2 * v).min(h - 1) * w + (2 * u).min(w - 1)]).collect();
+            let dirs = (0..hh)
+                .flat_map(|v| (0..hw).map(move |u| (u, v)))
+                .map(|(u, v)| full.dirs[(2 * v).min(h - 1) * w + (2 * u).min(w - 1)])
+                .collect();
             let half = RayLut { width: hw as u32, height: hh as u32, dirs };
             let ch = Channels { rgb: s == Spectrum::Rgb, thermal: false, uv: s == Spectrum::Uv };
             let t = render_truth(&self.scene, &half, &self.world_from_camera(s, stamp), self.sim_time(stamp), ch);
@@ -330,9 +333,12 @@ pub fn depth_response(t: &TruthImage, cfg: &SensorModelConfig, seed: u64) -> Ima
                 continue;
             }
             let jump = cfg.depth_edge_jump_fraction as f32 * z;
-            let edge = [(u.wrapping_sub(1), v), (u + 1, v), (u, v.wrapping_sub(1)), (u, v + 1)]
-                .iter()
-                .any(|&(uu, vv)| uu < w && vv < h && { let zn = t.depth_m[vv * w + uu]; !zn.is_finite() || (zn - z).abs() > jump });
+            let edge = [(u.wrapping_sub(1), v), (u + 1, v), (u, v.wrapping_sub(1)), (u, v + 1)].iter().any(|&(uu, vv)| {
+                uu < w && vv < h && {
+                    let zn = t.depth_m[vv * w + uu];
+                    !zn.is_finite() || (zn - z).abs() > jump
+                }
+            });
             if edge {
                 continue;
             }

@@ -90,7 +90,16 @@ fn stains_are_invisible_in_rgb_but_visible_in_uv() {
     let (stamp, px) = first_view(&sim, Spectrum::Uv, &c, 2.5, 10.0).expect("the walk sees the stain");
     // RGB: the same scene without any decal renders identical radiance.
     let scene = sim.scene();
-    let bare = scene::Scene::new(&scene.name, scene.objects.clone(), vec![], scene.room, scene.ambient_kelvin, scene.light, vec![], scene.flat_wall);
+    let bare = scene::Scene::new(
+        &scene.name,
+        scene.objects.clone(),
+        vec![],
+        scene.room,
+        scene.ambient_kelvin,
+        scene.light,
+        vec![],
+        scene.flat_wall,
+    );
     let lut = raycast::RayLut::new(&sim.rig().rgb.camera);
     let ch = raycast::Channels { rgb: true, thermal: false, uv: true };
     let pose = sim.world_from_rgb(stamp);

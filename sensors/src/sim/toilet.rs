@@ -25,11 +25,27 @@ fn hand(id: &str, origin: [f64; 3], normal: [f64; 3], celsius: f64, tau_s: f64, 
 }
 
 fn stain(id: &str, origin: [f64; 3], normal: [f64; 3], up: [f64; 3], radius: f64, strength: f64, seed: u64) -> Decal {
-    Decal { id: id.into(), kind: DecalKind::Stain { strength }, origin: Point3::from(origin), normal: Vector3::from(normal), up: Vector3::from(up), size_m: radius, seed }
+    Decal {
+        id: id.into(),
+        kind: DecalKind::Stain { strength },
+        origin: Point3::from(origin),
+        normal: Vector3::from(normal),
+        up: Vector3::from(up),
+        size_m: radius,
+        seed,
+    }
 }
 
 fn drip(id: &str, origin: [f64; 3], normal: [f64; 3], length: f64, strength: f64, seed: u64) -> Decal {
-    Decal { id: id.into(), kind: DecalKind::Drip { strength }, origin: Point3::from(origin), normal: Vector3::from(normal), up: Vector3::z(), size_m: length, seed }
+    Decal {
+        id: id.into(),
+        kind: DecalKind::Drip { strength },
+        origin: Point3::from(origin),
+        normal: Vector3::from(normal),
+        up: Vector3::z(),
+        size_m: length,
+        seed,
+    }
 }
 
 /// Builds the toilet scene.
@@ -76,14 +92,14 @@ pub fn toilet() -> Scene {
         drip("drip_north_wall", [1.36, 2.5, 0.62], [0.0, -1.0, 0.0], 0.34, 0.8, 16),
     ];
     let look_targets = vec![
-        Point3::new(1.0, 2.1, 0.35),  // toilet
-        Point3::new(1.45, 2.4, 0.9),  // north wall drip and hand print
-        Point3::new(1.8, 1.2, 0.8),   // sink
-        Point3::new(1.95, 0.6, 1.1),  // grab bar and hand print
-        Point3::new(0.6, 0.05, 1.1),  // door
-        Point3::new(0.0, 0.75, 1.3),  // flat west wall
+        Point3::new(1.0, 2.1, 0.35),   // toilet
+        Point3::new(1.45, 2.4, 0.9),   // north wall drip and hand print
+        Point3::new(1.8, 1.2, 0.8),    // sink
+        Point3::new(1.95, 0.6, 1.1),   // grab bar and hand print
+        Point3::new(0.6, 0.05, 1.1),   // door
+        Point3::new(0.0, 0.75, 1.3),   // flat west wall
         Point3::new(0.05, 1.85, 0.55), // radiator behind the towel rail
-        Point3::new(1.0, 1.8, 0.05),  // floor stains
+        Point3::new(1.0, 1.8, 0.05),   // floor stains
     ];
     Scene::new(
         "toilet",

@@ -28,7 +28,14 @@ pub struct WalkConfig {
 
 impl Default for WalkConfig {
     fn default() -> Self {
-        WalkConfig { eye_height_m: 1.35, view_distance_m: 1.0, flat_wall_distance_m: 0.8, wall_clearance_m: 0.35, shake_m: 0.002, shake_deg: 0.25 }
+        WalkConfig {
+            eye_height_m: 1.35,
+            view_distance_m: 1.0,
+            flat_wall_distance_m: 0.8,
+            wall_clearance_m: 0.35,
+            shake_m: 0.002,
+            shake_deg: 0.25,
+        }
     }
 }
 
@@ -72,7 +79,8 @@ impl Walk {
         let mut rng = SimRng::keyed(seed, 0x3A1C, 0);
         let [lo, hi] = scene.room;
         let c = cfg.wall_clearance_m;
-        let clamp = |p: Point3<f64>| Point3::new(p.x.clamp(lo.x + c, hi.x - c), p.y.clamp(lo.y + c, hi.y - c), p.z.clamp(lo.z + 0.9, hi.z - 0.3));
+        let clamp =
+            |p: Point3<f64>| Point3::new(p.x.clamp(lo.x + c, hi.x - c), p.y.clamp(lo.y + c, hi.y - c), p.z.clamp(lo.z + 0.9, hi.z - 0.3));
         let centre = Point3::new(0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y), cfg.eye_height_m);
         let (mut eyes, mut targets) = (Vec::new(), Vec::new());
         let (wall_c, wall_n) = scene.flat_wall;

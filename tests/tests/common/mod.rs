@@ -43,7 +43,10 @@ pub fn simulated_walk() -> &'static Path {
         let dir = std::env::temp_dir().join(format!("spectramap-e2e-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let frames = SIM_FRAMES.to_string();
-        run_expect(&["--quiet", "simulate", "--scene", "toilet", "--frames", &frames, "--seed", "7", "--calib-views", "0", "--out", s(&dir)], 0);
+        run_expect(
+            &["--quiet", "simulate", "--scene", "toilet", "--frames", &frames, "--seed", "7", "--calib-views", "0", "--out", s(&dir)],
+            0,
+        );
         dir
     })
 }
