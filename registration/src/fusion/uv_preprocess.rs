@@ -11,7 +11,9 @@
 //! 5. the score `(S - background) / (sigma(background) * g)`, g being the std of the response
 //!    of steps 1-2 to unit white noise: a z-score in units of the background's noise.
 //!
-//! O(pixels), no per-frame allocation, deterministic (fixed chunking, sequential sums).
+//! O(pixels), no per-frame allocation, deterministic (every pixel and block is computed by one
+//! task in a fixed order, whatever the thread count). The inner loops are branch-free over rows
+//! (NaN pixels masked, not skipped) so that the compiler vectorises them.
 
 use rayon::prelude::*;
 
@@ -19,6 +21,12 @@ use super::config::{UvNormalisation, UvPreprocessConfig};
 
 /// A block whose variance exceeds this multiple of the first noise fit is left out of the second.
 const NOISE_FIT_OUTLIER_RATIO: f64 = 2.0;
+
+/// Rows of the UV image per parallel task.
+const ROWS_PER_TASK: usize = 16;
+
+/// Independent partial sums of the block statistics (lets the compiler vectorise them).
+const LANES: usize = 8;
 
 /// The frame's UV noise model: variance (counts^2) = `gain` * level (counts) + `read_var`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -46,8 +54,13 @@ pub struct UvPreprocessor {
     height: usize,
     grid_w: usize,
     grid_h: usize,
-    /// Horizontal box pass, then the denoised image D (row-major, UV counts).
-    tmp: Vec<f32>,
+    /// Horizontal box pass: per pixel, the sum of the finite raw values of its row window and
+    /// (only for images with NaN pixels) their number.
+    hsum: Vec<f32>,
+    hcnt: Vec<f32>,
+    /// Per column: the number of pixels of its clipped horizontal box window.
+    box_n: Vec<f32>,
+    /// The denoised image D (row-major, UV counts).
     den: Vec<f32>,
     /// Per block: mean raw level, variance of one raw pixel
     /// (from horizontal differences), and the number of differences.
@@ -63,9 +76,14 @@ pub struct UvPreprocessor {
     /// Per block centre: pooled background (counts) and noise std of the score's denominator.
     grid_bg: Vec<f32>,
     grid_sigma: Vec<f32>,
+    /// Per image row: the grid rows interpolated vertically to it (`grid_w` values each).
+    row_bg: Vec<f32>,
+    row_sigma: Vec<f32>,
     /// Per image column / row: lower grid index and weight of the upper one, in [0, 1].
     col_w: Vec<(usize, f32)>,
     row_w: Vec<(usize, f32)>,
+    /// Runs of columns with the same lower grid index: (first column, end column, grid index).
+    col_runs: Vec<(usize, usize, usize)>,
     /// Std of the denoise + sharpen response to unit white noise.
     filter_gain: f32,
     noise: UvNoiseModel,
@@ -95,6 +113,16 @@ impl UvPreprocessor {
                 })
                 .collect()
         };
+        let col_w = weights(width, grid_w);
+        let mut col_runs: Vec<(usize, usize, usize)> = Vec::new();
+        for (u, &(g, _)) in col_w.iter().enumerate() {
+            match col_runs.last_mut() {
+                Some(run) if run.2 == g => run.1 = u + 1,
+                _ => col_runs.push((u, u + 1, g)),
+            }
+        }
+        let r = config.denoise_radius_px;
+        let box_n = (0..width).map(|u| ((u + r).min(width.saturating_sub(1)) + 1 - u.saturating_sub(r)) as f32).collect();
         let cells = grid_w * grid_h;
         let step = sample_step(b);
         let scratch_len = b.div_ceil(step) * b.div_ceil(step);
@@ -104,7 +132,9 @@ impl UvPreprocessor {
             height,
             grid_w,
             grid_h,
-            tmp: vec![0.0; width * height],
+            hsum: vec![0.0; width * height],
+            hcnt: vec![0.0; width * height],
+            box_n,
             den: vec![0.0; width * height],
             block_level: vec![f32::NAN; cells],
             block_var: vec![f32::NAN; cells],
@@ -115,8 +145,11 @@ impl UvPreprocessor {
             scratch: vec![0.0; 9 * scratch_len * grid_h],
             grid_bg: vec![f32::NAN; cells],
             grid_sigma: vec![f32::NAN; cells],
-            col_w: weights(width, grid_w),
+            row_bg: vec![f32::NAN; grid_w * height],
+            row_sigma: vec![f32::NAN; grid_w * height],
+            col_w,
             row_w: weights(height, grid_h),
+            col_runs,
             filter_gain: filter_noise_gain(config.denoise_radius_px, config.laplacian_weight),
             noise: UvNoiseModel::default(),
             score: vec![f32::NAN; width * height],
@@ -152,28 +185,61 @@ impl UvPreprocessor {
         self.score_pass();
     }
 
-    /// Step 1: separable box filter of radius `denoise_radius_px` (NaN pixels left out).
+    /// Step 1: separable box filter of radius `denoise_radius_px`: the mean of the finite raw
+    /// pixels of the (2r+1)^2 window clipped at the border; NaN where the pixel itself is NaN.
     fn denoise(&mut self, intensity: &[f32]) {
         let (w, h, r) = (self.width, self.height, self.config.denoise_radius_px);
         if r == 0 {
             self.den.copy_from_slice(intensity);
             return;
         }
-        self.tmp.par_chunks_mut(w).zip(intensity.par_chunks(w)).for_each(|(dst, src)| box_row(src, dst, r));
-        let tmp = &self.tmp;
-        self.den.par_chunks_mut(w).enumerate().for_each(|(v, out)| {
-            let (lo, hi) = (v.saturating_sub(r), (v + r).min(h - 1));
-            let centre = &intensity[v * w..(v + 1) * w];
-            for (u, o) in out.iter_mut().enumerate() {
-                let (mut s, mut n) = (0.0f32, 0u32);
-                for vv in lo..=hi {
-                    let x = tmp[vv * w + u];
-                    if x.is_finite() {
-                        s += x;
-                        n += 1;
+        let all_finite = intensity.par_chunks(ROWS_PER_TASK * w).all(|c| c.iter().fold(true, |a, x| a & x.is_finite()));
+        let rows = ROWS_PER_TASK * w;
+        self.hsum.par_chunks_mut(rows).zip(intensity.par_chunks(rows)).for_each(|(dst, src)| {
+            for (d, s) in dst.chunks_exact_mut(w).zip(src.chunks_exact(w)) {
+                box_row_sums(s, d, r);
+            }
+        });
+        let (hsum, box_n) = (&self.hsum, &self.box_n);
+        if all_finite {
+            // Every window is full of finite pixels: its count is the clipped window's area.
+            self.den.par_chunks_mut(rows).enumerate().for_each(|(t, out)| {
+                for (k, o) in out.chunks_exact_mut(w).enumerate() {
+                    let v = t * ROWS_PER_TASK + k;
+                    let (lo, hi) = (v.saturating_sub(r), (v + r).min(h - 1));
+                    o.copy_from_slice(&hsum[lo * w..(lo + 1) * w]);
+                    for vv in lo + 1..=hi {
+                        for (a, &x) in o.iter_mut().zip(&hsum[vv * w..(vv + 1) * w]) {
+                            *a += x;
+                        }
+                    }
+                    let nv = (hi + 1 - lo) as f32;
+                    for (a, &nh) in o.iter_mut().zip(box_n) {
+                        *a /= nh * nv;
                     }
                 }
-                *o = if n > 0 && centre[u].is_finite() { s / n as f32 } else { f32::NAN };
+            });
+            return;
+        }
+        self.hcnt.par_chunks_mut(rows).zip(intensity.par_chunks(rows)).for_each(|(dst, src)| {
+            for (d, s) in dst.chunks_exact_mut(w).zip(src.chunks_exact(w)) {
+                box_row_counts(s, d, r);
+            }
+        });
+        let hcnt = &self.hcnt;
+        self.den.par_chunks_mut(rows).enumerate().for_each(|(t, out)| {
+            for (k, o) in out.chunks_exact_mut(w).enumerate() {
+                let v = t * ROWS_PER_TASK + k;
+                let (lo, hi) = (v.saturating_sub(r), (v + r).min(h - 1));
+                let centre = &intensity[v * w..(v + 1) * w];
+                for (u, a) in o.iter_mut().enumerate() {
+                    let (mut s, mut n) = (hsum[lo * w + u], hcnt[lo * w + u]);
+                    for vv in lo + 1..=hi {
+                        s += hsum[vv * w + u];
+                        n += hcnt[vv * w + u];
+                    }
+                    *a = if n > 0.0 && centre[u].is_finite() { s / n } else { f32::NAN };
+                }
             }
         });
     }
@@ -195,23 +261,20 @@ impl UvPreprocessor {
             .for_each(|(by, (level, var, count, kept, samples))| {
                 let rows = by * b..((by + 1) * b).min(h);
                 for bx in 0..gw {
-                    let cols = bx * b..((bx + 1) * b).min(w);
-                    // Level and variance of horizontal differences over the whole block.
+                    let (c0, c1) = (bx * b, ((bx + 1) * b).min(w));
+                    // Level and variance of horizontal differences over the whole block (pairs
+                    // may reach one pixel into the next block): f32 per row, f64 over rows.
                     let (mut sum, mut n_level, mut sq, mut n_diff) = (0.0f64, 0u32, 0.0f64, 0u32);
+                    let pairs_end = c1.min(w - 1);
                     for v in rows.clone() {
                         let row = &intensity[v * w..(v + 1) * w];
-                        for u in cols.clone() {
-                            let x = row[u];
-                            if !x.is_finite() {
-                                continue;
-                            }
-                            sum += x as f64;
-                            n_level += 1;
-                            if let Some(&y) = row.get(u + 1).filter(|y| y.is_finite()) {
-                                let d = (y - x) as f64;
-                                sq += d * d;
-                                n_diff += 1;
-                            }
+                        let (s, n) = finite_sum(&row[c0..c1]);
+                        sum += s as f64;
+                        n_level += n;
+                        if pairs_end > c0 {
+                            let (s, n) = finite_sq_diff(&row[c0..pairs_end], &row[c0 + 1..pairs_end + 1]);
+                            sq += s as f64;
+                            n_diff += n;
                         }
                     }
                     // Background: a low percentile of the denoised samples.
@@ -219,7 +282,7 @@ impl UvPreprocessor {
                     let scratch = &mut samples[bx * per_block..(bx + 1) * per_block];
                     let mut k = 0;
                     for v in rows.clone().step_by(step) {
-                        for u in cols.clone().step_by(step) {
+                        for u in (c0..c1).step_by(step) {
                             let x = den[v * w + u];
                             if x.is_finite() && k < scratch.len() {
                                 scratch[k] = x;
@@ -320,38 +383,55 @@ impl UvPreprocessor {
 
     /// Steps 2 and 5: Laplacian sharpening of D and the normalised score.
     fn score_pass(&mut self) {
-        let (w, h) = (self.width, self.height);
+        let (w, h, gw, gh) = (self.width, self.height, self.grid_w, self.grid_h);
         let lw = self.config.laplacian_weight;
         let min_std = self.config.min_std;
         let mode = self.config.normalisation;
-        let (gw, gh, col_w, row_w) = (self.grid_w, self.grid_h, &self.col_w, &self.row_w);
-        let (gb, gs) = (&self.grid_bg, &self.grid_sigma);
-        let den = &self.den;
-        self.score.par_chunks_mut(w).enumerate().for_each(|(v, out)| {
+        // The block grid interpolated vertically to each image row (bilinear = vertical, then
+        // horizontal between the knots of the row).
+        let (gb, gs, row_w) = (&self.grid_bg, &self.grid_sigma, &self.row_w);
+        (self.row_bg.par_chunks_mut(gw), self.row_sigma.par_chunks_mut(gw)).into_par_iter().enumerate().for_each(|(v, (rb, rs))| {
             let (g0, b) = row_w[v];
             let g1 = (g0 + 1).min(gh - 1);
-            let (up, down) = (v.saturating_sub(1), (v + 1).min(h - 1));
-            let row = &den[v * w..(v + 1) * w];
-            let (row_up, row_down) = (&den[up * w..(up + 1) * w], &den[down * w..(down + 1) * w]);
-            for u in 0..w {
-                let (left, right) = (u.saturating_sub(1), (u + 1).min(w - 1));
-                let c = row[u];
-                // Laplacian (4-neighbour) of the denoised image, edges replicated.
-                let lap = row[left] + row[right] + row_up[u] + row_down[u] - 4.0 * c;
-                let s = c - lw * lap;
-                let (f0, a) = col_w[u];
-                let f1 = (f0 + 1).min(gw - 1);
-                let lerp = |g: &[f32]| {
-                    let top = g[g0 * gw + f0] + a * (g[g0 * gw + f1] - g[g0 * gw + f0]);
-                    let bottom = g[g1 * gw + f0] + a * (g[g1 * gw + f1] - g[g1 * gw + f0]);
-                    top + b * (bottom - top)
-                };
-                let bg = lerp(gb);
-                out[u] = match mode {
-                    UvNormalisation::NoiseZ | UvNormalisation::LocalContrast => (s - bg) / lerp(gs),
-                    UvNormalisation::FlatField => s / bg.max(min_std) - 1.0,
-                    UvNormalisation::None => s,
-                };
+            for (out, g) in [(rb, gb), (rs, gs)] {
+                for (x, o) in out.iter_mut().enumerate() {
+                    let (top, bottom) = (g[g0 * gw + x], g[g1 * gw + x]);
+                    *o = top + b * (bottom - top);
+                }
+            }
+        });
+        let (col_w, col_runs, row_bg, row_sigma) = (&self.col_w, &self.col_runs, &self.row_bg, &self.row_sigma);
+        let den = &self.den;
+        let rows = ROWS_PER_TASK * w;
+        self.score.par_chunks_mut(rows).enumerate().for_each(|(t, out)| {
+            for (k, out) in out.chunks_exact_mut(w).enumerate() {
+                let v = t * ROWS_PER_TASK + k;
+                let (up, down) = (v.saturating_sub(1), (v + 1).min(h - 1));
+                let row = &den[v * w..(v + 1) * w];
+                let (row_up, row_down) = (&den[up * w..(up + 1) * w], &den[down * w..(down + 1) * w]);
+                // S = D - w * laplacian(D) (4-neighbour, edges replicated).
+                sharpen_row(row, row_up, row_down, lw, out);
+                if mode == UvNormalisation::None {
+                    continue;
+                }
+                let (rb, rs) = (&row_bg[v * gw..(v + 1) * gw], &row_sigma[v * gw..(v + 1) * gw]);
+                for &(u0, u1, f0) in col_runs {
+                    let f1 = (f0 + 1).min(gw - 1);
+                    let (b0, db, s0, ds) = (rb[f0], rb[f1] - rb[f0], rs[f0], rs[f1] - rs[f0]);
+                    let (seg, weights) = (&mut out[u0..u1], &col_w[u0..u1]);
+                    match mode {
+                        UvNormalisation::FlatField => {
+                            for (o, &(_, a)) in seg.iter_mut().zip(weights) {
+                                *o = *o / (b0 + a * db).max(min_std) - 1.0;
+                            }
+                        }
+                        _ => {
+                            for (o, &(_, a)) in seg.iter_mut().zip(weights) {
+                                *o = (*o - (b0 + a * db)) / (s0 + a * ds);
+                            }
+                        }
+                    }
+                }
             }
         });
     }
@@ -362,33 +442,105 @@ fn sample_step(block_px: usize) -> usize {
     block_px.div_ceil(8).max(1)
 }
 
-/// One row of a box filter of radius `r` (mean of the finite pixels of the window, clipped at
-/// the image border; NaN when none).
-fn box_row(src: &[f32], dst: &mut [f32], r: usize) {
+/// `S = D - w * laplacian(D)` of one row of D (4-neighbour Laplacian, edges replicated).
+fn sharpen_row(row: &[f32], up: &[f32], down: &[f32], lw: f32, out: &mut [f32]) {
+    let w = row.len();
+    let at = |u: usize, left: usize, right: usize| {
+        let c = row[u];
+        c - lw * (row[left] + row[right] + up[u] + down[u] - 4.0 * c)
+    };
+    if w < 3 {
+        for (u, o) in out.iter_mut().enumerate() {
+            *o = at(u, u.saturating_sub(1), (u + 1).min(w - 1));
+        }
+        return;
+    }
+    out[0] = at(0, 0, 1);
+    out[w - 1] = at(w - 1, w - 2, w - 1);
+    let inner =
+        out[1..w - 1].iter_mut().zip(&row[1..w - 1]).zip(row[..w - 2].iter().zip(&row[2..])).zip(up[1..w - 1].iter().zip(&down[1..w - 1]));
+    for (((o, &c), (&l, &r)), (&a, &b)) in inner {
+        *o = c - lw * (l + r + a + b - 4.0 * c);
+    }
+}
+
+/// Per pixel of one row, the sum of the finite values of its horizontal window of radius `r`
+/// (clipped at the border).
+fn box_row_sums(src: &[f32], dst: &mut [f32], r: usize) {
     let w = src.len();
-    let (mut s, mut n) = (0.0f32, 0u32);
-    for &x in &src[..(r + 1).min(w)] {
-        if x.is_finite() {
-            s += x;
-            n += 1;
+    for (d, &x) in dst.iter_mut().zip(src) {
+        *d = if x.is_finite() { x } else { 0.0 };
+    }
+    add_shifted(src, dst, r, w, |x| if x.is_finite() { x } else { 0.0 });
+}
+
+/// Per pixel of one row, the number of finite values of its horizontal window of radius `r`.
+fn box_row_counts(src: &[f32], dst: &mut [f32], r: usize) {
+    let w = src.len();
+    for (d, &x) in dst.iter_mut().zip(src) {
+        *d = x.is_finite() as u32 as f32;
+    }
+    add_shifted(src, dst, r, w, |x| x.is_finite() as u32 as f32);
+}
+
+/// Adds `f(src[u - d])` and `f(src[u + d])` to `dst[u]` for d = 1..=r where inside the row,
+/// offsets in increasing order (a fixed summation order).
+#[inline(always)]
+fn add_shifted(src: &[f32], dst: &mut [f32], r: usize, w: usize, f: impl Fn(f32) -> f32) {
+    for d in 1..=r.min(w.saturating_sub(1)) {
+        for (o, &x) in dst[d..].iter_mut().zip(&src[..w - d]) {
+            *o += f(x);
+        }
+        for (o, &x) in dst[..w - d].iter_mut().zip(&src[d..]) {
+            *o += f(x);
         }
     }
-    for u in 0..w {
-        dst[u] = if n > 0 { s / n as f32 } else { f32::NAN };
-        if let Some(&x) = src.get(u + r + 1) {
-            if x.is_finite() {
-                s += x;
-                n += 1;
-            }
-        }
-        if u >= r {
-            let x = src[u - r];
-            if x.is_finite() {
-                s -= x;
-                n -= 1;
-            }
+}
+
+/// Sum of the finite values of `xs` (f32, in [`LANES`] partial sums) and their number.
+#[inline]
+fn finite_sum(xs: &[f32]) -> (f32, u32) {
+    let (mut s, mut n) = ([0.0f32; LANES], [0u32; LANES]);
+    let chunks = xs.chunks_exact(LANES);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for k in 0..LANES {
+            let ok = c[k].is_finite();
+            s[k] += if ok { c[k] } else { 0.0 };
+            n[k] += ok as u32;
         }
     }
+    for (k, &x) in rest.iter().enumerate() {
+        let ok = x.is_finite();
+        s[k] += if ok { x } else { 0.0 };
+        n[k] += ok as u32;
+    }
+    (s.iter().sum(), n.iter().sum())
+}
+
+/// Sum of `(b[i] - a[i])^2` over the pairs where both are finite, and their number.
+#[inline]
+fn finite_sq_diff(a: &[f32], b: &[f32]) -> (f32, u32) {
+    let (mut s, mut n) = ([0.0f32; LANES], [0u32; LANES]);
+    let len = a.len().min(b.len());
+    let (a, b) = (&a[..len], &b[..len]);
+    let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..LANES {
+            let ok = x[k].is_finite() & y[k].is_finite();
+            let d = if ok { y[k] - x[k] } else { 0.0 };
+            s[k] += d * d;
+            n[k] += ok as u32;
+        }
+    }
+    for (k, (&x, &y)) in ra.iter().zip(rb).enumerate() {
+        let ok = x.is_finite() & y.is_finite();
+        let d = if ok { y - x } else { 0.0 };
+        s[k] += d * d;
+        n[k] += ok as u32;
+    }
+    (s.iter().sum(), n.iter().sum())
 }
 
 /// Std of `B - w * laplacian(B)` applied to unit white noise, B the box of radius `r`: the
@@ -500,6 +652,51 @@ mod tests {
         }
         assert!(hit as f32 > 0.98 * n_in as f32, "{hit} of {n_in} stain pixels above z = 4");
         assert!((false_pos as f32) < 0.002 * n_out as f32, "{false_pos} of {n_out} clean pixels above z = 4");
+    }
+
+    #[test]
+    fn denoise_is_the_mean_of_the_finite_pixels_of_the_clipped_window() {
+        let (w, h) = (23, 17);
+        let img = image(w, h, |u, v| ((u * 7 + v * 13) % 11) as f32 + 0.25 * normal(v * w + u));
+        let mut holed = img.clone();
+        holed[5 * w + 4] = f32::NAN;
+        holed[16 * w + 22] = f32::INFINITY;
+        let cfg = UvPreprocessConfig::default();
+        let r = cfg.denoise_radius_px as isize;
+        let mut p = UvPreprocessor::new(w, h, &cfg);
+        for data in [&img, &holed] {
+            p.process(data);
+            for v in 0..h as isize {
+                for u in 0..w as isize {
+                    let (mut s, mut n) = (0.0f64, 0);
+                    for vv in (v - r).max(0)..=(v + r).min(h as isize - 1) {
+                        for uu in (u - r).max(0)..=(u + r).min(w as isize - 1) {
+                            let x = data[(vv * w as isize + uu) as usize];
+                            if x.is_finite() {
+                                s += x as f64;
+                                n += 1;
+                            }
+                        }
+                    }
+                    let got = p.denoised()[(v * w as isize + u) as usize];
+                    if data[(v * w as isize + u) as usize].is_finite() {
+                        assert!((got as f64 - s / n as f64).abs() < 1e-4, "({u}, {v}): {got} vs {}", s / n as f64);
+                    } else {
+                        assert!(got.is_nan());
+                    }
+                }
+            }
+        }
+        // Away from the holes, the image with NaN pixels (general path) denoises bit for bit
+        // like the finite one (fast path).
+        p.process(&img);
+        let clean = p.denoised().to_vec();
+        p.process(&holed);
+        for v in 10..h - 3 {
+            for u in 0..w - 3 {
+                assert_eq!(clean[v * w + u].to_bits(), p.denoised()[v * w + u].to_bits(), "({u}, {v})");
+            }
+        }
     }
 
     #[test]
