@@ -90,10 +90,79 @@ impl TargetCamera {
         Some([self.fx * xd + self.cx, self.fy * yd + self.cy, z])
     }
 
+    /// [`Self::project`] without branches: `[u, v, z]`, or NaN in all three where `project`
+    /// gives `None` (also for a NaN point), so that a row of points projects in a tight loop.
+    #[inline(always)]
+    pub fn project_or_nan(&self, p: [f32; 3]) -> [f32; 3] {
+        let r = &self.r;
+        let x = r[0][0] * p[0] + r[0][1] * p[1] + r[0][2] * p[2] + self.t[0];
+        let y = r[1][0] * p[0] + r[1][1] * p[1] + r[1][2] * p[2] + self.t[1];
+        let z = r[2][0] * p[0] + r[2][1] * p[1] + r[2][2] * p[2] + self.t[2];
+        let iz = 1.0 / z;
+        let (xn, yn) = (x * iz, y * iz);
+        let r2 = xn * xn + yn * yn;
+        let [k1, k2, p1, p2, k3] = self.k;
+        let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+        let xd = xn * radial + 2.0 * p1 * xn * yn + p2 * (r2 + 2.0 * xn * xn);
+        let yd = yn * radial + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xn * yn;
+        if z > 0.0 && r2 <= self.r2_max {
+            [self.fx * xd + self.cx, self.fy * yd + self.cy, z]
+        } else {
+            [f32::NAN; 3]
+        }
+    }
+
     /// Whether a sub-pixel position can be sampled bilinearly (inside the outermost pixel centres).
     #[inline]
     pub fn contains(&self, u: f32, v: f32) -> bool {
         u >= 0.0 && v >= 0.0 && u <= (self.width - 1) as f32 && v <= (self.height - 1) as f32
+    }
+}
+
+/// The four pixels of a `width`-wide image a bilinear sample at sub-pixel (u, v) reads, and
+/// the weights of the right and lower ones: computed once per point and camera, used for the
+/// visibility test and for every image sampled there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Footprint {
+    /// Row-major indices of the top-left, top-right, bottom-left and bottom-right pixels.
+    pub idx: [usize; 4],
+    /// Weight of the right column, in [0, 1).
+    pub a: f32,
+    /// Weight of the bottom row, in [0, 1).
+    pub b: f32,
+}
+
+impl Footprint {
+    /// The footprint at (u, v) in a `width` x `height` image (both >= 1); `None` unless (u, v)
+    /// lies inside the outermost pixel centres (also for NaN).
+    #[inline(always)]
+    pub fn at(width: usize, height: usize, u: f32, v: f32) -> Option<Footprint> {
+        if !(u >= 0.0 && v >= 0.0 && u <= (width - 1) as f32 && v <= (height - 1) as f32) {
+            return None;
+        }
+        // u, v are in [0, width - 1] x [0, height - 1] (checked above): truncation is floor, and
+        // the i32 cast (cheaper than one to usize) cannot saturate for any image size in use.
+        let (u0, v0) = (u as i32 as usize, v as i32 as usize);
+        let (u1, v1) = ((u0 + 1).min(width - 1), (v0 + 1).min(height - 1));
+        let (r0, r1) = (v0 * width, v1 * width);
+        Some(Footprint { idx: [r0 + u0, r0 + u1, r1 + u0, r1 + u1], a: u - u0 as f32, b: v - v0 as f32 })
+    }
+
+    /// Bilinear sample of `data` (the image the footprint was made for); NaN when any of the
+    /// four pixels is NaN. Same arithmetic as [`bilinear`].
+    #[inline(always)]
+    pub fn sample(&self, data: &[f32]) -> f32 {
+        let [i00, i01, i10, i11] = self.idx;
+        let top = data[i00] + self.a * (data[i01] - data[i00]);
+        let bottom = data[i10] + self.a * (data[i11] - data[i10]);
+        top + self.b * (bottom - top)
+    }
+
+    /// The smallest of the four pixels of `data`.
+    #[inline(always)]
+    pub fn min(&self, data: &[f32]) -> f32 {
+        let [i00, i01, i10, i11] = self.idx;
+        data[i00].min(data[i01]).min(data[i10]).min(data[i11])
     }
 }
 
@@ -129,6 +198,29 @@ mod tests {
         }
         assert!(t.project([0.0, 0.0, -1.0]).is_none());
         assert!(t.project([100.0, 0.0, 0.1]).is_none(), "far outside the field of view");
+    }
+
+    #[test]
+    fn branch_free_projection_and_footprint_match_the_checked_ones() {
+        let cam = PinholeCamera::ideal(160, 120, 147.0, 147.2, 80.4, 59.1).with_distortion([-0.31, 0.12, 0.0015, 0.002, -0.02]);
+        let pose = Isometry3::new(Vector3::new(-0.04, 0.01, 0.003), Vector3::new(0.01, -0.02, 0.005));
+        let t = TargetCamera::new(&cam, &pose);
+        let data: Vec<f32> = (0..160 * 120).map(|i| ((i * 37) % 101) as f32 * 0.5).collect();
+        for p in [[0.1f32, -0.2, 1.5], [-0.5, 0.3, 2.0], [0.0, 0.0, 0.7], [0.0, 0.0, -1.0], [100.0, 0.0, 0.1], [f32::NAN; 3]] {
+            let q = t.project_or_nan(p);
+            match t.project(p) {
+                Some(want) => assert_eq!(q, want),
+                None => assert!(q.iter().all(|x| x.is_nan())),
+            }
+            let fp = Footprint::at(t.width, t.height, q[0], q[1]);
+            assert_eq!(fp.is_some(), t.contains(q[0], q[1]));
+            if let Some(fp) = fp {
+                assert_eq!(fp.sample(&data).to_bits(), bilinear(&data, t.width, t.height, q[0], q[1]).to_bits());
+            }
+        }
+        let fp = Footprint::at(5, 4, 4.0, 3.0).expect("corner centre");
+        assert_eq!(fp.idx, [19, 19, 19, 19]);
+        assert!(Footprint::at(5, 4, 4.01, 1.0).is_none() && Footprint::at(5, 4, -0.01, 1.0).is_none());
     }
 
     #[test]

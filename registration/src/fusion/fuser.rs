@@ -5,15 +5,17 @@ use nalgebra::Isometry3;
 use rayon::prelude::*;
 /// Most bands (parallel tasks) of pass 1.
 const MAX_BANDS: usize = 16;
+/// RGB rows per parallel task of pass 2.
+const PASS_B_ROWS: usize = 8;
 
 use sensors::{DepthFrame, RgbdFrame, Rig, SyncedFrame, ThermalFrame, UndistortLut, UvFrame};
 
-use super::align::{bilinear, TargetCamera};
+use super::align::{Footprint, TargetCamera};
 use super::config::FusionConfig;
 use super::error::{FusionError, Result};
 use super::highlight::{ThresholdPicker, Thresholds};
 use super::motion::MotionCompensation;
-use super::normals::normal_at;
+use super::normals::normal_at_fast;
 use super::uv_preprocess::UvPreprocessor;
 use super::visibility::{splat, ZBuffer};
 use crate::cloud::{flags, FusedCloud};
@@ -252,20 +254,21 @@ impl Fuser {
                     .enumerate()
                     .for_each(|(b, (pos, rgb, fl, zth, zuv, pth, puv))| {
                         let first = b * band_px;
-                        rgb.copy_from_slice(&colour[first..first + rgb.len()]);
-                        for (k, z) in depth[first..first + pos.len()].iter().enumerate() {
-                            let z = *z;
-                            if !(DepthFrame::is_valid(z) && z >= zmin && z <= zmax) {
-                                pos[k] = [f32::NAN; 3];
-                                fl[k] = 0;
-                                continue;
-                            }
-                            let i = first + k;
-                            let p = lut.unproject(i % w, i / w, z);
-                            pos[k] = p;
-                            fl[k] = flags::VALID_DEPTH;
-                            pth[k] = project_and_splat(th_cam.as_ref(), zth, wth, p);
-                            puv[k] = project_and_splat(uv_cam.as_ref(), zuv, wuv, p);
+                        let n = pos.len();
+                        rgb.copy_from_slice(&colour[first..first + n]);
+                        // Eq. 1: unproject each valid depth pixel (NaN otherwise).
+                        let rays = &lut.normalized[first..first + n];
+                        for (((p, f), &z), &[x, y]) in pos.iter_mut().zip(fl.iter_mut()).zip(&depth[first..first + n]).zip(rays) {
+                            let ok = DepthFrame::is_valid(z) && z >= zmin && z <= zmax;
+                            *p = if ok { [x * z, y * z, z] } else { [f32::NAN; 3] };
+                            *f = if ok { flags::VALID_DEPTH } else { 0 };
+                        }
+                        // Eqs. 2-3 and the splat, per camera.
+                        if let Some(cam) = th_cam.as_ref() {
+                            project_and_splat(cam, pos, pth, zth, wth);
+                        }
+                        if let Some(cam) = uv_cam.as_ref() {
+                            project_and_splat(cam, pos, puv, zuv, wuv);
                         }
                     });
             },
@@ -282,47 +285,59 @@ impl Fuser {
 
         // Pass B: normals, visibility test, bilinear sampling, eq. 7 flags.
         let cfg = &self.config;
-        let th = thermal_in.zip(self.thermal.as_ref());
-        let uvs = uv_in.zip(self.uv.as_ref()).zip(self.uv_pre.as_ref());
+        let th = thermal_in.zip(self.thermal.as_ref()).map(|(f, t)| Band {
+            data: &f.kelvin.data,
+            score: None,
+            zbuf: t.zbuf.depths(),
+            cam: t.camera,
+        });
+        let uvb = uv_in.zip(self.uv.as_ref()).zip(self.uv_pre.as_ref()).map(|((f, t), pre)| Band {
+            data: &f.intensity.data,
+            score: Some(pre.score()),
+            zbuf: t.zbuf.depths(),
+            cam: t.camera,
+        });
         let (step, jump) = (cfg.normal_step_px, cfg.normal_max_jump_rel);
-        let (tol_abs, tol_rel) = (cfg.occlusion_abs_m, cfg.occlusion_rel);
+        let tol = (cfg.occlusion_abs_m, cfg.occlusion_rel);
         let thr_t = thresholds.thermal_k.unwrap_or(f32::INFINITY);
         let thr_u = thresholds.uv.unwrap_or(f32::INFINITY);
         let position = &cloud.position;
         let (proj_th, proj_uv) = (&self.proj_th, &self.proj_uv);
+        let rows = PASS_B_ROWS * w;
         let counts = (
-            cloud.normal.par_chunks_mut(w),
-            cloud.temperature.par_chunks_mut(w),
-            cloud.uv.par_chunks_mut(w),
-            cloud.uv_score.par_chunks_mut(w),
-            cloud.flags.par_chunks_mut(w),
+            cloud.normal.par_chunks_mut(rows),
+            cloud.temperature.par_chunks_mut(rows),
+            cloud.uv.par_chunks_mut(rows),
+            cloud.uv_score.par_chunks_mut(rows),
+            cloud.flags.par_chunks_mut(rows),
         )
             .into_par_iter()
             .enumerate()
-            .map(|(v, (nrm, temp, uvr, uvs_out, fl))| {
+            .map(|(t, (nrm, temp, uvr, uvs_out, fl))| {
                 let mut c = Counts::default();
-                let row = v * w;
-                for u in 0..w {
-                    nrm[u] = [f32::NAN; 3];
-                    temp[u] = f32::NAN;
-                    uvr[u] = f32::NAN;
-                    uvs_out[u] = f32::NAN;
-                    if fl[u] & flags::VALID_DEPTH == 0 {
+                let first = t * rows;
+                for k in 0..fl.len() {
+                    let i = first + k;
+                    let mut f = fl[k];
+                    nrm[k] = [f32::NAN; 3];
+                    temp[k] = f32::NAN;
+                    uvr[k] = f32::NAN;
+                    uvs_out[k] = f32::NAN;
+                    if f & flags::VALID_DEPTH == 0 {
                         continue;
                     }
                     c.with_depth += 1;
-                    let mut f = fl[u];
-                    if let Some(n) = normal_at(position, w, h, u, v, step, jump) {
-                        nrm[u] = n;
+                    if let Some(n) = normal_at_fast(position, w, h, i % w, i / w, step, jump) {
+                        nrm[k] = n;
                         f |= flags::HAS_NORMAL;
                     }
-                    if let Some((frame, target)) = th {
-                        match sample(target, &frame.kelvin.data, Some(proj_th[row + u]), tol_abs, tol_rel) {
-                            Sample::Seen(k) => {
-                                temp[u] = k;
+                    if let Some(band) = th.as_ref() {
+                        match band.sample(proj_th[i], tol) {
+                            Sample::Seen(x, _) => {
+                                temp[k] = x;
                                 f |= flags::SEEN_THERMAL;
                                 c.seen_thermal += 1;
-                                if k > thr_t {
+                                if x > thr_t {
                                     f |= flags::HOT;
                                     c.hot += 1;
                                 }
@@ -331,13 +346,11 @@ impl Fuser {
                             Sample::Outside => {}
                         }
                     }
-                    if let Some(((frame, target), pre)) = uvs {
-                        let p = proj_uv[row + u];
-                        match sample(target, &frame.intensity.data, Some(p), tol_abs, tol_rel) {
-                            Sample::Seen(x) => {
-                                let s = bilinear(pre.score(), target.camera.width, target.camera.height, p[0], p[1]);
-                                uvr[u] = x;
-                                uvs_out[u] = s;
+                    if let Some(band) = uvb.as_ref() {
+                        match band.sample(proj_uv[i], tol) {
+                            Sample::Seen(x, s) => {
+                                uvr[k] = x;
+                                uvs_out[k] = s;
                                 f |= flags::SEEN_UV;
                                 c.seen_uv += 1;
                                 if s > thr_u {
@@ -349,7 +362,7 @@ impl Fuser {
                             Sample::Outside => {}
                         }
                     }
-                    fl[u] = f;
+                    fl[k] = f;
                 }
                 c
             })
@@ -426,43 +439,55 @@ impl Fuser {
     }
 }
 
-/// Projects an RGB-frame point into a target camera, splats its depth into the band's z-buffer
-/// (`width` pixels wide) and returns the projection `[u, v, z]` (NaN when not projected) for
-/// pass 2.
-#[inline(always)]
-fn project_and_splat(camera: Option<&TargetCamera>, zbuf: &mut [f32], width: usize, p: [f32; 3]) -> [f32; 3] {
-    match camera.and_then(|c| c.project(p)) {
-        Some(q) => {
-            splat(zbuf, width, q[0], q[1], q[2]);
-            q
-        }
-        None => [f32::NAN; 3],
+/// Eqs. 2-3 for a band of points: projects each (NaN or not) into a target camera, storing
+/// `[u, v, z]` (NaN when not projected) for pass B, then splats the depths into the band's
+/// z-buffer (`width` pixels wide).
+fn project_and_splat(camera: &TargetCamera, position: &[[f32; 3]], proj: &mut [[f32; 3]], zbuf: &mut [f32], width: usize) {
+    for (q, &p) in proj.iter_mut().zip(position) {
+        *q = camera.project_or_nan(p);
     }
+    for q in proj.iter() {
+        splat(zbuf, width, q[0], q[1], q[2]);
+    }
+}
+
+/// A target camera's image (and UV score) as pass B reads them, with its merged z-buffer.
+struct Band<'a> {
+    /// The image sampled (kelvin or UV counts), at the camera's resolution.
+    data: &'a [f32],
+    /// The UV score image, sampled at the same footprint.
+    score: Option<&'a [f32]>,
+    /// Nearest depth per pixel of the camera, metres.
+    zbuf: &'a [f32],
+    cam: TargetCamera,
 }
 
 /// The outcome of sampling a target image for one point.
 enum Sample {
-    /// Visible, with the bilinear sample.
-    Seen(f32),
+    /// Visible, with the bilinear samples of the image and of the score (NaN without one).
+    Seen(f32, f32),
     /// In view but hidden by a nearer surface.
     Occluded,
     /// Outside the image, behind the camera, or no finite reading.
     Outside,
 }
 
-#[inline(always)]
-fn sample(target: &Target, data: &[f32], p: Option<[f32; 3]>, tol_abs: f32, tol_rel: f32) -> Sample {
-    let cam = &target.camera;
-    let Some(p) = p.filter(|p| cam.contains(p[0], p[1])) else {
-        return Sample::Outside;
-    };
-    if !target.zbuf.is_visible(p[0], p[1], p[2], tol_abs + tol_rel * p[2]) {
-        return Sample::Occluded;
-    }
-    let x = bilinear(data, cam.width, cam.height, p[0], p[1]);
-    if x.is_finite() {
-        Sample::Seen(x)
-    } else {
-        Sample::Outside
+impl Band<'_> {
+    /// Samples at the stored projection `[u, v, z]` after the visibility test: hidden when a
+    /// point nearer by more than `tol.0 + tol.1 * z` metres was splatted into any of the four
+    /// pixels read.
+    #[inline(always)]
+    fn sample(&self, p: [f32; 3], tol: (f32, f32)) -> Sample {
+        let Some(fp) = Footprint::at(self.cam.width, self.cam.height, p[0], p[1]) else {
+            return Sample::Outside;
+        };
+        if !(p[2] <= fp.min(self.zbuf) + (tol.0 + tol.1 * p[2])) {
+            return Sample::Occluded;
+        }
+        let x = fp.sample(self.data);
+        if !x.is_finite() {
+            return Sample::Outside;
+        }
+        Sample::Seen(x, self.score.map_or(f32::NAN, |s| fp.sample(s)))
     }
 }

@@ -40,6 +40,41 @@ pub fn normal_at(
     let up = (v >= step).then(|| near(u, v - step)).flatten();
     let dx = diff(right, left)?;
     let dy = diff(down, up)?;
+    facing_unit_normal(p, dx, dy)
+}
+
+/// [`normal_at`] with a fast path for the common case, a pixel at least `step` pixels inside
+/// the image whose four neighbours all lie on its surface (plain central differences); the
+/// result is bit for bit that of [`normal_at`].
+#[inline(always)]
+pub fn normal_at_fast(
+    position: &[[f32; 3]],
+    width: usize,
+    height: usize,
+    u: usize,
+    v: usize,
+    step: usize,
+    max_jump_rel: f32,
+) -> Option<[f32; 3]> {
+    if u >= step && u + step < width && v >= step && v + step < height {
+        let i = v * width + u;
+        let p = position[i];
+        let max_jump = max_jump_rel * p[2];
+        let (right, left, down, up) = (position[i + step], position[i - step], position[i + step * width], position[i - step * width]);
+        // False for a NaN depth on either side, so such pixels take the general path.
+        let on = |q: [f32; 3]| (q[2] - p[2]).abs() <= max_jump;
+        if on(right) & on(left) & on(down) & on(up) {
+            let dx = [right[0] - left[0], right[1] - left[1], right[2] - left[2]];
+            let dy = [down[0] - up[0], down[1] - up[1], down[2] - up[2]];
+            return facing_unit_normal(p, dx, dy);
+        }
+    }
+    normal_at(position, width, height, u, v, step, max_jump_rel)
+}
+
+/// The unit normal `dx x dy` at point `p`, turned to face the camera; `None` if degenerate.
+#[inline(always)]
+fn facing_unit_normal(p: [f32; 3], dx: [f32; 3], dy: [f32; 3]) -> Option<[f32; 3]> {
     let mut n = [dx[1] * dy[2] - dx[2] * dy[1], dx[2] * dy[0] - dx[0] * dy[2], dx[0] * dy[1] - dx[1] * dy[0]];
     let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
     if !(len > 0.0) {
@@ -70,6 +105,18 @@ mod tests {
             }
         }
         let n = normal_at(&pos, w, h, 4, 4, 2, 0.05).expect("normal");
+        // The fast path gives the general path's result bit for bit, inside, at the border
+        // and next to a hole.
+        let mut holed = pos.clone();
+        holed[3 * w + 6] = [f32::NAN; 3];
+        for p in [&pos, &holed] {
+            for v in 0..h {
+                for u in 0..w {
+                    let (a, b) = (normal_at_fast(p, w, h, u, v, 2, 0.05), normal_at(p, w, h, u, v, 2, 0.05));
+                    assert_eq!(a.map(|n| n.map(f32::to_bits)), b.map(|n| n.map(f32::to_bits)), "({u}, {v})");
+                }
+            }
+        }
         let want = [0.5f32, 0.0, -1.0];
         let l = (want[0] * want[0] + want[2] * want[2]).sqrt();
         for k in 0..3 {

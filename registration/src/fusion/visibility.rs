@@ -70,6 +70,11 @@ impl ZBuffer {
         z <= zmin + tol
     }
 
+    /// The merged nearest depths, row-major (infinity where none), after [`Self::merge`].
+    pub fn depths(&self) -> &[f32] {
+        &self.bands[0]
+    }
+
     /// The nearest depth recorded at a pixel (infinity if none), after [`Self::merge`].
     pub fn nearest(&self, iu: usize, iv: usize) -> f32 {
         self.bands[0][iv * self.width + iu]
@@ -77,18 +82,23 @@ impl ZBuffer {
 }
 
 /// Pass 1: records a point at sub-pixel (u, v) with depth `z` > 0 in its nearest pixel of one
-/// band's buffer (`width` pixels wide; an empty buffer ignores every point).
-#[inline]
+/// band's buffer (`width` pixels wide, `band.len() / width` rows; an empty buffer ignores every
+/// point). NaN positions are ignored.
+#[inline(always)]
 pub fn splat(band: &mut [f32], width: usize, u: f32, v: f32, z: f32) {
-    if !(u > -0.5 && v > -0.5) || width == 0 {
+    if width == 0 {
         return;
     }
-    let (iu, iv) = ((u + 0.5) as usize, (v + 0.5) as usize);
-    if iu < width {
-        if let Some(d) = band.get_mut(iv * width + iu) {
-            if z < *d {
-                *d = z;
-            }
+    let height = band.len() / width;
+    if !(u > -0.5 && v > -0.5 && u < width as f32 && v < height as f32) {
+        return;
+    }
+    // In range (checked above): rounding to the nearest pixel by truncating u + 0.5 >= 0.
+    let (iu, iv) = ((u + 0.5) as i32 as usize, (v + 0.5) as i32 as usize);
+    if iu < width && iv < height {
+        let d = &mut band[iv * width + iu];
+        if z < *d {
+            *d = z;
         }
     }
 }
