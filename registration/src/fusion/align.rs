@@ -158,11 +158,13 @@ impl Footprint {
         top + self.b * (bottom - top)
     }
 
-    /// The smallest of the four pixels of `data`.
+    /// The smallest of the four pixels of `data`, which holds no NaN (a z-buffer: plain
+    /// comparisons, without `f32::min`'s NaN handling).
     #[inline(always)]
     pub fn min(&self, data: &[f32]) -> f32 {
         let [i00, i01, i10, i11] = self.idx;
-        data[i00].min(data[i01]).min(data[i10]).min(data[i11])
+        let min = |a: f32, b: f32| if b < a { b } else { a };
+        min(min(data[i00], data[i01]), min(data[i10], data[i11]))
     }
 }
 

@@ -15,7 +15,7 @@ use super::config::FusionConfig;
 use super::error::{FusionError, Result};
 use super::highlight::{ThresholdPicker, Thresholds};
 use super::motion::MotionCompensation;
-use super::normals::normal_at_fast;
+use super::normals::normals_row;
 use super::uv_preprocess::UvPreprocessor;
 use super::visibility::{splat, ZBuffer};
 use crate::cloud::{flags, FusedCloud};
@@ -316,53 +316,51 @@ impl Fuser {
             .map(|(t, (nrm, temp, uvr, uvs_out, fl))| {
                 let mut c = Counts::default();
                 let first = t * rows;
-                for k in 0..fl.len() {
-                    let i = first + k;
-                    let mut f = fl[k];
-                    nrm[k] = [f32::NAN; 3];
-                    temp[k] = f32::NAN;
-                    uvr[k] = f32::NAN;
-                    uvs_out[k] = f32::NAN;
-                    if f & flags::VALID_DEPTH == 0 {
-                        continue;
-                    }
-                    c.with_depth += 1;
-                    if let Some(n) = normal_at_fast(position, w, h, i % w, i / w, step, jump) {
-                        nrm[k] = n;
-                        f |= flags::HAS_NORMAL;
-                    }
+                let rows = (nrm.chunks_exact_mut(w), temp.chunks_exact_mut(w), uvr.chunks_exact_mut(w), uvs_out.chunks_exact_mut(w), fl.chunks_exact_mut(w));
+                for (k, ((((nrm, temp), uvr), uvs_out), fl)) in rows.0.zip(rows.1).zip(rows.2).zip(rows.3).zip(rows.4).enumerate() {
+                    let v = first / w + k;
+                    let range = v * w..(v + 1) * w;
+                    c.with_depth += fl.iter().filter(|&&f| f & flags::VALID_DEPTH != 0).count();
+                    normals_row(position, w, h, v, step, jump, nrm, fl);
+                    temp.fill(f32::NAN);
+                    uvr.fill(f32::NAN);
+                    uvs_out.fill(f32::NAN);
+                    // Pixels without valid depth have a NaN projection: never in view.
                     if let Some(band) = th.as_ref() {
-                        match band.sample(proj_th[i], tol) {
-                            Sample::Seen(x, _) => {
-                                temp[k] = x;
-                                f |= flags::SEEN_THERMAL;
-                                c.seen_thermal += 1;
-                                if x > thr_t {
-                                    f |= flags::HOT;
-                                    c.hot += 1;
+                        for ((&q, t), f) in proj_th[range.clone()].iter().zip(temp.iter_mut()).zip(fl.iter_mut()) {
+                            match band.sample(q, tol) {
+                                Sample::Seen(x, _) => {
+                                    *t = x;
+                                    *f |= flags::SEEN_THERMAL;
+                                    c.seen_thermal += 1;
+                                    if x > thr_t {
+                                        *f |= flags::HOT;
+                                        c.hot += 1;
+                                    }
                                 }
+                                Sample::Occluded => c.occluded_thermal += 1,
+                                Sample::Outside => {}
                             }
-                            Sample::Occluded => c.occluded_thermal += 1,
-                            Sample::Outside => {}
                         }
                     }
                     if let Some(band) = uvb.as_ref() {
-                        match band.sample(proj_uv[i], tol) {
-                            Sample::Seen(x, s) => {
-                                uvr[k] = x;
-                                uvs_out[k] = s;
-                                f |= flags::SEEN_UV;
-                                c.seen_uv += 1;
-                                if s > thr_u {
-                                    f |= flags::UV_HIGHLIGHT;
-                                    c.uv_highlight += 1;
+                        for (((&q, x_out), s_out), f) in proj_uv[range].iter().zip(uvr.iter_mut()).zip(uvs_out.iter_mut()).zip(fl.iter_mut()) {
+                            match band.sample(q, tol) {
+                                Sample::Seen(x, s) => {
+                                    *x_out = x;
+                                    *s_out = s;
+                                    *f |= flags::SEEN_UV;
+                                    c.seen_uv += 1;
+                                    if s > thr_u {
+                                        *f |= flags::UV_HIGHLIGHT;
+                                        c.uv_highlight += 1;
+                                    }
                                 }
+                                Sample::Occluded => c.occluded_uv += 1,
+                                Sample::Outside => {}
                             }
-                            Sample::Occluded => c.occluded_uv += 1,
-                            Sample::Outside => {}
                         }
                     }
-                    fl[k] = f;
                 }
                 c
             })

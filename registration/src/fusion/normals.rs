@@ -1,6 +1,8 @@
 //! Surface normals from the organised cloud of the depth image: the cross product of central
 //! differences along the image rows and columns, skipping neighbours across depth edges.
 
+use crate::cloud::flags;
+
 /// The unit normal at pixel (u, v) of an organised `width` x `height` cloud (RGB frame, metres),
 /// facing the camera; `None` without enough valid neighbours on the same surface.
 /// `step` is the pixel offset of the differences, `max_jump_rel` the largest depth change
@@ -41,6 +43,53 @@ pub fn normal_at(
     let dx = diff(right, left)?;
     let dy = diff(down, up)?;
     facing_unit_normal(p, dx, dy)
+}
+
+/// The normals of row `v` of an organised `width` x `height` cloud into `out` (NaN where
+/// [`normal_at`] gives none), adding [`flags::HAS_NORMAL`] to `flags` where there is one;
+/// bit for bit [`normal_at`], with [`normal_at_fast`]'s shortcut inlined over the interior.
+pub fn normals_row(
+    position: &[[f32; 3]],
+    width: usize,
+    height: usize,
+    v: usize,
+    step: usize,
+    max_jump_rel: f32,
+    out: &mut [[f32; 3]],
+    flags: &mut [u8],
+) {
+    let (w, s) = (width, step);
+    let mut put = |u: usize, n: Option<[f32; 3]>, out: &mut [[f32; 3]]| {
+        out[u] = n.unwrap_or([f32::NAN; 3]);
+        if n.is_some() {
+            flags[u] |= flags::HAS_NORMAL;
+        }
+    };
+    if !(v >= s && v + s < height && w > 2 * s) {
+        for u in 0..w {
+            put(u, normal_at(position, w, height, u, v, s, max_jump_rel), out);
+        }
+        return;
+    }
+    for u in (0..s).chain(w - s..w) {
+        put(u, normal_at(position, w, height, u, v, s, max_jump_rel), out);
+    }
+    let row = &position[v * w..(v + 1) * w];
+    let (up, down) = (&position[(v - s) * w..(v - s + 1) * w], &position[(v + s) * w..(v + s + 1) * w]);
+    let inner = row[s..w - s].iter().zip(row[..w - 2 * s].iter().zip(&row[2 * s..])).zip(up[s..w - s].iter().zip(&down[s..w - s]));
+    for (k, ((&p, (&left, &right)), (&up, &down))) in inner.enumerate() {
+        let max_jump = max_jump_rel * p[2];
+        // False for a NaN depth on either side, so such pixels take the general path.
+        let on = |q: [f32; 3]| (q[2] - p[2]).abs() <= max_jump;
+        let n = if on(right) & on(left) & on(down) & on(up) {
+            let dx = [right[0] - left[0], right[1] - left[1], right[2] - left[2]];
+            let dy = [down[0] - up[0], down[1] - up[1], down[2] - up[2]];
+            facing_unit_normal(p, dx, dy)
+        } else {
+            normal_at(position, w, height, s + k, v, s, max_jump_rel)
+        };
+        put(s + k, n, out);
+    }
 }
 
 /// [`normal_at`] with a fast path for the common case, a pixel at least `step` pixels inside
@@ -114,6 +163,13 @@ mod tests {
                 for u in 0..w {
                     let (a, b) = (normal_at_fast(p, w, h, u, v, 2, 0.05), normal_at(p, w, h, u, v, 2, 0.05));
                     assert_eq!(a.map(|n| n.map(f32::to_bits)), b.map(|n| n.map(f32::to_bits)), "({u}, {v})");
+                }
+                let (mut row, mut fl) = (vec![[0.0f32; 3]; w], vec![0u8; w]);
+                normals_row(p, w, h, v, 2, 0.05, &mut row, &mut fl);
+                for u in 0..w {
+                    let want = normal_at(p, w, h, u, v, 2, 0.05);
+                    assert_eq!(want.is_some(), fl[u] & flags::HAS_NORMAL != 0);
+                    assert_eq!(row[u].map(f32::to_bits), want.unwrap_or([f32::NAN; 3]).map(f32::to_bits), "row ({u}, {v})");
                 }
             }
         }
