@@ -15,7 +15,7 @@ use super::config::FusionConfig;
 use super::error::{FusionError, Result};
 use super::highlight::{ThresholdPicker, Thresholds};
 use super::motion::MotionCompensation;
-use super::normals::normals_row;
+use super::normals::{normals_row, RowsAround};
 use super::uv_preprocess::UvPreprocessor;
 use super::visibility::{splat, ZBuffer};
 use crate::cloud::{flags, FusedCloud};
@@ -130,15 +130,20 @@ pub struct Fuser {
     height: usize,
     /// Horizontal bands of the RGB image pass 1 runs in parallel (one z-buffer each).
     bands: usize,
-    lut: UndistortLut,
+    /// The RGB undistortion LUT as two planes: x/z and y/z of each pixel's ray.
+    ray_x: Vec<f32>,
+    ray_y: Vec<f32>,
+    /// Pass 1's depth of each RGB pixel, metres (NaN without valid depth), read by the normals.
+    depth_m: Vec<f32>,
     thermal: Option<Target>,
     uv: Option<Target>,
     uv_pre: Option<UvPreprocessor>,
     picker: ThresholdPicker,
-    /// Pass 1's projection of each RGB pixel into the thermal / UV camera ([u, v, z]; NaN when
-    /// not projected), read by pass 2 instead of projecting again.
-    proj_th: Vec<[f32; 3]>,
-    proj_uv: Vec<[f32; 3]>,
+    /// Pass 1's projection of each RGB pixel into the thermal / UV camera, read by pass 2
+    /// instead of projecting again: per RGB row, the planes u, v (pixels) and z (metres) of
+    /// that row, `3 * width` values (NaN when not projected).
+    proj_th: Vec<f32>,
+    proj_uv: Vec<f32>,
     /// Zero-size z-buffers standing in for a camera that is absent from a frame.
     idle_th: ZBuffer,
     idle_uv: ZBuffer,
@@ -157,18 +162,21 @@ impl Fuser {
             .map(|c| c.camera.width as usize * c.camera.height as usize)
             .max()
             .unwrap_or(0);
+        let lut: UndistortLut = rig.rgb.camera.undistort_lut();
         Ok(Fuser {
             config: config.clone(),
             width,
             height,
             bands,
-            lut: rig.rgb.camera.undistort_lut(),
+            ray_x: lut.normalized.iter().map(|r| r[0]).collect(),
+            ray_y: lut.normalized.iter().map(|r| r[1]).collect(),
+            depth_m: vec![f32::NAN; width * height],
             thermal: rig.thermal.as_ref().map(|c| Target::new(c, bands)),
             uv: rig.uv.as_ref().map(|c| Target::new(c, bands)),
             uv_pre,
             picker: ThresholdPicker::new(max_target),
-            proj_th: vec![[f32::NAN; 3]; width * height],
-            proj_uv: vec![[f32::NAN; 3]; width * height],
+            proj_th: vec![f32::NAN; 3 * width * height],
+            proj_uv: vec![f32::NAN; 3 * width * height],
             idle_th: ZBuffer::new(0, 0, bands),
             idle_uv: ZBuffer::new(0, 0, bands),
         })
@@ -228,12 +236,12 @@ impl Fuser {
         let (wth, wuv) = (zb_th.width(), zb_uv.width());
         let (bands_th, bands_uv) = (zb_th.bands_mut(), zb_uv.bands_mut());
         let uv_pre = self.uv_pre.as_mut().filter(|_| use_uv);
-        let lut = &self.lut;
+        let (ray_x, ray_y) = (&self.ray_x, &self.ray_y);
         let depth = &input.rgbd.depth.image.data;
         let colour = &input.rgbd.color.image.data;
         let (zmin, zmax) = (cfg.min_depth_m, cfg.max_depth_m);
         let band_px = h.div_ceil(self.bands) * w;
-        let (proj_th, proj_uv) = (&mut self.proj_th, &mut self.proj_uv);
+        let (proj_th, proj_uv, depth_m) = (&mut self.proj_th, &mut self.proj_uv, &mut self.depth_m);
         rayon::join(
             || {
                 if let (Some(pre), Some(u)) = (uv_pre, uv_in) {
@@ -245,30 +253,37 @@ impl Fuser {
                     cloud.position.par_chunks_mut(band_px),
                     cloud.rgb.par_chunks_mut(band_px),
                     cloud.flags.par_chunks_mut(band_px),
+                    depth_m.par_chunks_mut(band_px),
                     bands_th.par_iter_mut(),
                     bands_uv.par_iter_mut(),
-                    proj_th.par_chunks_mut(band_px),
-                    proj_uv.par_chunks_mut(band_px),
+                    proj_th.par_chunks_mut(3 * band_px),
+                    proj_uv.par_chunks_mut(3 * band_px),
                 )
                     .into_par_iter()
                     .enumerate()
-                    .for_each(|(b, (pos, rgb, fl, zth, zuv, pth, puv))| {
+                    .for_each(|(b, (pos, rgb, fl, zv, zth, zuv, pth, puv))| {
                         let first = b * band_px;
                         let n = pos.len();
                         rgb.copy_from_slice(&colour[first..first + n]);
                         // Eq. 1: unproject each valid depth pixel (NaN otherwise).
-                        let rays = &lut.normalized[first..first + n];
-                        for (((p, f), &z), &[x, y]) in pos.iter_mut().zip(fl.iter_mut()).zip(&depth[first..first + n]).zip(rays) {
+                        let (rx, ry) = (&ray_x[first..first + n], &ray_y[first..first + n]);
+                        let pixels = pos.iter_mut().zip(fl.iter_mut()).zip(zv.iter_mut()).zip(&depth[first..first + n]).zip(rx.iter().zip(ry));
+                        for ((((p, f), zo), &z), (&x, &y)) in pixels {
                             let ok = DepthFrame::is_valid(z) && z >= zmin && z <= zmax;
-                            *p = if ok { [x * z, y * z, z] } else { [f32::NAN; 3] };
+                            let z = if ok { z } else { f32::NAN };
+                            *zo = z;
+                            *p = [x * z, y * z, z];
                             *f = if ok { flags::VALID_DEPTH } else { 0 };
                         }
-                        // Eqs. 2-3 and the splat, per camera.
-                        if let Some(cam) = th_cam.as_ref() {
-                            project_and_splat(cam, pos, pth, zth, wth);
-                        }
-                        if let Some(cam) = uv_cam.as_ref() {
-                            project_and_splat(cam, pos, puv, zuv, wuv);
+                        // Eqs. 2-3 and the splat, per camera and row.
+                        let rows = zv.chunks_exact(w).zip(rx.chunks_exact(w).zip(ry.chunks_exact(w)));
+                        for (r, (z, (rx, ry))) in rows.enumerate() {
+                            if let Some(cam) = th_cam.as_ref() {
+                                project_and_splat(cam, z, rx, ry, &mut pth[3 * w * r..3 * w * (r + 1)], zth, wth);
+                            }
+                            if let Some(cam) = uv_cam.as_ref() {
+                                project_and_splat(cam, z, rx, ry, &mut puv[3 * w * r..3 * w * (r + 1)], zuv, wuv);
+                            }
                         }
                     });
             },
@@ -303,6 +318,7 @@ impl Fuser {
         let thr_u = thresholds.uv.unwrap_or(f32::INFINITY);
         let position = &cloud.position;
         let (proj_th, proj_uv) = (&self.proj_th, &self.proj_uv);
+        let (depth_m, ray_x, ray_y) = (&self.depth_m, &self.ray_x, &self.ray_y);
         let rows = PASS_B_ROWS * w;
         let counts = (
             cloud.normal.par_chunks_mut(rows),
@@ -319,16 +335,19 @@ impl Fuser {
                 let rows = (nrm.chunks_exact_mut(w), temp.chunks_exact_mut(w), uvr.chunks_exact_mut(w), uvs_out.chunks_exact_mut(w), fl.chunks_exact_mut(w));
                 for (k, ((((nrm, temp), uvr), uvs_out), fl)) in rows.0.zip(rows.1).zip(rows.2).zip(rows.3).zip(rows.4).enumerate() {
                     let v = first / w + k;
-                    let range = v * w..(v + 1) * w;
+                    let range = 3 * w * v..3 * w * (v + 1);
                     c.with_depth += fl.iter().filter(|&&f| f & flags::VALID_DEPTH != 0).count();
-                    normals_row(position, w, h, v, step, jump, nrm, fl);
+                    let rows = RowsAround { depth_m, ray_x, ray_y, position, width: w, height: h };
+                    normals_row(&rows, v, step, jump, nrm, fl);
                     temp.fill(f32::NAN);
                     uvr.fill(f32::NAN);
                     uvs_out.fill(f32::NAN);
                     // Pixels without valid depth have a NaN projection: never in view.
                     if let Some(band) = th.as_ref() {
-                        for ((&q, t), f) in proj_th[range.clone()].iter().zip(temp.iter_mut()).zip(fl.iter_mut()) {
-                            match band.sample(q, tol) {
+                        let (qu, rest) = proj_th[range.clone()].split_at(w);
+                        let (qv, qz) = rest.split_at(w);
+                        for ((((&qu, &qv), &qz), t), f) in qu.iter().zip(qv).zip(qz).zip(temp.iter_mut()).zip(fl.iter_mut()) {
+                            match band.sample([qu, qv, qz], tol) {
                                 Sample::Seen(x, _) => {
                                     *t = x;
                                     *f |= flags::SEEN_THERMAL;
@@ -344,8 +363,11 @@ impl Fuser {
                         }
                     }
                     if let Some(band) = uvb.as_ref() {
-                        for (((&q, x_out), s_out), f) in proj_uv[range].iter().zip(uvr.iter_mut()).zip(uvs_out.iter_mut()).zip(fl.iter_mut()) {
-                            match band.sample(q, tol) {
+                        let (qu, rest) = proj_uv[range].split_at(w);
+                        let (qv, qz) = rest.split_at(w);
+                        let points = qu.iter().zip(qv).zip(qz).zip(uvr.iter_mut()).zip(uvs_out.iter_mut()).zip(fl.iter_mut());
+                        for (((((&qu, &qv), &qz), x_out), s_out), f) in points {
+                            match band.sample([qu, qv, qz], tol) {
                                 Sample::Seen(x, s) => {
                                     *x_out = x;
                                     *s_out = s;
@@ -437,15 +459,20 @@ impl Fuser {
     }
 }
 
-/// Eqs. 2-3 for a band of points: projects each (NaN or not) into a target camera, storing
-/// `[u, v, z]` (NaN when not projected) for pass B, then splats the depths into the band's
-/// z-buffer (`width` pixels wide).
-fn project_and_splat(camera: &TargetCamera, position: &[[f32; 3]], proj: &mut [[f32; 3]], zbuf: &mut [f32], width: usize) {
-    for (q, &p) in proj.iter_mut().zip(position) {
-        *q = camera.project_or_nan(p);
+/// Eqs. 2-3 for one RGB row given as depth (metres, NaN without valid depth) and the rays of
+/// the undistortion LUT: projects each point into a target camera, storing the planes u, v, z
+/// in `proj` (`3 * width` values; NaN when not projected) for pass B, then splats the depths
+/// into the band's z-buffer (`zwidth` pixels wide).
+fn project_and_splat(camera: &TargetCamera, z: &[f32], ray_x: &[f32], ray_y: &[f32], proj: &mut [f32], zbuf: &mut [f32], zwidth: usize) {
+    let w = z.len();
+    let (pu, rest) = proj.split_at_mut(w);
+    let (pv, pz) = rest.split_at_mut(w);
+    let points = pu.iter_mut().zip(pv.iter_mut()).zip(pz.iter_mut()).zip(z.iter().zip(ray_x.iter().zip(ray_y)));
+    for (((pu, pv), pz), (&z, (&x, &y))) in points {
+        [*pu, *pv, *pz] = camera.project_or_nan([x * z, y * z, z]);
     }
-    for q in proj.iter() {
-        splat(zbuf, width, q[0], q[1], q[2]);
+    for ((&u, &v), &z) in pu.iter().zip(pv.iter()).zip(pz.iter()) {
+        splat(zbuf, zwidth, u, v, z);
     }
 }
 

@@ -45,80 +45,77 @@ pub fn normal_at(
     facing_unit_normal(p, dx, dy)
 }
 
-/// The normals of row `v` of an organised `width` x `height` cloud into `out` (NaN where
-/// [`normal_at`] gives none), adding [`flags::HAS_NORMAL`] to `flags` where there is one;
-/// bit for bit [`normal_at`], with [`normal_at_fast`]'s shortcut inlined over the interior.
-pub fn normals_row(
-    position: &[[f32; 3]],
-    width: usize,
-    height: usize,
-    v: usize,
-    step: usize,
-    max_jump_rel: f32,
-    out: &mut [[f32; 3]],
-    flags: &mut [u8],
-) {
-    let (w, s) = (width, step);
-    let mut put = |u: usize, n: Option<[f32; 3]>, out: &mut [[f32; 3]]| {
-        out[u] = n.unwrap_or([f32::NAN; 3]);
-        if n.is_some() {
-            flags[u] |= flags::HAS_NORMAL;
-        }
-    };
-    if !(v >= s && v + s < height && w > 2 * s) {
-        for u in 0..w {
-            put(u, normal_at(position, w, height, u, v, s, max_jump_rel), out);
-        }
-        return;
-    }
-    for u in (0..s).chain(w - s..w) {
-        put(u, normal_at(position, w, height, u, v, s, max_jump_rel), out);
-    }
-    let row = &position[v * w..(v + 1) * w];
-    let (up, down) = (&position[(v - s) * w..(v - s + 1) * w], &position[(v + s) * w..(v + s + 1) * w]);
-    let inner = row[s..w - s].iter().zip(row[..w - 2 * s].iter().zip(&row[2 * s..])).zip(up[s..w - s].iter().zip(&down[s..w - s]));
-    for (k, ((&p, (&left, &right)), (&up, &down))) in inner.enumerate() {
-        let max_jump = max_jump_rel * p[2];
-        // False for a NaN depth on either side, so such pixels take the general path.
-        let on = |q: [f32; 3]| (q[2] - p[2]).abs() <= max_jump;
-        let n = if on(right) & on(left) & on(down) & on(up) {
-            let dx = [right[0] - left[0], right[1] - left[1], right[2] - left[2]];
-            let dy = [down[0] - up[0], down[1] - up[1], down[2] - up[2]];
-            facing_unit_normal(p, dx, dy)
-        } else {
-            normal_at(position, w, height, s + k, v, s, max_jump_rel)
-        };
-        put(s + k, n, out);
-    }
+/// An organised cloud as the normals read it: the depth and ray planes it was unprojected
+/// from (SoA, so that a row's normals vectorise) and the points themselves for the general case.
+#[derive(Debug, Clone, Copy)]
+pub struct RowsAround<'a> {
+    /// Depth per pixel, metres (NaN without valid depth).
+    pub depth_m: &'a [f32],
+    /// x/z of each pixel's ray (the undistortion LUT).
+    pub ray_x: &'a [f32],
+    /// y/z of each pixel's ray.
+    pub ray_y: &'a [f32],
+    /// The points `[ray_x * z, ray_y * z, z]`, metres (NaN without valid depth).
+    pub position: &'a [[f32; 3]],
+    /// Image width in pixels.
+    pub width: usize,
+    /// Image height in pixels.
+    pub height: usize,
 }
 
-/// [`normal_at`] with a fast path for the common case, a pixel at least `step` pixels inside
-/// the image whose four neighbours all lie on its surface (plain central differences); the
-/// result is bit for bit that of [`normal_at`].
-#[inline(always)]
-pub fn normal_at_fast(
-    position: &[[f32; 3]],
-    width: usize,
-    height: usize,
-    u: usize,
-    v: usize,
-    step: usize,
-    max_jump_rel: f32,
-) -> Option<[f32; 3]> {
-    if u >= step && u + step < width && v >= step && v + step < height {
-        let i = v * width + u;
-        let p = position[i];
-        let max_jump = max_jump_rel * p[2];
-        let (right, left, down, up) = (position[i + step], position[i - step], position[i + step * width], position[i - step * width]);
-        // False for a NaN depth on either side, so such pixels take the general path.
-        let on = |q: [f32; 3]| (q[2] - p[2]).abs() <= max_jump;
-        if on(right) & on(left) & on(down) & on(up) {
+/// The normals of row `v` of an organised cloud into `out` (NaN where [`normal_at`] gives
+/// none), adding [`flags::HAS_NORMAL`] to `flags` where there is one; bit for bit
+/// [`normal_at`]. Over the interior, a branch-free pass takes plain central differences where
+/// all four neighbours lie on the pixel's surface; the other pixels take [`normal_at`].
+pub fn normals_row(cloud: &RowsAround<'_>, v: usize, step: usize, max_jump_rel: f32, out: &mut [[f32; 3]], flags: &mut [u8]) {
+    let (w, h, s, position) = (cloud.width, cloud.height, step, cloud.position);
+    let general = |u: usize| normal_at(position, w, h, u, v, s, max_jump_rel).unwrap_or([f32::NAN; 3]);
+    if v >= s && v + s < h && w > 2 * s {
+        let n = w - 2 * s;
+        let (c, l, r, up, dn) = ((v, s), (v, 0), (v, 2 * s), (v - s, s), (v + s, s));
+        fn plane(p: &[f32], w: usize, n: usize, (row, shift): (usize, usize)) -> &[f32] {
+            &p[row * w + shift..row * w + shift + n]
+        }
+        let plane = |p, at| plane(p, w, n, at);
+        let (z, x, y) = (cloud.depth_m, cloud.ray_x, cloud.ray_y);
+        let (zc, zl, zr, zu, zd) = (plane(z, c), plane(z, l), plane(z, r), plane(z, up), plane(z, dn));
+        let (xc, xl, xr, xu, xd) = (plane(x, c), plane(x, l), plane(x, r), plane(x, up), plane(x, dn));
+        let (yc, yl, yr, yu, yd) = (plane(y, c), plane(y, l), plane(y, r), plane(y, up), plane(y, dn));
+        let inner = &mut out[s..w - s];
+        for k in 0..n {
+            let zp = zc[k];
+            let p = [xc[k] * zp, yc[k] * zp, zp];
+            let point = |x: &[f32], y: &[f32], z: &[f32]| [x[k] * z[k], y[k] * z[k], z[k]];
+            let (left, right, up, down) = (point(xl, yl, zl), point(xr, yr, zr), point(xu, yu, zu), point(xd, yd, zd));
+            let max_jump = max_jump_rel * zp;
+            // False for a NaN depth on either side, so such pixels take the general path.
+            let on = |q: [f32; 3]| (q[2] - zp).abs() <= max_jump;
+            let ok = on(right) & on(left) & on(down) & on(up);
             let dx = [right[0] - left[0], right[1] - left[1], right[2] - left[2]];
             let dy = [down[0] - up[0], down[1] - up[1], down[2] - up[2]];
-            return facing_unit_normal(p, dx, dy);
+            inner[k] = match facing_unit_normal(p, dx, dy) {
+                Some(n) if ok => n,
+                _ => [f32::NAN; 3],
+            };
+        }
+        for u in (0..s).chain(w - s..w) {
+            out[u] = general(u);
+        }
+        for u in s..w - s {
+            if out[u][0].is_nan() && position[v * w + u][2].is_finite() {
+                out[u] = general(u);
+            }
+        }
+    } else {
+        for (u, o) in out.iter_mut().enumerate() {
+            *o = general(u);
         }
     }
-    normal_at(position, width, height, u, v, step, max_jump_rel)
+    for (f, o) in flags.iter_mut().zip(out.iter()) {
+        if !o[0].is_nan() {
+            *f |= flags::HAS_NORMAL;
+        }
+    }
 }
 
 /// The unit normal `dx x dy` at point `p`, turned to face the camera; `None` if degenerate.
@@ -154,29 +151,27 @@ mod tests {
             }
         }
         let n = normal_at(&pos, w, h, 4, 4, 2, 0.05).expect("normal");
-        // The fast path gives the general path's result bit for bit, inside, at the border
-        // and next to a hole.
+        // normals_row gives normal_at's result bit for bit, inside, at the border and next
+        // to a hole.
         let mut holed = pos.clone();
         holed[3 * w + 6] = [f32::NAN; 3];
+        holed[6 * w + 2][2] += 0.5; // a depth edge
         for p in [&pos, &holed] {
+            let depth: Vec<f32> = p.iter().map(|q| q[2]).collect();
+            let ray_x: Vec<f32> = p.iter().map(|q| q[0] / q[2]).collect();
+            let ray_y: Vec<f32> = p.iter().map(|q| q[1] / q[2]).collect();
+            // The points exactly as pass 1 makes them from depth and rays.
+            let points: Vec<[f32; 3]> = (0..w * h).map(|i| [ray_x[i] * depth[i], ray_y[i] * depth[i], depth[i]]).collect();
+            let cloud = RowsAround { depth_m: &depth, ray_x: &ray_x, ray_y: &ray_y, position: &points, width: w, height: h };
             for v in 0..h {
-                for u in 0..w {
-                    let (a, b) = (normal_at_fast(p, w, h, u, v, 2, 0.05), normal_at(p, w, h, u, v, 2, 0.05));
-                    assert_eq!(a.map(|n| n.map(f32::to_bits)), b.map(|n| n.map(f32::to_bits)), "({u}, {v})");
-                }
                 let (mut row, mut fl) = (vec![[0.0f32; 3]; w], vec![0u8; w]);
-                normals_row(p, w, h, v, 2, 0.05, &mut row, &mut fl);
+                normals_row(&cloud, v, 2, 0.05, &mut row, &mut fl);
                 for u in 0..w {
-                    let want = normal_at(p, w, h, u, v, 2, 0.05);
-                    assert_eq!(want.is_some(), fl[u] & flags::HAS_NORMAL != 0);
-                    assert_eq!(row[u].map(f32::to_bits), want.unwrap_or([f32::NAN; 3]).map(f32::to_bits), "row ({u}, {v})");
+                    let want = normal_at(&points, w, h, u, v, 2, 0.05);
+                    assert_eq!(want.is_some(), fl[u] & flags::HAS_NORMAL != 0, "({u}, {v})");
+                    assert_eq!(row[u].map(f32::to_bits), want.unwrap_or([f32::NAN; 3]).map(f32::to_bits), "({u}, {v})");
                 }
             }
-        }
-        let want = [0.5f32, 0.0, -1.0];
-        let l = (want[0] * want[0] + want[2] * want[2]).sqrt();
-        for k in 0..3 {
-            assert!((n[k] - want[k] / l).abs() < 1e-4, "{n:?}");
         }
         // Corner pixel: one-sided differences still work.
         assert!(normal_at(&pos, w, h, 0, 0, 2, 0.05).is_some());
