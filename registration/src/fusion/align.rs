@@ -26,6 +26,38 @@ pub struct TargetCamera {
     /// Rotation rows and translation of cam_from_rgb (metres).
     r: [[f32; 3]; 3],
     t: [f32; 3],
+    /// Width and height as f32, and the outermost pixel centres (width - 1, height - 1).
+    wf: f32,
+    hf: f32,
+    umax: f32,
+    vmax: f32,
+}
+
+/// Footprint code of a point a camera cannot sample (see [`TargetCamera::project_row`]).
+pub const NOT_IN_VIEW: u32 = u32::MAX;
+/// Footprint code bit: the point lies on the last column (no right neighbour).
+const RIGHT_EDGE: u32 = 1 << 31;
+/// Footprint code bit: the point lies on the last row (no lower neighbour).
+const BOTTOM_EDGE: u32 = 1 << 30;
+/// Largest target image (pixels) whose indices fit a footprint code.
+pub const MAX_TARGET_PIXELS: usize = 1 << 30;
+
+/// One RGB row projected into a target camera by [`TargetCamera::project_row`]: per point the
+/// footprint code (top-left pixel index with edge bits, [`NOT_IN_VIEW`] if not sampleable),
+/// the nearest-pixel index for the z-buffer splat ([`NOT_IN_VIEW`] if outside), the bilinear
+/// weights a, b and the depth z along the camera's axis (metres).
+#[derive(Debug)]
+pub struct ProjectedRow<'a> {
+    /// Footprint codes.
+    pub code: &'a mut [u32],
+    /// Nearest-pixel indices.
+    pub splat: &'a mut [u32],
+    /// Weight of the right column.
+    pub a: &'a mut [f32],
+    /// Weight of the lower row.
+    pub b: &'a mut [f32],
+    /// Depth along the camera's optical axis, metres (NaN when not projected).
+    pub z: &'a mut [f32],
 }
 
 impl TargetCamera {
@@ -49,6 +81,10 @@ impl TargetCamera {
             r2_max: r2_max as f32,
             r: [[0.0; 3]; 3],
             t: [0.0; 3],
+            wf: camera.width as f32,
+            hf: camera.height as f32,
+            umax: camera.width.saturating_sub(1) as f32,
+            vmax: camera.height.saturating_sub(1) as f32,
         };
         c.set_pose(cam_from_rgb);
         c
@@ -112,6 +148,36 @@ impl TargetCamera {
         }
     }
 
+    /// Eqs. 1-3 for one row of RGB pixels given by depth (metres, NaN without valid depth) and
+    /// the rays of the undistortion LUT (x/z, y/z): projects every point and precomputes what
+    /// the z-buffer splat and the bilinear sampling need, without branches, so that the
+    /// compiler vectorises the row. Same arithmetic as [`Self::project_or_nan`] and
+    /// [`Footprint::at`]; the target image must have fewer than [`MAX_TARGET_PIXELS`] pixels.
+    pub fn project_row(&self, depth_m: &[f32], ray_x: &[f32], ray_y: &[f32], out: ProjectedRow<'_>) {
+        let (w, h) = (self.width as u32, self.height as u32);
+        let n = depth_m.len().min(ray_x.len()).min(ray_y.len()).min(out.code.len()).min(out.splat.len());
+        let n = n.min(out.a.len()).min(out.b.len()).min(out.z.len());
+        let (rx, ry, zs) = (&ray_x[..n], &ray_y[..n], &depth_m[..n]);
+        let (code, splat, a, b, z) = (&mut out.code[..n], &mut out.splat[..n], &mut out.a[..n], &mut out.b[..n], &mut out.z[..n]);
+        for k in 0..n {
+            let d = zs[k];
+            let [u, v, zc] = self.project_or_nan([rx[k] * d, ry[k] * d, d]);
+            // Bilinear footprint (inside the outermost pixel centres; NaN fails every test).
+            let inside = (u >= 0.0) & (v >= 0.0) & (u <= self.umax) & (v <= self.vmax);
+            let (u0, v0) = (u as i32 as u32, v as i32 as u32);
+            // Wrapping arithmetic: the values are only used when `inside` (then in range).
+            let edges = if u0 >= w.saturating_sub(1) { RIGHT_EDGE } else { 0 } | if v0 >= h.saturating_sub(1) { BOTTOM_EDGE } else { 0 };
+            code[k] = if inside { v0.wrapping_mul(w).wrapping_add(u0) | edges } else { NOT_IN_VIEW };
+            a[k] = u - u0 as i32 as f32;
+            b[k] = v - v0 as i32 as f32;
+            z[k] = zc;
+            // Nearest pixel for the splat.
+            let near = (u > -0.5) & (v > -0.5) & (u < self.wf) & (v < self.hf);
+            let (iu, iv) = ((u + 0.5) as i32 as u32, (v + 0.5) as i32 as u32);
+            splat[k] = if near & (iu < w) & (iv < h) { iv.wrapping_mul(w).wrapping_add(iu) } else { NOT_IN_VIEW };
+        }
+    }
+
     /// Whether a sub-pixel position can be sampled bilinearly (inside the outermost pixel centres).
     #[inline]
     pub fn contains(&self, u: f32, v: f32) -> bool {
@@ -146,6 +212,19 @@ impl Footprint {
         let (u1, v1) = ((u0 + 1).min(width - 1), (v0 + 1).min(height - 1));
         let (r0, r1) = (v0 * width, v1 * width);
         Some(Footprint { idx: [r0 + u0, r0 + u1, r1 + u0, r1 + u1], a: u - u0 as f32, b: v - v0 as f32 })
+    }
+
+    /// The footprint of a code made by [`TargetCamera::project_row`] for a `width`-wide image
+    /// with weights `a`, `b`; `None` for [`NOT_IN_VIEW`].
+    #[inline(always)]
+    pub fn from_code(code: u32, width: usize, a: f32, b: f32) -> Option<Footprint> {
+        if code == NOT_IN_VIEW {
+            return None;
+        }
+        let i00 = (code & !(RIGHT_EDGE | BOTTOM_EDGE)) as usize;
+        let i01 = i00 + (code & RIGHT_EDGE == 0) as usize;
+        let dv = if code & BOTTOM_EDGE == 0 { width } else { 0 };
+        Some(Footprint { idx: [i00, i01, i00 + dv, i01 + dv], a, b })
     }
 
     /// Bilinear sample of `data` (the image the footprint was made for); NaN when any of the
@@ -220,6 +299,30 @@ mod tests {
                 assert_eq!(fp.sample(&data).to_bits(), bilinear(&data, t.width, t.height, q[0], q[1]).to_bits());
             }
         }
+        // project_row gives the same projection, footprint and splat pixel as the per-point code.
+        let (rays_x, rays_y): (Vec<f32>, Vec<f32>) = (0..400).map(|k| (-0.9 + 0.0045 * k as f32, 0.7 - 0.0035 * k as f32)).unzip();
+        let depth: Vec<f32> = (0..400).map(|k| if k % 37 == 0 { f32::NAN } else { 0.3 + 0.01 * k as f32 }).collect();
+        let (mut code, mut splat, mut a, mut b, mut z) =
+            (vec![0u32; 400], vec![0u32; 400], vec![0.0f32; 400], vec![0.0f32; 400], vec![0.0f32; 400]);
+        t.project_row(&depth, &rays_x, &rays_y, ProjectedRow { code: &mut code, splat: &mut splat, a: &mut a, b: &mut b, z: &mut z });
+        let (mut sampled, mut splatted) = (0, 0);
+        for k in 0..400 {
+            let q = t.project_or_nan([rays_x[k] * depth[k], rays_y[k] * depth[k], depth[k]]);
+            assert_eq!(q[2].to_bits(), z[k].to_bits());
+            let want = Footprint::at(t.width, t.height, q[0], q[1]);
+            let got = Footprint::from_code(code[k], t.width, a[k], b[k]);
+            assert_eq!(
+                got.map(|f| (f.idx, f.a.to_bits(), f.b.to_bits())),
+                want.map(|f| (f.idx, f.a.to_bits(), f.b.to_bits())),
+                "{k}: {q:?}"
+            );
+            let near = q[0] > -0.5 && q[1] > -0.5 && ((q[0] + 0.5) as usize) < t.width && ((q[1] + 0.5) as usize) < t.height;
+            let want_splat = if near { ((q[1] + 0.5) as usize * t.width + (q[0] + 0.5) as usize) as u32 } else { NOT_IN_VIEW };
+            assert_eq!(splat[k], want_splat, "{k}: {q:?}");
+            sampled += want.is_some() as usize;
+            splatted += near as usize;
+        }
+        assert!(sampled > 100 && sampled < 390 && splatted >= sampled, "{sampled} sampled, {splatted} splatted");
         let fp = Footprint::at(5, 4, 4.0, 3.0).expect("corner centre");
         assert_eq!(fp.idx, [19, 19, 19, 19]);
         assert!(Footprint::at(5, 4, 4.01, 1.0).is_none() && Footprint::at(5, 4, -0.01, 1.0).is_none());

@@ -10,14 +10,14 @@ const PASS_B_ROWS: usize = 8;
 
 use sensors::{DepthFrame, RgbdFrame, Rig, SyncedFrame, ThermalFrame, UndistortLut, UvFrame};
 
-use super::align::{Footprint, TargetCamera};
+use super::align::{Footprint, ProjectedRow, TargetCamera, MAX_TARGET_PIXELS, NOT_IN_VIEW};
 use super::config::FusionConfig;
 use super::error::{FusionError, Result};
 use super::highlight::{ThresholdPicker, Thresholds};
 use super::motion::MotionCompensation;
 use super::normals::{normals_row, RowsAround};
 use super::uv_preprocess::UvPreprocessor;
-use super::visibility::{splat, ZBuffer};
+use super::visibility::ZBuffer;
 use crate::cloud::{flags, FusedCloud};
 
 /// The images of one frame to fuse: an RGB-D frame and the thermal / UV frames paired with it.
@@ -140,10 +140,14 @@ pub struct Fuser {
     uv_pre: Option<UvPreprocessor>,
     picker: ThresholdPicker,
     /// Pass 1's projection of each RGB pixel into the thermal / UV camera, read by pass 2
-    /// instead of projecting again: per RGB row, the planes u, v (pixels) and z (metres) of
-    /// that row, `3 * width` values (NaN when not projected).
+    /// instead of projecting again (see `align::ProjectedRow`): per RGB row, the planes a, b
+    /// and z (`3 * width` values) and the footprint codes (`width`).
     proj_th: Vec<f32>,
     proj_uv: Vec<f32>,
+    codes_th: Vec<u32>,
+    codes_uv: Vec<u32>,
+    /// Per band of pass 1: one row of splat indices (used right after they are computed).
+    splat_rows: Vec<u32>,
     /// Zero-size z-buffers standing in for a camera that is absent from a frame.
     idle_th: ZBuffer,
     idle_uv: ZBuffer,
@@ -162,6 +166,19 @@ impl Fuser {
             .map(|c| c.camera.width as usize * c.camera.height as usize)
             .max()
             .unwrap_or(0);
+        if let Some(big) = [rig.thermal.as_ref(), rig.uv.as_ref()]
+            .into_iter()
+            .flatten()
+            .find(|c| c.camera.width as usize * c.camera.height as usize >= MAX_TARGET_PIXELS)
+        {
+            return Err(FusionError::Config {
+                field: "rig".into(),
+                reason: format!(
+                    "a {}x{} thermal/UV camera is too large to fuse (at most 2^30 pixels)",
+                    big.camera.width, big.camera.height
+                ),
+            });
+        }
         let lut: UndistortLut = rig.rgb.camera.undistort_lut();
         Ok(Fuser {
             config: config.clone(),
@@ -177,6 +194,9 @@ impl Fuser {
             picker: ThresholdPicker::new(max_target),
             proj_th: vec![f32::NAN; 3 * width * height],
             proj_uv: vec![f32::NAN; 3 * width * height],
+            codes_th: vec![NOT_IN_VIEW; width * height],
+            codes_uv: vec![NOT_IN_VIEW; width * height],
+            splat_rows: vec![NOT_IN_VIEW; bands * width],
             idle_th: ZBuffer::new(0, 0, bands),
             idle_uv: ZBuffer::new(0, 0, bands),
         })
@@ -233,7 +253,6 @@ impl Fuser {
             }
             None => (None, &mut self.idle_uv),
         };
-        let (wth, wuv) = (zb_th.width(), zb_uv.width());
         let (bands_th, bands_uv) = (zb_th.bands_mut(), zb_uv.bands_mut());
         let uv_pre = self.uv_pre.as_mut().filter(|_| use_uv);
         let (ray_x, ray_y) = (&self.ray_x, &self.ray_y);
@@ -242,6 +261,7 @@ impl Fuser {
         let (zmin, zmax) = (cfg.min_depth_m, cfg.max_depth_m);
         let band_px = h.div_ceil(self.bands) * w;
         let (proj_th, proj_uv, depth_m) = (&mut self.proj_th, &mut self.proj_uv, &mut self.depth_m);
+        let (codes_th, codes_uv, splat_rows) = (&mut self.codes_th, &mut self.codes_uv, &mut self.splat_rows);
         rayon::join(
             || {
                 if let (Some(pre), Some(u)) = (uv_pre, uv_in) {
@@ -258,16 +278,20 @@ impl Fuser {
                     bands_uv.par_iter_mut(),
                     proj_th.par_chunks_mut(3 * band_px),
                     proj_uv.par_chunks_mut(3 * band_px),
+                    codes_th.par_chunks_mut(band_px),
+                    codes_uv.par_chunks_mut(band_px),
+                    splat_rows.par_chunks_mut(w.max(1)),
                 )
                     .into_par_iter()
                     .enumerate()
-                    .for_each(|(b, (pos, rgb, fl, zv, zth, zuv, pth, puv))| {
+                    .for_each(|(b, (pos, rgb, fl, zv, zth, zuv, pth, puv, cth, cuv, splat))| {
                         let first = b * band_px;
                         let n = pos.len();
                         rgb.copy_from_slice(&colour[first..first + n]);
                         // Eq. 1: unproject each valid depth pixel (NaN otherwise).
                         let (rx, ry) = (&ray_x[first..first + n], &ray_y[first..first + n]);
-                        let pixels = pos.iter_mut().zip(fl.iter_mut()).zip(zv.iter_mut()).zip(&depth[first..first + n]).zip(rx.iter().zip(ry));
+                        let pixels =
+                            pos.iter_mut().zip(fl.iter_mut()).zip(zv.iter_mut()).zip(&depth[first..first + n]).zip(rx.iter().zip(ry));
                         for ((((p, f), zo), &z), (&x, &y)) in pixels {
                             let ok = DepthFrame::is_valid(z) && z >= zmin && z <= zmax;
                             let z = if ok { z } else { f32::NAN };
@@ -279,10 +303,24 @@ impl Fuser {
                         let rows = zv.chunks_exact(w).zip(rx.chunks_exact(w).zip(ry.chunks_exact(w)));
                         for (r, (z, (rx, ry))) in rows.enumerate() {
                             if let Some(cam) = th_cam.as_ref() {
-                                project_and_splat(cam, z, rx, ry, &mut pth[3 * w * r..3 * w * (r + 1)], zth, wth);
+                                project_and_splat(
+                                    cam,
+                                    (z, rx, ry),
+                                    &mut pth[3 * w * r..3 * w * (r + 1)],
+                                    &mut cth[w * r..w * (r + 1)],
+                                    splat,
+                                    zth,
+                                );
                             }
                             if let Some(cam) = uv_cam.as_ref() {
-                                project_and_splat(cam, z, rx, ry, &mut puv[3 * w * r..3 * w * (r + 1)], zuv, wuv);
+                                project_and_splat(
+                                    cam,
+                                    (z, rx, ry),
+                                    &mut puv[3 * w * r..3 * w * (r + 1)],
+                                    &mut cuv[w * r..w * (r + 1)],
+                                    splat,
+                                    zuv,
+                                );
                             }
                         }
                     });
@@ -318,6 +356,7 @@ impl Fuser {
         let thr_u = thresholds.uv.unwrap_or(f32::INFINITY);
         let position = &cloud.position;
         let (proj_th, proj_uv) = (&self.proj_th, &self.proj_uv);
+        let (codes_th, codes_uv) = (&self.codes_th, &self.codes_uv);
         let (depth_m, ray_x, ray_y) = (&self.depth_m, &self.ray_x, &self.ray_y);
         let rows = PASS_B_ROWS * w;
         let counts = (
@@ -332,10 +371,16 @@ impl Fuser {
             .map(|(t, (nrm, temp, uvr, uvs_out, fl))| {
                 let mut c = Counts::default();
                 let first = t * rows;
-                let rows = (nrm.chunks_exact_mut(w), temp.chunks_exact_mut(w), uvr.chunks_exact_mut(w), uvs_out.chunks_exact_mut(w), fl.chunks_exact_mut(w));
+                let rows = (
+                    nrm.chunks_exact_mut(w),
+                    temp.chunks_exact_mut(w),
+                    uvr.chunks_exact_mut(w),
+                    uvs_out.chunks_exact_mut(w),
+                    fl.chunks_exact_mut(w),
+                );
                 for (k, ((((nrm, temp), uvr), uvs_out), fl)) in rows.0.zip(rows.1).zip(rows.2).zip(rows.3).zip(rows.4).enumerate() {
                     let v = first / w + k;
-                    let range = 3 * w * v..3 * w * (v + 1);
+                    let (range, range_codes) = (3 * w * v..3 * w * (v + 1), w * v..w * (v + 1));
                     c.with_depth += fl.iter().filter(|&&f| f & flags::VALID_DEPTH != 0).count();
                     let rows = RowsAround { depth_m, ray_x, ray_y, position, width: w, height: h };
                     normals_row(&rows, v, step, jump, nrm, fl);
@@ -344,10 +389,11 @@ impl Fuser {
                     uvs_out.fill(f32::NAN);
                     // Pixels without valid depth have a NaN projection: never in view.
                     if let Some(band) = th.as_ref() {
-                        let (qu, rest) = proj_th[range.clone()].split_at(w);
-                        let (qv, qz) = rest.split_at(w);
-                        for ((((&qu, &qv), &qz), t), f) in qu.iter().zip(qv).zip(qz).zip(temp.iter_mut()).zip(fl.iter_mut()) {
-                            match band.sample([qu, qv, qz], tol) {
+                        let (qa, rest) = proj_th[range.clone()].split_at(w);
+                        let (qb, qz) = rest.split_at(w);
+                        let points = codes_th[range_codes.clone()].iter().zip(qa).zip(qb).zip(qz).zip(temp.iter_mut()).zip(fl.iter_mut());
+                        for (((((&code, &qa), &qb), &qz), t), f) in points {
+                            match band.sample(code, qa, qb, qz, tol) {
                                 Sample::Seen(x, _) => {
                                     *t = x;
                                     *f |= flags::SEEN_THERMAL;
@@ -363,11 +409,17 @@ impl Fuser {
                         }
                     }
                     if let Some(band) = uvb.as_ref() {
-                        let (qu, rest) = proj_uv[range].split_at(w);
-                        let (qv, qz) = rest.split_at(w);
-                        let points = qu.iter().zip(qv).zip(qz).zip(uvr.iter_mut()).zip(uvs_out.iter_mut()).zip(fl.iter_mut());
-                        for (((((&qu, &qv), &qz), x_out), s_out), f) in points {
-                            match band.sample([qu, qv, qz], tol) {
+                        let (qa, rest) = proj_uv[range].split_at(w);
+                        let (qb, qz) = rest.split_at(w);
+                        let points = codes_uv[range_codes]
+                            .iter()
+                            .zip(qa)
+                            .zip(qb)
+                            .zip(qz)
+                            .zip(uvr.iter_mut().zip(uvs_out.iter_mut()))
+                            .zip(fl.iter_mut());
+                        for (((((&code, &qa), &qb), &qz), (x_out, s_out)), f) in points {
+                            match band.sample(code, qa, qb, qz, tol) {
                                 Sample::Seen(x, s) => {
                                     *x_out = x;
                                     *s_out = s;
@@ -459,20 +511,28 @@ impl Fuser {
     }
 }
 
-/// Eqs. 2-3 for one RGB row given as depth (metres, NaN without valid depth) and the rays of
-/// the undistortion LUT: projects each point into a target camera, storing the planes u, v, z
-/// in `proj` (`3 * width` values; NaN when not projected) for pass B, then splats the depths
-/// into the band's z-buffer (`zwidth` pixels wide).
-fn project_and_splat(camera: &TargetCamera, z: &[f32], ray_x: &[f32], ray_y: &[f32], proj: &mut [f32], zbuf: &mut [f32], zwidth: usize) {
+/// Eqs. 2-3 for one RGB row given as (depth, ray x/z, ray y/z): projects each point into a
+/// target camera, storing the planes a, b, z in `proj` (`3 * width` values) and the footprint
+/// codes in `code` (`width`) for pass B, then splats the depths into the band's z-buffer
+/// (`splat`: scratch for one row of pixel indices).
+fn project_and_splat(
+    camera: &TargetCamera,
+    (z, ray_x, ray_y): (&[f32], &[f32], &[f32]),
+    proj: &mut [f32],
+    code: &mut [u32],
+    splat: &mut [u32],
+    zbuf: &mut [f32],
+) {
     let w = z.len();
-    let (pu, rest) = proj.split_at_mut(w);
-    let (pv, pz) = rest.split_at_mut(w);
-    let points = pu.iter_mut().zip(pv.iter_mut()).zip(pz.iter_mut()).zip(z.iter().zip(ray_x.iter().zip(ray_y)));
-    for (((pu, pv), pz), (&z, (&x, &y))) in points {
-        [*pu, *pv, *pz] = camera.project_or_nan([x * z, y * z, z]);
-    }
-    for ((&u, &v), &z) in pu.iter().zip(pv.iter()).zip(pz.iter()) {
-        splat(zbuf, zwidth, u, v, z);
+    let (a, rest) = proj.split_at_mut(w);
+    let (b, pz) = rest.split_at_mut(w);
+    camera.project_row(z, ray_x, ray_y, ProjectedRow { code, splat, a, b, z: pz });
+    for (&i, &z) in splat.iter().zip(pz.iter()) {
+        if let Some(d) = zbuf.get_mut(i as usize) {
+            if z < *d {
+                *d = z;
+            }
+        }
     }
 }
 
@@ -498,15 +558,15 @@ enum Sample {
 }
 
 impl Band<'_> {
-    /// Samples at the stored projection `[u, v, z]` after the visibility test: hidden when a
+    /// Samples at the stored projection (footprint code, weights a, b, depth z) after the visibility test: hidden when a
     /// point nearer by more than `tol.0 + tol.1 * z` metres was splatted into any of the four
     /// pixels read.
     #[inline(always)]
-    fn sample(&self, p: [f32; 3], tol: (f32, f32)) -> Sample {
-        let Some(fp) = Footprint::at(self.cam.width, self.cam.height, p[0], p[1]) else {
+    fn sample(&self, code: u32, a: f32, b: f32, z: f32, tol: (f32, f32)) -> Sample {
+        let Some(fp) = Footprint::from_code(code, self.cam.width, a, b) else {
             return Sample::Outside;
         };
-        if !(p[2] <= fp.min(self.zbuf) + (tol.0 + tol.1 * p[2])) {
+        if !(z <= fp.min(self.zbuf) + (tol.0 + tol.1 * z)) {
             return Sample::Occluded;
         }
         let x = fp.sample(self.data);
