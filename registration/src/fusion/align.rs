@@ -164,16 +164,16 @@ impl TargetCamera {
             let [u, v, zc] = self.project_or_nan([rx[k] * d, ry[k] * d, d]);
             // Bilinear footprint (inside the outermost pixel centres; NaN fails every test).
             let inside = (u >= 0.0) & (v >= 0.0) & (u <= self.umax) & (v <= self.vmax);
-            let (u0, v0) = (u as i32 as u32, v as i32 as u32);
+            let ((u0, u0f), (v0, v0f)) = (floor_small(u), floor_small(v));
             // Wrapping arithmetic: the values are only used when `inside` (then in range).
             let edges = if u0 >= w.saturating_sub(1) { RIGHT_EDGE } else { 0 } | if v0 >= h.saturating_sub(1) { BOTTOM_EDGE } else { 0 };
             code[k] = if inside { v0.wrapping_mul(w).wrapping_add(u0) | edges } else { NOT_IN_VIEW };
-            a[k] = u - u0 as i32 as f32;
-            b[k] = v - v0 as i32 as f32;
+            a[k] = u - u0f;
+            b[k] = v - v0f;
             z[k] = zc;
-            // Nearest pixel for the splat.
+            // Nearest pixel for the splat: floor(u + 0.5), u + 0.5 > 0.
             let near = (u > -0.5) & (v > -0.5) & (u < self.wf) & (v < self.hf);
-            let (iu, iv) = ((u + 0.5) as i32 as u32, (v + 0.5) as i32 as u32);
+            let (iu, iv) = (floor_small(u + 0.5).0, floor_small(v + 0.5).0);
             splat[k] = if near & (iu < w) & (iv < h) { iv.wrapping_mul(w).wrapping_add(iu) } else { NOT_IN_VIEW };
         }
     }
@@ -183,6 +183,19 @@ impl TargetCamera {
     pub fn contains(&self, u: f32, v: f32) -> bool {
         u >= 0.0 && v >= 0.0 && u <= (self.width - 1) as f32 && v <= (self.height - 1) as f32
     }
+}
+
+/// floor(x) as u32 and as f32 for 0 <= x < 2^23, by the float adder (x + 2^23 rounds x to an
+/// integer in the mantissa) instead of a saturating float-to-int conversion, so that it
+/// vectorises cheaply; exact in that range, meaningless (but harmless) outside it.
+#[inline(always)]
+fn floor_small(x: f32) -> (u32, f32) {
+    const MAGIC: f32 = 8_388_608.0; // 2^23
+    let t = x + MAGIC;
+    let r = t - MAGIC;
+    let i = t.to_bits().wrapping_sub(MAGIC.to_bits());
+    let down = r > x;
+    (i.wrapping_sub(down as u32), if down { r - 1.0 } else { r })
 }
 
 /// The four pixels of a `width`-wide image a bilinear sample at sub-pixel (u, v) reads, and
@@ -326,6 +339,15 @@ mod tests {
         let fp = Footprint::at(5, 4, 4.0, 3.0).expect("corner centre");
         assert_eq!(fp.idx, [19, 19, 19, 19]);
         assert!(Footprint::at(5, 4, 4.01, 1.0).is_none() && Footprint::at(5, 4, -0.01, 1.0).is_none());
+    }
+
+    #[test]
+    fn floor_small_is_floor() {
+        for x in [0.0f32, -0.0, 0.25, 0.5, 0.75, 1.0, 2.5, 3.5, 3.0, 2.9999998, 639.5, 639.99994, 4096.5, 8_388_607.0] {
+            let (i, f) = floor_small(x);
+            // The f32 is that of the integer (so -0.0 floors to +0.0, as `x as u32 as f32` does).
+            assert_eq!((i, f.to_bits()), (x.floor() as u32, (x.floor() as u32 as f32).to_bits()), "{x}");
+        }
     }
 
     #[test]
