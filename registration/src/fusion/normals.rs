@@ -151,6 +151,11 @@ mod tests {
             }
         }
         let n = normal_at(&pos, w, h, 4, 4, 2, 0.05).expect("normal");
+        let want = [0.5f32, 0.0, -1.0];
+        let l = (want[0] * want[0] + want[2] * want[2]).sqrt();
+        for k in 0..3 {
+            assert!((n[k] - want[k] / l).abs() < 1e-4, "{n:?}");
+        }
         // normals_row gives normal_at's result bit for bit, inside, at the border and next
         // to a hole.
         let mut holed = pos.clone();
