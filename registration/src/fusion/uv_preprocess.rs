@@ -67,11 +67,15 @@ pub struct UvPreprocessor {
     block_level: Vec<f32>,
     block_var: Vec<f32>,
     block_n: Vec<u32>,
-    /// Per block: its denoised samples (`scratch_len` each, `block_k` of them valid).
+    /// Per block: its denoised samples, sorted (`scratch_len` each, `block_k` of them valid).
     samples: Vec<f32>,
     block_k: Vec<u32>,
     scratch_len: usize,
-    /// Per grid row: scratch for the pooled percentile (the 3x3 blocks' samples).
+    /// Per block: the sorted samples of it and its left and right neighbours
+    /// (`3 * scratch_len` each, `hmerged_n` of them valid).
+    hmerged: Vec<f32>,
+    hmerged_n: Vec<u32>,
+    /// Per grid row: scratch for merging three blocks.
     scratch: Vec<f32>,
     /// Per block centre: pooled background (counts) and noise std of the score's denominator.
     grid_bg: Vec<f32>,
@@ -142,7 +146,9 @@ impl UvPreprocessor {
             samples: vec![0.0; scratch_len * cells],
             block_k: vec![0; cells],
             scratch_len,
-            scratch: vec![0.0; 9 * scratch_len * grid_h],
+            hmerged: vec![0.0; 3 * scratch_len * cells],
+            hmerged_n: vec![0; cells],
+            scratch: vec![0.0; 2 * scratch_len * grid_h],
             grid_bg: vec![f32::NAN; cells],
             grid_sigma: vec![f32::NAN; cells],
             row_bg: vec![f32::NAN; grid_w * height],
@@ -290,6 +296,7 @@ impl UvPreprocessor {
                             }
                         }
                     }
+                    scratch[..k].sort_unstable_by(f32::total_cmp);
                     kept[bx] = k as u32;
                     level[bx] = if n_level > 0 { (sum / n_level as f64) as f32 } else { f32::NAN };
                     var[bx] = if n_diff > 0 { (sq / n_diff as f64 / 2.0) as f32 } else { f32::NAN };
@@ -346,30 +353,59 @@ impl UvPreprocessor {
         let (gw, gh, len) = (self.grid_w, self.grid_h, self.scratch_len);
         let pct = self.config.background_percentile.clamp(0.0, 1.0);
         let (gain, min_std, mode, noise) = (self.filter_gain, self.config.min_std, self.config.normalisation, self.noise);
-        let (samples, kept, block_var) = (&self.samples, &self.block_k, &self.block_var);
-        (self.grid_bg.par_chunks_mut(gw), self.grid_sigma.par_chunks_mut(gw), self.scratch.par_chunks_mut(9 * len))
+        // The percentile of the 3x3 blocks is exact: the blocks' sorted samples are merged per
+        // row of three, and the rank is walked over the three rows' merges.
+        let (samples, kept) = (&self.samples, &self.block_k);
+        (self.hmerged.par_chunks_mut(3 * len * gw), self.hmerged_n.par_chunks_mut(gw), self.scratch.par_chunks_mut(2 * len))
             .into_par_iter()
             .enumerate()
-            .for_each(|(gy, (bg_row, sigma_row, scratch))| {
+            .for_each(|(gy, (out, out_n, tmp))| {
+                let block = |x: usize| {
+                    let i = gy * gw + x;
+                    &samples[i * len..i * len + kept[i] as usize]
+                };
                 for gx in 0..gw {
-                    let (mut k, mut vars, mut nv) = (0usize, [0.0f32; 9], 0usize);
-                    for y in gy.saturating_sub(1)..(gy + 2).min(gh) {
+                    let (lo, hi) = (gx.saturating_sub(1), (gx + 1).min(gw - 1));
+                    let dst = &mut out[gx * 3 * len..(gx + 1) * 3 * len];
+                    let n = if hi == lo {
+                        let b = block(lo);
+                        dst[..b.len()].copy_from_slice(b);
+                        b.len()
+                    } else {
+                        let m = merge_sorted(block(lo), block(lo + 1), tmp);
+                        if hi > lo + 1 {
+                            merge_sorted(&tmp[..m], block(hi), dst)
+                        } else {
+                            dst[..m].copy_from_slice(&tmp[..m]);
+                            m
+                        }
+                    };
+                    out_n[gx] = n as u32;
+                }
+            });
+        let (hmerged, hmerged_n, block_var) = (&self.hmerged, &self.hmerged_n, &self.block_var);
+        (self.grid_bg.par_chunks_mut(gw), self.grid_sigma.par_chunks_mut(gw)).into_par_iter().enumerate().for_each(
+            |(gy, (bg_row, sigma_row))| {
+                for gx in 0..gw {
+                    let (mut vars, mut nv) = ([0.0f32; 9], 0usize);
+                    let mut lists: [&[f32]; 3] = [&[], &[], &[]];
+                    for (j, y) in (gy.saturating_sub(1)..(gy + 2).min(gh)).enumerate() {
+                        let i = y * gw + gx;
+                        lists[j] = &hmerged[i * 3 * len..i * 3 * len + hmerged_n[i] as usize];
                         for x in gx.saturating_sub(1)..(gx + 2).min(gw) {
-                            let i = y * gw + x;
-                            let n = kept[i] as usize;
-                            scratch[k..k + n].copy_from_slice(&samples[i * len..i * len + n]);
-                            k += n;
-                            if block_var[i].is_finite() {
-                                vars[nv] = block_var[i];
+                            let v = block_var[y * gw + x];
+                            if v.is_finite() {
+                                vars[nv] = v;
                                 nv += 1;
                             }
                         }
                     }
+                    let k: usize = lists.iter().map(|l| l.len()).sum();
                     let bg = if k == 0 {
                         f32::NAN
                     } else {
                         let idx = (((k - 1) as f32 * pct).round() as usize).min(k - 1);
-                        *scratch[..k].select_nth_unstable_by(idx, f32::total_cmp).1
+                        kth_of_sorted(&lists, idx)
                     };
                     bg_row[gx] = bg;
                     let sigma = match mode {
@@ -378,7 +414,8 @@ impl UvPreprocessor {
                     };
                     sigma_row[gx] = sigma.max(min_std) * gain;
                 }
-            });
+            },
+        );
     }
 
     /// Steps 2 and 5: Laplacian sharpening of D and the normalised score.
@@ -434,6 +471,44 @@ impl UvPreprocessor {
                 }
             }
         });
+    }
+}
+
+/// Merges two sorted (total order) lists into `out`; returns the number written.
+fn merge_sorted(a: &[f32], b: &[f32], out: &mut [f32]) -> usize {
+    let (mut i, mut j) = (0, 0);
+    let n = (a.len() + b.len()).min(out.len());
+    for o in out[..n].iter_mut() {
+        let take_b = i >= a.len() || (j < b.len() && b[j].total_cmp(&a[i]).is_lt());
+        if take_b {
+            *o = b[j];
+            j += 1;
+        } else {
+            *o = a[i];
+            i += 1;
+        }
+    }
+    n
+}
+
+/// The `idx`-th smallest (0-based, total order) of the union of sorted lists of finite
+/// values; `idx` must be below their total length.
+fn kth_of_sorted(lists: &[&[f32]; 3], idx: usize) -> f32 {
+    let mut pos = [0usize; 3];
+    let head = |pos: &[usize; 3], j: usize| lists[j].get(pos[j]).copied().unwrap_or(f32::INFINITY);
+    let mut rank = 0;
+    loop {
+        let mut best = 0;
+        for j in 1..3 {
+            if head(&pos, j).total_cmp(&head(&pos, best)).is_lt() {
+                best = j;
+            }
+        }
+        if rank == idx {
+            return head(&pos, best);
+        }
+        pos[best] += 1;
+        rank += 1;
     }
 }
 
@@ -707,6 +782,24 @@ mod tests {
         let mut p = UvPreprocessor::new(w, h, &cfg);
         p.process(&img);
         assert!(p.score().iter().all(|x| x.abs() < 1e-5));
+    }
+
+    #[test]
+    fn the_rank_of_merged_sorted_lists_is_the_selected_one() {
+        let mut all: Vec<f32> = (0..150).map(|i| ((i * 53) % 97) as f32 * 0.5 - 3.0).collect();
+        all.push(-0.0);
+        all.push(0.0);
+        let (mut a, mut b, mut c) = (all[..40].to_vec(), all[40..41].to_vec(), all[41..].to_vec());
+        for l in [&mut a, &mut b, &mut c] {
+            l.sort_unstable_by(f32::total_cmp);
+        }
+        let mut ab = vec![0.0; 41];
+        assert_eq!(merge_sorted(&a, &b, &mut ab), 41);
+        for idx in 0..all.len() {
+            let want = *all.clone().select_nth_unstable_by(idx, f32::total_cmp).1;
+            assert_eq!(kth_of_sorted(&[&ab, &[], &c], idx).to_bits(), want.to_bits(), "{idx}");
+            assert_eq!(kth_of_sorted(&[&c, &a, &b], idx).to_bits(), want.to_bits(), "{idx}");
+        }
     }
 
     #[test]
