@@ -40,7 +40,7 @@ const RIGHT_EDGE: u32 = 1 << 31;
 /// Footprint code bit: the point lies on the last row (no lower neighbour).
 const BOTTOM_EDGE: u32 = 1 << 30;
 /// Largest target image (pixels) whose indices fit a footprint code.
-pub const MAX_TARGET_PIXELS: usize = 1 << 30;
+pub const MAX_TARGET_PIXELS: usize = 1 << 23;
 
 /// One RGB row projected into a target camera by [`TargetCamera::project_row`]: per point the
 /// footprint code (top-left pixel index with edge bits, [`NOT_IN_VIEW`] if not sampleable),
@@ -154,7 +154,6 @@ impl TargetCamera {
     /// compiler vectorises the row. Same arithmetic as [`Self::project_or_nan`] and
     /// [`Footprint::at`]; the target image must have fewer than [`MAX_TARGET_PIXELS`] pixels.
     pub fn project_row(&self, depth_m: &[f32], ray_x: &[f32], ray_y: &[f32], out: ProjectedRow<'_>) {
-        let (w, h) = (self.width as u32, self.height as u32);
         let n = depth_m.len().min(ray_x.len()).min(ray_y.len()).min(out.code.len()).min(out.splat.len());
         let n = n.min(out.a.len()).min(out.b.len()).min(out.z.len());
         let (rx, ry, zs) = (&ray_x[..n], &ray_y[..n], &depth_m[..n]);
@@ -164,17 +163,18 @@ impl TargetCamera {
             let [u, v, zc] = self.project_or_nan([rx[k] * d, ry[k] * d, d]);
             // Bilinear footprint (inside the outermost pixel centres; NaN fails every test).
             let inside = (u >= 0.0) & (v >= 0.0) & (u <= self.umax) & (v <= self.vmax);
-            let ((u0, u0f), (v0, v0f)) = (floor_small(u), floor_small(v));
-            // Wrapping arithmetic: the values are only used when `inside` (then in range).
-            let edges = if u0 >= w.saturating_sub(1) { RIGHT_EDGE } else { 0 } | if v0 >= h.saturating_sub(1) { BOTTOM_EDGE } else { 0 };
-            code[k] = if inside { v0.wrapping_mul(w).wrapping_add(u0) | edges } else { NOT_IN_VIEW };
-            a[k] = u - u0f;
-            b[k] = v - v0f;
+            // All in f32 (SSE2 has no packed 32-bit multiply or unsigned compare); the pixel
+            // indices are integers below 2^23, exact in f32, and only used where in range.
+            let (u0, v0) = (floor_small(u), floor_small(v));
+            let edges = if u0 >= self.umax { RIGHT_EDGE } else { 0 } | if v0 >= self.vmax { BOTTOM_EDGE } else { 0 };
+            code[k] = if inside { small_to_u32(v0 * self.wf + u0) | edges } else { NOT_IN_VIEW };
+            a[k] = u - u0;
+            b[k] = v - v0;
             z[k] = zc;
             // Nearest pixel for the splat: floor(u + 0.5), u + 0.5 > 0.
-            let near = (u > -0.5) & (v > -0.5) & (u < self.wf) & (v < self.hf);
-            let (iu, iv) = (floor_small(u + 0.5).0, floor_small(v + 0.5).0);
-            splat[k] = if near & (iu < w) & (iv < h) { iv.wrapping_mul(w).wrapping_add(iu) } else { NOT_IN_VIEW };
+            let (iu, iv) = (floor_small(u + 0.5), floor_small(v + 0.5));
+            let near = (u > -0.5) & (v > -0.5) & (u < self.wf) & (v < self.hf) & (iu < self.wf) & (iv < self.hf);
+            splat[k] = if near { small_to_u32(iv * self.wf + iu) } else { NOT_IN_VIEW };
         }
     }
 
@@ -185,17 +185,25 @@ impl TargetCamera {
     }
 }
 
-/// floor(x) as u32 and as f32 for 0 <= x < 2^23, by the float adder (x + 2^23 rounds x to an
-/// integer in the mantissa) instead of a saturating float-to-int conversion, so that it
-/// vectorises cheaply; exact in that range, meaningless (but harmless) outside it.
+/// 2^23: adding it to 0 <= x < 2^23 rounds x to an integer held in the mantissa.
+const MAGIC: f32 = 8_388_608.0;
+
+/// floor(x) for 0 <= x < 2^23 by the float adder instead of a float-to-int conversion, so
+/// that it vectorises cheaply; exact in that range (+0.0 for -0.0), meaningless outside.
 #[inline(always)]
-fn floor_small(x: f32) -> (u32, f32) {
-    const MAGIC: f32 = 8_388_608.0; // 2^23
-    let t = x + MAGIC;
-    let r = t - MAGIC;
-    let i = t.to_bits().wrapping_sub(MAGIC.to_bits());
-    let down = r > x;
-    (i.wrapping_sub(down as u32), if down { r - 1.0 } else { r })
+fn floor_small(x: f32) -> f32 {
+    let r = (x + MAGIC) - MAGIC;
+    if r > x {
+        r - 1.0
+    } else {
+        r
+    }
+}
+
+/// An integer-valued 0 <= x < 2^23 as u32, through the mantissa bits of x + 2^23.
+#[inline(always)]
+fn small_to_u32(x: f32) -> u32 {
+    (x + MAGIC).to_bits().wrapping_sub(MAGIC.to_bits())
 }
 
 /// The four pixels of a `width`-wide image a bilinear sample at sub-pixel (u, v) reads, and
@@ -344,9 +352,10 @@ mod tests {
     #[test]
     fn floor_small_is_floor() {
         for x in [0.0f32, -0.0, 0.25, 0.5, 0.75, 1.0, 2.5, 3.5, 3.0, 2.9999998, 639.5, 639.99994, 4096.5, 8_388_607.0] {
-            let (i, f) = floor_small(x);
+            let f = floor_small(x);
             // The f32 is that of the integer (so -0.0 floors to +0.0, as `x as u32 as f32` does).
-            assert_eq!((i, f.to_bits()), (x.floor() as u32, (x.floor() as u32 as f32).to_bits()), "{x}");
+            assert_eq!(f.to_bits(), (x.floor() as u32 as f32).to_bits(), "{x}");
+            assert_eq!(small_to_u32(f), x.floor() as u32, "{x}");
         }
     }
 

@@ -174,7 +174,7 @@ impl Fuser {
             return Err(FusionError::Config {
                 field: "rig".into(),
                 reason: format!(
-                    "a {}x{} thermal/UV camera is too large to fuse (at most 2^30 pixels)",
+                    "a {}x{} thermal/UV camera is too large to fuse (fewer than 2^23 pixels)",
                     big.camera.width, big.camera.height
                 ),
             });
