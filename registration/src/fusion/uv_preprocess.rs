@@ -25,9 +25,6 @@ const NOISE_FIT_OUTLIER_RATIO: f64 = 2.0;
 /// Rows of the UV image per parallel task.
 const ROWS_PER_TASK: usize = 16;
 
-/// Independent partial sums of the block statistics (lets the compiler vectorise them).
-const LANES: usize = 8;
-
 /// The frame's UV noise model: variance (counts^2) = `gain` * level (counts) + `read_var`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct UvNoiseModel {
@@ -67,6 +64,8 @@ pub struct UvPreprocessor {
     block_level: Vec<f32>,
     block_var: Vec<f32>,
     block_n: Vec<u32>,
+    /// Per block row: four column accumulators of the block statistics (`width` each).
+    columns: Vec<f32>,
     /// Per block: its denoised samples, sorted (`scratch_len` each, `block_k` of them valid).
     samples: Vec<f32>,
     block_k: Vec<u32>,
@@ -146,6 +145,7 @@ impl UvPreprocessor {
             samples: vec![0.0; scratch_len * cells],
             block_k: vec![0; cells],
             scratch_len,
+            columns: vec![0.0; 4 * width * grid_h],
             hmerged: vec![0.0; 3 * scratch_len * cells],
             hmerged_n: vec![0; cells],
             scratch: vec![0.0; 2 * scratch_len * grid_h],
@@ -261,28 +261,44 @@ impl UvPreprocessor {
             self.block_n.par_chunks_mut(gw),
             self.block_k.par_chunks_mut(gw),
             self.samples.par_chunks_mut(self.scratch_len * gw),
+            self.columns.par_chunks_mut(4 * w),
         )
             .into_par_iter()
             .enumerate()
-            .for_each(|(by, (level, var, count, kept, samples))| {
+            .for_each(|(by, (level, var, count, kept, samples, columns))| {
                 let rows = by * b..((by + 1) * b).min(h);
+                // Per column over the block row (f32, vectorised across the row): sum and count
+                // of the finite pixels, sum and count of the squared horizontal differences
+                // (pixel u to u + 1, both finite).
+                let (col_sum, rest) = columns.split_at_mut(w);
+                let (col_n, rest) = rest.split_at_mut(w);
+                let (col_sq, col_pairs) = rest.split_at_mut(w);
+                for c in [&mut *col_sum, &mut *col_n, &mut *col_sq, &mut *col_pairs] {
+                    c.fill(0.0);
+                }
+                for v in rows.clone() {
+                    let row = &intensity[v * w..(v + 1) * w];
+                    for ((s, n), &x) in col_sum.iter_mut().zip(col_n.iter_mut()).zip(row) {
+                        let ok = x.is_finite();
+                        *s += if ok { x } else { 0.0 };
+                        *n += if ok { 1.0 } else { 0.0 };
+                    }
+                    let pairs = col_sq.iter_mut().zip(col_pairs.iter_mut()).zip(row.iter().zip(&row[1..]));
+                    for ((q, n), (&x, &y)) in pairs {
+                        let ok = x.is_finite() & y.is_finite();
+                        let d = if ok { y - x } else { 0.0 };
+                        *q += d * d;
+                        *n += if ok { 1.0 } else { 0.0 };
+                    }
+                }
                 for bx in 0..gw {
                     let (c0, c1) = (bx * b, ((bx + 1) * b).min(w));
                     // Level and variance of horizontal differences over the whole block (pairs
-                    // may reach one pixel into the next block): f32 per row, f64 over rows.
-                    let (mut sum, mut n_level, mut sq, mut n_diff) = (0.0f64, 0u32, 0.0f64, 0u32);
+                    // may reach one pixel into the next block): f64 over the block's columns.
                     let pairs_end = c1.min(w - 1);
-                    for v in rows.clone() {
-                        let row = &intensity[v * w..(v + 1) * w];
-                        let (s, n) = finite_sum(&row[c0..c1]);
-                        sum += s as f64;
-                        n_level += n;
-                        if pairs_end > c0 {
-                            let (s, n) = finite_sq_diff(&row[c0..pairs_end], &row[c0 + 1..pairs_end + 1]);
-                            sq += s as f64;
-                            n_diff += n;
-                        }
-                    }
+                    let total = |c: &[f32], end: usize| c[c0..end.max(c0)].iter().fold(0.0f64, |a, &x| a + x as f64);
+                    let (sum, n_level) = (total(col_sum, c1), total(col_n, c1) as u32);
+                    let (sq, n_diff) = (total(col_sq, pairs_end), total(col_pairs, pairs_end) as u32);
                     // Background: a low percentile of the denoised samples.
                     let per_block = samples.len() / gw;
                     let scratch = &mut samples[bx * per_block..(bx + 1) * per_block];
@@ -570,52 +586,6 @@ fn add_shifted(src: &[f32], dst: &mut [f32], r: usize, w: usize, f: impl Fn(f32)
             *o += f(x);
         }
     }
-}
-
-/// Sum of the finite values of `xs` (f32, in [`LANES`] partial sums) and their number.
-#[inline]
-fn finite_sum(xs: &[f32]) -> (f32, u32) {
-    let (mut s, mut n) = ([0.0f32; LANES], [0u32; LANES]);
-    let chunks = xs.chunks_exact(LANES);
-    let rest = chunks.remainder();
-    for c in chunks {
-        for k in 0..LANES {
-            let ok = c[k].is_finite();
-            s[k] += if ok { c[k] } else { 0.0 };
-            n[k] += ok as u32;
-        }
-    }
-    for (k, &x) in rest.iter().enumerate() {
-        let ok = x.is_finite();
-        s[k] += if ok { x } else { 0.0 };
-        n[k] += ok as u32;
-    }
-    (s.iter().sum(), n.iter().sum())
-}
-
-/// Sum of `(b[i] - a[i])^2` over the pairs where both are finite, and their number.
-#[inline]
-fn finite_sq_diff(a: &[f32], b: &[f32]) -> (f32, u32) {
-    let (mut s, mut n) = ([0.0f32; LANES], [0u32; LANES]);
-    let len = a.len().min(b.len());
-    let (a, b) = (&a[..len], &b[..len]);
-    let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for k in 0..LANES {
-            let ok = x[k].is_finite() & y[k].is_finite();
-            let d = if ok { y[k] - x[k] } else { 0.0 };
-            s[k] += d * d;
-            n[k] += ok as u32;
-        }
-    }
-    for (k, (&x, &y)) in ra.iter().zip(rb).enumerate() {
-        let ok = x.is_finite() & y.is_finite();
-        let d = if ok { y - x } else { 0.0 };
-        s[k] += d * d;
-        n[k] += ok as u32;
-    }
-    (s.iter().sum(), n.iter().sum())
 }
 
 /// Std of `B - w * laplacian(B)` applied to unit white noise, B the box of radius `r`: the
