@@ -1,0 +1,64 @@
+//! Fusing a frame gives the same cloud bit for bit whatever the number of threads (pass 1's
+//! bands, the UV preprocessing's row tasks and pass 2's row tasks are fixed by the image, not
+//! by the scheduling), with and without motion compensation and with a missing camera.
+
+mod scene;
+
+use nalgebra::{Isometry3, Vector3};
+use registration::fusion::{FuseInput, Fuser, FusionConfig, FusionStats, MotionCompensation};
+use registration::FusedCloud;
+use sensors::Stamp;
+
+/// Every array of the cloud as raw bits (NaN compares equal to itself).
+fn bits(c: &FusedCloud) -> Vec<u32> {
+    let mut out = Vec::new();
+    for p in c.position.iter().chain(&c.normal) {
+        out.extend(p.iter().map(|x| x.to_bits()));
+    }
+    for v in [&c.temperature, &c.uv, &c.uv_score] {
+        out.extend(v.iter().map(|x| x.to_bits()));
+    }
+    out.extend(c.rgb.iter().flatten().map(|&x| x as u32));
+    out.extend(c.flags.iter().map(|&x| x as u32));
+    out
+}
+
+#[test]
+fn the_cloud_does_not_depend_on_the_thread_count() {
+    let rig = scene::rig();
+    let sc = scene::Scene::default();
+    let rgbd = scene::rgbd(&rig, &sc, Stamp(0));
+    let t = scene::thermal(&rig, &sc, &rig.thermal.as_ref().expect("thermal").cam_from_rgb, Stamp(10_000_000));
+    let u = scene::uv(&rig, &sc, &rig.uv.as_ref().expect("uv").cam_from_rgb, Stamp(-5_000_000));
+    let moved = Isometry3::new(Vector3::new(0.01, -0.005, 0.002), Vector3::new(0.0, 0.004, -0.002));
+    let motion = MotionCompensation { rgb_at_thermal_from_rgb: Some(moved), rgb_at_uv_from_rgb: Some(moved.inverse()) };
+    let inputs = [
+        (FuseInput { rgbd: &rgbd, thermal: Some(&t), uv: Some(&u) }, None),
+        (FuseInput { rgbd: &rgbd, thermal: Some(&t), uv: Some(&u) }, Some(&motion)),
+        (FuseInput { rgbd: &rgbd, thermal: None, uv: Some(&u) }, None),
+    ];
+    let run = |threads: usize| -> Vec<(Vec<u32>, FusionStats)> {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool");
+        pool.install(|| {
+            let mut fuser = Fuser::new(&rig, &FusionConfig::default()).expect("fuser");
+            let mut cloud = FusedCloud::default();
+            inputs
+                .iter()
+                .map(|(input, m)| {
+                    let stats = fuser.fuse(*input, *m, &mut cloud).expect("fuse");
+                    (bits(&cloud), stats)
+                })
+                .collect()
+        })
+    };
+    let one = run(1);
+    assert!(one[0].1.seen_thermal > 100_000 && one[0].1.seen_uv > 100_000, "{:?}", one[0].1);
+    assert!(one[1].1.thermal_motion_compensated && one[1].1.uv_motion_compensated);
+    for threads in [2, 3, 5] {
+        let other = run(threads);
+        for (k, (a, b)) in one.iter().zip(&other).enumerate() {
+            assert_eq!(a.1, b.1, "stats of input {k} on {threads} threads");
+            assert!(a.0 == b.0, "cloud of input {k} differs on {threads} threads");
+        }
+    }
+}
