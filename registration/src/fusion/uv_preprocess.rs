@@ -66,16 +66,17 @@ pub struct UvPreprocessor {
     block_n: Vec<u32>,
     /// Per block row: four column accumulators of the block statistics (`width` each).
     columns: Vec<f32>,
-    /// Per block: its denoised samples, sorted (`scratch_len` each, `block_k` of them valid).
-    samples: Vec<f32>,
+    /// Per block: its denoised samples as sorted [`order_key`]s (`scratch_len` each, `block_k`
+    /// of them valid).
+    samples: Vec<i32>,
     block_k: Vec<u32>,
     scratch_len: usize,
     /// Per block: the sorted samples of it and its left and right neighbours
     /// (`3 * scratch_len` each, `hmerged_n` of them valid).
-    hmerged: Vec<f32>,
+    hmerged: Vec<i32>,
     hmerged_n: Vec<u32>,
     /// Per grid row: scratch for merging three blocks.
-    scratch: Vec<f32>,
+    scratch: Vec<i32>,
     /// Per block centre: pooled background (counts) and noise std of the score's denominator.
     grid_bg: Vec<f32>,
     grid_sigma: Vec<f32>,
@@ -142,13 +143,13 @@ impl UvPreprocessor {
             block_level: vec![f32::NAN; cells],
             block_var: vec![f32::NAN; cells],
             block_n: vec![0; cells],
-            samples: vec![0.0; scratch_len * cells],
+            samples: vec![0; scratch_len * cells],
             block_k: vec![0; cells],
             scratch_len,
             columns: vec![0.0; 4 * width * grid_h],
-            hmerged: vec![0.0; 3 * scratch_len * cells],
+            hmerged: vec![0; 3 * scratch_len * cells],
             hmerged_n: vec![0; cells],
-            scratch: vec![0.0; 2 * scratch_len * grid_h],
+            scratch: vec![0; 2 * scratch_len * grid_h],
             grid_bg: vec![f32::NAN; cells],
             grid_sigma: vec![f32::NAN; cells],
             row_bg: vec![f32::NAN; grid_w * height],
@@ -307,12 +308,12 @@ impl UvPreprocessor {
                         for u in (c0..c1).step_by(step) {
                             let x = den[v * w + u];
                             if x.is_finite() && k < scratch.len() {
-                                scratch[k] = x;
+                                scratch[k] = order_key(x);
                                 k += 1;
                             }
                         }
                     }
-                    scratch[..k].sort_unstable_by(f32::total_cmp);
+                    scratch[..k].sort_unstable();
                     kept[bx] = k as u32;
                     level[bx] = if n_level > 0 { (sum / n_level as f64) as f32 } else { f32::NAN };
                     var[bx] = if n_diff > 0 { (sq / n_diff as f64 / 2.0) as f32 } else { f32::NAN };
@@ -404,7 +405,7 @@ impl UvPreprocessor {
             |(gy, (bg_row, sigma_row))| {
                 for gx in 0..gw {
                     let (mut vars, mut nv) = ([0.0f32; 9], 0usize);
-                    let mut lists: [&[f32]; 3] = [&[], &[], &[]];
+                    let mut lists: [&[i32]; 3] = [&[], &[], &[]];
                     for (j, y) in (gy.saturating_sub(1)..(gy + 2).min(gh)).enumerate() {
                         let i = y * gw + gx;
                         lists[j] = &hmerged[i * 3 * len..i * 3 * len + hmerged_n[i] as usize];
@@ -421,7 +422,7 @@ impl UvPreprocessor {
                         f32::NAN
                     } else {
                         let idx = (((k - 1) as f32 * pct).round() as usize).min(k - 1);
-                        kth_of_sorted(&lists, idx)
+                        from_order_key(kth_of_sorted(&lists, idx))
                     };
                     bg_row[gx] = bg;
                     let sigma = match mode {
@@ -490,12 +491,25 @@ impl UvPreprocessor {
     }
 }
 
-/// Merges two sorted (total order) lists into `out`; returns the number written.
-fn merge_sorted(a: &[f32], b: &[f32], out: &mut [f32]) -> usize {
+/// An integer whose order is [`f32::total_cmp`]'s order of the floats (the same transform).
+#[inline]
+fn order_key(x: f32) -> i32 {
+    let b = x.to_bits() as i32;
+    b ^ (((b >> 31) as u32) >> 1) as i32
+}
+
+/// The float of an [`order_key`] (the transform is its own inverse).
+#[inline]
+fn from_order_key(k: i32) -> f32 {
+    f32::from_bits((k ^ (((k >> 31) as u32) >> 1) as i32) as u32)
+}
+
+/// Merges two sorted lists into `out`; returns the number written.
+fn merge_sorted(a: &[i32], b: &[i32], out: &mut [i32]) -> usize {
     let (mut i, mut j) = (0, 0);
     let n = (a.len() + b.len()).min(out.len());
     for o in out[..n].iter_mut() {
-        let take_b = i >= a.len() || (j < b.len() && b[j].total_cmp(&a[i]).is_lt());
+        let take_b = i >= a.len() || (j < b.len() && b[j] < a[i]);
         if take_b {
             *o = b[j];
             j += 1;
@@ -507,25 +521,27 @@ fn merge_sorted(a: &[f32], b: &[f32], out: &mut [f32]) -> usize {
     n
 }
 
-/// The `idx`-th smallest (0-based, total order) of the union of sorted lists of finite
-/// values; `idx` must be below their total length.
-fn kth_of_sorted(lists: &[&[f32]; 3], idx: usize) -> f32 {
+/// The `idx`-th smallest (0-based) of the union of three sorted lists of keys below
+/// `i32::MAX`; `idx` must be below their total length.
+fn kth_of_sorted(lists: &[&[i32]; 3], idx: usize) -> i32 {
     let mut pos = [0usize; 3];
-    let head = |pos: &[usize; 3], j: usize| lists[j].get(pos[j]).copied().unwrap_or(f32::INFINITY);
-    let mut rank = 0;
-    loop {
-        let mut best = 0;
-        for j in 1..3 {
-            if head(&pos, j).total_cmp(&head(&pos, best)).is_lt() {
-                best = j;
+    let head = |pos: &[usize; 3], j: usize| lists[j].get(pos[j]).copied().unwrap_or(i32::MAX);
+    for _ in 0..idx {
+        let (h0, h1, h2) = (head(&pos, 0), head(&pos, 1), head(&pos, 2));
+        let best = if h1 < h0 {
+            if h2 < h1 {
+                2
+            } else {
+                1
             }
-        }
-        if rank == idx {
-            return head(&pos, best);
-        }
+        } else if h2 < h0 {
+            2
+        } else {
+            0
+        };
         pos[best] += 1;
-        rank += 1;
     }
+    head(&pos, 0).min(head(&pos, 1)).min(head(&pos, 2))
 }
 
 /// Pixel step of the background samples in a block: at most 8x8 samples per block (64).
@@ -757,18 +773,21 @@ mod tests {
     #[test]
     fn the_rank_of_merged_sorted_lists_is_the_selected_one() {
         let mut all: Vec<f32> = (0..150).map(|i| ((i * 53) % 97) as f32 * 0.5 - 3.0).collect();
-        all.push(-0.0);
-        all.push(0.0);
-        let (mut a, mut b, mut c) = (all[..40].to_vec(), all[40..41].to_vec(), all[41..].to_vec());
-        for l in [&mut a, &mut b, &mut c] {
-            l.sort_unstable_by(f32::total_cmp);
+        all.extend([-0.0, 0.0, f32::MAX, -f32::MAX, f32::MIN_POSITIVE, -1e-40]);
+        for &x in &all {
+            assert_eq!(from_order_key(order_key(x)).to_bits(), x.to_bits());
         }
-        let mut ab = vec![0.0; 41];
+        let keys: Vec<i32> = all.iter().map(|&x| order_key(x)).collect();
+        let (mut a, mut b, mut c) = (keys[..40].to_vec(), keys[40..41].to_vec(), keys[41..].to_vec());
+        for l in [&mut a, &mut b, &mut c] {
+            l.sort_unstable();
+        }
+        let mut ab = vec![0; 41];
         assert_eq!(merge_sorted(&a, &b, &mut ab), 41);
         for idx in 0..all.len() {
             let want = *all.clone().select_nth_unstable_by(idx, f32::total_cmp).1;
-            assert_eq!(kth_of_sorted(&[&ab, &[], &c], idx).to_bits(), want.to_bits(), "{idx}");
-            assert_eq!(kth_of_sorted(&[&c, &a, &b], idx).to_bits(), want.to_bits(), "{idx}");
+            assert_eq!(from_order_key(kth_of_sorted(&[&ab, &[], &c], idx)).to_bits(), want.to_bits(), "{idx}");
+            assert_eq!(from_order_key(kth_of_sorted(&[&c, &a, &b], idx)).to_bits(), want.to_bits(), "{idx}");
         }
     }
 
