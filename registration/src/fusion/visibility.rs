@@ -81,8 +81,9 @@ impl ZBuffer {
     }
 }
 
-/// Pass 1: records a point at sub-pixel (u, v) with depth `z` > 0 in its nearest pixel of one
-/// band's buffer (`width` pixels wide, `band.len() / width` rows; an empty buffer ignores every
+/// The splat rule, point by point (the fuser computes the same nearest pixel for a whole row in
+/// `align::TargetCamera::project_row`): records a point at sub-pixel (u, v) with depth `z` > 0
+/// in its nearest pixel of one band's buffer (`width` pixels wide, `band.len() / width` rows; an empty buffer ignores every
 /// point). NaN positions are ignored.
 #[inline(always)]
 pub fn splat(band: &mut [f32], width: usize, u: f32, v: f32, z: f32) {
