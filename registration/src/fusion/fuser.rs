@@ -174,7 +174,7 @@ impl Fuser {
             return Err(FusionError::Config {
                 field: "rig".into(),
                 reason: format!(
-                    "a {}x{} thermal/UV camera is too large to fuse (fewer than 2^23 pixels)",
+                    "the {}x{} thermal/UV camera has too many pixels: the fuser takes fewer than 2^23",
                     big.camera.width, big.camera.height
                 ),
             });
