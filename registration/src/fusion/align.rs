@@ -56,7 +56,8 @@ pub struct ProjectedRow<'a> {
     pub a: &'a mut [f32],
     /// Weight of the lower row.
     pub b: &'a mut [f32],
-    /// Depth along the camera's optical axis, metres (NaN when not projected).
+    /// Depth along the camera's optical axis, metres (meaningless where both the code and the
+    /// splat index are [`NOT_IN_VIEW`]).
     pub z: &'a mut [f32],
 }
 
@@ -130,6 +131,16 @@ impl TargetCamera {
     /// gives `None` (also for a NaN point), so that a row of points projects in a tight loop.
     #[inline(always)]
     pub fn project_or_nan(&self, p: [f32; 3]) -> [f32; 3] {
+        match self.project_unmasked(p) {
+            (q, true) => q,
+            _ => [f32::NAN; 3],
+        }
+    }
+
+    /// The projection `[u, v, z]` of [`Self::project`] and whether it is valid (in front of the
+    /// camera and inside the trusted field of view); the values are meaningless when it is not.
+    #[inline(always)]
+    fn project_unmasked(&self, p: [f32; 3]) -> ([f32; 3], bool) {
         let r = &self.r;
         let x = r[0][0] * p[0] + r[0][1] * p[1] + r[0][2] * p[2] + self.t[0];
         let y = r[1][0] * p[0] + r[1][1] * p[1] + r[1][2] * p[2] + self.t[1];
@@ -141,11 +152,7 @@ impl TargetCamera {
         let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
         let xd = xn * radial + 2.0 * p1 * xn * yn + p2 * (r2 + 2.0 * xn * xn);
         let yd = yn * radial + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xn * yn;
-        if z > 0.0 && r2 <= self.r2_max {
-            [self.fx * xd + self.cx, self.fy * yd + self.cy, z]
-        } else {
-            [f32::NAN; 3]
-        }
+        ([self.fx * xd + self.cx, self.fy * yd + self.cy, z], z > 0.0 && r2 <= self.r2_max)
     }
 
     /// Eqs. 1-3 for one row of RGB pixels given by depth (metres, NaN without valid depth) and
@@ -160,9 +167,9 @@ impl TargetCamera {
         let (code, splat, a, b, z) = (&mut out.code[..n], &mut out.splat[..n], &mut out.a[..n], &mut out.b[..n], &mut out.z[..n]);
         for k in 0..n {
             let d = zs[k];
-            let [u, v, zc] = self.project_or_nan([rx[k] * d, ry[k] * d, d]);
+            let ([u, v, zc], valid) = self.project_unmasked([rx[k] * d, ry[k] * d, d]);
             // Bilinear footprint (inside the outermost pixel centres; NaN fails every test).
-            let inside = (u >= 0.0) & (v >= 0.0) & (u <= self.umax) & (v <= self.vmax);
+            let inside = valid & (u >= 0.0) & (v >= 0.0) & (u <= self.umax) & (v <= self.vmax);
             // All in f32 (SSE2 has no packed 32-bit multiply or unsigned compare); the pixel
             // indices are integers below 2^23, exact in f32, and only used where in range.
             let (u0, v0) = (floor_small(u), floor_small(v));
@@ -173,7 +180,7 @@ impl TargetCamera {
             z[k] = zc;
             // Nearest pixel for the splat: floor(u + 0.5), u + 0.5 > 0.
             let (iu, iv) = (floor_small(u + 0.5), floor_small(v + 0.5));
-            let near = (u > -0.5) & (v > -0.5) & (u < self.wf) & (v < self.hf) & (iu < self.wf) & (iv < self.hf);
+            let near = valid & (u > -0.5) & (v > -0.5) & (u < self.wf) & (v < self.hf) & (iu < self.wf) & (iv < self.hf);
             splat[k] = if near { small_to_u32(iv * self.wf + iu) } else { NOT_IN_VIEW };
         }
     }
@@ -329,7 +336,9 @@ mod tests {
         let (mut sampled, mut splatted) = (0, 0);
         for k in 0..400 {
             let q = t.project_or_nan([rays_x[k] * depth[k], rays_y[k] * depth[k], depth[k]]);
-            assert_eq!(q[2].to_bits(), z[k].to_bits());
+            if code[k] != NOT_IN_VIEW || splat[k] != NOT_IN_VIEW {
+                assert_eq!(q[2].to_bits(), z[k].to_bits());
+            }
             let want = Footprint::at(t.width, t.height, q[0], q[1]);
             let got = Footprint::from_code(code[k], t.width, a[k], b[k]);
             assert_eq!(
