@@ -57,7 +57,7 @@ impl Pipeline {
     pub fn new(rig: &Rig, config: &SpectramapConfig) -> anyhow::Result<Self> {
         Ok(Pipeline {
             fuser: Fuser::new(rig, &config.fusion)?,
-            odometry: Odometry::new(config.odometry.clone())?,
+            odometry: Odometry::new(config.odometry.clone())?.with_camera(rig.rgb.camera.clone()),
             integrator: maps::Integrator::new(),
             map: maps::VoxelMap::new(config.map.clone())?,
             cloud: FusedCloud::default(),

@@ -49,7 +49,7 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
         .with_context(|| format!("cannot open the log {}", args.log.display()))?;
     let mut sync = Synchronizer::new(source, config.sync.clone()).with_topics(&config.topics);
     let mut fuser = Fuser::new(&rig, &config.fusion)?;
-    let mut odometry = Odometry::new(config.odometry.clone())?;
+    let mut odometry = Odometry::new(config.odometry.clone())?.with_camera(rig.rgb.camera.clone());
     let mut cloud = FusedCloud::default();
     let mut traj = Trajectory::default();
     let (mut frames, mut good, mut degenerate, mut skipped) = (0usize, 0usize, 0usize, 0usize);

@@ -22,6 +22,8 @@ pub struct OdometryConfig {
     pub convergence: ConvergenceCriteria,
     /// When a registration counts as good, and what happens when it does not.
     pub tracking: TrackingConfig,
+    /// The direct photometric term against the previous frame's image.
+    pub direct: DirectConfig,
 }
 
 impl Default for OdometryConfig {
@@ -33,6 +35,7 @@ impl Default for OdometryConfig {
             loss: LossParams::default(),
             convergence: ConvergenceCriteria::default(),
             tracking: TrackingConfig::default(),
+            direct: DirectConfig::default(),
         }
     }
 }
@@ -58,8 +61,14 @@ pub struct PreprocessConfig {
     pub min_texture_gradient: f64,
     /// Most such texture points per frame (default 2000).
     pub max_texture_points: usize,
-    /// Pixel offset of the central differences giving the intensity gradient (default 2).
+    /// Pixel step between the samples of the window a point's plane, intensity and temperature
+    /// gradients are fitted over (default 2).
     pub gradient_step_px: usize,
+    /// Half-width of the window a plane is fitted over for each point's normal, denoised
+    /// position and gradients, pixels; 0 takes the fused cloud's normals and central
+    /// differences (default 0: the fitted planes track more precisely on textured walls but
+    /// let ICP run away where the geometry is degenerate, see docs/odometry.md).
+    pub normal_radius_px: usize,
     /// Largest relative depth jump between neighbours used for normals and gradients (default 0.05).
     pub max_depth_jump: f64,
 }
@@ -76,6 +85,7 @@ impl Default for PreprocessConfig {
             min_texture_gradient: 3.0,
             max_texture_points: 2000,
             gradient_step_px: 2,
+            normal_radius_px: 0,
             max_depth_jump: 0.05,
         }
     }
@@ -220,6 +230,33 @@ impl Default for TrackingConfig {
     }
 }
 
+/// The direct photometric term (Kerl et al. 2013): textured pixels of the frame compared with
+/// the previous frame's grey image where the pose moves them, coarse to fine. Needs the RGB
+/// camera (`Odometry::with_camera`); without it the term is off.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DirectConfig {
+    /// Metres of point-to-plane residual that one unit of intensity (0-1) is worth; 0 turns the
+    /// term off (default 0: alone it recovers simulated frame-to-frame motion to 0.1 mm, but
+    /// combined with frame-to-map ICP it does not yet hold fast flat-wall stretches, see
+    /// docs/odometry.md).
+    pub weight: f64,
+    /// Geman-McClure scale of the intensity residual, intensity units (default 0.05).
+    pub kernel_scale: f64,
+    /// Most textured pixels used per frame (default 3000).
+    pub max_points: usize,
+    /// Smallest intensity gradient of a used pixel, per half-resolution pixel (default 0.01).
+    pub min_gradient: f64,
+    /// Pyramid levels, coarse to fine, 1-3 (default 3).
+    pub levels: usize,
+}
+
+impl Default for DirectConfig {
+    fn default() -> Self {
+        DirectConfig { weight: 0.0, kernel_scale: 0.05, max_points: 3000, min_gradient: 0.01, levels: 3 }
+    }
+}
+
 impl OdometryConfig {
     /// Checks the values make sense; errors name the `odometry.*` field.
     pub fn validate(&self) -> Result<()> {
@@ -248,6 +285,12 @@ impl OdometryConfig {
         }
         if p.pixel_stride == 0 || p.gradient_step_px == 0 {
             return Err(OdometryError::config("odometry.preprocess.pixel_stride", "pixel_stride and gradient_step_px must be at least 1"));
+        }
+        if p.normal_radius_px > 32 {
+            return Err(OdometryError::config(
+                "odometry.preprocess.normal_radius_px",
+                format!("must be 0..=32, got {}", p.normal_radius_px),
+            ));
         }
         pos("odometry.preprocess.map_voxel_factor", p.map_voxel_factor)?;
         pos("odometry.preprocess.register_voxel_factor", p.register_voxel_factor)?;
@@ -280,6 +323,13 @@ impl OdometryConfig {
         pos("odometry.loss.thermal_kernel_k", l.thermal_kernel_k)?;
         nonneg("odometry.loss.prior_translation_weight", l.prior_translation_weight)?;
         nonneg("odometry.loss.prior_rotation_weight", l.prior_rotation_weight)?;
+        let d = &self.direct;
+        nonneg("odometry.direct.weight", d.weight)?;
+        pos("odometry.direct.kernel_scale", d.kernel_scale)?;
+        nonneg("odometry.direct.min_gradient", d.min_gradient)?;
+        if !(1..=3).contains(&d.levels) {
+            return Err(OdometryError::config("odometry.direct.levels", format!("must be 1..=3, got {}", d.levels)));
+        }
         pos("odometry.convergence.min_update", self.convergence.min_update)?;
         if self.convergence.fine_iterations == 0 {
             return Err(OdometryError::config("odometry.convergence.fine_iterations", "must be at least 1"));

@@ -6,6 +6,7 @@
 use nalgebra::{Isometry3, Matrix6, Point3, Vector3, Vector6};
 use rayon::prelude::*;
 
+use super::direct::DirectTerm;
 use super::kernel::RobustKernel;
 use super::local_map::LocalMap;
 use super::preprocess::FramePoint;
@@ -52,6 +53,8 @@ pub struct GaussNewton<'a> {
     pub prior: Option<MotionPrior>,
     /// Stop when the update norm is below this (metres + radians).
     pub min_update: f64,
+    /// The direct photometric term against the previous image, with its pyramid level.
+    pub direct: Option<(&'a DirectTerm<'a>, usize)>,
 }
 
 #[derive(Clone)]
@@ -94,8 +97,13 @@ impl GaussNewton<'_> {
         for _ in 0..max_iterations {
             iterations += 1;
             last = self.linearize(points, &pose, threshold_m, radius_voxels);
-            let mut h = last.h;
-            let mut b = last.b;
+            let (mut h, mut b) = (last.h, last.b);
+            if let Some((term, level)) = &self.direct {
+                let d = term.linearize(&pose, *level);
+                h += d.h;
+                b += d.b;
+                last.h += d.h;
+            }
             if let Some(prior) = &self.prior {
                 let e = pose_error(&pose, &prior.predicted);
                 for k in 0..6 {

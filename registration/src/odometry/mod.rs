@@ -34,6 +34,7 @@
 
 pub mod config;
 pub mod degeneracy;
+pub mod direct;
 pub mod error;
 pub mod gauss_newton;
 pub mod kernel;
@@ -41,6 +42,7 @@ pub mod local_map;
 pub mod preprocess;
 pub mod residuals;
 pub mod result;
+pub mod surface_fit;
 pub mod threshold;
 pub mod tracker;
 pub mod voxel_key;

@@ -1,11 +1,15 @@
 //! Preprocessing of one fused cloud (KISS-ICP's double downsampling): crop by range, pick
 //! pixels on a stride, keep one point per voxel of a fine grid (the points added to the map)
 //! and of coarser grids (the points registered), with each point's normal, intensity and
-//! tangent-plane intensity and temperature gradients (Park et al. 2017, eq. 10).
+//! tangent-plane intensity and temperature gradients (Park et al. 2017, eq. 10): from central
+//! differences on the image grid, or (`normal_radius_px` > 0) from a plane fitted over an image
+//! window around the point (`surface_fit`).
 
 use nalgebra::{Matrix3, Vector3};
+use rayon::prelude::*;
 
 use super::config::PreprocessConfig;
+use super::surface_fit::{fit_surface, Window};
 use super::voxel_key::{voxel_key, VoxelHashMap};
 use crate::cloud::{flags, FusedCloud};
 
@@ -16,7 +20,7 @@ pub struct FramePoint {
     pub position: Vector3<f32>,
     /// Unit normal facing the camera (NaN when unknown).
     pub normal: Vector3<f32>,
-    /// Grey intensity in [0, 1] (3x3 box mean of the RGB luma).
+    /// Grey intensity in [0, 1] (3x3 box mean of the RGB luma, or the window's least-squares fit).
     pub intensity: f32,
     /// Intensity gradient in the tangent plane, per metre (zero when it cannot be estimated).
     pub gradient: Vector3<f32>,
@@ -85,9 +89,21 @@ impl Preprocessor {
                 });
             }
         }
-        let step = self.cfg.gradient_step_px.max(1);
-        let jump = self.cfg.max_depth_jump as f32;
-        let map_points: Vec<FramePoint> = picked.iter().filter_map(|&i| grid.frame_point(i, step, jump)).collect();
+        let window = Window {
+            radius_px: self.cfg.normal_radius_px,
+            step_px: self.cfg.gradient_step_px.max(1),
+            max_jump_rel: self.cfg.max_depth_jump as f32,
+        };
+        let map_points: Vec<FramePoint> = if window.radius_px == 0 {
+            // Normals from the fused cloud, gradients from central differences.
+            picked.iter().filter_map(|&i| grid.frame_point(i, window.step_px, window.max_jump_rel)).collect()
+        } else {
+            // Fixed chunks in order: the same points whatever thread fitted which chunk.
+            picked
+                .par_chunks(512)
+                .flat_map_iter(|chunk| chunk.iter().filter_map(|&i| fit_surface(cloud, w, h, i % w, i / w, &window)))
+                .collect()
+        };
         let mut register_points = downsample(&map_points, self.map_voxel_m * self.cfg.register_voxel_factor as f32);
         let coarse_points = downsample(&register_points, self.map_voxel_m * self.cfg.coarse_voxel_factor as f32);
         if self.texture && self.cfg.max_texture_points > 0 {

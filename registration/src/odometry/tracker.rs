@@ -4,10 +4,12 @@
 use std::time::Instant;
 
 use nalgebra::{Isometry3, Vector3, Vector6};
-use sensors::Stamp;
+use sensors::{PinholeCamera, Stamp};
 
+use super::config::KernelKind;
 use super::config::{OdometryConfig, TrackingConfig};
 use super::degeneracy::degenerate_directions;
+use super::direct::{select_points, DirectPoint, DirectReference, DirectTerm, ImagePyramid};
 use super::error::Result;
 use super::gauss_newton::{Alignment, GaussNewton, MotionPrior};
 use super::kernel::Kernel;
@@ -35,6 +37,10 @@ pub struct Odometry {
     trusted: Vec<(Stamp, Isometry3<f64>)>,
     state: TrackingState,
     losses: Vec<TrackingLoss>,
+    /// The RGB camera, for the direct photometric term.
+    camera: Option<PinholeCamera>,
+    /// The last integrated frame's image pyramid and pose (the direct term's reference).
+    reference: Option<DirectReference>,
 }
 
 impl Odometry {
@@ -59,8 +65,17 @@ impl Odometry {
             trusted: Vec::with_capacity(2),
             state: TrackingState::Initializing,
             losses: Vec::new(),
+            camera: None,
+            reference: None,
             cfg,
         })
+    }
+
+    /// The same odometry with the RGB camera the frames come from, which turns on the direct
+    /// photometric term (`[odometry.direct]`, when its weight is positive).
+    pub fn with_camera(mut self, camera: PinholeCamera) -> Self {
+        self.camera = Some(camera);
+        self
     }
 
     /// The local map.
@@ -85,6 +100,11 @@ impl Odometry {
         let stamp = cloud.stamp;
         // 1. Downsample: fine points for the map, coarser ones to register.
         let frame = self.preprocessor.preprocess(cloud);
+        let pyramid = self.direct_enabled().then(|| ImagePyramid::from_cloud(cloud, self.cfg.direct.levels)).flatten();
+        let direct_points = match &pyramid {
+            Some(p) => select_points(cloud, p, self.cfg.direct.min_gradient as f32, self.cfg.direct.max_points),
+            None => Vec::new(),
+        };
         // 2. Predict the pose with the constant-velocity model.
         let predicted = self.predict(stamp);
         let mut result = TrackResult {
@@ -102,12 +122,13 @@ impl Odometry {
             // First frame with depth (or first after the map was lost): start the map here.
             let pose = if self.trusted.is_empty() { self.start } else { predicted };
             self.accept(stamp, pose, &frame, FrameQuality::First, &mut result);
+            self.set_reference(pyramid, pose);
         } else {
             // 3. Threshold from the recent motion; wide when re-acquiring after a loss.
             let recovering = matches!(self.state, TrackingState::Lost { .. });
             let threshold = if recovering { self.threshold.initial() } else { self.threshold.value() };
             // 4. Coarse-to-fine registration against the local map.
-            let (alignment, iterations) = self.register(&frame, predicted, threshold, recovering);
+            let (alignment, iterations) = self.register(&frame, &direct_points, predicted, threshold, recovering);
             let icp = self.icp_result(&alignment, iterations, threshold);
             let quality = judge(&self.cfg.tracking, &icp);
             let pose = alignment.world_from_rgb;
@@ -118,6 +139,7 @@ impl Odometry {
                 }
                 // 5. Integrate the frame into the local map.
                 self.accept(stamp, pose, &frame, quality, &mut result);
+                self.set_reference(pyramid, pose);
             } else {
                 result.quality = quality;
                 self.fail(stamp, &mut result);
@@ -126,6 +148,14 @@ impl Odometry {
         result.state = self.state;
         result.seconds = t0.elapsed().as_secs_f64();
         result
+    }
+
+    fn direct_enabled(&self) -> bool {
+        self.camera.is_some() && self.cfg.direct.weight > 0.0
+    }
+
+    fn set_reference(&mut self, pyramid: Option<ImagePyramid>, world_from_rgb: Isometry3<f64>) {
+        self.reference = pyramid.map(|pyramid| DirectReference { pyramid, world_from_rgb });
     }
 
     fn accept(&mut self, stamp: Stamp, pose: Isometry3<f64>, frame: &Preprocessed, quality: FrameQuality, result: &mut TrackResult) {
@@ -181,7 +211,14 @@ impl Odometry {
         }
     }
 
-    fn register(&self, frame: &Preprocessed, predicted: Isometry3<f64>, threshold: f64, recovering: bool) -> (Alignment, usize) {
+    fn register(
+        &self,
+        frame: &Preprocessed,
+        direct_points: &[DirectPoint],
+        predicted: Isometry3<f64>,
+        threshold: f64,
+        recovering: bool,
+    ) -> (Alignment, usize) {
         let l = &self.cfg.loss;
         let geometric_scale = |thr: f64| (thr * l.geometric_kernel_fraction).max(l.min_geometric_kernel_m);
         let photometric = Photometric {
@@ -201,26 +238,66 @@ impl Odometry {
         let crit = &self.cfg.convergence;
         let mut pose = predicted;
         let mut iterations = 0;
+        // The direct photometric term against the last integrated frame's image, if any.
+        let direct = match (&self.camera, &self.reference) {
+            (Some(camera), Some(reference)) if !recovering && !direct_points.is_empty() => Some(DirectTerm::new(
+                camera,
+                reference,
+                direct_points,
+                self.cfg.direct.weight,
+                Kernel::new(KernelKind::GemanMcClure, self.cfg.direct.kernel_scale),
+            )),
+            _ => None,
+        };
+        let levels = direct.as_ref().map_or(1, |d| self.cfg.direct.levels.min(reference_levels(d)));
         // Coarse stage: fewer points against the coarse map, twice the threshold, so that the
-        // 27-neighbourhood reaches further.
+        // 27-neighbourhood reaches further; the direct term on the coarsest image.
         if crit.coarse_iterations > 0 && !frame.coarse_points.is_empty() && !self.coarse_map.is_empty() {
             let thr = (2.0 * threshold).min(self.cfg.threshold.max_m.max(threshold));
             let p2p = PointToPlane { kernel: Kernel::new(l.geometric_kernel, geometric_scale(thr)) };
             let terms = residual_set(&p2p, &photometric, &thermal);
-            let gn = GaussNewton { map: &self.coarse_map, residuals: &terms, prior, min_update: crit.min_update };
+            let gn = GaussNewton {
+                map: &self.coarse_map,
+                residuals: &terms,
+                prior,
+                min_update: crit.min_update,
+                direct: direct.as_ref().map(|d| (d, levels - 1)),
+            };
             let a = gn.align(&frame.coarse_points, pose, thr, 1, crit.coarse_iterations);
             iterations += a.iterations;
             if a.correspondences >= 6 {
                 pose = a.world_from_rgb;
             }
         }
-        // Fine stage: the 27-neighbourhood of the fine map.
+        // Fine stage: the 27-neighbourhood of the fine map; with the direct term once per
+        // pyramid level, coarse to fine.
         let radius = 1;
         let p2p = PointToPlane { kernel: Kernel::new(l.geometric_kernel, geometric_scale(threshold)) };
         let terms = residual_set(&p2p, &photometric, &thermal);
-        let gn = GaussNewton { map: &self.map, residuals: &terms, prior, min_update: crit.min_update };
-        let a = gn.align(&frame.register_points, pose, threshold, radius, crit.fine_iterations);
-        iterations += a.iterations;
+        let Some(direct) = &direct else {
+            let gn = GaussNewton { map: &self.map, residuals: &terms, prior, min_update: crit.min_update, direct: None };
+            let a = gn.align(&frame.register_points, pose, threshold, radius, crit.fine_iterations);
+            iterations += a.iterations;
+            return (a, iterations);
+        };
+        let per_level = crit.fine_iterations.div_ceil(levels).max(3);
+        let mut last = None;
+        for level in (0..levels).rev() {
+            let gn = GaussNewton { map: &self.map, residuals: &terms, prior, min_update: crit.min_update, direct: Some((direct, level)) };
+            let a = gn.align(&frame.register_points, pose, threshold, radius, per_level);
+            iterations += a.iterations;
+            pose = a.world_from_rgb;
+            last = Some(a);
+        }
+        let a = last.unwrap_or_else(|| {
+            GaussNewton { map: &self.map, residuals: &terms, prior, min_update: crit.min_update, direct: None }.align(
+                &frame.register_points,
+                pose,
+                threshold,
+                radius,
+                crit.fine_iterations,
+            )
+        });
         (a, iterations)
     }
 
@@ -238,6 +315,11 @@ impl Odometry {
             points: a.points,
         }
     }
+}
+
+/// Pyramid levels of the direct term's reference image.
+fn reference_levels(term: &DirectTerm<'_>) -> usize {
+    term.reference.pyramid.levels().max(1)
 }
 
 /// The coarse map: voxels `coarse_voxel_factor` times the fine ones, otherwise the same.

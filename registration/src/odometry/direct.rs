@@ -1,0 +1,459 @@
+//! Direct photometric alignment against the previous frame's image (Kerl, Sturm & Cremers,
+//! "Robust Odometry Estimation for RGB-D Cameras", ICRA 2013; Open3D's hybrid RGB-D term): each
+//! textured pixel of the current frame, with its depth, is moved by the pose, projected into the
+//! reference frame's grey image through the RGB camera (with its distortion) and compared with the
+//! intensity found there, on a coarse-to-fine image pyramid. On a flat tiled wall, where
+//! point-to-plane ICP can slide, the grout lines and tile tones hold the slide.
+
+use nalgebra::{Isometry3, Matrix6, Point3, Vector3, Vector6};
+use rayon::prelude::*;
+use sensors::PinholeCamera;
+
+use super::kernel::{Kernel, RobustKernel};
+use super::residuals::jacobian_of_linear;
+use super::surface_fit::point_at;
+use crate::cloud::FusedCloud;
+
+/// Points per parallel work item.
+const CHUNK: usize = 256;
+
+/// The RGB camera in single precision, for projecting into the reference image.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Camera32 {
+    fx: f32,
+    fy: f32,
+    cx: f32,
+    cy: f32,
+    d: [f32; 5],
+    distorted: bool,
+}
+
+impl Camera32 {
+    fn new(c: &PinholeCamera) -> Self {
+        let d = c.distortion.map(|v| v as f32);
+        Camera32 { fx: c.fx as f32, fy: c.fy as f32, cx: c.cx as f32, cy: c.cy as f32, d, distorted: c.is_distorted() }
+    }
+
+    /// Pixel coordinates (full resolution) of a point in the camera frame.
+    #[inline]
+    fn project(&self, p: &Vector3<f32>) -> (f32, f32) {
+        let (mut x, mut y) = (p.x / p.z, p.y / p.z);
+        if self.distorted {
+            let [k1, k2, p1, p2, k3] = self.d;
+            let r2 = x * x + y * y;
+            let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+            let xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x);
+            let yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y;
+            x = xd;
+            y = yd;
+        }
+        (self.fx * x + self.cx, self.fy * y + self.cy)
+    }
+}
+
+/// One level of a grey-image pyramid with its central-difference gradients (per level pixel).
+#[derive(Debug, Clone, Default)]
+struct Level {
+    w: usize,
+    h: usize,
+    luma: Vec<f32>,
+    gx: Vec<f32>,
+    gy: Vec<f32>,
+}
+
+impl Level {
+    fn from_luma(w: usize, h: usize, luma: Vec<f32>) -> Self {
+        let mut gx = vec![0.0; w * h];
+        let mut gy = vec![0.0; w * h];
+        for v in 1..h.saturating_sub(1) {
+            for u in 1..w.saturating_sub(1) {
+                let i = v * w + u;
+                gx[i] = 0.5 * (luma[i + 1] - luma[i - 1]);
+                gy[i] = 0.5 * (luma[i + w] - luma[i - w]);
+            }
+        }
+        Level { w, h, luma, gx, gy }
+    }
+
+    /// The next coarser level: 2x2 means.
+    fn half(&self) -> Self {
+        let (w, h) = (self.w / 2, self.h / 2);
+        let mut luma = vec![0.0; w * h];
+        for v in 0..h {
+            for u in 0..w {
+                let i = 2 * v * self.w + 2 * u;
+                luma[v * w + u] = 0.25 * (self.luma[i] + self.luma[i + 1] + self.luma[i + self.w] + self.luma[i + self.w + 1]);
+            }
+        }
+        Level::from_luma(w, h, luma)
+    }
+
+    /// Bilinear (intensity, gx, gy) at level pixel (u, v); `None` outside the interior.
+    #[inline]
+    fn sample(&self, u: f32, v: f32) -> Option<(f32, f32, f32)> {
+        if !(u >= 1.0 && v >= 1.0 && u < (self.w - 2) as f32 && v < (self.h - 2) as f32) {
+            return None;
+        }
+        let (u0, v0) = (u as usize, v as usize);
+        let (a, b) = (u - u0 as f32, v - v0 as f32);
+        let i = v0 * self.w + u0;
+        let w = self.w;
+        let bil = |img: &[f32]| {
+            let top = img[i] + a * (img[i + 1] - img[i]);
+            let bottom = img[i + w] + a * (img[i + w + 1] - img[i + w]);
+            top + b * (bottom - top)
+        };
+        Some((bil(&self.luma), bil(&self.gx), bil(&self.gy)))
+    }
+
+    /// Bilinear intensity at level pixel (u, v), clamped to the image.
+    fn sample_clamped(&self, u: f32, v: f32) -> f32 {
+        let u = u.clamp(0.0, (self.w - 1) as f32 - 1e-3);
+        let v = v.clamp(0.0, (self.h - 1) as f32 - 1e-3);
+        let (u0, v0) = (u as usize, v as usize);
+        let (a, b) = (u - u0 as f32, v - v0 as f32);
+        let (u1, v1) = ((u0 + 1).min(self.w - 1), (v0 + 1).min(self.h - 1));
+        let px = |uu: usize, vv: usize| self.luma[vv * self.w + uu];
+        let top = px(u0, v0) + a * (px(u1, v0) - px(u0, v0));
+        let bottom = px(u0, v1) + a * (px(u1, v1) - px(u0, v1));
+        top + b * (bottom - top)
+    }
+}
+
+/// A grey-image pyramid of one RGB-D frame (level 0 is the full image, lightly smoothed).
+#[derive(Debug, Clone, Default)]
+pub struct ImagePyramid {
+    levels: Vec<Level>,
+}
+
+/// Grey intensity in [0, 1] of an RGB pixel.
+#[inline]
+fn luma(rgb: [u8; 3]) -> f32 {
+    (0.299 * rgb[0] as f32 + 0.587 * rgb[1] as f32 + 0.114 * rgb[2] as f32) * (1.0 / 255.0)
+}
+
+impl ImagePyramid {
+    /// The pyramid of a fused cloud's RGB image, `levels` levels (at least 1).
+    pub fn from_cloud(cloud: &FusedCloud, levels: usize) -> Option<Self> {
+        let (w, h) = (cloud.width as usize, cloud.height as usize);
+        if w < 8 || h < 8 || cloud.rgb.len() != w * h {
+            return None;
+        }
+        let raw: Vec<f32> = cloud.rgb.iter().map(|&c| luma(c)).collect();
+        // 3-tap binomial smoothing in each direction against pixel noise and aliasing.
+        let mut tmp = raw.clone();
+        for v in 0..h {
+            for u in 1..w - 1 {
+                let i = v * w + u;
+                tmp[i] = 0.25 * raw[i - 1] + 0.5 * raw[i] + 0.25 * raw[i + 1];
+            }
+        }
+        let mut smooth = tmp.clone();
+        for v in 1..h - 1 {
+            for u in 0..w {
+                let i = v * w + u;
+                smooth[i] = 0.25 * tmp[i - w] + 0.5 * tmp[i] + 0.25 * tmp[i + w];
+            }
+        }
+        let mut pyr = vec![Level::from_luma(w, h, smooth)];
+        for _ in 1..levels.max(1) {
+            let next = pyr[pyr.len() - 1].half();
+            if next.w < 8 || next.h < 8 {
+                break;
+            }
+            pyr.push(next);
+        }
+        Some(ImagePyramid { levels: pyr })
+    }
+
+    /// Number of levels.
+    pub fn levels(&self) -> usize {
+        self.levels.len()
+    }
+}
+
+/// One textured pixel of the current frame: its point (RGB frame, metres) and its intensity at
+/// each pyramid level.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DirectPoint {
+    /// Position in the current RGB frame, metres.
+    pub position: Vector3<f32>,
+    /// Intensity at levels 0, 1, 2 (the pixel's value in the current pyramid).
+    pub intensity: [f32; 3],
+}
+
+/// Picks up to `max_points` pixels with depth whose level-1 gradient is strongest, spread over
+/// the image (one candidate per 4x4 cell), with their intensities in `pyramid`.
+pub fn select_points(cloud: &FusedCloud, pyramid: &ImagePyramid, min_gradient: f32, max_points: usize) -> Vec<DirectPoint> {
+    let (w, h) = (cloud.width as usize, cloud.height as usize);
+    let Some(l1) = pyramid.levels.get(1).or(pyramid.levels.first()) else { return Vec::new() };
+    let f1 = if pyramid.levels.len() > 1 { 2 } else { 1 };
+    let mut candidates: Vec<(f32, usize)> = Vec::new();
+    for cv in (0..h.saturating_sub(4)).step_by(4) {
+        for cu in (0..w.saturating_sub(4)).step_by(4) {
+            // The cell's pixel with the strongest gradient.
+            let mut best = (0.0f32, usize::MAX);
+            for v in (cv..cv + 4).step_by(2) {
+                for u in (cu..cu + 4).step_by(2) {
+                    let (lu, lv) = (u / f1, v / f1);
+                    let k = lv.min(l1.h - 1) * l1.w + lu.min(l1.w - 1);
+                    let g = l1.gx[k] * l1.gx[k] + l1.gy[k] * l1.gy[k];
+                    if g > best.0 {
+                        best = (g, v * w + u);
+                    }
+                }
+            }
+            if best.1 != usize::MAX && best.0 >= min_gradient * min_gradient && point_at(cloud, best.1).is_some() {
+                candidates.push(best);
+            }
+        }
+    }
+    if candidates.len() > max_points {
+        // The strongest, ties broken by pixel index: deterministic.
+        candidates.sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        candidates.truncate(max_points);
+        candidates.sort_unstable_by_key(|c| c.1);
+    }
+    candidates
+        .into_iter()
+        .filter_map(|(_, i)| {
+            let p = point_at(cloud, i)?;
+            let (u, v) = (i % w, i / w);
+            let mut intensity = [0.0; 3];
+            for (l, slot) in intensity.iter_mut().enumerate() {
+                let l = l.min(pyramid.levels.len() - 1);
+                let lev = &pyramid.levels[l];
+                // The pixel's centre in level coordinates, where the reference is sampled too.
+                let f = (1u32 << l) as f32;
+                let (lu, lv) = ((u as f32 + 0.5) / f - 0.5, (v as f32 + 0.5) / f - 0.5);
+                *slot = lev.sample_clamped(lu, lv);
+            }
+            Some(DirectPoint { position: p, intensity })
+        })
+        .collect()
+}
+
+/// The reference frame of the direct term: its pyramid, pose and the RGB camera.
+#[derive(Debug, Clone)]
+pub struct DirectReference {
+    /// The reference frame's pyramid.
+    pub pyramid: ImagePyramid,
+    /// `world_from_rgb` of the reference frame.
+    pub world_from_rgb: Isometry3<f64>,
+}
+
+/// The normal equations of the direct term at one pose.
+#[derive(Debug, Clone, Copy)]
+pub struct DirectNormal {
+    /// J^T W J (translation, rotation).
+    pub h: Matrix6<f64>,
+    /// J^T W r.
+    pub b: Vector6<f64>,
+    /// Points that projected inside the reference image.
+    pub n: usize,
+}
+
+impl DirectNormal {
+    fn zero() -> Self {
+        DirectNormal { h: Matrix6::zeros(), b: Vector6::zeros(), n: 0 }
+    }
+    fn merge(mut self, o: DirectNormal) -> Self {
+        self.h += o.h;
+        self.b += o.b;
+        self.n += o.n;
+        self
+    }
+}
+
+/// The direct photometric term: current points against a reference image.
+pub struct DirectTerm<'a> {
+    camera: Camera32,
+    /// The reference frame.
+    pub reference: &'a DirectReference,
+    /// The current frame's textured points.
+    pub points: &'a [DirectPoint],
+    /// Metres of point-to-plane residual one unit of intensity is worth.
+    pub weight: f64,
+    /// Robust kernel on the intensity residual.
+    pub kernel: Kernel,
+}
+
+impl<'a> DirectTerm<'a> {
+    /// Half the sum of squared intensity residuals at a pose (for tests).
+    #[cfg(test)]
+    fn energy(&self, world_from_rgb: &Isometry3<f64>, level: usize) -> f64 {
+        let img = &self.reference.pyramid.levels[level];
+        let f = (1u32 << level) as f32;
+        let ref_from_world = self.reference.world_from_rgb.inverse().cast::<f32>();
+        let pose = world_from_rgb.cast::<f32>();
+        let mut e = 0.0;
+        for p in self.points {
+            let pr = (ref_from_world * (pose * Point3::from(p.position))).coords;
+            let (u, v) = self.camera.project(&pr);
+            if let Some((i, _, _)) = img.sample((u + 0.5) / f - 0.5, (v + 0.5) / f - 0.5) {
+                let r = (i - p.intensity[level]) as f64;
+                e += 0.5 * r * r;
+            }
+        }
+        e
+    }
+
+    /// A direct term for `camera` (the RGB camera of the frames).
+    pub fn new(camera: &PinholeCamera, reference: &'a DirectReference, points: &'a [DirectPoint], weight: f64, kernel: Kernel) -> Self {
+        DirectTerm { camera: Camera32::new(camera), reference, points, weight, kernel }
+    }
+
+    /// Normal equations at `world_from_rgb` on pyramid `level` (clamped to the pyramid).
+    pub fn linearize(&self, world_from_rgb: &Isometry3<f64>, level: usize) -> DirectNormal {
+        let levels = &self.reference.pyramid.levels;
+        if levels.is_empty() {
+            return DirectNormal::zero();
+        }
+        let level = level.min(levels.len() - 1).min(2);
+        let img = &levels[level];
+        let f = (1u32 << level) as f32;
+        let ref_from_world = self.reference.world_from_rgb.inverse();
+        let pose = world_from_rgb.cast::<f32>();
+        let ref_from_world32 = ref_from_world.cast::<f32>();
+        let ref_rot = self.reference.world_from_rgb.rotation.cast::<f32>();
+        let w2 = self.weight * self.weight;
+        let cam = &self.camera;
+        self.points
+            .par_chunks(CHUNK)
+            .map(|chunk| {
+                let mut acc = DirectNormal::zero();
+                for p in chunk {
+                    let q = pose * Point3::from(p.position);
+                    let pr = (ref_from_world32 * q).coords;
+                    if !(pr.z > 0.05) {
+                        continue;
+                    }
+                    let (u, v) = cam.project(&pr);
+                    // Level pixel centres: (u + 0.5) / f - 0.5.
+                    let (lu, lv) = ((u + 0.5) / f - 0.5, (v + 0.5) / f - 0.5);
+                    let Some((i_ref, gx, gy)) = img.sample(lu, lv) else { continue };
+                    let r = (i_ref - p.intensity[level]) as f64;
+                    // d(intensity)/d(point in the reference frame), pinhole part of the projection.
+                    let iz = 1.0 / pr.z;
+                    let (gu, gv) = (gx * cam.fx / f, gy * cam.fy / f);
+                    let d_ref = Vector3::new(gu * iz, gv * iz, -(gu * pr.x + gv * pr.y) * iz * iz);
+                    let d_world = (ref_rot * d_ref).cast::<f64>();
+                    let j = jacobian_of_linear(&d_world, &q.coords.cast::<f64>());
+                    let wk = self.kernel.weight(r) * w2;
+                    acc.h += j * j.transpose() * wk;
+                    acc.b += j * (wk * r);
+                    acc.n += 1;
+                }
+                acc
+            })
+            .collect::<Vec<_>>()
+            .into_iter()
+            .fold(DirectNormal::zero(), DirectNormal::merge)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cloud::flags;
+    use crate::odometry::config::KernelKind;
+
+    /// A fronto-parallel textured wall at 1 m seen by an ideal 160x120 camera from `x` metres.
+    fn wall(cam: &PinholeCamera, x: f32) -> FusedCloud {
+        let (w, h) = (cam.width as usize, cam.height as usize);
+        let mut c = FusedCloud::default();
+        c.width = w as u32;
+        c.height = h as u32;
+        for v in 0..h {
+            for u in 0..w {
+                let xn = (u as f32 - cam.cx as f32) / cam.fx as f32;
+                let yn = (v as f32 - cam.cy as f32) / cam.fy as f32;
+                let (px, py) = (xn + x, yn);
+                let tex = 0.5 + 0.3 * (px * 40.0).sin() * (py * 33.0).cos();
+                let g = (tex.clamp(0.0, 1.0) * 255.0) as u8;
+                c.position.push([xn, yn, 1.0]);
+                c.normal.push([0.0, 0.0, -1.0]);
+                c.rgb.push([g, g, g]);
+                c.temperature.push(f32::NAN);
+                c.uv.push(f32::NAN);
+                c.flags.push(flags::VALID_DEPTH);
+            }
+        }
+        c
+    }
+
+    #[test]
+    fn the_gradient_points_downhill_towards_the_true_slide() {
+        let cam = PinholeCamera::ideal(160, 120, 120.0, 120.0, 79.5, 59.5);
+        let reference = DirectReference {
+            pyramid: ImagePyramid::from_cloud(&wall(&cam, 0.0), 3).expect("pyramid"),
+            world_from_rgb: Isometry3::identity(),
+        };
+        // The current camera sits 1 cm to the right: its points, moved by the truth, land on the same texture.
+        let cur = wall(&cam, 0.01);
+        let pyr = ImagePyramid::from_cloud(&cur, 3).expect("pyramid");
+        let pts = select_points(&cur, &pyr, 0.005, 2000);
+        assert!(pts.len() > 200, "{} points", pts.len());
+        let term = DirectTerm::new(&cam, &reference, &pts, 1.0, Kernel::new(KernelKind::GemanMcClure, 0.2));
+        let truth = Isometry3::translation(0.01, 0.0, 0.0);
+        // Gauss-Newton from the identity along x alone moves towards +1 cm.
+        let mut x = 0.0f64;
+        for _ in 0..10 {
+            let ne = term.linearize(&Isometry3::translation(x, 0.0, 0.0), 0);
+            x -= ne.b[0] / ne.h[(0, 0)];
+        }
+        assert!((x - truth.translation.x).abs() < 1e-3, "x = {x}");
+    }
+
+    /// The floor-like plane z = 1 (world) seen by `cam` at `world_from_cam`, textured in world x, y.
+    fn plane_view(cam: &PinholeCamera, world_from_cam: &Isometry3<f64>) -> FusedCloud {
+        let (w, h) = (cam.width as usize, cam.height as usize);
+        let mut c = FusedCloud::default();
+        c.width = w as u32;
+        c.height = h as u32;
+        for v in 0..h {
+            for u in 0..w {
+                let ray_c = cam.ray(nalgebra::Point2::new(u as f64, v as f64));
+                let o = world_from_cam.translation.vector;
+                let d = world_from_cam.rotation * ray_c;
+                let t = (1.0 - o.z) / d.z;
+                let pw = o + d * t;
+                let pc = world_from_cam.inverse() * Point3::from(pw);
+                let tex = 0.5 + 0.2 * (pw.x * 31.0).sin() + 0.15 * (pw.y * 23.0 + 0.3 * pw.x * 17.0).cos();
+                let g = (tex.clamp(0.0, 1.0) * 255.0).round() as u8;
+                c.position.push([pc.x as f32, pc.y as f32, pc.z as f32]);
+                c.normal.push([f32::NAN; 3]);
+                c.rgb.push([g, g, g]);
+                c.temperature.push(f32::NAN);
+                c.uv.push(f32::NAN);
+                c.flags.push(flags::VALID_DEPTH);
+            }
+        }
+        c
+    }
+
+    #[test]
+    fn six_dof_direct_alignment_converges_to_the_true_pose_through_a_distorted_camera() {
+        let cam = PinholeCamera::ideal(320, 240, 230.0, 230.0, 160.3, 119.6).with_distortion([0.08, -0.17, 0.0009, -0.0006, 0.06]);
+        let a = Isometry3::new(nalgebra::Vector3::new(0.1, 0.0, 0.2), nalgebra::Vector3::new(0.05, -0.1, 0.02));
+        let delta = Isometry3::new(nalgebra::Vector3::new(0.03, -0.01, 0.005), nalgebra::Vector3::new(0.01, 0.06, -0.02));
+        let b = a * delta;
+        let reference =
+            DirectReference { pyramid: ImagePyramid::from_cloud(&plane_view(&cam, &a), 3).expect("pyramid"), world_from_rgb: a };
+        let cur = plane_view(&cam, &b);
+        let pyr = ImagePyramid::from_cloud(&cur, 3).expect("pyramid");
+        let pts = select_points(&cur, &pyr, 0.005, 3000);
+        let term = DirectTerm::new(&cam, &reference, &pts, 1.0, Kernel::new(KernelKind::GemanMcClure, 0.2));
+        let mut pose = Isometry3::new(nalgebra::Vector3::new(0.006, 0.004, -0.003), nalgebra::Vector3::new(0.004, -0.003, 0.005)) * b;
+        for level in [2, 1, 0] {
+            for _ in 0..8 {
+                let ne = term.linearize(&pose, level);
+                let dx = ne.h.cholesky().expect("positive definite").solve(&(-ne.b));
+                pose = Isometry3::new(dx.fixed_rows::<3>(0).into_owned(), dx.fixed_rows::<3>(3).into_owned()) * pose;
+            }
+        }
+        assert!(term.energy(&pose, 0) <= 1.01 * term.energy(&b, 0) + 1e-9);
+        let e = pose.inverse() * b;
+        assert!(e.translation.vector.norm() < 5e-4 && e.rotation.angle() < 5e-4, "error {:?} {}", e.translation.vector, e.rotation.angle());
+    }
+}
