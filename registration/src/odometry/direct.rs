@@ -358,39 +358,15 @@ mod tests {
     use crate::cloud::flags;
     use crate::odometry::config::KernelKind;
 
-    /// A fronto-parallel textured wall at 1 m seen by an ideal 160x120 camera from `x` metres.
-    fn wall(cam: &PinholeCamera, x: f32) -> FusedCloud {
-        let (w, h) = (cam.width as usize, cam.height as usize);
-        let mut c = FusedCloud::default();
-        c.width = w as u32;
-        c.height = h as u32;
-        for v in 0..h {
-            for u in 0..w {
-                let xn = (u as f32 - cam.cx as f32) / cam.fx as f32;
-                let yn = (v as f32 - cam.cy as f32) / cam.fy as f32;
-                let (px, py) = (xn + x, yn);
-                let tex = 0.5 + 0.3 * (px * 40.0).sin() * (py * 33.0).cos();
-                let g = (tex.clamp(0.0, 1.0) * 255.0) as u8;
-                c.position.push([xn, yn, 1.0]);
-                c.normal.push([0.0, 0.0, -1.0]);
-                c.rgb.push([g, g, g]);
-                c.temperature.push(f32::NAN);
-                c.uv.push(f32::NAN);
-                c.flags.push(flags::VALID_DEPTH);
-            }
-        }
-        c
-    }
-
     #[test]
     fn the_gradient_points_downhill_towards_the_true_slide() {
         let cam = PinholeCamera::ideal(160, 120, 120.0, 120.0, 79.5, 59.5);
         let reference = DirectReference {
-            pyramid: ImagePyramid::from_cloud(&wall(&cam, 0.0), 3).expect("pyramid"),
+            pyramid: ImagePyramid::from_cloud(&plane_view(&cam, &Isometry3::identity()), 3).expect("pyramid"),
             world_from_rgb: Isometry3::identity(),
         };
         // The current camera sits 1 cm to the right: its points, moved by the truth, land on the same texture.
-        let cur = wall(&cam, 0.01);
+        let cur = plane_view(&cam, &Isometry3::translation(0.01, 0.0, 0.0));
         let pyr = ImagePyramid::from_cloud(&cur, 3).expect("pyramid");
         let pts = select_points(&cur, &pyr, 0.005, 2000);
         assert!(pts.len() > 200, "{} points", pts.len());
