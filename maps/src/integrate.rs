@@ -1,7 +1,9 @@
 //! Integrating one fused frame into the map at a pose: every point with depth is moved into the
-//! world frame, binned by block, and each touched block folds its points into its voxels once
-//! per frame. Blocks are updated in parallel (rayon), each by exactly one task: no locks on the
-//! hot path.
+//! world frame and binned into runs of consecutive points that share a voxel, the runs are
+//! grouped by block, and each touched block folds its runs into its voxels once per frame.
+//! Blocks are updated in parallel (rayon), each by exactly one task: no locks on the hot path.
+
+use std::ops::Range;
 
 use nalgebra::Isometry3;
 use rayon::prelude::*;
@@ -31,41 +33,34 @@ pub struct IntegrationStats {
 /// The rigid transform of one frame, as f32 rows, plus what binning needs.
 #[derive(Clone, Copy)]
 struct Xf {
+    /// Rotation world_from_rgb (for normals).
     r: [[f32; 3]; 3],
-    t: [f32; 3],
-    inv_s: f32,
+    /// Rotation divided by the voxel size: RGB-frame metres to world voxel units.
+    g: [[f32; 3]; 3],
+    /// Translation divided by the voxel size, voxel units.
+    gt: [f32; 3],
+    /// Points farther than this (RGB-frame z, metres) are skipped.
     max_depth: f32,
 }
 
+/// Grid coordinates must stay below this magnitude (voxel units) for the i32 block keys.
+const LIMIT: f32 = (1u32 << 28) as f32;
+
 impl Xf {
-    #[inline]
-    fn point(&self, p: [f32; 3]) -> [f32; 3] {
-        let r = &self.r;
-        [
-            r[0][0] * p[0] + r[0][1] * p[1] + r[0][2] * p[2] + self.t[0],
-            r[1][0] * p[0] + r[1][1] * p[1] + r[1][2] * p[2] + self.t[1],
-            r[2][0] * p[0] + r[2][1] * p[1] + r[2][2] * p[2] + self.t[2],
-        ]
-    }
-    #[inline]
-    fn vector(&self, n: [f32; 3]) -> [f32; 3] {
-        let r = &self.r;
-        [
-            r[0][0] * n[0] + r[0][1] * n[1] + r[0][2] * n[2],
-            r[1][0] * n[0] + r[1][1] * n[1] + r[1][2] * n[2],
-            r[2][0] * n[0] + r[2][1] * n[1] + r[2][2] * n[2],
-        ]
-    }
     /// Voxel-grid coordinates (continuous, voxel units) of an RGB-frame point, or None to skip it.
-    #[inline]
+    #[inline(always)]
     fn grid(&self, p: [f32; 3]) -> Option<[f32; 3]> {
-        if !(p[2] > 0.0 && p[2] <= self.max_depth) || !p[0].is_finite() || !p[1].is_finite() {
+        if !(p[2] > 0.0 && p[2] <= self.max_depth) {
             return None;
         }
-        let w = self.point(p);
-        let g = [w[0] * self.inv_s, w[1] * self.inv_s, w[2] * self.inv_s];
-        const LIMIT: f32 = (1u32 << 28) as f32;
-        if g.iter().all(|c| c.abs() < LIMIT) {
+        // A NaN or infinite x or y makes g NaN or infinite, which the range test below rejects.
+        let r = &self.g;
+        let g = [
+            r[0][0] * p[0] + r[0][1] * p[1] + r[0][2] * p[2] + self.gt[0],
+            r[1][0] * p[0] + r[1][1] * p[1] + r[1][2] * p[2] + self.gt[1],
+            r[2][0] * p[0] + r[2][1] * p[1] + r[2][2] * p[2] + self.gt[2],
+        ];
+        if g[0].abs() < LIMIT && g[1].abs() < LIMIT && g[2].abs() < LIMIT {
             Some(g)
         } else {
             None
@@ -73,34 +68,101 @@ impl Xf {
     }
 }
 
+/// `r * n` for a 3x3 row-major rotation.
+#[inline]
+fn rotate(r: &[[f32; 3]; 3], n: [f32; 3]) -> [f32; 3] {
+    [
+        r[0][0] * n[0] + r[0][1] * n[1] + r[0][2] * n[2],
+        r[1][0] * n[0] + r[1][1] * n[1] + r[1][2] * n[2],
+        r[2][0] * n[0] + r[2][1] * n[1] + r[2][2] * n[2],
+    ]
+}
+
 /// Points per binning chunk: fixed, so the work split never depends on the thread count.
 const CHUNK: usize = 8192;
-/// Slot marker: the point is not integrated.
-const SKIP: u32 = u32::MAX;
-/// Slot marker: the point's block did not exist when the point was binned.
-const MISSING: u32 = u32::MAX - 1;
+/// log2 of [`CHUNK`]: a run's global id is `chunk << CHUNK_SHIFT | index in chunk`.
+const CHUNK_SHIFT: u32 = 13;
+/// Slot marker: the run's block did not exist when it was binned (resolved before the fold).
+const MISSING: u32 = u32::MAX;
 
-/// `x.floor() as i32` for |x| < 2^28 without the libm call (`floor` is not inlined without SSE4.1).
-#[inline]
+/// 1.5 * 2^23: adding it to an f32 of magnitude below 2^22 rounds it to an integer held in the
+/// low mantissa bits.
+const ROUND_MAGIC: f32 = 12_582_912.0;
+/// Grid coordinates below this magnitude take the branch-free floor.
+const FAST_LIMIT: f32 = (1u32 << 22) as f32;
+
+/// `x.floor() as i32` for |x| < 2^28 without the libm call (`floor` is not inlined without
+/// SSE4.1) and, below 2^22, without the saturating float-to-int cast either: the rounding
+/// trick gives round(x) from the bits, then one comparison turns it into floor(x).
+#[inline(always)]
 fn floor_i32(x: f32) -> i32 {
-    let t = x as i32;
-    t - ((t as f32) > x) as i32
+    if x.abs() < FAST_LIMIT {
+        let r = ((x + ROUND_MAGIC).to_bits() as i32).wrapping_sub(ROUND_MAGIC.to_bits() as i32);
+        r - ((r as f32) > x) as i32
+    } else {
+        let t = x as i32;
+        t - ((t as f32) > x) as i32
+    }
+}
+
+/// The sums of one run of consecutive points (image order, inside one chunk) that fell into
+/// the same voxel: pixels next to each other usually do, so the per-block fold reads one
+/// record per run instead of seven arrays per point.
+#[derive(Debug, Clone, Copy, Default)]
+struct Run {
+    /// Slot of the voxel's block in the map (or MISSING until resolved).
+    slot: u32,
+    /// Local index of the voxel inside its block.
+    local: u16,
+    /// Points in the run (a chunk has at most 8192).
+    points: u16,
+    /// Sum of the points' offsets from the voxel's minimum corner, voxel units.
+    offset_sum: [f32; 3],
+    /// Sum of the usable unit normals, RGB camera frame.
+    normal_sum: [f32; 3],
+    /// Points with a usable normal.
+    normal_points: u16,
+    /// Points the thermal camera observed.
+    thermal_points: u16,
+    /// Of those, points flagged HOT.
+    hot_points: u16,
+    /// Points the UV camera observed.
+    uv_points: u16,
+    /// Of those, points flagged UV_HIGHLIGHT.
+    highlight_points: u16,
+    /// Sum of the RGB colours.
+    rgb_sum: [u32; 3],
+    /// Sum of the observed temperatures, kelvin.
+    temperature_sum: f64,
+    /// Sum of the observed UV intensities.
+    uv_sum: f32,
+    /// Sum of the observed UV scores.
+    uv_score_sum: f32,
+    /// Largest observed UV score (-inf when none).
+    uv_score_max: f32,
+}
+
+/// One chunk's binning output, kept between frames.
+#[derive(Debug, Default)]
+struct ChunkRuns {
+    /// The chunk's runs in image order.
+    runs: Vec<Run>,
+    /// Runs whose block is not in the map yet: (index in `runs`, block key), in image order.
+    missing: Vec<(u32, BlockIndex)>,
+    /// Points of the chunk not integrated.
+    skipped: u32,
 }
 
 /// Folds fused clouds into a [`VoxelMap`].
 #[derive(Debug, Default)]
 pub struct Integrator {
-    /// Per point: the slot of its block in the map (or SKIP / MISSING), kept between frames.
-    point_slot: Vec<u32>,
-    /// Per point: its voxel's local index inside the block.
-    point_local: Vec<u16>,
-    /// Per chunk: keys of blocks not yet in the map, in first-seen order (may repeat).
-    chunk_missing: Vec<Vec<BlockIndex>>,
-    /// Per block slot: this frame's point count, then the write cursor (zero outside a frame).
+    /// Per chunk of [`CHUNK`] points: its runs, kept between frames.
+    chunks: Vec<ChunkRuns>,
+    /// Per block slot: this frame's run count, then the write cursor (zero outside a frame).
     slot_count: Vec<u32>,
-    /// Touched block slots, ascending, with the start of their points in `order`.
+    /// Touched block slots, ascending, with the start of their runs in `order`.
     touched: Vec<(u32, u32)>,
-    /// Point indices grouped by block (in `touched` order), ascending within a block.
+    /// Global run ids grouped by block (in `touched` order), in image order within a block.
     order: Vec<u32>,
 }
 
@@ -123,69 +185,60 @@ impl Integrator {
         }
         let t_s = map.seconds_since_start(cloud.stamp) as f32;
         let cfg = &map.meta.config;
+        let inv_s = 1.0 / map.voxel_size() as f64;
         let xf = Xf {
             r: [
                 [m[(0, 0)] as f32, m[(0, 1)] as f32, m[(0, 2)] as f32],
                 [m[(1, 0)] as f32, m[(1, 1)] as f32, m[(1, 2)] as f32],
                 [m[(2, 0)] as f32, m[(2, 1)] as f32, m[(2, 2)] as f32],
             ],
-            t: [m[(0, 3)] as f32, m[(1, 3)] as f32, m[(2, 3)] as f32],
-            inv_s: 1.0 / map.voxel_size(),
+            g: [
+                [(m[(0, 0)] * inv_s) as f32, (m[(0, 1)] * inv_s) as f32, (m[(0, 2)] * inv_s) as f32],
+                [(m[(1, 0)] * inv_s) as f32, (m[(1, 1)] * inv_s) as f32, (m[(1, 2)] * inv_s) as f32],
+                [(m[(2, 0)] * inv_s) as f32, (m[(2, 1)] * inv_s) as f32, (m[(2, 2)] * inv_s) as f32],
+            ],
+            gt: [(m[(0, 3)] * inv_s) as f32, (m[(1, 3)] * inv_s) as f32, (m[(2, 3)] * inv_s) as f32],
             max_depth: cfg.max_depth_m,
         };
         let params = UpdateParams { recency_time_constant_s: cfg.recency_time_constant_s, vote_fraction: cfg.vote_fraction };
         let n = cloud.len();
 
-        // 1. Transform and bin every point, in parallel over fixed chunks: its block's slot
-        //    (looked up read-only) and its local voxel; blocks not in the map yet are noted.
-        self.point_slot.resize(n, SKIP);
-        self.point_local.resize(n, 0);
+        // 1. Transform and bin every point, in parallel over fixed chunks, into runs of
+        //    consecutive points in one voxel; blocks are looked up read-only and the ones not
+        //    in the map yet are noted.
         let chunks = n.div_ceil(CHUNK);
-        self.chunk_missing.resize_with(chunks, Vec::new);
+        self.chunks.resize_with(chunks, ChunkRuns::default);
         let index = &map.index;
-        self.point_slot[..n]
-            .par_chunks_mut(CHUNK)
-            .zip(self.point_local[..n].par_chunks_mut(CHUNK))
-            .zip(self.chunk_missing.par_iter_mut())
-            .enumerate()
-            .for_each(|(c, ((slots, locals), missing))| {
-                missing.clear();
-                bin_points(cloud, &xf, c * CHUNK, slots, locals, |key| index.get(&key).copied(), Some(missing));
-            });
+        self.chunks[..chunks].par_iter_mut().enumerate().for_each(|(c, out)| {
+            let range = c * CHUNK..((c + 1) * CHUNK).min(n);
+            bin_chunk(cloud, &xf, range, |key| index.get(&key).copied(), out);
+        });
 
-        // 2. Allocate the new blocks in a short sequential step (chunk order: deterministic),
-        //    then resolve the points that were waiting for them.
-        let mut any_missing = false;
-        for missing in &self.chunk_missing[..chunks] {
-            for &key in missing {
-                map.block_slot(key);
-                any_missing = true;
+        // 2. Allocate the new blocks in a short sequential step (chunk order: deterministic)
+        //    and give their runs the slots.
+        for ch in &mut self.chunks[..chunks] {
+            for &(r, key) in &ch.missing {
+                let slot = map.block_slot(key) as u32;
+                if let Some(run) = ch.runs.get_mut(r as usize) {
+                    run.slot = slot;
+                }
             }
         }
-        if any_missing {
-            let index = &map.index;
-            self.point_slot[..n].par_chunks_mut(CHUNK).zip(self.point_local[..n].par_chunks_mut(CHUNK)).enumerate().for_each(
-                |(c, (slots, locals))| {
-                    if slots.contains(&MISSING) {
-                        bin_points(cloud, &xf, c * CHUNK, slots, locals, |key| index.get(&key).copied(), None);
-                    }
-                },
-            );
-        }
 
-        // 3. Group the point indices by block: a counting sort over the touched slots.
-        let slots = &self.point_slot[..n];
+        // 3. Group the runs by block: a counting sort over the touched slots.
         self.slot_count.resize(map.blocks.len(), 0);
         self.touched.clear();
-        let mut points = 0usize;
-        for &s in slots {
-            if s < MISSING {
-                let c = &mut self.slot_count[s as usize];
+        let mut runs = 0usize;
+        let mut skipped = 0usize;
+        for ch in &self.chunks[..chunks] {
+            skipped += ch.skipped as usize;
+            runs += ch.runs.len();
+            for run in &ch.runs {
+                let c = &mut self.slot_count[run.slot as usize];
                 if *c == 0 {
-                    self.touched.push((s, 0));
+                    self.touched.push((run.slot, 0));
                 }
                 *c += 1;
-                points += 1;
             }
         }
         self.touched.sort_unstable();
@@ -196,11 +249,11 @@ impl Integrator {
             start += *c;
             *c = t.1;
         }
-        self.order.resize(points, 0);
-        for (i, &s) in slots.iter().enumerate() {
-            if s < MISSING {
-                let c = &mut self.slot_count[s as usize];
-                self.order[*c as usize] = i as u32;
+        self.order.resize(runs, 0);
+        for (ci, ch) in self.chunks[..chunks].iter().enumerate() {
+            for (j, run) in ch.runs.iter().enumerate() {
+                let c = &mut self.slot_count[run.slot as usize];
+                self.order[*c as usize] = ((ci as u32) << CHUNK_SHIFT) | j as u32;
                 *c += 1;
             }
         }
@@ -210,28 +263,25 @@ impl Integrator {
 
         // 4. Hand each touched block to exactly one task.
         let mut jobs: Vec<(&mut Block, BlockIndex, &[u32])> = Vec::with_capacity(self.touched.len());
-        let mut next = self.touched.iter().peekable();
-        for (slot, (block, key)) in map.blocks.iter_mut().zip(map.keys.iter()).enumerate() {
-            match next.peek() {
-                Some(&&(s, begin)) if s as usize == slot => {
-                    next.next();
-                    let end = next.peek().map_or(points, |t| t.1 as usize);
-                    jobs.push((block, *key, &self.order[begin as usize..end]));
-                }
-                Some(_) => {}
-                None => break,
+        let mut blocks = map.blocks.iter_mut().zip(map.keys.iter());
+        let mut at = 0usize;
+        for (k, &(s, begin)) in self.touched.iter().enumerate() {
+            let end = self.touched.get(k + 1).map_or(runs, |t| t.1 as usize);
+            // `nth` on a slice iterator skips in O(1).
+            if let Some((block, key)) = blocks.nth(s as usize - at) {
+                jobs.push((block, *key, &self.order[begin as usize..end]));
             }
+            at = s as usize + 1;
         }
         let blocks_touched = jobs.len();
-        let locals = &self.point_local[..n];
+        let all = &self.chunks[..chunks];
+        let r = &xf.r;
         let voxels = jobs
             .into_par_iter()
-            .map(|(block, key, pts)| {
-                SCRATCH.with(|s| integrate_block(block, key, pts, locals, cloud, &xf, &params, t_s, &mut s.borrow_mut()))
-            })
+            .map(|(block, key, ids)| SCRATCH.with(|s| integrate_block(block, key, ids, all, r, &params, t_s, &mut s.borrow_mut())))
             .sum();
         map.meta.frames_integrated += 1;
-        Ok(IntegrationStats { points_integrated: points, points_skipped: n - points, voxels_updated: voxels, blocks_touched })
+        Ok(IntegrationStats { points_integrated: n - skipped, points_skipped: skipped, voxels_updated: voxels, blocks_touched })
     }
 }
 
@@ -257,49 +307,95 @@ fn check_cloud(c: &FusedCloud) -> Result<()> {
     Ok(())
 }
 
-/// Bins the points `start..start + slots.len()`: the slot of each point's block (from `lookup`),
-/// SKIP for points not integrated, MISSING for blocks `lookup` does not know (their keys go to
-/// `missing`); with `missing` None only MISSING entries are revisited.
-fn bin_points(
-    cloud: &FusedCloud,
-    xf: &Xf,
-    start: usize,
-    slots: &mut [u32],
-    locals: &mut [u16],
-    lookup: impl Fn(BlockIndex) -> Option<u32>,
-    mut missing: Option<&mut Vec<BlockIndex>>,
-) {
-    let mut last: Option<(BlockIndex, u32)> = None;
-    for (j, (slot, local)) in slots.iter_mut().zip(locals.iter_mut()).enumerate() {
-        if missing.is_none() && *slot != MISSING {
+/// Bins the points `range` of `cloud` into `out`: runs of consecutive points in one voxel, each
+/// with its block's slot from `lookup`; runs of blocks `lookup` does not know get MISSING and
+/// are listed in `out.missing`.
+fn bin_chunk(cloud: &FusedCloud, xf: &Xf, range: Range<usize>, lookup: impl Fn(BlockIndex) -> Option<u32>, out: &mut ChunkRuns) {
+    out.runs.clear();
+    out.missing.clear();
+    let (a, b) = (range.start, range.end);
+    let (Some(flags), Some(position), Some(normal), Some(rgb), Some(temperature), Some(uv), Some(uv_score)) = (
+        cloud.flags.get(a..b),
+        cloud.position.get(a..b),
+        cloud.normal.get(a..b),
+        cloud.rgb.get(a..b),
+        cloud.temperature.get(a..b),
+        cloud.uv.get(a..b),
+        cloud.uv_score.get(a..b),
+    ) else {
+        // check_cloud has verified every field's length; nothing to bin otherwise.
+        out.skipped = (b - a) as u32;
+        return;
+    };
+    let mut integrated = 0u32;
+    let mut cur = Run::default();
+    let mut cur_key: Option<BlockIndex> = None;
+    let mut last_block: Option<(BlockIndex, u32)> = None;
+    for j in 0..flags.len() {
+        let f = flags[j];
+        if f & flags::VALID_DEPTH == 0 {
             continue;
         }
-        let i = start + j;
-        *slot = SKIP;
-        if cloud.flags[i] & flags::VALID_DEPTH == 0 {
-            continue;
-        }
-        let Some(g) = xf.grid(cloud.position[i]) else { continue };
+        let Some(g) = xf.grid(position[j]) else { continue };
         let v = [floor_i32(g[0]), floor_i32(g[1]), floor_i32(g[2])];
         let key = [v[0] >> BLOCK_SHIFT, v[1] >> BLOCK_SHIFT, v[2] >> BLOCK_SHIFT];
-        *local = ((v[0] & 7) | ((v[1] & 7) << 3) | ((v[2] & 7) << 6)) as u16;
-        *slot = match last {
-            Some((k, s)) if k == key => s,
-            _ => {
-                let s = match lookup(key) {
-                    Some(s) => s,
-                    None => {
-                        if let Some(m) = missing.as_deref_mut() {
-                            m.push(key);
-                        }
-                        MISSING
-                    }
-                };
-                last = Some((key, s));
-                s
+        let local = ((v[0] & 7) | ((v[1] & 7) << 3) | ((v[2] & 7) << 6)) as u16;
+        if cur_key != Some(key) || cur.local != local {
+            if cur_key.is_some() {
+                out.runs.push(cur);
             }
-        };
+            let slot = match last_block {
+                Some((k, s)) if k == key => s,
+                _ => {
+                    let s = lookup(key).unwrap_or(MISSING);
+                    last_block = Some((key, s));
+                    s
+                }
+            };
+            if slot == MISSING {
+                out.missing.push((out.runs.len() as u32, key));
+            }
+            cur = Run { slot, local, uv_score_max: f32::NEG_INFINITY, ..Run::default() };
+            cur_key = Some(key);
+        }
+        integrated += 1;
+        cur.points += 1;
+        cur.offset_sum[0] += g[0] - v[0] as f32;
+        cur.offset_sum[1] += g[1] - v[1] as f32;
+        cur.offset_sum[2] += g[2] - v[2] as f32;
+        if f & flags::HAS_NORMAL != 0 {
+            let n = normal[j];
+            if n[0].is_finite() && n[1].is_finite() && n[2].is_finite() {
+                cur.normal_points += 1;
+                cur.normal_sum[0] += n[0];
+                cur.normal_sum[1] += n[1];
+                cur.normal_sum[2] += n[2];
+            }
+        }
+        let c = rgb[j];
+        cur.rgb_sum[0] += c[0] as u32;
+        cur.rgb_sum[1] += c[1] as u32;
+        cur.rgb_sum[2] += c[2] as u32;
+        let t = temperature[j];
+        if f & flags::SEEN_THERMAL != 0 && t.is_finite() {
+            cur.thermal_points += 1;
+            cur.temperature_sum += t as f64;
+            cur.hot_points += (f & flags::HOT != 0) as u16;
+        }
+        let sc = uv_score[j];
+        if f & flags::SEEN_UV != 0 && sc.is_finite() {
+            let u = uv[j];
+            cur.uv_points += 1;
+            cur.uv_sum += if u.is_finite() { u } else { 0.0 };
+            cur.uv_score_sum += sc;
+            cur.uv_score_max = cur.uv_score_max.max(sc);
+            cur.highlight_points += (f & flags::UV_HIGHLIGHT != 0) as u16;
+        }
     }
+    if cur_key.is_some() {
+        out.runs.push(cur);
+    }
+    out.skipped = flags.len() as u32 - integrated;
 }
 
 thread_local! {
@@ -307,33 +403,31 @@ thread_local! {
     static SCRATCH: std::cell::RefCell<Vec<FrameSample>> = std::cell::RefCell::new(vec![FrameSample::default(); BLOCK_VOXELS]);
 }
 
-/// Folds one block's points (ascending point indices) into its voxels; returns the voxels updated.
+/// Folds one block's runs (global run ids, in image order) into its voxels; returns the voxels updated.
 #[allow(clippy::too_many_arguments)]
 fn integrate_block(
     block: &mut Block,
     key: BlockIndex,
-    pts: &[u32],
-    locals: &[u16],
-    cloud: &FusedCloud,
-    xf: &Xf,
+    ids: &[u32],
+    chunks: &[ChunkRuns],
+    world_from_rgb: &[[f32; 3]; 3],
     params: &UpdateParams,
     t_s: f32,
     scratch: &mut [FrameSample],
 ) -> usize {
     let mut add = [0u64; 8];
-    let base = [key[0] << BLOCK_SHIFT, key[1] << BLOCK_SHIFT, key[2] << BLOCK_SHIFT];
-    for &i in pts {
-        let i = i as usize;
-        let l = locals[i] as usize;
+    for &id in ids {
+        let Some(run) = chunks.get((id >> CHUNK_SHIFT) as usize).and_then(|c| c.runs.get((id & (CHUNK as u32 - 1)) as usize)) else {
+            continue;
+        };
+        let l = run.local as usize;
         let Some(s) = scratch.get_mut(l) else { continue };
         let (w, b) = (l >> 6, 1u64 << (l & 63));
         if add[w] & b == 0 {
             add[w] |= b;
             *s = FrameSample { uv_score_max: f32::NEG_INFINITY, ..Default::default() };
         }
-        let corner =
-            [(base[0] | (l as i32 & 7)) as f32, (base[1] | ((l as i32 >> 3) & 7)) as f32, (base[2] | ((l as i32 >> 6) & 7)) as f32];
-        accumulate(s, i, cloud, xf, corner);
+        fold(s, run);
     }
     block.occupy(&add);
     let mut voxels = 0;
@@ -342,6 +436,8 @@ fn integrate_block(
         if s.uv_points == 0 {
             s.uv_score_max = 0.0;
         }
+        // Normals were summed in the RGB frame: one rotation per voxel.
+        s.normal_sum = rotate(world_from_rgb, s.normal_sum);
         let seed = (key[0] as u32 as u64) ^ ((key[1] as u32 as u64) << 21) ^ ((key[2] as u32 as u64) << 42) ^ ((local as u64) << 52);
         if let Some(v) = block.get_mut(local) {
             v.update(s, t_s, params, seed);
@@ -351,42 +447,41 @@ fn integrate_block(
     voxels
 }
 
-/// Adds point `i` to its voxel's frame aggregate (the voxel's minimum corner is `corner`, voxel units).
+/// Adds one run's sums to its voxel's frame aggregate.
 #[inline]
-fn accumulate(s: &mut FrameSample, i: usize, cloud: &FusedCloud, xf: &Xf, corner: [f32; 3]) {
-    s.points += 1;
-    let f = cloud.flags[i];
-    if let Some(g) = xf.grid(cloud.position[i]) {
-        for k in 0..3 {
-            s.offset_sum[k] += g[k] - corner[k];
-        }
-    }
-    if f & flags::HAS_NORMAL != 0 {
-        let n = cloud.normal[i];
-        if n.iter().all(|c| c.is_finite()) {
-            let w = xf.vector(n);
-            s.normal_points += 1;
-            for k in 0..3 {
-                s.normal_sum[k] += w[k];
-            }
-        }
-    }
-    let c = cloud.rgb[i];
+fn fold(s: &mut FrameSample, r: &Run) {
+    s.points += r.points as u32;
     for k in 0..3 {
-        s.rgb_sum[k] += c[k] as f32;
+        s.offset_sum[k] += r.offset_sum[k];
+        s.normal_sum[k] += r.normal_sum[k];
+        s.rgb_sum[k] += r.rgb_sum[k] as f32;
     }
-    let t = cloud.temperature[i];
-    if f & flags::SEEN_THERMAL != 0 && t.is_finite() {
-        s.thermal_points += 1;
-        s.temperature_sum += t as f64;
-        s.hot_points += (f & flags::HOT != 0) as u32;
-    }
-    let (u, sc) = (cloud.uv[i], cloud.uv_score[i]);
-    if f & flags::SEEN_UV != 0 && sc.is_finite() {
-        s.uv_points += 1;
-        s.uv_sum += if u.is_finite() { u as f64 } else { 0.0 };
-        s.uv_score_sum += sc as f64;
-        s.uv_score_max = s.uv_score_max.max(sc);
-        s.highlight_points += (f & flags::UV_HIGHLIGHT != 0) as u32;
+    s.normal_points += r.normal_points as u32;
+    s.thermal_points += r.thermal_points as u32;
+    s.temperature_sum += r.temperature_sum;
+    s.hot_points += r.hot_points as u32;
+    s.uv_points += r.uv_points as u32;
+    s.uv_sum += r.uv_sum as f64;
+    s.uv_score_sum += r.uv_score_sum as f64;
+    s.uv_score_max = s.uv_score_max.max(r.uv_score_max);
+    s.highlight_points += r.highlight_points as u32;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn floor_matches_std_across_the_grid_range() {
+        let mut xs = vec![0.0f32, -0.0, 0.5, -0.5, 1.0, -1.0, 0.999_999_9, -0.999_999_9, 4_194_303.5, -4_194_303.5, 4_194_304.0, -4_194_305.0];
+        xs.extend([1.0e7f32, -1.0e7, 2.6e8, -2.6e8, 123.456, -123.456, 1e-30, -1e-30]);
+        let mut x = -5000.0f32;
+        while x < 5000.0 {
+            xs.push(x);
+            x += 0.013_7;
+        }
+        for x in xs {
+            assert_eq!(floor_i32(x), x.floor() as i32, "floor({x})");
+        }
     }
 }
