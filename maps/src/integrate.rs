@@ -11,6 +11,7 @@ use registration::{flags, FusedCloud};
 
 use crate::block::{Block, BlockIndex, MaskIter, BLOCK_SHIFT, BLOCK_VOXELS};
 use crate::error::{MapError, Result};
+use crate::fastmath::{floor3, floor3_exact, floor_i32};
 use crate::map::VoxelMap;
 use crate::voxel::{FrameSample, UpdateParams};
 
@@ -85,26 +86,6 @@ const CHUNK_SHIFT: u32 = 13;
 /// Slot marker: the run's block did not exist when it was binned (resolved before the fold).
 const MISSING: u32 = u32::MAX;
 
-/// 1.5 * 2^23: adding it to an f32 of magnitude below 2^22 rounds it to an integer held in the
-/// low mantissa bits.
-const ROUND_MAGIC: f32 = 12_582_912.0;
-/// Grid coordinates below this magnitude take the branch-free floor.
-const FAST_LIMIT: f32 = (1u32 << 22) as f32;
-
-/// `x.floor() as i32` for |x| < 2^28 without the libm call (`floor` is not inlined without
-/// SSE4.1) and, below 2^22, without the saturating float-to-int cast either: the rounding
-/// trick gives round(x) from the bits, then one comparison turns it into floor(x).
-#[inline(always)]
-fn floor_i32(x: f32) -> i32 {
-    if x.abs() < FAST_LIMIT {
-        let r = ((x + ROUND_MAGIC).to_bits() as i32).wrapping_sub(ROUND_MAGIC.to_bits() as i32);
-        r - ((r as f32) > x) as i32
-    } else {
-        let t = x as i32;
-        t - ((t as f32) > x) as i32
-    }
-}
-
 /// The sums of one run of consecutive points (image order, inside one chunk) that fell into
 /// the same voxel: pixels next to each other usually do, so the per-block fold reads one
 /// record per run instead of seven arrays per point.
@@ -151,6 +132,10 @@ struct ChunkRuns {
     missing: Vec<(u32, BlockIndex)>,
     /// Points of the chunk not integrated.
     skipped: u32,
+    /// Per point: its voxel, or NO_VOXEL when it is not integrated (scratch).
+    vox: Vec<[i32; 3]>,
+    /// Per point: its offset from its voxel's minimum corner, voxel units (scratch).
+    frac: Vec<[f32; 3]>,
 }
 
 /// Folds fused clouds into a [`VoxelMap`].
@@ -307,9 +292,24 @@ fn check_cloud(c: &FusedCloud) -> Result<()> {
     Ok(())
 }
 
+/// Marks a point that is not integrated in [`ChunkRuns::vox`].
+const NO_VOXEL: [i32; 3] = [i32::MIN; 3];
+
+/// The arrays of one chunk of the cloud (every field the same length).
+struct ChunkFields<'a> {
+    flags: &'a [u8],
+    normal: &'a [[f32; 3]],
+    rgb: &'a [[u8; 3]],
+    temperature: &'a [f32],
+    uv: &'a [f32],
+    uv_score: &'a [f32],
+}
+
 /// Bins the points `range` of `cloud` into `out`: runs of consecutive points in one voxel, each
 /// with its block's slot from `lookup`; runs of blocks `lookup` does not know get MISSING and
-/// are listed in `out.missing`.
+/// are listed in `out.missing`. Three tight loops rather than one (the fused loop kept too many
+/// sums live and spilled them): the voxel of every point, the run boundaries, each run's sums.
+#[inline(never)]
 fn bin_chunk(cloud: &FusedCloud, xf: &Xf, range: Range<usize>, lookup: impl Fn(BlockIndex) -> Option<u32>, out: &mut ChunkRuns) {
     out.runs.clear();
     out.missing.clear();
@@ -327,75 +327,114 @@ fn bin_chunk(cloud: &FusedCloud, xf: &Xf, range: Range<usize>, lookup: impl Fn(B
         out.skipped = (b - a) as u32;
         return;
     };
+    let fields = ChunkFields { flags, normal, rgb, temperature, uv, uv_score };
+    let len = flags.len();
+    out.vox.resize(len, NO_VOXEL);
+    out.frac.resize(len, [0.0; 3]);
+    let (vox, frac) = (&mut out.vox[..len], &mut out.frac[..len]);
+
+    // 1. The voxel of every point and its offset inside it.
     let mut integrated = 0u32;
-    let mut cur = Run::default();
-    let mut cur_key: Option<BlockIndex> = None;
+    for ((v, o), (&f, &p)) in vox.iter_mut().zip(frac.iter_mut()).zip(flags.iter().zip(position)) {
+        let g = if f & flags::VALID_DEPTH != 0 { xf.grid(p) } else { None };
+        *v = match g {
+            Some(g) if floor3_exact(g) => {
+                let (c, rem) = floor3(g);
+                *o = rem;
+                integrated += 1;
+                c
+            }
+            Some(g) => {
+                let c = [floor_i32(g[0]), floor_i32(g[1]), floor_i32(g[2])];
+                *o = [g[0] - c[0] as f32, g[1] - c[1] as f32, g[2] - c[2] as f32];
+                integrated += 1;
+                c
+            }
+            None => NO_VOXEL,
+        };
+    }
+    out.skipped = len as u32 - integrated;
+
+    // 2. Runs: maximal stretches of integrated points in one voxel (skipped points between them
+    //    do not break a run), summed in one pass.
+    let vox = &out.vox[..len];
+    let frac = &out.frac[..len];
     let mut last_block: Option<(BlockIndex, u32)> = None;
-    for j in 0..flags.len() {
-        let f = flags[j];
-        if f & flags::VALID_DEPTH == 0 {
+    let mut cur = NO_VOXEL;
+    let mut run = Run::default();
+    for k in 0..len {
+        let v = vox[k];
+        if v == NO_VOXEL {
             continue;
         }
-        let Some(g) = xf.grid(position[j]) else { continue };
-        let v = [floor_i32(g[0]), floor_i32(g[1]), floor_i32(g[2])];
-        let key = [v[0] >> BLOCK_SHIFT, v[1] >> BLOCK_SHIFT, v[2] >> BLOCK_SHIFT];
-        let local = ((v[0] & 7) | ((v[1] & 7) << 3) | ((v[2] & 7) << 6)) as u16;
-        if cur_key != Some(key) || cur.local != local {
-            if cur_key.is_some() {
-                out.runs.push(cur);
+        if v != cur {
+            if cur != NO_VOXEL {
+                out.runs.push(run);
             }
-            let slot = match last_block {
-                Some((k, s)) if k == key => s,
-                _ => {
-                    let s = lookup(key).unwrap_or(MISSING);
-                    last_block = Some((key, s));
-                    s
-                }
-            };
-            if slot == MISSING {
-                out.missing.push((out.runs.len() as u32, key));
-            }
-            cur = Run { slot, local, uv_score_max: f32::NEG_INFINITY, ..Run::default() };
-            cur_key = Some(key);
+            run = start_run(v, &mut last_block, &lookup, out.runs.len(), &mut out.missing);
+            cur = v;
         }
-        integrated += 1;
-        cur.points += 1;
-        cur.offset_sum[0] += g[0] - v[0] as f32;
-        cur.offset_sum[1] += g[1] - v[1] as f32;
-        cur.offset_sum[2] += g[2] - v[2] as f32;
-        if f & flags::HAS_NORMAL != 0 {
-            let n = normal[j];
-            if n[0].is_finite() && n[1].is_finite() && n[2].is_finite() {
-                cur.normal_points += 1;
-                cur.normal_sum[0] += n[0];
-                cur.normal_sum[1] += n[1];
-                cur.normal_sum[2] += n[2];
-            }
-        }
-        let c = rgb[j];
-        cur.rgb_sum[0] += c[0] as u32;
-        cur.rgb_sum[1] += c[1] as u32;
-        cur.rgb_sum[2] += c[2] as u32;
-        let t = temperature[j];
-        if f & flags::SEEN_THERMAL != 0 && t.is_finite() {
-            cur.thermal_points += 1;
-            cur.temperature_sum += t as f64;
-            cur.hot_points += (f & flags::HOT != 0) as u16;
-        }
-        let sc = uv_score[j];
-        if f & flags::SEEN_UV != 0 && sc.is_finite() {
-            let u = uv[j];
-            cur.uv_points += 1;
-            cur.uv_sum += if u.is_finite() { u } else { 0.0 };
-            cur.uv_score_sum += sc;
-            cur.uv_score_max = cur.uv_score_max.max(sc);
-            cur.highlight_points += (f & flags::UV_HIGHLIGHT != 0) as u16;
-        }
+        add_point(&mut run, &fields, frac, k);
     }
-    if cur_key.is_some() {
-        out.runs.push(cur);
+    if cur != NO_VOXEL {
+        out.runs.push(run);
     }
-    out.skipped = flags.len() as u32 - integrated;
+}
+
+/// An empty run for voxel `v`, with its block's slot (`last` caches the previous block's lookup);
+/// a block `lookup` does not know gets MISSING and the run (to be stored at `index`) is listed
+/// in `missing`.
+#[inline(never)]
+fn start_run(
+    v: [i32; 3],
+    last: &mut Option<(BlockIndex, u32)>,
+    lookup: &impl Fn(BlockIndex) -> Option<u32>,
+    index: usize,
+    missing: &mut Vec<(u32, BlockIndex)>,
+) -> Run {
+    let key = [v[0] >> BLOCK_SHIFT, v[1] >> BLOCK_SHIFT, v[2] >> BLOCK_SHIFT];
+    let slot = match *last {
+        Some((k, s)) if k == key => s,
+        _ => {
+            let s = lookup(key).unwrap_or(MISSING);
+            *last = Some((key, s));
+            s
+        }
+    };
+    if slot == MISSING {
+        missing.push((index as u32, key));
+    }
+    let local = ((v[0] & 7) | ((v[1] & 7) << 3) | ((v[2] & 7) << 6)) as u16;
+    Run { slot, local, uv_score_max: f32::NEG_INFINITY, ..Run::default() }
+}
+
+/// Adds point `k` of the chunk to `run`.
+#[inline(always)]
+fn add_point(run: &mut Run, f: &ChunkFields, frac: &[[f32; 3]], k: usize) {
+    let (Some(o), Some(&fl), Some(n), Some(c), Some(&t), Some(&u), Some(&sc)) =
+        (frac.get(k), f.flags.get(k), f.normal.get(k), f.rgb.get(k), f.temperature.get(k), f.uv.get(k), f.uv_score.get(k))
+    else {
+        return;
+    };
+    run.points += 1;
+    run.offset_sum = [run.offset_sum[0] + o[0], run.offset_sum[1] + o[1], run.offset_sum[2] + o[2]];
+    run.rgb_sum = [run.rgb_sum[0] + c[0] as u32, run.rgb_sum[1] + c[1] as u32, run.rgb_sum[2] + c[2] as u32];
+    if fl & flags::HAS_NORMAL != 0 && n[0].is_finite() && n[1].is_finite() && n[2].is_finite() {
+        run.normal_points += 1;
+        run.normal_sum = [run.normal_sum[0] + n[0], run.normal_sum[1] + n[1], run.normal_sum[2] + n[2]];
+    }
+    if fl & flags::SEEN_THERMAL != 0 && t.is_finite() {
+        run.thermal_points += 1;
+        run.temperature_sum += t as f64;
+        run.hot_points += (fl & flags::HOT != 0) as u16;
+    }
+    if fl & flags::SEEN_UV != 0 && sc.is_finite() {
+        run.uv_points += 1;
+        run.uv_sum += if u.is_finite() { u } else { 0.0 };
+        run.uv_score_sum += sc;
+        run.uv_score_max = run.uv_score_max.max(sc);
+        run.highlight_points += (fl & flags::UV_HIGHLIGHT != 0) as u16;
+    }
 }
 
 thread_local! {
@@ -405,6 +444,7 @@ thread_local! {
 
 /// Folds one block's runs (global run ids, in image order) into its voxels; returns the voxels updated.
 #[allow(clippy::too_many_arguments)]
+#[inline(never)]
 fn integrate_block(
     block: &mut Block,
     key: BlockIndex,
@@ -467,21 +507,3 @@ fn fold(s: &mut FrameSample, r: &Run) {
     s.highlight_points += r.highlight_points as u32;
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn floor_matches_std_across_the_grid_range() {
-        let mut xs = vec![0.0f32, -0.0, 0.5, -0.5, 1.0, -1.0, 0.999_999_9, -0.999_999_9, 4_194_303.5, -4_194_303.5, 4_194_304.0, -4_194_305.0];
-        xs.extend([1.0e7f32, -1.0e7, 2.6e8, -2.6e8, 123.456, -123.456, 1e-30, -1e-30]);
-        let mut x = -5000.0f32;
-        while x < 5000.0 {
-            xs.push(x);
-            x += 0.013_7;
-        }
-        for x in xs {
-            assert_eq!(floor_i32(x), x.floor() as i32, "floor({x})");
-        }
-    }
-}

@@ -12,6 +12,7 @@ pub mod block;
 pub mod colour;
 pub mod error;
 pub mod export;
+mod fastmath;
 pub mod file;
 pub mod hash;
 pub mod integrate;

@@ -16,6 +16,8 @@
 
 use half::f16;
 
+use crate::fastmath::{floor_f32, round_f32};
+
 /// Kelvin per unit of the stored min/max temperature (centikelvin).
 const CK: f32 = 0.01;
 
@@ -184,7 +186,7 @@ fn sat_add(a: u16, b: u32) -> u16 {
 }
 
 fn ck(k: f32) -> u16 {
-    (k / CK).round().clamp(0.0, u16::MAX as f32) as u16
+    round_f32(k / CK).clamp(0.0, u16::MAX as f32) as u16
 }
 
 /// A deterministic dither in [0, 1) from a voxel's key and its hit count, so that colour
@@ -283,18 +285,18 @@ impl Voxel {
             let d = dither(seed ^ ((self.hits as u64) << 48) ^ ((k as u64) << 40));
             let old = self.centroid[k] as f32 / 255.0;
             let new = old + w * (s.offset_sum[k] / n - old);
-            self.centroid[k] = (new.clamp(0.0, 1.0) * 255.0 + d).floor().min(255.0) as u8;
+            self.centroid[k] = floor_f32(new.clamp(0.0, 1.0) * 255.0 + d).min(255.0) as u8;
             let old_c = self.rgb[k] as f32;
             let new_c = old_c + w * (s.rgb_sum[k] / n - old_c);
             let d = dither(seed ^ ((self.hits as u64) << 48) ^ ((k as u64 + 3) << 40));
-            self.rgb[k] = (new_c + d).floor().clamp(0.0, 255.0) as u8;
+            self.rgb[k] = floor_f32(new_c + d).clamp(0.0, 255.0) as u8;
         }
         if s.normal_points > 0 {
             let nn = s.normal_points as f32;
             for k in 0..3 {
                 let old = self.normal[k] as f32 / 32767.0;
                 let new = old + w * (s.normal_sum[k] / nn - old);
-                self.normal[k] = (new.clamp(-1.0, 1.0) * 32767.0).round() as i16;
+                self.normal[k] = round_f32(new.clamp(-1.0, 1.0) * 32767.0) as i16;
             }
         }
         self.hits = new_hits;

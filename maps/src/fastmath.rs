@@ -1,0 +1,115 @@
+//! Exact, inlined replacements for `f32::floor` and `f32::round` on the integration hot path:
+//! without SSE4.1 the std versions are libm calls, and `as i32` is a saturating conversion with
+//! NaN and range fix-ups. Below 2^21 in magnitude, adding 1.5 * 2^23 rounds an f32 to an integer
+//! held in its low mantissa bits; larger inputs (and NaN) take the std path.
+
+/// 1.5 * 2^23: adding it to an f32 of magnitude below 2^21 rounds it to an integer (sum stays in [2^23, 2^24)).
+const ROUND_MAGIC: f32 = 12_582_912.0;
+/// Magnitude below which the rounding trick is exact.
+const FAST_LIMIT: f32 = (1u32 << 21) as f32;
+
+/// `x.floor() as i32`, for |x| < 2^28 (larger inputs saturate like `as`).
+#[inline(always)]
+pub(crate) fn floor_i32(x: f32) -> i32 {
+    if x.abs() < FAST_LIMIT {
+        let r = ((x + ROUND_MAGIC).to_bits() as i32).wrapping_sub(ROUND_MAGIC.to_bits() as i32);
+        r - ((r as f32) > x) as i32
+    } else {
+        let t = x as i32;
+        t - ((t as f32) > x) as i32
+    }
+}
+
+/// Whether [`floor3`] is exact for `g` (every |component| below 2^21; false for NaN).
+#[inline(always)]
+pub(crate) fn floor3_exact(g: [f32; 3]) -> bool {
+    g[0].abs() < FAST_LIMIT && g[1].abs() < FAST_LIMIT && g[2].abs() < FAST_LIMIT
+}
+
+/// The floor of each component of `g` and the remainder `g - floor(g)` in [0, 1), branch free
+/// (written lane by lane so it compiles to a few SIMD instructions); exact when
+/// [`floor3_exact`] holds.
+#[inline(always)]
+pub(crate) fn floor3(g: [f32; 3]) -> ([i32; 3], [f32; 3]) {
+    let g = [g[0], g[1], g[2], 0.0];
+    let m = [g[0] + ROUND_MAGIC, g[1] + ROUND_MAGIC, g[2] + ROUND_MAGIC, g[3] + ROUND_MAGIC];
+    let r = [m[0] - ROUND_MAGIC, m[1] - ROUND_MAGIC, m[2] - ROUND_MAGIC, m[3] - ROUND_MAGIC];
+    let down = [(r[0] > g[0]) as i32, (r[1] > g[1]) as i32, (r[2] > g[2]) as i32, (r[3] > g[3]) as i32];
+    let mb = ROUND_MAGIC.to_bits() as i32;
+    let i = [
+        (m[0].to_bits() as i32).wrapping_sub(mb) - down[0],
+        (m[1].to_bits() as i32).wrapping_sub(mb) - down[1],
+        (m[2].to_bits() as i32).wrapping_sub(mb) - down[2],
+        (m[3].to_bits() as i32).wrapping_sub(mb) - down[3],
+    ];
+    let fl = [r[0] - down[0] as f32, r[1] - down[1] as f32, r[2] - down[2] as f32, r[3] - down[3] as f32];
+    ([i[0], i[1], i[2]], [g[0] - fl[0], g[1] - fl[1], g[2] - fl[2]])
+}
+
+/// `x.floor()` (the sign of a zero result may differ: +0 for -0).
+#[inline(always)]
+pub(crate) fn floor_f32(x: f32) -> f32 {
+    if x.abs() < FAST_LIMIT {
+        let r = (x + ROUND_MAGIC) - ROUND_MAGIC;
+        if r > x {
+            r - 1.0
+        } else {
+            r
+        }
+    } else {
+        x.floor()
+    }
+}
+
+/// `x.round()`, half away from zero. `|x| - floor(|x|)` is exact, so the half-way test is too.
+#[inline(always)]
+pub(crate) fn round_f32(x: f32) -> f32 {
+    if x.abs() < FAST_LIMIT {
+        let a = x.abs();
+        let t = floor_f32(a);
+        let r = if a - t >= 0.5 { t + 1.0 } else { t };
+        r.copysign(x)
+    } else {
+        x.round()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn samples() -> Vec<f32> {
+        let mut xs = vec![0.0f32, -0.0, 0.5, -0.5, 1.5, -1.5, 2.5, -2.5, 1.0, -1.0, 0.499_999_97, -0.499_999_97, 0.999_999_9, -0.999_999_9];
+        xs.extend([2_097_151.5f32, -2_097_151.5, 2_097_152.5, -2_097_152.5, 4_194_303.5, -4_194_303.5, 4_194_304.0, -4_194_305.0, 1.0e7, -1.0e7, 2.6e8, -2.6e8, 123.456, -123.456, 1e-30, -1e-30]);
+        xs.extend([f32::INFINITY, f32::NEG_INFINITY, 3.0e38, -3.0e38]);
+        let mut x = -5000.0f32;
+        while x < 5000.0 {
+            xs.push(x);
+            x += 0.013_7;
+        }
+        xs
+    }
+
+    #[test]
+    fn floor_and_round_match_std() {
+        for x in samples() {
+            if x.abs() < 2.0e8 {
+                assert_eq!(floor_i32(x), x.floor() as i32, "floor_i32({x})");
+            }
+            assert_eq!(floor_f32(x), x.floor(), "floor_f32({x})");
+            assert_eq!(round_f32(x), x.round(), "round_f32({x})");
+        }
+        assert!(floor_f32(f32::NAN).is_nan() && round_f32(f32::NAN).is_nan());
+        let xs = samples();
+        for w in xs.windows(3) {
+            let g = [w[0], w[1], w[2]];
+            if floor3_exact(g) {
+                let (i, o) = floor3(g);
+                for k in 0..3 {
+                    assert_eq!(i[k], g[k].floor() as i32, "floor3({g:?})[{k}]");
+                    assert_eq!(o[k], g[k] - g[k].floor(), "floor3({g:?}) remainder [{k}]");
+                }
+            }
+        }
+    }
+}
