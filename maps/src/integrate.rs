@@ -9,7 +9,7 @@ use nalgebra::Isometry3;
 use rayon::prelude::*;
 use registration::{flags, FusedCloud};
 
-use crate::block::{Block, BlockIndex, MaskIter, BLOCK_SHIFT, BLOCK_VOXELS};
+use crate::block::{Block, BlockIndex, BLOCK_SHIFT, BLOCK_VOXELS};
 use crate::error::{MapError, Result};
 use crate::fastmath::{floor3, floor3_exact, floor_i32};
 use crate::map::VoxelMap;
@@ -470,16 +470,28 @@ fn integrate_block(
         fold(s, run);
     }
     block.occupy(&add);
+    // Walk the block's occupied voxels in order, so a voxel's position in the block's storage
+    // is a running count (no popcount per voxel: x86-64 without POPCNT does it in software).
     let mut voxels = 0;
-    for local in MaskIter::new(add) {
-        let s = &mut scratch[local as usize];
-        if s.uv_points == 0 {
-            s.uv_score_max = 0.0;
-        }
-        // Normals were summed in the RGB frame: one rotation per voxel.
-        s.normal_sum = rotate(world_from_rgb, s.normal_sum);
-        let seed = (key[0] as u32 as u64) ^ ((key[1] as u32 as u64) << 21) ^ ((key[2] as u32 as u64) << 42) ^ ((local as u64) << 52);
-        if let Some(v) = block.get_mut(local) {
+    let mask = block.mask;
+    let mut idx = 0usize;
+    for (w, (&m, &a)) in mask.iter().zip(add.iter()).enumerate() {
+        let mut rest = m;
+        while rest != 0 {
+            let bit = rest.trailing_zeros();
+            rest &= rest - 1;
+            idx += 1;
+            if a >> bit & 1 == 0 {
+                continue;
+            }
+            let local = ((w as u16) << 6) | bit as u16;
+            let (Some(s), Some(v)) = (scratch.get_mut(local as usize), block.voxels.get_mut(idx - 1)) else { continue };
+            if s.uv_points == 0 {
+                s.uv_score_max = 0.0;
+            }
+            // Normals were summed in the RGB frame: one rotation per voxel.
+            s.normal_sum = rotate(world_from_rgb, s.normal_sum);
+            let seed = (key[0] as u32 as u64) ^ ((key[1] as u32 as u64) << 21) ^ ((key[2] as u32 as u64) << 42) ^ ((local as u64) << 52);
             v.update(s, t_s, params, seed);
             voxels += 1;
         }

@@ -16,7 +16,7 @@
 
 use half::f16;
 
-use crate::fastmath::{floor_f32, round_f32};
+use crate::fastmath::round_f32;
 
 /// Kelvin per unit of the stored min/max temperature (centikelvin).
 const CK: f32 = 0.01;
@@ -189,14 +189,16 @@ fn ck(k: f32) -> u16 {
     round_f32(k / CK).clamp(0.0, u16::MAX as f32) as u16
 }
 
-/// A deterministic dither in [0, 1) from a voxel's key and its hit count, so that colour
-/// means rounded to 8 bits stay unbiased instead of sticking.
-fn dither(seed: u64) -> f32 {
+/// Six deterministic dithers in [0, 1) (10 bits each) from one hash of a voxel's key and its
+/// hit count, so that centroid and colour means rounded to 8 bits stay unbiased instead of
+/// sticking: entries 0-2 for the centroid, 3-5 for the colour.
+fn dithers(seed: u64) -> [f32; 6] {
     let mut z = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^= z >> 31;
-    (z >> 40) as f32 / (1u64 << 24) as f32
+    const SCALE: f32 = 1.0 / 1024.0;
+    [0, 10, 20, 30, 40, 50].map(|s| ((z >> s) & 1023) as f32 * SCALE)
 }
 
 impl Voxel {
@@ -281,15 +283,19 @@ impl Voxel {
         let w = if new_hits == u16::MAX { s.points as f32 / u16::MAX as f32 } else { s.points as f32 / new_hits as f32 };
         let w = w.min(1.0);
         let n = s.points as f32;
+        let d6 = dithers(seed ^ ((self.hits as u64) << 48));
         for k in 0..3 {
-            let d = dither(seed ^ ((self.hits as u64) << 48) ^ ((k as u64) << 40));
+            let d = d6[k];
             let old = self.centroid[k] as f32 / 255.0;
             let new = old + w * (s.offset_sum[k] / n - old);
-            self.centroid[k] = floor_f32(new.clamp(0.0, 1.0) * 255.0 + d).min(255.0) as u8;
+            // In [0, 256) (or NaN): truncation is the floor, and `as` saturates at 255 like `min`.
+            let c = new.clamp(0.0, 1.0) * 255.0 + d;
+            self.centroid[k] = if c.is_nan() { 255 } else { c as u8 };
             let old_c = self.rgb[k] as f32;
             let new_c = old_c + w * (s.rgb_sum[k] / n - old_c);
-            let d = dither(seed ^ ((self.hits as u64) << 48) ^ ((k as u64 + 3) << 40));
-            self.rgb[k] = floor_f32(new_c + d).clamp(0.0, 255.0) as u8;
+            let d = d6[k + 3];
+            // `as u8` truncates toward zero and saturates: the same as floor, clamp to [0, 255], cast.
+            self.rgb[k] = (new_c + d) as u8;
         }
         if s.normal_points > 0 {
             let nn = s.normal_points as f32;
