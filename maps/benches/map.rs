@@ -12,50 +12,8 @@ use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use maps::{file, query, Integrator, MapConfig, QueryConfig, VoxelMap};
-use registration::{flags, FusedCloud};
+use registration::FusedCloud;
 use sensors::Stamp;
-
-/// A 1000 x 1000-point cloud laying one point in each voxel of a 10 m x 10 m floor (1 M voxels),
-/// with 1 % of it UV-highlighted (20 cm squares) and 1 % warm.
-fn floor_grid(stamp: f64, highlight: bool) -> FusedCloud {
-    let n = 1000u32;
-    let mut c = FusedCloud::new(n, n);
-    c.stamp = Stamp::from_secs(stamp);
-    for j in 0..n {
-        for i in 0..n {
-            let k = (j * n + i) as usize;
-            let (x, z) = (-5.0 + (i as f32 + 0.5) * 0.01, 0.5 + (j as f32 + 0.5) * 0.01);
-            c.position[k] = [x, 1.005, z];
-            c.normal[k] = [0.0, -1.0, 0.0];
-            c.rgb[k] = [(i % 256) as u8, (j % 256) as u8, 100];
-            let stain = (i / 20) % 10 == 0 && (j / 20) % 10 == 0 && (i % 20) < 20 && ((i / 20) * 7 + (j / 20)) % 10 == 0;
-            let warm = (i / 20) % 10 == 5 && (j / 20) % 10 == 5;
-            c.temperature[k] = if warm { 304.0 } else { 295.0 + ((i * 7 + j * 3) % 10) as f32 * 0.01 };
-            c.uv[k] = if stain { 800.0 } else { 100.0 };
-            c.uv_score[k] = if stain { 0.9 } else { 0.1 };
-            let mut f = flags::VALID_DEPTH | flags::HAS_NORMAL | flags::SEEN_THERMAL | flags::SEEN_UV;
-            if warm {
-                f |= flags::HOT;
-            }
-            if stain && highlight {
-                f |= flags::UV_HIGHLIGHT;
-            }
-            c.flags[k] = f;
-        }
-    }
-    c
-}
-
-fn million_voxel_map() -> VoxelMap {
-    let cfg = MapConfig { max_depth_m: 20.0, ..MapConfig::default() };
-    let mut map = VoxelMap::new(cfg).expect("config");
-    let mut integ = Integrator::new();
-    let id = nalgebra::Isometry3::identity();
-    for k in 0..4 {
-        integ.integrate(&mut map, &floor_grid(k as f64, true), &id).expect("integrate");
-    }
-    map
-}
 
 fn bench_integrate(c: &mut Criterion) {
     let scene = common::Scene::floor();
@@ -85,7 +43,7 @@ fn bench_integrate(c: &mut Criterion) {
 }
 
 fn bench_file_and_queries(c: &mut Criterion) {
-    let map = million_voxel_map();
+    let map = common::million_voxel_map();
     eprintln!(
         "1M map: {} voxels in {} blocks, {:.2} bytes/voxel in memory",
         map.len(),

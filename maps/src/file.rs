@@ -17,7 +17,9 @@
 use std::io::Write;
 use std::path::Path;
 
-use crate::block::Block;
+use rayon::prelude::*;
+
+use crate::block::{Block, BlockIndex};
 use crate::error::{MapError, Result};
 use crate::map::{MapMeta, VoxelMap};
 use crate::voxel::{Voxel, VOXEL_BYTES};
@@ -29,31 +31,72 @@ pub const FORMAT_VERSION: u32 = 1;
 const PREAMBLE: usize = 8 + 4 + 8;
 const BLOCK_FIXED: usize = 12 + 64;
 
-/// Encodes the map into its `.smap` bytes.
+/// Bytes per CRC task: the checksum is computed over fixed slices in parallel and combined in
+/// file order, so it never depends on the thread count.
+const CRC_CHUNK: usize = 4 << 20;
+
+/// CRC-32 of `bytes` (the same value as `crc32fast::hash`), over fixed slices in parallel.
+fn crc32(bytes: &[u8]) -> u32 {
+    let parts: Vec<crc32fast::Hasher> = bytes
+        .par_chunks(CRC_CHUNK)
+        .map(|c| {
+            let mut h = crc32fast::Hasher::new();
+            h.update(c);
+            h
+        })
+        .collect();
+    let mut all = crc32fast::Hasher::new();
+    for p in &parts {
+        all.combine(p);
+    }
+    all.finalize()
+}
+
+/// Encodes the map into its `.smap` bytes: the layout is computed first, then every block is
+/// written into its own slice of one buffer in parallel, and the checksum is taken in parallel.
 pub fn encode(map: &VoxelMap) -> Vec<u8> {
     let header = serde_json::to_vec(&map.meta).unwrap_or_else(|_| b"{}".to_vec());
-    let body_len = 4 + header.len() + 8 + map.blocks.len() * BLOCK_FIXED + map.len() * VOXEL_BYTES;
-    let mut out = Vec::with_capacity(PREAMBLE + body_len + 4);
-    out.extend_from_slice(&MAGIC);
-    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-    out.extend_from_slice(&(body_len as u64).to_le_bytes());
-    out.extend_from_slice(&(header.len() as u32).to_le_bytes());
-    out.extend_from_slice(&header);
-    out.extend_from_slice(&(map.blocks.len() as u64).to_le_bytes());
-    for (key, block) in map.keys.iter().zip(&map.blocks) {
-        for c in key {
-            out.extend_from_slice(&c.to_le_bytes());
-        }
-        for w in block.mask {
-            out.extend_from_slice(&w.to_le_bytes());
-        }
-        for v in &block.voxels {
-            v.encode(&mut out);
+    let head_len = PREAMBLE + 4 + header.len() + 8;
+    let sizes: Vec<usize> = map.blocks.iter().map(|b| BLOCK_FIXED + b.voxels.len() * VOXEL_BYTES).collect();
+    let content_len = head_len + sizes.iter().sum::<usize>();
+    let body_len = content_len - PREAMBLE;
+    let mut out = vec![0u8; content_len + 4];
+    let (head, body) = out.split_at_mut(head_len);
+    head[..8].copy_from_slice(&MAGIC);
+    head[8..12].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
+    head[12..20].copy_from_slice(&(body_len as u64).to_le_bytes());
+    head[20..24].copy_from_slice(&(header.len() as u32).to_le_bytes());
+    head[24..24 + header.len()].copy_from_slice(&header);
+    head[24 + header.len()..].copy_from_slice(&(map.blocks.len() as u64).to_le_bytes());
+    let mut slices: Vec<&mut [u8]> = Vec::with_capacity(sizes.len());
+    let mut rest = &mut body[..content_len - head_len];
+    for &n in &sizes {
+        let (s, r) = rest.split_at_mut(n);
+        slices.push(s);
+        rest = r;
+    }
+    slices.into_par_iter().zip(map.keys.par_iter().zip(map.blocks.par_iter())).with_min_len(64).for_each(|(s, (key, block))| {
+        encode_block(s, key, block);
+    });
+    let crc = crc32(&out[..content_len]);
+    out[content_len..].copy_from_slice(&crc.to_le_bytes());
+    out
+}
+
+/// Writes one block (index, mask, voxels) into `s`, which is exactly its size.
+fn encode_block(s: &mut [u8], key: &BlockIndex, block: &Block) {
+    let (fixed, voxels) = s.split_at_mut(BLOCK_FIXED.min(s.len()));
+    for (i, c) in key.iter().enumerate() {
+        fixed[4 * i..4 * i + 4].copy_from_slice(&c.to_le_bytes());
+    }
+    for (i, w) in block.mask.iter().enumerate() {
+        fixed[12 + 8 * i..20 + 8 * i].copy_from_slice(&w.to_le_bytes());
+    }
+    for (b, v) in voxels.chunks_exact_mut(VOXEL_BYTES).zip(block.voxels.iter()) {
+        if let Ok(b) = <&mut [u8; VOXEL_BYTES]>::try_from(b) {
+            v.encode_into(b);
         }
     }
-    let crc = crc32fast::hash(&out);
-    out.extend_from_slice(&crc.to_le_bytes());
-    out
 }
 
 /// Saves the map to `path` atomically.
@@ -101,7 +144,7 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<VoxelMap> {
     }
     let (content, tail) = bytes.split_at(bytes.len() - 4);
     let saved = u32::from_le_bytes([tail[0], tail[1], tail[2], tail[3]]);
-    let computed = crc32fast::hash(content);
+    let computed = crc32(content);
     if saved != computed {
         return Err(MapError::Checksum { path: p(), saved, computed });
     }
@@ -118,8 +161,9 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<VoxelMap> {
     }
     let mut map = VoxelMap::new(meta.config.clone()).map_err(|e| r.err(PREAMBLE as u64 + 4, format!("header config: {e}")))?;
     map.meta = meta;
-    map.blocks.reserve_exact(block_count as usize);
-    map.keys.reserve_exact(block_count as usize);
+    // Walk the block headers (index, mask) to find where each block's voxels are; then decode
+    // the voxels of all blocks in parallel; then insert the blocks in file order.
+    let mut spans: Vec<(u64, BlockIndex, [u64; 8], usize)> = Vec::with_capacity(block_count as usize);
     for _ in 0..block_count {
         let at = r.at as u64;
         let key = [r.i32()?, r.i32()?, r.i32()?];
@@ -128,23 +172,33 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<VoxelMap> {
             *w = r.u64()?;
         }
         let n: u32 = mask.iter().map(|w| w.count_ones()).sum();
-        let raw = r.take(n as usize * VOXEL_BYTES, "voxels")?;
-        let voxels: Vec<Voxel> = raw
-            .chunks_exact(VOXEL_BYTES)
-            .map(|c| {
-                let mut a = [0u8; VOXEL_BYTES];
-                a.copy_from_slice(c);
-                Voxel::decode(&a)
-            })
-            .collect();
+        let start = r.at;
+        r.take(n as usize * VOXEL_BYTES, "voxels")?;
+        spans.push((at, key, mask, start));
+    }
+    if r.at != content.len() {
+        return Err(r.err(r.at as u64, format!("{} unexpected bytes after the last block", content.len() - r.at)));
+    }
+    let decoded: Vec<Vec<Voxel>> = spans
+        .par_iter()
+        .with_min_len(64)
+        .map(|&(_, _, mask, start)| {
+            let n: u32 = mask.iter().map(|w| w.count_ones()).sum();
+            let raw = content.get(start..start + n as usize * VOXEL_BYTES).unwrap_or(&[]);
+            let mut voxels = Vec::with_capacity(n as usize);
+            voxels.extend(raw.chunks_exact(VOXEL_BYTES).filter_map(|c| <&[u8; VOXEL_BYTES]>::try_from(c).ok()).map(Voxel::decode));
+            voxels
+        })
+        .collect();
+    map.blocks.reserve_exact(block_count as usize);
+    map.keys.reserve_exact(block_count as usize);
+    map.index.reserve(block_count as usize);
+    for ((at, key, mask, _), voxels) in spans.into_iter().zip(decoded) {
         let block = Block::from_parts(mask, voxels).ok_or_else(|| r.err(at, "block voxel count disagrees with its mask".into()))?;
         if map.block(key).is_some() {
             return Err(r.err(at, format!("block {key:?} appears twice")));
         }
         map.insert_block(key, block);
-    }
-    if r.at != content.len() {
-        return Err(r.err(r.at as u64, format!("{} unexpected bytes after the last block", content.len() - r.at)));
     }
     Ok(map)
 }

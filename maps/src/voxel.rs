@@ -378,8 +378,16 @@ impl Voxel {
 
     /// Appends the voxel's [`VOXEL_BYTES`] little-endian bytes to `out` (the `.smap` encoding).
     pub fn encode(&self, out: &mut Vec<u8>) {
-        for f in [self.t_mean_k, self.t_first_s, self.t_last_s, self.uv_first_s, self.uv_last_s] {
-            out.extend_from_slice(&f.to_le_bytes());
+        let mut b = [0u8; VOXEL_BYTES];
+        self.encode_into(&mut b);
+        out.extend_from_slice(&b);
+    }
+
+    /// Writes the voxel's [`VOXEL_BYTES`] little-endian bytes (the `.smap` encoding) into `b`.
+    #[inline]
+    pub fn encode_into(&self, b: &mut [u8; VOXEL_BYTES]) {
+        for (i, f) in [self.t_mean_k, self.t_first_s, self.t_last_s, self.uv_first_s, self.uv_last_s].into_iter().enumerate() {
+            b[4 * i..4 * i + 4].copy_from_slice(&f.to_le_bytes());
         }
         let u16s = [
             self.hits,
@@ -398,14 +406,15 @@ impl Voxel {
             self.uv_score_mean.to_bits(),
             self.uv_score_max.to_bits(),
         ];
-        for u in u16s {
-            out.extend_from_slice(&u.to_le_bytes());
+        for (i, u) in u16s.into_iter().enumerate() {
+            b[20 + 2 * i..22 + 2 * i].copy_from_slice(&u.to_le_bytes());
         }
-        out.extend_from_slice(&self.centroid);
-        out.extend_from_slice(&self.rgb);
+        b[50..53].copy_from_slice(&self.centroid);
+        b[53..56].copy_from_slice(&self.rgb);
     }
 
     /// Decodes a voxel from exactly [`VOXEL_BYTES`] bytes (the inverse of [`Voxel::encode`]).
+    #[inline]
     pub fn decode(b: &[u8; VOXEL_BYTES]) -> Voxel {
         let f = |i: usize| f32::from_le_bytes([b[4 * i], b[4 * i + 1], b[4 * i + 2], b[4 * i + 3]]);
         let u = |i: usize| u16::from_le_bytes([b[20 + 2 * i], b[21 + 2 * i]]);
