@@ -36,8 +36,25 @@ impl HeatStatistic {
 /// The map's robust ambient temperature, kelvin: the median mean temperature of voxels seen by
 /// the thermal camera in at least `min_observations` frames (None if there are none).
 pub fn ambient_k(map: &VoxelMap, min_observations: u32) -> Option<f32> {
-    let mut ts: Vec<f32> =
-        map.voxels().map(|(_, v)| v.thermal()).filter(|t| t.count as u32 >= min_observations.max(1)).map(|t| t.mean_k).collect();
+    use rayon::prelude::*;
+    let min = min_observations.max(1);
+    // The median does not depend on the order the temperatures are gathered in, so blocks are
+    // scanned in parallel, reading only the two fields needed; then one selection (no sort).
+    let mut ts: Vec<f32> = map
+        .blocks
+        .par_iter()
+        .with_min_len(256)
+        .fold(Vec::new, |mut out, b| {
+            out.extend(b.voxels.iter().filter(|v| v.t_count as u32 >= min).map(|v| v.t_mean_k));
+            out
+        })
+        .reduce(Vec::new, |mut a, mut b| {
+            if a.len() < b.len() {
+                std::mem::swap(&mut a, &mut b);
+            }
+            a.append(&mut b);
+            a
+        });
     if ts.is_empty() {
         return None;
     }
@@ -48,10 +65,15 @@ pub fn ambient_k(map: &VoxelMap, min_observations: u32) -> Option<f32> {
 /// Voxels warmer than `ambient + delta` by the configured statistic.
 pub fn hot_voxels(map: &VoxelMap, cfg: &QueryConfig, ambient: f32) -> Vec<VoxelIndex> {
     let limit = ambient + cfg.delta_k;
-    map.select(|v| {
-        let t = v.thermal();
-        t.count as u32 >= cfg.min_observations && cfg.heat_statistic.of(&t) >= limit
-    })
+    let min = cfg.min_observations;
+    match cfg.heat_statistic {
+        // The common case reads the two stored fields instead of decoding every statistic.
+        HeatStatistic::Mean => map.select(|v| v.t_count as u32 >= min && v.t_mean_k >= limit),
+        stat => map.select(|v| {
+            let t = v.thermal();
+            t.count as u32 >= min && stat.of(&t) >= limit
+        }),
+    }
 }
 
 /// Heat-trace regions of at least `cfg.min_area_m2`, largest first, ids from 1.
