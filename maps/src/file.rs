@@ -118,12 +118,51 @@ pub fn save_via(map: &VoxelMap, path: &Path, write: impl FnOnce(&mut dyn Write, 
 /// Loads a map from `path`, refusing (with the reason) a file that is not a map, of another
 /// version, truncated or corrupted.
 pub fn load(path: &Path) -> Result<VoxelMap> {
-    let bytes = std::fs::read(path).map_err(|e| MapError::io(path, e))?;
-    decode(&bytes, path)
+    let (bytes, crc) = read_with_crc(path)?;
+    decode_checked(&bytes, path, crc)
+}
+
+/// Reads the whole file in fixed slices in parallel (positional reads), taking the CRC-32 of
+/// everything but the last 4 bytes while each slice is still in cache.
+#[cfg(unix)]
+fn read_with_crc(path: &Path) -> Result<(Vec<u8>, Option<u32>)> {
+    use std::os::unix::fs::FileExt;
+    let file = std::fs::File::open(path).map_err(|e| MapError::io(path, e))?;
+    let len = file.metadata().map_err(|e| MapError::io(path, e))?.len();
+    let len = usize::try_from(len).map_err(|_| MapError::io(path, std::io::Error::other(format!("{len} bytes do not fit in memory"))))?;
+    let content = len.saturating_sub(4);
+    let mut bytes = vec![0u8; len];
+    let parts: Vec<std::io::Result<crc32fast::Hasher>> = bytes
+        .par_chunks_mut(CRC_CHUNK)
+        .enumerate()
+        .map(|(i, chunk)| {
+            let at = i * CRC_CHUNK;
+            file.read_exact_at(chunk, at as u64)?;
+            let mut h = crc32fast::Hasher::new();
+            h.update(&chunk[..content.saturating_sub(at).min(chunk.len())]);
+            Ok(h)
+        })
+        .collect();
+    let mut all = crc32fast::Hasher::new();
+    for p in parts {
+        all.combine(&p.map_err(|e| MapError::io(path, e))?);
+    }
+    Ok((bytes, Some(all.finalize())))
+}
+
+/// Reads the whole file (the checksum is taken later).
+#[cfg(not(unix))]
+fn read_with_crc(path: &Path) -> Result<(Vec<u8>, Option<u32>)> {
+    Ok((std::fs::read(path).map_err(|e| MapError::io(path, e))?, None))
 }
 
 /// Decodes `.smap` bytes (`path` is only used in messages).
 pub fn decode(bytes: &[u8], path: &Path) -> Result<VoxelMap> {
+    decode_checked(bytes, path, None)
+}
+
+/// Decodes `.smap` bytes whose CRC-32 (of all but the last 4 bytes) may already be known.
+fn decode_checked(bytes: &[u8], path: &Path, crc: Option<u32>) -> Result<VoxelMap> {
     let p = || path.to_path_buf();
     if bytes.len() < 8 || bytes[..8] != MAGIC {
         return Err(MapError::BadMagic { path: p(), found: bytes[..bytes.len().min(8)].to_vec(), expected: MAGIC.to_vec() });
@@ -144,7 +183,7 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<VoxelMap> {
     }
     let (content, tail) = bytes.split_at(bytes.len() - 4);
     let saved = u32::from_le_bytes([tail[0], tail[1], tail[2], tail[3]]);
-    let computed = crc32(content);
+    let computed = crc.unwrap_or_else(|| crc32(content));
     if saved != computed {
         return Err(MapError::Checksum { path: p(), saved, computed });
     }
