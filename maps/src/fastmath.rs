@@ -23,7 +23,7 @@ pub(crate) fn floor_i32(x: f32) -> i32 {
 /// Whether [`floor3`] is exact for `g` (every |component| below 2^21; false for NaN).
 #[inline(always)]
 pub(crate) fn floor3_exact(g: [f32; 3]) -> bool {
-    g[0].abs() < FAST_LIMIT && g[1].abs() < FAST_LIMIT && g[2].abs() < FAST_LIMIT
+    (g[0].abs() < FAST_LIMIT) & (g[1].abs() < FAST_LIMIT) & (g[2].abs() < FAST_LIMIT)
 }
 
 /// The floor of each component of `g` and the remainder `g - floor(g)` in [0, 1), branch free

@@ -40,6 +40,8 @@ struct Xf {
     g: [[f32; 3]; 3],
     /// Translation divided by the voxel size, voxel units.
     gt: [f32; 3],
+    /// The columns of `g` and then `gt` as 4-lane vectors (last lane 0), for the binning pass.
+    cols: [[f32; 4]; 4],
     /// Points farther than this (RGB-frame z, metres) are skipped.
     max_depth: f32,
 }
@@ -48,24 +50,16 @@ struct Xf {
 const LIMIT: f32 = (1u32 << 28) as f32;
 
 impl Xf {
-    /// Voxel-grid coordinates (continuous, voxel units) of an RGB-frame point, or None to skip it.
+    /// Voxel-grid coordinates of an RGB-frame point (any point; lane 3 is 0), lane by lane so
+    /// it compiles to a few SIMD multiply-adds.
     #[inline(always)]
-    fn grid(&self, p: [f32; 3]) -> Option<[f32; 3]> {
-        if !(p[2] > 0.0 && p[2] <= self.max_depth) {
-            return None;
+    fn grid4(&self, p: [f32; 3]) -> [f32; 4] {
+        let c = &self.cols;
+        let mut g = [0f32; 4];
+        for l in 0..4 {
+            g[l] = c[0][l] * p[0] + c[1][l] * p[1] + c[2][l] * p[2] + c[3][l];
         }
-        // A NaN or infinite x or y makes g NaN or infinite, which the range test below rejects.
-        let r = &self.g;
-        let g = [
-            r[0][0] * p[0] + r[0][1] * p[1] + r[0][2] * p[2] + self.gt[0],
-            r[1][0] * p[0] + r[1][1] * p[1] + r[1][2] * p[2] + self.gt[1],
-            r[2][0] * p[0] + r[2][1] * p[1] + r[2][2] * p[2] + self.gt[2],
-        ];
-        if g[0].abs() < LIMIT && g[1].abs() < LIMIT && g[2].abs() < LIMIT {
-            Some(g)
-        } else {
-            None
-        }
+        g
     }
 }
 
@@ -171,7 +165,7 @@ impl Integrator {
         let t_s = map.seconds_since_start(cloud.stamp) as f32;
         let cfg = &map.meta.config;
         let inv_s = 1.0 / map.voxel_size() as f64;
-        let xf = Xf {
+        let mut xf = Xf {
             r: [
                 [m[(0, 0)] as f32, m[(0, 1)] as f32, m[(0, 2)] as f32],
                 [m[(1, 0)] as f32, m[(1, 1)] as f32, m[(1, 2)] as f32],
@@ -183,8 +177,13 @@ impl Integrator {
                 [(m[(2, 0)] * inv_s) as f32, (m[(2, 1)] * inv_s) as f32, (m[(2, 2)] * inv_s) as f32],
             ],
             gt: [(m[(0, 3)] * inv_s) as f32, (m[(1, 3)] * inv_s) as f32, (m[(2, 3)] * inv_s) as f32],
+            cols: [[0.0; 4]; 4],
             max_depth: cfg.max_depth_m,
         };
+        for c in 0..3 {
+            xf.cols[c] = [xf.g[0][c], xf.g[1][c], xf.g[2][c], 0.0];
+        }
+        xf.cols[3] = [xf.gt[0], xf.gt[1], xf.gt[2], 0.0];
         let params = UpdateParams { recency_time_constant_s: cfg.recency_time_constant_s, vote_fraction: cfg.vote_fraction };
         let n = cloud.len();
 
@@ -336,21 +335,23 @@ fn bin_chunk(cloud: &FusedCloud, xf: &Xf, range: Range<usize>, lookup: impl Fn(B
     // 1. The voxel of every point and its offset inside it.
     let mut integrated = 0u32;
     for ((v, o), (&f, &p)) in vox.iter_mut().zip(frac.iter_mut()).zip(flags.iter().zip(position)) {
-        let g = if f & flags::VALID_DEPTH != 0 { xf.grid(p) } else { None };
-        *v = match g {
-            Some(g) if floor3_exact(g) => {
-                let (c, rem) = floor3(g);
-                *o = rem;
-                integrated += 1;
-                c
-            }
-            Some(g) => {
-                let c = [floor_i32(g[0]), floor_i32(g[1]), floor_i32(g[2])];
-                *o = [g[0] - c[0] as f32, g[1] - c[1] as f32, g[2] - c[2] as f32];
-                integrated += 1;
-                c
-            }
-            None => NO_VOXEL,
+        // Depth in (0, max_depth] and |g| in range, evaluated without branches (`&`, not `&&`):
+        // a NaN or infinite coordinate makes g NaN or infinite, which fails the range tests.
+        let g4 = xf.grid4(p);
+        let g = [g4[0], g4[1], g4[2]];
+        let in_depth = (f & flags::VALID_DEPTH != 0) & (p[2] > 0.0) & (p[2] <= xf.max_depth);
+        *v = if in_depth & floor3_exact(g) {
+            let (c, rem) = floor3(g);
+            *o = rem;
+            integrated += 1;
+            c
+        } else if in_depth & (g[0].abs() < LIMIT) & (g[1].abs() < LIMIT) & (g[2].abs() < LIMIT) {
+            let c = [floor_i32(g[0]), floor_i32(g[1]), floor_i32(g[2])];
+            *o = [g[0] - c[0] as f32, g[1] - c[1] as f32, g[2] - c[2] as f32];
+            integrated += 1;
+            c
+        } else {
+            NO_VOXEL
         };
     }
     out.skipped = len as u32 - integrated;
