@@ -20,30 +20,28 @@ pub(crate) fn floor_i32(x: f32) -> i32 {
     }
 }
 
-/// Whether [`floor3`] is exact for `g` (every |component| below 2^21; false for NaN).
+/// Whether [`floor4`] is exact for `g` (every |component| below 2^21; false for NaN).
 #[inline(always)]
-pub(crate) fn floor3_exact(g: [f32; 3]) -> bool {
-    (g[0].abs() < FAST_LIMIT) & (g[1].abs() < FAST_LIMIT) & (g[2].abs() < FAST_LIMIT)
+pub(crate) fn floor4_exact(g: [f32; 4]) -> bool {
+    (g[0].abs() < FAST_LIMIT) & (g[1].abs() < FAST_LIMIT) & (g[2].abs() < FAST_LIMIT) & (g[3].abs() < FAST_LIMIT)
 }
 
-/// The floor of each component of `g` and the remainder `g - floor(g)` in [0, 1), branch free
+/// The floor of each lane of `g` and the remainder `g - floor(g)` in [0, 1), branch free
 /// (written lane by lane so it compiles to a few SIMD instructions); exact when
-/// [`floor3_exact`] holds.
+/// [`floor4_exact`] holds.
 #[inline(always)]
-pub(crate) fn floor3(g: [f32; 3]) -> ([i32; 3], [f32; 3]) {
-    let g = [g[0], g[1], g[2], 0.0];
-    let m = [g[0] + ROUND_MAGIC, g[1] + ROUND_MAGIC, g[2] + ROUND_MAGIC, g[3] + ROUND_MAGIC];
-    let r = [m[0] - ROUND_MAGIC, m[1] - ROUND_MAGIC, m[2] - ROUND_MAGIC, m[3] - ROUND_MAGIC];
-    let down = [(r[0] > g[0]) as i32, (r[1] > g[1]) as i32, (r[2] > g[2]) as i32, (r[3] > g[3]) as i32];
+pub(crate) fn floor4(g: [f32; 4]) -> ([i32; 4], [f32; 4]) {
     let mb = ROUND_MAGIC.to_bits() as i32;
-    let i = [
-        (m[0].to_bits() as i32).wrapping_sub(mb) - down[0],
-        (m[1].to_bits() as i32).wrapping_sub(mb) - down[1],
-        (m[2].to_bits() as i32).wrapping_sub(mb) - down[2],
-        (m[3].to_bits() as i32).wrapping_sub(mb) - down[3],
-    ];
-    let fl = [r[0] - down[0] as f32, r[1] - down[1] as f32, r[2] - down[2] as f32, r[3] - down[3] as f32];
-    ([i[0], i[1], i[2]], [g[0] - fl[0], g[1] - fl[1], g[2] - fl[2]])
+    let mut i = [0i32; 4];
+    let mut rem = [0f32; 4];
+    for l in 0..4 {
+        let m = g[l] + ROUND_MAGIC;
+        let r = m - ROUND_MAGIC;
+        let down = (r > g[l]) as i32;
+        i[l] = (m.to_bits() as i32).wrapping_sub(mb) - down;
+        rem[l] = g[l] - (r - down as f32);
+    }
+    (i, rem)
 }
 
 /// `x.floor()` (the sign of a zero result may differ: +0 for -0).
@@ -102,12 +100,12 @@ mod tests {
         assert!(floor_f32(f32::NAN).is_nan() && round_f32(f32::NAN).is_nan());
         let xs = samples();
         for w in xs.windows(3) {
-            let g = [w[0], w[1], w[2]];
-            if floor3_exact(g) {
-                let (i, o) = floor3(g);
+            let g = [w[0], w[1], w[2], 0.0];
+            if floor4_exact(g) {
+                let (i, o) = floor4(g);
                 for k in 0..3 {
-                    assert_eq!(i[k], g[k].floor() as i32, "floor3({g:?})[{k}]");
-                    assert_eq!(o[k], g[k] - g[k].floor(), "floor3({g:?}) remainder [{k}]");
+                    assert_eq!(i[k], g[k].floor() as i32, "floor4({g:?})[{k}]");
+                    assert_eq!(o[k], g[k] - g[k].floor(), "floor4({g:?}) remainder [{k}]");
                 }
             }
         }

@@ -11,7 +11,7 @@ use registration::{flags, FusedCloud};
 
 use crate::block::{Block, BlockIndex, BLOCK_SHIFT, BLOCK_VOXELS};
 use crate::error::{MapError, Result};
-use crate::fastmath::{floor3, floor3_exact, floor_i32};
+use crate::fastmath::{floor4, floor4_exact, floor_i32};
 use crate::map::VoxelMap;
 use crate::voxel::{FrameSample, UpdateParams};
 
@@ -127,9 +127,9 @@ struct ChunkRuns {
     /// Points of the chunk not integrated.
     skipped: u32,
     /// Per point: its voxel, or NO_VOXEL when it is not integrated (scratch).
-    vox: Vec<[i32; 3]>,
+    vox: Vec<[i32; 4]>,
     /// Per point: its offset from its voxel's minimum corner, voxel units (scratch).
-    frac: Vec<[f32; 3]>,
+    frac: Vec<[f32; 4]>,
 }
 
 /// Folds fused clouds into a [`VoxelMap`].
@@ -292,7 +292,7 @@ fn check_cloud(c: &FusedCloud) -> Result<()> {
 }
 
 /// Marks a point that is not integrated in [`ChunkRuns::vox`].
-const NO_VOXEL: [i32; 3] = [i32::MIN; 3];
+const NO_VOXEL: [i32; 4] = [i32::MIN; 4];
 
 /// The arrays of one chunk of the cloud (every field the same length).
 struct ChunkFields<'a> {
@@ -329,7 +329,7 @@ fn bin_chunk(cloud: &FusedCloud, xf: &Xf, range: Range<usize>, lookup: impl Fn(B
     let fields = ChunkFields { flags, normal, rgb, temperature, uv, uv_score };
     let len = flags.len();
     out.vox.resize(len, NO_VOXEL);
-    out.frac.resize(len, [0.0; 3]);
+    out.frac.resize(len, [0.0; 4]);
     let (vox, frac) = (&mut out.vox[..len], &mut out.frac[..len]);
 
     // 1. The voxel of every point and its offset inside it.
@@ -337,17 +337,16 @@ fn bin_chunk(cloud: &FusedCloud, xf: &Xf, range: Range<usize>, lookup: impl Fn(B
     for ((v, o), (&f, &p)) in vox.iter_mut().zip(frac.iter_mut()).zip(flags.iter().zip(position)) {
         // Depth in (0, max_depth] and |g| in range, evaluated without branches (`&`, not `&&`):
         // a NaN or infinite coordinate makes g NaN or infinite, which fails the range tests.
-        let g4 = xf.grid4(p);
-        let g = [g4[0], g4[1], g4[2]];
+        let g = xf.grid4(p);
         let in_depth = (f & flags::VALID_DEPTH != 0) & (p[2] > 0.0) & (p[2] <= xf.max_depth);
-        *v = if in_depth & floor3_exact(g) {
-            let (c, rem) = floor3(g);
+        *v = if in_depth & floor4_exact(g) {
+            let (c, rem) = floor4(g);
             *o = rem;
             integrated += 1;
             c
         } else if in_depth & (g[0].abs() < LIMIT) & (g[1].abs() < LIMIT) & (g[2].abs() < LIMIT) {
-            let c = [floor_i32(g[0]), floor_i32(g[1]), floor_i32(g[2])];
-            *o = [g[0] - c[0] as f32, g[1] - c[1] as f32, g[2] - c[2] as f32];
+            let c = [floor_i32(g[0]), floor_i32(g[1]), floor_i32(g[2]), 0];
+            *o = [g[0] - c[0] as f32, g[1] - c[1] as f32, g[2] - c[2] as f32, 0.0];
             integrated += 1;
             c
         } else {
@@ -387,7 +386,7 @@ fn bin_chunk(cloud: &FusedCloud, xf: &Xf, range: Range<usize>, lookup: impl Fn(B
 /// in `missing`.
 #[inline(never)]
 fn start_run(
-    v: [i32; 3],
+    v: [i32; 4],
     last: &mut Option<(BlockIndex, u32)>,
     lookup: &impl Fn(BlockIndex) -> Option<u32>,
     index: usize,
@@ -411,7 +410,7 @@ fn start_run(
 
 /// Adds point `k` of the chunk to `run`.
 #[inline(always)]
-fn add_point(run: &mut Run, f: &ChunkFields, frac: &[[f32; 3]], k: usize) {
+fn add_point(run: &mut Run, f: &ChunkFields, frac: &[[f32; 4]], k: usize) {
     let (Some(o), Some(&fl), Some(n), Some(c), Some(&t), Some(&u), Some(&sc)) =
         (frac.get(k), f.flags.get(k), f.normal.get(k), f.rgb.get(k), f.temperature.get(k), f.uv.get(k), f.uv_score.get(k))
     else {
