@@ -384,7 +384,7 @@ fn bin_chunk(cloud: &FusedCloud, xf: &Xf, range: Range<usize>, lookup: impl Fn(B
 /// An empty run for voxel `v`, with its block's slot (`last` caches the previous block's lookup);
 /// a block `lookup` does not know gets MISSING and the run (to be stored at `index`) is listed
 /// in `missing`.
-#[inline(never)]
+#[inline(always)]
 fn start_run(
     v: [i32; 4],
     last: &mut Option<(BlockIndex, u32)>,
@@ -395,17 +395,22 @@ fn start_run(
     let key = [v[0] >> BLOCK_SHIFT, v[1] >> BLOCK_SHIFT, v[2] >> BLOCK_SHIFT];
     let slot = match *last {
         Some((k, s)) if k == key => s,
-        _ => {
-            let s = lookup(key).unwrap_or(MISSING);
-            *last = Some((key, s));
-            s
-        }
+        _ => new_block(key, last, lookup),
     };
     if slot == MISSING {
         missing.push((index as u32, key));
     }
     let local = ((v[0] & 7) | ((v[1] & 7) << 3) | ((v[2] & 7) << 6)) as u16;
     Run { slot, local, uv_score_max: f32::NEG_INFINITY, ..Run::default() }
+}
+
+/// The slot of block `key` for a run that starts in a block other than the previous run's
+/// (kept out of line: a block spans many runs).
+#[inline(never)]
+fn new_block(key: BlockIndex, last: &mut Option<(BlockIndex, u32)>, lookup: &impl Fn(BlockIndex) -> Option<u32>) -> u32 {
+    let s = lookup(key).unwrap_or(MISSING);
+    *last = Some((key, s));
+    s
 }
 
 /// Adds point `k` of the chunk to `run`.
