@@ -209,16 +209,15 @@ impl Integrator {
             }
         }
 
-        // 3. Group the runs by block: a counting sort over the touched slots.
+        // 3. Group the runs by block: a counting sort over the touched slots. (Every run has a
+        //    slot by now; one without would be left out rather than index out of bounds.)
         self.slot_count.resize(map.blocks.len(), 0);
         self.touched.clear();
-        let mut runs = 0usize;
         let mut skipped = 0usize;
         for ch in &self.chunks[..chunks] {
             skipped += ch.skipped as usize;
-            runs += ch.runs.len();
             for run in &ch.runs {
-                let c = &mut self.slot_count[run.slot as usize];
+                let Some(c) = self.slot_count.get_mut(run.slot as usize) else { continue };
                 if *c == 0 {
                     self.touched.push((run.slot, 0));
                 }
@@ -226,23 +225,29 @@ impl Integrator {
             }
         }
         self.touched.sort_unstable();
-        let mut start = 0u32;
+        let mut runs = 0u32;
         for t in self.touched.iter_mut() {
-            t.1 = start;
-            let c = &mut self.slot_count[t.0 as usize];
-            start += *c;
-            *c = t.1;
+            t.1 = runs;
+            if let Some(c) = self.slot_count.get_mut(t.0 as usize) {
+                runs += *c;
+                *c = t.1;
+            }
         }
+        let runs = runs as usize;
         self.order.resize(runs, 0);
         for (ci, ch) in self.chunks[..chunks].iter().enumerate() {
             for (j, run) in ch.runs.iter().enumerate() {
-                let c = &mut self.slot_count[run.slot as usize];
-                self.order[*c as usize] = ((ci as u32) << CHUNK_SHIFT) | j as u32;
+                let Some(c) = self.slot_count.get_mut(run.slot as usize) else { continue };
+                if let Some(o) = self.order.get_mut(*c as usize) {
+                    *o = ((ci as u32) << CHUNK_SHIFT) | j as u32;
+                }
                 *c += 1;
             }
         }
         for &(s, _) in &self.touched {
-            self.slot_count[s as usize] = 0;
+            if let Some(c) = self.slot_count.get_mut(s as usize) {
+                *c = 0;
+            }
         }
 
         // 4. Hand each touched block to exactly one task.
@@ -251,9 +256,10 @@ impl Integrator {
         let mut at = 0usize;
         for (k, &(s, begin)) in self.touched.iter().enumerate() {
             let end = self.touched.get(k + 1).map_or(runs, |t| t.1 as usize);
-            // `nth` on a slice iterator skips in O(1).
-            if let Some((block, key)) = blocks.nth(s as usize - at) {
-                jobs.push((block, *key, &self.order[begin as usize..end]));
+            // `nth` on a slice iterator skips in O(1); slots are ascending and distinct.
+            let Some(skip) = (s as usize).checked_sub(at) else { continue };
+            if let (Some((block, key)), Some(ids)) = (blocks.nth(skip), self.order.get(begin as usize..end)) {
+                jobs.push((block, *key, ids));
             }
             at = s as usize + 1;
         }
