@@ -366,15 +366,18 @@ fn bin_chunk(cloud: &FusedCloud, xf: &Xf, range: Range<usize>, lookup: impl Fn(B
     let vox = &out.vox[..len];
     let frac = &out.frac[..len];
     let mut last_block: Option<(BlockIndex, u32)> = None;
-    let mut cur = NO_VOXEL;
+    // `cur` starts as a value no point has (NO_VOXEL's last lane differs), so the common case
+    // (same voxel as the previous point) is one comparison.
+    const NO_RUN: [i32; 4] = [i32::MIN, i32::MIN, i32::MIN, 1];
+    let mut cur = NO_RUN;
     let mut run = Run::default();
     for k in 0..len {
         let v = vox[k];
-        if v == NO_VOXEL {
-            continue;
-        }
         if v != cur {
-            if cur != NO_VOXEL {
+            if v == NO_VOXEL {
+                continue;
+            }
+            if cur != NO_RUN {
                 out.runs.push(run);
             }
             run = start_run(v, &mut last_block, &lookup, out.runs.len(), &mut out.missing);
@@ -382,7 +385,7 @@ fn bin_chunk(cloud: &FusedCloud, xf: &Xf, range: Range<usize>, lookup: impl Fn(B
         }
         add_point(&mut run, &fields, frac, k);
     }
-    if cur != NO_VOXEL {
+    if cur != NO_RUN {
         out.runs.push(run);
     }
 }
@@ -430,7 +433,8 @@ fn add_point(run: &mut Run, f: &ChunkFields, frac: &[[f32; 4]], k: usize) {
     run.points += 1;
     run.offset_sum = [run.offset_sum[0] + o[0], run.offset_sum[1] + o[1], run.offset_sum[2] + o[2]];
     run.rgb_sum = [run.rgb_sum[0] + c[0] as u32, run.rgb_sum[1] + c[1] as u32, run.rgb_sum[2] + c[2] as u32];
-    if fl & flags::HAS_NORMAL != 0 && n[0].is_finite() && n[1].is_finite() && n[2].is_finite() {
+    // x - x is 0 for a finite x and NaN otherwise: one test for "all three finite".
+    if fl & flags::HAS_NORMAL != 0 && (n[0] - n[0]) + (n[1] - n[1]) + (n[2] - n[2]) == 0.0 {
         run.normal_points += 1;
         run.normal_sum = [run.normal_sum[0] + n[0], run.normal_sum[1] + n[1], run.normal_sum[2] + n[2]];
     }
