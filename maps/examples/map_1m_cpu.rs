@@ -1,4 +1,4 @@
-//! Save, load and query figures of the 1 M-voxel bench map (a 10 m x 10 m floor at 1 cm, 1 %
+//! Save, load and query (heat, contaminated, coverage) figures of the 1 M-voxel bench map (a 10 m x 10 m floor at 1 cm, 1 %
 //! UV-highlighted, 1 % warm; the same map as `benches/map.rs`), as process CPU time (from
 //! `/proc/self/stat`, so other processes on a loaded machine do not inflate it) and wall time
 //! per call, median over `REPEATS` calls (default 10):
@@ -59,6 +59,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let heat = measure("query heat", n, || query::heat(&map, &q))?;
     let cont = measure("query contaminated", n, || query::contaminated(&map, &q))?;
     println!("  {} heat traces, {} contaminated regions", heat.len(), cont.len());
+    let cov = measure("query coverage", n, || query::coverage(&map, &q))?;
+    println!("  coverage: surface {:.3} m^2, thermal {:.1} %, UV {:.1} %", cov.surface_m2, cov.thermal_percent, cov.uv_percent);
     std::fs::remove_file(&path).ok();
     Ok(())
 }

@@ -120,6 +120,17 @@ fn coverage_reports_what_the_cameras_missed() {
     assert!(cov.uv_percent < 100.0 && cov.uv_percent > 10.0, "{}", cov.uv_percent);
     assert!(!cov.regions.is_empty());
     assert!(cov.regions.iter().all(|r| r.blind_to.as_deref() == Some("uv")));
+    // The one-pass areas equal the per-subset computation exactly.
+    let all: Vec<_> = map.voxels().map(|(i, _)| i).collect();
+    let uv_seen: Vec<_> = map.voxels().filter(|(_, v)| v.uv().count > 0).map(|(i, _)| i).collect();
+    let odd: Vec<_> = map.voxels().filter(|(i, _)| i[0] % 2 != 0).map(|(i, _)| i).collect();
+    let (surface, sub) = query::area::total_areas(&map, |v| ((v.uv().count > 0) as u8) << 1 | (v.hits() % 2 == 1) as u8);
+    assert_eq!(surface, query::area::total_area(&map, all.iter().copied()));
+    assert_eq!(sub[1], query::area::total_area(&map, uv_seen.iter().copied()));
+    let odd_hits: Vec<_> = map.voxels().filter(|(_, v)| v.hits() % 2 == 1).map(|(i, _)| i).collect();
+    assert_eq!(sub[0], query::area::total_area(&map, odd_hits.iter().copied()));
+    assert!(!odd.is_empty() && sub[2..].iter().all(|a| *a == 0.0));
+    assert_eq!(cov.surface_m2, surface);
     let blind: f64 = cov.regions.iter().map(|r| r.area_m2).sum();
     assert!(
         (blind + cov.uv_observed_m2 - cov.surface_m2).abs() < 0.05 * cov.surface_m2,

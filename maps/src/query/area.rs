@@ -17,7 +17,8 @@
 //! axis and one normal serve every voxel; otherwise each voxel uses its own normal's dominant
 //! axis and crossings are counted per (axis, normal sign).
 
-use crate::block::VoxelIndex;
+use crate::block::{voxel_of, VoxelIndex};
+use crate::voxel::Voxel;
 use crate::map::VoxelMap;
 
 /// A set whose mean unit normal is at least this long is treated as one plane.
@@ -112,4 +113,52 @@ pub fn total_area(map: &VoxelMap, voxels: impl Iterator<Item = VoxelIndex>) -> f
         })
         .collect();
     crossings_area(entries)
+}
+
+/// Areas in m^2 (as [`total_area`] computes them) of the whole surface covered by the map's
+/// voxels and of up to eight subsets of it at once: bit `s` of `subsets(voxel)` puts a voxel in
+/// subset `s`. One parallel pass builds the column entries of every voxel, one parallel sort
+/// orders them, and one pass counts the crossings of the whole set and of each subset (a
+/// subset's crossings are those of its own entries in the same order, so each figure equals
+/// [`total_area`] over that subset).
+pub fn total_areas(map: &VoxelMap, subsets: impl Fn(&Voxel) -> u8 + Sync) -> (f64, [f64; 8]) {
+    use rayon::prelude::*;
+    let s2 = map.voxel_size() * map.voxel_size();
+    let mut entries: Vec<(u64, f32, u8)> = map
+        .keys
+        .par_iter()
+        .zip(map.blocks.par_iter())
+        .flat_map_iter(|(key, block)| {
+            let subsets = &subsets;
+            block.iter().map(move |(l, x)| {
+                let v = voxel_of(*key, l);
+                let n = x.normal().unwrap_or([0.0, 0.0, 1.0]);
+                let k = dominant(n);
+                (column_key(v, k, n[k] >= 0.0), s2 / n[k].abs().max(1e-3), subsets(x))
+            })
+        })
+        .collect();
+    entries.par_sort_unstable_by_key(|e| e.0);
+    let low = (1u64 << 21) - 1;
+    let new_run = |prev: Option<u64>, key: u64| match prev {
+        Some(p) => (p >> 21) != (key >> 21) || (key & low) - (p & low) > RUN_GAP as u64,
+        None => true,
+    };
+    let (mut all, mut prev_all) = (0f64, None);
+    let (mut area, mut prev) = ([0f64; 8], [None; 8]);
+    for (key, w, m) in entries {
+        if new_run(prev_all, key) {
+            all += w as f64;
+        }
+        prev_all = Some(key);
+        for s in 0..8 {
+            if m >> s & 1 == 1 {
+                if new_run(prev[s], key) {
+                    area[s] += w as f64;
+                }
+                prev[s] = Some(key);
+            }
+        }
+    }
+    (all, area)
 }

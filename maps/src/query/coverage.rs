@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::block::VoxelIndex;
 use crate::map::VoxelMap;
-use crate::query::area::total_area;
+use crate::query::area::total_areas;
 use crate::query::region::{geometry, Region, RegionKind};
 use crate::query::{cluster::clusters, finish, QueryConfig};
 
@@ -29,10 +29,11 @@ pub struct Coverage {
 /// Coverage of the thermal and UV cameras over the mapped surface.
 pub fn coverage(map: &VoxelMap, cfg: &QueryConfig) -> Coverage {
     let min_dot = cfg.min_normal_dot();
-    let blind: Vec<VoxelIndex> = map.voxels().filter(|(_, v)| v.thermal().count == 0 || v.uv().count == 0).map(|(i, _)| i).collect();
-    let surface = total_area(map, map.voxels().map(|(i, _)| i));
-    let t = total_area(map, map.voxels().filter(|(_, v)| v.thermal().count > 0).map(|(i, _)| i)).min(surface);
-    let u = total_area(map, map.voxels().filter(|(_, v)| v.uv().count > 0).map(|(i, _)| i)).min(surface);
+    let blind: Vec<VoxelIndex> = map.select(|v| v.t_count == 0 || v.uv_count == 0);
+    // Subset 0: seen by the thermal camera; subset 1: seen by the UV camera.
+    let (surface, seen) = total_areas(map, |v| (v.t_count > 0) as u8 | ((v.uv_count > 0) as u8) << 1);
+    let t = seen[0].min(surface);
+    let u = seen[1].min(surface);
     let pct = |a: f64| if surface > 0.0 { 100.0 * a / surface } else { 0.0 };
     let regions = clusters(map, &blind, min_dot)
         .into_iter()
