@@ -1,7 +1,8 @@
-//! Exact, inlined replacements for `f32::floor` and `f32::round` on the integration hot path:
+//! Exact, inlined replacements for `floor` and `round` to integers on the integration hot path:
 //! without SSE4.1 the std versions are libm calls, and `as i32` is a saturating conversion with
 //! NaN and range fix-ups. Below 2^21 in magnitude, adding 1.5 * 2^23 rounds an f32 to an integer
-//! held in its low mantissa bits; larger inputs (and NaN) take the std path.
+//! held in its low mantissa bits; larger inputs (and NaN) take the std path. Rounding needs
+//! only one truncating conversion, since `x - trunc(x)` is exact.
 
 /// 1.5 * 2^23: adding it to an f32 of magnitude below 2^21 rounds it to an integer (sum stays in [2^23, 2^24)).
 const ROUND_MAGIC: f32 = 12_582_912.0;
@@ -44,31 +45,18 @@ pub(crate) fn floor4(g: [f32; 4]) -> ([i32; 4], [f32; 4]) {
     (i, rem)
 }
 
-/// `x.floor()` (the sign of a zero result may differ: +0 for -0).
+/// `x.round() as i32` (half away from zero, saturating, NaN to 0) from one truncating
+/// conversion: `x - trunc(x)` is exact, so the half-way tests are too.
 #[inline(always)]
-pub(crate) fn floor_f32(x: f32) -> f32 {
-    if x.abs() < FAST_LIMIT {
-        let r = (x + ROUND_MAGIC) - ROUND_MAGIC;
-        if r > x {
-            r - 1.0
-        } else {
-            r
-        }
+pub(crate) fn round_i32(x: f32) -> i32 {
+    let t = x as i32;
+    let f = x - t as f32;
+    if f >= 0.5 {
+        t.saturating_add(1)
+    } else if f <= -0.5 {
+        t.saturating_sub(1)
     } else {
-        x.floor()
-    }
-}
-
-/// `x.round()`, half away from zero. `|x| - floor(|x|)` is exact, so the half-way test is too.
-#[inline(always)]
-pub(crate) fn round_f32(x: f32) -> f32 {
-    if x.abs() < FAST_LIMIT {
-        let a = x.abs();
-        let t = floor_f32(a);
-        let r = if a - t >= 0.5 { t + 1.0 } else { t };
-        r.copysign(x)
-    } else {
-        x.round()
+        t
     }
 }
 
@@ -94,10 +82,12 @@ mod tests {
             if x.abs() < 2.0e8 {
                 assert_eq!(floor_i32(x), x.floor() as i32, "floor_i32({x})");
             }
-            assert_eq!(floor_f32(x), x.floor(), "floor_f32({x})");
-            assert_eq!(round_f32(x), x.round(), "round_f32({x})");
+            assert_eq!(round_i32(x), x.round() as i32, "round_i32({x})");
         }
-        assert!(floor_f32(f32::NAN).is_nan() && round_f32(f32::NAN).is_nan());
+        assert_eq!(round_i32(f32::NAN), 0);
+        for x in [2_147_483_520.0f32, 2_147_483_648.0, -2_147_483_648.0, -2_147_483_904.0, 32_766.5, -32_766.5, 1.0e10, -1.0e10] {
+            assert_eq!(round_i32(x), x.round() as i32, "round_i32({x})");
+        }
         let xs = samples();
         for w in xs.windows(3) {
             let g = [w[0], w[1], w[2], 0.0];

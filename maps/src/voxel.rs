@@ -16,7 +16,7 @@
 
 use half::f16;
 
-use crate::fastmath::round_f32;
+use crate::fastmath::round_i32;
 
 /// Kelvin per unit of the stored min/max temperature (centikelvin).
 const CK: f32 = 0.01;
@@ -186,7 +186,7 @@ fn sat_add(a: u16, b: u32) -> u16 {
 }
 
 fn ck(k: f32) -> u16 {
-    round_f32(k / CK).clamp(0.0, u16::MAX as f32) as u16
+    round_i32(k / CK).clamp(0, u16::MAX as i32) as u16
 }
 
 /// Six deterministic dithers in [0, 1) (10 bits each) from one hash of a voxel's key and its
@@ -302,7 +302,7 @@ impl Voxel {
             for k in 0..3 {
                 let old = self.normal[k] as f32 / 32767.0;
                 let new = old + w * (s.normal_sum[k] / nn - old);
-                self.normal[k] = round_f32(new.clamp(-1.0, 1.0) * 32767.0) as i16;
+                self.normal[k] = round_i32(new.clamp(-1.0, 1.0) * 32767.0) as i16;
             }
         }
         self.hits = new_hits;
