@@ -424,6 +424,7 @@ fn new_block(key: BlockIndex, last: &mut Option<(BlockIndex, u32)>, lookup: &imp
 
 /// Adds point `k` of the chunk to `run`.
 #[inline(always)]
+#[allow(clippy::eq_op)] // `x - x` on purpose: 0 for a finite x, NaN for an infinite or NaN one.
 fn add_point(run: &mut Run, f: &ChunkFields, frac: &[[f32; 4]], k: usize) {
     let (Some(o), Some(&fl), Some(n), Some(c), Some(&t), Some(&u), Some(&sc)) =
         (frac.get(k), f.flags.get(k), f.normal.get(k), f.rgb.get(k), f.temperature.get(k), f.uv.get(k), f.uv_score.get(k))
