@@ -534,4 +534,3 @@ fn fold(s: &mut FrameSample, r: &Run) {
     s.uv_score_max = s.uv_score_max.max(r.uv_score_max);
     s.highlight_points += r.highlight_points as u32;
 }
-

@@ -18,8 +18,8 @@
 //! axis and crossings are counted per (axis, normal sign).
 
 use crate::block::{voxel_of, VoxelIndex};
-use crate::voxel::Voxel;
 use crate::map::VoxelMap;
+use crate::voxel::Voxel;
 
 /// A set whose mean unit normal is at least this long is treated as one plane.
 pub const PLANAR_AGREEMENT: f32 = 0.7;
