@@ -16,6 +16,8 @@
 
 use half::f16;
 
+use crate::fastmath::round_i32;
+
 /// Kelvin per unit of the stored min/max temperature (centikelvin).
 const CK: f32 = 0.01;
 
@@ -184,17 +186,19 @@ fn sat_add(a: u16, b: u32) -> u16 {
 }
 
 fn ck(k: f32) -> u16 {
-    (k / CK).round().clamp(0.0, u16::MAX as f32) as u16
+    round_i32(k / CK).clamp(0, u16::MAX as i32) as u16
 }
 
-/// A deterministic dither in [0, 1) from a voxel's key and its hit count, so that colour
-/// means rounded to 8 bits stay unbiased instead of sticking.
-fn dither(seed: u64) -> f32 {
+/// Six deterministic dithers in [0, 1) (10 bits each) from one hash of a voxel's key and its
+/// hit count, so that centroid and colour means rounded to 8 bits stay unbiased instead of
+/// sticking: entries 0-2 for the centroid, 3-5 for the colour.
+fn dithers(seed: u64) -> [f32; 6] {
     let mut z = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^= z >> 31;
-    (z >> 40) as f32 / (1u64 << 24) as f32
+    const SCALE: f32 = 1.0 / 1024.0;
+    [0, 10, 20, 30, 40, 50].map(|s| ((z >> s) & 1023) as f32 * SCALE)
 }
 
 impl Voxel {
@@ -279,22 +283,26 @@ impl Voxel {
         let w = if new_hits == u16::MAX { s.points as f32 / u16::MAX as f32 } else { s.points as f32 / new_hits as f32 };
         let w = w.min(1.0);
         let n = s.points as f32;
+        let d6 = dithers(seed ^ ((self.hits as u64) << 48));
         for k in 0..3 {
-            let d = dither(seed ^ ((self.hits as u64) << 48) ^ ((k as u64) << 40));
+            let d = d6[k];
             let old = self.centroid[k] as f32 / 255.0;
             let new = old + w * (s.offset_sum[k] / n - old);
-            self.centroid[k] = (new.clamp(0.0, 1.0) * 255.0 + d).floor().min(255.0) as u8;
+            // In [0, 256) (or NaN): truncation is the floor, and `as` saturates at 255 like `min`.
+            let c = new.clamp(0.0, 1.0) * 255.0 + d;
+            self.centroid[k] = if c.is_nan() { 255 } else { c as u8 };
             let old_c = self.rgb[k] as f32;
             let new_c = old_c + w * (s.rgb_sum[k] / n - old_c);
-            let d = dither(seed ^ ((self.hits as u64) << 48) ^ ((k as u64 + 3) << 40));
-            self.rgb[k] = (new_c + d).floor().clamp(0.0, 255.0) as u8;
+            let d = d6[k + 3];
+            // `as u8` truncates toward zero and saturates: the same as floor, clamp to [0, 255], cast.
+            self.rgb[k] = (new_c + d) as u8;
         }
         if s.normal_points > 0 {
             let nn = s.normal_points as f32;
             for k in 0..3 {
                 let old = self.normal[k] as f32 / 32767.0;
                 let new = old + w * (s.normal_sum[k] / nn - old);
-                self.normal[k] = (new.clamp(-1.0, 1.0) * 32767.0).round() as i16;
+                self.normal[k] = round_i32(new.clamp(-1.0, 1.0) * 32767.0) as i16;
             }
         }
         self.hits = new_hits;
@@ -370,8 +378,16 @@ impl Voxel {
 
     /// Appends the voxel's [`VOXEL_BYTES`] little-endian bytes to `out` (the `.smap` encoding).
     pub fn encode(&self, out: &mut Vec<u8>) {
-        for f in [self.t_mean_k, self.t_first_s, self.t_last_s, self.uv_first_s, self.uv_last_s] {
-            out.extend_from_slice(&f.to_le_bytes());
+        let mut b = [0u8; VOXEL_BYTES];
+        self.encode_into(&mut b);
+        out.extend_from_slice(&b);
+    }
+
+    /// Writes the voxel's [`VOXEL_BYTES`] little-endian bytes (the `.smap` encoding) into `b`.
+    #[inline]
+    pub fn encode_into(&self, b: &mut [u8; VOXEL_BYTES]) {
+        for (i, f) in [self.t_mean_k, self.t_first_s, self.t_last_s, self.uv_first_s, self.uv_last_s].into_iter().enumerate() {
+            b[4 * i..4 * i + 4].copy_from_slice(&f.to_le_bytes());
         }
         let u16s = [
             self.hits,
@@ -390,14 +406,15 @@ impl Voxel {
             self.uv_score_mean.to_bits(),
             self.uv_score_max.to_bits(),
         ];
-        for u in u16s {
-            out.extend_from_slice(&u.to_le_bytes());
+        for (i, u) in u16s.into_iter().enumerate() {
+            b[20 + 2 * i..22 + 2 * i].copy_from_slice(&u.to_le_bytes());
         }
-        out.extend_from_slice(&self.centroid);
-        out.extend_from_slice(&self.rgb);
+        b[50..53].copy_from_slice(&self.centroid);
+        b[53..56].copy_from_slice(&self.rgb);
     }
 
     /// Decodes a voxel from exactly [`VOXEL_BYTES`] bytes (the inverse of [`Voxel::encode`]).
+    #[inline]
     pub fn decode(b: &[u8; VOXEL_BYTES]) -> Voxel {
         let f = |i: usize| f32::from_le_bytes([b[4 * i], b[4 * i + 1], b[4 * i + 2], b[4 * i + 3]]);
         let u = |i: usize| u16::from_le_bytes([b[20 + 2 * i], b[21 + 2 * i]]);
