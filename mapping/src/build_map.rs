@@ -61,6 +61,7 @@ pub fn build_map(input: &BuildInput, rig: &Rig, config: &SpectramapConfig) -> an
         .with_context(|| format!("cannot open the log {}", input.log.display()))?;
     let source_hash = content_hash(&input.log).ok();
     let mut pipeline = Pipeline::new(rig, config)?;
+    let expected = source.expected_frames();
     let sync = Synchronizer::new(source, config.sync.clone()).with_topics(&config.topics);
 
     // Decode and synchronise in a thread of its own, a bounded number of frames ahead.
@@ -76,7 +77,7 @@ pub fn build_map(input: &BuildInput, rig: &Rig, config: &SpectramapConfig) -> an
         (sync.stats(), warnings, sync.is_partial())
     })?;
 
-    let bar = progress_bar(input.progress);
+    let bar = progress_bar(input.progress, expected);
     let mut first_error = None;
     for frame in rx {
         match pipeline.process(&frame) {
@@ -164,13 +165,18 @@ pub fn content_hash(path: &Path) -> std::io::Result<String> {
     Ok(format!("crc32:{:08x}:len:{len}", h.finalize()))
 }
 
-fn progress_bar(show: bool) -> ProgressBar {
+/// The build's progress bar: frames, frames per second and, when the log says how many RGB-D
+/// frames it holds, a bar with the ETA.
+fn progress_bar(show: bool, expected_frames: Option<usize>) -> ProgressBar {
     if !show {
         return ProgressBar::hidden();
     }
-    let bar = ProgressBar::new_spinner();
-    let style = ProgressStyle::with_template("{spinner} {pos} frames  {per_sec}  {elapsed_precise}  {msg}")
-        .unwrap_or_else(|_| ProgressStyle::default_spinner());
-    bar.set_style(style);
+    let (bar, template) = match expected_frames {
+        Some(n) if n > 0 => {
+            (ProgressBar::new(n as u64), "{bar:30} {pos}/{len} frames  {per_sec}  ETA {eta}  elapsed {elapsed_precise}  {msg}")
+        }
+        _ => (ProgressBar::new_spinner(), "{spinner} {pos} frames  {per_sec}  {elapsed_precise}  {msg}"),
+    };
+    bar.set_style(ProgressStyle::with_template(template).unwrap_or_else(|_| ProgressStyle::default_bar()));
     bar
 }

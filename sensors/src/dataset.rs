@@ -240,6 +240,12 @@ impl FrameSource for DatasetSource {
         let (stamp, stream, rel) = self.queue.pop_front()?;
         Some(self.load(stamp, stream, &rel))
     }
+
+    fn expected_frames(&self) -> Option<usize> {
+        // Colour and depth images still queued, each RGB-D frame needing one of both.
+        let count = |s: Stream| self.queue.iter().filter(|q| q.1 == s).count();
+        Some(count(Stream::Color).min(count(Stream::Depth)))
+    }
 }
 
 /// Writes frames as a dataset folder (16-bit PNG depth at 5000 per metre, thermal as counts).

@@ -14,6 +14,12 @@ pub trait FrameSource: Send {
     fn is_partial(&self) -> bool {
         false
     }
+
+    /// How many RGB-D frames the source expects to yield, when it knows (e.g. from a bag's
+    /// summary); a hint for progress, not a promise.
+    fn expected_frames(&self) -> Option<usize> {
+        None
+    }
 }
 
 /// A source over messages held in memory (sorted by stamp on construction; stable for ties).

@@ -104,6 +104,9 @@ fn write_then_read_gives_the_same_frames() {
     assert!(src.raw().is_indexed());
     assert!(!src.is_partial(), "{:?}", src.damage());
     assert_eq!(got, sorted(&msgs));
+    // The summary's statistics say how many RGB-D frames there are (for the build's ETA).
+    assert_eq!(src.expected_frames(), Some(30));
+    assert_eq!(src.raw().message_count("/thermal/image_raw"), Some(10));
     let info = src.camera_info(InfoOf::Thermal).expect("thermal camera info");
     assert_eq!(info.header.frame_id, "thermal_optical_frame");
     assert_eq!(info.to_camera().expect("camera").distortion[0], -0.2);

@@ -117,6 +117,8 @@ pub struct RawBagReader {
     schemas: HashMap<u16, String>,
     channel_records: HashMap<u16, records::ChannelRecord>,
     channels: HashMap<u16, Arc<ChannelInfo>>,
+    /// Messages per channel id, from the summary's statistics record.
+    message_counts: HashMap<u16, u64>,
     damage: Vec<Damage>,
     indexed: bool,
     end_seen: bool,
@@ -155,6 +157,7 @@ impl RawBagReader {
             schemas: HashMap::new(),
             channel_records: HashMap::new(),
             channels: HashMap::new(),
+            message_counts: HashMap::new(),
             damage: Vec::new(),
             indexed: false,
             end_seen: false,
@@ -169,6 +172,17 @@ impl RawBagReader {
             Err(why) => tracing::warn!("{}: summary unusable ({why}); reading the bag linearly", path.display()),
         }
         Ok(r)
+    }
+
+    /// Messages on `topic` according to the summary's statistics, when the bag has them.
+    pub fn message_count(&self, topic: &str) -> Option<u64> {
+        let mut ids = self.channel_records.values().filter(|c| c.topic == topic).map(|c| c.id).peekable();
+        ids.peek()?;
+        let mut total = 0;
+        for id in ids {
+            total += *self.message_counts.get(&id)?;
+        }
+        Some(total)
     }
 
     /// The file.
@@ -250,6 +264,12 @@ impl RawBagReader {
                         return Err(format!("chunk index points outside the file (offset {})", ci.chunk_start_offset));
                     }
                     chunks.push((ci.message_start_time, ci.chunk_start_offset));
+                }
+                op::STATISTICS => {
+                    // Only a hint (for progress): an unreadable one is ignored.
+                    if let Some(counts) = records::parse_statistics(body) {
+                        self.message_counts = counts.into_iter().collect();
+                    }
                 }
                 _ => {}
             }

@@ -131,4 +131,10 @@ impl FrameSource for BagSource {
     fn is_partial(&self) -> bool {
         !self.reader.damage().is_empty()
     }
+
+    fn expected_frames(&self) -> Option<usize> {
+        let color = self.reader.message_count(&self.topics.color)?;
+        let depth = self.reader.message_count(&self.topics.depth)?;
+        usize::try_from(color.min(depth)).ok()
+    }
 }

@@ -24,6 +24,8 @@ pub mod op {
     pub const CHUNK: u8 = 0x06;
     /// Chunk index.
     pub const CHUNK_INDEX: u8 = 0x08;
+    /// Statistics (message counts per channel).
+    pub const STATISTICS: u8 = 0x0B;
     /// Data end (the data section stops here).
     pub const DATA_END: u8 = 0x0F;
     /// Highest opcode defined by the spec (0x80 and above are private records).
@@ -251,6 +253,26 @@ pub fn parse_chunk_index(body: &[u8]) -> Option<ChunkIndexRecord> {
         chunk_start_offset: c.u64()?,
         chunk_length: c.u64()?,
     })
+}
+
+/// Parses a Statistics body: the message count of each channel id.
+pub fn parse_statistics(body: &[u8]) -> Option<Vec<(u16, u64)>> {
+    let mut c = Cursor::new(body);
+    let _message_count = c.u64()?;
+    let _schema_count = c.u16()?;
+    let _channel_count = c.u32()?;
+    let _attachment_count = c.u32()?;
+    let _metadata_count = c.u32()?;
+    let _chunk_count = c.u32()?;
+    let _start = c.u64()?;
+    let _end = c.u64()?;
+    let n = usize::try_from(c.u32()?).ok()?;
+    let mut m = Cursor::new(c.take(n)?);
+    let mut counts = Vec::new();
+    while m.remaining() > 0 {
+        counts.push((m.u16()?, m.u64()?));
+    }
+    Some(counts)
 }
 
 /// The Footer record's body.
