@@ -6,8 +6,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use sensors::log::{BagWriter, Topics};
-use sensors::sim::{calibration_set, write_calibration_set, write_ground_truth, RenderMode, SimConfig, Simulator};
-use sensors::{Board, FrameSource, Spectrum};
+use sensors::sim::{calibration_set, write_calibration_set, write_ground_truth, write_log, RenderMode, SimConfig, Simulator};
+use sensors::{Board, Spectrum};
 
 use crate::exit;
 
@@ -61,12 +61,8 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
     let total = sim.remaining() as u64;
     let bar = if quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(total) };
     bar.set_message("rendering");
-    while let Some(msg) = sim.next_message() {
-        let msg = msg.context("rendering a simulated frame")?;
-        bag.write(&msg).with_context(|| format!("writing {}", bag_path.display()))?;
-        bar.inc(1);
-    }
-    bag.finish().with_context(|| format!("finishing {}", bag_path.display()))?;
+    // Rendering and the bag's encoding + zstd compression run overlapped (same bytes as in sequence).
+    write_log(&mut sim, bag, |n| bar.set_position(n)).with_context(|| format!("rendering and writing {}", bag_path.display()))?;
     bar.finish_and_clear();
 
     if args.calib_views > 0 {

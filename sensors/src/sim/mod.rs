@@ -14,6 +14,7 @@
 //! - [`calibration_set`] / [`write_calibration_set`]: the circle-grid board seen by all three
 //!   cameras from ~25 poses, each spectrum with its own polarity, plus the true board poses;
 //!   [`board_render::render_board_view`] renders one view at a given pose.
+//! - [`write_log`]: renders a walk into a ROS 2 bag, compression overlapped with rendering.
 //! - [`write_ground_truth`]: `DIR/gt/{groundtruth.tum, rig.json, regions.json}`.
 //!
 //! World frame: x, y horizontal along the room's walls, z up, origin at a floor corner. Cameras:
@@ -24,6 +25,7 @@ pub mod builder;
 pub mod calibration;
 pub mod fields;
 pub mod ground_truth;
+pub mod log_writer;
 pub mod noise;
 pub mod raycast;
 pub mod rig_model;
@@ -38,6 +40,7 @@ pub use board_render::{render_board_view, BoardRenderConfig, CalibView};
 pub use calibration::{calibration_poses, calibration_set, calibration_set_with, write_calibration_set, CalibrationSet};
 pub use fields::{Decal, DecalKind, Material};
 pub use ground_truth::{load_regions, write_ground_truth, GroundTruthRegion, RegionKind};
+pub use log_writer::write_log;
 pub use raycast::TruthImage;
 pub use rig_model::default_rig;
 pub use scene::Scene;
