@@ -267,7 +267,19 @@ pub struct SurfaceSample {
     pub uv: f64,
 }
 
-/// Evaluates the fields of an object's material and the decals at a world point and normal.
+/// Which surface fields [`sample_surface`] evaluates (the others are left at ambient / zero).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FieldMask {
+    /// RGB albedo.
+    pub albedo: bool,
+    /// Temperature (material plus hand prints).
+    pub kelvin: bool,
+    /// UV fluorescence (material plus stains and drips).
+    pub uv: bool,
+}
+
+/// Evaluates the fields of an object's material and the decals at a world point and normal;
+/// only the fields in `want` are computed (albedo zeros, kelvin ambient, uv 0 otherwise).
 pub fn sample_surface(
     material: &Material,
     world_from_local: &Isometry3<f64>,
@@ -277,9 +289,9 @@ pub fn sample_surface(
     p: &Point3<f64>,
     n: &Vector3<f64>,
     t_s: f64,
-    want_albedo: bool,
+    want: FieldMask,
 ) -> SurfaceSample {
-    let albedo = if want_albedo {
+    let albedo = if want.albedo {
         let local_p = world_from_local.inverse_transform_point(p);
         let local_n = world_from_local.inverse_transform_vector(n);
         let (a, b) = surface_coords(&local_p, &local_n, &world_from_local.translation.vector);
@@ -287,12 +299,20 @@ pub fn sample_surface(
     } else {
         [0.0; 3]
     };
-    let height = p.z - world_from_local.translation.vector.z;
-    let mut kelvin = ambient_kelvin + material.kelvin_above_ambient + material.kelvin_per_m_up * height;
-    let mut uv = material.uv_fluorescence;
-    for d in decals {
-        kelvin += d.kelvin_rise_at(p, n, ambient_kelvin, t_s);
-        uv += d.uv_at(p, n);
+    let mut kelvin = ambient_kelvin;
+    if want.kelvin {
+        let height = p.z - world_from_local.translation.vector.z;
+        kelvin = ambient_kelvin + material.kelvin_above_ambient + material.kelvin_per_m_up * height;
+        for d in decals {
+            kelvin += d.kelvin_rise_at(p, n, ambient_kelvin, t_s);
+        }
+    }
+    let mut uv = 0.0;
+    if want.uv {
+        uv = material.uv_fluorescence;
+        for d in decals {
+            uv += d.uv_at(p, n);
+        }
     }
     SurfaceSample { albedo, kelvin, uv: uv.min(1.0) }
 }

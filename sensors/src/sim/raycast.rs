@@ -4,7 +4,7 @@
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
 use rayon::prelude::*;
 
-use super::fields::sample_surface;
+use super::fields::{sample_surface, FieldMask};
 use super::scene::Scene;
 use crate::camera::PinholeCamera;
 
@@ -94,7 +94,7 @@ pub fn render_truth(scene: &Scene, lut: &RayLut, world_from_cam: &Isometry3<f64>
                         &hit.point,
                         &hit.normal,
                         t_s,
-                        ch.rgb,
+                        FieldMask { albedo: ch.rgb, kelvin: ch.thermal, uv: ch.uv },
                     );
                     let cos_i = (-dir.dot(&hit.normal)).max(0.0);
                     let rgb = if ch.rgb {
