@@ -9,7 +9,7 @@
 //!   rig pose of its own capture time. Ground truth: [`Simulator::trajectory`] (`world_from_rgb`),
 //!   [`Simulator::rig`], [`Simulator::regions`] ([`GroundTruthRegion`]), [`Simulator::truth`]
 //!   (per-pixel true depth, points, kelvin, UV: [`TruthImage`]), [`Simulator::world_from_camera`].
-//! - [`Scene`] by name ([`scene_by_name`]: `toilet`, `ward`): analytic shapes ray cast with parry3d,
+//! - [`Scene`] by name ([`scene_by_name`]: `toilet`, `ward`): analytic shapes ray cast analytically ([`intersect`]),
 //!   with albedo, temperature and UV-fluorescence fields ([`fields`]).
 //! - [`calibration_set`] / [`write_calibration_set`]: the circle-grid board seen by all three
 //!   cameras from ~25 poses, each spectrum with its own polarity, plus the true board poses;
@@ -25,6 +25,7 @@ pub mod builder;
 pub mod calibration;
 pub mod fields;
 pub mod ground_truth;
+pub mod intersect;
 pub mod log_writer;
 pub mod noise;
 pub mod raycast;

@@ -1,14 +1,11 @@
-//! A scene: analytic shapes (cuboids, cylinders, balls) with materials and decals, ray cast with
-//! parry3d's shapes and BVH. World frame: x and y horizontal along the room's walls, z up,
+//! A scene: analytic shapes (cuboids, cylinders, balls) with materials and decals, ray cast
+//! analytically in `f64` ([`super::intersect`]). World frame: x and y horizontal along the room's walls, z up,
 //! origin at a floor corner of the room; metres.
 
 use nalgebra::{Isometry3, Point3, Vector3};
-use parry3d::bounding_volume::Aabb;
-use parry3d::partitioning::{Bvh, BvhBuildStrategy};
-use parry3d::query::{Ray, RayCast};
-use parry3d::shape::{Ball, Cuboid, Cylinder};
 
 use super::fields::{Decal, Material};
+use super::intersect::{Primitive, RayF64};
 
 /// One analytic shape in its own local frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -76,8 +73,7 @@ pub struct Scene {
     pub look_targets: Vec<Point3<f64>>,
     /// A flat tiled wall patch without fixtures the walk faces for a while: (centre, inward normal).
     pub flat_wall: (Point3<f64>, Vector3<f64>),
-    parry: Vec<(parry3d::math::Pose, ParryShape)>,
-    bvh: Bvh,
+    prims: Vec<Primitive>,
 }
 
 impl std::fmt::Debug for Scene {
@@ -86,40 +82,8 @@ impl std::fmt::Debug for Scene {
     }
 }
 
-#[derive(Debug, Clone)]
-enum ParryShape {
-    Cuboid(Cuboid),
-    Cylinder(Cylinder),
-    Ball(Ball),
-}
-
-impl ParryShape {
-    fn as_ray_cast(&self) -> &dyn RayCast {
-        match self {
-            ParryShape::Cuboid(s) => s,
-            ParryShape::Cylinder(s) => s,
-            ParryShape::Ball(s) => s,
-        }
-    }
-
-    fn aabb(&self, pose: &parry3d::math::Pose) -> Aabb {
-        use parry3d::bounding_volume::BoundingVolume;
-        let a = match self {
-            ParryShape::Cuboid(s) => s.aabb(pose),
-            ParryShape::Cylinder(s) => s.aabb(pose),
-            ParryShape::Ball(s) => s.aabb(pose),
-        };
-        a.loosened(1e-4)
-    }
-}
-
-/// Conversion to parry's glam-based `f32` vector.
-fn to_glam(v: &Vector3<f64>) -> parry3d::math::Vector {
-    parry3d::math::Vector::new(v.x as f32, v.y as f32, v.z as f32)
-}
-
 impl Scene {
-    /// Builds the scene and its BVH.
+    /// Builds the scene and prepares its shapes for ray casting.
     pub fn new(
         name: &str,
         objects: Vec<SceneObject>,
@@ -130,36 +94,26 @@ impl Scene {
         look_targets: Vec<Point3<f64>>,
         flat_wall: (Point3<f64>, Vector3<f64>),
     ) -> Self {
-        let parry: Vec<(parry3d::math::Pose, ParryShape)> = objects
-            .iter()
-            .map(|o| {
-                let pose: parry3d::math::Pose = o.world_from_local.cast::<f32>().into();
-                let shape = match o.shape {
-                    Shape::Cuboid { half } => ParryShape::Cuboid(Cuboid::new(to_glam(&Vector3::from(half)))),
-                    Shape::Cylinder { half_height, radius } => ParryShape::Cylinder(Cylinder::new(half_height as f32, radius as f32)),
-                    Shape::Ball { radius } => ParryShape::Ball(Ball::new(radius as f32)),
-                };
-                (pose, shape)
-            })
-            .collect();
-        let aabbs: Vec<Aabb> = parry.iter().map(|(p, s)| s.aabb(p)).collect();
-        let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &aabbs);
-        Scene { name: name.into(), objects, decals, room, ambient_kelvin, light, look_targets, flat_wall, parry, bvh }
+        let prims = objects.iter().map(|o| Primitive::new(&o.shape, &o.world_from_local)).collect();
+        Scene { name: name.into(), objects, decals, room, ambient_kelvin, light, look_targets, flat_wall, prims }
     }
 
     /// The nearest surface hit by the ray from `origin` along unit `dir` within `max_m` metres.
     pub fn cast(&self, origin: &Point3<f64>, dir: &Vector3<f64>, max_m: f64) -> Option<Hit> {
-        let ray = Ray::new(to_glam(&origin.coords), to_glam(dir));
-        let (leaf, _) = self.bvh.cast_ray(&ray, max_m as f32, |i, best| {
-            let (pose, shape) = &self.parry[i as usize];
-            shape.as_ray_cast().cast_ray(pose, &ray, best, true)
-        })?;
-        let (pose, shape) = &self.parry[leaf as usize];
-        let hit = shape.as_ray_cast().cast_ray_and_get_normal(pose, &ray, max_m as f32, true)?;
-        let n = Vector3::new(hit.normal.x as f64, hit.normal.y as f64, hit.normal.z as f64);
+        let ray = RayF64::new(*origin, *dir);
+        let mut best: Option<(f64, Vector3<f64>, u32)> = None;
+        let mut reach = max_m;
+        for (i, prim) in self.prims.iter().enumerate() {
+            if let Some((t, n)) = prim.cast(&ray, reach) {
+                if best.is_none_or(|b| t < b.0) {
+                    best = Some((t, n, i as u32));
+                    reach = t;
+                }
+            }
+        }
+        let (distance, n, object) = best?;
         let normal = if n.dot(dir) > 0.0 { -n } else { n };
-        let distance = hit.time_of_impact as f64;
-        Some(Hit { distance, point: origin + dir * distance, normal: normal.normalize(), object: leaf })
+        Some(Hit { distance, point: origin + dir * distance, normal: normal.normalize(), object })
     }
 }
 
