@@ -1,8 +1,10 @@
 //! Analytic ray intersection of the scene's shapes in `f64`: world-axis-aligned boxes by the slab
 //! test, rotated boxes, cylinders and balls in their local frames. A scene has a few dozen large
-//! shapes, so every ray tests every shape's world box (a handful of flops each) and only the
-//! boxes it enters get the exact test; this replaced parry3d's BVH and its GJK cylinder cast,
-//! which cost ~3600 instructions a ray (see `docs/simulator.md`, ## Speed).
+//! shapes, so every ray tests every shape's world box ([`PrimitiveSet`]: `f32` slab tests eight
+//! boxes at a time, which the compiler vectorises, on boxes padded so the test is conservative)
+//! and only the boxes it enters within the best distance so far get the exact `f64` test. This
+//! replaced parry3d's BVH and its GJK cylinder cast, which cost ~3600 instructions a ray (see
+//! `docs/simulator.md`, ## Speed).
 //!
 //! Shapes are solid: a ray starting inside one hits it at distance 0 (as parry's `solid = true`).
 
@@ -158,6 +160,100 @@ impl Primitive {
     }
 }
 
+/// Boxes tested together by one vectorised slab test.
+const LANES: usize = 8;
+
+/// Padding of the `f32` culling boxes, metres: far more than the `f32` rounding of a ray at 20 m
+/// (~1e-6 m), so a box the exact test hits is never culled.
+const CULL_PAD_M: f32 = 1e-4;
+
+/// World boxes of [`LANES`] primitives, structure of arrays (unused lanes hold a box far away).
+#[derive(Debug, Clone)]
+struct BoxLanes {
+    lo: [[f32; LANES]; 3],
+    hi: [[f32; LANES]; 3],
+}
+
+/// The shapes of a scene prepared for nearest-hit ray casting.
+#[derive(Debug, Clone, Default)]
+pub struct PrimitiveSet {
+    prims: Vec<Primitive>,
+    lanes: Vec<BoxLanes>,
+}
+
+impl PrimitiveSet {
+    /// Prepares the shapes, in order (hits are reported by index into `prims`).
+    pub fn new(prims: Vec<Primitive>) -> Self {
+        let far = 1e30f32;
+        let lanes = prims
+            .chunks(LANES)
+            .map(|chunk| {
+                let mut b = BoxLanes { lo: [[far; LANES]; 3], hi: [[far; LANES]; 3] };
+                for (l, p) in chunk.iter().enumerate() {
+                    for k in 0..3 {
+                        b.lo[k][l] = p.lo[k] as f32 - CULL_PAD_M;
+                        b.hi[k][l] = p.hi[k] as f32 + CULL_PAD_M;
+                    }
+                }
+                b
+            })
+            .collect();
+        PrimitiveSet { prims, lanes }
+    }
+
+    /// Number of primitives.
+    pub fn len(&self) -> usize {
+        self.prims.len()
+    }
+
+    /// Whether there are no primitives.
+    pub fn is_empty(&self) -> bool {
+        self.prims.is_empty()
+    }
+
+    /// The nearest hit of `ray` within `max_m` metres: distance, outward unit normal, primitive
+    /// index (the first primitive wins a tie).
+    pub fn cast(&self, ray: &RayF64, max_m: f64) -> Option<(f64, Vector3<f64>, u32)> {
+        let o = ray.origin.coords.map(|c| c as f32);
+        let inv = ray.inv_dir.map(|c| c as f32);
+        let mut best: Option<(f64, Vector3<f64>, u32)> = None;
+        let mut reach = max_m;
+        for (c, b) in self.lanes.iter().enumerate() {
+            let mut near = [f32::NEG_INFINITY; LANES];
+            let mut far = [f32::INFINITY; LANES];
+            // Plain comparisons (not `f32::min`) so this compiles to packed min/max; a NaN (0 * inf,
+            // the ray in a slab plane) leaves `near` and `far` as they were: conservative.
+            for k in 0..3 {
+                for l in 0..LANES {
+                    let t0 = (b.lo[k][l] - o[k]) * inv[k];
+                    let t1 = (b.hi[k][l] - o[k]) * inv[k];
+                    let (lo, hi) = if t0 < t1 { (t0, t1) } else { (t1, t0) };
+                    near[l] = if lo > near[l] { lo } else { near[l] };
+                    far[l] = if hi < far[l] { hi } else { far[l] };
+                }
+            }
+            let limit = reach as f32 + 1e-3;
+            let mut mask = 0u32;
+            for l in 0..LANES {
+                mask |= ((near[l] <= far[l] && far[l] >= 0.0 && near[l] <= limit) as u32) << l;
+            }
+            while mask != 0 {
+                let l = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                let i = c * LANES + l;
+                let Some(p) = self.prims.get(i) else { break };
+                if let Some((t, n)) = p.cast(ray, reach) {
+                    if best.is_none_or(|bh| t < bh.0) {
+                        best = Some((t, n, i as u32));
+                        reach = t;
+                    }
+                }
+            }
+        }
+        best
+    }
+}
+
 /// Ray against the solid cylinder `x^2 + z^2 <= r^2, |y| <= h` in its local frame.
 fn cylinder_local(o: &Point3<f64>, d: &Vector3<f64>, h: f64, r: f64, max_m: f64) -> Option<ShapeHit> {
     let radial2 = o.x * o.x + o.z * o.z;
@@ -295,6 +391,28 @@ mod tests {
                 ((r - radius).abs() < eps && (p.y.abs() - half_height).abs() < eps) || (r - radius).abs() < eps
             }
             Shape::Ball { radius } => (p.coords.norm() - radius).abs() < eps,
+        }
+    }
+
+    #[test]
+    fn the_culled_set_finds_the_same_nearest_hit_as_testing_every_shape() {
+        let scene = crate::sim::toilet::toilet();
+        let prims: Vec<Primitive> = scene.objects.iter().map(|o| Primitive::new(&o.shape, &o.world_from_local)).collect();
+        let set = PrimitiveSet::new(prims.clone());
+        let mut rng = SimRng::new(9);
+        for _ in 0..20_000 {
+            let o = Point3::new(rng.range(0.1, 1.9), rng.range(0.1, 2.4), rng.range(0.1, 2.4));
+            let d = Vector3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
+            let ray = RayF64::new(o, d);
+            let mut brute: Option<(f64, Vector3<f64>, u32)> = None;
+            for (i, p) in prims.iter().enumerate() {
+                if let Some((t, n)) = p.cast(&ray, 20.0) {
+                    if brute.is_none_or(|b| t < b.0) {
+                        brute = Some((t, n, i as u32));
+                    }
+                }
+            }
+            assert_eq!(set.cast(&ray, 20.0), brute, "ray from {o:?} along {d:?}");
         }
     }
 

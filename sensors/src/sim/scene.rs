@@ -5,7 +5,7 @@
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::fields::{Decal, Material};
-use super::intersect::{Primitive, RayF64};
+use super::intersect::{Primitive, PrimitiveSet, RayF64};
 
 /// One analytic shape in its own local frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -73,7 +73,7 @@ pub struct Scene {
     pub look_targets: Vec<Point3<f64>>,
     /// A flat tiled wall patch without fixtures the walk faces for a while: (centre, inward normal).
     pub flat_wall: (Point3<f64>, Vector3<f64>),
-    prims: Vec<Primitive>,
+    prims: PrimitiveSet,
 }
 
 impl std::fmt::Debug for Scene {
@@ -94,24 +94,13 @@ impl Scene {
         look_targets: Vec<Point3<f64>>,
         flat_wall: (Point3<f64>, Vector3<f64>),
     ) -> Self {
-        let prims = objects.iter().map(|o| Primitive::new(&o.shape, &o.world_from_local)).collect();
+        let prims = PrimitiveSet::new(objects.iter().map(|o| Primitive::new(&o.shape, &o.world_from_local)).collect());
         Scene { name: name.into(), objects, decals, room, ambient_kelvin, light, look_targets, flat_wall, prims }
     }
 
     /// The nearest surface hit by the ray from `origin` along unit `dir` within `max_m` metres.
     pub fn cast(&self, origin: &Point3<f64>, dir: &Vector3<f64>, max_m: f64) -> Option<Hit> {
-        let ray = RayF64::new(*origin, *dir);
-        let mut best: Option<(f64, Vector3<f64>, u32)> = None;
-        let mut reach = max_m;
-        for (i, prim) in self.prims.iter().enumerate() {
-            if let Some((t, n)) = prim.cast(&ray, reach) {
-                if best.is_none_or(|b| t < b.0) {
-                    best = Some((t, n, i as u32));
-                    reach = t;
-                }
-            }
-        }
-        let (distance, n, object) = best?;
+        let (distance, n, object) = self.prims.cast(&RayF64::new(*origin, *dir), max_m)?;
         let normal = if n.dot(dir) > 0.0 { -n } else { n };
         Some(Hit { distance, point: origin + dir * distance, normal: normal.normalize(), object })
     }
