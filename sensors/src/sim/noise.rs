@@ -48,6 +48,45 @@ impl SimRng {
     }
 }
 
+/// Standard normal samples for per-pixel sensor noise: Marsaglia's polar method, two samples per
+/// accepted pair (one `ln` and one `sqrt`, no trigonometry: ~3x cheaper than [`SimRng::normal`]).
+#[derive(Debug, Clone)]
+pub struct NormalStream {
+    rng: SimRng,
+    spare: Option<f64>,
+}
+
+impl NormalStream {
+    /// A stream keyed by `(seed, a, b)` (e.g. a frame and a row).
+    pub fn keyed(seed: u64, a: u64, b: u64) -> Self {
+        NormalStream { rng: SimRng::keyed(seed, a, b), spare: None }
+    }
+
+    /// The next standard normal sample.
+    #[inline]
+    pub fn next(&mut self) -> f64 {
+        if let Some(z) = self.spare.take() {
+            return z;
+        }
+        loop {
+            let x = 2.0 * self.rng.uniform() - 1.0;
+            let y = 2.0 * self.rng.uniform() - 1.0;
+            let r2 = x * x + y * y;
+            if r2 > 0.0 && r2 < 1.0 {
+                let f = (-2.0 * r2.ln() / r2).sqrt();
+                self.spare = Some(y * f);
+                return x * f;
+            }
+        }
+    }
+
+    /// Uniform in `[0, 1)` from the same stream.
+    #[inline]
+    pub fn uniform(&mut self) -> f64 {
+        self.rng.uniform()
+    }
+}
+
 /// The SplitMix64 finaliser: a bijective 64-bit mix.
 #[inline]
 pub fn mix(mut z: u64) -> u64 {
@@ -113,6 +152,23 @@ mod tests {
         let mean = xs.iter().sum::<f64>() / xs.len() as f64;
         let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / xs.len() as f64;
         assert!(mean.abs() < 0.03 && (var - 1.0).abs() < 0.05, "mean {mean} var {var}");
+    }
+
+    #[test]
+    fn polar_normals_are_reproducible_and_normal() {
+        let draw = || {
+            let mut s = NormalStream::keyed(7, 1, 2);
+            (0..40_000).map(|_| s.next()).collect::<Vec<f64>>()
+        };
+        let xs = draw();
+        assert_eq!(xs, draw());
+        let n = xs.len() as f64;
+        let mean = xs.iter().sum::<f64>() / n;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+        let kurt = xs.iter().map(|x| (x - mean).powi(4)).sum::<f64>() / n / (var * var);
+        assert!(mean.abs() < 0.02 && (var - 1.0).abs() < 0.03 && (kurt - 3.0).abs() < 0.15, "mean {mean} var {var} kurtosis {kurt}");
+        let within_1sigma = xs.iter().filter(|x| x.abs() < 1.0).count() as f64 / n;
+        assert!((within_1sigma - 0.6827).abs() < 0.01, "{within_1sigma}");
     }
 
     #[test]

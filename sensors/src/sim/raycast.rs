@@ -75,65 +75,51 @@ pub fn render_truth(scene: &Scene, lut: &RayLut, world_from_cam: &Isometry3<f64>
     let origin = Point3::from(world_from_cam.translation.vector);
     let fwd = world_from_cam.rotation * Vector3::z();
     type Px = (f32, f32, [f32; 3], u32, [f32; 3], f32, f32);
-    let rows: Vec<Vec<Px>> = (0..h)
-        .into_par_iter()
-        .map(|v| {
-            (0..w)
-                .map(|u| {
-                    let dir = world_from_cam.rotation * lut.dirs[v * w + u];
-                    let Some(hit) = scene.cast(&origin, &dir, MAX_RAY_M) else {
-                        return (f32::NAN, 0.0, [0.0; 3], u32::MAX, [0.0; 3], f32::NAN, 0.0);
-                    };
-                    let obj = &scene.objects[hit.object as usize];
-                    let s = sample_surface(
-                        &obj.material,
-                        &obj.world_from_local,
-                        hit.object as u64 * 7919 + 17,
-                        &scene.decals,
-                        scene.ambient_kelvin,
-                        &hit.point,
-                        &hit.normal,
-                        t_s,
-                        FieldMask { albedo: ch.rgb, kelvin: ch.thermal, uv: ch.uv },
-                    );
-                    let cos_i = (-dir.dot(&hit.normal)).max(0.0);
-                    let rgb = if ch.rgb {
-                        let to_light = scene.light - hit.point;
-                        let dl2 = to_light.norm_squared().max(0.25);
-                        let direct = (hit.normal.dot(&to_light.normalize())).max(0.0) * 2.2 / dl2;
-                        let shade = 0.35 + 0.65 * direct.min(1.4);
-                        s.albedo.map(|a| (a * shade) as f32)
-                    } else {
-                        [0.0; 3]
-                    };
-                    let uv = if ch.uv { (s.uv * cos_i / hit.distance.max(0.3).powi(2)) as f32 } else { 0.0 };
-                    let kelvin = if ch.thermal { s.kelvin as f32 } else { f32::NAN };
-                    let z = (hit.distance * dir.dot(&fwd)) as f32;
-                    (z, cos_i as f32, hit.point.coords.map(|c| c as f32).into(), hit.object, rgb, kelvin, uv)
-                })
-                .collect()
-        })
-        .collect();
-    let n = w * h;
-    let mut t = TruthImage {
+    let miss: Px = (f32::NAN, 0.0, [0.0; 3], u32::MAX, [0.0; 3], f32::NAN, 0.0);
+    let mut px: Vec<Px> = vec![miss; w * h];
+    px.par_chunks_mut(w.max(1)).enumerate().for_each(|(v, row)| {
+        for (u, out) in row.iter_mut().enumerate() {
+            let dir = world_from_cam.rotation * lut.dirs[v * w + u];
+            let Some(hit) = scene.cast(&origin, &dir, MAX_RAY_M) else {
+                continue;
+            };
+            let obj = &scene.objects[hit.object as usize];
+            let s = sample_surface(
+                &obj.material,
+                &obj.world_from_local,
+                hit.object as u64 * 7919 + 17,
+                &scene.decals,
+                scene.ambient_kelvin,
+                &hit.point,
+                &hit.normal,
+                t_s,
+                FieldMask { albedo: ch.rgb, kelvin: ch.thermal, uv: ch.uv },
+            );
+            let cos_i = (-dir.dot(&hit.normal)).max(0.0);
+            let rgb = if ch.rgb {
+                let to_light = scene.light - hit.point;
+                let dl2 = to_light.norm_squared().max(0.25);
+                let direct = (hit.normal.dot(&to_light.normalize())).max(0.0) * 2.2 / dl2;
+                let shade = 0.35 + 0.65 * direct.min(1.4);
+                s.albedo.map(|a| (a * shade) as f32)
+            } else {
+                [0.0; 3]
+            };
+            let uv = if ch.uv { (s.uv * cos_i / hit.distance.max(0.3).powi(2)) as f32 } else { 0.0 };
+            let kelvin = if ch.thermal { s.kelvin as f32 } else { f32::NAN };
+            let z = (hit.distance * dir.dot(&fwd)) as f32;
+            *out = (z, cos_i as f32, hit.point.coords.map(|c| c as f32).into(), hit.object, rgb, kelvin, uv);
+        }
+    });
+    TruthImage {
         width: lut.width,
         height: lut.height,
-        depth_m: Vec::with_capacity(n),
-        cos_incidence: Vec::with_capacity(n),
-        point: Vec::with_capacity(n),
-        object: Vec::with_capacity(n),
-        rgb: Vec::with_capacity(n),
-        kelvin: Vec::with_capacity(n),
-        uv: Vec::with_capacity(n),
-    };
-    for (z, c, p, o, rgb, k, uv) in rows.into_iter().flatten() {
-        t.depth_m.push(z);
-        t.cos_incidence.push(c);
-        t.point.push(p);
-        t.object.push(o);
-        t.rgb.push(rgb);
-        t.kelvin.push(k);
-        t.uv.push(uv);
+        depth_m: px.par_iter().map(|p| p.0).collect(),
+        cos_incidence: px.par_iter().map(|p| p.1).collect(),
+        point: px.par_iter().map(|p| p.2).collect(),
+        object: px.par_iter().map(|p| p.3).collect(),
+        rgb: px.par_iter().map(|p| p.4).collect(),
+        kelvin: px.par_iter().map(|p| p.5).collect(),
+        uv: px.par_iter().map(|p| p.6).collect(),
     }
-    t
 }

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use rayon::prelude::*;
 
-use super::noise::SimRng;
+use super::noise::NormalStream;
 use crate::frames::Image;
 
 /// Noise and optics of the three cameras.
@@ -77,12 +77,27 @@ pub fn gaussian_blur(img: &Image<f32>, sigma_px: f64) -> Image<f32> {
         let mut out = vec![0.0f32; src.len()];
         out.par_chunks_mut(w as usize).enumerate().for_each(|(v, row)| {
             let v = v as i64;
+            let inside_v = v >= radius && v + radius < h;
             for u in 0..w {
                 let mut acc = 0.0f32;
-                for (k, kv) in kernel.iter().enumerate() {
-                    let d = k as i64 - radius;
-                    let (uu, vv) = if horizontal { ((u + d).clamp(0, w - 1), v) } else { (u, (v + d).clamp(0, h - 1)) };
-                    acc += kv * src[(vv * w + uu) as usize];
+                if horizontal && u >= radius && u + radius < w {
+                    // Away from the borders: no clamping (same taps, same order, same sums).
+                    let base = (v * w + u - radius) as usize;
+                    for (kv, s) in kernel.iter().zip(&src[base..base + kernel.len()]) {
+                        acc += kv * s;
+                    }
+                } else if !horizontal && inside_v {
+                    let mut idx = ((v - radius) * w + u) as usize;
+                    for kv in &kernel {
+                        acc += kv * src[idx];
+                        idx += w as usize;
+                    }
+                } else {
+                    for (k, kv) in kernel.iter().enumerate() {
+                        let d = k as i64 - radius;
+                        let (uu, vv) = if horizontal { ((u + d).clamp(0, w - 1), v) } else { (u, (v + d).clamp(0, h - 1)) };
+                        acc += kv * src[(vv * w + uu) as usize];
+                    }
                 }
                 row[u as usize] = acc;
             }
@@ -96,9 +111,12 @@ pub fn gaussian_blur(img: &Image<f32>, sigma_px: f64) -> Image<f32> {
 /// Blurs each channel of a three-channel float image.
 pub fn gaussian_blur3(img: &Image<[f32; 3]>, sigma_px: f64) -> Image<[f32; 3]> {
     let chans: Vec<Image<f32>> = (0..3)
-        .map(|c| gaussian_blur(&Image { width: img.width, height: img.height, data: img.data.iter().map(|p| p[c]).collect() }, sigma_px))
+        .into_par_iter()
+        .map(|c| {
+            gaussian_blur(&Image { width: img.width, height: img.height, data: img.data.par_iter().map(|p| p[c]).collect() }, sigma_px)
+        })
         .collect();
-    let data = (0..img.len()).map(|i| [chans[0].data[i], chans[1].data[i], chans[2].data[i]]).collect();
+    let data = (0..img.len()).into_par_iter().map(|i| [chans[0].data[i], chans[1].data[i], chans[2].data[i]]).collect();
     Image { width: img.width, height: img.height, data }
 }
 
@@ -116,11 +134,11 @@ pub fn rgb_response(linear: &Image<[f32; 3]>, cfg: &SensorModelConfig, seed: u64
     let w = (linear.width as usize).max(1);
     let mut out = vec![[0u8; 3]; linear.len()];
     out.par_chunks_mut(w).zip(blurred.data.par_chunks(w)).enumerate().for_each(|(v, (row, src))| {
-        let mut rng = SimRng::keyed(seed, 0x5C, v as u64);
+        let mut rng = NormalStream::keyed(seed, 0x5C, v as u64);
         for (u, (px, p)) in row.iter_mut().zip(src).enumerate() {
             let g = vignetting(u as f64, v as f64, linear.width, linear.height, cfg.rgb_vignetting);
             for c in 0..3 {
-                let val = p[c] as f64 * g + cfg.rgb_noise_counts * rng.normal();
+                let val = p[c] as f64 * g + cfg.rgb_noise_counts * rng.next();
                 px[c] = val.round().clamp(0.0, 255.0) as u8;
             }
         }
@@ -133,9 +151,9 @@ pub fn thermal_response(kelvin: &Image<f32>, cfg: &SensorModelConfig, seed: u64)
     let mut out = gaussian_blur(kelvin, cfg.thermal_blur_px);
     let w = (out.width as usize).max(1);
     out.data.par_chunks_mut(w).enumerate().for_each(|(v, row)| {
-        let mut rng = SimRng::keyed(seed, 0x7E, v as u64);
+        let mut rng = NormalStream::keyed(seed, 0x7E, v as u64);
         for t in row.iter_mut() {
-            *t += (cfg.thermal_netd_k * rng.normal()) as f32;
+            *t += (cfg.thermal_netd_k * rng.next()) as f32;
         }
     });
     out
@@ -147,11 +165,11 @@ pub fn uv_response(expected: &Image<f32>, cfg: &SensorModelConfig, seed: u64) ->
     let mut out = gaussian_blur(expected, cfg.uv_blur_px);
     let w = (out.width as usize).max(1);
     out.data.par_chunks_mut(w).enumerate().for_each(|(row_i, row)| {
-        let mut rng = SimRng::keyed(seed, 0x0F, row_i as u64);
+        let mut rng = NormalStream::keyed(seed, 0x0F, row_i as u64);
         for c in row.iter_mut() {
             let signal = (*c as f64).max(0.0) + cfg.uv_dark_counts;
             let shot_sigma = (signal / cfg.uv_electrons_per_count.max(1e-9)).sqrt() * cfg.uv_electrons_per_count;
-            let v = signal + shot_sigma * rng.normal() + cfg.uv_read_noise_counts * rng.normal();
+            let v = signal + shot_sigma * rng.next() + cfg.uv_read_noise_counts * rng.next();
             *c = v.round().clamp(0.0, 255.0) as f32;
         }
     });

@@ -5,7 +5,7 @@ use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
 
 use super::ground_truth::{regions, GroundTruthRegion};
-use super::noise::hash3;
+use super::noise::{hash3, NormalStream};
 use super::raycast::{render_truth, Channels, RayLut, TruthImage};
 use super::rig_model::default_rig;
 use super::scene::Scene;
@@ -17,6 +17,7 @@ use crate::rig::{Rig, Spectrum};
 use crate::source::FrameSource;
 use crate::stamp::Stamp;
 use crate::trajectory::Trajectory;
+use rayon::prelude::*;
 
 /// How much work each image costs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -281,7 +282,7 @@ impl Simulator {
         let stamp = *self.rgbd_stamps.get(i)?;
         let t = self.truth_for_render(Spectrum::Rgb, stamp);
         let (w, h) = (t.width, t.height);
-        let linear: Vec<[f32; 3]> = t.rgb.iter().map(|p| p.map(|c| 255.0 * c.clamp(0.0, 1.0).powf(1.0 / 2.2))).collect();
+        let linear: Vec<[f32; 3]> = t.rgb.par_iter().map(|p| p.map(|c| 255.0 * c.clamp(0.0, 1.0).powf(1.0 / 2.2))).collect();
         let color = rgb_response(&Image { width: w, height: h, data: linear }, &self.cfg.sensors, hash3(self.cfg.seed, 0xC0, i as u64));
         let depth = depth_response(&t, &self.cfg.sensors, hash3(self.cfg.seed, 0xDE, i as u64));
         Some(RgbdFrame { color: ColorFrame { stamp, image: color }, depth: DepthFrame { stamp, image: depth } })
@@ -291,7 +292,7 @@ impl Simulator {
     pub fn render_thermal(&self, i: usize) -> Option<ThermalFrame> {
         let stamp = *self.thermal_stamps.get(i)?;
         let t = self.truth(Spectrum::Thermal, stamp);
-        let k: Vec<f32> = t.kelvin.iter().map(|&k| if k.is_finite() { k } else { self.scene.ambient_kelvin as f32 }).collect();
+        let k: Vec<f32> = t.kelvin.par_iter().map(|&k| if k.is_finite() { k } else { self.scene.ambient_kelvin as f32 }).collect();
         let img = Image { width: t.width, height: t.height, data: k };
         Some(ThermalFrame { stamp, kelvin: thermal_response(&img, &self.cfg.sensors, hash3(self.cfg.seed, 0x7E, i as u64)) })
     }
@@ -300,7 +301,7 @@ impl Simulator {
     pub fn render_uv(&self, i: usize) -> Option<UvFrame> {
         let stamp = *self.uv_stamps.get(i)?;
         let t = self.truth_for_render(Spectrum::Uv, stamp);
-        let expected: Vec<f32> = t.uv.iter().map(|&u| u * self.cfg.uv_counts_at_1m as f32).collect();
+        let expected: Vec<f32> = t.uv.par_iter().map(|&u| u * self.cfg.uv_counts_at_1m as f32).collect();
         let img = Image { width: t.width, height: t.height, data: expected };
         Some(UvFrame { stamp, intensity: uv_response(&img, &self.cfg.sensors, hash3(self.cfg.seed, 0x0F, i as u64)) })
     }
@@ -314,18 +315,22 @@ impl Simulator {
 /// Depth sensor model: range limits, holes at depth edges and grazing angles, sigma = k z^2 noise.
 pub fn depth_response(t: &TruthImage, cfg: &SensorModelConfig, seed: u64) -> Image<f32> {
     let (w, h) = (t.width as usize, t.height as usize);
+    if w == 0 || h == 0 {
+        return Image { width: t.width, height: t.height, data: Vec::new() };
+    }
     let cos_max = cfg.depth_max_incidence_deg.to_radians().cos() as f32;
-    // Smooth the noise a little (structured-light depth is spatially correlated).
-    let white = {
-        let mut rng = super::noise::SimRng::new(seed);
-        Image { width: t.width, height: t.height, data: (0..w * h).map(|_| rng.normal() as f32).collect() }
-    };
-    let corr = gaussian_blur(&white, 0.7);
+    // Smooth the noise a little (structured-light depth is spatially correlated); one stream per row.
+    let mut white = vec![0.0f32; w * h];
+    white.par_chunks_mut(w).enumerate().for_each(|(v, row)| {
+        let mut rng = NormalStream::keyed(seed, 0xD1, v as u64);
+        row.iter_mut().for_each(|x| *x = rng.next() as f32);
+    });
+    let corr = gaussian_blur(&Image { width: t.width, height: t.height, data: white }, 0.7);
     let gain = 1.0 / 0.4; // keeps unit variance after the 0.7 px blur (1 / sqrt(4 pi sigma^2))
-    let mut rng = super::noise::SimRng::new(seed ^ 0xD0);
     let mut out = vec![0.0f32; w * h];
-    for v in 0..h {
-        for u in 0..w {
+    out.par_chunks_mut(w).enumerate().for_each(|(v, row)| {
+        let mut rng = NormalStream::keyed(seed, 0xD0, v as u64);
+        for (u, px) in row.iter_mut().enumerate() {
             let i = v * w + u;
             let z = t.depth_m[i];
             let drop = rng.uniform() < 0.002;
@@ -343,9 +348,9 @@ pub fn depth_response(t: &TruthImage, cfg: &SensorModelConfig, seed: u64) -> Ima
                 continue;
             }
             let sigma = (cfg.depth_sigma_per_z2 * (z as f64).powi(2)) as f32;
-            out[i] = z + sigma * corr.data[i] * gain;
+            *px = z + sigma * corr.data[i] * gain;
         }
-    }
+    });
     Image { width: t.width, height: t.height, data: out }
 }
 
