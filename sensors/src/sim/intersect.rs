@@ -174,6 +174,74 @@ struct BoxLanes {
     hi: [[f32; LANES]; 3],
 }
 
+/// Packs the world boxes of `prims` (visited in order) into [`LANES`]-wide culling boxes.
+fn pack_lanes<'a>(prims: impl ExactSizeIterator<Item = &'a Primitive>) -> Vec<BoxLanes> {
+    let far = 1e30f32;
+    let mut lanes: Vec<BoxLanes> = Vec::with_capacity(prims.len().div_ceil(LANES));
+    for (i, p) in prims.enumerate() {
+        if i % LANES == 0 {
+            lanes.push(BoxLanes { lo: [[far; LANES]; 3], hi: [[far; LANES]; 3] });
+        }
+        let (b, l) = (lanes.len() - 1, i % LANES);
+        for k in 0..3 {
+            lanes[b].lo[k][l] = p.lo[k] as f32 - CULL_PAD_M;
+            lanes[b].hi[k][l] = p.hi[k] as f32 + CULL_PAD_M;
+        }
+    }
+    lanes
+}
+
+/// Nearest hit over the primitives `prim(i)` packed in `lanes`; `global(i)` is the index reported.
+#[inline]
+fn cast_lanes<'a>(
+    lanes: &[BoxLanes],
+    n: usize,
+    prim: impl Fn(usize) -> &'a Primitive,
+    global: impl Fn(usize) -> u32,
+    ray: &RayF64,
+    max_m: f64,
+) -> Option<(f64, Vector3<f64>, u32)> {
+    let o = ray.origin.coords.map(|c| c as f32);
+    let inv = ray.inv_dir.map(|c| c as f32);
+    let mut best: Option<(f64, Vector3<f64>, u32)> = None;
+    let mut reach = max_m;
+    for (c, b) in lanes.iter().enumerate() {
+        let mut near = [f32::NEG_INFINITY; LANES];
+        let mut far = [f32::INFINITY; LANES];
+        // Plain comparisons (not `f32::min`) so this compiles to packed min/max; a NaN (0 * inf,
+        // the ray in a slab plane) leaves `near` and `far` as they were: conservative.
+        for k in 0..3 {
+            for l in 0..LANES {
+                let t0 = (b.lo[k][l] - o[k]) * inv[k];
+                let t1 = (b.hi[k][l] - o[k]) * inv[k];
+                let (lo, hi) = if t0 < t1 { (t0, t1) } else { (t1, t0) };
+                near[l] = if lo > near[l] { lo } else { near[l] };
+                far[l] = if hi < far[l] { hi } else { far[l] };
+            }
+        }
+        let limit = reach as f32 + 1e-3;
+        let mut mask = 0u32;
+        for l in 0..LANES {
+            mask |= ((near[l] <= far[l] && far[l] >= 0.0 && near[l] <= limit) as u32) << l;
+        }
+        while mask != 0 {
+            let l = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            let i = c * LANES + l;
+            if i >= n {
+                break;
+            }
+            if let Some((t, nrm)) = prim(i).cast(ray, reach) {
+                if best.is_none_or(|bh| t < bh.0) {
+                    best = Some((t, nrm, global(i)));
+                    reach = t;
+                }
+            }
+        }
+    }
+    best
+}
+
 /// The shapes of a scene prepared for nearest-hit ray casting.
 #[derive(Debug, Clone, Default)]
 pub struct PrimitiveSet {
@@ -184,20 +252,7 @@ pub struct PrimitiveSet {
 impl PrimitiveSet {
     /// Prepares the shapes, in order (hits are reported by index into `prims`).
     pub fn new(prims: Vec<Primitive>) -> Self {
-        let far = 1e30f32;
-        let lanes = prims
-            .chunks(LANES)
-            .map(|chunk| {
-                let mut b = BoxLanes { lo: [[far; LANES]; 3], hi: [[far; LANES]; 3] };
-                for (l, p) in chunk.iter().enumerate() {
-                    for k in 0..3 {
-                        b.lo[k][l] = p.lo[k] as f32 - CULL_PAD_M;
-                        b.hi[k][l] = p.hi[k] as f32 + CULL_PAD_M;
-                    }
-                }
-                b
-            })
-            .collect();
+        let lanes = pack_lanes(prims.iter());
         PrimitiveSet { prims, lanes }
     }
 
@@ -211,46 +266,117 @@ impl PrimitiveSet {
         self.prims.is_empty()
     }
 
+    /// The primitives, in order.
+    pub fn primitives(&self) -> &[Primitive] {
+        &self.prims
+    }
+
     /// The nearest hit of `ray` within `max_m` metres: distance, outward unit normal, primitive
     /// index (the first primitive wins a tie).
     pub fn cast(&self, ray: &RayF64, max_m: f64) -> Option<(f64, Vector3<f64>, u32)> {
-        let o = ray.origin.coords.map(|c| c as f32);
-        let inv = ray.inv_dir.map(|c| c as f32);
-        let mut best: Option<(f64, Vector3<f64>, u32)> = None;
-        let mut reach = max_m;
-        for (c, b) in self.lanes.iter().enumerate() {
-            let mut near = [f32::NEG_INFINITY; LANES];
-            let mut far = [f32::INFINITY; LANES];
-            // Plain comparisons (not `f32::min`) so this compiles to packed min/max; a NaN (0 * inf,
-            // the ray in a slab plane) leaves `near` and `far` as they were: conservative.
+        cast_lanes(&self.lanes, self.prims.len(), |i| &self.prims[i], |i| i as u32, ray, max_m)
+    }
+
+    /// The primitives with the given indices (ascending), cast together; hits report indices into this set.
+    pub fn subset(&self, indices: Vec<u32>) -> PrimitiveSubset<'_> {
+        let lanes = pack_lanes(indices.iter().map(|&i| &self.prims[i as usize]));
+        PrimitiveSubset { set: self, indices, lanes }
+    }
+}
+
+/// Some primitives of a [`PrimitiveSet`] (e.g. those a bundle of rays can reach), cast together.
+#[derive(Debug, Clone)]
+pub struct PrimitiveSubset<'a> {
+    set: &'a PrimitiveSet,
+    indices: Vec<u32>,
+    lanes: Vec<BoxLanes>,
+}
+
+impl PrimitiveSubset<'_> {
+    /// As [`PrimitiveSet::cast`] over the subset (indices are those of the whole set).
+    #[inline]
+    pub fn cast(&self, ray: &RayF64, max_m: f64) -> Option<(f64, Vector3<f64>, u32)> {
+        cast_lanes(&self.lanes, self.indices.len(), |i| &self.set.prims[self.indices[i] as usize], |i| self.indices[i], ray, max_m)
+    }
+}
+
+/// A room's shell (walls, floor, ceiling: world-axis-aligned boxes outside the air volume that
+/// cover its whole boundary): a ray from inside the room hits it where it leaves the room's box,
+/// found with three divisions instead of a slab test per wall.
+#[derive(Debug, Clone)]
+pub struct RoomShell {
+    lo: [f64; 3],
+    hi: [f64; 3],
+    /// Per face (axis k, low side at `2k`, high side at `2k + 1`): the shell boxes lying on it.
+    faces: [Vec<u32>; 6],
+    /// Whether each primitive of the set is part of the shell.
+    is_shell: Vec<bool>,
+}
+
+impl RoomShell {
+    /// The shell of the room `[lo, hi]` among `set`'s primitives (`None` if none lies on its boundary).
+    pub fn new(set: &PrimitiveSet, lo: [f64; 3], hi: [f64; 3]) -> Option<Self> {
+        let eps = 1e-9;
+        let mut faces: [Vec<u32>; 6] = Default::default();
+        let mut is_shell = vec![false; set.len()];
+        for (i, p) in set.prims.iter().enumerate() {
+            if !matches!(p.kind, Kind::AxisBox) {
+                continue;
+            }
             for k in 0..3 {
-                for l in 0..LANES {
-                    let t0 = (b.lo[k][l] - o[k]) * inv[k];
-                    let t1 = (b.hi[k][l] - o[k]) * inv[k];
-                    let (lo, hi) = if t0 < t1 { (t0, t1) } else { (t1, t0) };
-                    near[l] = if lo > near[l] { lo } else { near[l] };
-                    far[l] = if hi < far[l] { hi } else { far[l] };
-                }
-            }
-            let limit = reach as f32 + 1e-3;
-            let mut mask = 0u32;
-            for l in 0..LANES {
-                mask |= ((near[l] <= far[l] && far[l] >= 0.0 && near[l] <= limit) as u32) << l;
-            }
-            while mask != 0 {
-                let l = mask.trailing_zeros() as usize;
-                mask &= mask - 1;
-                let i = c * LANES + l;
-                let Some(p) = self.prims.get(i) else { break };
-                if let Some((t, n)) = p.cast(ray, reach) {
-                    if best.is_none_or(|bh| t < bh.0) {
-                        best = Some((t, n, i as u32));
-                        reach = t;
-                    }
+                if (p.hi[k] - lo[k]).abs() < eps {
+                    faces[2 * k].push(i as u32);
+                    is_shell[i] = true;
+                } else if (p.lo[k] - hi[k]).abs() < eps {
+                    faces[2 * k + 1].push(i as u32);
+                    is_shell[i] = true;
                 }
             }
         }
-        best
+        is_shell.iter().any(|&s| s).then_some(RoomShell { lo, hi, faces, is_shell })
+    }
+
+    /// Whether primitive `i` is part of the shell.
+    pub fn contains_primitive(&self, i: usize) -> bool {
+        self.is_shell.get(i).copied().unwrap_or(false)
+    }
+
+    /// Whether a point is strictly inside the room's air volume.
+    pub fn inside(&self, p: &Point3<f64>) -> bool {
+        (0..3).all(|k| p[k] > self.lo[k] && p[k] < self.hi[k])
+    }
+
+    /// Where a ray from inside the room leaves it (within `max_m` metres) and the shell box it hits
+    /// there: distance, unit normal, primitive index; `None` where no shell box covers the exit point.
+    #[inline]
+    pub fn exit(&self, set: &PrimitiveSet, ray: &RayF64, max_m: f64) -> Option<(f64, Vector3<f64>, u32)> {
+        let (mut t, mut face) = (f64::INFINITY, usize::MAX);
+        for k in 0..3 {
+            let d = ray.dir[k];
+            let (tk, f) = if d > 0.0 {
+                ((self.hi[k] - ray.origin[k]) * ray.inv_dir[k], 2 * k + 1)
+            } else if d < 0.0 {
+                ((self.lo[k] - ray.origin[k]) * ray.inv_dir[k], 2 * k)
+            } else {
+                continue;
+            };
+            if tk < t {
+                (t, face) = (tk, f);
+            }
+        }
+        if face == usize::MAX {
+            return None;
+        }
+        let k = face / 2;
+        let p = ray.origin + ray.dir * t;
+        let on = |i: &&u32| {
+            let b = &set.prims[**i as usize];
+            (0..3).all(|m| m == k || (b.lo[m] <= p[m] && p[m] <= b.hi[m]))
+        };
+        let &i = self.faces[face].iter().find(on)?;
+        // The box's own slab test, so distance and normal are bit for bit those of a full cast.
+        let (t, n) = set.prims[i as usize].cast(ray, max_m)?;
+        Some((t, n, i))
     }
 }
 

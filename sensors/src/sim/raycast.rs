@@ -8,6 +8,9 @@ use super::fields::{sample_surface, FieldMask};
 use super::scene::Scene;
 use crate::camera::PinholeCamera;
 
+/// Side of the square image tiles whose rays are culled together, pixels.
+const TILE: usize = 8;
+
 /// Farthest distance a ray is traced, metres.
 pub const MAX_RAY_M: f64 = 20.0;
 
@@ -77,38 +80,55 @@ pub fn render_truth(scene: &Scene, lut: &RayLut, world_from_cam: &Isometry3<f64>
     type Px = (f32, f32, [f32; 3], u32, [f32; 3], f32, f32);
     let miss: Px = (f32::NAN, 0.0, [0.0; 3], u32::MAX, [0.0; 3], f32::NAN, 0.0);
     let mut px: Vec<Px> = vec![miss; w * h];
-    px.par_chunks_mut(w.max(1)).enumerate().for_each(|(v, row)| {
-        for (u, out) in row.iter_mut().enumerate() {
-            let dir = world_from_cam.rotation * lut.dirs[v * w + u];
-            let Some(hit) = scene.cast(&origin, &dir, MAX_RAY_M) else {
-                continue;
-            };
-            let obj = &scene.objects[hit.object as usize];
-            let s = sample_surface(
-                &obj.material,
-                &obj.world_from_local,
-                hit.object as u64 * 7919 + 17,
-                &scene.decals,
-                scene.ambient_kelvin,
-                &hit.point,
-                &hit.normal,
-                t_s,
-                FieldMask { albedo: ch.rgb, kelvin: ch.thermal, uv: ch.uv },
-            );
-            let cos_i = (-dir.dot(&hit.normal)).max(0.0);
-            let rgb = if ch.rgb {
-                let to_light = scene.light - hit.point;
-                let dl2 = to_light.norm_squared().max(0.25);
-                let direct = (hit.normal.dot(&to_light.normalize())).max(0.0) * 2.2 / dl2;
-                let shade = 0.35 + 0.65 * direct.min(1.4);
-                s.albedo.map(|a| (a * shade) as f32)
-            } else {
-                [0.0; 3]
-            };
-            let uv = if ch.uv { (s.uv * cos_i / hit.distance.max(0.3).powi(2)) as f32 } else { 0.0 };
-            let kelvin = if ch.thermal { s.kelvin as f32 } else { f32::NAN };
-            let z = (hit.distance * dir.dot(&fwd)) as f32;
-            *out = (z, cos_i as f32, hit.point.coords.map(|c| c as f32).into(), hit.object, rgb, kelvin, uv);
+    // Tiles of TILE x TILE pixels: each tile's rays lie in a narrow cone, so only the shapes that
+    // cone reaches are tested (Scene::bundle); same hits as casting every ray against every shape.
+    px.par_chunks_mut((w * TILE).max(1)).enumerate().for_each(|(band, rows)| {
+        let v0 = band * TILE;
+        let band_h = rows.len() / w.max(1);
+        let mut dirs: Vec<Vector3<f64>> = Vec::with_capacity(TILE * TILE);
+        for u0 in (0..w).step_by(TILE) {
+            let tile_w = TILE.min(w - u0);
+            dirs.clear();
+            for dv in 0..band_h {
+                for du in 0..tile_w {
+                    dirs.push(world_from_cam.rotation * lut.dirs[(v0 + dv) * w + u0 + du]);
+                }
+            }
+            let axis = dirs.iter().sum::<Vector3<f64>>().try_normalize(1e-12).unwrap_or_else(|| dirs[0]);
+            let cos_half = dirs.iter().map(|d| d.dot(&axis)).fold(1.0f64, f64::min);
+            let bundle = scene.bundle(&origin, &axis, cos_half.clamp(-1.0, 1.0).acos());
+            for (k, &dir) in dirs.iter().enumerate() {
+                let out = &mut rows[(k / tile_w) * w + u0 + k % tile_w];
+                let Some(hit) = bundle.cast(&dir, MAX_RAY_M) else {
+                    continue;
+                };
+                let obj = &scene.objects[hit.object as usize];
+                let s = sample_surface(
+                    &obj.material,
+                    &obj.world_from_local,
+                    hit.object as u64 * 7919 + 17,
+                    &scene.decals,
+                    scene.ambient_kelvin,
+                    &hit.point,
+                    &hit.normal,
+                    t_s,
+                    FieldMask { albedo: ch.rgb, kelvin: ch.thermal, uv: ch.uv },
+                );
+                let cos_i = (-dir.dot(&hit.normal)).max(0.0);
+                let rgb = if ch.rgb {
+                    let to_light = scene.light - hit.point;
+                    let dl2 = to_light.norm_squared().max(0.25);
+                    let direct = (hit.normal.dot(&to_light.normalize())).max(0.0) * 2.2 / dl2;
+                    let shade = 0.35 + 0.65 * direct.min(1.4);
+                    s.albedo.map(|a| (a * shade) as f32)
+                } else {
+                    [0.0; 3]
+                };
+                let uv = if ch.uv { (s.uv * cos_i / hit.distance.max(0.3).powi(2)) as f32 } else { 0.0 };
+                let kelvin = if ch.thermal { s.kelvin as f32 } else { f32::NAN };
+                let z = (hit.distance * dir.dot(&fwd)) as f32;
+                *out = (z, cos_i as f32, hit.point.coords.map(|c| c as f32).into(), hit.object, rgb, kelvin, uv);
+            }
         }
     });
     TruthImage {

@@ -5,7 +5,7 @@
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::fields::{Decal, Material};
-use super::intersect::{Primitive, PrimitiveSet, RayF64};
+use super::intersect::{Primitive, PrimitiveSet, PrimitiveSubset, RayF64, RoomShell};
 
 /// One analytic shape in its own local frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -74,6 +74,7 @@ pub struct Scene {
     /// A flat tiled wall patch without fixtures the walk faces for a while: (centre, inward normal).
     pub flat_wall: (Point3<f64>, Vector3<f64>),
     prims: PrimitiveSet,
+    shell: Option<RoomShell>,
 }
 
 impl std::fmt::Debug for Scene {
@@ -95,14 +96,77 @@ impl Scene {
         flat_wall: (Point3<f64>, Vector3<f64>),
     ) -> Self {
         let prims = PrimitiveSet::new(objects.iter().map(|o| Primitive::new(&o.shape, &o.world_from_local)).collect());
-        Scene { name: name.into(), objects, decals, room, ambient_kelvin, light, look_targets, flat_wall, prims }
+        let shell = RoomShell::new(&prims, room[0].coords.into(), room[1].coords.into());
+        Scene { name: name.into(), objects, decals, room, ambient_kelvin, light, look_targets, flat_wall, prims, shell }
     }
 
     /// The nearest surface hit by the ray from `origin` along unit `dir` within `max_m` metres.
     pub fn cast(&self, origin: &Point3<f64>, dir: &Vector3<f64>, max_m: f64) -> Option<Hit> {
         let (distance, n, object) = self.prims.cast(&RayF64::new(*origin, *dir), max_m)?;
-        let normal = if n.dot(dir) > 0.0 { -n } else { n };
-        Some(Hit { distance, point: origin + dir * distance, normal: normal.normalize(), object })
+        Some(hit(origin, dir, distance, n, object))
+    }
+
+    /// A caster for rays from `origin` whose directions all lie within `half_angle` radians of
+    /// unit `axis` (an image tile): only the shapes that cone can reach are tested, and from
+    /// inside the room the shell is found analytically. Same hits as [`Scene::cast`].
+    pub fn bundle(&self, origin: &Point3<f64>, axis: &Vector3<f64>, half_angle: f64) -> RayBundle<'_> {
+        let inside = self.shell.as_ref().filter(|s| s.inside(origin));
+        let reachable = |i: usize, p: &Primitive| {
+            if inside.is_some_and(|s| s.contains_primitive(i)) {
+                return false; // found by the shell's exit test
+            }
+            // The box's bounding sphere against the cone (conservative).
+            let c = Vector3::from(std::array::from_fn::<f64, 3, _>(|k| 0.5 * (p.lo[k] + p.hi[k])));
+            let r = 0.5 * (0..3).map(|k| (p.hi[k] - p.lo[k]).powi(2)).sum::<f64>().sqrt() + 1e-6;
+            let v = c - origin.coords;
+            let dist = v.norm();
+            if dist <= r {
+                return true;
+            }
+            let angle = (axis.dot(&v) / dist).clamp(-1.0, 1.0).acos();
+            angle <= half_angle + (r / dist).asin() + 1e-6
+        };
+        let indices = self.prims.primitives().iter().enumerate().filter(|(i, p)| reachable(*i, p)).map(|(i, _)| i as u32).collect();
+        RayBundle { scene: self, origin: *origin, inside: inside.is_some(), subset: self.prims.subset(indices) }
+    }
+}
+
+/// The hit record of a ray at `distance` on object `object` with outward normal `n`.
+fn hit(origin: &Point3<f64>, dir: &Vector3<f64>, distance: f64, n: Vector3<f64>, object: u32) -> Hit {
+    let normal = if n.dot(dir) > 0.0 { -n } else { n };
+    Hit { distance, point: origin + dir * distance, normal: normal.normalize(), object }
+}
+
+/// Casts the rays of one image tile ([`Scene::bundle`]).
+#[derive(Debug, Clone)]
+pub struct RayBundle<'a> {
+    scene: &'a Scene,
+    origin: Point3<f64>,
+    inside: bool,
+    subset: PrimitiveSubset<'a>,
+}
+
+impl RayBundle<'_> {
+    /// The nearest surface hit along unit `dir` (inside the bundle's cone) within `max_m` metres.
+    #[inline]
+    pub fn cast(&self, dir: &Vector3<f64>, max_m: f64) -> Option<Hit> {
+        let ray = RayF64::new(self.origin, *dir);
+        let shell = match (&self.scene.shell, self.inside) {
+            (Some(shell), true) => match shell.exit(&self.scene.prims, &ray, max_m) {
+                Some(h) => Some(h),
+                None => return self.scene.cast(&self.origin, dir, max_m), // a gap in the shell
+            },
+            _ => None,
+        };
+        let reach = shell.map_or(max_m, |h| h.0);
+        let fixture = self.subset.cast(&ray, reach);
+        // Ties go to the lower index, as in a cast over every shape.
+        let best = match (shell, fixture) {
+            (Some(s), Some(f)) => Some(if f.0 < s.0 || (f.0 == s.0 && f.2 < s.2) { f } else { s }),
+            (s, f) => f.or(s),
+        };
+        let (distance, n, object) = best?;
+        Some(hit(&self.origin, dir, distance, n, object))
     }
 }
 
@@ -145,5 +209,30 @@ mod tests {
         assert_eq!(h.object, 0);
         assert!((h.point.x - 3.0).abs() < 1e-5);
         assert!(s.cast(&Point3::origin(), &-Vector3::x(), 10.0).is_none());
+    }
+
+    #[test]
+    fn tile_bundles_hit_exactly_what_casting_every_shape_hits() {
+        let mut rng = crate::sim::noise::SimRng::new(21);
+        for scene in [crate::sim::toilet::toilet(), crate::sim::ward::ward()] {
+            let [lo, hi] = scene.room;
+            let (mut rays, mut fixtures) = (0, 0);
+            for _ in 0..60 {
+                let o = Point3::new(rng.range(lo.x + 0.2, hi.x - 0.2), rng.range(lo.y + 0.2, hi.y - 0.2), rng.range(0.3, hi.z - 0.3));
+                let axis = Vector3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
+                let half = rng.range(0.005, 0.08);
+                let bundle = scene.bundle(&o, &axis, half);
+                for _ in 0..200 {
+                    // A direction within `half` of the axis.
+                    let side = axis.cross(&Vector3::new(rng.normal(), rng.normal(), rng.normal())).normalize();
+                    let d = nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(side), rng.range(0.0, half)) * axis;
+                    let all = scene.cast(&o, &d, 20.0);
+                    assert_eq!(bundle.cast(&d, 20.0), all, "{} from {o:?} along {d:?}", scene.name);
+                    rays += 1;
+                    fixtures += all.is_some_and(|h| h.object >= 6) as usize;
+                }
+            }
+            assert!(fixtures > rays / 20, "{}: only {fixtures} of {rays} rays hit a fixture", scene.name);
+        }
     }
 }
