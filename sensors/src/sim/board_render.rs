@@ -7,11 +7,11 @@
 //! intersected with the board plane and tested against the holes), so edges are anti-aliased
 //! and the hole centres are where the camera model puts them.
 
-use nalgebra::{Isometry3, Point2, Point3, Vector2, Vector3};
+use nalgebra::{Isometry3, Matrix2, Point2, Point3, Vector2, Vector3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::noise::{fbm2, hash3, lattice01};
+use super::noise::{fbm2, floor_fast, hash3, lattice01, round_fast};
 use super::sensor_models::{rgb_response, thermal_response, uv_response, SensorModelConfig};
 use crate::board::{Board, Pattern};
 use crate::camera::PinholeCamera;
@@ -109,13 +109,13 @@ pub fn in_hole(board: &Board, x: f64, y: f64) -> bool {
     let s = board.spacing_m;
     let r2 = (0.5 * board.hole_diameter_m).powi(2);
     let [per_row, rows] = board.pattern_size;
-    let i = (y / s).round();
+    let i = round_fast(y / s);
     if i < 0.0 || i >= rows as f64 {
         return false;
     }
     let j = match board.pattern {
-        Pattern::AsymmetricCircles => ((x / s - (i as u32 % 2) as f64) / 2.0).round(),
-        Pattern::SymmetricCircles => (x / s).round(),
+        Pattern::AsymmetricCircles => round_fast((x / s - (i as u32 % 2) as f64) / 2.0),
+        Pattern::SymmetricCircles => round_fast(x / s),
     };
     if j < 0.0 || j >= per_row as f64 {
         return false;
@@ -127,6 +127,41 @@ pub fn in_hole(board: &Board, x: f64, y: f64) -> bool {
     (x - hx).powi(2) + (y - i * s).powi(2) <= r2
 }
 
+/// The pixel-centre rays of a camera for supersampled rendering, computed once per camera: the
+/// undistorted normalised coordinates of each pixel centre (Newton undistortion) and the local
+/// inverse Jacobian of the distortion there, for the sub-pixel rays.
+#[derive(Debug, Clone)]
+pub struct PixelRays {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Undistorted normalised coordinates `(x/z, y/z)` of pixel `(u, v)` at `v * width + u`.
+    pub centre: Vec<Vector2<f64>>,
+    /// Inverse of the distortion's Jacobian at each pixel centre (identity where singular).
+    pub j_inv: Vec<Matrix2<f64>>,
+}
+
+impl PixelRays {
+    /// The rays of every pixel centre of `camera`.
+    pub fn new(camera: &PinholeCamera) -> Self {
+        let (w, h) = (camera.width as usize, camera.height as usize);
+        let px: Vec<(Vector2<f64>, Matrix2<f64>)> = (0..w * h)
+            .into_par_iter()
+            .map(|i| {
+                let xc = camera.pixel_to_normalized(Point2::new((i % w) as f64, (i / w) as f64));
+                (xc, camera.distort_jacobian(xc).try_inverse().unwrap_or_else(Matrix2::identity))
+            })
+            .collect();
+        PixelRays {
+            width: camera.width,
+            height: camera.height,
+            centre: px.iter().map(|p| p.0).collect(),
+            j_inv: px.iter().map(|p| p.1).collect(),
+        }
+    }
+}
+
 /// Traces `supersample`^2 rays per pixel of `camera` against the board at `cam_from_board`;
 /// `rgb_from_cam` places the camera in the rig for the background backdrop.
 pub fn board_coverage(
@@ -136,8 +171,27 @@ pub fn board_coverage(
     rgb_from_cam: &Isometry3<f64>,
     cfg: &BoardRenderConfig,
 ) -> Image<PixelCoverage> {
+    board_coverage_with(board, camera, &PixelRays::new(camera), cam_from_board, rgb_from_cam, cfg)
+}
+
+/// [`board_coverage`] with the camera's [`PixelRays`] computed beforehand (shared by many views).
+pub fn board_coverage_with(
+    board: &Board,
+    camera: &PinholeCamera,
+    rays: &PixelRays,
+    cam_from_board: &Isometry3<f64>,
+    rgb_from_cam: &Isometry3<f64>,
+    cfg: &BoardRenderConfig,
+) -> Image<PixelCoverage> {
     let ss = cfg.supersample.max(1) as usize;
     let (w, h) = (camera.width as usize, camera.height as usize);
+    if w == 0 || h == 0 {
+        return Image { width: camera.width, height: camera.height, data: Vec::new() };
+    }
+    if rays.width != camera.width || rays.height != camera.height {
+        return board_coverage(board, camera, cam_from_board, rgb_from_cam, cfg);
+        // rays of another camera
+    }
     let board_from_cam = cam_from_board.inverse();
     let origin = board_from_cam.translation.vector;
     let extent = plate_extent(board, cfg.margin_spacings);
@@ -145,57 +199,50 @@ pub fn board_coverage(
     let half_diag2 = ((extent[2] - extent[0]).powi(2) + (extent[3] - extent[1]).powi(2)) / 4.0;
     let rgb_origin = rgb_from_cam.translation.vector;
     let inv_n = 1.0 / (ss * ss) as f32;
-    let rows: Vec<Vec<PixelCoverage>> = (0..h)
-        .into_par_iter()
-        .map(|v| {
-            let mut row = Vec::with_capacity(w);
-            for u in 0..w {
-                // One Newton undistortion per pixel centre, then the local inverse Jacobian for the
-                // sub-pixel rays (second-order error, < 1e-4 px over half a pixel).
-                let xc = camera.pixel_to_normalized(Point2::new(u as f64, v as f64));
-                let j_inv = camera.distort_jacobian(xc).try_inverse().unwrap_or_else(nalgebra::Matrix2::identity);
-                let mut cov = PixelCoverage::default();
-                let mut r2_sum = 0.0f64;
-                for a in 0..ss {
-                    for b in 0..ss {
-                        let du = (b as f64 + 0.5) / ss as f64 - 0.5;
-                        let dv = (a as f64 + 0.5) / ss as f64 - 0.5;
-                        let xn = xc + j_inv * Vector2::new(du / camera.fx, dv / camera.fy);
-                        let d = board_from_cam.rotation * Vector3::new(xn.x, xn.y, 1.0);
-                        let t = if d.z.abs() > 1e-12 { -origin.z / d.z } else { -1.0 };
-                        if t <= 0.0 {
-                            cov.background += inv_n;
-                            continue;
-                        }
-                        let p = origin + t * d;
-                        if p.x < extent[0] || p.x > extent[2] || p.y < extent[1] || p.y > extent[3] {
-                            cov.background += inv_n;
-                        } else if in_hole(board, p.x, p.y) {
-                            cov.hole += inv_n;
-                        } else {
-                            cov.plate += inv_n;
-                            r2_sum += ((p.x - centre.x).powi(2) + (p.y - centre.y).powi(2)) / half_diag2;
-                        }
+    let mut data = vec![PixelCoverage::default(); w * h];
+    data.par_chunks_mut(w).enumerate().for_each(|(v, row)| {
+        for (u, cov) in row.iter_mut().enumerate() {
+            // One Newton undistortion per pixel centre, then the local inverse Jacobian for the
+            // sub-pixel rays (second-order error, < 1e-4 px over half a pixel).
+            let xc = rays.centre[v * w + u];
+            let j_inv = rays.j_inv[v * w + u];
+            let mut r2_sum = 0.0f64;
+            for a in 0..ss {
+                for b in 0..ss {
+                    let du = (b as f64 + 0.5) / ss as f64 - 0.5;
+                    let dv = (a as f64 + 0.5) / ss as f64 - 0.5;
+                    let xn = xc + j_inv * Vector2::new(du / camera.fx, dv / camera.fy);
+                    let d = board_from_cam.rotation * Vector3::new(xn.x, xn.y, 1.0);
+                    let t = if d.z.abs() > 1e-12 { -origin.z / d.z } else { -1.0 };
+                    if t <= 0.0 {
+                        cov.background += inv_n;
+                        continue;
+                    }
+                    let p = origin + t * d;
+                    if p.x < extent[0] || p.x > extent[2] || p.y < extent[1] || p.y > extent[3] {
+                        cov.background += inv_n;
+                    } else if in_hole(board, p.x, p.y) {
+                        cov.hole += inv_n;
+                    } else {
+                        cov.plate += inv_n;
+                        r2_sum += ((p.x - centre.x).powi(2) + (p.y - centre.y).powi(2)) / half_diag2;
                     }
                 }
-                let n_plate = (cov.plate / inv_n).round() as f64;
-                cov.plate_r2 = if n_plate > 0.0 { (r2_sum / n_plate) as f32 } else { 0.0 };
-                let d_rgb = rgb_from_cam.rotation * Vector3::new(xc.x, xc.y, 1.0);
-                let t =
-                    if d_rgb.z > 0.05 { (cfg.background_distance_m - rgb_origin.z) / d_rgb.z } else { cfg.background_distance_m * 20.0 };
-                cov.backdrop = [(rgb_origin.x + t * d_rgb.x) as f32, (rgb_origin.y + t * d_rgb.y) as f32];
-                row.push(cov);
             }
-            row
-        })
-        .collect();
-    Image { width: camera.width, height: camera.height, data: rows.into_iter().flatten().collect() }
+            let n_plate = round_fast((cov.plate / inv_n) as f64);
+            cov.plate_r2 = if n_plate > 0.0 { (r2_sum / n_plate) as f32 } else { 0.0 };
+            let d_rgb = rgb_from_cam.rotation * Vector3::new(xc.x, xc.y, 1.0);
+            let t = if d_rgb.z > 0.05 { (cfg.background_distance_m - rgb_origin.z) / d_rgb.z } else { cfg.background_distance_m * 20.0 };
+            cov.backdrop = [(rgb_origin.x + t * d_rgb.x) as f32, (rgb_origin.y + t * d_rgb.y) as f32];
+        }
+    });
+    Image { width: camera.width, height: camera.height, data }
 }
 
 /// Background clutter colour (linear counts) at backdrop point `(x, y)` metres: shelves, boxes and posters.
 fn clutter_rgb(x: f64, y: f64, seed: u64) -> [f64; 3] {
     let cell = 0.23;
-    let (i, j) = ((x / cell).floor() as i64, (y / (cell * 0.7)).floor() as i64);
+    let (i, j) = (floor_fast(x / cell) as i64, floor_fast(y / (cell * 0.7)) as i64);
     let k = hash3(seed, i as u64, j as u64);
     let base = [lattice01(i, j, k), lattice01(i, j, k ^ 1), lattice01(i, j, k ^ 2)];
     let shade = 0.5 + 0.5 * fbm2(x * 6.0, y * 6.0, seed ^ 0xC1);
@@ -210,7 +257,7 @@ pub fn render_board_rgb(cov: &Image<PixelCoverage>, cam_from_board: &Isometry3<f
     let lambert = 0.75 + 0.25 * normal.dot(&lamp).max(0.0);
     let linear: Vec<[f32; 3]> = cov
         .data
-        .iter()
+        .par_iter()
         .map(|c| {
             let bg = clutter_rgb(c.backdrop[0] as f64, c.backdrop[1] as f64, seed ^ 0xB6);
             let plate = cfg.plate_rgb_counts * lambert;
@@ -230,7 +277,7 @@ pub fn render_board_rgb(cov: &Image<PixelCoverage>, cam_from_board: &Isometry3<f
 pub fn render_board_thermal(cov: &Image<PixelCoverage>, cfg: &BoardRenderConfig, seed: u64) -> Image<f32> {
     let data = cov
         .data
-        .iter()
+        .par_iter()
         .map(|c| {
             let plate = cfg.plate_rim_kelvin + (cfg.plate_centre_kelvin - cfg.plate_rim_kelvin) * (1.0 - c.plate_r2 as f64).max(0.0);
             let bg = cfg.ambient_kelvin
@@ -246,7 +293,7 @@ pub fn render_board_thermal(cov: &Image<PixelCoverage>, cfg: &BoardRenderConfig,
 pub fn render_board_uv(cov: &Image<PixelCoverage>, cfg: &BoardRenderConfig, seed: u64) -> Image<f32> {
     let data = cov
         .data
-        .iter()
+        .par_iter()
         .map(|c| {
             let bg = cfg.background_uv_counts * (0.5 + fbm2(c.backdrop[0] as f64 * 3.0, c.backdrop[1] as f64 * 3.0, seed ^ 0x0F));
             (c.plate as f64 * cfg.plate_uv_counts * (1.0 - 0.2 * c.plate_r2 as f64) + c.background as f64 * bg) as f32
@@ -269,13 +316,48 @@ pub struct CalibView {
     pub rgb_from_board: Isometry3<f64>,
 }
 
+/// The [`PixelRays`] of each camera of a rig (RGB, thermal, UV), computed once for many views.
+#[derive(Debug, Clone)]
+pub struct RigPixelRays {
+    /// Per [`Spectrum`] in [`Spectrum::ALL`] order; `None` for a camera the rig lacks.
+    pub cameras: [Option<PixelRays>; 3],
+}
+
+impl RigPixelRays {
+    /// The pixel rays of every camera of `rig`.
+    pub fn new(rig: &Rig) -> Self {
+        RigPixelRays { cameras: Spectrum::ALL.map(|s| rig.camera(s).map(|c| PixelRays::new(&c.camera))) }
+    }
+
+    fn get(&self, s: Spectrum) -> Option<&PixelRays> {
+        let i = Spectrum::ALL.iter().position(|&x| x == s)?;
+        self.cameras[i].as_ref()
+    }
+}
+
 /// Renders the board at `rgb_from_board` in every camera of `rig` (a rig without thermal or UV
 /// gets empty images for them); `seed` fixes the noise.
 pub fn render_board_view(rig: &Rig, board: &Board, rgb_from_board: &Isometry3<f64>, cfg: &BoardRenderConfig, seed: u64) -> CalibView {
+    render_board_view_with(rig, &RigPixelRays::new(rig), board, rgb_from_board, cfg, seed)
+}
+
+/// [`render_board_view`] with the rig's [`RigPixelRays`] computed beforehand (same images).
+pub fn render_board_view_with(
+    rig: &Rig,
+    rays: &RigPixelRays,
+    board: &Board,
+    rgb_from_board: &Isometry3<f64>,
+    cfg: &BoardRenderConfig,
+    seed: u64,
+) -> CalibView {
     let cov_of = |s: Spectrum| {
         rig.camera(s).map(|c| {
             let cam_from_board = c.cam_from_rgb * rgb_from_board;
-            (board_coverage(board, &c.camera, &cam_from_board, &c.cam_from_rgb.inverse(), cfg), cam_from_board)
+            let cov = match rays.get(s) {
+                Some(r) => board_coverage_with(board, &c.camera, r, &cam_from_board, &c.cam_from_rgb.inverse(), cfg),
+                None => board_coverage(board, &c.camera, &cam_from_board, &c.cam_from_rgb.inverse(), cfg),
+            };
+            (cov, cam_from_board)
         })
     };
     let empty = || Image { width: 0, height: 0, data: Vec::new() };

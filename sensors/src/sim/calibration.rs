@@ -8,7 +8,7 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 use serde_json::json;
 
-use super::board_render::{board_centre, plate_extent, render_board_view, BoardRenderConfig, CalibView};
+use super::board_render::{board_centre, plate_extent, render_board_view_with, BoardRenderConfig, CalibView, RigPixelRays};
 use super::noise::{hash3, SimRng};
 use crate::board::Board;
 use crate::error::{Result, SensorError};
@@ -114,8 +114,12 @@ pub fn calibration_set(rig: &Rig, board: &Board, n_views: usize, seed: u64) -> C
 /// [`calibration_set`] with an explicit render configuration.
 pub fn calibration_set_with(rig: &Rig, board: &Board, n_views: usize, seed: u64, cfg: &BoardRenderConfig) -> CalibrationSet {
     let poses = calibration_poses(rig, board, n_views, seed);
-    let views =
-        poses.par_iter().enumerate().map(|(i, pose)| render_board_view(rig, board, pose, cfg, hash3(seed, 0xB0A2D, i as u64))).collect();
+    let rays = RigPixelRays::new(rig);
+    let views = poses
+        .par_iter()
+        .enumerate()
+        .map(|(i, pose)| render_board_view_with(rig, &rays, board, pose, cfg, hash3(seed, 0xB0A2D, i as u64)))
+        .collect();
     CalibrationSet { board: board.clone(), views }
 }
 

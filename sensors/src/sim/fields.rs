@@ -4,7 +4,7 @@
 
 use nalgebra::{Isometry3, Point3, Vector3};
 
-use super::noise::{fbm2, hash3, lattice01, value_noise2};
+use super::noise::{fbm2, floor_fast, hash3, lattice01, value_noise2};
 
 /// RGB reflectance pattern of a surface, in linear reflectance 0-1 per channel.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -97,7 +97,7 @@ pub fn albedo_at(albedo: &Albedo, a: f64, b: f64, seed: u64) -> [f64; 3] {
             rgb.map(|c| (c * m).min(1.0))
         }
         Albedo::Tiles { rgb, grout_rgb, tile_m, grout_m, variation } => {
-            let (i, j) = ((a / tile_m).floor(), (b / tile_m).floor());
+            let (i, j) = (floor_fast(a / tile_m), floor_fast(b / tile_m));
             let (fa, fb) = (a - i * tile_m, b - j * tile_m);
             let half = grout_m / 2.0;
             if fa < half || fa > tile_m - half || fb < half || fb > tile_m - half {

@@ -107,17 +107,64 @@ pub fn lattice01(i: i64, j: i64, seed: u64) -> f64 {
     (hash3(seed, i as u64, j as u64) >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
+/// Largest magnitude below which an `f64` can have a fractional part (2^52).
+const FRACTIONAL_LIMIT: f64 = 4_503_599_627_370_496.0;
+
+/// `x.floor()`, bit for bit, without the libm call (x86-64 without SSE4.1 has no rounding instruction).
+#[inline]
+pub fn floor_fast(x: f64) -> f64 {
+    if x.abs() < FRACTIONAL_LIMIT {
+        let t = (x as i64) as f64; // truncation toward zero, exact here
+        let f = if t > x { t - 1.0 } else { t };
+        // keep the sign of zero as floor does (-0.5 floors to -1, -0.0 stays -0.0)
+        if f == 0.0 {
+            0.0f64.copysign(x)
+        } else {
+            f
+        }
+    } else {
+        x // integral already, infinite or NaN
+    }
+}
+
+/// `x.round()` (half away from zero), bit for bit, without the libm call.
+#[inline]
+pub fn round_fast(x: f64) -> f64 {
+    if x.abs() < FRACTIONAL_LIMIT {
+        let t = (x as i64) as f64;
+        let frac = x - t; // exact
+        let r = if frac >= 0.5 {
+            t + 1.0
+        } else if frac <= -0.5 {
+            t - 1.0
+        } else {
+            t
+        };
+        if r == 0.0 {
+            0.0f64.copysign(x)
+        } else {
+            r
+        }
+    } else {
+        x
+    }
+}
+
 /// Smooth 2D value noise in `[0, 1)`: lattice values at integer points, smoothstep between.
 #[inline]
 pub fn value_noise2(x: f64, y: f64, seed: u64) -> f64 {
-    let (xf, yf) = (x.floor(), y.floor());
+    let (xf, yf) = (floor_fast(x), floor_fast(y));
     let (i, j) = (xf as i64, yf as i64);
     let (tx, ty) = (x - xf, y - yf);
     let (sx, sy) = (tx * tx * (3.0 - 2.0 * tx), ty * ty * (3.0 - 2.0 * ty));
-    let a = lattice01(i, j, seed);
-    let b = lattice01(i + 1, j, seed);
-    let c = lattice01(i, j + 1, seed);
-    let d = lattice01(i + 1, j + 1, seed);
+    // The four corners' `lattice01` values, sharing the partial hashes of the seed and the column.
+    let unit = |z: u64| (z >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
+    let ms = mix(seed);
+    let (ci, ci1) = (mix(ms.wrapping_add(i as u64)), mix(ms.wrapping_add((i + 1) as u64)));
+    let a = unit(mix(ci.wrapping_add(j as u64)));
+    let b = unit(mix(ci1.wrapping_add(j as u64)));
+    let c = unit(mix(ci.wrapping_add((j + 1) as u64)));
+    let d = unit(mix(ci1.wrapping_add((j + 1) as u64)));
     let top = a + (b - a) * sx;
     let bot = c + (d - c) * sx;
     top + (bot - top) * sy
@@ -169,6 +216,35 @@ mod tests {
         assert!(mean.abs() < 0.02 && (var - 1.0).abs() < 0.03 && (kurt - 3.0).abs() < 0.15, "mean {mean} var {var} kurtosis {kurt}");
         let within_1sigma = xs.iter().filter(|x| x.abs() < 1.0).count() as f64 / n;
         assert!((within_1sigma - 0.6827).abs() < 0.01, "{within_1sigma}");
+    }
+
+    #[test]
+    fn value_noise_corners_are_the_lattice_values() {
+        for (x, y) in [(0.0, 0.0), (3.0, -2.0), (-7.0, 11.0)] {
+            assert_eq!(value_noise2(x, y, 9), lattice01(x as i64, y as i64, 9));
+        }
+        let (x, y) = (2.25, -3.5);
+        let (sx, sy) = (0.25f64 * 0.25 * (3.0 - 0.5), 0.5f64 * 0.5 * (3.0 - 1.0));
+        let top = lattice01(2, -4, 9) + (lattice01(3, -4, 9) - lattice01(2, -4, 9)) * sx;
+        let bot = lattice01(2, -3, 9) + (lattice01(3, -3, 9) - lattice01(2, -3, 9)) * sx;
+        assert_eq!(value_noise2(x, y, 9), top + (bot - top) * sy);
+    }
+
+    #[test]
+    fn fast_floor_and_round_match_std_bit_for_bit() {
+        let mut rng = SimRng::new(5);
+        let mut xs: Vec<f64> = vec![0.0, -0.0, 0.5, -0.5, 1.5, -1.5, 2.5, 0.49999999999999994, -0.49999999999999994, 1e300, -1e300];
+        xs.extend([f64::INFINITY, f64::NEG_INFINITY, 4503599627370495.5, -4503599627370495.5, 1e-310, -1e-310]);
+        for _ in 0..100_000 {
+            let scale = 10f64.powi((rng.uniform() * 20.0) as i32 - 6);
+            xs.push((rng.uniform() - 0.5) * scale);
+            xs.push(((rng.uniform() - 0.5) * 200.0).round() + 0.5 * (rng.uniform() < 0.5) as i32 as f64);
+        }
+        for x in xs {
+            assert_eq!(floor_fast(x).to_bits(), x.floor().to_bits(), "floor {x:e}");
+            assert_eq!(round_fast(x).to_bits(), x.round().to_bits(), "round {x:e}");
+        }
+        assert!(floor_fast(f64::NAN).is_nan() && round_fast(f64::NAN).is_nan());
     }
 
     #[test]

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use rayon::prelude::*;
 
-use super::noise::NormalStream;
+use super::noise::{round_fast, NormalStream};
 use crate::frames::Image;
 
 /// Noise and optics of the three cameras.
@@ -139,7 +139,7 @@ pub fn rgb_response(linear: &Image<[f32; 3]>, cfg: &SensorModelConfig, seed: u64
             let g = vignetting(u as f64, v as f64, linear.width, linear.height, cfg.rgb_vignetting);
             for c in 0..3 {
                 let val = p[c] as f64 * g + cfg.rgb_noise_counts * rng.next();
-                px[c] = val.round().clamp(0.0, 255.0) as u8;
+                px[c] = round_fast(val).clamp(0.0, 255.0) as u8;
             }
         }
     });
@@ -170,7 +170,7 @@ pub fn uv_response(expected: &Image<f32>, cfg: &SensorModelConfig, seed: u64) ->
             let signal = (*c as f64).max(0.0) + cfg.uv_dark_counts;
             let shot_sigma = (signal / cfg.uv_electrons_per_count.max(1e-9)).sqrt() * cfg.uv_electrons_per_count;
             let v = signal + shot_sigma * rng.next() + cfg.uv_read_noise_counts * rng.next();
-            *c = v.round().clamp(0.0, 255.0) as f32;
+            *c = round_fast(v).clamp(0.0, 255.0) as f32;
         }
     });
     out
