@@ -28,12 +28,9 @@ pub struct RayLut {
 impl RayLut {
     /// The rays of `camera` (undistorted with its own model).
     pub fn new(camera: &PinholeCamera) -> Self {
-        let mut dirs = Vec::with_capacity((camera.width * camera.height) as usize);
-        for v in 0..camera.height {
-            for u in 0..camera.width {
-                dirs.push(camera.ray(Point2::new(u as f64, v as f64)));
-            }
-        }
+        let w = camera.width as usize;
+        let n = w * camera.height as usize;
+        let dirs = (0..n).into_par_iter().map(|i| camera.ray(Point2::new((i % w) as f64, (i / w) as f64))).collect();
         RayLut { width: camera.width, height: camera.height, dirs }
     }
 }
