@@ -26,6 +26,39 @@ pub struct TargetCamera {
     /// Rotation rows and translation of cam_from_rgb (metres).
     r: [[f32; 3]; 3],
     t: [f32; 3],
+    /// Width and height as f32, and the outermost pixel centres (width - 1, height - 1).
+    wf: f32,
+    hf: f32,
+    umax: f32,
+    vmax: f32,
+}
+
+/// Footprint code of a point a camera cannot sample (see [`TargetCamera::project_row`]).
+pub const NOT_IN_VIEW: u32 = u32::MAX;
+/// Footprint code bit: the point lies on the last column (no right neighbour).
+const RIGHT_EDGE: u32 = 1 << 31;
+/// Footprint code bit: the point lies on the last row (no lower neighbour).
+const BOTTOM_EDGE: u32 = 1 << 30;
+/// Largest target image (pixels) whose indices fit a footprint code.
+pub const MAX_TARGET_PIXELS: usize = 1 << 23;
+
+/// One RGB row projected into a target camera by [`TargetCamera::project_row`]: per point the
+/// footprint code (top-left pixel index with edge bits, [`NOT_IN_VIEW`] if not sampleable),
+/// the nearest-pixel index for the z-buffer splat ([`NOT_IN_VIEW`] if outside), the bilinear
+/// weights a, b and the depth z along the camera's axis (metres).
+#[derive(Debug)]
+pub struct ProjectedRow<'a> {
+    /// Footprint codes.
+    pub code: &'a mut [u32],
+    /// Nearest-pixel indices.
+    pub splat: &'a mut [u32],
+    /// Weight of the right column.
+    pub a: &'a mut [f32],
+    /// Weight of the lower row.
+    pub b: &'a mut [f32],
+    /// Depth along the camera's optical axis, metres (meaningless where both the code and the
+    /// splat index are [`NOT_IN_VIEW`]).
+    pub z: &'a mut [f32],
 }
 
 impl TargetCamera {
@@ -49,6 +82,10 @@ impl TargetCamera {
             r2_max: r2_max as f32,
             r: [[0.0; 3]; 3],
             t: [0.0; 3],
+            wf: camera.width as f32,
+            hf: camera.height as f32,
+            umax: camera.width.saturating_sub(1) as f32,
+            vmax: camera.height.saturating_sub(1) as f32,
         };
         c.set_pose(cam_from_rgb);
         c
@@ -90,10 +127,151 @@ impl TargetCamera {
         Some([self.fx * xd + self.cx, self.fy * yd + self.cy, z])
     }
 
+    /// [`Self::project`] without branches: `[u, v, z]`, or NaN in all three where `project`
+    /// gives `None` (also for a NaN point), so that a row of points projects in a tight loop.
+    #[inline(always)]
+    pub fn project_or_nan(&self, p: [f32; 3]) -> [f32; 3] {
+        match self.project_unmasked(p) {
+            (q, true) => q,
+            _ => [f32::NAN; 3],
+        }
+    }
+
+    /// The projection `[u, v, z]` of [`Self::project`] and whether it is valid (in front of the
+    /// camera and inside the trusted field of view); the values are meaningless when it is not.
+    #[inline(always)]
+    fn project_unmasked(&self, p: [f32; 3]) -> ([f32; 3], bool) {
+        let r = &self.r;
+        let x = r[0][0] * p[0] + r[0][1] * p[1] + r[0][2] * p[2] + self.t[0];
+        let y = r[1][0] * p[0] + r[1][1] * p[1] + r[1][2] * p[2] + self.t[1];
+        let z = r[2][0] * p[0] + r[2][1] * p[1] + r[2][2] * p[2] + self.t[2];
+        let iz = 1.0 / z;
+        let (xn, yn) = (x * iz, y * iz);
+        let r2 = xn * xn + yn * yn;
+        let [k1, k2, p1, p2, k3] = self.k;
+        let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+        let xd = xn * radial + 2.0 * p1 * xn * yn + p2 * (r2 + 2.0 * xn * xn);
+        let yd = yn * radial + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xn * yn;
+        ([self.fx * xd + self.cx, self.fy * yd + self.cy, z], z > 0.0 && r2 <= self.r2_max)
+    }
+
+    /// Eqs. 1-3 for one row of RGB pixels given by depth (metres, NaN without valid depth) and
+    /// the rays of the undistortion LUT (x/z, y/z): projects every point and precomputes what
+    /// the z-buffer splat and the bilinear sampling need, without branches, so that the
+    /// compiler vectorises the row. Same arithmetic as [`Self::project_or_nan`] and
+    /// [`Footprint::at`]; the target image must have fewer than [`MAX_TARGET_PIXELS`] pixels.
+    pub fn project_row(&self, depth_m: &[f32], ray_x: &[f32], ray_y: &[f32], out: ProjectedRow<'_>) {
+        let n = depth_m.len().min(ray_x.len()).min(ray_y.len()).min(out.code.len()).min(out.splat.len());
+        let n = n.min(out.a.len()).min(out.b.len()).min(out.z.len());
+        let (rx, ry, zs) = (&ray_x[..n], &ray_y[..n], &depth_m[..n]);
+        let (code, splat, a, b, z) = (&mut out.code[..n], &mut out.splat[..n], &mut out.a[..n], &mut out.b[..n], &mut out.z[..n]);
+        for k in 0..n {
+            let d = zs[k];
+            let ([u, v, zc], valid) = self.project_unmasked([rx[k] * d, ry[k] * d, d]);
+            // Bilinear footprint (inside the outermost pixel centres; NaN fails every test).
+            let inside = valid & (u >= 0.0) & (v >= 0.0) & (u <= self.umax) & (v <= self.vmax);
+            // All in f32 (SSE2 has no packed 32-bit multiply or unsigned compare); the pixel
+            // indices are integers below 2^23, exact in f32, and only used where in range.
+            let (u0, v0) = (floor_small(u), floor_small(v));
+            let edges = if u0 >= self.umax { RIGHT_EDGE } else { 0 } | if v0 >= self.vmax { BOTTOM_EDGE } else { 0 };
+            code[k] = if inside { small_to_u32(v0 * self.wf + u0) | edges } else { NOT_IN_VIEW };
+            a[k] = u - u0;
+            b[k] = v - v0;
+            z[k] = zc;
+            // Nearest pixel for the splat: floor(u + 0.5), u + 0.5 > 0.
+            let (iu, iv) = (floor_small(u + 0.5), floor_small(v + 0.5));
+            let near = valid & (u > -0.5) & (v > -0.5) & (u < self.wf) & (v < self.hf) & (iu < self.wf) & (iv < self.hf);
+            splat[k] = if near { small_to_u32(iv * self.wf + iu) } else { NOT_IN_VIEW };
+        }
+    }
+
     /// Whether a sub-pixel position can be sampled bilinearly (inside the outermost pixel centres).
     #[inline]
     pub fn contains(&self, u: f32, v: f32) -> bool {
         u >= 0.0 && v >= 0.0 && u <= (self.width - 1) as f32 && v <= (self.height - 1) as f32
+    }
+}
+
+/// 2^23: adding it to 0 <= x < 2^23 rounds x to an integer held in the mantissa.
+const MAGIC: f32 = 8_388_608.0;
+
+/// floor(x) for 0 <= x < 2^23 by the float adder instead of a float-to-int conversion, so
+/// that it vectorises cheaply; exact in that range (+0.0 for -0.0), meaningless outside.
+#[inline(always)]
+fn floor_small(x: f32) -> f32 {
+    let r = (x + MAGIC) - MAGIC;
+    if r > x {
+        r - 1.0
+    } else {
+        r
+    }
+}
+
+/// An integer-valued 0 <= x < 2^23 as u32, through the mantissa bits of x + 2^23.
+#[inline(always)]
+fn small_to_u32(x: f32) -> u32 {
+    (x + MAGIC).to_bits().wrapping_sub(MAGIC.to_bits())
+}
+
+/// The four pixels of a `width`-wide image a bilinear sample at sub-pixel (u, v) reads, and
+/// the weights of the right and lower ones: computed once per point and camera, used for the
+/// visibility test and for every image sampled there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Footprint {
+    /// Row-major indices of the top-left, top-right, bottom-left and bottom-right pixels.
+    pub idx: [usize; 4],
+    /// Weight of the right column, in [0, 1).
+    pub a: f32,
+    /// Weight of the bottom row, in [0, 1).
+    pub b: f32,
+}
+
+impl Footprint {
+    /// The footprint at (u, v) in a `width` x `height` image (both >= 1); `None` unless (u, v)
+    /// lies inside the outermost pixel centres (also for NaN).
+    #[inline(always)]
+    pub fn at(width: usize, height: usize, u: f32, v: f32) -> Option<Footprint> {
+        if !(u >= 0.0 && v >= 0.0 && u <= (width - 1) as f32 && v <= (height - 1) as f32) {
+            return None;
+        }
+        // u, v are in [0, width - 1] x [0, height - 1] (checked above): truncation is floor, and
+        // the i32 cast (cheaper than one to usize) cannot saturate for any image size in use.
+        let (u0, v0) = (u as i32 as usize, v as i32 as usize);
+        let (u1, v1) = ((u0 + 1).min(width - 1), (v0 + 1).min(height - 1));
+        let (r0, r1) = (v0 * width, v1 * width);
+        Some(Footprint { idx: [r0 + u0, r0 + u1, r1 + u0, r1 + u1], a: u - u0 as f32, b: v - v0 as f32 })
+    }
+
+    /// The footprint of a code made by [`TargetCamera::project_row`] for a `width`-wide image
+    /// with weights `a`, `b`; `None` for [`NOT_IN_VIEW`].
+    #[inline(always)]
+    pub fn from_code(code: u32, width: usize, a: f32, b: f32) -> Option<Footprint> {
+        if code == NOT_IN_VIEW {
+            return None;
+        }
+        let i00 = (code & !(RIGHT_EDGE | BOTTOM_EDGE)) as usize;
+        let i01 = i00 + (code & RIGHT_EDGE == 0) as usize;
+        let dv = if code & BOTTOM_EDGE == 0 { width } else { 0 };
+        Some(Footprint { idx: [i00, i01, i00 + dv, i01 + dv], a, b })
+    }
+
+    /// Bilinear sample of `data` (the image the footprint was made for); NaN when any of the
+    /// four pixels is NaN. Same arithmetic as [`bilinear`].
+    #[inline(always)]
+    pub fn sample(&self, data: &[f32]) -> f32 {
+        let [i00, i01, i10, i11] = self.idx;
+        let top = data[i00] + self.a * (data[i01] - data[i00]);
+        let bottom = data[i10] + self.a * (data[i11] - data[i10]);
+        top + self.b * (bottom - top)
+    }
+
+    /// The smallest of the four pixels of `data`, which holds no NaN (a z-buffer: plain
+    /// comparisons, without `f32::min`'s NaN handling).
+    #[inline(always)]
+    pub fn min(&self, data: &[f32]) -> f32 {
+        let [i00, i01, i10, i11] = self.idx;
+        let min = |a: f32, b: f32| if b < a { b } else { a };
+        min(min(data[i00], data[i01]), min(data[i10], data[i11]))
     }
 }
 
@@ -129,6 +307,65 @@ mod tests {
         }
         assert!(t.project([0.0, 0.0, -1.0]).is_none());
         assert!(t.project([100.0, 0.0, 0.1]).is_none(), "far outside the field of view");
+    }
+
+    #[test]
+    fn branch_free_projection_and_footprint_match_the_checked_ones() {
+        let cam = PinholeCamera::ideal(160, 120, 147.0, 147.2, 80.4, 59.1).with_distortion([-0.31, 0.12, 0.0015, 0.002, -0.02]);
+        let pose = Isometry3::new(Vector3::new(-0.04, 0.01, 0.003), Vector3::new(0.01, -0.02, 0.005));
+        let t = TargetCamera::new(&cam, &pose);
+        let data: Vec<f32> = (0..160 * 120).map(|i| ((i * 37) % 101) as f32 * 0.5).collect();
+        for p in [[0.1f32, -0.2, 1.5], [-0.5, 0.3, 2.0], [0.0, 0.0, 0.7], [0.0, 0.0, -1.0], [100.0, 0.0, 0.1], [f32::NAN; 3]] {
+            let q = t.project_or_nan(p);
+            match t.project(p) {
+                Some(want) => assert_eq!(q, want),
+                None => assert!(q.iter().all(|x| x.is_nan())),
+            }
+            let fp = Footprint::at(t.width, t.height, q[0], q[1]);
+            assert_eq!(fp.is_some(), t.contains(q[0], q[1]));
+            if let Some(fp) = fp {
+                assert_eq!(fp.sample(&data).to_bits(), bilinear(&data, t.width, t.height, q[0], q[1]).to_bits());
+            }
+        }
+        // project_row gives the same projection, footprint and splat pixel as the per-point code.
+        let (rays_x, rays_y): (Vec<f32>, Vec<f32>) = (0..400).map(|k| (-0.9 + 0.0045 * k as f32, 0.7 - 0.0035 * k as f32)).unzip();
+        let depth: Vec<f32> = (0..400).map(|k| if k % 37 == 0 { f32::NAN } else { 0.3 + 0.01 * k as f32 }).collect();
+        let (mut code, mut splat, mut a, mut b, mut z) =
+            (vec![0u32; 400], vec![0u32; 400], vec![0.0f32; 400], vec![0.0f32; 400], vec![0.0f32; 400]);
+        t.project_row(&depth, &rays_x, &rays_y, ProjectedRow { code: &mut code, splat: &mut splat, a: &mut a, b: &mut b, z: &mut z });
+        let (mut sampled, mut splatted) = (0, 0);
+        for k in 0..400 {
+            let q = t.project_or_nan([rays_x[k] * depth[k], rays_y[k] * depth[k], depth[k]]);
+            if code[k] != NOT_IN_VIEW || splat[k] != NOT_IN_VIEW {
+                assert_eq!(q[2].to_bits(), z[k].to_bits());
+            }
+            let want = Footprint::at(t.width, t.height, q[0], q[1]);
+            let got = Footprint::from_code(code[k], t.width, a[k], b[k]);
+            assert_eq!(
+                got.map(|f| (f.idx, f.a.to_bits(), f.b.to_bits())),
+                want.map(|f| (f.idx, f.a.to_bits(), f.b.to_bits())),
+                "{k}: {q:?}"
+            );
+            let near = q[0] > -0.5 && q[1] > -0.5 && ((q[0] + 0.5) as usize) < t.width && ((q[1] + 0.5) as usize) < t.height;
+            let want_splat = if near { ((q[1] + 0.5) as usize * t.width + (q[0] + 0.5) as usize) as u32 } else { NOT_IN_VIEW };
+            assert_eq!(splat[k], want_splat, "{k}: {q:?}");
+            sampled += want.is_some() as usize;
+            splatted += near as usize;
+        }
+        assert!(sampled > 100 && sampled < 390 && splatted >= sampled, "{sampled} sampled, {splatted} splatted");
+        let fp = Footprint::at(5, 4, 4.0, 3.0).expect("corner centre");
+        assert_eq!(fp.idx, [19, 19, 19, 19]);
+        assert!(Footprint::at(5, 4, 4.01, 1.0).is_none() && Footprint::at(5, 4, -0.01, 1.0).is_none());
+    }
+
+    #[test]
+    fn floor_small_is_floor() {
+        for x in [0.0f32, -0.0, 0.25, 0.5, 0.75, 1.0, 2.5, 3.5, 3.0, 2.9999998, 639.5, 639.99994, 4096.5, 8_388_607.0] {
+            let f = floor_small(x);
+            // The f32 is that of the integer (so -0.0 floors to +0.0, as `x as u32 as f32` does).
+            assert_eq!(f.to_bits(), (x.floor() as u32 as f32).to_bits(), "{x}");
+            assert_eq!(small_to_u32(f), x.floor() as u32, "{x}");
+        }
     }
 
     #[test]

@@ -5,17 +5,19 @@ use nalgebra::Isometry3;
 use rayon::prelude::*;
 /// Most bands (parallel tasks) of pass 1.
 const MAX_BANDS: usize = 16;
+/// RGB rows per parallel task of pass 2.
+const PASS_B_ROWS: usize = 8;
 
 use sensors::{DepthFrame, RgbdFrame, Rig, SyncedFrame, ThermalFrame, UndistortLut, UvFrame};
 
-use super::align::{bilinear, TargetCamera};
+use super::align::{Footprint, ProjectedRow, TargetCamera, MAX_TARGET_PIXELS, NOT_IN_VIEW};
 use super::config::FusionConfig;
 use super::error::{FusionError, Result};
 use super::highlight::{ThresholdPicker, Thresholds};
 use super::motion::MotionCompensation;
-use super::normals::normal_at;
+use super::normals::{normals_row, RowsAround};
 use super::uv_preprocess::UvPreprocessor;
-use super::visibility::{splat, ZBuffer};
+use super::visibility::ZBuffer;
 use crate::cloud::{flags, FusedCloud};
 
 /// The images of one frame to fuse: an RGB-D frame and the thermal / UV frames paired with it.
@@ -128,15 +130,24 @@ pub struct Fuser {
     height: usize,
     /// Horizontal bands of the RGB image pass 1 runs in parallel (one z-buffer each).
     bands: usize,
-    lut: UndistortLut,
+    /// The RGB undistortion LUT as two planes: x/z and y/z of each pixel's ray.
+    ray_x: Vec<f32>,
+    ray_y: Vec<f32>,
+    /// Pass 1's depth of each RGB pixel, metres (NaN without valid depth), read by the normals.
+    depth_m: Vec<f32>,
     thermal: Option<Target>,
     uv: Option<Target>,
     uv_pre: Option<UvPreprocessor>,
     picker: ThresholdPicker,
-    /// Pass 1's projection of each RGB pixel into the thermal / UV camera ([u, v, z]; NaN when
-    /// not projected), read by pass 2 instead of projecting again.
-    proj_th: Vec<[f32; 3]>,
-    proj_uv: Vec<[f32; 3]>,
+    /// Pass 1's projection of each RGB pixel into the thermal / UV camera, read by pass 2
+    /// instead of projecting again (see `align::ProjectedRow`): per RGB row, the planes a, b
+    /// and z (`3 * width` values) and the footprint codes (`width`).
+    proj_th: Vec<f32>,
+    proj_uv: Vec<f32>,
+    codes_th: Vec<u32>,
+    codes_uv: Vec<u32>,
+    /// Per band of pass 1: one row of splat indices (used right after they are computed).
+    splat_rows: Vec<u32>,
     /// Zero-size z-buffers standing in for a camera that is absent from a frame.
     idle_th: ZBuffer,
     idle_uv: ZBuffer,
@@ -155,18 +166,37 @@ impl Fuser {
             .map(|c| c.camera.width as usize * c.camera.height as usize)
             .max()
             .unwrap_or(0);
+        if let Some(big) = [rig.thermal.as_ref(), rig.uv.as_ref()]
+            .into_iter()
+            .flatten()
+            .find(|c| c.camera.width as usize * c.camera.height as usize >= MAX_TARGET_PIXELS)
+        {
+            return Err(FusionError::Config {
+                field: "rig".into(),
+                reason: format!(
+                    "the {}x{} thermal/UV camera has too many pixels: the fuser takes fewer than 2^23",
+                    big.camera.width, big.camera.height
+                ),
+            });
+        }
+        let lut: UndistortLut = rig.rgb.camera.undistort_lut();
         Ok(Fuser {
             config: config.clone(),
             width,
             height,
             bands,
-            lut: rig.rgb.camera.undistort_lut(),
+            ray_x: lut.normalized.iter().map(|r| r[0]).collect(),
+            ray_y: lut.normalized.iter().map(|r| r[1]).collect(),
+            depth_m: vec![f32::NAN; width * height],
             thermal: rig.thermal.as_ref().map(|c| Target::new(c, bands)),
             uv: rig.uv.as_ref().map(|c| Target::new(c, bands)),
             uv_pre,
             picker: ThresholdPicker::new(max_target),
-            proj_th: vec![[f32::NAN; 3]; width * height],
-            proj_uv: vec![[f32::NAN; 3]; width * height],
+            proj_th: vec![f32::NAN; 3 * width * height],
+            proj_uv: vec![f32::NAN; 3 * width * height],
+            codes_th: vec![NOT_IN_VIEW; width * height],
+            codes_uv: vec![NOT_IN_VIEW; width * height],
+            splat_rows: vec![NOT_IN_VIEW; bands * width],
             idle_th: ZBuffer::new(0, 0, bands),
             idle_uv: ZBuffer::new(0, 0, bands),
         })
@@ -223,15 +253,15 @@ impl Fuser {
             }
             None => (None, &mut self.idle_uv),
         };
-        let (wth, wuv) = (zb_th.width(), zb_uv.width());
         let (bands_th, bands_uv) = (zb_th.bands_mut(), zb_uv.bands_mut());
         let uv_pre = self.uv_pre.as_mut().filter(|_| use_uv);
-        let lut = &self.lut;
+        let (ray_x, ray_y) = (&self.ray_x, &self.ray_y);
         let depth = &input.rgbd.depth.image.data;
         let colour = &input.rgbd.color.image.data;
         let (zmin, zmax) = (cfg.min_depth_m, cfg.max_depth_m);
         let band_px = h.div_ceil(self.bands) * w;
-        let (proj_th, proj_uv) = (&mut self.proj_th, &mut self.proj_uv);
+        let (proj_th, proj_uv, depth_m) = (&mut self.proj_th, &mut self.proj_uv, &mut self.depth_m);
+        let (codes_th, codes_uv, splat_rows) = (&mut self.codes_th, &mut self.codes_uv, &mut self.splat_rows);
         rayon::join(
             || {
                 if let (Some(pre), Some(u)) = (uv_pre, uv_in) {
@@ -243,29 +273,55 @@ impl Fuser {
                     cloud.position.par_chunks_mut(band_px),
                     cloud.rgb.par_chunks_mut(band_px),
                     cloud.flags.par_chunks_mut(band_px),
+                    depth_m.par_chunks_mut(band_px),
                     bands_th.par_iter_mut(),
                     bands_uv.par_iter_mut(),
-                    proj_th.par_chunks_mut(band_px),
-                    proj_uv.par_chunks_mut(band_px),
+                    proj_th.par_chunks_mut(3 * band_px),
+                    proj_uv.par_chunks_mut(3 * band_px),
+                    codes_th.par_chunks_mut(band_px),
+                    codes_uv.par_chunks_mut(band_px),
+                    splat_rows.par_chunks_mut(w.max(1)),
                 )
                     .into_par_iter()
                     .enumerate()
-                    .for_each(|(b, (pos, rgb, fl, zth, zuv, pth, puv))| {
+                    .for_each(|(b, (pos, rgb, fl, zv, zth, zuv, pth, puv, cth, cuv, splat))| {
                         let first = b * band_px;
-                        rgb.copy_from_slice(&colour[first..first + rgb.len()]);
-                        for (k, z) in depth[first..first + pos.len()].iter().enumerate() {
-                            let z = *z;
-                            if !(DepthFrame::is_valid(z) && z >= zmin && z <= zmax) {
-                                pos[k] = [f32::NAN; 3];
-                                fl[k] = 0;
-                                continue;
+                        let n = pos.len();
+                        rgb.copy_from_slice(&colour[first..first + n]);
+                        // Eq. 1: unproject each valid depth pixel (NaN otherwise).
+                        let (rx, ry) = (&ray_x[first..first + n], &ray_y[first..first + n]);
+                        let pixels =
+                            pos.iter_mut().zip(fl.iter_mut()).zip(zv.iter_mut()).zip(&depth[first..first + n]).zip(rx.iter().zip(ry));
+                        for ((((p, f), zo), &z), (&x, &y)) in pixels {
+                            let ok = DepthFrame::is_valid(z) && z >= zmin && z <= zmax;
+                            let z = if ok { z } else { f32::NAN };
+                            *zo = z;
+                            *p = [x * z, y * z, z];
+                            *f = if ok { flags::VALID_DEPTH } else { 0 };
+                        }
+                        // Eqs. 2-3 and the splat, per camera and row.
+                        let rows = zv.chunks_exact(w).zip(rx.chunks_exact(w).zip(ry.chunks_exact(w)));
+                        for (r, (z, (rx, ry))) in rows.enumerate() {
+                            if let Some(cam) = th_cam.as_ref() {
+                                project_and_splat(
+                                    cam,
+                                    (z, rx, ry),
+                                    &mut pth[3 * w * r..3 * w * (r + 1)],
+                                    &mut cth[w * r..w * (r + 1)],
+                                    splat,
+                                    zth,
+                                );
                             }
-                            let i = first + k;
-                            let p = lut.unproject(i % w, i / w, z);
-                            pos[k] = p;
-                            fl[k] = flags::VALID_DEPTH;
-                            pth[k] = project_and_splat(th_cam.as_ref(), zth, wth, p);
-                            puv[k] = project_and_splat(uv_cam.as_ref(), zuv, wuv, p);
+                            if let Some(cam) = uv_cam.as_ref() {
+                                project_and_splat(
+                                    cam,
+                                    (z, rx, ry),
+                                    &mut puv[3 * w * r..3 * w * (r + 1)],
+                                    &mut cuv[w * r..w * (r + 1)],
+                                    splat,
+                                    zuv,
+                                );
+                            }
                         }
                     });
             },
@@ -282,74 +338,103 @@ impl Fuser {
 
         // Pass B: normals, visibility test, bilinear sampling, eq. 7 flags.
         let cfg = &self.config;
-        let th = thermal_in.zip(self.thermal.as_ref());
-        let uvs = uv_in.zip(self.uv.as_ref()).zip(self.uv_pre.as_ref());
+        let th = thermal_in.zip(self.thermal.as_ref()).map(|(f, t)| Band {
+            data: &f.kelvin.data,
+            score: None,
+            zbuf: t.zbuf.depths(),
+            cam: t.camera,
+        });
+        let uvb = uv_in.zip(self.uv.as_ref()).zip(self.uv_pre.as_ref()).map(|((f, t), pre)| Band {
+            data: &f.intensity.data,
+            score: Some(pre.score()),
+            zbuf: t.zbuf.depths(),
+            cam: t.camera,
+        });
         let (step, jump) = (cfg.normal_step_px, cfg.normal_max_jump_rel);
-        let (tol_abs, tol_rel) = (cfg.occlusion_abs_m, cfg.occlusion_rel);
+        let tol = (cfg.occlusion_abs_m, cfg.occlusion_rel);
         let thr_t = thresholds.thermal_k.unwrap_or(f32::INFINITY);
         let thr_u = thresholds.uv.unwrap_or(f32::INFINITY);
         let position = &cloud.position;
         let (proj_th, proj_uv) = (&self.proj_th, &self.proj_uv);
+        let (codes_th, codes_uv) = (&self.codes_th, &self.codes_uv);
+        let (depth_m, ray_x, ray_y) = (&self.depth_m, &self.ray_x, &self.ray_y);
+        let rows = PASS_B_ROWS * w;
         let counts = (
-            cloud.normal.par_chunks_mut(w),
-            cloud.temperature.par_chunks_mut(w),
-            cloud.uv.par_chunks_mut(w),
-            cloud.uv_score.par_chunks_mut(w),
-            cloud.flags.par_chunks_mut(w),
+            cloud.normal.par_chunks_mut(rows),
+            cloud.temperature.par_chunks_mut(rows),
+            cloud.uv.par_chunks_mut(rows),
+            cloud.uv_score.par_chunks_mut(rows),
+            cloud.flags.par_chunks_mut(rows),
         )
             .into_par_iter()
             .enumerate()
-            .map(|(v, (nrm, temp, uvr, uvs_out, fl))| {
+            .map(|(t, (nrm, temp, uvr, uvs_out, fl))| {
                 let mut c = Counts::default();
-                let row = v * w;
-                for u in 0..w {
-                    nrm[u] = [f32::NAN; 3];
-                    temp[u] = f32::NAN;
-                    uvr[u] = f32::NAN;
-                    uvs_out[u] = f32::NAN;
-                    if fl[u] & flags::VALID_DEPTH == 0 {
-                        continue;
-                    }
-                    c.with_depth += 1;
-                    let mut f = fl[u];
-                    if let Some(n) = normal_at(position, w, h, u, v, step, jump) {
-                        nrm[u] = n;
-                        f |= flags::HAS_NORMAL;
-                    }
-                    if let Some((frame, target)) = th {
-                        match sample(target, &frame.kelvin.data, Some(proj_th[row + u]), tol_abs, tol_rel) {
-                            Sample::Seen(k) => {
-                                temp[u] = k;
-                                f |= flags::SEEN_THERMAL;
-                                c.seen_thermal += 1;
-                                if k > thr_t {
-                                    f |= flags::HOT;
-                                    c.hot += 1;
+                let first = t * rows;
+                let rows = (
+                    nrm.chunks_exact_mut(w),
+                    temp.chunks_exact_mut(w),
+                    uvr.chunks_exact_mut(w),
+                    uvs_out.chunks_exact_mut(w),
+                    fl.chunks_exact_mut(w),
+                );
+                for (k, ((((nrm, temp), uvr), uvs_out), fl)) in rows.0.zip(rows.1).zip(rows.2).zip(rows.3).zip(rows.4).enumerate() {
+                    let v = first / w + k;
+                    let (range, range_codes) = (3 * w * v..3 * w * (v + 1), w * v..w * (v + 1));
+                    c.with_depth += fl.iter().filter(|&&f| f & flags::VALID_DEPTH != 0).count();
+                    let rows = RowsAround { depth_m, ray_x, ray_y, position, width: w, height: h };
+                    normals_row(&rows, v, step, jump, nrm, fl);
+                    temp.fill(f32::NAN);
+                    uvr.fill(f32::NAN);
+                    uvs_out.fill(f32::NAN);
+                    // Pixels without valid depth have a NaN projection: never in view.
+                    if let Some(band) = th.as_ref() {
+                        let (qa, rest) = proj_th[range.clone()].split_at(w);
+                        let (qb, qz) = rest.split_at(w);
+                        let points = codes_th[range_codes.clone()].iter().zip(qa).zip(qb).zip(qz).zip(temp.iter_mut()).zip(fl.iter_mut());
+                        for (((((&code, &qa), &qb), &qz), t), f) in points {
+                            match band.sample(code, qa, qb, qz, tol) {
+                                Sample::Seen(x, _) => {
+                                    *t = x;
+                                    *f |= flags::SEEN_THERMAL;
+                                    c.seen_thermal += 1;
+                                    if x > thr_t {
+                                        *f |= flags::HOT;
+                                        c.hot += 1;
+                                    }
                                 }
+                                Sample::Occluded => c.occluded_thermal += 1,
+                                Sample::Outside => {}
                             }
-                            Sample::Occluded => c.occluded_thermal += 1,
-                            Sample::Outside => {}
                         }
                     }
-                    if let Some(((frame, target), pre)) = uvs {
-                        let p = proj_uv[row + u];
-                        match sample(target, &frame.intensity.data, Some(p), tol_abs, tol_rel) {
-                            Sample::Seen(x) => {
-                                let s = bilinear(pre.score(), target.camera.width, target.camera.height, p[0], p[1]);
-                                uvr[u] = x;
-                                uvs_out[u] = s;
-                                f |= flags::SEEN_UV;
-                                c.seen_uv += 1;
-                                if s > thr_u {
-                                    f |= flags::UV_HIGHLIGHT;
-                                    c.uv_highlight += 1;
+                    if let Some(band) = uvb.as_ref() {
+                        let (qa, rest) = proj_uv[range].split_at(w);
+                        let (qb, qz) = rest.split_at(w);
+                        let points = codes_uv[range_codes]
+                            .iter()
+                            .zip(qa)
+                            .zip(qb)
+                            .zip(qz)
+                            .zip(uvr.iter_mut().zip(uvs_out.iter_mut()))
+                            .zip(fl.iter_mut());
+                        for (((((&code, &qa), &qb), &qz), (x_out, s_out)), f) in points {
+                            match band.sample(code, qa, qb, qz, tol) {
+                                Sample::Seen(x, s) => {
+                                    *x_out = x;
+                                    *s_out = s;
+                                    *f |= flags::SEEN_UV;
+                                    c.seen_uv += 1;
+                                    if s > thr_u {
+                                        *f |= flags::UV_HIGHLIGHT;
+                                        c.uv_highlight += 1;
+                                    }
                                 }
+                                Sample::Occluded => c.occluded_uv += 1,
+                                Sample::Outside => {}
                             }
-                            Sample::Occluded => c.occluded_uv += 1,
-                            Sample::Outside => {}
                         }
                     }
-                    fl[u] = f;
                 }
                 c
             })
@@ -426,43 +511,68 @@ impl Fuser {
     }
 }
 
-/// Projects an RGB-frame point into a target camera, splats its depth into the band's z-buffer
-/// (`width` pixels wide) and returns the projection `[u, v, z]` (NaN when not projected) for
-/// pass 2.
-#[inline(always)]
-fn project_and_splat(camera: Option<&TargetCamera>, zbuf: &mut [f32], width: usize, p: [f32; 3]) -> [f32; 3] {
-    match camera.and_then(|c| c.project(p)) {
-        Some(q) => {
-            splat(zbuf, width, q[0], q[1], q[2]);
-            q
+/// Eqs. 2-3 for one RGB row given as (depth, ray x/z, ray y/z): projects each point into a
+/// target camera, storing the planes a, b, z in `proj` (`3 * width` values) and the footprint
+/// codes in `code` (`width`) for pass B, then splats the depths into the band's z-buffer
+/// (`splat`: scratch for one row of pixel indices).
+fn project_and_splat(
+    camera: &TargetCamera,
+    (z, ray_x, ray_y): (&[f32], &[f32], &[f32]),
+    proj: &mut [f32],
+    code: &mut [u32],
+    splat: &mut [u32],
+    zbuf: &mut [f32],
+) {
+    let w = z.len();
+    let (a, rest) = proj.split_at_mut(w);
+    let (b, pz) = rest.split_at_mut(w);
+    camera.project_row(z, ray_x, ray_y, ProjectedRow { code, splat, a, b, z: pz });
+    for (&i, &z) in splat.iter().zip(pz.iter()) {
+        if let Some(d) = zbuf.get_mut(i as usize) {
+            if z < *d {
+                *d = z;
+            }
         }
-        None => [f32::NAN; 3],
     }
+}
+
+/// A target camera's image (and UV score) as pass B reads them, with its merged z-buffer.
+struct Band<'a> {
+    /// The image sampled (kelvin or UV counts), at the camera's resolution.
+    data: &'a [f32],
+    /// The UV score image, sampled at the same footprint.
+    score: Option<&'a [f32]>,
+    /// Nearest depth per pixel of the camera, metres.
+    zbuf: &'a [f32],
+    cam: TargetCamera,
 }
 
 /// The outcome of sampling a target image for one point.
 enum Sample {
-    /// Visible, with the bilinear sample.
-    Seen(f32),
+    /// Visible, with the bilinear samples of the image and of the score (NaN without one).
+    Seen(f32, f32),
     /// In view but hidden by a nearer surface.
     Occluded,
     /// Outside the image, behind the camera, or no finite reading.
     Outside,
 }
 
-#[inline(always)]
-fn sample(target: &Target, data: &[f32], p: Option<[f32; 3]>, tol_abs: f32, tol_rel: f32) -> Sample {
-    let cam = &target.camera;
-    let Some(p) = p.filter(|p| cam.contains(p[0], p[1])) else {
-        return Sample::Outside;
-    };
-    if !target.zbuf.is_visible(p[0], p[1], p[2], tol_abs + tol_rel * p[2]) {
-        return Sample::Occluded;
-    }
-    let x = bilinear(data, cam.width, cam.height, p[0], p[1]);
-    if x.is_finite() {
-        Sample::Seen(x)
-    } else {
-        Sample::Outside
+impl Band<'_> {
+    /// Samples at the stored projection (footprint code, weights a, b, depth z) after the visibility test: hidden when a
+    /// point nearer by more than `tol.0 + tol.1 * z` metres was splatted into any of the four
+    /// pixels read.
+    #[inline(always)]
+    fn sample(&self, code: u32, a: f32, b: f32, z: f32, tol: (f32, f32)) -> Sample {
+        let Some(fp) = Footprint::from_code(code, self.cam.width, a, b) else {
+            return Sample::Outside;
+        };
+        if !(z <= fp.min(self.zbuf) + (tol.0 + tol.1 * z)) {
+            return Sample::Occluded;
+        }
+        let x = fp.sample(self.data);
+        if !x.is_finite() {
+            return Sample::Outside;
+        }
+        Sample::Seen(x, self.score.map_or(f32::NAN, |s| fp.sample(s)))
     }
 }
