@@ -184,6 +184,19 @@ impl Decal {
         self.up.cross(&self.normal)
     }
 
+    /// A sphere (centre, radius in metres) holding every point [`Decal::plane_coords`] accepts:
+    /// outside it the decal adds nothing.
+    pub fn bounding_sphere(&self) -> (Point3<f64>, f64) {
+        let orthonormal =
+            (self.up.norm() - 1.0).abs() < 1e-9 && (self.normal.norm() - 1.0).abs() < 1e-9 && self.up.dot(&self.normal).abs() < 1e-9;
+        if !orthonormal {
+            return (self.origin, f64::INFINITY); // the patch is not a square on an orthonormal frame: no bound
+        }
+        let reach = 1.5 * self.size_m;
+        // |s|, |t| <= reach on unit tangents and |n . d| <= thickness, plus rounding slack.
+        (self.origin, (2.0 * reach * reach + DECAL_THICKNESS_M * DECAL_THICKNESS_M).sqrt() * (1.0 + 1e-9) + 1e-9)
+    }
+
     /// Decal-plane coordinates `(s right, t up)` of a world point, if it lies on the decal's surface patch.
     pub fn plane_coords(&self, p: &Point3<f64>, surface_normal: &Vector3<f64>) -> Option<(f64, f64)> {
         let d = p - self.origin;
@@ -278,13 +291,14 @@ pub struct FieldMask {
     pub uv: bool,
 }
 
-/// Evaluates the fields of an object's material and the decals at a world point and normal;
+/// Evaluates the fields of an object's material and the decals at a world point and normal
+/// (`decals` may leave out decals that cannot reach the point, see [`Decal::bounding_sphere`]);
 /// only the fields in `want` are computed (albedo zeros, kelvin ambient, uv 0 otherwise).
 pub fn sample_surface(
     material: &Material,
     world_from_local: &Isometry3<f64>,
     object_seed: u64,
-    decals: &[super::fields::Decal],
+    decals: &[&Decal],
     ambient_kelvin: f64,
     p: &Point3<f64>,
     n: &Vector3<f64>,
@@ -355,6 +369,21 @@ mod tests {
             }
         }
         assert!(inside > 50, "stain too small: {inside} cells");
+    }
+
+    #[test]
+    fn decals_add_nothing_outside_their_bounding_sphere() {
+        let mut rng = crate::sim::noise::SimRng::new(4);
+        for d in crate::sim::toilet::toilet().decals {
+            let (c, r) = d.bounding_sphere();
+            assert!(r.is_finite() && r < 1.0, "{}: radius {r}", d.id);
+            for _ in 0..20_000 {
+                let p = c + Vector3::new(rng.range(-1.2, 1.2), rng.range(-1.2, 1.2), rng.range(-1.2, 1.2)) * r;
+                if d.plane_coords(&p, &d.normal).is_some() {
+                    assert!((p - c).norm() <= r, "{} accepts {p:?} outside its sphere", d.id);
+                }
+            }
+        }
     }
 
     #[test]

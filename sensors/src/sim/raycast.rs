@@ -104,7 +104,7 @@ pub fn render_truth(scene: &Scene, lut: &RayLut, world_from_cam: &Isometry3<f64>
                     &obj.material,
                     &obj.world_from_local,
                     hit.object as u64 * 7919 + 17,
-                    &scene.decals,
+                    bundle.decals(),
                     scene.ambient_kelvin,
                     &hit.point,
                     &hit.normal,

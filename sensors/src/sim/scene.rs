@@ -127,7 +127,18 @@ impl Scene {
             angle <= half_angle + (r / dist).asin() + 1e-6
         };
         let indices = self.prims.primitives().iter().enumerate().filter(|(i, p)| reachable(*i, p)).map(|(i, _)| i as u32).collect();
-        RayBundle { scene: self, origin: *origin, inside: inside.is_some(), subset: self.prims.subset(indices) }
+        // Decals whose bounding sphere the cone reaches (the others add exactly nothing).
+        let decals = self
+            .decals
+            .iter()
+            .filter(|d| {
+                let (c, r) = d.bounding_sphere();
+                let v = c - origin;
+                let dist = v.norm();
+                dist <= r || (axis.dot(&v) / dist).clamp(-1.0, 1.0).acos() <= half_angle + (r / dist).asin() + 1e-6
+            })
+            .collect();
+        RayBundle { scene: self, origin: *origin, inside: inside.is_some(), subset: self.prims.subset(indices), decals }
     }
 }
 
@@ -144,9 +155,15 @@ pub struct RayBundle<'a> {
     origin: Point3<f64>,
     inside: bool,
     subset: PrimitiveSubset<'a>,
+    decals: Vec<&'a Decal>,
 }
 
 impl RayBundle<'_> {
+    /// The decals the bundle's rays can reach (in scene order).
+    pub fn decals(&self) -> &[&Decal] {
+        &self.decals
+    }
+
     /// The nearest surface hit along unit `dir` (inside the bundle's cone) within `max_m` metres.
     #[inline]
     pub fn cast(&self, dir: &Vector3<f64>, max_m: f64) -> Option<Hit> {
