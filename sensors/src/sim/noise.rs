@@ -64,7 +64,7 @@ impl NormalStream {
 
     /// The next standard normal sample.
     #[inline]
-    pub fn next(&mut self) -> f64 {
+    pub fn sample(&mut self) -> f64 {
         if let Some(z) = self.spare.take() {
             return z;
         }
@@ -205,7 +205,7 @@ mod tests {
     fn polar_normals_are_reproducible_and_normal() {
         let draw = || {
             let mut s = NormalStream::keyed(7, 1, 2);
-            (0..40_000).map(|_| s.next()).collect::<Vec<f64>>()
+            (0..40_000).map(|_| s.sample()).collect::<Vec<f64>>()
         };
         let xs = draw();
         assert_eq!(xs, draw());

@@ -138,7 +138,7 @@ pub fn rgb_response(linear: &Image<[f32; 3]>, cfg: &SensorModelConfig, seed: u64
         for (u, (px, p)) in row.iter_mut().zip(src).enumerate() {
             let g = vignetting(u as f64, v as f64, linear.width, linear.height, cfg.rgb_vignetting);
             for c in 0..3 {
-                let val = p[c] as f64 * g + cfg.rgb_noise_counts * rng.next();
+                let val = p[c] as f64 * g + cfg.rgb_noise_counts * rng.sample();
                 px[c] = round_fast(val).clamp(0.0, 255.0) as u8;
             }
         }
@@ -153,7 +153,7 @@ pub fn thermal_response(kelvin: &Image<f32>, cfg: &SensorModelConfig, seed: u64)
     out.data.par_chunks_mut(w).enumerate().for_each(|(v, row)| {
         let mut rng = NormalStream::keyed(seed, 0x7E, v as u64);
         for t in row.iter_mut() {
-            *t += (cfg.thermal_netd_k * rng.next()) as f32;
+            *t += (cfg.thermal_netd_k * rng.sample()) as f32;
         }
     });
     out
@@ -169,7 +169,7 @@ pub fn uv_response(expected: &Image<f32>, cfg: &SensorModelConfig, seed: u64) ->
         for c in row.iter_mut() {
             let signal = (*c as f64).max(0.0) + cfg.uv_dark_counts;
             let shot_sigma = (signal / cfg.uv_electrons_per_count.max(1e-9)).sqrt() * cfg.uv_electrons_per_count;
-            let v = signal + shot_sigma * rng.next() + cfg.uv_read_noise_counts * rng.next();
+            let v = signal + shot_sigma * rng.sample() + cfg.uv_read_noise_counts * rng.sample();
             *c = round_fast(v).clamp(0.0, 255.0) as f32;
         }
     });

@@ -323,7 +323,7 @@ pub fn depth_response(t: &TruthImage, cfg: &SensorModelConfig, seed: u64) -> Ima
     let mut white = vec![0.0f32; w * h];
     white.par_chunks_mut(w).enumerate().for_each(|(v, row)| {
         let mut rng = NormalStream::keyed(seed, 0xD1, v as u64);
-        row.iter_mut().for_each(|x| *x = rng.next() as f32);
+        row.iter_mut().for_each(|x| *x = rng.sample() as f32);
     });
     let corr = gaussian_blur(&Image { width: t.width, height: t.height, data: white }, 0.7);
     let gain = 1.0 / 0.4; // keeps unit variance after the 0.7 px blur (1 / sqrt(4 pi sigma^2))
