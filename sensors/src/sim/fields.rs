@@ -4,7 +4,7 @@
 
 use nalgebra::{Isometry3, Point3, Vector3};
 
-use super::noise::{fbm2, hash3, lattice01, value_noise2};
+use super::noise::{fbm2, floor_fast, hash3, lattice01, value_noise2};
 
 /// RGB reflectance pattern of a surface, in linear reflectance 0-1 per channel.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -97,7 +97,7 @@ pub fn albedo_at(albedo: &Albedo, a: f64, b: f64, seed: u64) -> [f64; 3] {
             rgb.map(|c| (c * m).min(1.0))
         }
         Albedo::Tiles { rgb, grout_rgb, tile_m, grout_m, variation } => {
-            let (i, j) = ((a / tile_m).floor(), (b / tile_m).floor());
+            let (i, j) = (floor_fast(a / tile_m), floor_fast(b / tile_m));
             let (fa, fb) = (a - i * tile_m, b - j * tile_m);
             let half = grout_m / 2.0;
             if fa < half || fa > tile_m - half || fb < half || fb > tile_m - half {
@@ -184,6 +184,19 @@ impl Decal {
         self.up.cross(&self.normal)
     }
 
+    /// A sphere (centre, radius in metres) holding every point [`Decal::plane_coords`] accepts:
+    /// outside it the decal adds nothing.
+    pub fn bounding_sphere(&self) -> (Point3<f64>, f64) {
+        let orthonormal =
+            (self.up.norm() - 1.0).abs() < 1e-9 && (self.normal.norm() - 1.0).abs() < 1e-9 && self.up.dot(&self.normal).abs() < 1e-9;
+        if !orthonormal {
+            return (self.origin, f64::INFINITY); // the patch is not a square on an orthonormal frame: no bound
+        }
+        let reach = 1.5 * self.size_m;
+        // |s|, |t| <= reach on unit tangents and |n . d| <= thickness, plus rounding slack.
+        (self.origin, (2.0 * reach * reach + DECAL_THICKNESS_M * DECAL_THICKNESS_M).sqrt() * (1.0 + 1e-9) + 1e-9)
+    }
+
     /// Decal-plane coordinates `(s right, t up)` of a world point, if it lies on the decal's surface patch.
     pub fn plane_coords(&self, p: &Point3<f64>, surface_normal: &Vector3<f64>) -> Option<(f64, f64)> {
         let d = p - self.origin;
@@ -267,19 +280,32 @@ pub struct SurfaceSample {
     pub uv: f64,
 }
 
-/// Evaluates the fields of an object's material and the decals at a world point and normal.
+/// Which surface fields [`sample_surface`] evaluates (the others are left at ambient / zero).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FieldMask {
+    /// RGB albedo.
+    pub albedo: bool,
+    /// Temperature (material plus hand prints).
+    pub kelvin: bool,
+    /// UV fluorescence (material plus stains and drips).
+    pub uv: bool,
+}
+
+/// Evaluates the fields of an object's material and the decals at a world point and normal
+/// (`decals` may leave out decals that cannot reach the point, see [`Decal::bounding_sphere`]);
+/// only the fields in `want` are computed (albedo zeros, kelvin ambient, uv 0 otherwise).
 pub fn sample_surface(
     material: &Material,
     world_from_local: &Isometry3<f64>,
     object_seed: u64,
-    decals: &[super::fields::Decal],
+    decals: &[&Decal],
     ambient_kelvin: f64,
     p: &Point3<f64>,
     n: &Vector3<f64>,
     t_s: f64,
-    want_albedo: bool,
+    want: FieldMask,
 ) -> SurfaceSample {
-    let albedo = if want_albedo {
+    let albedo = if want.albedo {
         let local_p = world_from_local.inverse_transform_point(p);
         let local_n = world_from_local.inverse_transform_vector(n);
         let (a, b) = surface_coords(&local_p, &local_n, &world_from_local.translation.vector);
@@ -287,12 +313,20 @@ pub fn sample_surface(
     } else {
         [0.0; 3]
     };
-    let height = p.z - world_from_local.translation.vector.z;
-    let mut kelvin = ambient_kelvin + material.kelvin_above_ambient + material.kelvin_per_m_up * height;
-    let mut uv = material.uv_fluorescence;
-    for d in decals {
-        kelvin += d.kelvin_rise_at(p, n, ambient_kelvin, t_s);
-        uv += d.uv_at(p, n);
+    let mut kelvin = ambient_kelvin;
+    if want.kelvin {
+        let height = p.z - world_from_local.translation.vector.z;
+        kelvin = ambient_kelvin + material.kelvin_above_ambient + material.kelvin_per_m_up * height;
+        for d in decals {
+            kelvin += d.kelvin_rise_at(p, n, ambient_kelvin, t_s);
+        }
+    }
+    let mut uv = 0.0;
+    if want.uv {
+        uv = material.uv_fluorescence;
+        for d in decals {
+            uv += d.uv_at(p, n);
+        }
     }
     SurfaceSample { albedo, kelvin, uv: uv.min(1.0) }
 }
@@ -335,6 +369,21 @@ mod tests {
             }
         }
         assert!(inside > 50, "stain too small: {inside} cells");
+    }
+
+    #[test]
+    fn decals_add_nothing_outside_their_bounding_sphere() {
+        let mut rng = crate::sim::noise::SimRng::new(4);
+        for d in crate::sim::toilet::toilet().decals {
+            let (c, r) = d.bounding_sphere();
+            assert!(r.is_finite() && r < 1.0, "{}: radius {r}", d.id);
+            for _ in 0..20_000 {
+                let p = c + Vector3::new(rng.range(-1.2, 1.2), rng.range(-1.2, 1.2), rng.range(-1.2, 1.2)) * r;
+                if d.plane_coords(&p, &d.normal).is_some() {
+                    assert!((p - c).norm() <= r, "{} accepts {p:?} outside its sphere", d.id);
+                }
+            }
+        }
     }
 
     #[test]

@@ -4,9 +4,12 @@
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
 use rayon::prelude::*;
 
-use super::fields::sample_surface;
+use super::fields::{sample_surface, FieldMask};
 use super::scene::Scene;
 use crate::camera::PinholeCamera;
+
+/// Side of the square image tiles whose rays are culled together, pixels.
+const TILE: usize = 8;
 
 /// Farthest distance a ray is traced, metres.
 pub const MAX_RAY_M: f64 = 20.0;
@@ -25,12 +28,9 @@ pub struct RayLut {
 impl RayLut {
     /// The rays of `camera` (undistorted with its own model).
     pub fn new(camera: &PinholeCamera) -> Self {
-        let mut dirs = Vec::with_capacity((camera.width * camera.height) as usize);
-        for v in 0..camera.height {
-            for u in 0..camera.width {
-                dirs.push(camera.ray(Point2::new(u as f64, v as f64)));
-            }
-        }
+        let w = camera.width as usize;
+        let n = w * camera.height as usize;
+        let dirs = (0..n).into_par_iter().map(|i| camera.ray(Point2::new((i % w) as f64, (i / w) as f64))).collect();
         RayLut { width: camera.width, height: camera.height, dirs }
     }
 }
@@ -75,65 +75,68 @@ pub fn render_truth(scene: &Scene, lut: &RayLut, world_from_cam: &Isometry3<f64>
     let origin = Point3::from(world_from_cam.translation.vector);
     let fwd = world_from_cam.rotation * Vector3::z();
     type Px = (f32, f32, [f32; 3], u32, [f32; 3], f32, f32);
-    let rows: Vec<Vec<Px>> = (0..h)
-        .into_par_iter()
-        .map(|v| {
-            (0..w)
-                .map(|u| {
-                    let dir = world_from_cam.rotation * lut.dirs[v * w + u];
-                    let Some(hit) = scene.cast(&origin, &dir, MAX_RAY_M) else {
-                        return (f32::NAN, 0.0, [0.0; 3], u32::MAX, [0.0; 3], f32::NAN, 0.0);
-                    };
-                    let obj = &scene.objects[hit.object as usize];
-                    let s = sample_surface(
-                        &obj.material,
-                        &obj.world_from_local,
-                        hit.object as u64 * 7919 + 17,
-                        &scene.decals,
-                        scene.ambient_kelvin,
-                        &hit.point,
-                        &hit.normal,
-                        t_s,
-                        ch.rgb,
-                    );
-                    let cos_i = (-dir.dot(&hit.normal)).max(0.0);
-                    let rgb = if ch.rgb {
-                        let to_light = scene.light - hit.point;
-                        let dl2 = to_light.norm_squared().max(0.25);
-                        let direct = (hit.normal.dot(&to_light.normalize())).max(0.0) * 2.2 / dl2;
-                        let shade = 0.35 + 0.65 * direct.min(1.4);
-                        s.albedo.map(|a| (a * shade) as f32)
-                    } else {
-                        [0.0; 3]
-                    };
-                    let uv = if ch.uv { (s.uv * cos_i / hit.distance.max(0.3).powi(2)) as f32 } else { 0.0 };
-                    let kelvin = if ch.thermal { s.kelvin as f32 } else { f32::NAN };
-                    let z = (hit.distance * dir.dot(&fwd)) as f32;
-                    (z, cos_i as f32, hit.point.coords.map(|c| c as f32).into(), hit.object, rgb, kelvin, uv)
-                })
-                .collect()
-        })
-        .collect();
-    let n = w * h;
-    let mut t = TruthImage {
+    let miss: Px = (f32::NAN, 0.0, [0.0; 3], u32::MAX, [0.0; 3], f32::NAN, 0.0);
+    let mut px: Vec<Px> = vec![miss; w * h];
+    // Tiles of TILE x TILE pixels: each tile's rays lie in a narrow cone, so only the shapes that
+    // cone reaches are tested (Scene::bundle); same hits as casting every ray against every shape.
+    px.par_chunks_mut((w * TILE).max(1)).enumerate().for_each(|(band, rows)| {
+        let v0 = band * TILE;
+        let band_h = rows.len() / w.max(1);
+        let mut dirs: Vec<Vector3<f64>> = Vec::with_capacity(TILE * TILE);
+        for u0 in (0..w).step_by(TILE) {
+            let tile_w = TILE.min(w - u0);
+            dirs.clear();
+            for dv in 0..band_h {
+                for du in 0..tile_w {
+                    dirs.push(world_from_cam.rotation * lut.dirs[(v0 + dv) * w + u0 + du]);
+                }
+            }
+            let axis = dirs.iter().sum::<Vector3<f64>>().try_normalize(1e-12).unwrap_or_else(|| dirs[0]);
+            let cos_half = dirs.iter().map(|d| d.dot(&axis)).fold(1.0f64, f64::min);
+            let bundle = scene.bundle(&origin, &axis, cos_half.clamp(-1.0, 1.0).acos());
+            for (k, &dir) in dirs.iter().enumerate() {
+                let out = &mut rows[(k / tile_w) * w + u0 + k % tile_w];
+                let Some(hit) = bundle.cast(&dir, MAX_RAY_M) else {
+                    continue;
+                };
+                let obj = &scene.objects[hit.object as usize];
+                let s = sample_surface(
+                    &obj.material,
+                    &obj.world_from_local,
+                    hit.object as u64 * 7919 + 17,
+                    bundle.decals(),
+                    scene.ambient_kelvin,
+                    &hit.point,
+                    &hit.normal,
+                    t_s,
+                    FieldMask { albedo: ch.rgb, kelvin: ch.thermal, uv: ch.uv },
+                );
+                let cos_i = (-dir.dot(&hit.normal)).max(0.0);
+                let rgb = if ch.rgb {
+                    let to_light = scene.light - hit.point;
+                    let dl2 = to_light.norm_squared().max(0.25);
+                    let direct = (hit.normal.dot(&to_light.normalize())).max(0.0) * 2.2 / dl2;
+                    let shade = 0.35 + 0.65 * direct.min(1.4);
+                    s.albedo.map(|a| (a * shade) as f32)
+                } else {
+                    [0.0; 3]
+                };
+                let uv = if ch.uv { (s.uv * cos_i / hit.distance.max(0.3).powi(2)) as f32 } else { 0.0 };
+                let kelvin = if ch.thermal { s.kelvin as f32 } else { f32::NAN };
+                let z = (hit.distance * dir.dot(&fwd)) as f32;
+                *out = (z, cos_i as f32, hit.point.coords.map(|c| c as f32).into(), hit.object, rgb, kelvin, uv);
+            }
+        }
+    });
+    TruthImage {
         width: lut.width,
         height: lut.height,
-        depth_m: Vec::with_capacity(n),
-        cos_incidence: Vec::with_capacity(n),
-        point: Vec::with_capacity(n),
-        object: Vec::with_capacity(n),
-        rgb: Vec::with_capacity(n),
-        kelvin: Vec::with_capacity(n),
-        uv: Vec::with_capacity(n),
-    };
-    for (z, c, p, o, rgb, k, uv) in rows.into_iter().flatten() {
-        t.depth_m.push(z);
-        t.cos_incidence.push(c);
-        t.point.push(p);
-        t.object.push(o);
-        t.rgb.push(rgb);
-        t.kelvin.push(k);
-        t.uv.push(uv);
+        depth_m: px.par_iter().map(|p| p.0).collect(),
+        cos_incidence: px.par_iter().map(|p| p.1).collect(),
+        point: px.par_iter().map(|p| p.2).collect(),
+        object: px.par_iter().map(|p| p.3).collect(),
+        rgb: px.par_iter().map(|p| p.4).collect(),
+        kelvin: px.par_iter().map(|p| p.5).collect(),
+        uv: px.par_iter().map(|p| p.6).collect(),
     }
-    t
 }
