@@ -185,6 +185,68 @@ fn merge(mut raw: Vec<Blob>) -> Vec<Blob> {
         .collect()
 }
 
+/// Weak candidates: every local maximum of the hole score at the finest scale (the last of
+/// `scores`, whose small window follows the smallest holes) of at
+/// least `min_score`, with the pixels reached from it by never-rising scores above half its
+/// peak. Unlike thresholded regions these separate two holes blurred into one region, and they
+/// find holes too shallow for the thresholds; they are only used to fill holes exactly where a
+/// partly ordered grid predicts them (support 0).
+pub fn find_peaks(scores: &[Image<f32>], min_score: f32, min_area: f64, max_area: f64) -> Vec<Blob> {
+    let Some(finest) = scores.last() else { return Vec::new() };
+    let (w, h) = (finest.width as usize, finest.height as usize);
+    let z = &finest.data;
+    let mut out = Vec::new();
+    let mut owner = vec![usize::MAX; w * h];
+    for v in 1..h.saturating_sub(1) {
+        for u in 1..w.saturating_sub(1) {
+            let i = v * w + u;
+            let peak = z[i];
+            if peak < min_score {
+                continue;
+            }
+            let is_max = [i - w - 1, i - w, i - w + 1, i - 1, i + 1, i + w - 1, i + w, i + w + 1]
+                .iter()
+                .all(|&j| z[j] < peak || (z[j] == peak && j > i));
+            if !is_max {
+                continue;
+            }
+            let id = out.len();
+            let mut stack = vec![i];
+            owner[i] = id;
+            let (mut n, mut sx, mut sy, mut sxx, mut syy, mut sxy) = (0.0f64, 0.0, 0.0, 0.0, 0.0, 0.0);
+            let mut border = false;
+            while let Some(k) = stack.pop() {
+                let (x, y) = ((k % w) as f64, (k / w) as f64);
+                n += 1.0;
+                sx += x;
+                sy += y;
+                sxx += x * x;
+                syy += y * y;
+                sxy += x * y;
+                let (ku, kv) = (k % w, k / w);
+                if ku == 0 || kv == 0 || ku == w - 1 || kv == h - 1 {
+                    border = true;
+                    continue;
+                }
+                for j in [k - 1, k + 1, k - w, k + w] {
+                    if owner[j] != id && z[j] >= 0.5 * peak && z[j] <= z[k] {
+                        owner[j] = id;
+                        stack.push(j);
+                    }
+                }
+            }
+            if border || n < min_area || n > max_area {
+                out.push(None);
+                continue;
+            }
+            let (mx, my) = (sx / n, sy / n);
+            let cov = Matrix2::new(sxx / n - mx * mx + 1.0 / 12.0, sxy / n - mx * my, sxy / n - mx * my, syy / n - my * my + 1.0 / 12.0);
+            out.push(Some(Blob { centre: Point2::new(mx, my), area: n, cov, support: 0 }));
+        }
+    }
+    out.into_iter().flatten().collect()
+}
+
 /// The refined centre of one hole.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Refined {

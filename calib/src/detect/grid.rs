@@ -47,6 +47,15 @@ pub enum GridFailure {
         /// Number of distinct placements.
         placements: usize,
     },
+    /// A complete grid with a hole away from where its neighbours' local homography puts it.
+    Inconsistent {
+        /// The hole's index in OpenCV order.
+        hole: usize,
+        /// Its distance from the predicted position, pixels.
+        offset_px: f64,
+        /// The local hole spacing there, pixels.
+        step_px: f64,
+    },
 }
 
 impl GridFailure {
@@ -59,12 +68,15 @@ impl GridFailure {
             }
             GridFailure::Incomplete { found } => format!("only {found} of {board_len} holes could be ordered into a consistent grid"),
             GridFailure::Ambiguous { placements } => format!("the grid fits the board in {placements} ways; ordering would be a guess"),
+            GridFailure::Inconsistent { hole, offset_px, step_px } => format!(
+                "grid not consistent: hole {hole} lies {offset_px:.1} px from where its neighbours' homography puts it (spacing {step_px:.1} px)"
+            ),
         }
     }
 }
 
 /// The board's lattice coordinates of each hole (OpenCV order).
-fn board_lattice(board: &Board) -> Vec<(i32, i32)> {
+pub(super) fn board_lattice(board: &Board) -> Vec<(i32, i32)> {
     let [per_row, rows] = board.pattern_size;
     let mut out = Vec::with_capacity(board.len());
     for i in 0..rows as i32 {
@@ -81,39 +93,61 @@ fn board_lattice(board: &Board) -> Vec<(i32, i32)> {
     out
 }
 
+/// Fewest holes a grown lattice needs before it is completed by local-homography prediction.
+const MIN_CELLS_TO_COMPLETE: usize = 6;
+
 /// Orders candidates into the board: `Ok(indices)` gives, for each board hole in OpenCV order,
-/// the index of its blob.
-pub fn order_grid(blobs: &[Blob], board: &Board, width: u32, height: u32) -> Result<Vec<usize>, GridFailure> {
+/// the index of its blob in `blobs` followed by `weak` (index `blobs.len() + j` is `weak[j]`).
+///
+/// The lattice is grown from the (strong) `blobs` only. When that alone does not cover the
+/// board, it is completed by local-homography prediction (see [`super::complete`]), where a
+/// `weak` candidate (found only at relaxed thresholds) may fill a hole that sits where its
+/// neighbours predict. Every placed grid must pass the local-homography consistency check.
+pub fn order_grid(blobs: &[Blob], weak: &[Blob], board: &Board, width: u32, height: u32) -> Result<Vec<usize>, GridFailure> {
     let n = board.len();
-    if blobs.len() < n {
-        return Err(GridFailure::TooFewCandidates { found: blobs.len() });
+    if blobs.len() + weak.len() < n {
+        return Err(GridFailure::TooFewCandidates { found: blobs.len() + weak.len() });
     }
     let mut order: Vec<usize> = (0..blobs.len()).collect();
     order.sort_by(|&a, &b| blobs[b].support.cmp(&blobs[a].support).then(blobs[b].area.total_cmp(&blobs[a].area)));
     order.truncate(MAX_CANDIDATES);
-    let pts: Vec<&Blob> = order.iter().map(|&i| &blobs[i]).collect();
+    order.extend(blobs.len()..blobs.len() + weak.len());
+    let n_strong = order.len() - weak.len();
+    let pool: Vec<&Blob> = order.iter().map(|&i| if i < blobs.len() { &blobs[i] } else { &weak[i - blobs.len()] }).collect();
+    let pts = &pool[..n_strong];
 
     let target = board_lattice(board);
     let mut best_partial: Option<Lattice> = None;
     let mut tried = 0;
     let mut ambiguous = None;
+    let mut inconsistent = None;
     for seed in 0..pts.len() {
         if tried >= MAX_SEEDS {
             break;
         }
-        let Some((a, b)) = seed_basis(&pts, seed) else { continue };
+        let Some((a, b)) = seed_basis(pts, seed) else { continue };
         tried += 1;
-        let lattice = grow(&pts, seed, a, b);
+        let mut lattice = grow(pts, seed, a, b);
         if lattice.cells.len() >= n {
-            match place(&lattice, &pts, &target) {
-                Placement::One(assign) => return Ok(assign.into_iter().map(|k| order[k]).collect()),
-                Placement::Many(p) => ambiguous = Some(p),
-                Placement::None => {}
+            if let Some(assign) = attempt(&lattice, &pool, &target, &mut ambiguous, &mut inconsistent) {
+                return Ok(assign.into_iter().map(|k| order[k]).collect());
+            }
+        }
+        if lattice.cells.len() >= MIN_CELLS_TO_COMPLETE {
+            let before = lattice.cells.len();
+            super::complete::complete(&mut lattice.cells, &pool, width, height, 2 * n);
+            if lattice.cells.len() > before && lattice.cells.len() >= n {
+                if let Some(assign) = attempt(&lattice, &pool, &target, &mut ambiguous, &mut inconsistent) {
+                    return Ok(assign.into_iter().map(|k| order[k]).collect());
+                }
             }
         }
         if best_partial.as_ref().is_none_or(|l| lattice.cells.len() > l.cells.len()) {
             best_partial = Some(lattice);
         }
+    }
+    if let Some(f) = inconsistent {
+        return Err(f);
     }
     if let Some(placements) = ambiguous {
         return Err(GridFailure::Ambiguous { placements });
@@ -123,13 +157,41 @@ pub fn order_grid(blobs: &[Blob], board: &Board, width: u32, height: u32) -> Res
     // Does the partial grid run to the border? (a hole within one step of the edge)
     let step = l.step;
     let near_border = l.cells.values().any(|&k| {
-        let c = pts[k].centre;
+        let c = pool[k].centre;
         c.x < step || c.y < step || c.x > width as f64 - 1.0 - step || c.y > height as f64 - 1.0 - step
     });
     if near_border && found > 1 {
         Err(GridFailure::PartlyOutside { found })
     } else {
         Err(GridFailure::Incomplete { found })
+    }
+}
+
+/// Places a lattice on the board and checks the placed grid's consistency: `Some(assignment)`
+/// (board hole to `pool` index) or `None`, noting an ambiguity or inconsistency for the reason.
+fn attempt(
+    lattice: &Lattice,
+    pool: &[&Blob],
+    target: &[(i32, i32)],
+    ambiguous: &mut Option<usize>,
+    inconsistent: &mut Option<GridFailure>,
+) -> Option<Vec<usize>> {
+    match place(lattice, pool, target) {
+        Placement::One(assign) => {
+            let cells: HashMap<(i32, i32), usize> = target.iter().copied().zip(assign.iter().copied()).collect();
+            match super::complete::worst_inconsistency(&cells, pool, target, super::complete::ORDER_TOLERANCE) {
+                None => Some(assign),
+                Some((hole, offset_px, step_px)) => {
+                    *inconsistent = Some(GridFailure::Inconsistent { hole, offset_px, step_px });
+                    None
+                }
+            }
+        }
+        Placement::Many(p) => {
+            *ambiguous = Some(p);
+            None
+        }
+        Placement::None => None,
     }
 }
 
@@ -382,7 +444,7 @@ mod tests {
         let board = Board::default();
         for rot in [0.0, 0.4, -0.5, 2.0, 3.0] {
             let (blobs, truth) = project(&board, rot, &[(20.0, 30.0), (700.0, 500.0), (310.0, 90.0)]);
-            let got = order_grid(&blobs, &board, 1000, 1000).expect("ordered");
+            let got = order_grid(&blobs, &[], &board, 1000, 1000).expect("ordered");
             assert_eq!(got, truth, "rotation {rot}");
         }
     }
@@ -391,10 +453,10 @@ mod tests {
     fn symmetric_grid_orientation_rule() {
         let board = Board { pattern: Pattern::SymmetricCircles, pattern_size: [4, 3], spacing_m: 0.09, hole_diameter_m: 0.06 };
         let (blobs, truth) = project(&board, 0.2, &[]);
-        assert_eq!(order_grid(&blobs, &board, 1000, 1000).expect("ordered"), truth);
+        assert_eq!(order_grid(&blobs, &[], &board, 1000, 1000).expect("ordered"), truth);
         // Upside down: the rule picks the ordering with +x to the right, i.e. reversed.
         let (blobs, truth) = project(&board, std::f64::consts::PI - 0.2, &[]);
-        let got = order_grid(&blobs, &board, 1000, 1000).expect("ordered");
+        let got = order_grid(&blobs, &[], &board, 1000, 1000).expect("ordered");
         let rev: Vec<usize> = truth.iter().rev().copied().collect();
         assert_eq!(got, rev);
     }
@@ -404,8 +466,28 @@ mod tests {
         let board = Board::default();
         let (mut blobs, _) = project(&board, 0.1, &[(20.0, 30.0)]);
         blobs.remove(5);
-        let e = order_grid(&blobs, &board, 1000, 1000).unwrap_err();
+        let e = order_grid(&blobs, &[], &board, 1000, 1000).unwrap_err();
         assert!(matches!(e, GridFailure::Incomplete { .. } | GridFailure::TooFewCandidates { .. }), "{e:?}");
         assert!(!e.describe(44).is_empty());
+    }
+
+    #[test]
+    fn missing_hole_is_filled_from_a_weak_candidate_where_predicted() {
+        let board = Board::default();
+        let (mut blobs, truth) = project(&board, 0.3, &[(20.0, 30.0)]);
+        let k = truth[17];
+        let hole = blobs[k].clone();
+        // Hide hole 17 from the strong candidates; offer it as a weak one, with decoys.
+        blobs[k] = blob(900.0, 900.0);
+        let decoy = blob(hole.centre.x + 9.0, hole.centre.y + 6.0);
+        let weak = vec![decoy, Blob { support: 0, ..hole.clone() }];
+        let got = order_grid(&blobs, &weak, &board, 1000, 1000).expect("completed");
+        let mut want = truth.clone();
+        want[17] = blobs.len() + 1;
+        assert_eq!(got, want);
+        // A weak candidate half a step away from where the grid predicts the hole is not taken.
+        let off = blob(hole.centre.x + 15.0, hole.centre.y);
+        let e = order_grid(&blobs, &[off], &board, 1000, 1000).unwrap_err();
+        assert!(matches!(e, GridFailure::Incomplete { found: 43 }), "{e:?}");
     }
 }

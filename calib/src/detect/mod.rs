@@ -7,6 +7,7 @@
 //! heated plate, or the reverse with a cold plate).
 
 pub mod blobs;
+pub mod complete;
 pub mod grid;
 pub mod normalise;
 
@@ -26,11 +27,23 @@ pub struct DetectConfig {
     pub thresholds: Vec<f32>,
     /// Iterations of the weighted-centroid refinement (default 4).
     pub refine_iterations: usize,
+    /// Smallest peak hole score of a weak candidate (a local maximum of the score, see
+    /// [`blobs::find_peaks`]), used only to fill holes of a partly ordered grid exactly where its
+    /// neighbours predict them (default 0.2; 0 turns weak candidates off).
+    pub weak_min_score: f32,
+    /// Smallest weak candidate's area in pixels (default 2).
+    pub weak_min_area_px: f64,
 }
 
 impl Default for DetectConfig {
     fn default() -> Self {
-        DetectConfig { min_area_px: 3.0, thresholds: vec![0.35, 0.5, 0.65], refine_iterations: 4 }
+        DetectConfig {
+            min_area_px: 3.0,
+            thresholds: vec![0.35, 0.5, 0.65],
+            refine_iterations: 4,
+            weak_min_score: 0.2,
+            weak_min_area_px: 2.0,
+        }
     }
 }
 
@@ -61,10 +74,18 @@ pub fn detect_board(img: &Image<f32>, board: &Board, config: &DetectConfig) -> R
     for polarity in Polarity::BOTH {
         let scores = normalise::hole_scores(img, &windows, polarity == Polarity::DarkOnBright);
         let cands = blobs::find_blobs(&scores, &limits);
-        match grid::order_grid(&cands, board, img.width, img.height) {
+        // Strong candidates alone first; then with the weak ones that may fill predicted holes.
+        let mut result = grid::order_grid(&cands, &[], board, img.width, img.height);
+        let mut weak = Vec::new();
+        if result.is_err() && config.weak_min_score > 0.0 {
+            weak = blobs::find_peaks(&scores, config.weak_min_score, config.weak_min_area_px, limits.max_area);
+            weak.retain(|w| cands.iter().all(|c| (c.centre - w.centre).norm() > 1.0));
+            result = grid::order_grid(&cands, &weak, board, img.width, img.height);
+        }
+        match result {
             Ok(order) => {
-                let ordered: Vec<&blobs::Blob> = order.iter().map(|&k| &cands[k]).collect();
-                return refine_all(img, polarity, &ordered, config);
+                let ordered: Vec<&blobs::Blob> = order.iter().map(|&k| if k < cands.len() { &cands[k] } else { &weak[k - cands.len()] }).collect();
+                return refine_all(img, polarity, &ordered, config).and_then(|d| check_consistency(d, board));
             }
             Err(f) => reasons.push((f.clone(), f.describe(board.len()))),
         }
@@ -73,14 +94,54 @@ pub fn detect_board(img: &Image<f32>, board: &Board, config: &DetectConfig) -> R
     let found = |f: &grid::GridFailure| match f {
         grid::GridFailure::TooFewCandidates { .. } => 0,
         grid::GridFailure::PartlyOutside { found } | grid::GridFailure::Incomplete { found } => *found,
-        grid::GridFailure::Ambiguous { .. } => usize::MAX,
+        grid::GridFailure::Ambiguous { .. } | grid::GridFailure::Inconsistent { .. } => usize::MAX,
     };
     reasons.sort_by_key(|(f, _)| std::cmp::Reverse(found(f)));
     Err(reasons.into_iter().next().map(|(_, r)| r).unwrap_or_else(|| "no board found".into()))
 }
 
+/// Accepts a refined detection only when every hole centre lies where the local homography of
+/// its neighbours puts it (within [`complete::CONSISTENCY_TOLERANCE`] of the local spacing).
+fn check_consistency(d: Detection, board: &Board) -> Result<Detection, String> {
+    let target = grid::board_lattice(board);
+    let pts: Vec<blobs::Blob> =
+        d.centres.iter().map(|&c| blobs::Blob { centre: c, area: 1.0, cov: Matrix2::identity(), support: 0 }).collect();
+    let refs: Vec<&blobs::Blob> = pts.iter().collect();
+    let cells = target.iter().copied().zip(0..pts.len()).collect();
+    match complete::worst_inconsistency(&cells, &refs, &target, complete::CONSISTENCY_TOLERANCE) {
+        None => Ok(d),
+        Some((hole, offset_px, step_px)) => Err(grid::GridFailure::Inconsistent { hole, offset_px, step_px }.describe(board.len())),
+    }
+}
+
+/// A copy of each ordered hole whose area is far above its nearest ordered neighbours' (a small
+/// hole's candidate that took its size from a coarse scale's halo) with its shape scaled down to
+/// theirs, so the refinement window does not reach into the plate around it.
+fn with_neighbour_shapes(ordered: &[&blobs::Blob]) -> Vec<blobs::Blob> {
+    ordered
+        .iter()
+        .map(|b| {
+            let mut near: Vec<(f64, f64)> =
+                ordered.iter().filter(|o| !std::ptr::eq(**o, *b)).map(|o| ((o.centre - b.centre).norm(), o.area)).collect();
+            near.sort_by(|x, y| x.0.total_cmp(&y.0));
+            let mut areas: Vec<f64> = near.iter().take(4).map(|x| x.1).collect();
+            areas.sort_by(f64::total_cmp);
+            let mut out = (*b).clone();
+            if let Some(&a) = areas.get(areas.len() / 2) {
+                if b.area > 2.5 * a {
+                    out.cov *= a / b.area;
+                    out.area = a;
+                }
+            }
+            out
+        })
+        .collect()
+}
+
 /// Sub-pixel centres of ordered holes, on the hole-depth image at a square just larger than the holes.
 fn refine_all(img: &Image<f32>, polarity: Polarity, ordered: &[&blobs::Blob], config: &DetectConfig) -> Result<Detection, String> {
+    let shaped = with_neighbour_shapes(ordered);
+    let ordered: Vec<&blobs::Blob> = shaped.iter().collect();
     let mut radii: Vec<f64> = ordered.iter().map(|b| 2.0 * b.cov.symmetric_eigenvalues().max().max(0.0).sqrt()).collect();
     radii.sort_by(f64::total_cmp);
     let r_big = radii.last().copied().unwrap_or(2.0);
