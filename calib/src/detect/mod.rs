@@ -145,7 +145,7 @@ fn refine_all(img: &Image<f32>, polarity: Polarity, ordered: &[&blobs::Blob], co
     let mut radii: Vec<f64> = ordered.iter().map(|b| 2.0 * b.cov.symmetric_eigenvalues().max().max(0.0).sqrt()).collect();
     radii.sort_by(f64::total_cmp);
     let r_big = radii.last().copied().unwrap_or(2.0);
-    let depth = normalise::hole_depth(img, (1.5 * r_big + 3.0).ceil() as usize, polarity == Polarity::DarkOnBright);
+    let depth = normalise::hole_depth_padded(img, (1.5 * r_big + 3.0).ceil() as usize, polarity == Polarity::DarkOnBright);
     let mut centres = Vec::with_capacity(ordered.len());
     let mut shapes = Vec::with_capacity(ordered.len());
     for (k, b) in ordered.iter().enumerate() {

@@ -116,6 +116,27 @@ pub fn hole_depth(img: &Image<f32>, r: usize, dark: bool) -> Image<f32> {
     depth
 }
 
+/// [`hole_depth`] of the image surrounded by a margin of `2 r + 2` pixels of its darkest
+/// (dark holes) or brightest value: the background strip between a plate and the image border is
+/// then not filled by the closing's truncated windows, so it does not look like a hole.
+pub fn hole_depth_padded(img: &Image<f32>, r: usize, dark: bool) -> Image<f32> {
+    let m = 2 * r + 2;
+    let (w, h) = (img.width as usize, img.height as usize);
+    let fill = img.data.iter().copied().fold(if dark { f32::INFINITY } else { f32::NEG_INFINITY }, |a, b| if dark { a.min(b) } else { a.max(b) });
+    let fill = if fill.is_finite() { fill } else { 0.0 };
+    let (pw, ph) = (w + 2 * m, h + 2 * m);
+    let mut padded = Image::filled(pw as u32, ph as u32, fill);
+    for v in 0..h {
+        padded.data[(v + m) * pw + m..(v + m) * pw + m + w].copy_from_slice(&img.data[v * w..(v + 1) * w]);
+    }
+    let depth = hole_depth(&padded, r, dark);
+    let mut out = Image::filled(img.width, img.height, 0.0f32);
+    for v in 0..h {
+        out.data[v * w..(v + 1) * w].copy_from_slice(&depth.data[(v + m) * pw + m..(v + m) * pw + m + w]);
+    }
+    out
+}
+
 /// Square half-sizes for an image: from a sixth of the larger side down to 3 pixels, so both
 /// large holes (hundreds of pixels) and a 160x120 thermal camera's few-pixel holes are covered.
 pub fn default_half_windows(width: u32, height: u32) -> Vec<usize> {
