@@ -38,11 +38,12 @@ fn simulated_rig_is_recovered() {
                 assert!(r.detection_rate >= 0.9, "{}: detection {}", r.camera, r.detection_rate);
             }
             _ => {
-                // Thermal: the RMS target holds; the rest is short of the targets on
-                // small sets (see docs/calibration.md), so it is bounded looser here.
+                // Thermal: the RMS target holds; on this 12-view set the detector finds 11 views
+                // (92 %), focal 0.40 %, t 3.1 mm, R 0.21 deg (docs/calibration.md), so detection,
+                // focal and extrinsics are bounded with margin above what is met.
                 assert!(r.rms_px <= 0.2, "thermal RMS {}", r.rms_px);
-                assert!(r.focal_error_pct <= 1.5, "thermal focal {} %", r.focal_error_pct);
-                assert!(r.detection_rate >= 0.5, "thermal detection {}", r.detection_rate);
+                assert!(r.focal_error_pct <= 0.8, "thermal focal {} %", r.focal_error_pct);
+                assert!(r.detection_rate >= 0.8, "thermal detection {}", r.detection_rate);
             }
         }
         if r.camera == "rgb" {
@@ -52,7 +53,7 @@ fn simulated_rig_is_recovered() {
             assert!(r.translation_error_mm.expect("joint") <= 2.0 && r.rotation_error_deg.expect("joint") <= 0.2, "{r:?}");
         }
         if r.camera == "thermal" {
-            assert!(r.translation_error_mm.expect("joint") <= 8.0 && r.rotation_error_deg.expect("joint") <= 0.4, "{r:?}");
+            assert!(r.translation_error_mm.expect("joint") <= 5.0 && r.rotation_error_deg.expect("joint") <= 0.4, "{r:?}");
         }
     }
 }
