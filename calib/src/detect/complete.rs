@@ -103,9 +103,7 @@ pub fn complete(cells: &mut HashMap<(i32, i32), usize>, pool: &[&Blob], width: u
     // searched again.
     let mut doubtful: Vec<(i32, i32)> = cells
         .iter()
-        .filter(|(&c, &k)| {
-            predict(cells, pool, c).is_some_and(|(p, step)| (pool[k].centre - p).norm() > CONSISTENCY_TOLERANCE * step)
-        })
+        .filter(|(&c, &k)| predict(cells, pool, c).is_some_and(|(p, step)| (pool[k].centre - p).norm() > CONSISTENCY_TOLERANCE * step))
         .map(|(&c, _)| c)
         .collect();
     doubtful.sort();

@@ -84,7 +84,8 @@ pub fn detect_board(img: &Image<f32>, board: &Board, config: &DetectConfig) -> R
         }
         match result {
             Ok(order) => {
-                let ordered: Vec<&blobs::Blob> = order.iter().map(|&k| if k < cands.len() { &cands[k] } else { &weak[k - cands.len()] }).collect();
+                let ordered: Vec<&blobs::Blob> =
+                    order.iter().map(|&k| if k < cands.len() { &cands[k] } else { &weak[k - cands.len()] }).collect();
                 return refine_all(img, polarity, &ordered, config).and_then(|d| check_consistency(d, board));
             }
             Err(f) => reasons.push((f.clone(), f.describe(board.len()))),
@@ -169,4 +170,36 @@ fn refine_all(img: &Image<f32>, polarity: Polarity, ordered: &[&blobs::Blob], co
         shapes.push(r.cov);
     }
     Ok(Detection { centres, shapes, polarity })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The default board's holes under a mild perspective, 35 px per spacing unit.
+    fn centres(board: &Board) -> Vec<Point2<f64>> {
+        board
+            .object_points()
+            .iter()
+            .map(|p| {
+                let (x, y) = (p.x * 1000.0, p.y * 1000.0);
+                let w = 1.0 + 0.0006 * x;
+                Point2::new(300.0 + x / w, 100.0 + y / w)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn refined_grid_with_a_stray_hole_is_rejected_as_inconsistent() {
+        let board = Board::default();
+        let good = centres(&board);
+        let det =
+            |c: Vec<Point2<f64>>| Detection { shapes: vec![Matrix2::identity(); c.len()], centres: c, polarity: Polarity::DarkOnBright };
+        assert!(check_consistency(det(good.clone()), &board).is_ok());
+        // Hole 17 a third of the local spacing (~49 px) off: rejected, naming the hole.
+        let mut bad = good;
+        bad[17].x += 17.0;
+        let e = check_consistency(det(bad), &board).unwrap_err();
+        assert!(e.contains("not consistent") && e.contains("hole 17"), "{e}");
+    }
 }

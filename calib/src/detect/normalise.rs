@@ -122,7 +122,8 @@ pub fn hole_depth(img: &Image<f32>, r: usize, dark: bool) -> Image<f32> {
 pub fn hole_depth_padded(img: &Image<f32>, r: usize, dark: bool) -> Image<f32> {
     let m = 2 * r + 2;
     let (w, h) = (img.width as usize, img.height as usize);
-    let fill = img.data.iter().copied().fold(if dark { f32::INFINITY } else { f32::NEG_INFINITY }, |a, b| if dark { a.min(b) } else { a.max(b) });
+    let fill =
+        img.data.iter().copied().fold(if dark { f32::INFINITY } else { f32::NEG_INFINITY }, |a, b| if dark { a.min(b) } else { a.max(b) });
     let fill = if fill.is_finite() { fill } else { 0.0 };
     let (pw, ph) = (w + 2 * m, h + 2 * m);
     let mut padded = Image::filled(pw as u32, ph as u32, fill);
@@ -169,5 +170,23 @@ mod tests {
         let s = &hole_scores(&img, &[8], true)[0];
         assert!(*s.at(15, 24) > 0.8, "hole score {}", s.at(15, 24));
         assert!(*s.at(40, 20) < 0.1 && *s.at(3, 3) < 0.1, "plate {} background {}", s.at(40, 20), s.at(3, 3));
+    }
+
+    #[test]
+    fn padded_depth_ignores_the_strip_between_plate_and_border() {
+        // A bright plate starting 3 px below the image's top border, a hole 4 px under its edge.
+        let (w, h) = (40u32, 30u32);
+        let mut img = Image::filled(w, h, 10.0f32);
+        for v in 3..28usize {
+            for u in 5..35usize {
+                let hole = (u as f32 - 20.0).powi(2) + (v as f32 - 9.0).powi(2) < 4.0;
+                img.data[v * w as usize + u] = if hole { 10.0 } else { 200.0 };
+            }
+        }
+        let plain = hole_depth(&img, 6, true);
+        let padded = hole_depth_padded(&img, 6, true);
+        assert!(*plain.at(20, 1) > 100.0, "the truncated closing fills the strip: {}", plain.at(20, 1));
+        assert!(*padded.at(20, 1) < 1.0, "strip depth {}", padded.at(20, 1));
+        assert!(*padded.at(20, 9) > 150.0, "hole depth {}", padded.at(20, 9));
     }
 }
