@@ -117,3 +117,45 @@ fn tracking_loss_after_empty_depth_frames_is_reported_and_recovered() {
     println!("after recovery: {e:?}");
     assert!(e.ate_rmse_m < 0.015, "ATE {} m", e.ate_rmse_m);
 }
+
+#[test]
+fn a_long_loss_restarts_the_local_map_and_tracking_resumes() {
+    let cam = camera();
+    let gt = room_walk(50, 15.0);
+    let mut clouds = render_all(&Scene::room(), &cam, &gt);
+    // 20 frames without depth: longer than `max_lost_frames` (15).
+    for c in &mut clouds[10..30] {
+        let (w, h, s) = (c.width, c.height, c.stamp);
+        c.resize(w, h);
+        c.stamp = s;
+    }
+    let cfg = test_config();
+    assert_eq!(cfg.tracking.max_lost_frames, 15);
+    let mut odo = Odometry::with_start_pose(cfg, gt.world_from_rgb[0]).expect("valid config");
+    let mut after = Trajectory::default();
+    let mut truth = Trajectory::default();
+    for (i, c) in clouds.iter().enumerate() {
+        let r = odo.track(c);
+        if (10..30).contains(&i) {
+            assert!(!r.integrated, "frame {i} integrated while lost");
+        } else {
+            assert!(r.integrated, "frame {i}: {:?}", r.quality);
+            assert_eq!(r.state, TrackingState::Tracking);
+        }
+        if i == 30 {
+            assert_eq!(r.quality, FrameQuality::First, "the first frame after the loss starts a new map");
+        }
+        if i >= 30 {
+            after.push(r.stamp, r.world_from_rgb);
+            truth.push(gt.stamps[i], gt.world_from_rgb[i]);
+        }
+    }
+    let losses = odo.losses();
+    assert_eq!(losses.len(), 1);
+    assert_eq!(losses[0].frames, 20);
+    assert!(losses[0].map_reset);
+    assert_eq!(losses[0].recovered, Some(clouds[30].stamp));
+    // The poses after the restart are consistent among themselves (aligned as a whole).
+    let e = evaluate(&after, &truth, 1e-3).expect("stamps match");
+    assert!(e.ate_rmse_m < 0.015, "ATE after the restart {} m", e.ate_rmse_m);
+}

@@ -95,7 +95,13 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
     );
     for l in odometry.losses() {
         match l.recovered {
-            Some(r) => println!("tracking lost at {} for {} frames (last failed {}), recovered at {r}", l.start, l.frames, l.last_failed),
+            Some(r) => println!(
+                "tracking lost at {} for {} frames (last failed {}), recovered at {r}{}",
+                l.start,
+                l.frames,
+                l.last_failed,
+                if l.map_reset { " with a new local map" } else { "" }
+            ),
             None => println!("tracking lost at {} for {} frames, not recovered by the end", l.start, l.frames),
         }
     }

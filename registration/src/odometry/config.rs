@@ -222,11 +222,16 @@ pub struct TrackingConfig {
     /// An eigenvalue of the scaled geometric Hessian below this fraction of the largest marks a
     /// degenerate direction (default 0.02).
     pub degeneracy_ratio: f64,
+    /// After this many failed frames in a row the local map is dropped and the next usable frame
+    /// starts a new one where the rig is believed to be, so that tracking resumes after a long
+    /// loss (the camera has moved on and no longer sees the old map there); 0 never drops it
+    /// (default 15: half a second at 30 Hz).
+    pub max_lost_frames: usize,
 }
 
 impl Default for TrackingConfig {
     fn default() -> Self {
-        TrackingConfig { min_points: 100, min_fitness: 0.5, max_inlier_rmse_m: 0.03, degeneracy_ratio: 0.02 }
+        TrackingConfig { min_points: 100, min_fitness: 0.5, max_inlier_rmse_m: 0.03, degeneracy_ratio: 0.02, max_lost_frames: 15 }
     }
 }
 

@@ -82,6 +82,9 @@ pub struct TrackingLoss {
     pub recovered: Option<Stamp>,
     /// Number of failed frames.
     pub frames: usize,
+    /// Whether the loss lasted long enough that the local map was dropped and tracking
+    /// restarted from a new one (the poses before and after are then not tied together).
+    pub map_reset: bool,
 }
 
 /// The odometry's answer for one frame.

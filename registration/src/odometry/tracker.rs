@@ -118,7 +118,16 @@ impl Odometry {
         };
         if frame.register_points.len() < self.cfg.tracking.min_points {
             self.fail(stamp, &mut result);
-        } else if self.map.is_empty() {
+        } else if self.map.is_empty() || self.lost_too_long() {
+            if self.lost_too_long() {
+                // The rig has moved on while lost: start a new local map where it is believed to be.
+                self.map.clear();
+                self.coarse_map.clear();
+                self.reference = None;
+                if let Some(loss) = self.losses.last_mut() {
+                    loss.map_reset = true;
+                }
+            }
             // First frame with depth (or first after the map was lost): start the map here.
             let pose = if self.trusted.is_empty() { self.start } else { predicted };
             self.accept(stamp, pose, &frame, FrameQuality::First, &mut result);
@@ -148,6 +157,12 @@ impl Odometry {
         result.state = self.state;
         result.seconds = t0.elapsed().as_secs_f64();
         result
+    }
+
+    /// Whether tracking has been lost for `max_lost_frames` frames or more.
+    fn lost_too_long(&self) -> bool {
+        let max = self.cfg.tracking.max_lost_frames;
+        max > 0 && matches!(self.state, TrackingState::Lost { .. }) && self.losses.last().is_some_and(|l| l.frames >= max)
     }
 
     fn direct_enabled(&self) -> bool {
@@ -186,7 +201,7 @@ impl Odometry {
             }
             TrackingState::Tracking => {
                 self.state = TrackingState::Lost { since: stamp };
-                self.losses.push(TrackingLoss { start: stamp, last_failed: stamp, recovered: None, frames: 1 });
+                self.losses.push(TrackingLoss { start: stamp, last_failed: stamp, recovered: None, frames: 1, map_reset: false });
             }
             TrackingState::Initializing => {}
         }
