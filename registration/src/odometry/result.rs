@@ -47,6 +47,12 @@ pub enum FrameQuality {
         /// The inlier RMSE reached, metres.
         inlier_rmse: f64,
     },
+    /// The registration ended too far from the prediction (or not at a finite pose) for a
+    /// hand-held rig between two frames.
+    Diverged {
+        /// Distance from the predicted position, metres (infinite when the pose is not finite).
+        moved_m: f64,
+    },
 }
 
 impl FrameQuality {

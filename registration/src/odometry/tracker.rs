@@ -139,8 +139,11 @@ impl Odometry {
             // 4. Coarse-to-fine registration against the local map.
             let (alignment, iterations) = self.register(&frame, &direct_points, predicted, threshold, recovering);
             let icp = self.icp_result(&alignment, iterations, threshold);
-            let quality = judge(&self.cfg.tracking, &icp);
             let pose = alignment.world_from_rgb;
+            let quality = match divergence(&predicted, &pose) {
+                Some(moved_m) => FrameQuality::Diverged { moved_m },
+                None => judge(&self.cfg.tracking, &icp),
+            };
             result.icp = Some(icp);
             if quality.is_good() {
                 if !recovering {
@@ -173,7 +176,9 @@ impl Odometry {
         self.reference = pyramid.map(|pyramid| DirectReference { pyramid, world_from_rgb });
     }
 
-    fn accept(&mut self, stamp: Stamp, pose: Isometry3<f64>, frame: &Preprocessed, quality: FrameQuality, result: &mut TrackResult) {
+    fn accept(&mut self, stamp: Stamp, mut pose: Isometry3<f64>, frame: &Preprocessed, quality: FrameQuality, result: &mut TrackResult) {
+        // Thousands of compositions must not let the rotation drift off the unit sphere.
+        pose.rotation.renormalize();
         self.map.integrate(&frame.map_points, &pose);
         self.coarse_map.integrate(&frame.register_points, &pose);
         if self.trusted.len() == 2 {
@@ -220,7 +225,12 @@ impl Odometry {
                 let dt = stamp.secs_since(*s1);
                 let delta = p0.inverse() * p1; // rgb0_from_rgb1, in the body frame
                 let scale = if dt_prev > 0.0 && dt > 0.0 && dt <= MAX_PREDICTION_GAP_S { dt / dt_prev } else { 1.0 };
-                p1 * scale_motion(&delta, scale.min(10.0))
+                let p = p1 * scale_motion(&delta, scale.min(10.0));
+                if is_finite_pose(&p) {
+                    p
+                } else {
+                    *p1
+                }
             }
             _ => self.start,
         }
@@ -356,6 +366,26 @@ fn residual_set<'a>(p2p: &'a PointToPlane, photometric: &'a Photometric, thermal
     v
 }
 
+/// Farthest a registration may end from the prediction, metres and radians: beyond that the
+/// solution has run off (no hand-held rig moves so between frames the prediction got wrong).
+const MAX_CORRECTION_M: f64 = 0.5;
+const MAX_CORRECTION_RAD: f64 = 0.6;
+
+/// Whether every number of a pose is finite.
+fn is_finite_pose(p: &Isometry3<f64>) -> bool {
+    p.translation.vector.iter().chain(p.rotation.coords.iter()).all(|v| v.is_finite())
+}
+
+/// `Some(distance from the prediction)` when a registered pose has run off.
+fn divergence(predicted: &Isometry3<f64>, pose: &Isometry3<f64>) -> Option<f64> {
+    if !is_finite_pose(pose) {
+        return Some(f64::INFINITY);
+    }
+    let d = predicted.inverse() * pose;
+    let moved = d.translation.vector.norm();
+    (moved > MAX_CORRECTION_M || d.rotation.angle() > MAX_CORRECTION_RAD).then_some(moved)
+}
+
 /// The quality gate of a registration.
 fn judge(cfg: &TrackingConfig, icp: &IcpResult) -> FrameQuality {
     if icp.fitness < cfg.min_fitness {
@@ -374,4 +404,18 @@ fn scale_motion(delta: &Isometry3<f64>, s: f64) -> Isometry3<f64> {
     }
     let t: Vector3<f64> = delta.translation.vector * s;
     Isometry3::new(t, delta.rotation.scaled_axis() * s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_registration_far_from_the_prediction_or_not_finite_has_diverged() {
+        let p = Isometry3::translation(1.0, 2.0, 0.5);
+        assert_eq!(divergence(&p, &(p * Isometry3::translation(0.05, 0.0, 0.0))), None);
+        assert!(divergence(&p, &(p * Isometry3::translation(0.8, 0.0, 0.0))).is_some());
+        assert!(divergence(&p, &(p * Isometry3::rotation(Vector3::new(0.0, 1.0, 0.0)))).is_some());
+        assert_eq!(divergence(&p, &Isometry3::translation(f64::NAN, 0.0, 0.0)), Some(f64::INFINITY));
+    }
 }
