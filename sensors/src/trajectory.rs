@@ -134,7 +134,9 @@ pub fn alignment(est: &Trajectory, gt: &Trajectory, tol_s: f64) -> Option<Isomet
 
 /// Compares `est` with `gt`, matching stamps within `tol_s` seconds; `None` with fewer than 3 matches.
 pub fn evaluate(est: &Trajectory, gt: &Trajectory, tol_s: f64) -> Option<TrajectoryError> {
-    let pairs = matched(est, gt, tol_s);
+    let finite = |p: &Isometry3<f64>| p.translation.vector.iter().chain(p.rotation.coords.iter()).all(|v| v.is_finite());
+    // A non-finite pose would stall the SVD; such poses are left out.
+    let pairs: Vec<_> = matched(est, gt, tol_s).into_iter().filter(|(e, g)| finite(e) && finite(g)).collect();
     if pairs.len() < 3 {
         return None;
     }
@@ -223,5 +225,16 @@ mod tests {
         est.world_from_rgb[10].translation.vector.x += 0.01;
         let e = evaluate(&est, &gt, 0.001).expect("matches");
         assert!(e.ate_rmse_m > 1e-4);
+    }
+
+    #[test]
+    fn non_finite_poses_are_left_out_of_the_scores() {
+        let gt = walk(30);
+        let mut est = gt.clone();
+        est.world_from_rgb[7].translation.vector.x = f64::NAN;
+        est.world_from_rgb[8].translation.vector.y = f64::INFINITY;
+        let e = evaluate(&est, &gt, 0.001).expect("matches");
+        assert_eq!(e.matched, 28);
+        assert!(e.ate_rmse_m < 1e-9, "{e:?}");
     }
 }
