@@ -3,10 +3,9 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use sensors::{Rig, Trajectory};
+use sensors::Trajectory;
 
 use crate::build_map::{build_map, BuildInput, BuildSummary};
-use crate::config::SpectramapConfig;
 use crate::exit;
 
 /// Largest stamp difference between an estimated and a ground-truth pose that pairs them, seconds.
@@ -39,12 +38,7 @@ pub struct Args {
 
 /// Runs `spectramap build`.
 pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
-    let rig = Rig::load(&args.rig)?;
-    let config = match &args.config {
-        Some(p) => SpectramapConfig::load(p)?,
-        None => SpectramapConfig::default(),
-    };
-    let gt = args.gt.as_deref().map(Trajectory::load).transpose()?;
+    let (rig, config, gt) = super::inputs::load(&args.rig, args.config.as_deref(), args.gt.as_deref())?;
     let (map, traj, summary) = build_map(&BuildInput { log: args.log.clone(), progress: !quiet }, &rig, &config)?;
     maps::file::save(&map, &args.out).with_context(|| format!("saving the map to {}", args.out.display()))?;
     if let Some(p) = &args.trajectory {

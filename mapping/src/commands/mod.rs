@@ -7,6 +7,7 @@ pub mod demo;
 pub mod export;
 pub mod fuse;
 pub mod info;
+pub mod inputs;
 pub mod odometry;
 pub mod query;
 pub mod render;

@@ -9,9 +9,8 @@ use registration::fusion::Fuser;
 use registration::odometry::Odometry;
 use registration::FusedCloud;
 use sensors::sync::Synchronizer;
-use sensors::{Rig, Trajectory};
+use sensors::Trajectory;
 
-use crate::config::SpectramapConfig;
 use crate::exit;
 
 /// Arguments of `spectramap odometry`.
@@ -39,12 +38,7 @@ pub struct Args {
 
 /// Runs `spectramap odometry`.
 pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
-    let rig = Rig::load(&args.rig)?;
-    let config = match &args.config {
-        Some(p) => SpectramapConfig::load(p)?,
-        None => SpectramapConfig::default(),
-    };
-    let gt = args.gt.as_deref().map(Trajectory::load).transpose()?;
+    let (rig, config, gt) = super::inputs::load(&args.rig, args.config.as_deref(), args.gt.as_deref())?;
     let source = sensors::log::open_source(&args.log, &config.topics, rig.thermal_kelvin_per_count)
         .with_context(|| format!("cannot open the log {}", args.log.display()))?;
     let mut sync = Synchronizer::new(source, config.sync.clone()).with_topics(&config.topics);
