@@ -35,5 +35,36 @@ fn simulated_toilet_walk_of_40_frames_tracks_within_a_few_millimetres() {
     assert!(e.ate_rmse_m < BOUND_M, "ATE {} m", e.ate_rmse_m);
 }
 
-/// The ATE bound this walk is held to, metres (measured: 1.3 mm RMSE, 3.3 mm max, all 40 frames tracked).
+/// The ATE bound this walk is held to, metres (measured: 1.5 mm RMSE, 3.7 mm max, all 40 frames tracked).
 const BOUND_M: f64 = 0.003;
+
+/// 120 frames of the toilet walk at a third of the simulator's default speed (a 24 s loop: up to
+/// ~10 mm and 1.2 deg per frame), fused with the true rig and tracked with the defaults.
+/// Measured 4.1 mm RMSE, all frames tracked; before the accepted rotations were renormalised the
+/// same walk gave 291 mm with 8 frames lost (docs/odometry.md).
+#[test]
+fn simulated_walk_at_hand_held_speed_tracks_within_a_centimetre() {
+    let cfg = SimConfig { frames: 120, seed: 1, walk_duration_s: 24.0, ..SimConfig::default() };
+    let sim = Simulator::new(cfg).expect("toilet scene");
+    let mut fuser = Fuser::new(sim.rig(), &FusionConfig::default()).expect("fuser");
+    let mut cloud = FusedCloud::default();
+    let mut odo: Option<Odometry> = None;
+    let mut est = Trajectory::default();
+    let mut bad = 0;
+    for i in 0..120 {
+        let rgbd = sim.render_rgbd(i).expect("frame in range");
+        fuser.fuse(FuseInput { rgbd: &rgbd, thermal: None, uv: None }, None, &mut cloud).expect("fuse");
+        let o = odo.get_or_insert_with(|| {
+            Odometry::with_start_pose(OdometryConfig::default(), sim.world_from_rgb(cloud.stamp)).expect("valid config")
+        });
+        let r = o.track(&cloud);
+        if !r.quality.is_good() {
+            bad += 1;
+        }
+        est.push(r.stamp, r.world_from_rgb);
+    }
+    let e = evaluate(&est, &sim.trajectory(), 1e-3).expect("stamps match the truth");
+    println!("simulated toilet walk at hand-held speed, 120 frames: {bad} not tracked, {e:?}");
+    assert_eq!(bad, 0, "frames not tracked");
+    assert!(e.ate_rmse_m < 0.01, "ATE {} m", e.ate_rmse_m);
+}
