@@ -242,9 +242,8 @@ impl Default for TrackingConfig {
 #[serde(default, deny_unknown_fields)]
 pub struct DirectConfig {
     /// Metres of point-to-plane residual that one unit of intensity (0-1) is worth; 0 turns the
-    /// term off (default 0: alone it recovers simulated frame-to-frame motion to 0.1 mm, but
-    /// combined with frame-to-map ICP it does not yet hold fast flat-wall stretches, see
-    /// docs/odometry.md).
+    /// term off (default 0.1: it holds the simulated toilet walk's flat door-and-wall stretch,
+    /// 300 frames ATE 4.2 mm against 432 mm without it, see docs/odometry.md).
     pub weight: f64,
     /// Geman-McClure scale of the intensity residual, intensity units (default 0.05).
     pub kernel_scale: f64,
@@ -258,7 +257,7 @@ pub struct DirectConfig {
 
 impl Default for DirectConfig {
     fn default() -> Self {
-        DirectConfig { weight: 0.0, kernel_scale: 0.05, max_points: 3000, min_gradient: 0.01, levels: 3 }
+        DirectConfig { weight: 0.1, kernel_scale: 0.05, max_points: 3000, min_gradient: 0.01, levels: 3 }
     }
 }
 
