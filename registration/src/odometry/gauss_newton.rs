@@ -134,7 +134,7 @@ impl GaussNewton<'_> {
 
     fn linearize(&self, points: &[FramePoint], pose: &Isometry3<f64>, threshold_m: f64, radius_voxels: i32) -> Accum {
         let pose32 = pose.cast::<f32>();
-        let thr2 = (threshold_m * threshold_m) as f32;
+        let thr = threshold_m as f32;
         let kernels: Vec<_> = self.residuals.iter().map(|r| (r.kernel(), r.weight2(), r.is_geometric())).collect();
         points
             .par_chunks(CHUNK)
@@ -142,10 +142,7 @@ impl GaussNewton<'_> {
                 let mut acc = Accum::zero();
                 for p in chunk {
                     let q32 = (pose32 * Point3::from(p.position)).coords;
-                    let Some((target, d2)) = self.map.nearest(&q32, radius_voxels) else { continue };
-                    if d2 > thr2 {
-                        continue;
-                    }
+                    let Some((target, _)) = self.map.nearest_within(&q32, radius_voxels, thr) else { continue };
                     let q = (pose * Point3::from(p.position.cast::<f64>())).coords;
                     acc.n += 1;
                     for (res, (kernel, w2, geometric)) in self.residuals.iter().zip(&kernels) {

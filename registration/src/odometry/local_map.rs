@@ -168,6 +168,37 @@ impl LocalMap {
         best
     }
 
+    /// The map point nearest to `q` (world, metres) that lies within `max_dist` metres of it,
+    /// searched in the voxels within `radius_voxels` of `q`'s voxel: the same answer as
+    /// [`LocalMap::nearest`] filtered by `max_dist`, but only the voxels that the ball of radius
+    /// `max_dist` reaches are looked up (one to eight of the 27 when `max_dist` is below a voxel).
+    #[inline]
+    pub fn nearest_within(&self, q: &Vector3<f32>, radius_voxels: i32, max_dist: f32) -> Option<(&MapPoint, f32)> {
+        let k = voxel_key(q, self.inv_voxel);
+        let r = radius_voxels.max(0);
+        let lo = voxel_key(&q.add_scalar(-max_dist), self.inv_voxel);
+        let hi = voxel_key(&q.add_scalar(max_dist), self.inv_voxel);
+        let range = |a: usize| (lo[a].max(k[a] - r), hi[a].min(k[a] + r));
+        let ((x0, x1), (y0, y1), (z0, z1)) = (range(0), range(1), range(2));
+        let max_d2 = max_dist * max_dist;
+        let mut best: Option<(&MapPoint, f32)> = None;
+        for x in x0..=x1 {
+            for y in y0..=y1 {
+                for z in z0..=z1 {
+                    if let Some(v) = self.voxels.get(&[x, y, z]) {
+                        for p in &v.points {
+                            let d2 = (p.position - q).norm_squared();
+                            if d2 <= max_d2 && best.is_none_or(|(_, b)| d2 < b) {
+                                best = Some((p, d2));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        best
+    }
+
     /// Every point of the map (for display and export).
     pub fn points(&self) -> impl Iterator<Item = &MapPoint> + '_ {
         self.voxels.values().flat_map(|v| v.points.iter())
@@ -200,6 +231,28 @@ mod tests {
         // Moving the rig 2 m away drops everything that was seen.
         map.integrate(&[], &Isometry3::translation(2.0, 0.0, 0.0));
         assert!(map.is_empty());
+    }
+
+    #[test]
+    fn nearest_within_is_nearest_filtered_by_the_distance() {
+        let cfg = LocalMapConfig { voxel_size_m: 0.04, max_distance_m: 10.0, max_points_per_voxel: 8, ..Default::default() };
+        let mut map = LocalMap::new(cfg);
+        // A pseudo-random cloud in a 0.4 m cube (a fixed LCG: the test is deterministic).
+        let mut state = 12345u64;
+        let mut next = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 40) as f32) / (1u64 << 24) as f32 * 0.4 - 0.2
+        };
+        let cloud: Vec<FramePoint> = (0..4000).map(|_| pt(next(), next(), next())).collect();
+        map.integrate(&cloud, &Isometry3::identity());
+        for _ in 0..3000 {
+            let q = Vector3::new(next(), next(), next());
+            for (radius, max_dist) in [(1, 0.01), (1, 0.02), (1, 0.035), (1, 0.06), (1, 0.2), (0, 0.03), (2, 0.07)] {
+                let all = map.nearest(&q, radius).filter(|(_, d2)| *d2 <= max_dist * max_dist);
+                let within = map.nearest_within(&q, radius, max_dist);
+                assert_eq!(all.map(|(p, d)| (p.position, d)), within.map(|(p, d)| (p.position, d)), "q {q:?} r {radius} d {max_dist}");
+            }
+        }
     }
 
     #[test]
