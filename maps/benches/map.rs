@@ -1,5 +1,6 @@
 //! Voxel map figures (docs/performance.md, "Voxel map"):
-//! integration of one 640x480 (307,200-point) fused frame; save and load of a 1 M-voxel map;
+//! integration of one 640x480 (307,200-point) fused frame (exact views of a floor, and frames
+//! of the simulator's toilet walk fused by registration's `Fuser`: what a build integrates); save and load of a 1 M-voxel map;
 //! one query over 1 M voxels; and bytes per occupied voxel (printed, not timed).
 //!
 //! `cargo bench -p maps --bench map`
@@ -42,6 +43,25 @@ fn bench_integrate(c: &mut Criterion) {
     });
 }
 
+fn bench_integrate_sim(c: &mut Criterion) {
+    // Every 10th frame of the 300-frame toilet walk at its true pose; the map is warmed with all of them.
+    let input = common::sim::toilet_walk(300, (0..300).step_by(10));
+    let mut map = VoxelMap::new(common::sim::toilet_map_config()).expect("config");
+    let mut integ = Integrator::new();
+    let mut last = None;
+    for (cl, p) in &input {
+        last = Some(integ.integrate(&mut map, cl, p).expect("integrate"));
+    }
+    eprintln!("simulated toilet walk: {} frames, warm map {} voxels; last frame {:?}", input.len(), map.len(), last);
+    let mut k = 0usize;
+    c.bench_function("integrate_sim_frame_640x480", |b| {
+        b.iter(|| {
+            k = (k + 1) % input.len();
+            black_box(integ.integrate(&mut map, &input[k].0, &input[k].1).expect("integrate"))
+        })
+    });
+}
+
 fn bench_file_and_queries(c: &mut Criterion) {
     let map = common::million_voxel_map();
     eprintln!(
@@ -68,5 +88,5 @@ fn bench_file_and_queries(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_integrate, bench_file_and_queries);
+criterion_group!(benches, bench_integrate, bench_integrate_sim, bench_file_and_queries);
 criterion_main!(benches);

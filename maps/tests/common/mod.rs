@@ -2,6 +2,8 @@
 //! UV discs (stains) and warm discs (hand prints), ray-cast exactly at a known pose.
 #![allow(dead_code, missing_docs)]
 
+pub mod sim;
+
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use registration::{flags, FusedCloud};
 use sensors::Stamp;
