@@ -75,21 +75,26 @@ fn rotate(r: &[[f32; 3]; 3], n: [f32; 3]) -> [f32; 3] {
 
 /// Points per binning chunk: fixed, so the work split never depends on the thread count.
 const CHUNK: usize = 8192;
-/// log2 of [`CHUNK`]: a run's global id is `chunk << CHUNK_SHIFT | index in chunk`.
-const CHUNK_SHIFT: u32 = 13;
-/// Slot marker: the run's block did not exist when it was binned (resolved before the fold).
+/// Bits of a chunk-local index (records and blocks of a chunk number at most [`CHUNK`]).
+const LOCAL_BITS: u32 = 13;
+/// Slot marker: the block did not exist when the chunk was binned (resolved before the fold).
 const MISSING: u32 = u32::MAX;
+/// log2 of the slots of a chunk's voxel and block tables: at least twice [`CHUNK`], so a probe always ends.
+const TABLE_BITS: u32 = 14;
 
-/// The sums of one run of consecutive points (image order, inside one chunk) that fell into
-/// the same voxel: pixels next to each other usually do, so the per-block fold reads one
-/// record per run instead of seven arrays per point.
+/// The sums of the points of one chunk (image order) that fell into one voxel: depth noise
+/// breaks runs of neighbouring pixels into pieces of one or two points, so each point is added
+/// to its voxel's record of the chunk (found through [`TagTable`]), and the per-block fold reads
+/// one record per voxel and chunk.
 #[derive(Debug, Clone, Copy, Default)]
 struct Run {
-    /// Slot of the voxel's block in the map (or MISSING until resolved).
-    slot: u32,
+    /// The voxel (grid coordinates; lane 3 is 0).
+    vox: [i32; 4],
+    /// The voxel's block, as an index into the chunk's block list.
+    block: u16,
     /// Local index of the voxel inside its block.
     local: u16,
-    /// Points in the run (a chunk has at most 8192).
+    /// Points in the record (a chunk has at most 8192).
     points: u16,
     /// Sum of the points' offsets from the voxel's minimum corner, voxel units.
     offset_sum: [f32; 3],
@@ -117,15 +122,83 @@ struct Run {
     uv_score_max: f32,
 }
 
+/// One block a chunk's points fell into.
+#[derive(Debug, Clone, Copy)]
+struct ChunkBlock {
+    /// The block's key.
+    key: BlockIndex,
+    /// Its slot in the map (MISSING until the block is allocated).
+    slot: u32,
+    /// Start of its records in [`ChunkRuns::order`].
+    start: u32,
+    /// Number of its records.
+    len: u32,
+}
+
+/// An open-addressing index from keys to positions (below 2^16) in a list the caller owns,
+/// emptied in O(1) per use by a generation tag (slot = generation << 16 | position), so the
+/// 16,384-slot table is not reset every chunk and frame.
+#[derive(Debug, Default)]
+struct TagTable {
+    slots: Vec<u32>,
+    generation: u32,
+}
+
+impl TagTable {
+    /// Empties the table.
+    fn clear(&mut self) {
+        if self.slots.len() != 1 << TABLE_BITS || self.generation >= 0xFFFF {
+            self.slots.clear();
+            self.slots.resize(1 << TABLE_BITS, 0);
+            self.generation = 0;
+        }
+        self.generation += 1;
+    }
+
+    /// The position of the entry whose key `is` accepts, probing from `hash`'s top bits, or
+    /// `next` (inserted) if there is none: (position, inserted).
+    #[inline(always)]
+    fn find_or_insert(&mut self, hash: u32, next: u32, is: impl Fn(u32) -> bool) -> (u32, bool) {
+        let mask = (1usize << TABLE_BITS) - 1;
+        let mut i = (hash >> (32 - TABLE_BITS)) as usize;
+        // At most 8192 entries in 16384 slots: an empty slot is always found.
+        for _ in 0..=mask {
+            let Some(e) = self.slots.get_mut(i) else { break };
+            if *e >> 16 != self.generation {
+                *e = self.generation << 16 | next;
+                return (next, true);
+            }
+            let at = *e & 0xFFFF;
+            if is(at) {
+                return (at, false);
+            }
+            i = (i + 1) & mask;
+        }
+        (next, true)
+    }
+}
+
+/// Hash of three grid coordinates (multiplicative; the table uses the top bits).
+#[inline(always)]
+fn hash3(x: i32, y: i32, z: i32) -> u32 {
+    (x as u32).wrapping_mul(0x9E37_79B1) ^ (y as u32).wrapping_mul(0x85EB_CA77) ^ (z as u32).wrapping_mul(0xC2B2_AE3D)
+}
+
 /// One chunk's binning output, kept between frames.
 #[derive(Debug, Default)]
 struct ChunkRuns {
-    /// The chunk's runs in image order.
+    /// One record per voxel the chunk's points fell into, in order of first appearance.
     runs: Vec<Run>,
-    /// Runs whose block is not in the map yet: (index in `runs`, block key), in image order.
-    missing: Vec<(u32, BlockIndex)>,
+    /// The blocks of those voxels, in order of first appearance.
+    blocks: Vec<ChunkBlock>,
+    /// Record indices grouped by block (in `blocks` order), in order of appearance within a block.
+    order: Vec<u16>,
     /// Points of the chunk not integrated.
     skipped: u32,
+    /// Voxel -> record index.
+    voxel_table: TagTable,
+    /// Block key -> index in `blocks`.
+    block_table: TagTable,
     /// Per point: its voxel, or NO_VOXEL when it is not integrated (scratch).
     vox: Vec<[i32; 4]>,
     /// Per point: its offset from its voxel's minimum corner, voxel units (scratch).
@@ -135,14 +208,10 @@ struct ChunkRuns {
 /// Folds fused clouds into a [`VoxelMap`].
 #[derive(Debug, Default)]
 pub struct Integrator {
-    /// Per chunk of [`CHUNK`] points: its runs, kept between frames.
+    /// Per chunk of [`CHUNK`] points: its records, kept between frames.
     chunks: Vec<ChunkRuns>,
-    /// Per block slot: this frame's run count, then the write cursor (zero outside a frame).
-    slot_count: Vec<u32>,
-    /// Touched block slots, ascending, with the start of their runs in `order`.
-    touched: Vec<(u32, u32)>,
-    /// Global run ids grouped by block (in `touched` order), in image order within a block.
-    order: Vec<u32>,
+    /// Every (block slot, chunk, chunk block) of the frame as `slot << 32 | chunk << 13 | block`, sorted.
+    segments: Vec<u64>,
 }
 
 impl Integrator {
@@ -187,8 +256,8 @@ impl Integrator {
         let params = UpdateParams { recency_time_constant_s: cfg.recency_time_constant_s, vote_fraction: cfg.vote_fraction };
         let n = cloud.len();
 
-        // 1. Transform and bin every point, in parallel over fixed chunks, into runs of
-        //    consecutive points in one voxel; blocks are looked up read-only and the ones not
+        // 1. Transform and bin every point, in parallel over fixed chunks, into one record per
+        //    voxel and chunk, grouped by block; blocks are looked up read-only and the ones not
         //    in the map yet are noted.
         let chunks = n.div_ceil(CHUNK);
         self.chunks.resize_with(chunks, ChunkRuns::default);
@@ -196,79 +265,48 @@ impl Integrator {
         self.chunks[..chunks].par_iter_mut().enumerate().for_each(|(c, out)| {
             let range = c * CHUNK..((c + 1) * CHUNK).min(n);
             bin_chunk(cloud, &xf, range, |key| index.get(&key).copied(), out);
+            group_by_block(out);
         });
 
-        // 2. Allocate the new blocks in a short sequential step (chunk order: deterministic)
-        //    and give their runs the slots.
-        for ch in &mut self.chunks[..chunks] {
-            for &(r, key) in &ch.missing {
-                let slot = map.block_slot(key) as u32;
-                if let Some(run) = ch.runs.get_mut(r as usize) {
-                    run.slot = slot;
-                }
-            }
-        }
-
-        // 3. Group the runs by block: a counting sort over the touched slots. (Every run has a
-        //    slot by now; one without would be left out rather than index out of bounds.)
-        self.slot_count.resize(map.blocks.len(), 0);
-        self.touched.clear();
+        // 2. Allocate the new blocks in a short sequential step (chunk order, then order of
+        //    first appearance: deterministic), and list every chunk's blocks by slot.
+        self.segments.clear();
         let mut skipped = 0usize;
-        for ch in &self.chunks[..chunks] {
+        for (c, ch) in self.chunks[..chunks].iter_mut().enumerate() {
             skipped += ch.skipped as usize;
-            for run in &ch.runs {
-                let Some(c) = self.slot_count.get_mut(run.slot as usize) else { continue };
-                if *c == 0 {
-                    self.touched.push((run.slot, 0));
+            for (j, b) in ch.blocks.iter_mut().enumerate() {
+                if b.slot == MISSING {
+                    b.slot = map.block_slot(b.key) as u32;
                 }
-                *c += 1;
+                self.segments.push((b.slot as u64) << 32 | (c as u64) << LOCAL_BITS | j as u64);
             }
         }
-        self.touched.sort_unstable();
-        let mut runs = 0u32;
-        for t in self.touched.iter_mut() {
-            t.1 = runs;
-            if let Some(c) = self.slot_count.get_mut(t.0 as usize) {
-                runs += *c;
-                *c = t.1;
-            }
-        }
-        let runs = runs as usize;
-        self.order.resize(runs, 0);
-        for (ci, ch) in self.chunks[..chunks].iter().enumerate() {
-            for (j, run) in ch.runs.iter().enumerate() {
-                let Some(c) = self.slot_count.get_mut(run.slot as usize) else { continue };
-                if let Some(o) = self.order.get_mut(*c as usize) {
-                    *o = ((ci as u32) << CHUNK_SHIFT) | j as u32;
-                }
-                *c += 1;
-            }
-        }
-        for &(s, _) in &self.touched {
-            if let Some(c) = self.slot_count.get_mut(s as usize) {
-                *c = 0;
-            }
-        }
+        // 3. Group them by block: one sort of a few thousand keys (chunk order within a block).
+        self.segments.sort_unstable();
 
-        // 4. Hand each touched block to exactly one task.
-        let mut jobs: Vec<(&mut Block, BlockIndex, &[u32])> = Vec::with_capacity(self.touched.len());
+        // 4. Hand each touched block to exactly one task, with its segments.
+        let mut jobs: Vec<(&mut Block, BlockIndex, &[u64])> = Vec::new();
         let mut blocks = map.blocks.iter_mut().zip(map.keys.iter());
         let mut at = 0usize;
-        for (k, &(s, begin)) in self.touched.iter().enumerate() {
-            let end = self.touched.get(k + 1).map_or(runs, |t| t.1 as usize);
+        let mut rest = &self.segments[..];
+        while let Some(&first) = rest.first() {
+            let s = (first >> 32) as usize;
+            let n = rest.iter().take_while(|&&g| (g >> 32) as usize == s).count();
+            let (segs, tail) = rest.split_at(n);
+            rest = tail;
             // `nth` on a slice iterator skips in O(1); slots are ascending and distinct.
-            let Some(skip) = (s as usize).checked_sub(at) else { continue };
-            if let (Some((block, key)), Some(ids)) = (blocks.nth(skip), self.order.get(begin as usize..end)) {
-                jobs.push((block, *key, ids));
+            let Some(skip) = s.checked_sub(at) else { continue };
+            if let Some((block, key)) = blocks.nth(skip) {
+                jobs.push((block, *key, segs));
             }
-            at = s as usize + 1;
+            at = s + 1;
         }
         let blocks_touched = jobs.len();
         let all = &self.chunks[..chunks];
         let r = &xf.r;
         let voxels = jobs
             .into_par_iter()
-            .map(|(block, key, ids)| SCRATCH.with(|s| integrate_block(block, key, ids, all, r, &params, t_s, &mut s.borrow_mut())))
+            .map(|(block, key, segs)| SCRATCH.with(|s| integrate_block(block, key, segs, all, r, &params, t_s, &mut s.borrow_mut())))
             .sum();
         map.meta.frames_integrated += 1;
         Ok(IntegrationStats { points_integrated: n - skipped, points_skipped: skipped, voxels_updated: voxels, blocks_touched })
@@ -310,14 +348,16 @@ struct ChunkFields<'a> {
     uv_score: &'a [f32],
 }
 
-/// Bins the points `range` of `cloud` into `out`: runs of consecutive points in one voxel, each
-/// with its block's slot from `lookup`; runs of blocks `lookup` does not know get MISSING and
-/// are listed in `out.missing`. Three tight loops rather than one (the fused loop kept too many
-/// sums live and spilled them): the voxel of every point, the run boundaries, each run's sums.
+/// Bins the points `range` of `cloud` into `out`: one record per voxel the points fell into,
+/// each with its block (an entry of `out.blocks` with the slot from `lookup`; MISSING for blocks
+/// `lookup` does not know). Two tight loops rather than one (the fused loop kept too many sums
+/// live and spilled them): the voxel of every point, then each point added to its voxel's record.
 #[inline(never)]
 fn bin_chunk(cloud: &FusedCloud, xf: &Xf, range: Range<usize>, lookup: impl Fn(BlockIndex) -> Option<u32>, out: &mut ChunkRuns) {
     out.runs.clear();
-    out.missing.clear();
+    out.blocks.clear();
+    out.voxel_table.clear();
+    out.block_table.clear();
     let (a, b) = (range.start, range.end);
     let (Some(flags), Some(position), Some(normal), Some(rgb), Some(temperature), Some(uv), Some(uv_score)) = (
         cloud.flags.get(a..b),
@@ -361,15 +401,23 @@ fn bin_chunk(cloud: &FusedCloud, xf: &Xf, range: Range<usize>, lookup: impl Fn(B
     }
     out.skipped = len as u32 - integrated;
 
-    // 2. Runs: maximal stretches of integrated points in one voxel (skipped points between them
-    //    do not break a run), summed in one pass.
+    // 2. Every integrated point added to its voxel's record. Consecutive points in one voxel
+    //    are summed in `run` (registers) and written back when the voxel changes; the record of
+    //    a new voxel is found through the voxel table (created on first sight).
     let vox = &out.vox[..len];
     let frac = &out.frac[..len];
-    let mut last_block: Option<(BlockIndex, u32)> = None;
+    let mut state = Records {
+        runs: &mut out.runs,
+        blocks: &mut out.blocks,
+        voxel_table: &mut out.voxel_table,
+        block_table: &mut out.block_table,
+        last_block: None,
+    };
     // `cur` starts as a value no point has (NO_VOXEL's last lane differs), so the common case
     // (same voxel as the previous point) is one comparison.
     const NO_RUN: [i32; 4] = [i32::MIN, i32::MIN, i32::MIN, 1];
     let mut cur = NO_RUN;
+    let mut at = 0usize;
     let mut run = Run::default();
     for k in 0..len {
         let v = vox[k];
@@ -377,49 +425,91 @@ fn bin_chunk(cloud: &FusedCloud, xf: &Xf, range: Range<usize>, lookup: impl Fn(B
             if v == NO_VOXEL {
                 continue;
             }
-            if cur != NO_RUN {
-                out.runs.push(run);
+            if let Some(r) = state.runs.get_mut(at) {
+                *r = run;
             }
-            run = start_run(v, &mut last_block, &lookup, out.runs.len(), &mut out.missing);
+            at = state.record(v, &lookup);
+            run = state.runs.get(at).copied().unwrap_or_default();
             cur = v;
         }
         add_point(&mut run, &fields, frac, k);
     }
-    if cur != NO_RUN {
-        out.runs.push(run);
+    if let Some(r) = state.runs.get_mut(at) {
+        *r = run;
     }
 }
 
-/// An empty run for voxel `v`, with its block's slot (`last` caches the previous block's lookup);
-/// a block `lookup` does not know gets MISSING and the run (to be stored at `index`) is listed
-/// in `missing`.
-#[inline(always)]
-fn start_run(
-    v: [i32; 4],
-    last: &mut Option<(BlockIndex, u32)>,
-    lookup: &impl Fn(BlockIndex) -> Option<u32>,
-    index: usize,
-    missing: &mut Vec<(u32, BlockIndex)>,
-) -> Run {
-    let key = [v[0] >> BLOCK_SHIFT, v[1] >> BLOCK_SHIFT, v[2] >> BLOCK_SHIFT];
-    let slot = match *last {
-        Some((k, s)) if k == key => s,
-        _ => new_block(key, last, lookup),
-    };
-    if slot == MISSING {
-        missing.push((index as u32, key));
-    }
-    let local = ((v[0] & 7) | ((v[1] & 7) << 3) | ((v[2] & 7) << 6)) as u16;
-    Run { slot, local, uv_score_max: f32::NEG_INFINITY, ..Run::default() }
+/// A chunk's records and blocks while it is being binned.
+struct Records<'a> {
+    runs: &'a mut Vec<Run>,
+    blocks: &'a mut Vec<ChunkBlock>,
+    voxel_table: &'a mut TagTable,
+    block_table: &'a mut TagTable,
+    /// The previous new record's block: (key, index in `blocks`).
+    last_block: Option<(BlockIndex, u16)>,
 }
 
-/// The slot of block `key` for a run that starts in a block other than the previous run's
-/// (kept out of line: a block spans many runs).
-#[inline(never)]
-fn new_block(key: BlockIndex, last: &mut Option<(BlockIndex, u32)>, lookup: &impl Fn(BlockIndex) -> Option<u32>) -> u32 {
-    let s = lookup(key).unwrap_or(MISSING);
-    *last = Some((key, s));
-    s
+impl Records<'_> {
+    /// The index of voxel `v`'s record, creating it (empty) on first sight.
+    #[inline(always)]
+    fn record(&mut self, v: [i32; 4], lookup: &impl Fn(BlockIndex) -> Option<u32>) -> usize {
+        let runs = &*self.runs;
+        let (at, new) = self
+            .voxel_table
+            .find_or_insert(hash3(v[0], v[1], v[2]), runs.len() as u32, |i| runs.get(i as usize).is_some_and(|r| r.vox == v));
+        if new {
+            self.new_record(v, lookup);
+        }
+        at as usize
+    }
+
+    /// Appends an empty record for voxel `v`, finding or adding its block (kept out of line: a
+    /// record collects several points).
+    #[inline(never)]
+    fn new_record(&mut self, v: [i32; 4], lookup: &impl Fn(BlockIndex) -> Option<u32>) {
+        let key = [v[0] >> BLOCK_SHIFT, v[1] >> BLOCK_SHIFT, v[2] >> BLOCK_SHIFT];
+        let block = match self.last_block {
+            Some((k, b)) if k == key => b,
+            _ => {
+                let blocks = &*self.blocks;
+                let (b, new) = self.block_table.find_or_insert(hash3(key[0], key[1], key[2]), blocks.len() as u32, |i| {
+                    blocks.get(i as usize).is_some_and(|b| b.key == key)
+                });
+                if new {
+                    let slot = lookup(key).unwrap_or(MISSING);
+                    self.blocks.push(ChunkBlock { key, slot, start: 0, len: 0 });
+                }
+                self.last_block = Some((key, b as u16));
+                b as u16
+            }
+        };
+        if let Some(b) = self.blocks.get_mut(block as usize) {
+            b.len += 1;
+        }
+        let local = ((v[0] & 7) | ((v[1] & 7) << 3) | ((v[2] & 7) << 6)) as u16;
+        self.runs.push(Run { vox: v, block, local, uv_score_max: f32::NEG_INFINITY, ..Run::default() });
+    }
+}
+
+/// Groups a binned chunk's records by block (a counting sort: `blocks[b].start/len` delimit
+/// block `b`'s records in `order`, in order of appearance).
+fn group_by_block(ch: &mut ChunkRuns) {
+    let mut start = 0u32;
+    for b in ch.blocks.iter_mut() {
+        b.start = start;
+        start += b.len;
+        b.len = 0;
+    }
+    ch.order.clear();
+    ch.order.resize(ch.runs.len(), 0);
+    for (i, r) in ch.runs.iter().enumerate() {
+        if let Some(b) = ch.blocks.get_mut(r.block as usize) {
+            if let Some(o) = ch.order.get_mut((b.start + b.len) as usize) {
+                *o = i as u16;
+            }
+            b.len += 1;
+        }
+    }
 }
 
 /// Adds point `k` of the chunk to `run`.
@@ -458,13 +548,14 @@ thread_local! {
     static SCRATCH: std::cell::RefCell<Vec<FrameSample>> = std::cell::RefCell::new(vec![FrameSample::default(); BLOCK_VOXELS]);
 }
 
-/// Folds one block's runs (global run ids, in image order) into its voxels; returns the voxels updated.
+/// Folds one block's records (its segments: chunk and chunk block, in chunk order) into its
+/// voxels; returns the voxels updated.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn integrate_block(
     block: &mut Block,
     key: BlockIndex,
-    ids: &[u32],
+    segments: &[u64],
     chunks: &[ChunkRuns],
     world_from_rgb: &[[f32; 3]; 3],
     params: &UpdateParams,
@@ -472,18 +563,23 @@ fn integrate_block(
     scratch: &mut [FrameSample],
 ) -> usize {
     let mut add = [0u64; 8];
-    for &id in ids {
-        let Some(run) = chunks.get((id >> CHUNK_SHIFT) as usize).and_then(|c| c.runs.get((id & (CHUNK as u32 - 1)) as usize)) else {
-            continue;
-        };
-        let l = run.local as usize;
-        let Some(s) = scratch.get_mut(l) else { continue };
-        let (w, b) = (l >> 6, 1u64 << (l & 63));
-        if add[w] & b == 0 {
-            add[w] |= b;
-            *s = FrameSample { uv_score_max: f32::NEG_INFINITY, ..Default::default() };
+    for &g in segments {
+        let c = (g as u32 >> LOCAL_BITS) as usize;
+        let j = (g as u32 & ((1 << LOCAL_BITS) - 1)) as usize;
+        let Some(ch) = chunks.get(c) else { continue };
+        let Some(cb) = ch.blocks.get(j) else { continue };
+        let Some(ids) = ch.order.get(cb.start as usize..(cb.start + cb.len) as usize) else { continue };
+        for &id in ids {
+            let Some(run) = ch.runs.get(id as usize) else { continue };
+            let l = run.local as usize;
+            let Some(s) = scratch.get_mut(l) else { continue };
+            let (w, b) = (l >> 6, 1u64 << (l & 63));
+            if add[w] & b == 0 {
+                add[w] |= b;
+                *s = FrameSample { uv_score_max: f32::NEG_INFINITY, ..Default::default() };
+            }
+            fold(s, run);
         }
-        fold(s, run);
     }
     block.occupy(&add);
     // Walk the block's occupied voxels in order, so a voxel's position in the block's storage
@@ -533,4 +629,33 @@ fn fold(s: &mut FrameSample, r: &Run) {
     s.uv_score_sum += r.uv_score_sum as f64;
     s.uv_score_max = s.uv_score_max.max(r.uv_score_max);
     s.highlight_points += r.highlight_points as u32;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tag_table_holds_a_full_chunk_even_when_every_hash_collides() {
+        let mut t = TagTable::default();
+        for round in 0..3u32 {
+            t.clear();
+            let keys: Vec<u32> = (0..CHUNK as u32).map(|k| k * 7 + round).collect();
+            for (i, &k) in keys.iter().enumerate() {
+                // Same hash for every key: each insert probes past all earlier ones.
+                let (at, new) = t.find_or_insert(if i % 2 == 0 { 0 } else { hash3(k as i32, 0, 0) }, i as u32, |j| keys[j as usize] == k);
+                assert!(new && at == i as u32, "key {k}: {at} {new}");
+            }
+            for (i, &k) in keys.iter().enumerate().step_by(97) {
+                let (at, new) = t.find_or_insert(if i % 2 == 0 { 0 } else { hash3(k as i32, 0, 0) }, u32::MAX, |j| keys[j as usize] == k);
+                assert!(!new && at == i as u32, "key {k} found at {at}");
+            }
+        }
+        // The generation wraps without stale entries surviving.
+        t.generation = 0xFFFE;
+        t.clear();
+        t.clear();
+        let (_, new) = t.find_or_insert(0, 0, |_| true);
+        assert!(new, "a cleared table is empty");
+    }
 }
