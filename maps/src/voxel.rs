@@ -20,6 +20,20 @@ use crate::fastmath::round_i32;
 
 /// Kelvin per unit of the stored min/max temperature (centikelvin).
 const CK: f32 = 0.01;
+/// Units of the stored min/max temperature per kelvin.
+const PER_K: f32 = 100.0;
+/// Stored normal component (i16 fixed point) to its value: 1 / 32767.
+const NORMAL_UNIT: f32 = 1.0 / 32767.0;
+/// A stored centroid coordinate (u8 fixed point, 1/255 voxel) to voxel units: entry `c` is `c / 255` exactly as divided.
+const CENTROID_UNIT: [f32; 256] = {
+    let mut t = [0f32; 256];
+    let mut c = 0;
+    while c < 256 {
+        t[c] = c as f32 / 255.0;
+        c += 1;
+    }
+    t
+};
 
 /// One frame's aggregate of the points that fell into one voxel (built by the integrator).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -186,7 +200,7 @@ fn sat_add(a: u16, b: u32) -> u16 {
 }
 
 fn ck(k: f32) -> u16 {
-    round_i32(k / CK).clamp(0, u16::MAX as i32) as u16
+    round_i32(k * PER_K).clamp(0, u16::MAX as i32) as u16
 }
 
 /// Six deterministic dithers in [0, 1) (10 bits each) from one hash of a voxel's key and its
@@ -198,7 +212,8 @@ fn dithers(seed: u64) -> [f32; 6] {
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^= z >> 31;
     const SCALE: f32 = 1.0 / 1024.0;
-    [0, 10, 20, 30, 40, 50].map(|s| ((z >> s) & 1023) as f32 * SCALE)
+    // Through u32: a u64 -> f32 conversion is a branchy sequence on x86-64, a u32 one is not.
+    [0, 10, 20, 30, 40, 50].map(|s| ((z >> s) & 1023) as u32 as f32 * SCALE)
 }
 
 impl Voxel {
@@ -279,29 +294,30 @@ impl Voxel {
 
     fn update_geometry(&mut self, s: &FrameSample, seed: u64) {
         let new_hits = sat_add(self.hits, s.points);
-        // Weight of this frame in the running mean; once saturated the mean becomes a slow moving average.
-        let w = if new_hits == u16::MAX { s.points as f32 / u16::MAX as f32 } else { s.points as f32 / new_hits as f32 };
-        let w = w.min(1.0);
         let n = s.points as f32;
+        // Weight of this frame in the running mean; once saturated the mean becomes a slow moving
+        // average. Means as products with one reciprocal (two divisions per update, not sixteen).
+        let w = (n / new_hits as f32).min(1.0);
+        let inv_n = 1.0 / n;
         let d6 = dithers(seed ^ ((self.hits as u64) << 48));
         for k in 0..3 {
             let d = d6[k];
-            let old = self.centroid[k] as f32 / 255.0;
-            let new = old + w * (s.offset_sum[k] / n - old);
+            let old = CENTROID_UNIT[self.centroid[k] as usize];
+            let new = old + w * (s.offset_sum[k] * inv_n - old);
             // In [0, 256) (or NaN): truncation is the floor, and `as` saturates at 255 like `min`.
             let c = new.clamp(0.0, 1.0) * 255.0 + d;
             self.centroid[k] = if c.is_nan() { 255 } else { c as u8 };
             let old_c = self.rgb[k] as f32;
-            let new_c = old_c + w * (s.rgb_sum[k] / n - old_c);
+            let new_c = old_c + w * (s.rgb_sum[k] * inv_n - old_c);
             let d = d6[k + 3];
             // `as u8` truncates toward zero and saturates: the same as floor, clamp to [0, 255], cast.
             self.rgb[k] = (new_c + d) as u8;
         }
         if s.normal_points > 0 {
-            let nn = s.normal_points as f32;
+            let inv_nn = 1.0 / s.normal_points as f32;
             for k in 0..3 {
-                let old = self.normal[k] as f32 / 32767.0;
-                let new = old + w * (s.normal_sum[k] / nn - old);
+                let old = self.normal[k] as f32 * NORMAL_UNIT;
+                let new = old + w * (s.normal_sum[k] * inv_nn - old);
                 self.normal[k] = round_i32(new.clamp(-1.0, 1.0) * 32767.0) as i16;
             }
         }
@@ -325,20 +341,21 @@ impl Voxel {
         }
         let n_old = self.t_count as f32;
         let n = (n_old + 1.0).min(u16::MAX as f32);
+        let inv_n = 1.0 / n;
         let recent_old = self.t_mean_k + self.t_recent_delta.to_f32();
         // Welford on the frame temperatures.
         let d = x - self.t_mean_k;
-        let mean = self.t_mean_k + d / n;
+        let mean = self.t_mean_k + d * inv_n;
         let m2 = self.t_var.to_f32() * n_old + d * (x - mean);
         self.t_mean_k = mean;
-        self.t_var = f16::from_f32((m2 / n).max(0.0));
+        self.t_var = f16::from_f32((m2 * inv_n).max(0.0));
         self.t_min_ck = self.t_min_ck.min(ck(x));
         self.t_max_ck = self.t_max_ck.max(ck(x));
         // Recency weighting: the old estimate decays with the time since it was last updated,
         // but never faster than the plain mean would move (so it equals the mean over a short burst).
         let dt = (t_s - self.t_last_s).max(0.0);
         let tau = p.recency_time_constant_s.max(1e-3);
-        let alpha = (1.0 - (-dt / tau).exp()).max(1.0 / n);
+        let alpha = (1.0 - (-dt / tau).exp()).max(inv_n);
         let recent = recent_old + alpha * (x - recent_old);
         self.t_recent_delta = f16::from_f32(recent - mean);
         self.t_first_s = self.t_first_s.min(t_s);
@@ -348,9 +365,9 @@ impl Voxel {
     }
 
     fn update_uv(&mut self, s: &FrameSample, t_s: f32, p: &UpdateParams) {
-        let np = s.uv_points as f64;
-        let intensity = (s.uv_sum / np) as f32;
-        let score = (s.uv_score_sum / np) as f32;
+        let inv_np = 1.0 / s.uv_points as f64;
+        let intensity = (s.uv_sum * inv_np) as f32;
+        let score = (s.uv_score_sum * inv_np) as f32;
         let lit = s.highlight_points as f32 >= p.vote_fraction * s.uv_points as f32;
         if self.uv_count == 0 {
             self.uv_mean = f16::from_f32(intensity);
@@ -362,11 +379,11 @@ impl Voxel {
             self.uv_highlighted = lit as u16;
             return;
         }
-        let n = (self.uv_count as f32 + 1.0).min(u16::MAX as f32);
+        let inv_n = 1.0 / (self.uv_count as f32 + 1.0).min(u16::MAX as f32);
         let m = self.uv_mean.to_f32();
-        self.uv_mean = f16::from_f32(m + (intensity - m) / n);
+        self.uv_mean = f16::from_f32(m + (intensity - m) * inv_n);
         let m = self.uv_score_mean.to_f32();
-        self.uv_score_mean = f16::from_f32(m + (score - m) / n);
+        self.uv_score_mean = f16::from_f32(m + (score - m) * inv_n);
         if s.uv_score_max > self.uv_score_max.to_f32() {
             self.uv_score_max = f16::from_f32(s.uv_score_max);
         }
