@@ -195,14 +195,26 @@ struct ChunkRuns {
     order: Vec<u16>,
     /// Points of the chunk not integrated.
     skipped: u32,
+}
+
+/// Per-thread scratch of the binning pass: one set per rayon worker rather than per chunk, so
+/// its 384 KiB stay in the core's cache from one chunk to the next instead of being fetched
+/// cold for every chunk of every frame.
+#[derive(Debug, Default)]
+struct BinScratch {
     /// Voxel -> record index.
     voxel_table: TagTable,
-    /// Block key -> index in `blocks`.
+    /// Block key -> index in the chunk's blocks.
     block_table: TagTable,
-    /// Per point: its voxel, or NO_VOXEL when it is not integrated (scratch).
+    /// Per point: its voxel, or NO_VOXEL when it is not integrated.
     vox: Vec<[i32; 4]>,
-    /// Per point: its offset from its voxel's minimum corner, voxel units (scratch).
+    /// Per point: its offset from its voxel's minimum corner, voxel units.
     frac: Vec<[f32; 4]>,
+}
+
+thread_local! {
+    /// This thread's binning scratch.
+    static BIN_SCRATCH: std::cell::RefCell<BinScratch> = std::cell::RefCell::new(BinScratch::default());
 }
 
 /// Folds fused clouds into a [`VoxelMap`].
@@ -264,7 +276,7 @@ impl Integrator {
         let index = &map.index;
         self.chunks[..chunks].par_iter_mut().enumerate().for_each(|(c, out)| {
             let range = c * CHUNK..((c + 1) * CHUNK).min(n);
-            bin_chunk(cloud, &xf, range, |key| index.get(&key).copied(), out);
+            BIN_SCRATCH.with(|s| bin_chunk(cloud, &xf, range, |key| index.get(&key).copied(), out, &mut s.borrow_mut()));
             group_by_block(out);
         });
 
@@ -353,11 +365,18 @@ struct ChunkFields<'a> {
 /// `lookup` does not know). Two tight loops rather than one (the fused loop kept too many sums
 /// live and spilled them): the voxel of every point, then each point added to its voxel's record.
 #[inline(never)]
-fn bin_chunk(cloud: &FusedCloud, xf: &Xf, range: Range<usize>, lookup: impl Fn(BlockIndex) -> Option<u32>, out: &mut ChunkRuns) {
+fn bin_chunk(
+    cloud: &FusedCloud,
+    xf: &Xf,
+    range: Range<usize>,
+    lookup: impl Fn(BlockIndex) -> Option<u32>,
+    out: &mut ChunkRuns,
+    scratch: &mut BinScratch,
+) {
     out.runs.clear();
     out.blocks.clear();
-    out.voxel_table.clear();
-    out.block_table.clear();
+    scratch.voxel_table.clear();
+    scratch.block_table.clear();
     let (a, b) = (range.start, range.end);
     let (Some(flags), Some(position), Some(normal), Some(rgb), Some(temperature), Some(uv), Some(uv_score)) = (
         cloud.flags.get(a..b),
@@ -374,9 +393,9 @@ fn bin_chunk(cloud: &FusedCloud, xf: &Xf, range: Range<usize>, lookup: impl Fn(B
     };
     let fields = ChunkFields { flags, normal, rgb, temperature, uv, uv_score };
     let len = flags.len();
-    out.vox.resize(len, NO_VOXEL);
-    out.frac.resize(len, [0.0; 4]);
-    let (vox, frac) = (&mut out.vox[..len], &mut out.frac[..len]);
+    scratch.vox.resize(len, NO_VOXEL);
+    scratch.frac.resize(len, [0.0; 4]);
+    let (vox, frac) = (&mut scratch.vox[..len], &mut scratch.frac[..len]);
 
     // 1. The voxel of every point and its offset inside it.
     let mut integrated = 0u32;
@@ -404,13 +423,13 @@ fn bin_chunk(cloud: &FusedCloud, xf: &Xf, range: Range<usize>, lookup: impl Fn(B
     // 2. Every integrated point added to its voxel's record. Consecutive points in one voxel
     //    are summed in `run` (registers) and written back when the voxel changes; the record of
     //    a new voxel is found through the voxel table (created on first sight).
-    let vox = &out.vox[..len];
-    let frac = &out.frac[..len];
+    let vox = &scratch.vox[..len];
+    let frac = &scratch.frac[..len];
     let mut state = Records {
         runs: &mut out.runs,
         blocks: &mut out.blocks,
-        voxel_table: &mut out.voxel_table,
-        block_table: &mut out.block_table,
+        voxel_table: &mut scratch.voxel_table,
+        block_table: &mut scratch.block_table,
         last_block: None,
     };
     // `cur` starts as a value no point has (NO_VOXEL's last lane differs), so the common case
