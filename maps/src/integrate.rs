@@ -88,8 +88,6 @@ const TABLE_BITS: u32 = 14;
 /// one record per voxel and chunk.
 #[derive(Debug, Clone, Copy, Default)]
 struct Run {
-    /// The voxel (grid coordinates; lane 3 is 0).
-    vox: [i32; 4],
     /// The voxel's block, as an index into the chunk's block list.
     block: u16,
     /// Local index of the voxel inside its block.
@@ -210,6 +208,9 @@ struct BinScratch {
     vox: Vec<[i32; 4]>,
     /// Per point: its offset from its voxel's minimum corner, voxel units.
     frac: Vec<[f32; 4]>,
+    /// Per record of the chunk: its voxel (lane 3 is 0), for the voxel table's comparisons (kept
+    /// here, not in the records, which are read again by the fold).
+    keys: Vec<[i32; 4]>,
 }
 
 thread_local! {
@@ -377,6 +378,7 @@ fn bin_chunk(
     out.blocks.clear();
     scratch.voxel_table.clear();
     scratch.block_table.clear();
+    scratch.keys.clear();
     let (a, b) = (range.start, range.end);
     let (Some(flags), Some(position), Some(normal), Some(rgb), Some(temperature), Some(uv), Some(uv_score)) = (
         cloud.flags.get(a..b),
@@ -428,6 +430,7 @@ fn bin_chunk(
     let mut state = Records {
         runs: &mut out.runs,
         blocks: &mut out.blocks,
+        keys: &mut scratch.keys,
         voxel_table: &mut scratch.voxel_table,
         block_table: &mut scratch.block_table,
         last_block: None,
@@ -461,6 +464,7 @@ fn bin_chunk(
 /// A chunk's records and blocks while it is being binned.
 struct Records<'a> {
     runs: &'a mut Vec<Run>,
+    keys: &'a mut Vec<[i32; 4]>,
     blocks: &'a mut Vec<ChunkBlock>,
     voxel_table: &'a mut TagTable,
     block_table: &'a mut TagTable,
@@ -472,10 +476,8 @@ impl Records<'_> {
     /// The index of voxel `v`'s record, creating it (empty) on first sight.
     #[inline(always)]
     fn record(&mut self, v: [i32; 4], lookup: &impl Fn(BlockIndex) -> Option<u32>) -> usize {
-        let runs = &*self.runs;
-        let (at, new) = self
-            .voxel_table
-            .find_or_insert(hash3(v[0], v[1], v[2]), runs.len() as u32, |i| runs.get(i as usize).is_some_and(|r| r.vox == v));
+        let keys = &*self.keys;
+        let (at, new) = self.voxel_table.find_or_insert(hash3(v[0], v[1], v[2]), keys.len() as u32, |i| keys.get(i as usize) == Some(&v));
         if new {
             self.new_record(v, lookup);
         }
@@ -506,7 +508,8 @@ impl Records<'_> {
             b.len += 1;
         }
         let local = ((v[0] & 7) | ((v[1] & 7) << 3) | ((v[2] & 7) << 6)) as u16;
-        self.runs.push(Run { vox: v, block, local, uv_score_max: f32::NEG_INFINITY, ..Run::default() });
+        self.keys.push(v);
+        self.runs.push(Run { block, local, uv_score_max: f32::NEG_INFINITY, ..Run::default() });
     }
 }
 
