@@ -52,35 +52,80 @@ fn crc32(bytes: &[u8]) -> u32 {
     all.finalize()
 }
 
-/// Encodes the map into its `.smap` bytes: the layout is computed first, then every block is
-/// written into its own slice of one buffer in parallel, and the checksum is taken in parallel.
+/// Bytes of blocks encoded per piece when streaming a map out (at least one block per piece).
+const STREAM_PIECE: usize = 4 << 20;
+
+/// Encodes the map into its `.smap` bytes (the same bytes [`encode_to`] streams).
 pub fn encode(map: &VoxelMap) -> Vec<u8> {
-    let header = serde_json::to_vec(&map.meta).unwrap_or_else(|_| b"{}".to_vec());
-    let head_len = PREAMBLE + 4 + header.len() + 8;
-    let sizes: Vec<usize> = map.blocks.iter().map(|b| BLOCK_FIXED + b.voxels.len() * VOXEL_BYTES).collect();
-    let content_len = head_len + sizes.iter().sum::<usize>();
-    let body_len = content_len - PREAMBLE;
-    let mut out = vec![0u8; content_len + 4];
-    let (head, body) = out.split_at_mut(head_len);
-    head[..8].copy_from_slice(&MAGIC);
-    head[8..12].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
-    head[12..20].copy_from_slice(&(body_len as u64).to_le_bytes());
-    head[20..24].copy_from_slice(&(header.len() as u32).to_le_bytes());
-    head[24..24 + header.len()].copy_from_slice(&header);
-    head[24 + header.len()..].copy_from_slice(&(map.blocks.len() as u64).to_le_bytes());
-    let mut slices: Vec<&mut [u8]> = Vec::with_capacity(sizes.len());
-    let mut rest = &mut body[..content_len - head_len];
-    for &n in &sizes {
-        let (s, r) = rest.split_at_mut(n);
-        slices.push(s);
-        rest = r;
-    }
-    slices.into_par_iter().zip(map.keys.par_iter().zip(map.blocks.par_iter())).with_min_len(64).for_each(|(s, (key, block))| {
-        encode_block(s, key, block);
-    });
-    let crc = crc32(&out[..content_len]);
-    out[content_len..].copy_from_slice(&crc.to_le_bytes());
+    let mut out = Vec::with_capacity(encoded_len(map));
+    // Writing into a Vec cannot fail.
+    let _ = encode_to(map, &mut out);
     out
+}
+
+/// Length of the map's `.smap` encoding, bytes.
+pub fn encoded_len(map: &VoxelMap) -> usize {
+    let header = header_json(map);
+    PREAMBLE + 4 + header.len() + 8 + map.blocks.iter().map(block_len).sum::<usize>() + 4
+}
+
+fn header_json(map: &VoxelMap) -> Vec<u8> {
+    serde_json::to_vec(&map.meta).unwrap_or_else(|_| b"{}".to_vec())
+}
+
+fn block_len(b: &Block) -> usize {
+    BLOCK_FIXED + b.voxels.len() * VOXEL_BYTES
+}
+
+/// Streams the map's `.smap` bytes to `out` in pieces of about 4 MiB, so a save never holds the
+/// whole file in memory: the blocks of each piece are encoded in parallel into one reused buffer
+/// (each into its own slice), and the CRC-32 is updated as each piece passes.
+pub fn encode_to(map: &VoxelMap, out: &mut dyn Write) -> std::io::Result<()> {
+    let header = header_json(map);
+    let head_len = PREAMBLE + 4 + header.len() + 8;
+    let body_len = head_len - PREAMBLE + map.blocks.iter().map(block_len).sum::<usize>();
+    let mut head = Vec::with_capacity(head_len);
+    head.extend_from_slice(&MAGIC);
+    head.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    head.extend_from_slice(&(body_len as u64).to_le_bytes());
+    head.extend_from_slice(&(header.len() as u32).to_le_bytes());
+    head.extend_from_slice(&header);
+    head.extend_from_slice(&(map.blocks.len() as u64).to_le_bytes());
+    let mut crc = crc32fast::Hasher::new();
+    crc.update(&head);
+    out.write_all(&head)?;
+    let mut piece: Vec<u8> = Vec::new();
+    let mut first = 0usize;
+    while first < map.blocks.len() {
+        let mut last = first;
+        let mut len = 0usize;
+        while let Some(b) = map.blocks.get(last) {
+            let n = block_len(b);
+            if last > first && len + n > STREAM_PIECE {
+                break;
+            }
+            len += n;
+            last += 1;
+        }
+        piece.clear();
+        piece.resize(len, 0);
+        let mut slices: Vec<&mut [u8]> = Vec::with_capacity(last - first);
+        let mut rest = &mut piece[..];
+        for b in &map.blocks[first..last] {
+            let (s, r) = rest.split_at_mut(block_len(b));
+            slices.push(s);
+            rest = r;
+        }
+        slices.into_par_iter().zip(map.keys[first..last].par_iter().zip(map.blocks[first..last].par_iter())).with_min_len(64).for_each(
+            |(s, (key, block))| {
+                encode_block(s, key, block);
+            },
+        );
+        crc.update(&piece);
+        out.write_all(&piece)?;
+        first = last;
+    }
+    out.write_all(&crc.finalize().to_le_bytes())
 }
 
 /// Writes one block (index, mask, voxels) into `s`, which is exactly its size.
@@ -99,17 +144,22 @@ fn encode_block(s: &mut [u8], key: &BlockIndex, block: &Block) {
     }
 }
 
-/// Saves the map to `path` atomically.
+/// Saves the map to `path` atomically, streaming the encoding into the temporary file.
 pub fn save(map: &VoxelMap, path: &Path) -> Result<()> {
-    save_via(map, path, |w, bytes| w.write_all(bytes))
+    save_via(map, path, |w| Box::new(w))
 }
 
-/// Saves the map to `path` atomically, writing the encoded bytes through `write` (which
-/// receives the temporary file). Tests use it to simulate a writer failing part-way: whatever
-/// happens, `path` keeps its previous content unless the whole new file was written and synced.
-pub fn save_via(map: &VoxelMap, path: &Path, write: impl FnOnce(&mut dyn Write, &[u8]) -> std::io::Result<()>) -> Result<()> {
-    let bytes = encode(map);
-    sensors::fsutil::write_atomic_with(path, |w| write(w, &bytes)).map_err(|e| match e {
+/// Saves the map to `path` atomically, streaming the encoded bytes through the writer `wrap`
+/// makes around the temporary file. Tests use it to simulate a writer failing part-way:
+/// whatever happens, `path` keeps its previous content unless the whole new file was written
+/// and synced.
+pub fn save_via(map: &VoxelMap, path: &Path, wrap: impl for<'a> FnOnce(&'a mut dyn Write) -> Box<dyn Write + 'a>) -> Result<()> {
+    sensors::fsutil::write_atomic_with(path, |w| {
+        let mut out = wrap(w);
+        encode_to(map, &mut *out)?;
+        out.flush()
+    })
+    .map_err(|e| match e {
         sensors::SensorError::Io { path, cause } => MapError::Io { path, cause },
         other => MapError::io(path, std::io::Error::other(other.to_string())),
     })

@@ -133,7 +133,7 @@ fn an_interrupted_save_leaves_the_previous_map_intact() {
     let new = small_map(3);
     let total = file::encode(&new).len();
     for limit in [0, 1, 20, 1000, total / 2, total - 1] {
-        let r = file::save_via(&new, &path, |w, bytes| FailAfter { inner: w, left: limit }.write_all(bytes));
+        let r = file::save_via(&new, &path, |w| Box::new(FailAfter { inner: w, left: limit }));
         let e = r.expect_err("the failing writer must fail the save");
         assert!(e.to_string().contains("room.smap"), "{e}");
         assert_eq!(std::fs::read(&path).unwrap(), before, "previous map changed after failing at {limit}");
@@ -151,4 +151,17 @@ fn memory_per_occupied_voxel_is_at_most_64_bytes() {
     let map = small_map(6);
     let per = map.memory_bytes() as f64 / map.len() as f64;
     assert!(per <= 64.0, "{per:.1} bytes per voxel over {} voxels in {} blocks", map.len(), map.block_count());
+}
+
+#[test]
+fn a_map_larger_than_one_streamed_piece_round_trips_bit_for_bit() {
+    // 1 M voxels: a 57 MB file, streamed in ~14 pieces of 4 MiB.
+    let map = common::million_voxel_map();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("big.smap");
+    file::save(&map, &path).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    assert_eq!(bytes.len(), file::encoded_len(&map));
+    assert!(bytes == file::encode(&map), "streamed save and in-memory encoding differ");
+    assert!(file::load(&path).unwrap() == map, "loaded map differs");
 }
