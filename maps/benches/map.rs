@@ -4,6 +4,7 @@
 //! one query over 1 M voxels; and bytes per occupied voxel (printed, not timed).
 //!
 //! `cargo bench -p maps --bench map`
+#![allow(missing_docs)] // criterion_group! generates an undocumented pub fn
 
 #[path = "../tests/common/mod.rs"]
 mod common;

@@ -74,13 +74,13 @@ fn rotate(r: &[[f32; 3]; 3], n: [f32; 3]) -> [f32; 3] {
 }
 
 /// Points per binning chunk: fixed, so the work split never depends on the thread count.
-const CHUNK: usize = 8192;
+const CHUNK: usize = 16384;
 /// Bits of a chunk-local index (records and blocks of a chunk number at most [`CHUNK`]).
-const LOCAL_BITS: u32 = 13;
+const LOCAL_BITS: u32 = 14;
 /// Slot marker: the block did not exist when the chunk was binned (resolved before the fold).
 const MISSING: u32 = u32::MAX;
 /// log2 of the slots of a chunk's voxel and block tables: at least twice [`CHUNK`], so a probe always ends.
-const TABLE_BITS: u32 = 14;
+const TABLE_BITS: u32 = 15;
 
 /// The sums of the points of one chunk (image order) that fell into one voxel: depth noise
 /// breaks runs of neighbouring pixels into pieces of one or two points, so each point is added
@@ -92,7 +92,7 @@ struct Run {
     block: u16,
     /// Local index of the voxel inside its block.
     local: u16,
-    /// Points in the record (a chunk has at most 8192).
+    /// Points in the record (a chunk has at most 16,384).
     points: u16,
     /// Sum of the points' offsets from the voxel's minimum corner, voxel units.
     offset_sum: [f32; 3],
@@ -135,7 +135,7 @@ struct ChunkBlock {
 
 /// An open-addressing index from keys to positions (below 2^16) in a list the caller owns,
 /// emptied in O(1) per use by a generation tag (slot = generation << 16 | position), so the
-/// 16,384-slot table is not reset every chunk and frame.
+/// 32,768-slot table is not reset every chunk and frame.
 #[derive(Debug, Default)]
 struct TagTable {
     slots: Vec<u32>,
@@ -159,7 +159,7 @@ impl TagTable {
     fn find_or_insert(&mut self, hash: u32, next: u32, is: impl Fn(u32) -> bool) -> (u32, bool) {
         let mask = (1usize << TABLE_BITS) - 1;
         let mut i = (hash >> (32 - TABLE_BITS)) as usize;
-        // At most 8192 entries in 16384 slots: an empty slot is always found.
+        // At most CHUNK entries in twice as many slots: an empty slot is always found.
         for _ in 0..=mask {
             let Some(e) = self.slots.get_mut(i) else { break };
             if *e >> 16 != self.generation {
@@ -196,7 +196,7 @@ struct ChunkRuns {
 }
 
 /// Per-thread scratch of the binning pass: one set per rayon worker rather than per chunk, so
-/// its 384 KiB stay in the core's cache from one chunk to the next instead of being fetched
+/// its 768 KiB stay in the core's cache from one chunk to the next instead of being fetched
 /// cold for every chunk of every frame.
 #[derive(Debug, Default)]
 struct BinScratch {
