@@ -1,4 +1,5 @@
-//! Building a map from a log: the prefetching driver around [`Pipeline`], with progress,
+//! Building a map from a log: decoding in a thread of its own ahead of the pipeline's stages
+//! ([`crate::overlap`]), with progress,
 //! warnings and a summary. Used by `spectramap build` and `spectramap demo`.
 
 use std::path::{Path, PathBuf};
@@ -11,7 +12,8 @@ use sensors::sync::{SyncStats, SyncWarning, Synchronizer};
 use sensors::{Rig, Stamp, Trajectory};
 
 use crate::config::SpectramapConfig;
-use crate::pipeline::{Pipeline, StageTimes};
+use crate::overlap::{self, StagesOutput};
+use crate::pipeline::StageTimes;
 
 /// What `build` did, for its summary line and for scripts.
 #[derive(Debug, Clone)]
@@ -60,7 +62,6 @@ pub fn build_map(input: &BuildInput, rig: &Rig, config: &SpectramapConfig) -> an
     let source = sensors::log::open_source(&input.log, &config.topics, rig.thermal_kelvin_per_count)
         .with_context(|| format!("cannot open the log {}", input.log.display()))?;
     let source_hash = content_hash(&input.log).ok();
-    let mut pipeline = Pipeline::new(rig, config)?;
     let expected = source.expected_frames();
     let sync = Synchronizer::new(source, config.sync.clone()).with_topics(&config.topics);
 
@@ -78,32 +79,13 @@ pub fn build_map(input: &BuildInput, rig: &Rig, config: &SpectramapConfig) -> an
     })?;
 
     let bar = progress_bar(input.progress, expected);
-    let mut first_error = None;
-    for frame in rx {
-        match pipeline.process(&frame) {
-            Ok(out) => {
-                if !out.track.quality.is_good() {
-                    tracing::debug!("frame {} at {}: not integrated ({:?})", out.index, out.track.stamp, out.track.quality);
-                }
-            }
-            Err(e) => {
-                // A frame the pipeline cannot use (e.g. an image whose size disagrees with the rig)
-                // is reported once and skipped; the rest of the log still builds the map.
-                if first_error.is_none() {
-                    tracing::warn!("frame {} at {}: {e:#}; such frames are skipped", frame.index, frame.rgbd.stamp());
-                    first_error = Some(format!("frame {} at {}: {e:#}", frame.index, frame.rgbd.stamp()));
-                }
-            }
-        }
-        bar.inc(1);
-    }
+    let run = if config.pipeline.overlap_stages { overlap::run_overlapped } else { overlap::run_sequential };
+    let out = run(rig, config, rx, || bar.inc(1));
     bar.finish_and_clear();
     let (sync_stats, sync_warnings, partial) = reader.join().map_err(|_| anyhow::anyhow!("the decode thread panicked"))?;
+    let out = out?;
 
-    let (frames, integrated) = pipeline.counts();
-    let stages = pipeline.times();
-    let losses = pipeline.odometry().losses().iter().map(|l| (l.start, l.recovered, l.frames)).collect();
-    let (mut map, trajectory) = pipeline.finish();
+    let StagesOutput { mut map, trajectory, times: stages, frames, integrated, losses, first_error } = out;
     fill_header(&mut map, rig, config, source_hash, &trajectory);
     let mut warnings: Vec<String> = sync_warnings.iter().map(|w| w.to_string()).collect();
     warnings.extend(first_error);

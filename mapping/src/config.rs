@@ -19,11 +19,14 @@ pub struct PipelineConfig {
     pub prefetch_frames: usize,
     /// Compensate the rig's motion across the thermal/UV skew with the constant-velocity model. Default true.
     pub motion_compensation: bool,
+    /// Run fusion, tracking and integration in threads of their own, overlapped (the same map and
+    /// trajectory bit for bit as one after another, only sooner). Default true.
+    pub overlap_stages: bool,
 }
 
 impl Default for PipelineConfig {
     fn default() -> Self {
-        PipelineConfig { prefetch_frames: 4, motion_compensation: true }
+        PipelineConfig { prefetch_frames: 4, motion_compensation: true, overlap_stages: true }
     }
 }
 

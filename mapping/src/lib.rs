@@ -9,6 +9,7 @@ pub mod commands;
 pub mod config;
 pub mod exit;
 pub mod motion;
+pub mod overlap;
 pub mod pipeline;
 pub mod score;
 pub mod toml_doc;

@@ -62,6 +62,24 @@ fn building_twice_gives_identical_bytes() {
 }
 
 #[test]
+fn overlapped_stages_give_the_same_map_and_trajectory_as_one_after_another() {
+    let dir = out_dir("overlap");
+    let cfg = dir.join("sequential.toml");
+    std::fs::write(&cfg, "[pipeline]\noverlap_stages = false\n").expect("write config");
+    let (a, b) = (dir.join("overlapped.smap"), dir.join("sequential.smap"));
+    let (ta, tb) = (dir.join("overlapped.tum"), dir.join("sequential.tum"));
+    build(&a, &["--trajectory", s(&ta)]);
+    build(&b, &["--trajectory", s(&tb), "--config", s(&cfg)]);
+    assert_eq!(std::fs::read(&ta).expect("a"), std::fs::read(&tb).expect("b"), "trajectories differ");
+    let (ma, mut mb) = (maps::file::load(&a).expect("overlapped map"), maps::file::load(&b).expect("sequential map"));
+    // The headers differ in the config they record, and only there.
+    assert_ne!(ma.meta().config_toml, mb.meta().config_toml);
+    mb.meta_mut().config_toml = ma.meta().config_toml.clone();
+    assert!(ma.len() > 1000, "a real map: {} voxels", ma.len());
+    assert!(ma == mb, "the voxel maps differ");
+}
+
+#[test]
 fn rebuilding_with_another_voxel_size_needs_no_new_recording() {
     let dir = out_dir("voxel");
     let cfg = dir.join("coarse.toml");
