@@ -48,11 +48,13 @@ pub struct FrameOutcome {
     pub integrated: bool,
 }
 
-/// The last two trusted poses (stamp, `world_from_rgb`), oldest first: the constant-velocity
-/// model of the rig's motion.
+/// One trusted pose: its stamp and `world_from_rgb`.
+type StampedPose = (Stamp, Isometry3<f64>);
+
+/// The last two trusted poses, oldest first: the constant-velocity model of the rig's motion.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct MotionModel {
-    poses: [Option<(Stamp, Isometry3<f64>)>; 2],
+    poses: [Option<StampedPose>; 2],
 }
 
 impl MotionModel {
@@ -62,7 +64,7 @@ impl MotionModel {
     }
 
     /// The two poses, when both are known.
-    fn pair(&self) -> Option<((Stamp, Isometry3<f64>), (Stamp, Isometry3<f64>))> {
+    fn pair(&self) -> Option<(StampedPose, StampedPose)> {
         Some((self.poses[0]?, self.poses[1]?))
     }
 }
