@@ -38,6 +38,10 @@ pub struct BuildSummary {
     pub seconds: f64,
     /// Seconds per stage summed over frames.
     pub stages: StageTimes,
+    /// Contaminated (UV) regions the map holds with the config's `[query]` settings.
+    pub contaminated_regions: usize,
+    /// Heat traces the map holds with the config's `[query]` settings.
+    pub heat_regions: usize,
 }
 
 impl BuildSummary {
@@ -89,6 +93,8 @@ pub fn build_map(input: &BuildInput, rig: &Rig, config: &SpectramapConfig) -> an
     fill_header(&mut map, rig, config, source_hash, &trajectory);
     let mut warnings: Vec<String> = sync_warnings.iter().map(|w| w.to_string()).collect();
     warnings.extend(first_error);
+    let contaminated_regions = maps::query::contaminated(&map, &config.query).len();
+    let heat_regions = maps::query::heat(&map, &config.query).len();
     let summary = BuildSummary {
         frames,
         integrated,
@@ -100,6 +106,8 @@ pub fn build_map(input: &BuildInput, rig: &Rig, config: &SpectramapConfig) -> an
         partial,
         seconds: t0.elapsed().as_secs_f64(),
         stages,
+        contaminated_regions,
+        heat_regions,
     };
     Ok((map, trajectory, summary))
 }

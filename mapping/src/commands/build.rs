@@ -51,7 +51,7 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
     Ok(if summary.partial { exit::PARTIAL } else { exit::OK })
 }
 
-/// Prints the build summary (frames, losses, map size, time) to stdout.
+/// Prints the build summary (frames, losses, map size, regions found, time) to stdout.
 pub fn print_summary(s: &BuildSummary, out: &std::path::Path) {
     println!(
         "built {}: {} frames ({} integrated), {} voxels ({:.1} MB), {:.1} s ({:.1} frames/s; fuse {:.1} ms, track {:.1} ms, integrate {:.1} ms per frame)",
@@ -73,6 +73,12 @@ pub fn print_summary(s: &BuildSummary, out: &std::path::Path) {
         s.sync.with_uv,
         1e3 * s.sync.thermal_skew.median_s,
         1e3 * s.sync.thermal_skew.max_s
+    );
+    println!(
+        "regions: {} contaminated (UV), {} heat traces (`spectramap query {} --contaminated` or `--heat` for details)",
+        s.contaminated_regions,
+        s.heat_regions,
+        out.display()
     );
     for (start, recovered, frames) in &s.losses {
         match recovered {
