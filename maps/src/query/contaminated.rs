@@ -3,7 +3,7 @@
 
 use crate::block::VoxelIndex;
 use crate::map::VoxelMap;
-use crate::query::region::{geometry, median_u32, wilson_lower, Region, RegionKind};
+use crate::query::region::{contour_area, geometry, median_u32, wilson_lower, Region, RegionKind};
 use crate::query::{cluster::clusters, finish, QueryConfig};
 
 /// Voxels that pass the contamination test.
@@ -34,6 +34,9 @@ pub fn contaminated(map: &VoxelMap, cfg: &QueryConfig) -> Vec<Region> {
                 counts.push(uv.count as u32);
             }
             let n = counts.len().max(1) as f64;
+            // The area at the partial-level contour of the region's UV score above the
+            // background's 0 (the UV denoising and the optics blur the highlight's edge).
+            r.area_m2 = contour_area(map, &r.voxels, |v| v.uv().mean_score, 0.0, cfg.area_level);
             r.mean_uv_score = Some((sum_score / n) as f32);
             r.max_uv_score = Some(max_score);
             r.confidence = (conf / n) as f32;

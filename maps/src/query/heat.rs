@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::block::VoxelIndex;
 use crate::map::VoxelMap;
-use crate::query::region::{geometry, median_u32, wilson_lower, Region, RegionKind};
+use crate::query::region::{contour_area, geometry, median_u32, wilson_lower, Region, RegionKind};
 use crate::query::{cluster::clusters, finish, QueryConfig};
 use crate::voxel::ThermalStats;
 
@@ -97,6 +97,9 @@ pub fn heat(map: &VoxelMap, cfg: &QueryConfig) -> Vec<Region> {
                 counts.push(t.count as u32);
             }
             let n = counts.len().max(1) as f64;
+            // The area at the partial-level contour of the region's own rise (the thermal
+            // camera's blur widens the delta contour by about a thermal pixel).
+            r.area_m2 = contour_area(map, &r.voxels, |v| cfg.heat_statistic.of(&v.thermal()), ambient, cfg.area_level);
             r.peak_temperature_k = Some(peak);
             r.mean_temperature_k = Some((sum / n) as f32);
             r.ambient_k = Some(ambient);

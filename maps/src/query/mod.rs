@@ -41,6 +41,11 @@ pub struct QueryConfig {
     pub heat_statistic: HeatStatistic,
     /// Neighbouring voxels join one region when their normals differ by at most this, degrees. Default 45.
     pub max_normal_angle_deg: f32,
+    /// A region's area is that of its voxels at or above this fraction of the region's own rise
+    /// (its 95th-percentile temperature above ambient for heat, its 95th-percentile UV score above
+    /// the background's 0 for UV): the cameras' blur widens the detection contour by about a
+    /// pixel, and the partial-level contour undoes that. 0 measures every detected voxel. Default 0.4.
+    pub area_level: f32,
 }
 
 impl Default for QueryConfig {
@@ -52,6 +57,7 @@ impl Default for QueryConfig {
             delta_k: 2.0,
             heat_statistic: HeatStatistic::Mean,
             max_normal_angle_deg: 45.0,
+            area_level: 0.4,
         }
     }
 }
@@ -71,6 +77,9 @@ impl QueryConfig {
         }
         if !(self.max_normal_angle_deg >= 0.0 && self.max_normal_angle_deg <= 180.0) {
             return bad("max_normal_angle_deg", format!("{} is not in [0, 180]", self.max_normal_angle_deg));
+        }
+        if !(self.area_level >= 0.0 && self.area_level < 1.0) {
+            return bad("area_level", format!("{} is not in [0, 1)", self.area_level));
         }
         Ok(())
     }

@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 use crate::block::VoxelIndex;
 use crate::map::VoxelMap;
 use crate::query::area::surface_area;
+use crate::voxel::Voxel;
 
 /// What a region is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -173,6 +174,25 @@ pub fn geometry(map: &VoxelMap, kind: RegionKind, voxels: Vec<VoxelIndex>) -> Re
         blind_to: None,
         voxels,
     }
+}
+
+/// Quantile of the region values whose level sets the area contour (robust to a hot pixel).
+pub const CONTOUR_PEAK_QUANTILE: f64 = 0.95;
+
+/// Area in m^2 of the region's voxels whose `value` reaches `base + level * (peak - base)`, peak
+/// being the [`CONTOUR_PEAK_QUANTILE`] of `value` over the region (all voxels when `level` is 0,
+/// or when no voxel has a finite value).
+pub fn contour_area(map: &VoxelMap, voxels: &[VoxelIndex], value: impl Fn(&Voxel) -> f32, base: f32, level: f32) -> f64 {
+    let values: Vec<f32> = voxels.iter().map(|v| map.voxel(*v).map_or(f32::NAN, &value)).collect();
+    let mut finite: Vec<f32> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if level <= 0.0 || finite.is_empty() {
+        return surface_area(map, voxels).0;
+    }
+    let k = ((finite.len() - 1) as f64 * CONTOUR_PEAK_QUANTILE).round() as usize;
+    let peak = *finite.select_nth_unstable_by(k, f32::total_cmp).1;
+    let limit = base + level * (peak - base);
+    let core: Vec<VoxelIndex> = voxels.iter().zip(&values).filter(|(_, x)| **x >= limit).map(|(v, _)| *v).collect();
+    surface_area(map, &core).0
 }
 
 /// Median of `xs` (0 when empty); reorders `xs`.
