@@ -149,7 +149,6 @@ fn simulated_stains_are_found_with_their_areas() {
 }
 
 #[test]
-#[ignore = "fails today on heat precision 0.83: the grab bar in front of the east-wall hand print takes its warmth at the thermal camera's mixed edge pixels (2 false regions of 12); recall 1.00, areas within 12 %; run with --ignored"]
 fn simulated_hand_prints_are_found_with_their_areas() {
     let (recall, precision, areas) = evaluate(sensors::sim::RegionKind::Heat);
     assert!(recall >= 0.9 && precision >= 0.9, "heat recall {recall} precision {precision}");

@@ -273,6 +273,14 @@ impl Footprint {
         let min = |a: f32, b: f32| if b < a { b } else { a };
         min(min(data[i00], data[i01]), min(data[i10], data[i11]))
     }
+
+    /// The largest of the four pixels of `data`, which holds no NaN.
+    #[inline(always)]
+    pub fn max(&self, data: &[f32]) -> f32 {
+        let [i00, i01, i10, i11] = self.idx;
+        let max = |a: f32, b: f32| if b > a { b } else { a };
+        max(max(data[i00], data[i01]), max(data[i10], data[i11]))
+    }
 }
 
 /// Bilinear sample of a row-major `width`-wide image at (u, v), pixel centres at integers; the

@@ -117,6 +117,12 @@ pub struct FusionConfig {
     pub occlusion_abs_m: f32,
     /// Depth-proportional part of the occlusion tolerance (default 0.02, i.e. 2 cm per metre).
     pub occlusion_rel: f32,
+    /// Mixed thermal pixels: a thermal sample is dropped (not observed) when, within this many
+    /// thermal pixels of the four pixels it reads, a pixel sees only a surface farther than the
+    /// occlusion tolerance. The thermal camera's blur mixes the two surfaces there, and a
+    /// foreground edge (a grab bar before a warm hand print) would take the background's
+    /// temperature. 0 turns the test off (default 1).
+    pub thermal_edge_radius_px: usize,
     /// Normals: pixel step of the central differences on the depth image (default 2).
     pub normal_step_px: usize,
     /// Normals: a neighbour further than this fraction of the depth is across an edge and not
@@ -137,6 +143,7 @@ impl Default for FusionConfig {
             max_depth_m: 10.0,
             occlusion_abs_m: 0.02,
             occlusion_rel: 0.02,
+            thermal_edge_radius_px: 1,
             normal_step_px: 2,
             normal_max_jump_rel: 0.05,
             motion_compensation: true,
@@ -155,6 +162,9 @@ impl FusionConfig {
         }
         if !(self.occlusion_abs_m >= 0.0 && self.occlusion_rel >= 0.0) {
             return bad("occlusion_abs_m", "occlusion tolerances must be >= 0".into());
+        }
+        if self.thermal_edge_radius_px > 8 {
+            return bad("thermal_edge_radius_px", format!("must be 0..=8, got {}", self.thermal_edge_radius_px));
         }
         if self.normal_step_px == 0 || self.normal_step_px > 16 {
             return bad("normal_step_px", format!("must be 1..=16, got {}", self.normal_step_px));

@@ -48,6 +48,9 @@ pub struct FusionStats {
     pub seen_thermal: usize,
     /// Points in the thermal view but hidden by a nearer surface.
     pub occluded_thermal: usize,
+    /// Points in the thermal view, visible, but at a depth edge where the camera's blur mixes a
+    /// farther surface into the reading (not observed; `thermal_edge_radius_px`).
+    pub mixed_thermal: usize,
     /// Points the UV camera observed.
     pub seen_uv: usize,
     /// Points in the UV view but hidden by a nearer surface.
@@ -74,6 +77,7 @@ struct Counts {
     with_depth: usize,
     seen_thermal: usize,
     occluded_thermal: usize,
+    mixed_thermal: usize,
     seen_uv: usize,
     occluded_uv: usize,
     hot: usize,
@@ -86,6 +90,7 @@ impl Counts {
             with_depth: a.with_depth + b.with_depth,
             seen_thermal: a.seen_thermal + b.seen_thermal,
             occluded_thermal: a.occluded_thermal + b.occluded_thermal,
+            mixed_thermal: a.mixed_thermal + b.mixed_thermal,
             seen_uv: a.seen_uv + b.seen_uv,
             occluded_uv: a.occluded_uv + b.occluded_uv,
             hot: a.hot + b.hot,
@@ -102,12 +107,22 @@ struct Target {
     /// The camera used for this frame (motion compensation folded in).
     camera: TargetCamera,
     zbuf: ZBuffer,
+    /// Per pixel, the farthest nearest-depth within the edge radius (thermal only; scratch).
+    far: Vec<f32>,
+    /// Scratch row pass of `far`.
+    far_rows: Vec<f32>,
 }
 
 impl Target {
     fn new(rc: &sensors::RigCamera, bands: usize) -> Self {
         let camera = TargetCamera::new(&rc.camera, &rc.cam_from_rgb);
-        Target { cam_from_rgb: rc.cam_from_rgb, camera, zbuf: ZBuffer::new(camera.width, camera.height, bands) }
+        Target {
+            cam_from_rgb: rc.cam_from_rgb,
+            camera,
+            zbuf: ZBuffer::new(camera.width, camera.height, bands),
+            far: Vec::new(),
+            far_rows: Vec::new(),
+        }
     }
 
     /// Folds `rgb_then_from_rgb` (motion during the skew) into the projection; returns whether it did.
@@ -326,8 +341,12 @@ impl Fuser {
                     });
             },
         );
+        let edge_radius = self.config.thermal_edge_radius_px;
         if let Some(t) = self.thermal.as_mut().filter(|_| use_th) {
             t.zbuf.merge();
+            if edge_radius > 0 {
+                t.zbuf.farthest_within(edge_radius, &mut t.far, &mut t.far_rows);
+            }
         }
         if let Some(t) = self.uv.as_mut().filter(|_| use_uv) {
             t.zbuf.merge();
@@ -342,12 +361,14 @@ impl Fuser {
             data: &f.kelvin.data,
             score: None,
             zbuf: t.zbuf.depths(),
+            far: (edge_radius > 0).then_some(t.far.as_slice()),
             cam: t.camera,
         });
         let uvb = uv_in.zip(self.uv.as_ref()).zip(self.uv_pre.as_ref()).map(|((f, t), pre)| Band {
             data: &f.intensity.data,
             score: Some(pre.score()),
             zbuf: t.zbuf.depths(),
+            far: None,
             cam: t.camera,
         });
         let (step, jump) = (cfg.normal_step_px, cfg.normal_max_jump_rel);
@@ -404,6 +425,7 @@ impl Fuser {
                                     }
                                 }
                                 Sample::Occluded => c.occluded_thermal += 1,
+                                Sample::Mixed => c.mixed_thermal += 1,
                                 Sample::Outside => {}
                             }
                         }
@@ -430,7 +452,7 @@ impl Fuser {
                                         c.uv_highlight += 1;
                                     }
                                 }
-                                Sample::Occluded => c.occluded_uv += 1,
+                                Sample::Occluded | Sample::Mixed => c.occluded_uv += 1,
                                 Sample::Outside => {}
                             }
                         }
@@ -445,6 +467,7 @@ impl Fuser {
             with_depth: counts.with_depth,
             seen_thermal: counts.seen_thermal,
             occluded_thermal: counts.occluded_thermal,
+            mixed_thermal: counts.mixed_thermal,
             seen_uv: counts.seen_uv,
             occluded_uv: counts.occluded_uv,
             hot: counts.hot,
@@ -544,6 +567,8 @@ struct Band<'a> {
     score: Option<&'a [f32]>,
     /// Nearest depth per pixel of the camera, metres.
     zbuf: &'a [f32],
+    /// Farthest nearest-depth within the edge radius per pixel, metres (None: no edge test).
+    far: Option<&'a [f32]>,
     cam: TargetCamera,
 }
 
@@ -553,6 +578,8 @@ enum Sample {
     Seen(f32, f32),
     /// In view but hidden by a nearer surface.
     Occluded,
+    /// Visible, but next to a pixel that sees only a farther surface: the reading mixes both.
+    Mixed,
     /// Outside the image, behind the camera, or no finite reading.
     Outside,
 }
@@ -566,8 +593,14 @@ impl Band<'_> {
         let Some(fp) = Footprint::from_code(code, self.cam.width, a, b) else {
             return Sample::Outside;
         };
-        if !(z <= fp.min(self.zbuf) + (tol.0 + tol.1 * z)) {
+        let margin = tol.0 + tol.1 * z;
+        if !(z <= fp.min(self.zbuf) + margin) {
             return Sample::Occluded;
+        }
+        if let Some(far) = self.far {
+            if fp.max(far) > z + margin {
+                return Sample::Mixed;
+            }
         }
         let x = fp.sample(self.data);
         if !x.is_finite() {

@@ -75,6 +75,37 @@ impl ZBuffer {
         &self.bands[0]
     }
 
+    /// Into `out` (resized to the image): per pixel, the largest nearest-depth recorded within
+    /// `radius` pixels (a square window), 0 where none was; after [`Self::merge`]. A point whose
+    /// depth is well below it sits at a depth edge within `radius` pixels.
+    pub fn farthest_within(&self, radius: usize, out: &mut Vec<f32>, row: &mut Vec<f32>) {
+        let (w, h) = (self.width, self.height);
+        let depths = &self.bands[0];
+        out.resize(w * h, 0.0);
+        row.resize(w * h, 0.0);
+        let finite = |d: f32| if d < f32::INFINITY { d } else { 0.0 };
+        let max = |a: f32, b: f32| if b > a { b } else { a };
+        // Horizontal pass into `row`, then vertical into `out` (a separable max filter).
+        for y in 0..h {
+            let src = &depths[y * w..(y + 1) * w];
+            let dst = &mut row[y * w..(y + 1) * w];
+            for (x, d) in dst.iter_mut().enumerate() {
+                let (a, b) = (x.saturating_sub(radius), (x + radius + 1).min(w));
+                *d = src[a..b].iter().fold(0.0, |m, &v| max(m, finite(v)));
+            }
+        }
+        for y in 0..h {
+            let (a, b) = (y.saturating_sub(radius), (y + radius + 1).min(h));
+            let dst = &mut out[y * w..(y + 1) * w];
+            dst.fill(0.0);
+            for yy in a..b {
+                for (o, &v) in dst.iter_mut().zip(&row[yy * w..(yy + 1) * w]) {
+                    *o = max(*o, v);
+                }
+            }
+        }
+    }
+
     /// The nearest depth recorded at a pixel (infinity if none), after [`Self::merge`].
     pub fn nearest(&self, iu: usize, iv: usize) -> f32 {
         self.bands[0][iv * self.width + iu]
@@ -126,5 +157,30 @@ mod tests {
         assert!(zb.is_visible(6.0, 1.0, 5.0, 0.0), "empty pixels hide nothing");
         zb.clear();
         assert!(zb.is_visible(3.1, 3.0, 2.0, 0.0));
+    }
+
+    #[test]
+    fn farthest_within_sees_the_background_next_to_a_bar() {
+        // A bar (1.4 m) two pixels wide in front of a wall (1.5 m); one pixel has no point.
+        let mut zb = ZBuffer::new(8, 3, 1);
+        let w = zb.width();
+        for y in 0..3 {
+            for x in 0..8 {
+                let z = if x == 3 || x == 4 { 1.4 } else { 1.5 };
+                if (x, y) != (7, 0) {
+                    splat(&mut zb.bands_mut()[0], w, x as f32, y as f32, z);
+                }
+            }
+        }
+        zb.merge();
+        let (mut far, mut rows) = (Vec::new(), Vec::new());
+        zb.farthest_within(1, &mut far, &mut rows);
+        // The bar's pixels see the wall one pixel away; nothing is farther than the wall.
+        assert_eq!(far[8 + 3], 1.5);
+        assert_eq!(far[8 + 4], 1.5);
+        assert!(far.iter().all(|&d| d == 1.5), "{far:?}");
+        // Radius 0 is the z-buffer itself, with 0 where no point landed.
+        zb.farthest_within(0, &mut far, &mut rows);
+        assert_eq!((far[3], far[7]), (1.4, 0.0));
     }
 }
