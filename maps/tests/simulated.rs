@@ -139,20 +139,21 @@ fn evaluate(kind: sensors::sim::RegionKind) -> (f64, f64, Vec<(String, f64, f64)
     (recall, precision, areas)
 }
 
-#[test]
-fn simulated_stains_are_found_with_their_areas() {
-    let (recall, precision, areas) = evaluate(sensors::sim::RegionKind::Uv);
-    assert!(recall >= 0.9 && precision >= 0.9, "uv recall {recall} precision {precision}");
+/// The bounds: recall and precision >= 0.9, every scored area within 20 %.
+fn assert_found(kind: sensors::sim::RegionKind) {
+    let (recall, precision, areas) = evaluate(kind);
+    assert!(recall >= 0.9 && precision >= 0.9, "{kind:?} recall {recall} precision {precision}");
     for (id, t, f) in &areas {
         assert!((f - t).abs() <= 0.2 * t, "{id}: area {f} vs true {t}");
     }
 }
 
 #[test]
+fn simulated_stains_are_found_with_their_areas() {
+    assert_found(sensors::sim::RegionKind::Uv);
+}
+
+#[test]
 fn simulated_hand_prints_are_found_with_their_areas() {
-    let (recall, precision, areas) = evaluate(sensors::sim::RegionKind::Heat);
-    assert!(recall >= 0.9 && precision >= 0.9, "heat recall {recall} precision {precision}");
-    for (id, t, f) in &areas {
-        assert!((f - t).abs() <= 0.2 * t, "{id}: area {f} vs true {t}");
-    }
+    assert_found(sensors::sim::RegionKind::Heat);
 }
