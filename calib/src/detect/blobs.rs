@@ -247,6 +247,44 @@ pub fn find_peaks(scores: &[Image<f32>], min_score: f32, min_area: f64, max_area
     out.into_iter().flatten().collect()
 }
 
+/// Replaces every candidate that covers two or more `peaks` (local maxima of the finest scale's
+/// score, see [`find_peaks`]) by those peaks: two small holes blurred together at a coarse scale
+/// give one region between them, half a lattice step from either hole, while the finest scale
+/// still separates them. Only candidates whose minor semi-axis is at most `max_minor_px` (the
+/// finest scale's half-window, so that one hole of that width has a single peak there) are
+/// split. A peak counts when its centre lies inside the candidate's moment ellipse and at least
+/// `min_separation_px` from the candidate's other counted peaks; peaks already within 1 px of a
+/// kept candidate are not added twice. Split peaks get support 1.
+pub fn split_merged(cands: Vec<Blob>, peaks: &[Blob], max_minor_px: f64, min_separation_px: f64) -> Vec<Blob> {
+    let mut out: Vec<Blob> = Vec::with_capacity(cands.len());
+    let mut added: Vec<Blob> = Vec::new();
+    for c in cands {
+        let minor = 2.0 * c.cov.symmetric_eigenvalues().min().max(0.0).sqrt();
+        let Some(inv) = (c.cov * 4.0).try_inverse().filter(|_| minor <= max_minor_px) else {
+            out.push(c);
+            continue;
+        };
+        let mut inside: Vec<&Blob> = Vec::new();
+        for p in peaks {
+            let d = p.centre - c.centre;
+            if (d.transpose() * inv * d)[0] <= 1.0 && inside.iter().all(|q| (q.centre - p.centre).norm() >= min_separation_px) {
+                inside.push(p);
+            }
+        }
+        if inside.len() >= 2 {
+            added.extend(inside.into_iter().map(|p| Blob { support: 1, ..p.clone() }));
+        } else {
+            out.push(c);
+        }
+    }
+    for p in added {
+        if out.iter().all(|c| (c.centre - p.centre).norm() > 1.0) {
+            out.push(p);
+        }
+    }
+    out
+}
+
 /// The refined centre of one hole.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Refined {
@@ -346,6 +384,27 @@ mod tests {
             }
         }
         img
+    }
+
+    #[test]
+    fn a_blob_of_two_small_holes_is_split_into_their_peaks() {
+        let b = |x: f64, y: f64, sxx: f64, syy: f64| Blob {
+            centre: Point2::new(x, y),
+            area: 10.0,
+            cov: Matrix2::new(sxx, 0.0, 0.0, syy),
+            support: 3,
+        };
+        // Two holes 4 px apart seen as one elongated blob, and a lone hole with one peak.
+        let merged = b(10.0, 10.0, 5.0, 0.8);
+        let lone = b(30.0, 10.0, 0.8, 0.8);
+        let peaks = vec![b(8.0, 10.0, 0.7, 0.7), b(12.0, 10.1, 0.7, 0.7), b(30.2, 10.0, 0.7, 0.7), b(30.0, 11.0, 0.5, 0.5)];
+        let out = split_merged(vec![merged.clone(), lone.clone()], &peaks, 3.0, 2.0);
+        assert_eq!(out.len(), 3, "{out:?}");
+        assert_eq!(out[0], lone, "a hole with peaks closer than the separation stays");
+        assert!(out[1..].iter().all(|p| p.support == 1 && (p.centre.y - 10.0).abs() < 0.2));
+        // A blob wider than the finest scale's half-window is one big hole: never split.
+        let wide = b(10.0, 10.0, 5.0, 4.0);
+        assert_eq!(split_merged(vec![wide.clone()], &peaks, 3.0, 2.0), vec![wide]);
     }
 
     #[test]

@@ -10,12 +10,16 @@ pub mod blobs;
 pub mod complete;
 pub mod grid;
 pub mod normalise;
+pub mod verify;
 
 use nalgebra::{Matrix2, Point2};
 use sensors::{Board, Image};
 use serde::{Deserialize, Serialize};
 
 pub use blobs::Polarity;
+
+/// Two score peaks inside one candidate closer than this (pixels) are one hole's noise, not two holes.
+const SPLIT_MIN_SEPARATION_PX: f64 = 2.0;
 
 /// Settings of the detector.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -33,6 +37,10 @@ pub struct DetectConfig {
     pub weak_min_score: f32,
     /// Smallest weak candidate's area in pixels (default 2).
     pub weak_min_area_px: f64,
+    /// Smallest peak hole score at the finest scale that splits a candidate covering two such
+    /// peaks into them (two small holes blurred together at a coarse scale, see
+    /// [`blobs::split_merged`]) (default 0.5; 0 turns splitting off).
+    pub split_min_score: f32,
 }
 
 impl Default for DetectConfig {
@@ -43,6 +51,7 @@ impl Default for DetectConfig {
             refine_iterations: 4,
             weak_min_score: 0.2,
             weak_min_area_px: 2.0,
+            split_min_score: 0.5,
         }
     }
 }
@@ -73,32 +82,75 @@ pub fn detect_board(img: &Image<f32>, board: &Board, config: &DetectConfig) -> R
     let mut reasons = Vec::new();
     for polarity in Polarity::BOTH {
         let scores = normalise::hole_scores(img, &windows, polarity == Polarity::DarkOnBright);
-        let cands = blobs::find_blobs(&scores, &limits);
-        // Strong candidates alone first; then with the weak ones that may fill predicted holes.
-        let mut result = grid::order_grid(&cands, &[], board, img.width, img.height);
-        let mut weak = Vec::new();
-        if result.is_err() && config.weak_min_score > 0.0 {
-            weak = blobs::find_peaks(&scores, config.weak_min_score, config.weak_min_area_px, limits.max_area);
-            weak.retain(|w| cands.iter().all(|c| (c.centre - w.centre).norm() > 1.0));
-            result = grid::order_grid(&cands, &weak, board, img.width, img.height);
-        }
-        match result {
-            Ok(order) => {
-                let ordered: Vec<&blobs::Blob> =
-                    order.iter().map(|&k| if k < cands.len() { &cands[k] } else { &weak[k - cands.len()] }).collect();
-                return refine_all(img, polarity, &ordered, config).and_then(|d| check_consistency(d, board));
+        // Stages, each tried only when the ones before fail: the strong candidates alone; with the
+        // weak ones that may fill predicted holes; with blobs of two holes split into them.
+        let plain = blobs::find_blobs(&scores, &limits);
+        let mut weak_peaks = None;
+        for stage in 0..3 {
+            let cands = match stage {
+                0 | 1 => plain.clone(),
+                _ if config.split_min_score > 0.0 => {
+                    let split = split_candidates(plain.clone(), &scores, &windows, &limits, config);
+                    if split == plain {
+                        break;
+                    }
+                    split
+                }
+                _ => break,
+            };
+            let mut weak = Vec::new();
+            if stage > 0 {
+                if config.weak_min_score <= 0.0 && stage == 1 {
+                    continue;
+                }
+                if config.weak_min_score > 0.0 {
+                    weak = weak_peaks
+                        .get_or_insert_with(|| blobs::find_peaks(&scores, config.weak_min_score, config.weak_min_area_px, limits.max_area))
+                        .clone();
+                    weak.retain(|w| cands.iter().all(|c| (c.centre - w.centre).norm() > 1.0));
+                }
             }
-            Err(f) => reasons.push((f.clone(), f.describe(board.len()))),
+            match grid::order_grid(&cands, &weak, board, img.width, img.height) {
+                Ok(order) => {
+                    let ordered: Vec<&blobs::Blob> =
+                        order.iter().map(|&k| if k < cands.len() { &cands[k] } else { &weak[k - cands.len()] }).collect();
+                    let detection = refine_all(img, polarity, &ordered, config)
+                        .and_then(|d| check_consistency(d, board))
+                        .and_then(|d| verify::check_plate_between(img, &d.centres, board, polarity).map(|_| d));
+                    match detection {
+                        Ok(d) => return Ok(d),
+                        // A later stage or the other polarity may still find the board.
+                        Err(e) => reasons.push((usize::MAX, e)),
+                    }
+                }
+                Err(f) => {
+                    let found = match f {
+                        grid::GridFailure::TooFewCandidates { .. } => 0,
+                        grid::GridFailure::PartlyOutside { found } | grid::GridFailure::Incomplete { found } => found,
+                        grid::GridFailure::Ambiguous { .. } | grid::GridFailure::Inconsistent { .. } => usize::MAX,
+                    };
+                    reasons.push((found, f.describe(board.len())));
+                }
+            }
         }
     }
-    // Report the more informative failure (the larger partial grid).
-    let found = |f: &grid::GridFailure| match f {
-        grid::GridFailure::TooFewCandidates { .. } => 0,
-        grid::GridFailure::PartlyOutside { found } | grid::GridFailure::Incomplete { found } => *found,
-        grid::GridFailure::Ambiguous { .. } | grid::GridFailure::Inconsistent { .. } => usize::MAX,
-    };
-    reasons.sort_by_key(|(f, _)| std::cmp::Reverse(found(f)));
+    // Report the more informative failure (a whole grid rejected, else the larger partial grid).
+    reasons.sort_by_key(|(found, _)| std::cmp::Reverse(*found));
     Err(reasons.into_iter().next().map(|(_, r)| r).unwrap_or_else(|| "no board found".into()))
+}
+
+/// Strong hole candidates `cands` of one polarity's hole scores (one image per half-window of
+/// `windows`) with the blobs that cover two finest-scale score peaks split into them.
+pub fn split_candidates(
+    cands: Vec<blobs::Blob>,
+    scores: &[Image<f32>],
+    windows: &[usize],
+    limits: &blobs::BlobLimits,
+    config: &DetectConfig,
+) -> Vec<blobs::Blob> {
+    let peaks = blobs::find_peaks(scores, config.split_min_score, limits.min_area, limits.max_area);
+    let finest = windows.last().copied().unwrap_or(3) as f64;
+    blobs::split_merged(cands, &peaks, finest, SPLIT_MIN_SEPARATION_PX)
 }
 
 /// Accepts a refined detection only when every hole centre lies where the local homography of
