@@ -285,6 +285,28 @@ pub fn split_merged(cands: Vec<Blob>, peaks: &[Blob], max_minor_px: f64, min_sep
     out
 }
 
+/// Holes whose minor semi-axis is at most this (pixels) are "small" (a 160x120 thermal camera's):
+/// their blurred dips reach their neighbours' and the plate edge's, so the plate under them is
+/// interpolated from closer in (see [`plate_footprint`]).
+const SMALL_HOLE_PX: f64 = 2.0;
+/// For small holes the interpolation points lie this fraction of the free gap to the nearest
+/// hole beyond the rim.
+const SMALL_HOLE_GAP_FRACTION: f64 = 0.4;
+
+/// The boundary (in units of the hole's semi-axes) where the plate under a hole is sampled:
+/// the refinement window's `hole_out`, or for small holes the rim plus a fraction of the free gap
+/// to the nearest hole (`2 max_reach_px` away) when that is closer. Measured on the simulator's
+/// views (`examples/detect_vs_truth.rs`, docs/calibration.md): thermal edge-hole RMS 0.140 ->
+/// 0.110 px with this 2 px limit (0.064 px with 3 px, but then the far RGB views' small holes
+/// lose accuracy, 0.023 -> 0.035 px).
+fn plate_footprint(hole_out: f64, a_min: f64, a_max: f64, max_reach_px: f64) -> f64 {
+    if a_min > SMALL_HOLE_PX {
+        return hole_out;
+    }
+    let gap = 2.0 * max_reach_px - 2.0 * a_max;
+    (1.0 + (SMALL_HOLE_GAP_FRACTION * gap).max(0.5) / a_min).min(hole_out)
+}
+
 /// The refined centre of one hole.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Refined {
@@ -303,6 +325,30 @@ pub struct Refined {
 /// plate and off the plate, so neither vignetting nor the plate's edge pulls the centre. `None`
 /// if the hole leaves the image or has no contrast.
 pub fn refine_centre(depth: &Image<f32>, start: &Blob, max_reach_px: f64, iterations: usize) -> Option<Refined> {
+    refine_centre_on(depth, None, start, max_reach_px, iterations)
+}
+
+/// The plate under a hole interpolated along the board's axes (see [`super::plate`]).
+#[derive(Debug, Clone, Copy)]
+pub struct AlongAxes<'a> {
+    /// The 3x3-smoothed image (the one the hole depth is computed on).
+    pub smooth: &'a Image<f32>,
+    /// Unit image directions of the board's X and Y axes at the hole.
+    pub axes: [Vector2<f64>; 2],
+    /// Dark holes on a bright plate.
+    pub dark: bool,
+}
+
+/// [`refine_centre`] with the hole's depth taken, where `plate` is given, below the plate
+/// interpolated across the hole along the board's axes (the closing's `depth` where the
+/// interpolation leaves the image).
+pub fn refine_centre_on(
+    depth: &Image<f32>,
+    plate: Option<AlongAxes>,
+    start: &Blob,
+    max_reach_px: f64,
+    iterations: usize,
+) -> Option<Refined> {
     let (w, h) = (depth.width as i64, depth.height as i64);
     let mut c = start.centre.coords;
     let mut cov = start.cov;
@@ -329,7 +375,21 @@ pub fn refine_centre(depth: &Image<f32>, start: &Blob, max_reach_px: f64, iterat
                 let d = Vector2::new(u as f64, v as f64) - c;
                 let rho = (d.transpose() * inv * d)[0].sqrt();
                 if rho <= hole_out && d.norm() <= max_reach_px {
-                    pix.push((d, rho, depth.data[(v * w + u) as usize] as f64));
+                    let closing = depth.data[(v * w + u) as usize] as f64;
+                    let x = match plate {
+                        None => closing,
+                        Some(pl) => {
+                            let rho = plate_footprint(hole_out, a_min, a_max, max_reach_px);
+                            let f = super::plate::Footprint { centre: c, inv_shape: inv, rho, axes: pl.axes };
+                            let here = pl.smooth.data[(v * w + u) as usize] as f64;
+                            let pt = Point2::new(u as f64, v as f64);
+                            match super::plate::plate_under(pl.smooth, &f, pt, pl.dark) {
+                                Some(level) => (if pl.dark { level - here } else { here - level }).max(0.0),
+                                None => closing,
+                            }
+                        }
+                    };
+                    pix.push((d, rho, x));
                 }
             }
         }

@@ -10,6 +10,7 @@ pub mod blobs;
 pub mod complete;
 pub mod grid;
 pub mod normalise;
+pub mod plate;
 pub mod verify;
 
 use nalgebra::{Matrix2, Point2};
@@ -41,6 +42,10 @@ pub struct DetectConfig {
     /// peaks into them (two small holes blurred together at a coarse scale, see
     /// [`blobs::split_merged`]) (default 0.5; 0 turns splitting off).
     pub split_min_score: f32,
+    /// Whether a hole's depth is taken below the plate interpolated across it along the board's
+    /// axes (true, the default; see [`plate`]) rather than below the grey closing, which makes
+    /// holes next to the plate's blurred edge look shallower on the edge's side.
+    pub plate_along_axes: bool,
 }
 
 impl Default for DetectConfig {
@@ -52,6 +57,7 @@ impl Default for DetectConfig {
             weak_min_score: 0.2,
             weak_min_area_px: 2.0,
             split_min_score: 0.5,
+            plate_along_axes: true,
         }
     }
 }
@@ -114,7 +120,7 @@ pub fn detect_board(img: &Image<f32>, board: &Board, config: &DetectConfig) -> R
                 Ok(order) => {
                     let ordered: Vec<&blobs::Blob> =
                         order.iter().map(|&k| if k < cands.len() { &cands[k] } else { &weak[k - cands.len()] }).collect();
-                    let detection = refine_all(img, polarity, &ordered, config)
+                    let detection = refine_all(img, board, polarity, &ordered, config)
                         .and_then(|d| check_consistency(d, board))
                         .and_then(|d| verify::check_plate_between(img, &d.centres, board, polarity).map(|_| d));
                     match detection {
@@ -192,19 +198,30 @@ fn with_neighbour_shapes(ordered: &[&blobs::Blob]) -> Vec<blobs::Blob> {
 }
 
 /// Sub-pixel centres of ordered holes, on the hole-depth image at a square just larger than the holes.
-fn refine_all(img: &Image<f32>, polarity: Polarity, ordered: &[&blobs::Blob], config: &DetectConfig) -> Result<Detection, String> {
+fn refine_all(
+    img: &Image<f32>,
+    board: &Board,
+    polarity: Polarity,
+    ordered: &[&blobs::Blob],
+    config: &DetectConfig,
+) -> Result<Detection, String> {
     let shaped = with_neighbour_shapes(ordered);
     let ordered: Vec<&blobs::Blob> = shaped.iter().collect();
     let mut radii: Vec<f64> = ordered.iter().map(|b| 2.0 * b.cov.symmetric_eigenvalues().max().max(0.0).sqrt()).collect();
     radii.sort_by(f64::total_cmp);
     let r_big = radii.last().copied().unwrap_or(2.0);
-    let depth = normalise::hole_depth_padded(img, (1.5 * r_big + 3.0).ceil() as usize, polarity == Polarity::DarkOnBright);
+    let dark = polarity == Polarity::DarkOnBright;
+    let depth = normalise::hole_depth_padded(img, (1.5 * r_big + 3.0).ceil() as usize, dark);
+    let smooth = normalise::box3(img);
+    let axes = plate::board_axes_at(board, &ordered.iter().map(|b| b.centre).collect::<Vec<_>>());
     let mut centres = Vec::with_capacity(ordered.len());
     let mut shapes = Vec::with_capacity(ordered.len());
     for (k, b) in ordered.iter().enumerate() {
         let nearest =
             ordered.iter().enumerate().filter(|&(j, _)| j != k).map(|(_, o)| (o.centre - b.centre).norm()).fold(f64::INFINITY, f64::min);
-        let r = blobs::refine_centre(&depth, b, 0.5 * nearest, config.refine_iterations).ok_or_else(|| {
+        let along =
+            axes.get(k).copied().flatten().filter(|_| config.plate_along_axes).map(|axes| blobs::AlongAxes { smooth: &smooth, axes, dark });
+        let r = blobs::refine_centre_on(&depth, along, b, 0.5 * nearest, config.refine_iterations).ok_or_else(|| {
             format!(
                 "hole {k} at ({:.1}, {:.1}) px (area {:.0} px) is too close to the image border or has no contrast",
                 b.centre.x, b.centre.y, b.area
