@@ -7,7 +7,8 @@
 //! the RMS and worst centre error (px), and over all views the RMS of holes next to the plate's
 //! edge (first or last row, first or last hole of a row) and of inner holes. For rejected views it
 //! prints the reason and, with `-v`, which holes have no candidate within a third of the spacing
-//! and which candidates lie on no hole.
+//! and which candidates lie on no hole. With `-v` and `DUMP=STEM/HOLE` it prints the image and
+//! its hole depth around that hole.
 
 use std::path::PathBuf;
 
@@ -99,6 +100,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     if verbose && *e > 0.4 {
                         let dv = d.centres[h] - truth[h];
                         println!("    hole {h} (row {r}, {j}) off ({:+.2}, {:+.2}) px", dv.x, dv.y);
+                        if std::env::var("DUMP").is_ok_and(|v| v == format!("{stem}/{h}")) {
+                            dump(img, truth[h]);
+                        }
                     }
                 }
             }
@@ -155,4 +159,24 @@ fn diagnose(img: &sensors::Image<f32>, board: &Board, truth: &[Point2<f64>], spa
 /// Whether a point is within two spacings of some hole (near the board, not in the background).
 fn inside_board(p: Point2<f64>, truth: &[Point2<f64>], spacing: f64) -> bool {
     truth.iter().any(|t| (p - t).norm() < 2.0 * spacing)
+}
+
+/// Prints the image and its padded hole depth around `at` (debugging aid, `DUMP=stem/hole`).
+fn dump(img: &sensors::Image<f32>, at: Point2<f64>) {
+    let depth = normalise::hole_depth_padded(img, 6, true);
+    let (cu, cv) = (at.x.round() as i64, at.y.round() as i64);
+    println!("    truth ({:.2}, {:.2}); image | depth, rows {}..", at.x, at.y, cv - 6);
+    for v in cv - 6..=cv + 6 {
+        let mut line = String::new();
+        for u in cu - 6..=cu + 6 {
+            let ok = u >= 0 && v >= 0 && u < img.width as i64 && v < img.height as i64;
+            line += &if ok { format!("{:6.1}", img.data[(v * img.width as i64 + u) as usize]) } else { "     .".into() };
+        }
+        line += " |";
+        for u in cu - 6..=cu + 6 {
+            let ok = u >= 0 && v >= 0 && u < img.width as i64 && v < img.height as i64;
+            line += &if ok { format!("{:5.1}", depth.data[(v * img.width as i64 + u) as usize]) } else { "    .".into() };
+        }
+        println!("    {line}");
+    }
 }

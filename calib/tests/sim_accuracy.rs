@@ -38,12 +38,13 @@ fn simulated_rig_is_recovered() {
                 assert!(r.detection_rate >= 0.9, "{}: detection {}", r.camera, r.detection_rate);
             }
             _ => {
-                // Thermal: the RMS target holds; on this 12-view set the detector finds 11 views
-                // (92 %), focal 0.40 %, t 3.1 mm, R 0.21 deg (docs/calibration.md), so detection,
-                // focal and extrinsics are bounded with margin above what is met.
+                // Thermal: on this 12-view set the detector finds 11 views (92 %, short of the
+                // issue's 95 %), RMS 0.078 px, focal 0.025 %, t 0.90 mm, R 0.170 deg
+                // (docs/calibration.md, third pass): the RMS, focal and extrinsic targets
+                // hold; detection is bounded at what is met.
                 assert!(r.rms_px <= 0.2, "thermal RMS {}", r.rms_px);
-                assert!(r.focal_error_pct <= 0.8, "thermal focal {} %", r.focal_error_pct);
-                assert!(r.detection_rate >= 0.8, "thermal detection {}", r.detection_rate);
+                assert!(r.focal_error_pct <= 0.5, "thermal focal {} %", r.focal_error_pct);
+                assert!(r.detection_rate >= 0.9, "thermal detection {}", r.detection_rate);
             }
         }
         if r.camera == "rgb" {
@@ -53,7 +54,7 @@ fn simulated_rig_is_recovered() {
             assert!(r.translation_error_mm.expect("joint") <= 2.0 && r.rotation_error_deg.expect("joint") <= 0.2, "{r:?}");
         }
         if r.camera == "thermal" {
-            assert!(r.translation_error_mm.expect("joint") <= 5.0 && r.rotation_error_deg.expect("joint") <= 0.4, "{r:?}");
+            assert!(r.translation_error_mm.expect("joint") <= 2.0 && r.rotation_error_deg.expect("joint") <= 0.2, "{r:?}");
         }
     }
 }
