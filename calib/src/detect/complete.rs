@@ -160,8 +160,8 @@ pub fn complete(cells: &mut HashMap<(i32, i32), usize>, pool: &[&Blob], width: u
     }
 }
 
-/// The median area of the holes next to cell `at` (its eight neighbours), pixels.
-fn neighbour_area(cells: &HashMap<(i32, i32), usize>, pool: &[&Blob], at: (i32, i32)) -> Option<f64> {
+/// The median area of the holes next to cell `at` (its eight neighbours), px².
+pub fn neighbour_area(cells: &HashMap<(i32, i32), usize>, pool: &[&Blob], at: (i32, i32)) -> Option<f64> {
     let mut areas: Vec<f64> = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)]
         .iter()
         .filter_map(|d| cells.get(&(at.0 + d.0, at.1 + d.1)))

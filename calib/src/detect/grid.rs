@@ -104,6 +104,26 @@ const MIN_CELLS_TO_COMPLETE: usize = 6;
 /// `weak` candidate (found only at relaxed thresholds) may fill a hole that sits where its
 /// neighbours predict. Every placed grid must pass the local-homography consistency check.
 pub fn order_grid(blobs: &[Blob], weak: &[Blob], board: &Board, width: u32, height: u32) -> Result<Vec<usize>, GridFailure> {
+    order_grid_rescued(blobs, weak, board, width, height, &|_, _, _| None).map(|(order, _)| order)
+}
+
+/// A search of the image for one hole at a predicted position: `(position px, local spacing px,
+/// neighbours' median area px²)` to the hole's candidate, or `None` when no hole is there.
+pub type Rescue<'a> = dyn Fn(Point2<f64>, f64, f64) -> Option<Blob> + 'a;
+
+/// [`order_grid`], and when the largest lattice misses exactly one hole of a placement on the
+/// board, `rescue` searches the image at that hole's predicted position (a corner hole cut by the
+/// plate's blurred edge has no candidate at any threshold); the lattice with the rescued hole must
+/// then pass the same placement and consistency checks. Indices from `blobs.len() + weak.len()`
+/// on refer to the returned rescued holes.
+pub fn order_grid_rescued(
+    blobs: &[Blob],
+    weak: &[Blob],
+    board: &Board,
+    width: u32,
+    height: u32,
+    rescue: &Rescue,
+) -> Result<(Vec<usize>, Vec<Blob>), GridFailure> {
     let n = board.len();
     if blobs.len() + weak.len() < n {
         return Err(GridFailure::TooFewCandidates { found: blobs.len() + weak.len() });
@@ -130,7 +150,7 @@ pub fn order_grid(blobs: &[Blob], weak: &[Blob], board: &Board, width: u32, heig
         let mut lattice = grow(pts, seed, a, b);
         if lattice.cells.len() >= n {
             if let Some(assign) = attempt(&lattice, &pool, &target, &mut ambiguous, &mut inconsistent) {
-                return Ok(assign.into_iter().map(|k| order[k]).collect());
+                return Ok((assign.into_iter().map(|k| order[k]).collect(), Vec::new()));
             }
         }
         if lattice.cells.len() >= MIN_CELLS_TO_COMPLETE {
@@ -138,7 +158,7 @@ pub fn order_grid(blobs: &[Blob], weak: &[Blob], board: &Board, width: u32, heig
             super::complete::complete(&mut lattice.cells, &pool, width, height, 2 * n);
             if lattice.cells.len() > before && lattice.cells.len() >= n {
                 if let Some(assign) = attempt(&lattice, &pool, &target, &mut ambiguous, &mut inconsistent) {
-                    return Ok(assign.into_iter().map(|k| order[k]).collect());
+                    return Ok((assign.into_iter().map(|k| order[k]).collect(), Vec::new()));
                 }
             }
         }
@@ -153,6 +173,46 @@ pub fn order_grid(blobs: &[Blob], weak: &[Blob], board: &Board, width: u32, heig
         return Err(GridFailure::Ambiguous { placements });
     }
     let Some(l) = best_partial else { return Err(GridFailure::Incomplete { found: 0 }) };
+    // One hole short: search the image where the placements missing one hole predict it.
+    if l.cells.len() + 1 == n {
+        let mut rescued: Vec<Blob> = Vec::new();
+        let mut cells = l.cells.clone();
+        for cell in missing_cells(&l, &target) {
+            let (Some((p, step)), Some(area)) =
+                (super::complete::predict(&l.cells, &pool, cell), super::complete::neighbour_area(&l.cells, &pool, cell))
+            else {
+                continue;
+            };
+            if p.x < 0.0 || p.y < 0.0 || p.x > width as f64 - 1.0 || p.y > height as f64 - 1.0 {
+                continue;
+            }
+            if let Some(b) = rescue(p, step, area) {
+                cells.insert(cell, pool.len() + rescued.len());
+                rescued.push(b);
+            }
+        }
+        if !rescued.is_empty() {
+            let mut pool2 = pool.clone();
+            pool2.extend(rescued.iter());
+            let lattice = Lattice { cells, step: l.step };
+            let (mut amb, mut inc) = (None, None);
+            match attempt(&lattice, &pool2, &target, &mut amb, &mut inc) {
+                Some(assign) => {
+                    let base = blobs.len() + weak.len();
+                    let idx = assign.into_iter().map(|k| if k < order.len() { order[k] } else { base + k - order.len() }).collect();
+                    return Ok((idx, rescued));
+                }
+                None => {
+                    if let Some(f) = inc {
+                        return Err(f);
+                    }
+                    if let Some(placements) = amb {
+                        return Err(GridFailure::Ambiguous { placements });
+                    }
+                }
+            }
+        }
+    }
     let found = l.cells.len().min(n);
     // Does the partial grid run to the border? (a hole within one step of the edge)
     let step = l.step;
@@ -289,6 +349,44 @@ enum Placement {
     None,
     One(Vec<usize>),
     Many(usize),
+}
+
+/// The grown-lattice cells that would complete a placement of the board missing exactly one hole
+/// (every unimodular basis change and translation, as in [`place`]).
+fn missing_cells(l: &Lattice, target: &[(i32, i32)]) -> Vec<(i32, i32)> {
+    let mut out = Vec::new();
+    let vals: [i32; 3] = [-1, 0, 1];
+    for &t00 in &vals {
+        for &t01 in &vals {
+            for &t10 in &vals {
+                for &t11 in &vals {
+                    let det = t00 * t11 - t01 * t10;
+                    if det.abs() != 1 {
+                        continue;
+                    }
+                    let map: HashMap<(i32, i32), usize> =
+                        l.cells.iter().map(|(&(m, n), &k)| ((t00 * m + t01 * n, t10 * m + t11 * n), k)).collect();
+                    let mut anchors: Vec<(i32, i32)> =
+                        map.keys().flat_map(|&(u, v)| target.iter().map(move |&(a, b)| (u - a, v - b))).collect();
+                    anchors.sort();
+                    anchors.dedup();
+                    for (dx, dy) in anchors {
+                        let absent: Vec<(i32, i32)> =
+                            target.iter().map(|&(u, v)| (u + dx, v + dy)).filter(|c| !map.contains_key(c)).take(2).collect();
+                        if let [(u, v)] = absent[..] {
+                            // Back to grown-lattice coordinates: the inverse of a unimodular matrix is its adjugate times det.
+                            let cell = (det * (t11 * u - t01 * v), det * (-t10 * u + t00 * v));
+                            if !out.contains(&cell) {
+                                out.push(cell);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    out.sort();
+    out
 }
 
 /// Matches the grown lattice to the board's lattice: every unimodular basis change with entries
@@ -489,5 +587,29 @@ mod tests {
         let off = blob(hole.centre.x + 15.0, hole.centre.y);
         let e = order_grid(&blobs, &[off], &board, 1000, 1000).unwrap_err();
         assert!(matches!(e, GridFailure::Incomplete { found: 43 }), "{e:?}");
+    }
+
+    #[test]
+    fn a_corner_hole_without_candidate_is_rescued_only_where_predicted() {
+        let board = Board::default();
+        let (mut blobs, truth) = project(&board, 0.2, &[(20.0, 30.0)]);
+        let k = truth[0];
+        let hole = blobs[k].clone();
+        blobs[k] = blob(900.0, 900.0);
+        // Nothing found at the predicted position: one hole short, rejected.
+        let e = order_grid_rescued(&blobs, &[], &board, 1000, 1000, &|_, _, _| None).unwrap_err();
+        assert!(matches!(e, GridFailure::Incomplete { found: 43 }), "{e:?}");
+        // The image search finds the hole where its neighbours predict it.
+        let asked = std::cell::Cell::new(0);
+        let rescue = |p: Point2<f64>, step: f64, _area: f64| {
+            asked.set(asked.get() + 1);
+            ((p - hole.centre).norm() < 0.1 * step).then(|| Blob { support: 0, ..hole.clone() })
+        };
+        let (got, rescued) = order_grid_rescued(&blobs, &[], &board, 1000, 1000, &rescue).expect("rescued");
+        assert_eq!(rescued.len(), 1);
+        let mut want = truth.clone();
+        want[0] = blobs.len();
+        assert_eq!(got, want);
+        assert!(asked.get() >= 1);
     }
 }

@@ -116,10 +116,25 @@ pub fn detect_board(img: &Image<f32>, board: &Board, config: &DetectConfig) -> R
                     weak.retain(|w| cands.iter().all(|c| (c.centre - w.centre).norm() > 1.0));
                 }
             }
-            match grid::order_grid(&cands, &weak, board, img.width, img.height) {
-                Ok(order) => {
-                    let ordered: Vec<&blobs::Blob> =
-                        order.iter().map(|&k| if k < cands.len() { &cands[k] } else { &weak[k - cands.len()] }).collect();
+            // With weak candidates, a grid one hole short may also search the image where it predicts that hole.
+            let rescue = |p: Point2<f64>, step: f64, area: f64| rescue_hole(img, polarity, &cands, p, step, area, config);
+            let no_rescue = |_: Point2<f64>, _: f64, _: f64| None;
+            let rescue: &grid::Rescue = if stage > 0 { &rescue } else { &no_rescue };
+            match grid::order_grid_rescued(&cands, &weak, board, img.width, img.height, rescue) {
+                Ok((order, rescued)) => {
+                    let (n_c, n_w) = (cands.len(), weak.len());
+                    let ordered: Vec<&blobs::Blob> = order
+                        .iter()
+                        .map(|&k| {
+                            if k < n_c {
+                                &cands[k]
+                            } else if k < n_c + n_w {
+                                &weak[k - n_c]
+                            } else {
+                                &rescued[k - n_c - n_w]
+                            }
+                        })
+                        .collect();
                     let detection = refine_all(img, board, polarity, &ordered, config)
                         .and_then(|d| check_consistency(d, board))
                         .and_then(|d| verify::check_plate_between(img, &d.centres, board, polarity).map(|_| d));
@@ -157,6 +172,34 @@ pub fn split_candidates(
     let peaks = blobs::find_peaks(scores, config.split_min_score, limits.min_area, limits.max_area);
     let finest = windows.last().copied().unwrap_or(3) as f64;
     blobs::split_merged(cands, &peaks, finest, SPLIT_MIN_SEPARATION_PX)
+}
+
+/// A rescued hole's depth must be at least this fraction of the median depth at the strong candidates.
+const RESCUE_MIN_CONTRAST: f64 = 0.1;
+
+/// Searches the image for the one hole a partly ordered grid misses, at its predicted position
+/// `p` (local spacing `step`, neighbours' median area `area`, pixels): the refined centroid of the
+/// hole depth there, if it stays within [`complete::COMPLETE_TOLERANCE`] of the spacing from the
+/// prediction and the hole is at least [`RESCUE_MIN_CONTRAST`] as deep as the typical candidate.
+/// A corner hole cut by the plate's blurred edge shows a dip of ~15 % and no candidate.
+fn rescue_hole(
+    img: &Image<f32>,
+    polarity: Polarity,
+    cands: &[blobs::Blob],
+    p: Point2<f64>,
+    step: f64,
+    area: f64,
+    config: &DetectConfig,
+) -> Option<blobs::Blob> {
+    let r = (area / std::f64::consts::PI).sqrt().max(0.5);
+    let depth = normalise::hole_depth_padded(img, (1.5 * r + 3.0).ceil() as usize, polarity == Polarity::DarkOnBright);
+    let mut typical: Vec<f64> = cands.iter().filter_map(|c| plate::sample(&depth, c.centre)).collect();
+    typical.sort_by(f64::total_cmp);
+    let typical = typical.get(typical.len() / 2).copied()?;
+    let start = blobs::Blob { centre: p, area, cov: Matrix2::identity() * (r * r / 4.0), support: 0 };
+    let found = blobs::refine_centre(&depth, &start, 0.5 * step, config.refine_iterations)?;
+    let ok = (found.centre - p).norm() <= complete::COMPLETE_TOLERANCE * step && found.contrast >= RESCUE_MIN_CONTRAST * typical;
+    ok.then_some(blobs::Blob { centre: found.centre, area, cov: found.cov, support: 0 })
 }
 
 /// Accepts a refined detection only when every hole centre lies where the local homography of
