@@ -10,12 +10,17 @@ pub mod blobs;
 pub mod complete;
 pub mod grid;
 pub mod normalise;
+pub mod plate;
+pub mod verify;
 
 use nalgebra::{Matrix2, Point2};
 use sensors::{Board, Image};
 use serde::{Deserialize, Serialize};
 
 pub use blobs::Polarity;
+
+/// Two score peaks inside one candidate closer than this (pixels) are one hole's noise, not two holes.
+const SPLIT_MIN_SEPARATION_PX: f64 = 2.0;
 
 /// Settings of the detector.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -33,6 +38,14 @@ pub struct DetectConfig {
     pub weak_min_score: f32,
     /// Smallest weak candidate's area in pixels (default 2).
     pub weak_min_area_px: f64,
+    /// Smallest peak hole score at the finest scale that splits a candidate covering two such
+    /// peaks into them (two small holes blurred together at a coarse scale, see
+    /// [`blobs::split_merged`]) (default 0.5; 0 turns splitting off).
+    pub split_min_score: f32,
+    /// Whether a hole's depth is taken below the plate interpolated across it along the board's
+    /// axes (true, the default; see [`plate`]) rather than below the grey closing, which makes
+    /// holes next to the plate's blurred edge look shallower on the edge's side.
+    pub plate_along_axes: bool,
 }
 
 impl Default for DetectConfig {
@@ -43,6 +56,8 @@ impl Default for DetectConfig {
             refine_iterations: 4,
             weak_min_score: 0.2,
             weak_min_area_px: 2.0,
+            split_min_score: 0.5,
+            plate_along_axes: true,
         }
     }
 }
@@ -73,32 +88,118 @@ pub fn detect_board(img: &Image<f32>, board: &Board, config: &DetectConfig) -> R
     let mut reasons = Vec::new();
     for polarity in Polarity::BOTH {
         let scores = normalise::hole_scores(img, &windows, polarity == Polarity::DarkOnBright);
-        let cands = blobs::find_blobs(&scores, &limits);
-        // Strong candidates alone first; then with the weak ones that may fill predicted holes.
-        let mut result = grid::order_grid(&cands, &[], board, img.width, img.height);
-        let mut weak = Vec::new();
-        if result.is_err() && config.weak_min_score > 0.0 {
-            weak = blobs::find_peaks(&scores, config.weak_min_score, config.weak_min_area_px, limits.max_area);
-            weak.retain(|w| cands.iter().all(|c| (c.centre - w.centre).norm() > 1.0));
-            result = grid::order_grid(&cands, &weak, board, img.width, img.height);
-        }
-        match result {
-            Ok(order) => {
-                let ordered: Vec<&blobs::Blob> =
-                    order.iter().map(|&k| if k < cands.len() { &cands[k] } else { &weak[k - cands.len()] }).collect();
-                return refine_all(img, polarity, &ordered, config).and_then(|d| check_consistency(d, board));
+        // Stages, each tried only when the ones before fail: the strong candidates alone; with the
+        // weak ones that may fill predicted holes; with blobs of two holes split into them.
+        let plain = blobs::find_blobs(&scores, &limits);
+        let mut weak_peaks = None;
+        for stage in 0..3 {
+            let cands = match stage {
+                0 | 1 => plain.clone(),
+                _ if config.split_min_score > 0.0 => {
+                    let split = split_candidates(plain.clone(), &scores, &windows, &limits, config);
+                    if split == plain {
+                        break;
+                    }
+                    split
+                }
+                _ => break,
+            };
+            let mut weak = Vec::new();
+            if stage > 0 {
+                if config.weak_min_score <= 0.0 && stage == 1 {
+                    continue;
+                }
+                if config.weak_min_score > 0.0 {
+                    weak = weak_peaks
+                        .get_or_insert_with(|| blobs::find_peaks(&scores, config.weak_min_score, config.weak_min_area_px, limits.max_area))
+                        .clone();
+                    weak.retain(|w| cands.iter().all(|c| (c.centre - w.centre).norm() > 1.0));
+                }
             }
-            Err(f) => reasons.push((f.clone(), f.describe(board.len()))),
+            // With weak candidates, a grid one hole short may also search the image where it predicts that hole.
+            let rescue = |p: Point2<f64>, step: f64, area: f64| rescue_hole(img, polarity, &cands, p, step, area, config);
+            let no_rescue = |_: Point2<f64>, _: f64, _: f64| None;
+            let rescue: &grid::Rescue = if stage > 0 { &rescue } else { &no_rescue };
+            match grid::order_grid_rescued(&cands, &weak, board, img.width, img.height, rescue) {
+                Ok((order, rescued)) => {
+                    let (n_c, n_w) = (cands.len(), weak.len());
+                    let ordered: Vec<&blobs::Blob> = order
+                        .iter()
+                        .map(|&k| {
+                            if k < n_c {
+                                &cands[k]
+                            } else if k < n_c + n_w {
+                                &weak[k - n_c]
+                            } else {
+                                &rescued[k - n_c - n_w]
+                            }
+                        })
+                        .collect();
+                    let detection = refine_all(img, board, polarity, &ordered, config)
+                        .and_then(|d| check_consistency(d, board))
+                        .and_then(|d| verify::check_plate_between(img, &d.centres, board, polarity).map(|_| d));
+                    match detection {
+                        Ok(d) => return Ok(d),
+                        // A later stage or the other polarity may still find the board.
+                        Err(e) => reasons.push((usize::MAX, e)),
+                    }
+                }
+                Err(f) => {
+                    let found = match f {
+                        grid::GridFailure::TooFewCandidates { .. } => 0,
+                        grid::GridFailure::PartlyOutside { found } | grid::GridFailure::Incomplete { found } => found,
+                        grid::GridFailure::Ambiguous { .. } | grid::GridFailure::Inconsistent { .. } => usize::MAX,
+                    };
+                    reasons.push((found, f.describe(board.len())));
+                }
+            }
         }
     }
-    // Report the more informative failure (the larger partial grid).
-    let found = |f: &grid::GridFailure| match f {
-        grid::GridFailure::TooFewCandidates { .. } => 0,
-        grid::GridFailure::PartlyOutside { found } | grid::GridFailure::Incomplete { found } => *found,
-        grid::GridFailure::Ambiguous { .. } | grid::GridFailure::Inconsistent { .. } => usize::MAX,
-    };
-    reasons.sort_by_key(|(f, _)| std::cmp::Reverse(found(f)));
+    // Report the more informative failure (a whole grid rejected, else the larger partial grid).
+    reasons.sort_by_key(|(found, _)| std::cmp::Reverse(*found));
     Err(reasons.into_iter().next().map(|(_, r)| r).unwrap_or_else(|| "no board found".into()))
+}
+
+/// Strong hole candidates `cands` of one polarity's hole scores (one image per half-window of
+/// `windows`) with the blobs that cover two finest-scale score peaks split into them.
+pub fn split_candidates(
+    cands: Vec<blobs::Blob>,
+    scores: &[Image<f32>],
+    windows: &[usize],
+    limits: &blobs::BlobLimits,
+    config: &DetectConfig,
+) -> Vec<blobs::Blob> {
+    let peaks = blobs::find_peaks(scores, config.split_min_score, limits.min_area, limits.max_area);
+    let finest = windows.last().copied().unwrap_or(3) as f64;
+    blobs::split_merged(cands, &peaks, finest, SPLIT_MIN_SEPARATION_PX)
+}
+
+/// A rescued hole's depth must be at least this fraction of the median depth at the strong candidates.
+const RESCUE_MIN_CONTRAST: f64 = 0.1;
+
+/// Searches the image for the one hole a partly ordered grid misses, at its predicted position
+/// `p` (local spacing `step`, neighbours' median area `area`, pixels): the refined centroid of the
+/// hole depth there, if it stays within [`complete::COMPLETE_TOLERANCE`] of the spacing from the
+/// prediction and the hole is at least [`RESCUE_MIN_CONTRAST`] as deep as the typical candidate.
+/// A corner hole cut by the plate's blurred edge shows a dip of ~15 % and no candidate.
+fn rescue_hole(
+    img: &Image<f32>,
+    polarity: Polarity,
+    cands: &[blobs::Blob],
+    p: Point2<f64>,
+    step: f64,
+    area: f64,
+    config: &DetectConfig,
+) -> Option<blobs::Blob> {
+    let r = (area / std::f64::consts::PI).sqrt().max(0.5);
+    let depth = normalise::hole_depth_padded(img, (1.5 * r + 3.0).ceil() as usize, polarity == Polarity::DarkOnBright);
+    let mut typical: Vec<f64> = cands.iter().filter_map(|c| plate::sample(&depth, c.centre)).collect();
+    typical.sort_by(f64::total_cmp);
+    let typical = typical.get(typical.len() / 2).copied()?;
+    let start = blobs::Blob { centre: p, area, cov: Matrix2::identity() * (r * r / 4.0), support: 0 };
+    let found = blobs::refine_centre(&depth, &start, 0.5 * step, config.refine_iterations)?;
+    let ok = (found.centre - p).norm() <= complete::COMPLETE_TOLERANCE * step && found.contrast >= RESCUE_MIN_CONTRAST * typical;
+    ok.then_some(blobs::Blob { centre: found.centre, area, cov: found.cov, support: 0 })
 }
 
 /// Accepts a refined detection only when every hole centre lies where the local homography of
@@ -140,19 +241,30 @@ fn with_neighbour_shapes(ordered: &[&blobs::Blob]) -> Vec<blobs::Blob> {
 }
 
 /// Sub-pixel centres of ordered holes, on the hole-depth image at a square just larger than the holes.
-fn refine_all(img: &Image<f32>, polarity: Polarity, ordered: &[&blobs::Blob], config: &DetectConfig) -> Result<Detection, String> {
+fn refine_all(
+    img: &Image<f32>,
+    board: &Board,
+    polarity: Polarity,
+    ordered: &[&blobs::Blob],
+    config: &DetectConfig,
+) -> Result<Detection, String> {
     let shaped = with_neighbour_shapes(ordered);
     let ordered: Vec<&blobs::Blob> = shaped.iter().collect();
     let mut radii: Vec<f64> = ordered.iter().map(|b| 2.0 * b.cov.symmetric_eigenvalues().max().max(0.0).sqrt()).collect();
     radii.sort_by(f64::total_cmp);
     let r_big = radii.last().copied().unwrap_or(2.0);
-    let depth = normalise::hole_depth_padded(img, (1.5 * r_big + 3.0).ceil() as usize, polarity == Polarity::DarkOnBright);
+    let dark = polarity == Polarity::DarkOnBright;
+    let depth = normalise::hole_depth_padded(img, (1.5 * r_big + 3.0).ceil() as usize, dark);
+    let smooth = normalise::box3(img);
+    let axes = plate::board_axes_at(board, &ordered.iter().map(|b| b.centre).collect::<Vec<_>>());
     let mut centres = Vec::with_capacity(ordered.len());
     let mut shapes = Vec::with_capacity(ordered.len());
     for (k, b) in ordered.iter().enumerate() {
         let nearest =
             ordered.iter().enumerate().filter(|&(j, _)| j != k).map(|(_, o)| (o.centre - b.centre).norm()).fold(f64::INFINITY, f64::min);
-        let r = blobs::refine_centre(&depth, b, 0.5 * nearest, config.refine_iterations).ok_or_else(|| {
+        let along =
+            axes.get(k).copied().flatten().filter(|_| config.plate_along_axes).map(|axes| blobs::AlongAxes { smooth: &smooth, axes, dark });
+        let r = blobs::refine_centre_on(&depth, along, b, 0.5 * nearest, config.refine_iterations).ok_or_else(|| {
             format!(
                 "hole {k} at ({:.1}, {:.1}) px (area {:.0} px) is too close to the image border or has no contrast",
                 b.centre.x, b.centre.y, b.area
