@@ -1,6 +1,7 @@
 //! Time per 640x480 frame of the odometry alone (preprocessing, registration, integration),
-//! on the real 7-Scenes depth frames (depth only) and a simulated textured room (with the
-//! photometric term). `cargo bench -p registration --bench odometry`.
+//! on the real 7-Scenes depth frames (depth only), a ray-cast textured room (with the Park
+//! photometric term, no camera) and the simulator's toilet walk with the RGB camera (the direct
+//! term on, as in `spectramap build`). `cargo bench -p registration --bench odometry`.
 
 #[path = "../tests/support/datasets.rs"]
 mod datasets;
@@ -8,8 +9,10 @@ mod datasets;
 mod scene;
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
+use registration::fusion::{FuseInput, Fuser, FusionConfig};
 use registration::odometry::{Odometry, OdometryConfig};
 use registration::FusedCloud;
+use sensors::sim::simulator::{SimConfig, Simulator};
 use sensors::PinholeCamera;
 
 /// Frames tracked before the measured one (to fill the local map).
@@ -52,6 +55,28 @@ fn bench(c: &mut Criterion) {
     };
     let frame = &clouds[WARM_UP];
     group.bench_function("sim_room_photometric", |b| b.iter_batched(|| odo.clone(), |mut o| o.track(frame), BatchSize::LargeInput));
+    // The simulated toilet walk of the 300-frame build, with the RGB camera: the direct term on.
+    let sim = Simulator::new(SimConfig { frames: 300, ..SimConfig::default() }).expect("default simulator");
+    let mut fuser = Fuser::new(sim.rig(), &FusionConfig::default()).expect("simulator rig");
+    let clouds: Vec<FusedCloud> = (0..=WARM_UP)
+        .map(|i| {
+            let rgbd = sim.render_rgbd(i).expect("frame in the walk");
+            let mut cloud = FusedCloud::default();
+            fuser.fuse(FuseInput { rgbd: &rgbd, thermal: None, uv: None }, None, &mut cloud).expect("fusable frame");
+            cloud
+        })
+        .collect();
+    let start = sim.world_from_rgb(clouds[0].stamp);
+    let odo = {
+        let mut o =
+            Odometry::with_start_pose(OdometryConfig::default(), start).expect("valid config").with_camera(sim.rig().rgb.camera.clone());
+        for c in &clouds[..WARM_UP] {
+            o.track(c);
+        }
+        o
+    };
+    let frame = &clouds[WARM_UP];
+    group.bench_function("sim_toilet_direct", |b| b.iter_batched(|| odo.clone(), |mut o| o.track(frame), BatchSize::LargeInput));
     group.finish();
 }
 

@@ -2,8 +2,15 @@
 //! the error of the prediction and of the estimate against the simulator's truth, so that a
 //! failure can be seen where it starts.
 //!
-//! `cargo run --release -p registration --example trace_sim_odometry -- [--scene toilet|ward] [--frames N] [--seed S] [--geometric] [--photometric-weight W] [--direct-weight W] [--direct-kernel K] [--normal-radius PX] [--texture-gradient G] [--no-coarse] [--no-prior] [--no-noise] [--no-vignetting] [--duration S] [--fine-iterations N] [--quiet]`
+//! `cargo run --release -p registration --example trace_sim_odometry -- [--scene toilet|ward] [--frames N] [--seed S] [--geometric] [--photometric-weight W] [--direct-weight W] [--direct-kernel K] [--normal-radius PX] [--texture-gradient G] [--no-coarse] [--no-prior] [--no-noise] [--no-vignetting] [--duration S] [--fine-iterations N] [--stop N] [--cache DIR] [--quiet]`
+//!
+//! `--cache DIR` keeps each fused frame in `DIR` (raw little-endian arrays, one file per scene,
+//! walk length, seed and frame) and reads it from there on later runs, so that the odometry alone can
+//! be timed or profiled (`valgrind --tool=callgrind`) without the simulator's rendering;
+//! `--stop N` tracks only the first N frames of the walk (whose speed is set by `--frames`).
 
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use nalgebra::Isometry3;
@@ -18,6 +25,8 @@ fn main() -> ExitCode {
     let mut sim_cfg = SimConfig { frames: 120, ..SimConfig::default() };
     let mut cfg = OdometryConfig::default();
     let mut quiet = false;
+    let mut stop = usize::MAX;
+    let mut cache: Option<PathBuf> = None;
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -34,6 +43,8 @@ fn main() -> ExitCode {
             "--texture-gradient" => cfg.preprocess.min_texture_gradient = value().parse().unwrap_or(3.0),
             "--no-coarse" => cfg.convergence.coarse_iterations = 0,
             "--quiet" => quiet = true,
+            "--stop" => stop = value().parse().unwrap_or(usize::MAX),
+            "--cache" => cache = Some(PathBuf::from(value())),
             "--duration" => sim_cfg.walk_duration_s = value().parse().unwrap_or(0.0),
             "--no-noise" => {
                 sim_cfg.sensors.depth_sigma_per_z2 = 0.0;
@@ -76,12 +87,28 @@ fn main() -> ExitCode {
     let mut prev_est: Option<Isometry3<f64>> = None;
     let mut bad = 0;
     let mut ms = Vec::new();
-    for i in 0..sim_cfg.frames {
-        let Some(rgbd) = sim.render_rgbd(i) else { break };
-        if let Err(e) = fuser.fuse(FuseInput { rgbd: &rgbd, thermal: None, uv: None }, None, &mut cloud) {
-            eprintln!("frame {i}: {e}");
-            continue;
-        }
+    let mut cpu_s = 0.0;
+    for i in 0..sim_cfg.frames.min(stop) {
+        let cached = cache.as_ref().map(|d| d.join(format!("{}_{}_{}_{i:04}.cloud", sim_cfg.scene, sim_cfg.frames, sim_cfg.seed)));
+        let rgbd = match cached.as_deref().and_then(|f| read_cloud(f).ok()) {
+            Some(c) => {
+                cloud = c;
+                None
+            }
+            None => {
+                let Some(rgbd) = sim.render_rgbd(i) else { break };
+                if let Err(e) = fuser.fuse(FuseInput { rgbd: &rgbd, thermal: None, uv: None }, None, &mut cloud) {
+                    eprintln!("frame {i}: {e}");
+                    continue;
+                }
+                if let Some(f) = &cached {
+                    if let Err(e) = write_cloud(f, &cloud) {
+                        eprintln!("cannot cache {}: {e}", f.display());
+                    }
+                }
+                Some(rgbd)
+            }
+        };
         let gt = sim.world_from_rgb(cloud.stamp);
         if std::env::var("TRACE_PROJ").is_ok() && i == 0 {
             let cam = &sim.rig().rgb.camera;
@@ -98,7 +125,7 @@ fn main() -> ExitCode {
             }
             println!("    reprojection of the cloud's pixels: worst {worst:.3} px; distortion {:?}", cam.distortion);
         }
-        if std::env::var("TRACE_DUMP").ok().and_then(|v| v.parse::<usize>().ok()) == Some(i) {
+        if let (Some(rgbd), true) = (&rgbd, std::env::var("TRACE_DUMP").ok().and_then(|v| v.parse::<usize>().ok()) == Some(i)) {
             let img = &rgbd.color.image;
             let rgb: Vec<u8> = img.data.iter().flat_map(|p| *p).collect();
             let _ = image::RgbImage::from_raw(img.width, img.height, rgb).map(|im| im.save(format!("/tmp/frame_{i}.png")));
@@ -127,7 +154,11 @@ fn main() -> ExitCode {
                 f.coarse_points.len()
             );
         }
+        let cpu0 = process_cpu_seconds();
         let r = o.track(&cloud);
+        if let (Some(a), Some(b)) = (cpu0, process_cpu_seconds()) {
+            cpu_s += b - a;
+        }
         ms.push(r.seconds * 1e3);
         if !r.quality.is_good() {
             bad += 1;
@@ -179,7 +210,9 @@ fn main() -> ExitCode {
         prev_est = Some(r.world_from_rgb);
         est.push(r.stamp, r.world_from_rgb);
     }
+    let tracked = ms.len();
     ms.sort_by(|a, b| a.total_cmp(b));
+    println!("track CPU time (all threads, from /proc/self/stat): {:.2} ms per frame", cpu_s * 1e3 / tracked.max(1) as f64);
     match evaluate(&est, &sim.trajectory(), 1e-3) {
         Some(e) => println!(
             "{} {} frames seed {}: {bad} not tracked, ATE RMSE {:.2} mm (max {:.2}), RPE {:.2} mm / {:.3} deg per frame, track {:.1} ms median",
@@ -237,4 +270,62 @@ fn oracle(sim: &Simulator, fuser: &mut Fuser, n: usize, cfg: &OdometryConfig) {
             e.rotation.angle().to_degrees()
         );
     }
+}
+
+/// User + system CPU time of this process (all threads) from `/proc/self/stat`, seconds.
+fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
+/// Writes the fields of a fused cloud the odometry reads (raw little-endian arrays).
+fn write_cloud(path: &Path, c: &FusedCloud) -> std::io::Result<()> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    let mut b: Vec<u8> = Vec::new();
+    b.extend(c.width.to_le_bytes());
+    b.extend(c.height.to_le_bytes());
+    b.extend(c.stamp.0.to_le_bytes());
+    let f32s = |b: &mut Vec<u8>, v: &mut dyn Iterator<Item = f32>| v.for_each(|x| b.extend(x.to_le_bytes()));
+    f32s(&mut b, &mut c.position.iter().flatten().copied());
+    f32s(&mut b, &mut c.normal.iter().flatten().copied());
+    b.extend(c.rgb.iter().flatten());
+    f32s(&mut b, &mut c.temperature.iter().copied());
+    f32s(&mut b, &mut c.uv.iter().copied());
+    f32s(&mut b, &mut c.uv_score.iter().copied());
+    b.extend(&c.flags);
+    std::fs::File::create(path)?.write_all(&b)
+}
+
+/// Reads a cloud written by [`write_cloud`].
+fn read_cloud(path: &Path) -> std::io::Result<FusedCloud> {
+    let mut b = Vec::new();
+    std::fs::File::open(path)?.read_to_end(&mut b)?;
+    let bad = || std::io::Error::new(std::io::ErrorKind::InvalidData, format!("{}: truncated cloud", path.display()));
+    let mut at = 0usize;
+    let mut take = |n: usize| -> std::io::Result<&[u8]> {
+        let s = b.get(at..at + n).ok_or_else(bad)?;
+        at += n;
+        Ok(s)
+    };
+    let u32_of = |s: &[u8]| u32::from_le_bytes([s[0], s[1], s[2], s[3]]);
+    let width = u32_of(take(4)?);
+    let height = u32_of(take(4)?);
+    let st = take(8)?;
+    let stamp = i64::from_le_bytes([st[0], st[1], st[2], st[3], st[4], st[5], st[6], st[7]]);
+    let n = width as usize * height as usize;
+    let floats = |s: &[u8]| -> Vec<f32> { s.chunks_exact(4).map(|q| f32::from_le_bytes([q[0], q[1], q[2], q[3]])).collect() };
+    let triples = |v: Vec<f32>| -> Vec<[f32; 3]> { v.chunks_exact(3).map(|q| [q[0], q[1], q[2]]).collect() };
+    let position = triples(floats(take(12 * n)?));
+    let normal = triples(floats(take(12 * n)?));
+    let rgb = take(3 * n)?.chunks_exact(3).map(|q| [q[0], q[1], q[2]]).collect();
+    let temperature = floats(take(4 * n)?);
+    let uv = floats(take(4 * n)?);
+    let uv_score = floats(take(4 * n)?);
+    let flags = take(n)?.to_vec();
+    Ok(FusedCloud { width, height, stamp: sensors::Stamp(stamp), position, normal, rgb, temperature, uv, uv_score, flags, ..FusedCloud::default() })
 }
