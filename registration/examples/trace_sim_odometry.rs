@@ -2,7 +2,7 @@
 //! the error of the prediction and of the estimate against the simulator's truth, so that a
 //! failure can be seen where it starts.
 //!
-//! `cargo run --release -p registration --example trace_sim_odometry -- [--scene toilet|ward] [--frames N] [--seed S] [--geometric] [--photometric-weight W] [--direct-weight W] [--direct-kernel K] [--normal-radius PX] [--texture-gradient G] [--no-coarse] [--no-prior] [--no-noise] [--no-vignetting] [--duration S] [--fine-iterations N] [--stop N] [--cache DIR] [--quiet]`
+//! `cargo run --release -p registration --example trace_sim_odometry -- [--scene toilet|ward] [--frames N] [--seed S] [--geometric] [--photometric-weight W] [--direct-weight W] [--direct-kernel K] [--normal-radius PX] [--texture-gradient G] [--no-coarse] [--no-prior] [--no-noise] [--no-vignetting] [--duration S] [--fine-iterations N] [--stop N] [--cache DIR] [--out est.tum] [--quiet]`
 //!
 //! `--cache DIR` keeps each fused frame in `DIR` (raw little-endian arrays, one file per scene,
 //! walk length, seed and frame) and reads it from there on later runs, so that the odometry alone can
@@ -27,6 +27,7 @@ fn main() -> ExitCode {
     let mut quiet = false;
     let mut stop = usize::MAX;
     let mut cache: Option<PathBuf> = None;
+    let mut out: Option<PathBuf> = None;
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -45,6 +46,7 @@ fn main() -> ExitCode {
             "--quiet" => quiet = true,
             "--stop" => stop = value().parse().unwrap_or(usize::MAX),
             "--cache" => cache = Some(PathBuf::from(value())),
+            "--out" => out = Some(PathBuf::from(value())),
             "--duration" => sim_cfg.walk_duration_s = value().parse().unwrap_or(0.0),
             "--no-noise" => {
                 sim_cfg.sensors.depth_sigma_per_z2 = 0.0;
@@ -209,6 +211,11 @@ fn main() -> ExitCode {
         prev_gt = Some(gt);
         prev_est = Some(r.world_from_rgb);
         est.push(r.stamp, r.world_from_rgb);
+    }
+    if let Some(path) = &out {
+        if let Err(e) = est.save(path) {
+            eprintln!("cannot write {}: {e}", path.display());
+        }
     }
     let tracked = ms.len();
     ms.sort_by(|a, b| a.total_cmp(b));

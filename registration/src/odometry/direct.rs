@@ -10,6 +10,7 @@ use rayon::prelude::*;
 use sensors::PinholeCamera;
 
 use super::kernel::{Kernel, RobustKernel};
+use super::normal_equations::{to_vector, SymMatrix6};
 use super::residuals::jacobian_of_linear;
 use super::surface_fit::point_at;
 use crate::cloud::FusedCloud;
@@ -257,9 +258,22 @@ impl DirectNormal {
     fn zero() -> Self {
         DirectNormal { h: Matrix6::zeros(), b: Vector6::zeros(), n: 0 }
     }
-    fn merge(mut self, o: DirectNormal) -> Self {
-        self.h += o.h;
-        self.b += o.b;
+}
+
+/// One chunk's sums of the direct term (lower triangle of `H`).
+#[derive(Clone, Default)]
+struct DirectAccum {
+    h: SymMatrix6,
+    b: [f64; 6],
+    n: usize,
+}
+
+impl DirectAccum {
+    fn merge(mut self, o: DirectAccum) -> Self {
+        self.h.add(&o.h);
+        for (a, b) in self.b.iter_mut().zip(&o.b) {
+            *a += b;
+        }
         self.n += o.n;
         self
     }
@@ -318,10 +332,11 @@ impl<'a> DirectTerm<'a> {
         let ref_rot = self.reference.world_from_rgb.rotation.cast::<f32>();
         let w2 = self.weight * self.weight;
         let cam = &self.camera;
-        self.points
+        let acc = self
+            .points
             .par_chunks(CHUNK)
             .map(|chunk| {
-                let mut acc = DirectNormal::zero();
+                let mut acc = DirectAccum::default();
                 for p in chunk {
                     let q = pose * Point3::from(p.position);
                     let pr = (ref_from_world32 * q).coords;
@@ -340,15 +355,20 @@ impl<'a> DirectTerm<'a> {
                     let d_world = (ref_rot * d_ref).cast::<f64>();
                     let j = jacobian_of_linear(&d_world, &q.coords.cast::<f64>());
                     let wk = self.kernel.weight(r) * w2;
-                    acc.h += j * j.transpose() * wk;
-                    acc.b += j * (wk * r);
+                    let j: [f64; 6] = j.into();
+                    acc.h.add_outer_weighted(&j, wk);
+                    let wr = wk * r;
+                    for (bk, jk) in acc.b.iter_mut().zip(&j) {
+                        *bk += jk * wr;
+                    }
                     acc.n += 1;
                 }
                 acc
             })
             .collect::<Vec<_>>()
             .into_iter()
-            .fold(DirectNormal::zero(), DirectNormal::merge)
+            .fold(DirectAccum::default(), DirectAccum::merge);
+        DirectNormal { h: acc.h.to_matrix(), b: to_vector(&acc.b), n: acc.n }
     }
 }
 

@@ -9,6 +9,7 @@ use rayon::prelude::*;
 use super::direct::DirectTerm;
 use super::kernel::RobustKernel;
 use super::local_map::LocalMap;
+use super::normal_equations::{add_weighted, to_vector, SymMatrix6};
 use super::preprocess::FramePoint;
 use super::residuals::Residual;
 
@@ -57,8 +58,32 @@ pub struct GaussNewton<'a> {
     pub direct: Option<(&'a DirectTerm<'a>, usize)>,
 }
 
-#[derive(Clone)]
+/// One chunk's sums: lower triangles of the Hessians (all terms; point-to-plane alone), the
+/// gradient, the correspondence count and the point-to-plane SSE.
+#[derive(Clone, Default)]
 struct Accum {
+    h: SymMatrix6,
+    b: [f64; 6],
+    hg: SymMatrix6,
+    n: usize,
+    sse: f64,
+}
+
+impl Accum {
+    fn merge(mut self, o: Accum) -> Accum {
+        self.h.add(&o.h);
+        for (a, b) in self.b.iter_mut().zip(&o.b) {
+            *a += b;
+        }
+        self.hg.add(&o.hg);
+        self.n += o.n;
+        self.sse += o.sse;
+        self
+    }
+}
+
+/// What one linearisation gives the solver.
+struct Linearization {
     h: Matrix6<f64>,
     b: Vector6<f64>,
     hg: Matrix6<f64>,
@@ -66,17 +91,9 @@ struct Accum {
     sse: f64,
 }
 
-impl Accum {
-    fn zero() -> Self {
-        Accum { h: Matrix6::zeros(), b: Vector6::zeros(), hg: Matrix6::zeros(), n: 0, sse: 0.0 }
-    }
-    fn merge(mut self, o: Accum) -> Accum {
-        self.h += o.h;
-        self.b += o.b;
-        self.hg += o.hg;
-        self.n += o.n;
-        self.sse += o.sse;
-        self
+impl From<Accum> for Linearization {
+    fn from(a: Accum) -> Self {
+        Linearization { h: a.h.to_matrix(), b: to_vector(&a.b), hg: a.hg.to_matrix(), n: a.n, sse: a.sse }
     }
 }
 
@@ -92,7 +109,7 @@ impl GaussNewton<'_> {
         max_iterations: usize,
     ) -> Alignment {
         let mut pose = initial;
-        let mut last = Accum::zero();
+        let mut last = Linearization { h: Matrix6::zeros(), b: Vector6::zeros(), hg: Matrix6::zeros(), n: 0, sse: 0.0 };
         let mut iterations = 0;
         for _ in 0..max_iterations {
             iterations += 1;
@@ -132,14 +149,14 @@ impl GaussNewton<'_> {
         }
     }
 
-    fn linearize(&self, points: &[FramePoint], pose: &Isometry3<f64>, threshold_m: f64, radius_voxels: i32) -> Accum {
+    fn linearize(&self, points: &[FramePoint], pose: &Isometry3<f64>, threshold_m: f64, radius_voxels: i32) -> Linearization {
         let pose32 = pose.cast::<f32>();
         let thr = threshold_m as f32;
         let kernels: Vec<_> = self.residuals.iter().map(|r| (r.kernel(), r.weight2(), r.is_geometric())).collect();
         points
             .par_chunks(CHUNK)
             .map(|chunk| {
-                let mut acc = Accum::zero();
+                let mut acc = Accum::default();
                 for p in chunk {
                     let q32 = (pose32 * Point3::from(p.position)).coords;
                     let Some((target, _)) = self.map.nearest_within(&q32, radius_voxels, thr) else { continue };
@@ -148,12 +165,11 @@ impl GaussNewton<'_> {
                     for (res, (kernel, w2, geometric)) in self.residuals.iter().zip(&kernels) {
                         let Some(l) = res.linearize(p, &q, target) else { continue };
                         let w = kernel.weight(l.r) * w2;
-                        let jw = l.j * w;
-                        let outer = jw * l.j.transpose();
-                        acc.h += outer;
-                        acc.b += jw * l.r;
+                        let j: [f64; 6] = l.j.into();
+                        acc.h.add_weighted_outer(&j, w);
+                        add_weighted(&mut acc.b, &j, w, l.r);
                         if *geometric {
-                            acc.hg += outer;
+                            acc.hg.add_weighted_outer(&j, w);
                             acc.sse += l.r * l.r;
                         }
                     }
@@ -164,7 +180,8 @@ impl GaussNewton<'_> {
             // thread ran which chunk.
             .collect::<Vec<Accum>>()
             .into_iter()
-            .fold(Accum::zero(), Accum::merge)
+            .fold(Accum::default(), Accum::merge)
+            .into()
     }
 }
 
