@@ -58,22 +58,23 @@ struct Level {
     w: usize,
     h: usize,
     luma: Vec<f32>,
-    gx: Vec<f32>,
-    gy: Vec<f32>,
+    /// Per pixel (intensity, gx, gy, 0): one 16-byte record, so that a bilinear sample reads two
+    /// cache lines rather than six.
+    px: Vec<[f32; 4]>,
 }
 
 impl Level {
     fn from_luma(w: usize, h: usize, luma: Vec<f32>) -> Self {
-        let mut gx = vec![0.0; w * h];
-        let mut gy = vec![0.0; w * h];
+        let mut px: Vec<[f32; 4]> = luma.iter().map(|&l| [l, 0.0, 0.0, 0.0]).collect();
         for v in 1..h.saturating_sub(1) {
+            let (up, row, down) = (&luma[(v - 1) * w..v * w], &luma[v * w..(v + 1) * w], &luma[(v + 1) * w..(v + 2) * w]);
+            let out = &mut px[v * w..(v + 1) * w];
             for u in 1..w.saturating_sub(1) {
-                let i = v * w + u;
-                gx[i] = 0.5 * (luma[i + 1] - luma[i - 1]);
-                gy[i] = 0.5 * (luma[i + w] - luma[i - w]);
+                out[u][1] = 0.5 * (row[u + 1] - row[u - 1]);
+                out[u][2] = 0.5 * (down[u] - up[u]);
             }
         }
-        Level { w, h, luma, gx, gy }
+        Level { w, h, luma, px }
     }
 
     /// The next coarser level: 2x2 means.
@@ -81,9 +82,9 @@ impl Level {
         let (w, h) = (self.w / 2, self.h / 2);
         let mut luma = vec![0.0; w * h];
         for v in 0..h {
-            for u in 0..w {
-                let i = 2 * v * self.w + 2 * u;
-                luma[v * w + u] = 0.25 * (self.luma[i] + self.luma[i + 1] + self.luma[i + self.w] + self.luma[i + self.w + 1]);
+            let (top, bottom) = (&self.luma[2 * v * self.w..], &self.luma[(2 * v + 1) * self.w..]);
+            for (u, out) in luma[v * w..(v + 1) * w].iter_mut().enumerate() {
+                *out = 0.25 * (top[2 * u] + top[2 * u + 1] + bottom[2 * u] + bottom[2 * u + 1]);
             }
         }
         Level::from_luma(w, h, luma)
@@ -98,13 +99,13 @@ impl Level {
         let (u0, v0) = (u as usize, v as usize);
         let (a, b) = (u - u0 as f32, v - v0 as f32);
         let i = v0 * self.w + u0;
-        let w = self.w;
-        let bil = |img: &[f32]| {
-            let top = img[i] + a * (img[i + 1] - img[i]);
-            let bottom = img[i + w] + a * (img[i + w + 1] - img[i + w]);
+        let (p00, p01, p10, p11) = (self.px[i], self.px[i + 1], self.px[i + self.w], self.px[i + self.w + 1]);
+        let bil = |c: usize| {
+            let top = p00[c] + a * (p01[c] - p00[c]);
+            let bottom = p10[c] + a * (p11[c] - p10[c]);
             top + b * (bottom - top)
         };
-        Some((bil(&self.luma), bil(&self.gx), bil(&self.gy)))
+        Some((bil(0), bil(1), bil(2)))
     }
 
     /// Bilinear intensity at level pixel (u, v), clamped to the image.
@@ -129,31 +130,43 @@ pub struct ImagePyramid {
 
 /// Grey intensity in [0, 1] of an RGB pixel.
 #[inline]
-fn luma(rgb: [u8; 3]) -> f32 {
+pub fn luma(rgb: [u8; 3]) -> f32 {
     (0.299 * rgb[0] as f32 + 0.587 * rgb[1] as f32 + 0.114 * rgb[2] as f32) * (1.0 / 255.0)
+}
+
+/// The grey image in [0, 1] of a fused cloud's RGB colours, row-major.
+pub fn luma_image(cloud: &FusedCloud) -> Vec<f32> {
+    cloud.rgb.iter().map(|&c| luma(c)).collect()
 }
 
 impl ImagePyramid {
     /// The pyramid of a fused cloud's RGB image, `levels` levels (at least 1).
     pub fn from_cloud(cloud: &FusedCloud, levels: usize) -> Option<Self> {
-        let (w, h) = (cloud.width as usize, cloud.height as usize);
-        if w < 8 || h < 8 || cloud.rgb.len() != w * h {
+        Self::from_luma(cloud.width as usize, cloud.height as usize, &luma_image(cloud), levels)
+    }
+
+    /// The pyramid of a `w` x `h` grey image (row-major, in [0, 1]: [`luma_image`]), `levels`
+    /// levels (at least 1).
+    pub fn from_luma(w: usize, h: usize, raw: &[f32], levels: usize) -> Option<Self> {
+        if w < 8 || h < 8 || raw.len() != w * h {
             return None;
         }
-        let raw: Vec<f32> = cloud.rgb.iter().map(|&c| luma(c)).collect();
         // 3-tap binomial smoothing in each direction against pixel noise and aliasing.
-        let mut tmp = raw.clone();
-        for v in 0..h {
+        let mut tmp = vec![0.0f32; w * h];
+        for (row, out) in raw.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
+            out[0] = row[0];
+            out[w - 1] = row[w - 1];
             for u in 1..w - 1 {
-                let i = v * w + u;
-                tmp[i] = 0.25 * raw[i - 1] + 0.5 * raw[i] + 0.25 * raw[i + 1];
+                out[u] = 0.25 * row[u - 1] + 0.5 * row[u] + 0.25 * row[u + 1];
             }
         }
-        let mut smooth = tmp.clone();
+        let mut smooth = vec![0.0f32; w * h];
+        smooth[..w].copy_from_slice(&tmp[..w]);
+        smooth[(h - 1) * w..].copy_from_slice(&tmp[(h - 1) * w..]);
         for v in 1..h - 1 {
-            for u in 0..w {
-                let i = v * w + u;
-                smooth[i] = 0.25 * tmp[i - w] + 0.5 * tmp[i] + 0.25 * tmp[i + w];
+            let (up, row, down) = (&tmp[(v - 1) * w..v * w], &tmp[v * w..(v + 1) * w], &tmp[(v + 1) * w..(v + 2) * w]);
+            for (u, out) in smooth[v * w..(v + 1) * w].iter_mut().enumerate() {
+                *out = 0.25 * up[u] + 0.5 * row[u] + 0.25 * down[u];
             }
         }
         let mut pyr = vec![Level::from_luma(w, h, smooth)];
@@ -198,7 +211,8 @@ pub fn select_points(cloud: &FusedCloud, pyramid: &ImagePyramid, min_gradient: f
                 for u in (cu..cu + 4).step_by(2) {
                     let (lu, lv) = (u / f1, v / f1);
                     let k = lv.min(l1.h - 1) * l1.w + lu.min(l1.w - 1);
-                    let g = l1.gx[k] * l1.gx[k] + l1.gy[k] * l1.gy[k];
+                    let [_, gx, gy, _] = l1.px[k];
+                    let g = gx * gx + gy * gy;
                     if g > best.0 {
                         best = (g, v * w + u);
                     }

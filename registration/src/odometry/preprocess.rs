@@ -9,6 +9,7 @@ use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 
 use super::config::PreprocessConfig;
+use super::direct::luma_image;
 use super::surface_fit::{fit_surface, Window};
 use super::voxel_key::{voxel_key, VoxelHashMap};
 use crate::cloud::{flags, FusedCloud};
@@ -66,7 +67,13 @@ impl Preprocessor {
 
     /// Preprocesses one fused cloud.
     pub fn preprocess(&self, cloud: &FusedCloud) -> Preprocessed {
-        let Some(grid) = Grid::new(cloud) else { return Preprocessed::default() };
+        self.preprocess_with_luma(cloud, &luma_image(cloud))
+    }
+
+    /// Preprocesses one fused cloud whose grey image ([`luma_image`], one value per pixel) is
+    /// already computed (the direct term's pyramid is built from the same image).
+    pub fn preprocess_with_luma(&self, cloud: &FusedCloud, luma: &[f32]) -> Preprocessed {
+        let Some(grid) = Grid::new(cloud, luma) else { return Preprocessed::default() };
         let (w, h) = (grid.w, grid.h);
         let stride = self.cfg.pixel_stride.max(1);
         let (rmin, rmax) = (self.cfg.min_range_m as f32, self.cfg.max_range_m as f32);
@@ -131,19 +138,21 @@ pub fn downsample(points: &[FramePoint], voxel_m: f32) -> Vec<FramePoint> {
 /// Read access to the organised cloud with the derived per-pixel quantities.
 struct Grid<'a> {
     cloud: &'a FusedCloud,
+    /// Grey intensity per pixel, [0, 1].
+    luma: &'a [f32],
     w: usize,
     h: usize,
 }
 
 impl<'a> Grid<'a> {
-    fn new(cloud: &'a FusedCloud) -> Option<Self> {
+    fn new(cloud: &'a FusedCloud, luma: &'a [f32]) -> Option<Self> {
         let (w, h) = (cloud.width as usize, cloud.height as usize);
         let n = w * h;
         let ok = n > 0
-            && [cloud.position.len(), cloud.normal.len(), cloud.rgb.len(), cloud.temperature.len(), cloud.flags.len()]
+            && [cloud.position.len(), cloud.normal.len(), cloud.rgb.len(), cloud.temperature.len(), cloud.flags.len(), luma.len()]
                 .iter()
                 .all(|&l| l == n);
-        ok.then_some(Grid { cloud, w, h })
+        ok.then_some(Grid { cloud, luma, w, h })
     }
 
     #[inline]
@@ -155,25 +164,18 @@ impl<'a> Grid<'a> {
         (x.is_finite() && y.is_finite() && z.is_finite() && z > 0.0).then(|| Vector3::new(x, y, z))
     }
 
-    #[inline]
-    fn luma(&self, i: usize) -> f32 {
-        let [r, g, b] = self.cloud.rgb[i];
-        (0.299 * r as f32 + 0.587 * g as f32 + 0.114 * b as f32) * (1.0 / 255.0)
-    }
-
     /// Mean luma over the 3x3 neighbourhood of pixel (u, v) (clamped at the border).
+    #[inline]
     fn intensity(&self, u: usize, v: usize) -> f32 {
         let (u0, u1) = (u.saturating_sub(1), (u + 1).min(self.w - 1));
         let (v0, v1) = (v.saturating_sub(1), (v + 1).min(self.h - 1));
         let mut s = 0.0;
-        let mut n = 0.0;
         for vv in v0..=v1 {
-            for uu in u0..=u1 {
-                s += self.luma(vv * self.w + uu);
-                n += 1.0;
+            for l in &self.luma[vv * self.w + u0..=vv * self.w + u1] {
+                s += l;
             }
         }
-        s / n
+        s / ((v1 - v0 + 1) * (u1 - u0 + 1)) as f32
     }
 
     /// The neighbour `d` pixels away along (du, dv), if it is on a continuous surface.

@@ -9,7 +9,7 @@ use sensors::{PinholeCamera, Stamp};
 use super::config::KernelKind;
 use super::config::{OdometryConfig, TrackingConfig};
 use super::degeneracy::degenerate_directions;
-use super::direct::{select_points, DirectPoint, DirectReference, DirectTerm, ImagePyramid};
+use super::direct::{luma_image, select_points, DirectPoint, DirectReference, DirectTerm, ImagePyramid};
 use super::error::Result;
 use super::gauss_newton::{Alignment, GaussNewton, MotionPrior};
 use super::kernel::Kernel;
@@ -99,8 +99,10 @@ impl Odometry {
         let t0 = Instant::now();
         let stamp = cloud.stamp;
         // 1. Downsample: fine points for the map, coarser ones to register.
-        let frame = self.preprocessor.preprocess(cloud);
-        let pyramid = self.direct_enabled().then(|| ImagePyramid::from_cloud(cloud, self.cfg.direct.levels)).flatten();
+        let luma = luma_image(cloud);
+        let frame = self.preprocessor.preprocess_with_luma(cloud, &luma);
+        let (w, h) = (cloud.width as usize, cloud.height as usize);
+        let pyramid = self.direct_enabled().then(|| ImagePyramid::from_luma(w, h, &luma, self.cfg.direct.levels)).flatten();
         let direct_points = match &pyramid {
             Some(p) => select_points(cloud, p, self.cfg.direct.min_gradient as f32, self.cfg.direct.max_points),
             None => Vec::new(),

@@ -11,7 +11,40 @@ pub type VoxelKey = [i32; 3];
 /// The voxel holding point `p` (metres) for a voxel edge of `1 / inv_size` metres.
 #[inline]
 pub fn voxel_key(p: &Vector3<f32>, inv_size: f32) -> VoxelKey {
-    [(p.x * inv_size).floor() as i32, (p.y * inv_size).floor() as i32, (p.z * inv_size).floor() as i32]
+    [floor_i32(p.x * inv_size), floor_i32(p.y * inv_size), floor_i32(p.z * inv_size)]
+}
+
+/// `x.floor() as i32` without the libm call that `floor` is on baseline x86-64 (no SSE4.1):
+/// truncate, then step down where truncation went up. Equal for every f32, NaN and
+/// out-of-range values included (0 and saturation, as `as` casts).
+#[inline]
+pub fn floor_i32(x: f32) -> i32 {
+    let t = x as i32;
+    if (t as f32) > x {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn floor_i32_equals_floor_as_i32() {
+        let special = [0.0f32, -0.0, 0.5, -0.5, 1.0, -1.0, 2.5e9, -2.5e9, 2147483520.0, -2147483648.0, f32::NAN, f32::INFINITY, f32::NEG_INFINITY, f32::MIN_POSITIVE, -f32::MIN_POSITIVE, 8388607.5, -8388607.5, 16777217.0];
+        for x in special {
+            assert_eq!(floor_i32(x), x.floor() as i32, "{x}");
+        }
+        // Every 997th bit pattern: all signs, exponents and fraction patterns.
+        let mut bits = 0u32;
+        while let Some(next) = bits.checked_add(997) {
+            let x = f32::from_bits(bits);
+            assert_eq!(floor_i32(x), x.floor() as i32, "{x:e} ({bits:#x})");
+            bits = next;
+        }
+    }
 }
 
 /// Hasher for [`VoxelKey`]s: xor of the coordinates times three large primes.
