@@ -5,7 +5,7 @@
 //! intensity found there, on a coarse-to-fine image pyramid. On a flat tiled wall, where
 //! point-to-plane ICP can slide, the grout lines and tile tones hold the slide.
 
-use nalgebra::{Isometry3, Matrix6, Point3, Vector3, Vector6};
+use nalgebra::{Isometry3, Matrix6, Vector3, Vector6};
 use rayon::prelude::*;
 use sensors::PinholeCamera;
 
@@ -310,6 +310,7 @@ impl<'a> DirectTerm<'a> {
     /// Half the sum of squared intensity residuals at a pose (for tests).
     #[cfg(test)]
     fn energy(&self, world_from_rgb: &Isometry3<f64>, level: usize) -> f64 {
+        use nalgebra::Point3;
         let img = &self.reference.pyramid.levels[level];
         let f = (1u32 << level) as f32;
         let ref_from_world = self.reference.world_from_rgb.inverse().cast::<f32>();
@@ -340,10 +341,12 @@ impl<'a> DirectTerm<'a> {
         let level = level.min(levels.len() - 1).min(2);
         let img = &levels[level];
         let f = (1u32 << level) as f32;
+        // Rotation matrices, built once per linearisation.
         let ref_from_world = self.reference.world_from_rgb.inverse();
-        let pose = world_from_rgb.cast::<f32>();
-        let ref_from_world32 = ref_from_world.cast::<f32>();
-        let ref_rot = self.reference.world_from_rgb.rotation.cast::<f32>();
+        let (rot, trans) = (world_from_rgb.rotation.to_rotation_matrix().cast::<f32>(), world_from_rgb.translation.vector.cast::<f32>());
+        let (ref_rot_w, ref_trans_w) =
+            (ref_from_world.rotation.to_rotation_matrix().cast::<f32>(), ref_from_world.translation.vector.cast::<f32>());
+        let ref_rot = self.reference.world_from_rgb.rotation.to_rotation_matrix().cast::<f32>();
         let w2 = self.weight * self.weight;
         let cam = &self.camera;
         let acc = self
@@ -352,8 +355,8 @@ impl<'a> DirectTerm<'a> {
             .map(|chunk| {
                 let mut acc = DirectAccum::default();
                 for p in chunk {
-                    let q = pose * Point3::from(p.position);
-                    let pr = (ref_from_world32 * q).coords;
+                    let q = rot * p.position + trans;
+                    let pr = ref_rot_w * q + ref_trans_w;
                     if !(pr.z > 0.05) {
                         continue;
                     }
@@ -367,7 +370,7 @@ impl<'a> DirectTerm<'a> {
                     let (gu, gv) = (gx * cam.fx / f, gy * cam.fy / f);
                     let d_ref = Vector3::new(gu * iz, gv * iz, -(gu * pr.x + gv * pr.y) * iz * iz);
                     let d_world = (ref_rot * d_ref).cast::<f64>();
-                    let j = jacobian_of_linear(&d_world, &q.coords.cast::<f64>());
+                    let j = jacobian_of_linear(&d_world, &q.cast::<f64>());
                     let wk = self.kernel.weight(r) * w2;
                     let j: [f64; 6] = j.into();
                     acc.h.add_outer_weighted(&j, wk);
@@ -390,6 +393,7 @@ impl<'a> DirectTerm<'a> {
 mod tests {
     use super::*;
     use crate::cloud::flags;
+    use nalgebra::Point3;
     use crate::odometry::config::KernelKind;
 
     #[test]

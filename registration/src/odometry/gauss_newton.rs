@@ -3,7 +3,7 @@
 //! point within the correspondence threshold, stacks the robustly weighted residuals, adds the
 //! constant-velocity prior, solves the 6x6 normal equations and applies the update on the left.
 
-use nalgebra::{Isometry3, Matrix6, Point3, Vector3, Vector6};
+use nalgebra::{Isometry3, Matrix6, Vector3, Vector6};
 use rayon::prelude::*;
 
 use super::direct::DirectTerm;
@@ -150,7 +150,9 @@ impl GaussNewton<'_> {
     }
 
     fn linearize(&self, points: &[FramePoint], pose: &Isometry3<f64>, threshold_m: f64, radius_voxels: i32) -> Linearization {
-        let pose32 = pose.cast::<f32>();
+        // Rotation matrices, built once: 9 multiplies per point instead of a quaternion rotation.
+        let (rot, trans) = (pose.rotation.to_rotation_matrix(), pose.translation.vector);
+        let (rot32, trans32) = (rot.cast::<f32>(), trans.cast::<f32>());
         let thr = threshold_m as f32;
         let kernels: Vec<_> = self.residuals.iter().map(|r| (r.kernel(), r.weight2(), r.is_geometric())).collect();
         points
@@ -158,9 +160,9 @@ impl GaussNewton<'_> {
             .map(|chunk| {
                 let mut acc = Accum::default();
                 for p in chunk {
-                    let q32 = (pose32 * Point3::from(p.position)).coords;
+                    let q32 = rot32 * p.position + trans32;
                     let Some((target, _)) = self.map.nearest_within(&q32, radius_voxels, thr) else { continue };
-                    let q = (pose * Point3::from(p.position.cast::<f64>())).coords;
+                    let q = rot * p.position.cast::<f64>() + trans;
                     acc.n += 1;
                     for (res, (kernel, w2, geometric)) in self.residuals.iter().zip(&kernels) {
                         let Some(l) = res.linearize(p, &q, target) else { continue };

@@ -28,6 +28,10 @@ pub struct MapPoint {
 
 #[derive(Debug, Clone)]
 struct Voxel {
+    /// The points' positions alone, contiguous (12 bytes each): what the nearest-neighbour scan
+    /// reads, a cache line or two per voxel instead of the whole points.
+    positions: Vec<Vector3<f32>>,
+    /// The points, in the same order as `positions`.
     points: Vec<MapPoint>,
     /// Index of the integrated frame that last touched the voxel.
     last_frame: u64,
@@ -103,9 +107,14 @@ impl LocalMap {
             let voxel = self
                 .voxels
                 .entry(voxel_key(&mp.position, self.inv_voxel))
-                .or_insert_with(|| Voxel { points: Vec::with_capacity(max_pts.min(8)), last_frame: frame });
+                .or_insert_with(|| Voxel {
+                    positions: Vec::with_capacity(max_pts.min(8)),
+                    points: Vec::with_capacity(max_pts.min(8)),
+                    last_frame: frame,
+                });
             voxel.last_frame = frame;
-            if voxel.points.len() < max_pts && voxel.points.iter().all(|q| (q.position - mp.position).norm_squared() >= self.min_spacing2) {
+            if voxel.points.len() < max_pts && voxel.positions.iter().all(|q| (q - mp.position).norm_squared() >= self.min_spacing2) {
+                voxel.positions.push(mp.position);
                 voxel.points.push(mp);
             }
         }
@@ -186,10 +195,10 @@ impl LocalMap {
             for y in y0..=y1 {
                 for z in z0..=z1 {
                     if let Some(v) = self.voxels.get(&[x, y, z]) {
-                        for p in &v.points {
-                            let d2 = (p.position - q).norm_squared();
+                        for (i, p) in v.positions.iter().enumerate() {
+                            let d2 = (p - q).norm_squared();
                             if d2 <= max_d2 && best.is_none_or(|(_, b)| d2 < b) {
-                                best = Some((p, d2));
+                                best = Some((&v.points[i], d2));
                             }
                         }
                     }
