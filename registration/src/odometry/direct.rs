@@ -223,9 +223,13 @@ pub fn select_points(cloud: &FusedCloud, pyramid: &ImagePyramid, min_gradient: f
             }
         }
     }
+    if max_points == 0 {
+        return Vec::new();
+    }
     if candidates.len() > max_points {
-        // The strongest, ties broken by pixel index: deterministic.
-        candidates.sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        // The strongest, ties broken by pixel index (a total order: the same set as a full sort
+        // would keep), back in pixel order.
+        candidates.select_nth_unstable_by(max_points - 1, |a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
         candidates.truncate(max_points);
         candidates.sort_unstable_by_key(|c| c.1);
     }

@@ -82,6 +82,8 @@ impl Preprocessor {
         fine.reserve(w * h / (stride * stride * 8));
         let mut picked = Vec::new();
         for v in (0..h).step_by(stride) {
+            // Neighbouring pixels mostly fall in the same voxel: that one is already in the map.
+            let mut last_key = None;
             for u in (0..w).step_by(stride) {
                 let i = v * w + u;
                 let Some(p) = grid.point(i) else { continue };
@@ -90,6 +92,10 @@ impl Preprocessor {
                     continue;
                 }
                 let key = voxel_key(&p, inv_fine);
+                if last_key == Some(key) {
+                    continue;
+                }
+                last_key = Some(key);
                 fine.entry(key).or_insert_with(|| {
                     picked.push(i);
                     i
@@ -103,7 +109,8 @@ impl Preprocessor {
         };
         let map_points: Vec<FramePoint> = if window.radius_px == 0 {
             // Normals from the fused cloud, gradients from central differences.
-            picked.iter().filter_map(|&i| grid.frame_point(i, window.step_px, window.max_jump_rel)).collect()
+            // Fixed chunks in order, as below.
+            picked.par_chunks(1024).flat_map_iter(|chunk| chunk.iter().filter_map(|&i| grid.frame_point(i, window.step_px, window.max_jump_rel))).collect()
         } else {
             // Fixed chunks in order: the same points whatever thread fitted which chunk.
             picked

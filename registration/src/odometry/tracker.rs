@@ -99,14 +99,21 @@ impl Odometry {
         let t0 = Instant::now();
         let stamp = cloud.stamp;
         // 1. Downsample: fine points for the map, coarser ones to register.
+        // The direct term's pyramid and textured pixels are built on the other core meanwhile.
         let luma = luma_image(cloud);
-        let frame = self.preprocessor.preprocess_with_luma(cloud, &luma);
         let (w, h) = (cloud.width as usize, cloud.height as usize);
-        let pyramid = self.direct_enabled().then(|| ImagePyramid::from_luma(w, h, &luma, self.cfg.direct.levels)).flatten();
-        let direct_points = match &pyramid {
-            Some(p) => select_points(cloud, p, self.cfg.direct.min_gradient as f32, self.cfg.direct.max_points),
-            None => Vec::new(),
-        };
+        let direct = &self.cfg.direct;
+        let (frame, (pyramid, direct_points)) = rayon::join(
+            || self.preprocessor.preprocess_with_luma(cloud, &luma),
+            || {
+                let pyramid = self.direct_enabled().then(|| ImagePyramid::from_luma(w, h, &luma, direct.levels)).flatten();
+                let points = match &pyramid {
+                    Some(p) => select_points(cloud, p, direct.min_gradient as f32, direct.max_points),
+                    None => Vec::new(),
+                };
+                (pyramid, points)
+            },
+        );
         // 2. Predict the pose with the constant-velocity model.
         let predicted = self.predict(stamp);
         let mut result = TrackResult {
@@ -181,8 +188,8 @@ impl Odometry {
     fn accept(&mut self, stamp: Stamp, mut pose: Isometry3<f64>, frame: &Preprocessed, quality: FrameQuality, result: &mut TrackResult) {
         // Thousands of compositions must not let the rotation drift off the unit sphere.
         pose.rotation.renormalize();
-        self.map.integrate(&frame.map_points, &pose);
-        self.coarse_map.integrate(&frame.register_points, &pose);
+        let (map, coarse_map) = (&mut self.map, &mut self.coarse_map);
+        rayon::join(|| map.integrate(&frame.map_points, &pose), || coarse_map.integrate(&frame.register_points, &pose));
         if self.trusted.len() == 2 {
             self.trusted.remove(0);
         }
