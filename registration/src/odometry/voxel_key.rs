@@ -30,6 +30,29 @@ pub fn floor_i32(x: f32) -> i32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::hash::{BuildHasher, Hash};
+
+    #[test]
+    fn keys_hash_word_by_word_and_neighbours_differ() {
+        let h = |k: VoxelKey| {
+            let mut s = VoxelBuildHasher::default().build_hasher();
+            k.hash(&mut s);
+            s.finish()
+        };
+        let mut expected = VoxelHasher::default();
+        for c in [3, -7, 11] {
+            expected.write_i32(c);
+        }
+        assert_eq!(h([3, -7, 11]), expected.finish());
+        let mut seen = std::collections::HashSet::new();
+        for x in -2..=2 {
+            for y in -2..=2 {
+                for z in -2..=2 {
+                    assert!(seen.insert(h([x, y, z])), "collision at {x} {y} {z}");
+                }
+            }
+        }
+    }
 
     #[test]
     fn floor_i32_equals_floor_as_i32() {
@@ -65,6 +88,14 @@ impl Hasher for VoxelHasher {
 
     #[inline]
     fn write(&mut self, bytes: &[u8]) {
+        // `[i32; 3]` hashes as one 12-byte slice (std's integer `hash_slice`): the three primes
+        // on the three words, as `write_i32` would do, instead of a byte-wise loop.
+        if let Ok(words) = <&[u8; 12]>::try_from(bytes) {
+            for w in words.chunks_exact(4) {
+                self.write_i32(i32::from_le_bytes([w[0], w[1], w[2], w[3]]));
+            }
+            return;
+        }
         for &b in bytes {
             self.state = (self.state ^ b as u64).wrapping_mul(0x100_0000_01B3);
         }
