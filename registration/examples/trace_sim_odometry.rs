@@ -334,5 +334,17 @@ fn read_cloud(path: &Path) -> std::io::Result<FusedCloud> {
     let uv = floats(take(4 * n)?);
     let uv_score = floats(take(4 * n)?);
     let flags = take(n)?.to_vec();
-    Ok(FusedCloud { width, height, stamp: sensors::Stamp(stamp), position, normal, rgb, temperature, uv, uv_score, flags, ..FusedCloud::default() })
+    Ok(FusedCloud {
+        width,
+        height,
+        stamp: sensors::Stamp(stamp),
+        position,
+        normal,
+        rgb,
+        temperature,
+        uv,
+        uv_score,
+        flags,
+        ..FusedCloud::default()
+    })
 }

@@ -397,8 +397,8 @@ impl<'a> DirectTerm<'a> {
 mod tests {
     use super::*;
     use crate::cloud::flags;
-    use nalgebra::Point3;
     use crate::odometry::config::KernelKind;
+    use nalgebra::Point3;
 
     #[test]
     fn the_gradient_points_downhill_towards_the_true_slide() {

@@ -104,14 +104,11 @@ impl LocalMap {
                 temperature: p.temperature,
                 temperature_gradient: rot * p.temperature_gradient,
             };
-            let voxel = self
-                .voxels
-                .entry(voxel_key(&mp.position, self.inv_voxel))
-                .or_insert_with(|| Voxel {
-                    positions: Vec::with_capacity(max_pts.min(8)),
-                    points: Vec::with_capacity(max_pts.min(8)),
-                    last_frame: frame,
-                });
+            let voxel = self.voxels.entry(voxel_key(&mp.position, self.inv_voxel)).or_insert_with(|| Voxel {
+                positions: Vec::with_capacity(max_pts.min(8)),
+                points: Vec::with_capacity(max_pts.min(8)),
+                last_frame: frame,
+            });
             voxel.last_frame = frame;
             if voxel.points.len() < max_pts && voxel.positions.iter().all(|q| (q - mp.position).norm_squared() >= self.min_spacing2) {
                 voxel.positions.push(mp.position);

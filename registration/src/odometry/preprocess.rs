@@ -110,7 +110,10 @@ impl Preprocessor {
         let map_points: Vec<FramePoint> = if window.radius_px == 0 {
             // Normals from the fused cloud, gradients from central differences.
             // Fixed chunks in order, as below.
-            picked.par_chunks(1024).flat_map_iter(|chunk| chunk.iter().filter_map(|&i| grid.frame_point(i, window.step_px, window.max_jump_rel))).collect()
+            picked
+                .par_chunks(1024)
+                .flat_map_iter(|chunk| chunk.iter().filter_map(|&i| grid.frame_point(i, window.step_px, window.max_jump_rel)))
+                .collect()
         } else {
             // Fixed chunks in order: the same points whatever thread fitted which chunk.
             picked

@@ -56,7 +56,26 @@ mod tests {
 
     #[test]
     fn floor_i32_equals_floor_as_i32() {
-        let special = [0.0f32, -0.0, 0.5, -0.5, 1.0, -1.0, 2.5e9, -2.5e9, 2147483520.0, -2147483648.0, f32::NAN, f32::INFINITY, f32::NEG_INFINITY, f32::MIN_POSITIVE, -f32::MIN_POSITIVE, 8388607.5, -8388607.5, 16777217.0];
+        let special = [
+            0.0f32,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.5e9,
+            -2.5e9,
+            2147483520.0,
+            -2147483648.0,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            8388607.5,
+            -8388607.5,
+            16777217.0,
+        ];
         for x in special {
             assert_eq!(floor_i32(x), x.floor() as i32, "{x}");
         }
