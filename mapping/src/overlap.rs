@@ -195,8 +195,11 @@ pub fn run_overlapped(
             }
             on_frame();
         }
+        // Hang up every channel the other stages may wait on (a fusion thread waiting for a cloud
+        // from the pool must not wait for ever when integration has stopped).
         drop(model_tx);
         drop(integrate_tx);
+        drop(pool_tx);
         let fuse_s = fuser.join().map_err(|_| anyhow!("the fusion thread panicked"))?;
         let integrated = integrator.join().map_err(|_| anyhow!("the integration thread panicked"))?;
         // The first error of either stage (fusion's first, as the sequential run would meet it
