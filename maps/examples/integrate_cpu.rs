@@ -16,22 +16,14 @@
 #[path = "../tests/common/mod.rs"]
 mod common;
 
+use common::cpu_seconds;
+
 use std::time::Instant;
 
 use maps::{Integrator, MapConfig, VoxelMap};
 use nalgebra::Isometry3;
 use registration::FusedCloud;
 use sensors::Stamp;
-
-/// utime + stime of this process, seconds (Linux clock ticks of 10 ms).
-fn cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
-    let rest = &stat[stat.rfind(')')? + 2..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
-    Some(ticks / 100.0)
-}
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();

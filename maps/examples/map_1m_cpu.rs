@@ -12,18 +12,11 @@
 #[path = "../tests/common/mod.rs"]
 mod common;
 
+use common::cpu_seconds;
+
 use std::time::Instant;
 
 use maps::{file, query, QueryConfig};
-
-/// utime + stime of this process, seconds (Linux clock ticks of 10 ms).
-fn cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    let rest = &stat[stat.rfind(')')? + 2..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
-    Some(ticks / 100.0)
-}
 
 /// Runs `f` `n` times; prints CPU ms per call and the wall median and minimum.
 fn measure<T>(name: &str, n: usize, mut f: impl FnMut() -> T) -> Result<T, Box<dyn std::error::Error>> {

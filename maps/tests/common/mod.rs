@@ -4,6 +4,17 @@
 
 pub mod sim;
 
+/// utime + stime of this process, seconds (Linux clock ticks of 10 ms; the benchmark examples'
+/// CPU time, which a loaded machine inflates less than wall time).
+pub fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use registration::{flags, FusedCloud};
 use sensors::Stamp;
