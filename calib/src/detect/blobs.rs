@@ -76,17 +76,11 @@ fn components(z: &Image<f32>, t: f32, limits: &BlobLimits, out: &mut Vec<Blob>) 
         }
         seen[start] = true;
         stack.push(start);
-        let (mut n, mut sx, mut sy, mut sxx, mut syy, mut sxy) = (0.0f64, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let mut m = Moments::default();
         let mut border = false;
         while let Some(i) = stack.pop() {
             let (u, v) = (i % w, i / w);
-            let (x, y) = (u as f64, v as f64);
-            n += 1.0;
-            sx += x;
-            sy += y;
-            sxx += x * x;
-            syy += y * y;
-            sxy += x * y;
+            m.add(u, v);
             if u == 0 || v == 0 || u == w - 1 || v == h - 1 {
                 border = true;
             }
@@ -109,16 +103,46 @@ fn components(z: &Image<f32>, t: f32, limits: &BlobLimits, out: &mut Vec<Blob>) 
                 visit(i + w);
             }
         }
-        if border || n < limits.min_area || n > limits.max_area {
+        if border || m.n < limits.min_area || m.n > limits.max_area {
             continue;
         }
-        let (mx, my) = (sx / n, sy / n);
-        // Pixel-quantised moments: add the 1/12 px² of a unit square.
-        let cov = Matrix2::new(sxx / n - mx * mx + 1.0 / 12.0, sxy / n - mx * my, sxy / n - mx * my, syy / n - my * my + 1.0 / 12.0);
-        if !is_elliptic(n, &cov) {
+        let (centre, cov) = m.centre_and_cov();
+        if !is_elliptic(m.n, &cov) {
             continue;
         }
-        out.push(Blob { centre: Point2::new(mx, my), area: n, cov, support: 1 });
+        out.push(Blob { centre, area: m.n, cov, support: 1 });
+    }
+}
+
+/// Running first and second moments of a region's pixels.
+#[derive(Debug, Clone, Copy, Default)]
+struct Moments {
+    n: f64,
+    sx: f64,
+    sy: f64,
+    sxx: f64,
+    syy: f64,
+    sxy: f64,
+}
+
+impl Moments {
+    /// Adds pixel (u, v).
+    fn add(&mut self, u: usize, v: usize) {
+        let (x, y) = (u as f64, v as f64);
+        self.n += 1.0;
+        self.sx += x;
+        self.sy += y;
+        self.sxx += x * x;
+        self.syy += y * y;
+        self.sxy += x * y;
+    }
+
+    /// Centroid and covariance (pixel-quantised: plus the 1/12 px² of a unit square); needs n > 0.
+    fn centre_and_cov(&self) -> (Point2<f64>, Matrix2<f64>) {
+        let n = self.n;
+        let (mx, my) = (self.sx / n, self.sy / n);
+        let cxy = self.sxy / n - mx * my;
+        (Point2::new(mx, my), Matrix2::new(self.sxx / n - mx * mx + 1.0 / 12.0, cxy, cxy, self.syy / n - my * my + 1.0 / 12.0))
     }
 }
 
@@ -213,17 +237,11 @@ pub fn find_peaks(scores: &[Image<f32>], min_score: f32, min_area: f64, max_area
             let id = out.len();
             let mut stack = vec![i];
             owner[i] = id;
-            let (mut n, mut sx, mut sy, mut sxx, mut syy, mut sxy) = (0.0f64, 0.0, 0.0, 0.0, 0.0, 0.0);
+            let mut m = Moments::default();
             let mut border = false;
             while let Some(k) = stack.pop() {
-                let (x, y) = ((k % w) as f64, (k / w) as f64);
-                n += 1.0;
-                sx += x;
-                sy += y;
-                sxx += x * x;
-                syy += y * y;
-                sxy += x * y;
                 let (ku, kv) = (k % w, k / w);
+                m.add(ku, kv);
                 if ku == 0 || kv == 0 || ku == w - 1 || kv == h - 1 {
                     border = true;
                     continue;
@@ -235,13 +253,12 @@ pub fn find_peaks(scores: &[Image<f32>], min_score: f32, min_area: f64, max_area
                     }
                 }
             }
-            if border || n < min_area || n > max_area {
+            if border || m.n < min_area || m.n > max_area {
                 out.push(None);
                 continue;
             }
-            let (mx, my) = (sx / n, sy / n);
-            let cov = Matrix2::new(sxx / n - mx * mx + 1.0 / 12.0, sxy / n - mx * my, sxy / n - mx * my, syy / n - my * my + 1.0 / 12.0);
-            out.push(Some(Blob { centre: Point2::new(mx, my), area: n, cov, support: 0 }));
+            let (centre, cov) = m.centre_and_cov();
+            out.push(Some(Blob { centre, area: m.n, cov, support: 0 }));
         }
     }
     out.into_iter().flatten().collect()
