@@ -33,6 +33,10 @@ pub struct Args {
     /// Cheaper rendering for long benchmark walks (RGB-D and UV ray cast at half resolution).
     #[arg(long)]
     pub fast: bool,
+    /// Duration of one loop of the walk, seconds; 0 = the log's length (at least 8 s), stretched
+    /// where needed so the rig moves at most 1.2 m/s and turns at most 135 deg/s.
+    #[arg(long, default_value_t = 0.0)]
+    pub walk_duration: f64,
 }
 
 /// Runs `spectramap simulate`.
@@ -42,8 +46,13 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
         frames: args.frames,
         seed: args.seed,
         render: if args.fast { RenderMode::Fast } else { RenderMode::Full },
+        walk_duration_s: args.walk_duration,
         ..SimConfig::default()
     };
+    if !(args.walk_duration.is_finite() && args.walk_duration >= 0.0) {
+        anyhow::bail!("--walk-duration must be 0 (automatic) or a positive number of seconds, got {}", args.walk_duration);
+    }
+    let rgbd_hz = cfg.rgbd_hz;
     let mut sim = Simulator::new(cfg).with_context(|| format!("--scene {}", args.scene))?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let rig = sim.rig().clone();
@@ -73,11 +82,13 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
     write_ground_truth(&args.out, &sim.trajectory(), &rig, &regions).context("writing the ground truth")?;
     if !quiet {
         println!(
-            "wrote {}: log.mcap ({} RGB-D, {} thermal, {} UV frames), {} calibration views, gt/ ({} regions)",
+            "wrote {}: log.mcap ({} RGB-D, {} thermal, {} UV frames; walk loop {:.1} s, {:.0} % of it logged), {} calibration views, gt/ ({} regions)",
             args.out.display(),
             sim.stamps(Spectrum::Rgb).len(),
             sim.stamps(Spectrum::Thermal).len(),
             sim.stamps(Spectrum::Uv).len(),
+            sim.walk_duration_s(),
+            100.0 * (args.frames as f64 / rgbd_hz) / sim.walk_duration_s(),
             args.calib_views,
             regions.len()
         );

@@ -53,7 +53,8 @@ pub struct SimConfig {
     pub thermal_offset_s: f64,
     /// Stamp of the first RGB-D frame, seconds since the epoch (default 1.7e9).
     pub start_secs: f64,
-    /// Duration of one loop of the walk, seconds; 0 means "the length of the log, at least 8 s" (default 0).
+    /// Duration of one loop of the walk, seconds; 0 means "the length of the log, at least 8 s, and
+    /// no faster than the walk's pace limits" (default 0).
     pub walk_duration_s: f64,
     /// The walk's shape.
     pub walk: WalkConfig,
@@ -162,8 +163,13 @@ impl Simulator {
         };
         let luts = [RayLut::new(&rig.rgb.camera), RayLut::new(&th.camera), RayLut::new(&uv.camera)];
         let log_s = cfg.frames.saturating_sub(1) as f64 / cfg.rgbd_hz;
-        let walk_s = if cfg.walk_duration_s > 0.0 { cfg.walk_duration_s } else { (log_s + 1.0 / cfg.rgbd_hz).max(8.0) };
-        let walk = Walk::new(&scene, walk_s, cfg.seed, &cfg.walk);
+        let walk = Walk::new(&scene, 1.0, cfg.seed, &cfg.walk);
+        let walk_s = if cfg.walk_duration_s > 0.0 {
+            cfg.walk_duration_s
+        } else {
+            (log_s + 1.0 / cfg.rgbd_hz).max(8.0).max(walk.min_physical_duration_s())
+        };
+        let walk = walk.with_duration(walk_s);
         let rgbd_stamps: Vec<Stamp> = (0..cfg.frames).map(|i| stamp_at(cfg.start_secs, i as f64 / cfg.rgbd_hz)).collect();
         let (thermal_stamps, uv_stamps) = if cfg.frames == 0 {
             (Vec::new(), Vec::new())
@@ -184,6 +190,11 @@ impl Simulator {
     /// The configuration.
     pub fn config(&self) -> &SimConfig {
         &self.cfg
+    }
+
+    /// Duration of one loop of the walk, seconds (the log may cover less or more than one loop).
+    pub fn walk_duration_s(&self) -> f64 {
+        self.walk.duration_s()
     }
 
     /// The ground-truth rig.

@@ -24,6 +24,13 @@ pub struct WalkConfig {
     pub shake_m: f64,
     /// Hand-shake rotation amplitude, degrees (default 0.25).
     pub shake_deg: f64,
+    /// Fastest the rig is carried along the smooth path, metres per second (default 1.2, a normal
+    /// walking pace): a loop that would be faster is stretched in time (and a short log then covers
+    /// only part of it).
+    pub max_speed_mps: f64,
+    /// Fastest the rig turns along the smooth path, degrees per second (default 135, a brisk turn
+    /// of a hand-held camera); a loop that would turn faster is stretched in time likewise.
+    pub max_turn_deg_s: f64,
 }
 
 impl Default for WalkConfig {
@@ -35,6 +42,8 @@ impl Default for WalkConfig {
             wall_clearance_m: 0.35,
             shake_m: 0.002,
             shake_deg: 0.25,
+            max_speed_mps: 1.2,
+            max_turn_deg_s: 135.0,
         }
     }
 }
@@ -129,6 +138,39 @@ impl Walk {
         self.duration_s
     }
 
+    /// The shortest loop duration, seconds, at which the smooth path stays within the walk's
+    /// `max_speed_mps` and `max_turn_deg_s` (0 when neither limit is positive).
+    pub fn min_physical_duration_s(&self) -> f64 {
+        const STEPS_PER_KEY: usize = 64;
+        let n = self.eyes.len();
+        let steps = n * STEPS_PER_KEY;
+        let du = n as f64 / steps as f64;
+        let (mut max_dp, mut max_da) = (0.0f64, 0.0f64);
+        let pose_at = |u: f64| look_at(&catmull_rom(&self.eyes, u), &catmull_rom(&self.targets, u));
+        let mut prev = pose_at(0.0);
+        for k in 1..=steps {
+            let next = pose_at(k as f64 * du);
+            max_dp = max_dp.max((next.translation.vector - prev.translation.vector).norm() / du);
+            max_da = max_da.max(prev.rotation.angle_to(&next.rotation).to_degrees() / du);
+            prev = next;
+        }
+        // u runs over n key points per loop: d/dt = d/du * n / duration.
+        let mut d: f64 = 0.0;
+        if self.cfg.max_speed_mps > 0.0 {
+            d = d.max(max_dp * n as f64 / self.cfg.max_speed_mps);
+        }
+        if self.cfg.max_turn_deg_s > 0.0 {
+            d = d.max(max_da * n as f64 / self.cfg.max_turn_deg_s);
+        }
+        d
+    }
+
+    /// The same walk traversed once in `duration_s` seconds.
+    pub fn with_duration(mut self, duration_s: f64) -> Self {
+        self.duration_s = duration_s.max(1e-3);
+        self
+    }
+
     /// The smooth (shake-free) pose at walk time `t_s` seconds.
     pub fn smooth_pose(&self, t_s: f64) -> Isometry3<f64> {
         let u = (t_s / self.duration_s).rem_euclid(1.0) * self.eyes.len() as f64;
@@ -177,5 +219,25 @@ mod tests {
         }
         assert!(faced_wall);
         assert_eq!(walk.pose(3.3), Walk::new(&scene, 20.0, 1, &WalkConfig::default()).pose(3.3));
+    }
+
+    #[test]
+    fn a_loop_stretched_to_its_physical_duration_keeps_to_the_pace_limits() {
+        let cfg = WalkConfig::default();
+        for scene in [crate::sim::toilet::toilet(), crate::sim::ward::ward()] {
+            let fast = Walk::new(&scene, 1.0, 1, &cfg);
+            let d = fast.min_physical_duration_s();
+            assert!(d > 1.0, "a 1 s loop of a room must break the pace limits");
+            let walk = fast.with_duration(d);
+            let dt = 1.0 / 240.0;
+            let (mut v, mut w) = (0.0f64, 0.0f64);
+            for i in 0..(d / dt) as usize {
+                let (a, b) = (walk.smooth_pose(i as f64 * dt), walk.smooth_pose((i + 1) as f64 * dt));
+                v = v.max((b.translation.vector - a.translation.vector).norm() / dt);
+                w = w.max(a.rotation.angle_to(&b.rotation).to_degrees() / dt);
+            }
+            assert!(v <= cfg.max_speed_mps * 1.02 && w <= cfg.max_turn_deg_s * 1.02, "speed {v} m/s, turn {w} deg/s");
+            assert!(v >= cfg.max_speed_mps * 0.9 || w >= cfg.max_turn_deg_s * 0.9, "one limit binds: {v} m/s, {w} deg/s");
+        }
     }
 }
