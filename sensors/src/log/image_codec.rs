@@ -69,9 +69,19 @@ pub fn decode_color(msg: &ImageMsg, what: &str) -> Result<ColorFrame> {
         e => return Err(unknown(what, e)),
     };
     let step = check_layout(msg, what, 3)?;
-    let mut px = Vec::with_capacity(msg.width as usize * msg.height as usize);
-    for r in rows(msg, step, 3) {
-        px.extend(r.chunks_exact(3).map(|p| if swap { [p[2], p[1], p[0]] } else { [p[0], p[1], p[2]] }));
+    let w = msg.width as usize;
+    let mut px = vec![[0u8; 3]; w * msg.height as usize];
+    // One loop per byte order, over exact row chunks, so that each is a plain (vectorised) copy.
+    for (out, r) in px.chunks_exact_mut(w).zip(rows(msg, step, 3)) {
+        if swap {
+            for (o, p) in out.iter_mut().zip(r.chunks_exact(3)) {
+                *o = [p[2], p[1], p[0]];
+            }
+        } else {
+            for (o, p) in out.iter_mut().zip(r.chunks_exact(3)) {
+                *o = [p[0], p[1], p[2]];
+            }
+        }
     }
     Ok(ColorFrame { stamp: msg.header.stamp, image: image(msg, what, px)? })
 }
@@ -80,7 +90,19 @@ pub fn decode_color(msg: &ImageMsg, what: &str) -> Result<ColorFrame> {
 /// depth becomes 0 (no depth).
 pub fn decode_depth(msg: &ImageMsg, what: &str) -> Result<DepthFrame> {
     let metres: Vec<f32> = match msg.encoding.as_str() {
-        "16UC1" | "mono16" => u16_pixels(msg, what)?.into_iter().map(|mm| mm as f32 / DEPTH_MM_PER_M).collect(),
+        "16UC1" | "mono16" => {
+            let step = check_layout(msg, what, 2)?;
+            let be = msg.is_bigendian != 0;
+            let w = msg.width as usize;
+            let mut out = vec![0f32; w * msg.height as usize];
+            for (o, r) in out.chunks_exact_mut(w).zip(rows(msg, step, 2)) {
+                let mm = |p: &[u8]| if be { u16::from_be_bytes([p[0], p[1]]) } else { u16::from_le_bytes([p[0], p[1]]) };
+                for (z, p) in o.iter_mut().zip(r.chunks_exact(2)) {
+                    *z = mm(p) as f32 / DEPTH_MM_PER_M;
+                }
+            }
+            out
+        }
         "32FC1" => {
             let step = check_layout(msg, what, 4)?;
             let be = msg.is_bigendian != 0;
