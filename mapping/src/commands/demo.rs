@@ -14,7 +14,7 @@ use crate::build_map::{build_map, BuildInput};
 use crate::cli::{dispatch, Cli};
 use crate::config::SpectramapConfig;
 use crate::exit;
-use crate::score::{calibration_errors, score_regions, CameraError, RegionBox, RegionScore};
+use crate::score::{calibration_errors, observed_share, score_observed_regions, CameraError, RegionBox, RegionScore, TruthRow};
 
 /// Arguments of `spectramap demo`.
 #[derive(Debug, clap::Args)]
@@ -134,7 +134,11 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
         .collect();
     let truth_json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(sim_dir.join("gt/regions.json"))?)?;
     let truth: Vec<RegionBox> = truth_json["regions"].as_array().into_iter().flatten().filter_map(RegionBox::from_json).collect();
-    let scores = [score_regions("uv", &truth, &found), score_regions("heat", &truth, &found)];
+    let shares: Vec<f64> = truth.iter().map(|t| observed_share(&map, t, &gt_from_map, config.query.min_observations)).collect();
+    let (uv_score, uv_rows) = score_observed_regions("uv", &truth, &shares, &found);
+    let (heat_score, heat_rows) = score_observed_regions("heat", &truth, &shares, &found);
+    let scores = [uv_score, heat_score];
+    let truth_rows: Vec<TruthRow> = uv_rows.into_iter().chain(heat_rows).collect();
     std::fs::write(out.join("regions.json"), serde_json::to_string_pretty(&serde_json::json!({ "regions": regions }))?)?;
     stages.push(Stage { name: "query", seconds: t.elapsed().as_secs_f64() });
 
@@ -154,7 +158,7 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
     stages.push(Stage { name: "export", seconds: t.elapsed().as_secs_f64() });
 
     let total = t_all.elapsed().as_secs_f64();
-    let report = report_md(&args, &calib_errors, ate.as_ref(), &scores, &summary, &coverage, &stages, total, regions.len());
+    let report = report_md(&args, &calib_errors, ate.as_ref(), (&scores, &truth_rows), &summary, &coverage, &stages, total, regions.len());
     std::fs::write(out.join("report.md"), &report)?;
     print!("{}", summary_text(&calib_errors, ate.as_ref(), &scores, &summary, total, out));
     Ok(if summary.partial { exit::PARTIAL } else { exit::OK })
@@ -183,8 +187,8 @@ fn summary_text(
     }
     for r in scores {
         t += &format!(
-            "  regions {:<4} found {} of {} true: precision {:.2}, recall {:.2}, median area error {:.0} %\n",
-            r.kind, r.found, r.truth, r.precision, r.recall, r.median_area_error_pct
+            "  regions {:<4} {} found; {} of {} true ones observed: precision {:.2}, recall {:.2}, median area error {:.0} %\n",
+            r.kind, r.found, r.scored, r.truth, r.precision, r.recall, r.median_area_error_pct
         );
     }
     t += &format!("  {} voxels; {:.1} s in all; outputs and report.md in {}\n", s.voxels, total, out.display());
@@ -195,7 +199,7 @@ fn report_md(
     args: &Args,
     calib: &[CameraError],
     ate: Option<&sensors::TrajectoryError>,
-    scores: &[RegionScore],
+    (scores, truth_rows): (&[RegionScore], &[TruthRow]),
     s: &crate::build_map::BuildSummary,
     coverage: &maps::query::Coverage,
     stages: &[Stage],
@@ -237,11 +241,38 @@ fn report_md(
         s.voxels,
         s.map_bytes as f64 / 1e6
     );
-    m += "\n## Regions (regions.json vs sim/gt/regions.json)\n\nA found region matches a true one when its centroid lies inside the true region's box grown by 5 cm.\n\n| kind | true | found | precision | recall | median area error % |\n|---|---|---|---|---|---|\n";
+    m += "\n## Regions (regions.json vs sim/gt/regions.json)\n\nA found region matches a true one when its centroid lies inside the true region's box grown by 5 cm. \
+          Recall and area error count the true regions the map observed (at least half of their box's face in voxel-sized cells that the camera saw in \
+          `min_observations` frames), not warm fixtures (whose far sides are never seen); precision counts every found region. \
+          The same rule as `cargo test -p maps --test simulated`.\n\n\
+          | kind | true | observed (scored) | found | precision | recall | median area error % |\n|---|---|---|---|---|---|---|\n";
     for r in scores {
         m += &format!(
-            "| {} | {} | {} | {:.2} | {:.2} | {:.0} |\n",
-            r.kind, r.truth, r.found, r.precision, r.recall, r.median_area_error_pct
+            "| {} | {} | {} | {} | {:.2} | {:.2} | {:.0} |\n",
+            r.kind, r.truth, r.scored, r.found, r.precision, r.recall, r.median_area_error_pct
+        );
+    }
+    m += "\n| true region | kind | label | true cm² | observed % | found regions | found cm² | area error % | scored |\n|---|---|---|---|---|---|---|---|---|\n";
+    for t in truth_rows {
+        let err =
+            if t.found_regions > 0 { format!("{:+.0}", 100.0 * (t.found_area_m2 - t.true_area_m2) / t.true_area_m2) } else { "-".into() };
+        m += &format!(
+            "| {} | {} | {} | {:.1} | {:.0} | {} | {:.1} | {} | {} |\n",
+            t.id,
+            t.kind,
+            t.label,
+            t.true_area_m2 * 1e4,
+            100.0 * t.observed_share,
+            t.found_regions,
+            t.found_area_m2 * 1e4,
+            err,
+            if t.scored {
+                "yes"
+            } else if t.label == "warm_fixture" {
+                "no (fixture)"
+            } else {
+                "no (not observed)"
+            }
         );
     }
     m += &format!(
