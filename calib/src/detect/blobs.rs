@@ -6,6 +6,8 @@
 use nalgebra::{Matrix2, Point2, Vector2};
 use sensors::Image;
 
+use super::runs::{regions_above, Region, RegionSums, RunScratch};
+
 /// Which way the holes contrast with the plate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -56,54 +58,22 @@ pub struct BlobLimits {
 /// [`super::normalise::hole_scores`]).
 pub fn find_blobs(scores: &[Image<f32>], limits: &BlobLimits) -> Vec<Blob> {
     let mut raw = Vec::new();
+    let mut scratch = RunScratch::default();
+    let mut regions = Vec::new();
     for z in scores {
         for &t in &limits.thresholds {
-            components(z, t, limits, &mut raw);
+            regions_above(&z.data, z.width as usize, t, &mut scratch, &mut regions);
+            components(&regions, limits, &mut raw);
         }
     }
     merge(raw)
 }
 
-/// Connected components (4-neighbourhood) of `score > t` that pass the shape tests.
-fn components(z: &Image<f32>, t: f32, limits: &BlobLimits, out: &mut Vec<Blob>) {
-    let (w, h) = (z.width as usize, z.height as usize);
-    let inside = |i: usize| z.data[i] > t;
-    let mut seen = vec![false; w * h];
-    let mut stack = Vec::new();
-    for start in 0..w * h {
-        if seen[start] || !inside(start) {
-            continue;
-        }
-        seen[start] = true;
-        stack.push(start);
-        let mut m = Moments::default();
-        let mut border = false;
-        while let Some(i) = stack.pop() {
-            let (u, v) = (i % w, i / w);
-            m.add(u, v);
-            if u == 0 || v == 0 || u == w - 1 || v == h - 1 {
-                border = true;
-            }
-            let mut visit = |j: usize| {
-                if !seen[j] && inside(j) {
-                    seen[j] = true;
-                    stack.push(j);
-                }
-            };
-            if u > 0 {
-                visit(i - 1);
-            }
-            if u + 1 < w {
-                visit(i + 1);
-            }
-            if v > 0 {
-                visit(i - w);
-            }
-            if v + 1 < h {
-                visit(i + w);
-            }
-        }
-        if border || m.n < limits.min_area || m.n > limits.max_area {
+/// The connected regions (4-neighbourhood, see [`regions_above`]) that pass the shape tests.
+fn components(regions: &[Region], limits: &BlobLimits, out: &mut Vec<Blob>) {
+    for r in regions {
+        let m = Moments::from_sums(&r.sums);
+        if r.border || m.n < limits.min_area || m.n > limits.max_area {
             continue;
         }
         let (centre, cov) = m.centre_and_cov();
@@ -126,6 +96,11 @@ struct Moments {
 }
 
 impl Moments {
+    /// The moments of a region's exact integer sums (exact in f64 below 2^53, like pixel-by-pixel sums).
+    fn from_sums(s: &RegionSums) -> Self {
+        Moments { n: s.n as f64, sx: s.sx as f64, sy: s.sy as f64, sxx: s.sxx as f64, syy: s.syy as f64, sxy: s.sxy as f64 }
+    }
+
     /// Adds pixel (u, v).
     fn add(&mut self, u: usize, v: usize) {
         let (x, y) = (u as f64, v as f64);
@@ -159,13 +134,37 @@ fn is_elliptic(area: f64, cov: &Matrix2<f64>) -> bool {
     (lo..=hi).contains(&fill) && b / a > 0.15
 }
 
+/// A hasher for [`merge`]'s integer cell keys (multiply-rotate, as in rustc's FxHash): the keys
+/// are not adversarial, so SipHash's cost buys nothing. The buckets' contents and the order they
+/// are visited in do not depend on the hasher.
+#[derive(Default)]
+struct CellHasher(u64);
+
+impl std::hash::Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+    fn write_i64(&mut self, x: i64) {
+        self.write_u64(x as u64);
+    }
+}
+
 /// Merges candidates of all thresholds and scales whose centres fall inside each other
 /// (bucketed on a grid so noisy images with many small regions stay fast).
 fn merge(mut raw: Vec<Blob>) -> Vec<Blob> {
     raw.sort_by(|a, b| b.area.total_cmp(&a.area));
     let cell = raw.iter().map(|b| 0.5 * b.radius()).fold(8.0, f64::max);
     let key = |p: &Point2<f64>| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
-    let mut buckets: std::collections::HashMap<(i64, i64), Vec<usize>> = std::collections::HashMap::new();
+    let mut buckets: std::collections::HashMap<(i64, i64), Vec<usize>, std::hash::BuildHasherDefault<CellHasher>> =
+        std::collections::HashMap::default();
     let mut groups: Vec<Vec<Blob>> = Vec::new();
     for b in raw {
         let r = b.radius();

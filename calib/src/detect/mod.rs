@@ -11,6 +11,7 @@ pub mod complete;
 pub mod grid;
 pub mod normalise;
 pub mod plate;
+pub mod runs;
 pub mod verify;
 
 use nalgebra::{Matrix2, Point2};

@@ -53,7 +53,8 @@ pub fn sample(img: &Image<f32>, p: Point2<f64>) -> Option<f64> {
     if w == 0 || h == 0 || !(p.x >= 0.0 && p.y >= 0.0 && p.x <= (w - 1) as f64 && p.y <= (h - 1) as f64) {
         return None;
     }
-    let (u, v) = (p.x.floor() as usize, p.y.floor() as usize);
+    // Truncation is the floor here (both are >= 0), without a call to libm's floor.
+    let (u, v) = (p.x as usize, p.y as usize);
     let (u1, v1) = ((u + 1).min(w - 1), (v + 1).min(h - 1));
     let (fx, fy) = (p.x - u as f64, p.y - v as f64);
     let px = |a: usize, b: usize| img.data[b * w + a] as f64;
