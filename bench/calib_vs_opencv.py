@@ -17,6 +17,7 @@ images of /work/shared/data/discocal_circle_grid/tir (4x3 symmetric grid).
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -121,6 +122,12 @@ def opencv_side(sim, board):
     return res
 
 
+def child_cpu():
+    """User + system CPU seconds of the finished child processes (all their threads)."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def spectramap_side(sim, exe):
     tmp = tempfile.mkdtemp()
     out, rep = os.path.join(tmp, "rig.json"), os.path.join(tmp, "report")
@@ -128,9 +135,9 @@ def spectramap_side(sim, exe):
     for cam in CAMS:
         cmd += [f"--{cam}", os.path.join(sim, "calib", cam)]
     cmd += ["--out", out, "--report", rep]
-    t0 = time.time()
+    t0, c0 = time.time(), child_cpu()
     subprocess.run(cmd, check=True)
-    secs = time.time() - t0
+    secs, cpu = time.time() - t0, child_cpu() - c0
     rig = json.load(open(out))
     report = json.load(open(os.path.join(rep, "report.json")))
     res = {}
@@ -143,7 +150,7 @@ def spectramap_side(sim, exe):
             m = np.array(j["cam_from_rgb"])
             r["R"], r["T"] = m[:3, :3], m[:3, 3]
         res[cam] = r
-    return res, secs
+    return res, secs, cpu
 
 
 def errors(r, gt_cam):
@@ -184,10 +191,10 @@ def main():
     a = ap.parse_args()
     board = json.load(open(os.path.join(a.sim, "calib", "board.json")))
     gt = json.load(open(os.path.join(a.sim, "gt", "rig.json")))["cameras"]
-    t0 = time.time()
+    t0, c0 = time.time(), time.process_time()
     cv = opencv_side(a.sim, board)
-    cv_secs = time.time() - t0
-    sm, sm_secs = spectramap_side(a.sim, a.spectramap)
+    cv_secs, cv_cpu = time.time() - t0, time.process_time() - c0
+    sm, sm_secs, sm_cpu = spectramap_side(a.sim, a.spectramap)
     print(f"| camera | metric | spectramap | OpenCV {cv2.__version__} |")
     print("|---|---|---|---|")
     for cam in CAMS:
@@ -200,6 +207,7 @@ def main():
             g = lambda e: None if e.get(key) is None else e[key] * scale
             print(f"| {cam} | {label} | {fmt(g(es), p)} | {fmt(g(eo), p)} |")
     print(f"\nwall time: spectramap {sm_secs:.1f} s (whole command incl. PNG decoding and report), OpenCV {cv_secs:.1f} s")
+    print(f"CPU time (user + system, all threads): spectramap {sm_cpu:.1f} s, OpenCV {cv_cpu:.1f} s; load average {os.getloadavg()[0]:.1f}")
     if a.discocal:
         n, cv_ok, sm_ok, rms = discocal(a.discocal, a.spectramap)
         print(f"\nreal thermal (discocal, {n} images, 4x3 symmetric): spectramap detects {sm_ok}/{n} (RMS {rms:.3f} px), OpenCV {cv_ok}/{n}")
