@@ -174,7 +174,7 @@ mod tests {
     #[test]
     fn runs_find_the_regions_a_flood_fill_finds() {
         // Pseudo-random blobs: U shapes, diagonal touches (not joined), border regions.
-        let (w, h) = (37usize, 29usize);
+        let (w, h) = (157usize, 29usize);
         let mut x = 987_654_321u32;
         let mut z = vec![0.0f32; w * h];
         for p in z.iter_mut() {
