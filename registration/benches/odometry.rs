@@ -18,6 +18,20 @@ use sensors::PinholeCamera;
 /// Frames tracked before the measured one (to fill the local map).
 const WARM_UP: usize = 10;
 
+/// The shared data folder: `$SPECTRAMAP_DATA` if set, else the first `shared/data` found walking
+/// up from the crate (the repository's checkout or a git worktree of it, e.g. `/work/wt/NAME`).
+fn shared_data() -> std::path::PathBuf {
+    if let Some(d) = std::env::var_os("SPECTRAMAP_DATA") {
+        return d.into();
+    }
+    let crate_dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    crate_dir
+        .ancestors()
+        .map(|a| a.join("shared/data"))
+        .find(|d| d.is_dir())
+        .unwrap_or_else(|| crate_dir.join("../../shared/data"))
+}
+
 fn warm(cfg: OdometryConfig, clouds: &[FusedCloud]) -> Odometry {
     let mut odo = Odometry::new(cfg).expect("valid config");
     for c in clouds {
@@ -29,8 +43,8 @@ fn warm(cfg: OdometryConfig, clouds: &[FusedCloud]) -> Odometry {
 fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("odometry_640x480");
     group.sample_size(30);
-    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/7scenes_tsdf_demo");
-    match datasets::seven_scenes(std::path::Path::new(dir), WARM_UP + 1) {
+    let dir = shared_data().join("7scenes_tsdf_demo");
+    match datasets::seven_scenes(&dir, WARM_UP + 1) {
         Ok(seq) => {
             let lut = seq.camera.undistort_lut();
             let clouds: Vec<FusedCloud> = (0..seq.frames.len()).map(|i| seq.cloud(&lut, i).expect("readable frame")).collect();

@@ -1,7 +1,7 @@
 //! Evaluates the odometry on a real RGB-D sequence: ATE and RPE against its ground truth and
 //! the time per frame.
 //!
-//! `cargo run --release -p registration --example eval_odometry -- <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse] [--gradient-step PX] [--kernel-fraction F]`
+//! `cargo run --release -p registration --example eval_odometry -- <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse] [--gradient-step PX] [--kernel-fraction F] [--config odometry.toml]`
 
 #[path = "../tests/support/datasets.rs"]
 mod datasets;
@@ -16,7 +16,7 @@ use sensors::Trajectory;
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 3 {
-        eprintln!("usage: eval_odometry <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse] [--gradient-step PX] [--kernel-fraction F]");
+        eprintln!("usage: eval_odometry <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse] [--gradient-step PX] [--kernel-fraction F] [--config odometry.toml]");
         return ExitCode::from(2);
     }
     let mut frames = usize::MAX;
@@ -26,6 +26,7 @@ fn main() -> ExitCode {
     let mut no_coarse = false;
     let mut gradient_step: Option<usize> = None;
     let mut kernel_fraction: Option<f64> = None;
+    let mut cfg = OdometryConfig::default();
     let mut it = args[3..].iter();
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -36,6 +37,18 @@ fn main() -> ExitCode {
             "--no-coarse" => no_coarse = true,
             "--gradient-step" => gradient_step = it.next().and_then(|s| s.parse().ok()),
             "--kernel-fraction" => kernel_fraction = it.next().and_then(|s| s.parse().ok()),
+            // An `OdometryConfig` in TOML (the `[odometry]` table's fields) replacing the defaults.
+            "--config" => match it.next().map(|p| read_config(p)) {
+                Some(Ok(c)) => cfg = c,
+                Some(Err(e)) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+                None => {
+                    eprintln!("--config needs a file");
+                    return ExitCode::from(2);
+                }
+            },
             other => {
                 eprintln!("unknown argument {other}");
                 return ExitCode::from(2);
@@ -55,7 +68,6 @@ fn main() -> ExitCode {
             return ExitCode::from(1);
         }
     };
-    let mut cfg = OdometryConfig::default();
     let depth_only = seq.frames.iter().all(|f| f.1.is_none());
     if depth_only || geometric {
         cfg.loss.photometric_weight = 0.0;
@@ -154,4 +166,10 @@ fn process_cpu_seconds() -> Option<f64> {
     let utime: f64 = f.get(11)?.parse().ok()?;
     let stime: f64 = f.get(12)?.parse().ok()?;
     Some((utime + stime) / 100.0)
+}
+
+/// An `OdometryConfig` from a TOML file (missing fields take their defaults).
+fn read_config(path: &str) -> Result<OdometryConfig, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?;
+    toml::from_str(&text).map_err(|e| format!("{path}: {e}"))
 }

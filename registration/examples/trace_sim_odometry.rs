@@ -58,6 +58,15 @@ fn main() -> ExitCode {
                 cfg.loss.prior_rotation_weight = 0.0;
             }
             "--fine-iterations" => cfg.convergence.fine_iterations = value().parse().unwrap_or(15),
+            // An `OdometryConfig` in TOML (the `[odometry]` table's fields) replacing the defaults;
+            // flags after it still apply.
+            "--config" => match read_config(&value()) {
+                Ok(c) => cfg = c,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            },
             other => {
                 eprintln!("unknown argument {other}");
                 return ExitCode::from(2);
@@ -347,4 +356,10 @@ fn read_cloud(path: &Path) -> std::io::Result<FusedCloud> {
         flags,
         ..FusedCloud::default()
     })
+}
+
+/// An `OdometryConfig` from a TOML file (missing fields take their defaults).
+fn read_config(path: &str) -> Result<OdometryConfig, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?;
+    toml::from_str(&text).map_err(|e| format!("{path}: {e}"))
 }
