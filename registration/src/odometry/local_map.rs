@@ -26,6 +26,22 @@ pub struct MapPoint {
     pub temperature_gradient: Vector3<f32>,
 }
 
+/// How much nearer than computed a neighbour voxel's box is taken to be, voxel edges (4 µm of a
+/// 4 cm voxel): far above the rounding of the single-precision distances, so that a skipped
+/// voxel can never hold a point nearer than the best one found.
+const BOX_MARGIN_VOXELS: f32 = 1e-4;
+
+/// Keeps in `best` the point of `v` nearest to `q` if it is nearer than `best` and within `max_d2`.
+#[inline]
+fn scan_voxel<'a>(v: &'a Voxel, q: &Vector3<f32>, max_d2: f32, best: &mut Option<(&'a MapPoint, f32)>) {
+    for (i, p) in v.positions.iter().enumerate() {
+        let d2 = (p - q).norm_squared();
+        if d2 <= max_d2 && best.is_none_or(|(_, b)| d2 < b) {
+            *best = Some((&v.points[i], d2));
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 struct Voxel {
     /// The points' positions alone, contiguous (12 bytes each): what the nearest-neighbour scan
@@ -188,16 +204,36 @@ impl LocalMap {
         let ((x0, x1), (y0, y1), (z0, z1)) = (range(0), range(1), range(2));
         let max_d2 = max_dist * max_dist;
         let mut best: Option<(&MapPoint, f32)> = None;
+        let scan = |v, best: &mut _| scan_voxel(v, q, max_d2, best);
+        // q's own voxel first: its nearest point usually rules the neighbours out unlooked-up.
+        let own_in_range = (x0..=x1).contains(&k[0]) && (y0..=y1).contains(&k[1]) && (z0..=z1).contains(&k[2]);
+        if own_in_range {
+            if let Some(v) = self.voxels.get(&k) {
+                scan(v, &mut best);
+            }
+        }
+        // q in voxel units, and the squared metres from q to a neighbour voxel's box.
+        let qv = q * self.inv_voxel;
+        let vs2 = self.voxel_size() * self.voxel_size();
+        let gap = |a: usize, c: i32| {
+            let g = (qv[a] - (c + 1) as f32).max(c as f32 - qv[a]) - BOX_MARGIN_VOXELS;
+            g.max(0.0)
+        };
         for x in x0..=x1 {
+            let gx = gap(0, x);
             for y in y0..=y1 {
+                let gxy = gx * gx + gap(1, y).powi(2);
                 for z in z0..=z1 {
+                    if own_in_range && [x, y, z] == k {
+                        continue;
+                    }
+                    // A box no nearer than the best point (or than max_dist) holds no better point.
+                    let box_d2 = (gxy + gap(2, z).powi(2)) * vs2;
+                    if box_d2 > best.map_or(max_d2, |(_, b)| b) {
+                        continue;
+                    }
                     if let Some(v) = self.voxels.get(&[x, y, z]) {
-                        for (i, p) in v.positions.iter().enumerate() {
-                            let d2 = (p - q).norm_squared();
-                            if d2 <= max_d2 && best.is_none_or(|(_, b)| d2 < b) {
-                                best = Some((&v.points[i], d2));
-                            }
-                        }
+                        scan(v, &mut best);
                     }
                 }
             }
