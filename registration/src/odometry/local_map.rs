@@ -7,7 +7,7 @@ use nalgebra::{Isometry3, Vector3};
 
 use super::config::LocalMapConfig;
 use super::preprocess::FramePoint;
-use super::voxel_key::{voxel_key, VoxelHashMap, VoxelKey};
+use super::voxel_key::{floor_i32, voxel_key, VoxelHashMap, VoxelKey};
 
 /// One point of the local map, in the world frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -30,6 +30,10 @@ pub struct MapPoint {
 /// 4 cm voxel): far above the rounding of the single-precision distances, so that a skipped
 /// voxel can never hold a point nearer than the best one found.
 const BOX_MARGIN_VOXELS: f32 = 1e-4;
+
+/// Largest search radius, voxels, that [`LocalMap::nearest_within`] prunes voxel by voxel
+/// (beyond it, it scans every voxel as [`LocalMap::nearest`] does).
+const MAX_FAST_RADIUS: i32 = 3;
 
 /// Keeps in `best` the point of `v` nearest to `q` if it is nearer than `best` and within `max_d2`.
 #[inline]
@@ -193,47 +197,50 @@ impl LocalMap {
     /// The map point nearest to `q` (world, metres) that lies within `max_dist` metres of it,
     /// searched in the voxels within `radius_voxels` of `q`'s voxel: the same answer as
     /// [`LocalMap::nearest`] filtered by `max_dist`, but only the voxels that the ball of radius
-    /// `max_dist` reaches are looked up (one to eight of the 27 when `max_dist` is below a voxel).
+    /// `max_dist` reaches are looked up, `q`'s own voxel first, and a neighbour voxel is skipped
+    /// unhashed when its box is farther from `q` than the best point found so far.
     #[inline]
     pub fn nearest_within(&self, q: &Vector3<f32>, radius_voxels: i32, max_dist: f32) -> Option<(&MapPoint, f32)> {
-        let k = voxel_key(q, self.inv_voxel);
         let r = radius_voxels.max(0);
-        let lo = voxel_key(&q.add_scalar(-max_dist), self.inv_voxel);
-        let hi = voxel_key(&q.add_scalar(max_dist), self.inv_voxel);
-        let range = |a: usize| (lo[a].max(k[a] - r), hi[a].min(k[a] + r));
-        let ((x0, x1), (y0, y1), (z0, z1)) = (range(0), range(1), range(2));
         let max_d2 = max_dist * max_dist;
-        let mut best: Option<(&MapPoint, f32)> = None;
-        let scan = |v, best: &mut _| scan_voxel(v, q, max_d2, best);
-        // q's own voxel first: its nearest point usually rules the neighbours out unlooked-up.
-        let own_in_range = (x0..=x1).contains(&k[0]) && (y0..=y1).contains(&k[1]) && (z0..=z1).contains(&k[2]);
-        if own_in_range {
-            if let Some(v) = self.voxels.get(&k) {
-                scan(v, &mut best);
-            }
+        if r > MAX_FAST_RADIUS {
+            return self.nearest(q, r).filter(|(_, d2)| *d2 <= max_d2);
         }
-        // q in voxel units, and the squared metres from q to a neighbour voxel's box.
+        // q in voxel units (so `k` is `voxel_key(q)`), and squared distances in voxel edges².
         let qv = q * self.inv_voxel;
-        let vs2 = self.voxel_size() * self.voxel_size();
-        let gap = |a: usize, c: i32| {
-            let g = (qv[a] - (c + 1) as f32).max(c as f32 - qv[a]) - BOX_MARGIN_VOXELS;
-            g.max(0.0)
+        let k = [floor_i32(qv.x), floor_i32(qv.y), floor_i32(qv.z)];
+        let to_voxel2 = self.inv_voxel * self.inv_voxel;
+        let limit = max_d2 * to_voxel2;
+        // Per axis: the voxel coordinates within the radius whose slab the ball reaches, with the
+        // squared gap from q to the slab (taken BOX_MARGIN_VOXELS nearer than computed).
+        let axis = |a: usize| {
+            let mut out = [(0i32, 0.0f32); 2 * MAX_FAST_RADIUS as usize + 1];
+            let mut n = 0;
+            for c in k[a] - r..=k[a] + r {
+                let g = ((qv[a] - (c + 1) as f32).max(c as f32 - qv[a]) - BOX_MARGIN_VOXELS).max(0.0);
+                if g * g <= limit {
+                    out[n] = (c, g * g);
+                    n += 1;
+                }
+            }
+            (out, n)
         };
-        for x in x0..=x1 {
-            let gx = gap(0, x);
-            for y in y0..=y1 {
-                let gxy = gx * gx + gap(1, y).powi(2);
-                for z in z0..=z1 {
-                    if own_in_range && [x, y, z] == k {
-                        continue;
-                    }
+        let ((xs, nx), (ys, ny), (zs, nz)) = (axis(0), axis(1), axis(2));
+        let mut best: Option<(&MapPoint, f32)> = None;
+        // q's own voxel first: its nearest point usually rules the neighbours out.
+        if let Some(v) = self.voxels.get(&k) {
+            scan_voxel(v, q, max_d2, &mut best);
+        }
+        for &(x, gx) in &xs[..nx] {
+            for &(y, gy) in &ys[..ny] {
+                let gxy = gx + gy;
+                for &(z, gz) in &zs[..nz] {
                     // A box no nearer than the best point (or than max_dist) holds no better point.
-                    let box_d2 = (gxy + gap(2, z).powi(2)) * vs2;
-                    if box_d2 > best.map_or(max_d2, |(_, b)| b) {
+                    if gxy + gz > best.map_or(limit, |(_, b)| b * to_voxel2) || [x, y, z] == k {
                         continue;
                     }
                     if let Some(v) = self.voxels.get(&[x, y, z]) {
-                        scan(v, &mut best);
+                        scan_voxel(v, q, max_d2, &mut best);
                     }
                 }
             }
