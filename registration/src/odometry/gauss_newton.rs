@@ -168,12 +168,13 @@ impl GaussNewton<'_> {
                         let Some(l) = res.linearize(p, &q, target) else { continue };
                         let w = kernel.weight(l.r) * w2;
                         let j: [f64; 6] = l.j.into();
-                        acc.h.add_weighted_outer(&j, w);
-                        add_weighted(&mut acc.b, &j, w, l.r);
                         if *geometric {
-                            acc.hg.add_weighted_outer(&j, w);
+                            acc.h.add_weighted_outer_twice(&mut acc.hg, &j, w);
                             acc.sse += l.r * l.r;
+                        } else {
+                            acc.h.add_weighted_outer(&j, w);
                         }
+                        add_weighted(&mut acc.b, &j, w, l.r);
                     }
                 }
                 acc

@@ -32,6 +32,22 @@ impl SymMatrix6 {
         }
     }
 
+    /// [`SymMatrix6::add_weighted_outer`] into `self` and `other` alike, each product computed
+    /// once (the same bits in both as two separate calls would give).
+    #[inline]
+    pub fn add_weighted_outer_twice(&mut self, other: &mut SymMatrix6, j: &[f64; 6], w: f64) {
+        let mut k = 0;
+        for r in 0..6 {
+            let jr = j[r] * w;
+            for jc in &j[..=r] {
+                let t = jr * jc;
+                self.0[k] += t;
+                other.0[k] += t;
+                k += 1;
+            }
+        }
+    }
+
     /// Adds `(j_r · j_c) · w` to entry `(r, c)` for `c <= r`: the lower triangle of `(j jᵀ) w`.
     #[inline]
     pub fn add_outer_weighted(&mut self, j: &[f64; 6], w: f64) {
@@ -88,12 +104,14 @@ mod tests {
     fn the_triangle_matches_the_full_outer_products_bit_for_bit() {
         let rows = [[0.3, -1.2, 0.7, 2.5, -0.01, 0.4], [1.0e-3, 5.0, -2.0, 0.25, 3.3, -7.0], [0.9, 0.1, 0.2, -0.3, 0.4, 0.5]];
         let (mut tri, mut tri2) = (SymMatrix6::default(), SymMatrix6::default());
+        let (mut twice_a, mut twice_b) = (SymMatrix6::default(), SymMatrix6::default());
         let (mut full, mut full2) = (Matrix6::<f64>::zeros(), Matrix6::<f64>::zeros());
         let (mut b, mut full_b) = ([0.0; 6], Vector6::<f64>::zeros());
         for (i, j) in rows.iter().enumerate() {
             let (w, r) = (0.37 + i as f64, -0.02 * i as f64 + 0.011);
             let jv = Vector6::from_column_slice(j);
             tri.add_weighted_outer(j, w);
+            twice_a.add_weighted_outer_twice(&mut twice_b, j, w);
             full += (jv * w) * jv.transpose();
             tri2.add_outer_weighted(j, w);
             full2 += jv * jv.transpose() * w;
@@ -101,6 +119,8 @@ mod tests {
             full_b += (jv * w) * r;
         }
         let (m, m2) = (tri.to_matrix(), tri2.to_matrix());
+        assert_eq!(twice_a, tri);
+        assert_eq!(twice_b, tri);
         for r in 0..6 {
             for c in 0..=r {
                 assert_eq!(m[(r, c)].to_bits(), full[(r, c)].to_bits(), "({r}, {c})");

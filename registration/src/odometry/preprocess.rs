@@ -177,6 +177,18 @@ impl<'a> Grid<'a> {
     /// Mean luma over the 3x3 neighbourhood of pixel (u, v) (clamped at the border).
     #[inline]
     fn intensity(&self, u: usize, v: usize) -> f32 {
+        if u >= 1 && v >= 1 && u + 1 < self.w && v + 1 < self.h {
+            // Interior: the nine pixels added in the same order as the general loop below.
+            let i = (v - 1) * self.w + u - 1;
+            let mut s = 0.0f32;
+            for row in [i, i + self.w, i + 2 * self.w] {
+                let r = &self.luma[row..row + 3];
+                s += r[0];
+                s += r[1];
+                s += r[2];
+            }
+            return s / 9.0;
+        }
         let (u0, u1) = (u.saturating_sub(1), (u + 1).min(self.w - 1));
         let (v0, v1) = (v.saturating_sub(1), (v + 1).min(self.h - 1));
         let mut s = 0.0;
