@@ -66,12 +66,15 @@ struct Level {
 impl Level {
     fn from_luma(w: usize, h: usize, luma: Vec<f32>) -> Self {
         let mut px: Vec<[f32; 4]> = luma.iter().map(|&l| [l, 0.0, 0.0, 0.0]).collect();
-        for v in 1..h.saturating_sub(1) {
-            let (up, row, down) = (&luma[(v - 1) * w..v * w], &luma[v * w..(v + 1) * w], &luma[(v + 1) * w..(v + 2) * w]);
-            let out = &mut px[v * w..(v + 1) * w];
-            for u in 1..w.saturating_sub(1) {
-                out[u][1] = 0.5 * (row[u + 1] - row[u - 1]);
-                out[u][2] = 0.5 * (down[u] - up[u]);
+        if w >= 3 {
+            for v in 1..h.saturating_sub(1) {
+                let (up, row, down) = (&luma[(v - 1) * w..v * w], &luma[v * w..(v + 1) * w], &luma[(v + 1) * w..(v + 2) * w]);
+                // Zipped slices rather than indices: no bounds checks in the loop.
+                let inner = px[v * w + 1..(v + 1) * w - 1].iter_mut().zip(row.windows(3)).zip(up[1..].iter().zip(&down[1..]));
+                for ((out, r), (a, b)) in inner {
+                    out[1] = 0.5 * (r[2] - r[0]);
+                    out[2] = 0.5 * (b - a);
+                }
             }
         }
         Level { w, h, luma, px }
@@ -156,8 +159,8 @@ impl ImagePyramid {
         for (row, out) in raw.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
             out[0] = row[0];
             out[w - 1] = row[w - 1];
-            for u in 1..w - 1 {
-                out[u] = 0.25 * row[u - 1] + 0.5 * row[u] + 0.25 * row[u + 1];
+            for (o, r) in out[1..w - 1].iter_mut().zip(row.windows(3)) {
+                *o = 0.25 * r[0] + 0.5 * r[1] + 0.25 * r[2];
             }
         }
         let mut smooth = vec![0.0f32; w * h];
@@ -165,8 +168,8 @@ impl ImagePyramid {
         smooth[(h - 1) * w..].copy_from_slice(&tmp[(h - 1) * w..]);
         for v in 1..h - 1 {
             let (up, row, down) = (&tmp[(v - 1) * w..v * w], &tmp[v * w..(v + 1) * w], &tmp[(v + 1) * w..(v + 2) * w]);
-            for (u, out) in smooth[v * w..(v + 1) * w].iter_mut().enumerate() {
-                *out = 0.25 * up[u] + 0.5 * row[u] + 0.25 * down[u];
+            for (out, ((a, r), b)) in smooth[v * w..(v + 1) * w].iter_mut().zip(up.iter().zip(row).zip(down)) {
+                *out = 0.25 * a + 0.5 * r + 0.25 * b;
             }
         }
         let mut pyr = vec![Level::from_luma(w, h, smooth)];
