@@ -158,6 +158,10 @@ pub struct LossParams {
     pub geometric_kernel_fraction: f64,
     /// Smallest geometric kernel scale, metres (default 0.005).
     pub min_geometric_kernel_m: f64,
+    /// Point-to-plane against the mean of the map point's and the frame point's normals
+    /// (symmetric ICP, Rusinkiewicz 2019) instead of the map point's alone (default true: toilet
+    /// 300 frames ATE 4.30 -> 3.60 mm, 7-Scenes 2.81 -> 2.71 cm, see docs/odometry.md).
+    pub symmetric_point_to_plane: bool,
     /// Weight of the photometric residual relative to the point-to-plane one, in metres per
     /// unit intensity (default 0.05; 0 switches the photometric term off, e.g. for depth-only data).
     pub photometric_weight: f64,
@@ -181,6 +185,7 @@ impl Default for LossParams {
             photometric_kernel: KernelKind::GemanMcClure,
             geometric_kernel_fraction: 1.0 / 3.0,
             min_geometric_kernel_m: 0.005,
+            symmetric_point_to_plane: true,
             photometric_weight: 0.05,
             photometric_kernel_scale: 0.3,
             thermal_weight: 0.0,

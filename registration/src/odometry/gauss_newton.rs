@@ -165,7 +165,7 @@ impl GaussNewton<'_> {
                     let q = rot * p.position.cast::<f64>() + trans;
                     acc.n += 1;
                     for (res, (kernel, w2, geometric)) in self.residuals.iter().zip(&kernels) {
-                        let Some(l) = res.linearize(p, &q, target) else { continue };
+                        let Some(l) = res.linearize(p, &q, rot.matrix(), target) else { continue };
                         let w = kernel.weight(l.r) * w2;
                         let j: [f64; 6] = l.j.into();
                         if *geometric {

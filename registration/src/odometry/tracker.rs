@@ -288,7 +288,7 @@ impl Odometry {
         // 27-neighbourhood reaches further; the direct term on the coarsest image.
         if crit.coarse_iterations > 0 && !frame.coarse_points.is_empty() && !self.coarse_map.is_empty() {
             let thr = (2.0 * threshold).min(self.cfg.threshold.max_m.max(threshold));
-            let p2p = PointToPlane { kernel: Kernel::new(l.geometric_kernel, geometric_scale(thr)) };
+            let p2p = PointToPlane { kernel: Kernel::new(l.geometric_kernel, geometric_scale(thr)), symmetric: l.symmetric_point_to_plane };
             let terms = residual_set(&p2p, &photometric, &thermal);
             let gn = GaussNewton {
                 map: &self.coarse_map,
@@ -306,7 +306,7 @@ impl Odometry {
         // Fine stage: the 27-neighbourhood of the fine map; with the direct term once per
         // pyramid level, coarse to fine.
         let radius = 1;
-        let p2p = PointToPlane { kernel: Kernel::new(l.geometric_kernel, geometric_scale(threshold)) };
+        let p2p = PointToPlane { kernel: Kernel::new(l.geometric_kernel, geometric_scale(threshold)), symmetric: l.symmetric_point_to_plane };
         let terms = residual_set(&p2p, &photometric, &thermal);
         let Some(direct) = &direct else {
             let gn = GaussNewton { map: &self.map, residuals: &terms, prior, min_update: crit.min_update, direct: None };

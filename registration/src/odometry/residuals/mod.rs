@@ -10,7 +10,7 @@
 pub mod photometric;
 pub mod point_to_plane;
 
-use nalgebra::{Vector3, Vector6};
+use nalgebra::{Matrix3, Vector3, Vector6};
 
 use super::kernel::Kernel;
 use super::local_map::MapPoint;
@@ -30,9 +30,10 @@ pub struct Linearized {
 
 /// A residual term of the registration cost.
 pub trait Residual: Sync {
-    /// The residual of frame point `source` moved to `q` (world, metres) against map point `target`,
-    /// or `None` when this pair carries no information for this term.
-    fn linearize(&self, source: &FramePoint, q: &Vector3<f64>, target: &MapPoint) -> Option<Linearized>;
+    /// The residual of frame point `source` moved to `q` (world, metres) by a pose of rotation
+    /// `world_rot_rgb` against map point `target`, or `None` when this pair carries no
+    /// information for this term.
+    fn linearize(&self, source: &FramePoint, q: &Vector3<f64>, world_rot_rgb: &Matrix3<f64>, target: &MapPoint) -> Option<Linearized>;
     /// The squared weight multiplying this term's information (units² of metres per residual unit).
     fn weight2(&self) -> f64;
     /// The robust kernel, in the residual's units.

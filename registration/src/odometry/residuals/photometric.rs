@@ -4,7 +4,7 @@
 //! `r = C_m + d_m · (q - p_m) - C_s`. As `d_m` lies in the tangent plane, this equals the paper's
 //! projection onto that plane. The same residual on temperature is the optional thermal term.
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
 use super::{jacobian_of_linear, Linearized, Residual};
 use crate::odometry::kernel::Kernel;
@@ -33,7 +33,7 @@ pub struct Photometric {
 
 impl Residual for Photometric {
     #[inline]
-    fn linearize(&self, source: &FramePoint, q: &Vector3<f64>, target: &MapPoint) -> Option<Linearized> {
+    fn linearize(&self, source: &FramePoint, q: &Vector3<f64>, _world_rot_rgb: &Matrix3<f64>, target: &MapPoint) -> Option<Linearized> {
         let (cs, cm, d) = match self.channel {
             Channel::Intensity => (source.intensity, target.intensity, target.gradient),
             Channel::Temperature => (source.temperature, target.temperature, target.temperature_gradient),
