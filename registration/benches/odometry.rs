@@ -25,11 +25,7 @@ fn shared_data() -> std::path::PathBuf {
         return d.into();
     }
     let crate_dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    crate_dir
-        .ancestors()
-        .map(|a| a.join("shared/data"))
-        .find(|d| d.is_dir())
-        .unwrap_or_else(|| crate_dir.join("../../shared/data"))
+    crate_dir.ancestors().map(|a| a.join("shared/data")).find(|d| d.is_dir()).unwrap_or_else(|| crate_dir.join("../../shared/data"))
 }
 
 fn warm(cfg: OdometryConfig, clouds: &[FusedCloud]) -> Odometry {

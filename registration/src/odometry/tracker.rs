@@ -306,7 +306,8 @@ impl Odometry {
         // Fine stage: the 27-neighbourhood of the fine map; with the direct term once per
         // pyramid level, coarse to fine.
         let radius = 1;
-        let p2p = PointToPlane { kernel: Kernel::new(l.geometric_kernel, geometric_scale(threshold)), symmetric: l.symmetric_point_to_plane };
+        let p2p =
+            PointToPlane { kernel: Kernel::new(l.geometric_kernel, geometric_scale(threshold)), symmetric: l.symmetric_point_to_plane };
         let terms = residual_set(&p2p, &photometric, &thermal);
         let Some(direct) = &direct else {
             let gn = GaussNewton { map: &self.map, residuals: &terms, prior, min_update: crit.min_update, direct: None };
