@@ -2,7 +2,8 @@
 //! with respect to a left perturbation `δ = (t, ω)` of `world_from_rgb`
 //! (`q ← q + t + ω × q`, so `∂q/∂δ = [I | -[q]×]`).
 //!
-//! - [`point_to_plane`]: the distance of the point to the map point's tangent plane, metres.
+//! - [`point_to_plane`]: the distance of the point to the map point's tangent plane (or, symmetric,
+//!   to the plane of the mean of both normals), metres.
 //! - [`photometric`]: Park, Zhou and Koltun (ICCV 2017) eq. 12, the intensity of the frame point
 //!   against the map point's intensity carried along its tangent-plane gradient, for the RGB
 //!   intensity or the temperature.

@@ -46,3 +46,55 @@ impl Residual for PointToPlane {
         true
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::odometry::config::KernelKind;
+
+    fn source(normal: Vector3<f32>) -> FramePoint {
+        FramePoint {
+            position: Vector3::zeros(),
+            normal,
+            intensity: 0.5,
+            gradient: Vector3::zeros(),
+            temperature: f32::NAN,
+            temperature_gradient: Vector3::zeros(),
+        }
+    }
+
+    #[test]
+    fn the_symmetric_plane_is_the_mean_of_both_normals_whatever_their_sides() {
+        let target = MapPoint {
+            position: Vector3::zeros(),
+            normal: Vector3::new(0.0, 0.0, -1.0),
+            intensity: 0.5,
+            gradient: Vector3::zeros(),
+            temperature: f32::NAN,
+            temperature_gradient: Vector3::zeros(),
+        };
+        let q = Vector3::new(0.1, 0.0, 0.02);
+        let id = Matrix3::identity();
+        let kernel = Kernel::new(KernelKind::GemanMcClure, 0.01);
+        let (plain, sym) = (PointToPlane { kernel, symmetric: false }, PointToPlane { kernel, symmetric: true });
+        let tilted = source(Vector3::new(0.6, 0.0, -0.8));
+        let r = |res: &PointToPlane, s: &FramePoint, rot: &Matrix3<f64>| res.linearize(s, &q, rot, &target).expect("a residual");
+        // The map point's plane alone: r = n_m · q.
+        assert!((r(&plain, &tilted, &id).r + 0.02).abs() < 1e-12);
+        // The mean of (0, 0, -1) and (0.6, 0, -0.8), normalised: (1, 0, -3) / sqrt(10).
+        let n = Vector3::new(1.0, 0.0, -3.0) / 10f64.sqrt();
+        let l = r(&sym, &tilted, &id);
+        assert!((l.r - n.dot(&q)).abs() < 1e-6, "{}", l.r);
+        assert!((l.j.fixed_rows::<3>(0) - n).norm() < 1e-6);
+        // A frame normal on the other side of the surface gives the same plane.
+        assert!((r(&sym, &source(Vector3::new(-0.6, 0.0, 0.8)), &id).r - l.r).abs() < 1e-6);
+        // The frame normal is rotated into the world first: a frame normal that the rotation
+        // turns onto the map normal leaves the map point's plane.
+        let rot = *nalgebra::Rotation3::rotation_between(&Vector3::new(0.6, 0.0, -0.8), &Vector3::new(0.0, 0.0, -1.0))
+            .expect("a rotation")
+            .matrix();
+        assert!((r(&sym, &tilted, &rot).r + 0.02).abs() < 1e-6);
+        // Without a frame normal the symmetric residual is the plain one.
+        assert_eq!(r(&sym, &source(Vector3::repeat(f32::NAN)), &id).r, r(&plain, &tilted, &id).r);
+    }
+}
