@@ -2,7 +2,8 @@
 //! with respect to a left perturbation `δ = (t, ω)` of `world_from_rgb`
 //! (`q ← q + t + ω × q`, so `∂q/∂δ = [I | -[q]×]`).
 //!
-//! - [`point_to_plane`]: the distance of the point to the map point's tangent plane, metres.
+//! - [`point_to_plane`]: the distance of the point to the map point's tangent plane (or, symmetric,
+//!   to the plane of the mean of both normals), metres.
 //! - [`photometric`]: Park, Zhou and Koltun (ICCV 2017) eq. 12, the intensity of the frame point
 //!   against the map point's intensity carried along its tangent-plane gradient, for the RGB
 //!   intensity or the temperature.
@@ -10,7 +11,7 @@
 pub mod photometric;
 pub mod point_to_plane;
 
-use nalgebra::{Vector3, Vector6};
+use nalgebra::{Matrix3, Vector3, Vector6};
 
 use super::kernel::Kernel;
 use super::local_map::MapPoint;
@@ -30,9 +31,10 @@ pub struct Linearized {
 
 /// A residual term of the registration cost.
 pub trait Residual: Sync {
-    /// The residual of frame point `source` moved to `q` (world, metres) against map point `target`,
-    /// or `None` when this pair carries no information for this term.
-    fn linearize(&self, source: &FramePoint, q: &Vector3<f64>, target: &MapPoint) -> Option<Linearized>;
+    /// The residual of frame point `source` moved to `q` (world, metres) by a pose of rotation
+    /// `world_rot_rgb` against map point `target`, or `None` when this pair carries no
+    /// information for this term.
+    fn linearize(&self, source: &FramePoint, q: &Vector3<f64>, world_rot_rgb: &Matrix3<f64>, target: &MapPoint) -> Option<Linearized>;
     /// The squared weight multiplying this term's information (units² of metres per residual unit).
     fn weight2(&self) -> f64;
     /// The robust kernel, in the residual's units.
