@@ -38,9 +38,13 @@ pub(crate) fn floor4(g: [f32; 4]) -> ([i32; 4], [f32; 4]) {
     for l in 0..4 {
         let m = g[l] + ROUND_MAGIC;
         let r = m - ROUND_MAGIC;
-        let down = (r > g[l]) as i32;
-        i[l] = (m.to_bits() as i32).wrapping_sub(mb) - down;
-        rem[l] = g[l] - (r - down as f32);
+        // The float floor as a select (r is an integer below 2^21, so r - 1 is exact), and the
+        // integer one as a mask add: no int -> float conversion of the "down" flag per lane,
+        // which the compiler did lane by lane through the stack.
+        let down = r > g[l];
+        let fl = if down { r - 1.0 } else { r };
+        i[l] = (m.to_bits() as i32).wrapping_sub(mb).wrapping_add(-(down as i32));
+        rem[l] = g[l] - fl;
     }
     (i, rem)
 }

@@ -422,11 +422,24 @@ fn bin_chunk(
     }
     out.skipped = len as u32 - integrated;
 
-    // 2. Every integrated point added to its voxel's record. Consecutive points in one voxel
-    //    are summed in `run` (registers) and written back when the voxel changes; the record of
-    //    a new voxel is found through the voxel table (created on first sight).
-    let vox = &scratch.vox[..len];
-    let frac = &scratch.frac[..len];
+    // 2. Every integrated point added to its voxel's record, in place: depth noise breaks runs
+    //    into pieces of one or two points, so summing a run in registers and copying the
+    //    72-byte record in and out at every voxel change cost more than it saved. The record
+    //    of a new voxel is found through the voxel table (created on first sight). Every field
+    //    is re-sliced to the chunk's length, so the per-point loads need no bounds checks.
+    let (Some(vox), Some(frac), Some(flags), Some(normal), Some(rgb), Some(temperature), Some(uv), Some(uv_score)) = (
+        scratch.vox.get(..len),
+        scratch.frac.get(..len),
+        fields.flags.get(..len),
+        fields.normal.get(..len),
+        fields.rgb.get(..len),
+        fields.temperature.get(..len),
+        fields.uv.get(..len),
+        fields.uv_score.get(..len),
+    ) else {
+        return;
+    };
+    let fields = ChunkFields { flags, normal, rgb, temperature, uv, uv_score };
     let mut state = Records {
         runs: &mut out.runs,
         blocks: &mut out.blocks,
@@ -439,25 +452,21 @@ fn bin_chunk(
     // (same voxel as the previous point) is one comparison.
     const NO_RUN: [i32; 4] = [i32::MIN, i32::MIN, i32::MIN, 1];
     let mut cur = NO_RUN;
-    let mut at = 0usize;
-    let mut run = Run::default();
-    for k in 0..len {
-        let v = vox[k];
+    // The current voxel's record (`spare` only until the first integrated point).
+    let mut spare = Run::default();
+    let mut run = &mut spare;
+    for (k, &v) in vox.iter().enumerate() {
         if v != cur {
             if v == NO_VOXEL {
                 continue;
             }
-            if let Some(r) = state.runs.get_mut(at) {
-                *r = run;
-            }
-            at = state.record(v, &lookup);
-            run = state.runs.get(at).copied().unwrap_or_default();
+            let at = state.record(v, &lookup);
             cur = v;
+            // `record` returns an index into `runs`: the else is never taken.
+            let Some(r) = state.runs.get_mut(at) else { return };
+            run = r;
         }
-        add_point(&mut run, &fields, frac, k);
-    }
-    if let Some(r) = state.runs.get_mut(at) {
-        *r = run;
+        add_point(run, &fields, frac, k);
     }
 }
 
