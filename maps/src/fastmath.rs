@@ -6,6 +6,8 @@
 
 /// 1.5 * 2^23: adding it to an f32 of magnitude below 2^21 rounds it to an integer (sum stays in [2^23, 2^24)).
 const ROUND_MAGIC: f32 = 12_582_912.0;
+/// The bits of 1.0f32.
+const ONE_BITS: u32 = 0x3F80_0000;
 /// Magnitude below which the rounding trick is exact.
 const FAST_LIMIT: f32 = (1u32 << 21) as f32;
 
@@ -38,12 +40,13 @@ pub(crate) fn floor4(g: [f32; 4]) -> ([i32; 4], [f32; 4]) {
     for l in 0..4 {
         let m = g[l] + ROUND_MAGIC;
         let r = m - ROUND_MAGIC;
-        // The float floor as a select (r is an integer below 2^21, so r - 1 is exact), and the
-        // integer one as a mask add: no int -> float conversion of the "down" flag per lane,
-        // which the compiler did lane by lane through the stack.
-        let down = r > g[l];
-        let fl = if down { r - 1.0 } else { r };
-        i[l] = (m.to_bits() as i32).wrapping_sub(mb).wrapping_add(-(down as i32));
+        // "Rounded up" as an all-ones mask, subtracted as the bits of 1.0 masked (r is an
+        // integer below 2^21, so r - 1 is exact) rather than converted from an integer lane by
+        // lane, which the compiler did through the stack.
+        let down = f32::from_bits(((r > g[l]) as u32).wrapping_neg() & ONE_BITS);
+        let fl = r - down;
+        // fl is an integer below 2^21 in magnitude: adding the magic number is exact.
+        i[l] = ((fl + ROUND_MAGIC).to_bits() as i32).wrapping_sub(mb);
         rem[l] = g[l] - fl;
     }
     (i, rem)
