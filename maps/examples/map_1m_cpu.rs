@@ -51,7 +51,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let q = QueryConfig::default();
     let heat = measure("query heat", n, || query::heat(&map, &q))?;
     let cont = measure("query contaminated", n, || query::contaminated(&map, &q))?;
-    println!("  {} heat traces, {} contaminated regions", heat.len(), cont.len());
+    println!("  {} heat traces, {} contaminated regions (join_gap_m {})", heat.len(), cont.len(), q.join_gap_m);
+    // The same two queries joining touching voxels only (no gap search), for comparison.
+    let q0 = QueryConfig { join_gap_m: 0.0, ..QueryConfig::default() };
+    let heat0 = measure("query heat, no gap", n, || query::heat(&map, &q0))?;
+    let cont0 = measure("query contam., no gap", n, || query::contaminated(&map, &q0))?;
+    println!("  {} heat traces, {} contaminated regions (join_gap_m 0)", heat0.len(), cont0.len());
     let cov = measure("query coverage", n, || query::coverage(&map, &q))?;
     println!("  coverage: surface {:.3} m^2, thermal {:.1} %, UV {:.1} %", cov.surface_m2, cov.thermal_percent, cov.uv_percent);
     std::fs::remove_file(&path).ok();

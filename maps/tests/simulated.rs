@@ -2,7 +2,7 @@
 //! frame by frame (registration's fuser, nearest thermal and UV frames, the skew compensated
 //! with the true poses) and integrated at the true `world_from_rgb`; the map's contaminated
 //! regions and heat traces must match the simulator's ground-truth stains, drips and hand prints
-//! (recall >= 0.9, precision >= 0.9, area within 20 %). Recall and area are scored on the decals
+//! (recall >= 0.9, precision >= 0.9, area within 20 %, one region per decal). Recall and area are scored on the decals
 //! the walk showed the camera (at least half their area observed in 3 frames); the two floor
 //! stains the walk never sees are for the coverage query to report as blind.
 //!
@@ -63,17 +63,23 @@ fn build(frames: usize) -> (Simulator, VoxelMap) {
 
 /// Recall and area are scored on the decals the walk let the camera observe; precision counts a
 /// found region right when it lies on any true region of its kind (warm fixtures included).
-fn score(kind: &str, decals: &[&GroundTruthRegion], all: &[&GroundTruthRegion], found: &[Region]) -> (f64, f64, Vec<(String, f64, f64)>) {
+fn score(
+    kind: &str,
+    decals: &[&GroundTruthRegion],
+    all: &[&GroundTruthRegion],
+    found: &[Region],
+) -> (f64, f64, Vec<(String, f64, f64, usize)>) {
     let tp = found.iter().filter(|f| all.iter().any(|t| near(t, f.centroid))).count();
     let precision = if found.is_empty() { 1.0 } else { tp as f64 / found.len() as f64 };
     let mut hit = 0;
     let mut areas = Vec::new();
     for t in decals {
-        let a: f64 = found.iter().filter(|f| near(t, f.centroid)).map(|f| f.area_m2).sum();
+        let on: Vec<&Region> = found.iter().filter(|f| near(t, f.centroid)).collect();
+        let a: f64 = on.iter().map(|f| f.area_m2).sum();
         if a > 0.0 {
             hit += 1;
         }
-        areas.push((format!("{kind}:{}", t.id), t.area_m2, a));
+        areas.push((format!("{kind}:{}", t.id), t.area_m2, a, on.len()));
     }
     let recall = if decals.is_empty() { 1.0 } else { hit as f64 / decals.len() as f64 };
     (recall, precision, areas)
@@ -102,8 +108,8 @@ fn shared() -> &'static (Simulator, VoxelMap) {
 }
 
 /// Scores one kind of region (`Uv` or `Heat`) of the shared map; returns (recall, precision,
-/// per-decal (id, true area, found area)) after printing them.
-fn evaluate(kind: sensors::sim::RegionKind) -> (f64, f64, Vec<(String, f64, f64)>) {
+/// per-decal (id, true area, found area, regions on it)) after printing them.
+fn evaluate(kind: sensors::sim::RegionKind) -> (f64, f64, Vec<(String, f64, f64, usize)>) {
     let (sim, map) = shared();
     let truth = sim.regions();
     let cfg = QueryConfig::default();
@@ -130,8 +136,8 @@ fn evaluate(kind: sensors::sim::RegionKind) -> (f64, f64, Vec<(String, f64, f64)
     let name = if kind == sensors::sim::RegionKind::Heat { "heat" } else { "uv" };
     let (recall, precision, areas) = score(name, &scored, &all, &found);
     eprintln!("map: {} voxels; {name} recall {recall:.2} precision {precision:.2}", map.len());
-    for (id, t, f) in &areas {
-        eprintln!("  {id}: true {:.1} cm2, found {:.1} cm2 ({:+.0} %)", t * 1e4, f * 1e4, 100.0 * (f - t) / t);
+    for (id, t, f, pieces) in &areas {
+        eprintln!("  {id}: true {:.1} cm2, found {:.1} cm2 ({:+.0} %) in {pieces} region(s)", t * 1e4, f * 1e4, 100.0 * (f - t) / t);
     }
     for r in &found {
         eprintln!("  found {} #{}: {:.1} cm2 at {:?} on {:?}", r.kind.name(), r.id, r.area_m2 * 1e4, r.centroid, r.surface);
@@ -139,12 +145,15 @@ fn evaluate(kind: sensors::sim::RegionKind) -> (f64, f64, Vec<(String, f64, f64)
     (recall, precision, areas)
 }
 
-/// The bounds: recall and precision >= 0.9, every scored area within 20 %.
+/// The bounds: recall and precision >= 0.9, every scored area within 20 %; and each
+/// scored decal found as one region.
 fn assert_found(kind: sensors::sim::RegionKind) {
     let (recall, precision, areas) = evaluate(kind);
     assert!(recall >= 0.9 && precision >= 0.9, "{kind:?} recall {recall} precision {precision}");
-    for (id, t, f) in &areas {
+    for (id, t, f, pieces) in &areas {
         assert!((f - t).abs() <= 0.2 * t, "{id}: area {f} vs true {t}");
+        // One region per decal: a hand print's palm and fingers are not separate traces.
+        assert!(*pieces == 1, "{id}: found as {pieces} regions");
     }
 }
 

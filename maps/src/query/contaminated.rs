@@ -17,7 +17,7 @@ pub fn contaminated_voxels(map: &VoxelMap, cfg: &QueryConfig) -> Vec<VoxelIndex>
 /// UV-contaminated regions of at least `cfg.min_area_m2`, largest first, ids from 1.
 pub fn contaminated(map: &VoxelMap, cfg: &QueryConfig) -> Vec<Region> {
     let selected = contaminated_voxels(map, cfg);
-    let regions = clusters(map, &selected, cfg.min_normal_dot())
+    let regions = clusters(map, &selected, cfg.min_normal_dot(), cfg.gap_voxels(map.voxel_size()))
         .into_iter()
         .map(|vs| {
             let mut r = geometry(map, RegionKind::Uv, vs);

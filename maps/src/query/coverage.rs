@@ -35,7 +35,7 @@ pub fn coverage(map: &VoxelMap, cfg: &QueryConfig) -> Coverage {
     let t = seen[0].min(surface);
     let u = seen[1].min(surface);
     let pct = |a: f64| if surface > 0.0 { 100.0 * a / surface } else { 0.0 };
-    let regions = clusters(map, &blind, min_dot)
+    let regions = clusters(map, &blind, min_dot, 0)
         .into_iter()
         .map(|vs| {
             let (mut no_t, mut no_u) = (false, false);

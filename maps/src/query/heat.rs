@@ -80,7 +80,7 @@ pub fn hot_voxels(map: &VoxelMap, cfg: &QueryConfig, ambient: f32) -> Vec<VoxelI
 pub fn heat(map: &VoxelMap, cfg: &QueryConfig) -> Vec<Region> {
     let Some(ambient) = ambient_k(map, cfg.min_observations) else { return Vec::new() };
     let selected = hot_voxels(map, cfg, ambient);
-    let regions = clusters(map, &selected, cfg.min_normal_dot())
+    let regions = clusters(map, &selected, cfg.min_normal_dot(), cfg.gap_voxels(map.voxel_size()))
         .into_iter()
         .map(|vs| {
             let mut r = geometry(map, RegionKind::Heat, vs);

@@ -46,6 +46,10 @@ pub struct QueryConfig {
     /// the background's 0 for UV): the cameras' blur widens the detection contour by about a
     /// pixel, and the partial-level contour undoes that. 0 measures every detected voxel. Default 0.4.
     pub area_level: f32,
+    /// Detected voxels up to this far apart along one surface join one region, metres (rounded
+    /// to voxels, at most 7): a thin cooler or unlit gap, such as the crease between a hand
+    /// print's palm and its fingers, does not split a region. 0 joins touching voxels only. Default 0.02.
+    pub join_gap_m: f32,
 }
 
 impl Default for QueryConfig {
@@ -58,6 +62,7 @@ impl Default for QueryConfig {
             heat_statistic: HeatStatistic::Mean,
             max_normal_angle_deg: 45.0,
             area_level: 0.4,
+            join_gap_m: 0.02,
         }
     }
 }
@@ -81,7 +86,20 @@ impl QueryConfig {
         if !(self.area_level >= 0.0 && self.area_level < 1.0) {
             return bad("area_level", format!("{} is not in [0, 1)", self.area_level));
         }
+        if !(self.join_gap_m >= 0.0 && self.join_gap_m.is_finite()) {
+            return bad("join_gap_m", format!("{} must be >= 0 metres", self.join_gap_m));
+        }
         Ok(())
+    }
+
+    /// The bridged gap in voxels of `voxel_size_m` ([`QueryConfig::join_gap_m`] rounded, at most [`cluster::MAX_GAP_VOXELS`]).
+    pub fn gap_voxels(&self, voxel_size_m: f32) -> u32 {
+        let g = (self.join_gap_m / voxel_size_m).round();
+        if g >= 1.0 {
+            (g as u32).min(cluster::MAX_GAP_VOXELS)
+        } else {
+            0
+        }
     }
 
     /// Cosine of the normal-agreement angle.
