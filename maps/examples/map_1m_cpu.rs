@@ -39,7 +39,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = std::env::args().nth(2).map(std::path::PathBuf::from).unwrap_or_else(std::env::temp_dir);
     let map = common::million_voxel_map();
     let path = dir.join(format!("map_1m_cpu_{}.smap", std::process::id()));
-    println!("{} voxels in {} blocks, {} threads", map.len(), map.block_count(), rayon::current_num_threads());
+    println!(
+        "{} voxels in {} blocks, {} threads; {:.1} bytes per voxel in memory",
+        map.len(),
+        map.block_count(),
+        rayon::current_num_threads(),
+        map.memory_bytes() as f64 / map.len() as f64
+    );
     let bytes = measure("encode", n, || file::encode(&map))?;
     println!("  file {} bytes, crc32 {:08x}", bytes.len(), crc32fast::hash(&bytes));
     measure("save (atomic, fsync)", n, || file::save(&map, &path))??;
