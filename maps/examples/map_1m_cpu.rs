@@ -39,7 +39,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = std::env::args().nth(2).map(std::path::PathBuf::from).unwrap_or_else(std::env::temp_dir);
     let map = common::million_voxel_map();
     let path = dir.join(format!("map_1m_cpu_{}.smap", std::process::id()));
-    println!("{} voxels in {} blocks, {} threads", map.len(), map.block_count(), rayon::current_num_threads());
+    println!(
+        "{} voxels in {} blocks, {} threads; {:.1} bytes per voxel in memory",
+        map.len(),
+        map.block_count(),
+        rayon::current_num_threads(),
+        map.memory_bytes() as f64 / map.len() as f64
+    );
     let bytes = measure("encode", n, || file::encode(&map))?;
     println!("  file {} bytes, crc32 {:08x}", bytes.len(), crc32fast::hash(&bytes));
     measure("save (atomic, fsync)", n, || file::save(&map, &path))??;
@@ -51,7 +57,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let q = QueryConfig::default();
     let heat = measure("query heat", n, || query::heat(&map, &q))?;
     let cont = measure("query contaminated", n, || query::contaminated(&map, &q))?;
-    println!("  {} heat traces, {} contaminated regions", heat.len(), cont.len());
+    println!("  {} heat traces, {} contaminated regions (join_gap_m {})", heat.len(), cont.len(), q.join_gap_m);
+    // The same two queries joining touching voxels only (no gap search), for comparison.
+    let q0 = QueryConfig { join_gap_m: 0.0, ..QueryConfig::default() };
+    let heat0 = measure("query heat, no gap", n, || query::heat(&map, &q0))?;
+    let cont0 = measure("query contam., no gap", n, || query::contaminated(&map, &q0))?;
+    println!("  {} heat traces, {} contaminated regions (join_gap_m 0)", heat0.len(), cont0.len());
     let cov = measure("query coverage", n, || query::coverage(&map, &q))?;
     println!("  coverage: surface {:.3} m^2, thermal {:.1} %, UV {:.1} %", cov.surface_m2, cov.thermal_percent, cov.uv_percent);
     std::fs::remove_file(&path).ok();
