@@ -94,7 +94,10 @@ fn walk(key: &str, name: &str, structs: &BTreeMap<String, Struct>, docs: &mut BT
 }
 
 fn main() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    // Read at run time, not `env!` (fixed when the build script was compiled): a build script
+    // binary reused from another checkout's target directory must read this checkout's sources.
+    let manifest = std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR");
+    let root = Path::new(&manifest).join("..");
     let mut structs = BTreeMap::new();
     for src in SOURCES {
         let p = root.join(src);
