@@ -185,7 +185,7 @@ pub struct TruthRow {
     pub kind: String,
     /// True area, square metres.
     pub true_area_m2: f64,
-    /// Share of the true area the map observed (see [`observed_share`]).
+    /// Share of the true box's face the map observed, 0-1 (see [`observed_share`]).
     pub observed_share: f64,
     /// Whether it counts for recall and area error.
     pub scored: bool,
