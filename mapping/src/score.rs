@@ -200,19 +200,35 @@ pub struct TruthRow {
 /// [`OBSERVED_SHARE`] (`shares` parallel to `truth`); a found region is right (precision) when
 /// it lies on any true region of its kind. Also returns one row per true region of `kind`.
 pub fn score_observed_regions(kind: &str, truth: &[RegionBox], shares: &[f64], found: &[RegionBox]) -> (RegionScore, Vec<TruthRow>) {
+    let (mut score, mut area_errs, rows) =
+        tally(kind, truth, shares, found, |t, share| t.label != "warm_fixture" && share >= OBSERVED_SHARE);
+    score.median_area_error_pct = median(&mut area_errs);
+    (score, rows)
+}
+
+/// Matches found regions of `kind` to true ones; recall and the area errors (percent, returned
+/// unsorted) run over the true regions `scored(region, share)` accepts (`shares` parallel to
+/// `truth`, 0 where missing). The score's median area error is left NaN for the caller.
+fn tally(
+    kind: &str,
+    truth: &[RegionBox],
+    shares: &[f64],
+    found: &[RegionBox],
+    scored: impl Fn(&RegionBox, f64) -> bool,
+) -> (RegionScore, Vec<f64>, Vec<TruthRow>) {
     let rows: Vec<(&RegionBox, f64)> =
         truth.iter().zip(shares.iter().copied().chain(std::iter::repeat(0.0))).filter(|(t, _)| t.kind == kind).collect();
     let found: Vec<&RegionBox> = found.iter().filter(|r| r.kind == kind).collect();
     let true_pos = found.iter().filter(|f| rows.iter().any(|(t, _)| t.near(&f.centroid))).count();
     let mut area_errs = Vec::new();
-    let (mut hit, mut scored) = (0, 0);
+    let (mut hit, mut n_scored) = (0, 0);
     let mut out = Vec::new();
     for (t, share) in &rows {
         let on: Vec<&&RegionBox> = found.iter().filter(|f| t.near(&f.centroid)).collect();
         let a: f64 = on.iter().map(|f| f.area_m2).sum();
-        let is_scored = t.label != "warm_fixture" && *share >= OBSERVED_SHARE;
+        let is_scored = scored(t, *share);
         if is_scored {
-            scored += 1;
+            n_scored += 1;
             if !on.is_empty() {
                 hit += 1;
                 area_errs.push(100.0 * (a - t.area_m2).abs() / t.area_m2.max(1e-9));
@@ -233,13 +249,13 @@ pub fn score_observed_regions(kind: &str, truth: &[RegionBox], shares: &[f64], f
     let score = RegionScore {
         kind: kind.into(),
         truth: rows.len(),
-        scored,
+        scored: n_scored,
         found: found.len(),
         precision: ratio(true_pos, found.len()),
-        recall: ratio(hit, scored),
-        median_area_error_pct: median(&mut area_errs),
+        recall: ratio(hit, n_scored),
+        median_area_error_pct: f64::NAN,
     };
-    (score, out)
+    (score, area_errs, out)
 }
 
 /// The median (mean of the middle two for an even count); NaN when empty.
@@ -276,30 +292,10 @@ pub struct RegionScore {
 /// Scores found regions of `kind` against true ones: a found region matches a true region when
 /// its centroid lies inside the true box grown by 5 cm.
 pub fn score_regions(kind: &str, truth: &[RegionBox], found: &[RegionBox]) -> RegionScore {
-    let truth: Vec<&RegionBox> = truth.iter().filter(|r| r.kind == kind).collect();
-    let found: Vec<&RegionBox> = found.iter().filter(|r| r.kind == kind).collect();
-    let true_pos = found.iter().filter(|f| truth.iter().any(|t| t.near(&f.centroid))).count();
-    let mut area_errs = Vec::new();
-    let mut hit = 0;
-    for t in &truth {
-        let on: Vec<&&RegionBox> = found.iter().filter(|f| t.near(&f.centroid)).collect();
-        if !on.is_empty() {
-            hit += 1;
-            let a: f64 = on.iter().map(|f| f.area_m2).sum();
-            area_errs.push(100.0 * (a - t.area_m2).abs() / t.area_m2.max(1e-9));
-        }
-    }
+    let (mut score, mut area_errs, _) = tally(kind, truth, &[], found, |_, _| true);
     area_errs.sort_by(f64::total_cmp);
-    let ratio = |a: usize, b: usize| if b == 0 { 1.0 } else { a as f64 / b as f64 };
-    RegionScore {
-        kind: kind.into(),
-        truth: truth.len(),
-        scored: truth.len(),
-        found: found.len(),
-        precision: ratio(true_pos, found.len()),
-        recall: ratio(hit, truth.len()),
-        median_area_error_pct: area_errs.get(area_errs.len() / 2).copied().unwrap_or(f64::NAN),
-    }
+    score.median_area_error_pct = area_errs.get(area_errs.len() / 2).copied().unwrap_or(f64::NAN);
+    score
 }
 
 #[cfg(test)]
