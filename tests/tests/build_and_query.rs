@@ -1,5 +1,6 @@
 //! End to end: build a map from a short simulated log with the `spectramap` CLI, then ask it
-//! where it is contaminated; build twice for identical bytes; rebuild with another voxel size.
+//! where it is contaminated; build twice for identical bytes; rebuild with another voxel size;
+//! `odometry` and `build` write the same trajectory.
 
 mod common;
 
@@ -77,6 +78,24 @@ fn overlapped_stages_give_the_same_map_and_trajectory_as_one_after_another() {
     mb.meta_mut().config_toml = ma.meta().config_toml.clone();
     assert!(ma.len() > 1000, "a real map: {} voxels", ma.len());
     assert!(ma == mb, "the voxel maps differ");
+}
+
+#[test]
+fn odometry_writes_the_trajectory_build_writes() {
+    // With the thermal residual on, the trajectory depends on the thermal/UV skew compensation,
+    // which `odometry` must do as `build` does.
+    let dir = out_dir("odometry");
+    let cfg = dir.join("thermal.toml");
+    std::fs::write(&cfg, "[odometry.loss]\nthermal_weight = 0.002\n").expect("write config");
+    let (tb, to) = (dir.join("build.tum"), dir.join("odometry.tum"));
+    build(&dir.join("map.smap"), &["--trajectory", s(&tb), "--config", s(&cfg)]);
+    let sim = simulated_walk();
+    let (log, rig, gt) = (sim.join("log.mcap"), sim.join("gt/rig.json"), sim.join("gt/groundtruth.tum"));
+    let out = run_expect(&["--quiet", "odometry", s(&log), "--rig", s(&rig), "--config", s(&cfg), "--out", s(&to), "--gt", s(&gt)], 0);
+    assert!(out.contains("ATE RMSE"), "odometry with --gt prints ATE:\n{out}");
+    let traj = std::fs::read(&tb).expect("build trajectory");
+    assert!(traj.len() > 100, "a real trajectory");
+    assert_eq!(traj, std::fs::read(&to).expect("odometry trajectory"), "odometry and build trajectories differ");
 }
 
 #[test]

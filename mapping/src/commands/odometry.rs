@@ -1,17 +1,19 @@
 //! `spectramap odometry`: track a log with the ICP odometry (fuse each RGB-D frame, register it
 //! against the local map) and write the trajectory in TUM format; with `--gt`, score it.
+//!
+//! It runs the pipeline's own fuse and track stages with the same motion model (thermal/UV skew
+//! compensation included), so its trajectory is the one `spectramap build` writes for the same
+//! log and config, bit for bit; only the voxel map is not built.
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
-use registration::fusion::Fuser;
-use registration::odometry::Odometry;
 use registration::FusedCloud;
 use sensors::sync::Synchronizer;
-use sensors::Trajectory;
 
 use crate::exit;
+use crate::pipeline::{FuseStage, MotionQueue, TrackStage};
 
 /// Arguments of `spectramap odometry`.
 #[derive(Debug, clap::Args)]
@@ -42,23 +44,26 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
     let source = sensors::log::open_source(&args.log, &config.topics, rig.thermal_kelvin_per_count)
         .with_context(|| format!("cannot open the log {}", args.log.display()))?;
     let mut sync = Synchronizer::new(source, config.sync.clone()).with_topics(&config.topics);
-    let mut fuser = Fuser::new(&rig, &config.fusion)?;
-    let mut odometry = Odometry::new(config.odometry.clone())?.with_camera(rig.rgb.camera.clone());
+    let mut fuse = FuseStage::new(&rig, &config)?;
+    let mut track = TrackStage::new(&rig, &config)?;
+    let mut motion = MotionQueue::default();
     let mut cloud = FusedCloud::default();
-    let mut traj = Trajectory::default();
     let (mut frames, mut good, mut degenerate, mut skipped) = (0usize, 0usize, 0usize, 0usize);
     let mut track_s = Vec::new();
     let t0 = Instant::now();
     for frame in sync.by_ref() {
-        if let Err(e) = fuser.fuse((&frame).into(), None, &mut cloud) {
+        let model = motion.take().unwrap_or_default();
+        if let Err(e) = fuse.fuse(&frame, &model, &mut cloud) {
             // A frame that cannot be fused (e.g. its size disagrees with the rig) gets no pose.
             if skipped == 0 {
-                tracing::warn!("frame {} at {}: {e}; such frames are skipped", frame.index, frame.rgbd.stamp());
+                tracing::warn!("frame {} at {}: {e:#}; such frames are skipped", frame.index, frame.rgbd.stamp());
             }
             skipped += 1;
+            motion.publish(track.model());
             continue;
         }
-        let r = odometry.track(&cloud);
+        let (r, model) = track.track(&cloud);
+        motion.publish(model);
         frames += 1;
         track_s.push(r.seconds);
         if r.quality.is_good() {
@@ -69,8 +74,9 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
         if r.icp.as_ref().is_some_and(|i| i.degenerate_directions.iter().any(|d| !d.constrained_by_appearance)) {
             degenerate += 1;
         }
-        traj.push(r.stamp, r.world_from_rgb);
     }
+    let losses = track.odometry().losses().to_vec();
+    let traj = track.into_trajectory();
     if frames == 0 {
         anyhow::bail!("{}: no RGB-D frame could be tracked ({skipped} skipped)", args.log.display());
     }
@@ -87,7 +93,7 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
         args.out.display(),
         t0.elapsed().as_secs_f64()
     );
-    for l in odometry.losses() {
+    for l in &losses {
         match l.recovered {
             Some(r) => println!(
                 "tracking lost at {} for {} frames (last failed {}), recovered at {r}{}",
