@@ -160,6 +160,7 @@ impl TargetCamera {
     /// the z-buffer splat and the bilinear sampling need, without branches, so that the
     /// compiler vectorises the row. Same arithmetic as [`Self::project_or_nan`] and
     /// [`Footprint::at`]; the target image must have fewer than [`MAX_TARGET_PIXELS`] pixels.
+    #[inline(always)]
     pub fn project_row(&self, depth_m: &[f32], ray_x: &[f32], ray_y: &[f32], out: ProjectedRow<'_>) {
         let n = depth_m.len().min(ray_x.len()).min(ray_y.len()).min(out.code.len()).min(out.splat.len());
         let n = n.min(out.a.len()).min(out.b.len()).min(out.z.len());

@@ -16,6 +16,7 @@ use super::error::{FusionError, Result};
 use super::highlight::{ThresholdPicker, Thresholds};
 use super::motion::MotionCompensation;
 use super::normals::{normals_row, RowsAround};
+use super::simd::{self, Simd};
 use super::uv_preprocess::UvPreprocessor;
 use super::visibility::ZBuffer;
 use crate::cloud::{flags, FusedCloud};
@@ -73,7 +74,7 @@ pub struct FusionStats {
 
 /// Per-row counts summed across threads.
 #[derive(Debug, Clone, Copy, Default)]
-struct Counts {
+pub(super) struct Counts {
     with_depth: usize,
     seen_thermal: usize,
     occluded_thermal: usize,
@@ -166,6 +167,8 @@ pub struct Fuser {
     /// Zero-size z-buffers standing in for a camera that is absent from a frame.
     idle_th: ZBuffer,
     idle_uv: ZBuffer,
+    /// The instruction set of the row kernels.
+    simd: Simd,
 }
 
 impl Fuser {
@@ -214,12 +217,28 @@ impl Fuser {
             splat_rows: vec![NOT_IN_VIEW; bands * width],
             idle_th: ZBuffer::new(0, 0, bands),
             idle_uv: ZBuffer::new(0, 0, bands),
+            simd: Simd::detect(),
         })
     }
 
     /// The configuration in use.
     pub fn config(&self) -> &FusionConfig {
         &self.config
+    }
+
+    /// The instruction set the row kernels run on ([`Simd::detect`] unless set).
+    pub fn simd(&self) -> Simd {
+        self.simd
+    }
+
+    /// Runs the row kernels on `simd` where the CPU has it (else on the baseline); returns the
+    /// one in use. Both give the same cloud bit for bit: this is for comparisons and tests.
+    pub fn set_simd(&mut self, simd: Simd) -> Simd {
+        self.simd = simd.effective();
+        if let Some(pre) = self.uv_pre.as_mut() {
+            pre.set_simd(self.simd);
+        }
+        self.simd
     }
 
     /// Fuses one frame into `cloud` (resized to the RGB image if needed, otherwise overwritten in
@@ -252,6 +271,7 @@ impl Fuser {
         // pixel, project it into the thermal and UV cameras, and splat its depth there; one
         // z-buffer per band of rows, merged afterwards.
         let cfg = &self.config;
+        let simd = self.simd;
         let use_th = thermal_in.is_some() && self.thermal.is_some();
         let use_uv = uv_in.is_some() && self.uv.is_some();
         let (th_cam, zb_th) = match self.thermal.as_mut().filter(|_| use_th) {
@@ -302,42 +322,22 @@ impl Fuser {
                     .for_each(|(b, (pos, rgb, fl, zv, zth, zuv, pth, puv, cth, cuv, splat))| {
                         let first = b * band_px;
                         let n = pos.len();
-                        rgb.copy_from_slice(&colour[first..first + n]);
-                        // Eq. 1: unproject each valid depth pixel (NaN otherwise).
-                        let (rx, ry) = (&ray_x[first..first + n], &ray_y[first..first + n]);
-                        let pixels =
-                            pos.iter_mut().zip(fl.iter_mut()).zip(zv.iter_mut()).zip(&depth[first..first + n]).zip(rx.iter().zip(ry));
-                        for ((((p, f), zo), &z), (&x, &y)) in pixels {
-                            let ok = DepthFrame::is_valid(z) && z >= zmin && z <= zmax;
-                            let z = if ok { z } else { f32::NAN };
-                            *zo = z;
-                            *p = [x * z, y * z, z];
-                            *f = if ok { flags::VALID_DEPTH } else { 0 };
-                        }
-                        // Eqs. 2-3 and the splat, per camera and row.
-                        let rows = zv.chunks_exact(w).zip(rx.chunks_exact(w).zip(ry.chunks_exact(w)));
-                        for (r, (z, (rx, ry))) in rows.enumerate() {
-                            if let Some(cam) = th_cam.as_ref() {
-                                project_and_splat(
-                                    cam,
-                                    (z, rx, ry),
-                                    &mut pth[3 * w * r..3 * w * (r + 1)],
-                                    &mut cth[w * r..w * (r + 1)],
-                                    splat,
-                                    zth,
-                                );
-                            }
-                            if let Some(cam) = uv_cam.as_ref() {
-                                project_and_splat(
-                                    cam,
-                                    (z, rx, ry),
-                                    &mut puv[3 * w * r..3 * w * (r + 1)],
-                                    &mut cuv[w * r..w * (r + 1)],
-                                    splat,
-                                    zuv,
-                                );
-                            }
-                        }
+                        let band = PassABand {
+                            width: w,
+                            depth_range: (zmin, zmax),
+                            depth: &depth[first..first + n],
+                            colour: &colour[first..first + n],
+                            ray_x: &ray_x[first..first + n],
+                            ray_y: &ray_y[first..first + n],
+                            position: pos,
+                            rgb,
+                            flags: fl,
+                            depth_m: zv,
+                            splat,
+                            thermal: th_cam.as_ref().map(|cam| (cam, pth, cth, zth.as_mut_slice())),
+                            uv: uv_cam.as_ref().map(|cam| (cam, puv, cuv, zuv.as_mut_slice())),
+                        };
+                        simd::pass_a_band(simd, band);
                     });
             },
         );
@@ -389,76 +389,23 @@ impl Fuser {
         )
             .into_par_iter()
             .enumerate()
-            .map(|(t, (nrm, temp, uvr, uvs_out, fl))| {
-                let mut c = Counts::default();
-                let first = t * rows;
-                let rows = (
-                    nrm.chunks_exact_mut(w),
-                    temp.chunks_exact_mut(w),
-                    uvr.chunks_exact_mut(w),
-                    uvs_out.chunks_exact_mut(w),
-                    fl.chunks_exact_mut(w),
-                );
-                for (k, ((((nrm, temp), uvr), uvs_out), fl)) in rows.0.zip(rows.1).zip(rows.2).zip(rows.3).zip(rows.4).enumerate() {
-                    let v = first / w + k;
-                    let (range, range_codes) = (3 * w * v..3 * w * (v + 1), w * v..w * (v + 1));
-                    c.with_depth += fl.iter().filter(|&&f| f & flags::VALID_DEPTH != 0).count();
-                    let rows = RowsAround { depth_m, ray_x, ray_y, position, width: w, height: h };
-                    normals_row(&rows, v, step, jump, nrm, fl);
-                    temp.fill(f32::NAN);
-                    uvr.fill(f32::NAN);
-                    uvs_out.fill(f32::NAN);
-                    // Pixels without valid depth have a NaN projection: never in view.
-                    if let Some(band) = th.as_ref() {
-                        let (qa, rest) = proj_th[range.clone()].split_at(w);
-                        let (qb, qz) = rest.split_at(w);
-                        let points = codes_th[range_codes.clone()].iter().zip(qa).zip(qb).zip(qz).zip(temp.iter_mut()).zip(fl.iter_mut());
-                        for (((((&code, &qa), &qb), &qz), t), f) in points {
-                            match band.sample(code, qa, qb, qz, tol) {
-                                Sample::Seen(x, _) => {
-                                    *t = x;
-                                    *f |= flags::SEEN_THERMAL;
-                                    c.seen_thermal += 1;
-                                    if x > thr_t {
-                                        *f |= flags::HOT;
-                                        c.hot += 1;
-                                    }
-                                }
-                                Sample::Occluded => c.occluded_thermal += 1,
-                                Sample::Mixed => c.mixed_thermal += 1,
-                                Sample::Outside => {}
-                            }
-                        }
-                    }
-                    if let Some(band) = uvb.as_ref() {
-                        let (qa, rest) = proj_uv[range].split_at(w);
-                        let (qb, qz) = rest.split_at(w);
-                        let points = codes_uv[range_codes]
-                            .iter()
-                            .zip(qa)
-                            .zip(qb)
-                            .zip(qz)
-                            .zip(uvr.iter_mut().zip(uvs_out.iter_mut()))
-                            .zip(fl.iter_mut());
-                        for (((((&code, &qa), &qb), &qz), (x_out, s_out)), f) in points {
-                            match band.sample(code, qa, qb, qz, tol) {
-                                Sample::Seen(x, s) => {
-                                    *x_out = x;
-                                    *s_out = s;
-                                    *f |= flags::SEEN_UV;
-                                    c.seen_uv += 1;
-                                    if s > thr_u {
-                                        *f |= flags::UV_HIGHLIGHT;
-                                        c.uv_highlight += 1;
-                                    }
-                                }
-                                Sample::Occluded | Sample::Mixed => c.occluded_uv += 1,
-                                Sample::Outside => {}
-                            }
-                        }
-                    }
-                }
-                c
+            .map(|(t, (normal, temperature, uv, uv_score, fl))| {
+                let job = PassBRows {
+                    first_row: t * PASS_B_ROWS,
+                    rows: RowsAround { depth_m, ray_x, ray_y, position, width: w, height: h },
+                    normal_step: step,
+                    normal_jump: jump,
+                    tol,
+                    thresholds: (thr_t, thr_u),
+                    thermal: th.as_ref().map(|band| (band, proj_th.as_slice(), codes_th.as_slice())),
+                    uv: uvb.as_ref().map(|band| (band, proj_uv.as_slice(), codes_uv.as_slice())),
+                    normal,
+                    temperature,
+                    uv_raw: uv,
+                    uv_score,
+                    flags: fl,
+                };
+                simd::pass_b_rows(simd, job)
             })
             .reduce(Counts::default, Counts::add);
 
@@ -534,10 +481,61 @@ impl Fuser {
     }
 }
 
+/// A target camera's share of one band of pass A: the camera, the band's projection planes
+/// (`3 * width` values per row) and footprint codes (`width` per row), and the band's z-buffer.
+type BandTarget<'a> = (&'a TargetCamera, &'a mut [f32], &'a mut [u32], &'a mut [f32]);
+
+/// One band of RGB rows as pass A reads and writes it (all slices cover the band's pixels).
+pub(super) struct PassABand<'a> {
+    width: usize,
+    /// Valid depth range, metres.
+    depth_range: (f32, f32),
+    /// Raw depth, metres.
+    depth: &'a [f32],
+    colour: &'a [[u8; 3]],
+    ray_x: &'a [f32],
+    ray_y: &'a [f32],
+    position: &'a mut [[f32; 3]],
+    rgb: &'a mut [[u8; 3]],
+    flags: &'a mut [u8],
+    /// Depth used, metres (NaN without valid depth).
+    depth_m: &'a mut [f32],
+    /// Scratch: one row of splat indices.
+    splat: &'a mut [u32],
+    thermal: Option<BandTarget<'a>>,
+    uv: Option<BandTarget<'a>>,
+}
+
+/// Pass A over one band (eqs. 1-3 and the splat); called through [`simd::pass_a_band`].
+#[inline(always)]
+pub(super) fn pass_a_band(band: PassABand<'_>) {
+    let PassABand { width: w, depth_range: (zmin, zmax), depth, colour, ray_x, ray_y, position, rgb, flags: fl, depth_m, splat, .. } = band;
+    rgb.copy_from_slice(colour);
+    // Eq. 1: unproject each valid depth pixel (NaN otherwise).
+    let pixels = position.iter_mut().zip(fl.iter_mut()).zip(depth_m.iter_mut()).zip(depth).zip(ray_x.iter().zip(ray_y));
+    for ((((p, f), zo), &z), (&x, &y)) in pixels {
+        let ok = DepthFrame::is_valid(z) && z >= zmin && z <= zmax;
+        let z = if ok { z } else { f32::NAN };
+        *zo = z;
+        *p = [x * z, y * z, z];
+        *f = if ok { flags::VALID_DEPTH } else { 0 };
+    }
+    // Eqs. 2-3 and the splat, per camera and row.
+    let (mut thermal, mut uv) = (band.thermal, band.uv);
+    let rows = depth_m.chunks_exact(w).zip(ray_x.chunks_exact(w).zip(ray_y.chunks_exact(w)));
+    for (r, (z, (rx, ry))) in rows.enumerate() {
+        for target in [thermal.as_mut(), uv.as_mut()].into_iter().flatten() {
+            let (cam, proj, code, zbuf) = target;
+            project_and_splat(cam, (z, rx, ry), &mut proj[3 * w * r..3 * w * (r + 1)], &mut code[w * r..w * (r + 1)], splat, zbuf);
+        }
+    }
+}
+
 /// Eqs. 2-3 for one RGB row given as (depth, ray x/z, ray y/z): projects each point into a
 /// target camera, storing the planes a, b, z in `proj` (`3 * width` values) and the footprint
 /// codes in `code` (`width`) for pass B, then splats the depths into the band's z-buffer
 /// (`splat`: scratch for one row of pixel indices).
+#[inline(always)]
 fn project_and_splat(
     camera: &TargetCamera,
     (z, ray_x, ray_y): (&[f32], &[f32], &[f32]),
@@ -559,8 +557,102 @@ fn project_and_splat(
     }
 }
 
+/// A target camera as pass B reads it: its images and z-buffer, and pass A's projection planes
+/// and footprint codes of every RGB pixel.
+type RowsTarget<'a> = (&'a Band<'a>, &'a [f32], &'a [u32]);
+
+/// Up to [`PASS_B_ROWS`] RGB rows of pass B: the inputs and the rows of the cloud written.
+pub(super) struct PassBRows<'a> {
+    /// Index of the first RGB row.
+    first_row: usize,
+    rows: RowsAround<'a>,
+    normal_step: usize,
+    normal_jump: f32,
+    /// Occlusion tolerance: absolute (metres) and relative to depth.
+    tol: (f32, f32),
+    /// Eq. 7 thresholds: thermal (kelvin) and UV score.
+    thresholds: (f32, f32),
+    thermal: Option<RowsTarget<'a>>,
+    uv: Option<RowsTarget<'a>>,
+    normal: &'a mut [[f32; 3]],
+    temperature: &'a mut [f32],
+    uv_raw: &'a mut [f32],
+    uv_score: &'a mut [f32],
+    flags: &'a mut [u8],
+}
+
+/// Pass B over a few rows: normals, visibility test, bilinear sampling, eq. 7 flags; called
+/// through [`simd::pass_b_rows`].
+#[inline(always)]
+pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
+    let PassBRows { first_row, rows: around, normal_step: step, normal_jump: jump, tol, thresholds: (thr_t, thr_u), .. } = job;
+    let w = around.width;
+    let mut c = Counts::default();
+    let rows = (
+        job.normal.chunks_exact_mut(w),
+        job.temperature.chunks_exact_mut(w),
+        job.uv_raw.chunks_exact_mut(w),
+        job.uv_score.chunks_exact_mut(w),
+        job.flags.chunks_exact_mut(w),
+    );
+    for (k, ((((nrm, temp), uvr), uvs_out), fl)) in rows.0.zip(rows.1).zip(rows.2).zip(rows.3).zip(rows.4).enumerate() {
+        let v = first_row + k;
+        let (range, range_codes) = (3 * w * v..3 * w * (v + 1), w * v..w * (v + 1));
+        c.with_depth += fl.iter().filter(|&&f| f & flags::VALID_DEPTH != 0).count();
+        normals_row(&around, v, step, jump, nrm, fl);
+        temp.fill(f32::NAN);
+        uvr.fill(f32::NAN);
+        uvs_out.fill(f32::NAN);
+        // Pixels without valid depth have a NaN projection: never in view.
+        if let Some((band, proj_th, codes_th)) = job.thermal {
+            let (qa, rest) = proj_th[range.clone()].split_at(w);
+            let (qb, qz) = rest.split_at(w);
+            let points = codes_th[range_codes.clone()].iter().zip(qa).zip(qb).zip(qz).zip(temp.iter_mut()).zip(fl.iter_mut());
+            for (((((&code, &qa), &qb), &qz), t), f) in points {
+                match band.sample(code, qa, qb, qz, tol) {
+                    Sample::Seen(x, _) => {
+                        *t = x;
+                        *f |= flags::SEEN_THERMAL;
+                        c.seen_thermal += 1;
+                        if x > thr_t {
+                            *f |= flags::HOT;
+                            c.hot += 1;
+                        }
+                    }
+                    Sample::Occluded => c.occluded_thermal += 1,
+                    Sample::Mixed => c.mixed_thermal += 1,
+                    Sample::Outside => {}
+                }
+            }
+        }
+        if let Some((band, proj_uv, codes_uv)) = job.uv {
+            let (qa, rest) = proj_uv[range].split_at(w);
+            let (qb, qz) = rest.split_at(w);
+            let points =
+                codes_uv[range_codes].iter().zip(qa).zip(qb).zip(qz).zip(uvr.iter_mut().zip(uvs_out.iter_mut())).zip(fl.iter_mut());
+            for (((((&code, &qa), &qb), &qz), (x_out, s_out)), f) in points {
+                match band.sample(code, qa, qb, qz, tol) {
+                    Sample::Seen(x, s) => {
+                        *x_out = x;
+                        *s_out = s;
+                        *f |= flags::SEEN_UV;
+                        c.seen_uv += 1;
+                        if s > thr_u {
+                            *f |= flags::UV_HIGHLIGHT;
+                            c.uv_highlight += 1;
+                        }
+                    }
+                    Sample::Occluded | Sample::Mixed => c.occluded_uv += 1,
+                    Sample::Outside => {}
+                }
+            }
+        }
+    }
+    c
+}
+
 /// A target camera's image (and UV score) as pass B reads them, with its merged z-buffer.
-struct Band<'a> {
+pub(super) struct Band<'a> {
     /// The image sampled (kelvin or UV counts), at the camera's resolution.
     data: &'a [f32],
     /// The UV score image, sampled at the same footprint.

@@ -34,6 +34,7 @@ pub mod fuser;
 pub mod highlight;
 pub mod motion;
 pub mod normals;
+pub mod simd;
 pub mod uv_preprocess;
 pub mod visibility;
 
@@ -43,4 +44,5 @@ pub use error::{FusionError, Result};
 pub use fuser::{FuseInput, Fuser, FusionStats};
 pub use highlight::Thresholds;
 pub use motion::MotionCompensation;
+pub use simd::Simd;
 pub use uv_preprocess::UvNoiseModel;

@@ -67,6 +67,7 @@ pub struct RowsAround<'a> {
 /// none), adding [`flags::HAS_NORMAL`] to `flags` where there is one; bit for bit
 /// [`normal_at`]. Over the interior, a branch-free pass takes plain central differences where
 /// all four neighbours lie on the pixel's surface; the other pixels take [`normal_at`].
+#[inline(always)]
 pub fn normals_row(cloud: &RowsAround<'_>, v: usize, step: usize, max_jump_rel: f32, out: &mut [[f32; 3]], flags: &mut [u8]) {
     let (w, h, s, position) = (cloud.width, cloud.height, step, cloud.position);
     let general = |u: usize| normal_at(position, w, h, u, v, s, max_jump_rel).unwrap_or([f32::NAN; 3]);

@@ -18,6 +18,7 @@
 use rayon::prelude::*;
 
 use super::config::{UvNormalisation, UvPreprocessConfig};
+use super::simd::Simd;
 
 /// A block whose variance exceeds this multiple of the first noise fit is left out of the second.
 const NOISE_FIT_OUTLIER_RATIO: f64 = 2.0;
@@ -93,6 +94,8 @@ pub struct UvPreprocessor {
     noise: UvNoiseModel,
     /// The score image (row-major, NaN where the UV image is NaN).
     score: Vec<f32>,
+    /// The instruction set of the row kernels.
+    simd: Simd,
 }
 
 impl UvPreprocessor {
@@ -160,7 +163,13 @@ impl UvPreprocessor {
             filter_gain: filter_noise_gain(config.denoise_radius_px, config.laplacian_weight),
             noise: UvNoiseModel::default(),
             score: vec![f32::NAN; width * height],
+            simd: Simd::detect(),
         }
+    }
+
+    /// Runs the row kernels on `simd` where the CPU has it (same results bit for bit).
+    pub fn set_simd(&mut self, simd: Simd) {
+        self.simd = simd.effective();
     }
 
     /// The score of the last processed image (row-major, same size as the UV image).
