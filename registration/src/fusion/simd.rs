@@ -100,6 +100,31 @@ dispatch! {
     fn pass_b_rows(job: super::fuser::PassBRows<'_>) -> super::fuser::Counts = super::fuser::pass_b_rows;
 }
 
+dispatch! {
+    /// Whether every value is finite: [`super::uv_preprocess::all_finite`].
+    fn all_finite(x: &[f32]) -> bool = super::uv_preprocess::all_finite;
+}
+
+dispatch! {
+    /// Horizontal box sums of UV rows: [`super::uv_preprocess::box_rows`].
+    fn box_rows(src: &[f32], dst: &mut [f32], width: usize, r: usize) = super::uv_preprocess::box_rows;
+}
+
+dispatch! {
+    /// Vertical box sums of UV rows: [`super::uv_preprocess::box_columns`].
+    fn box_columns(hsum: &[f32], box_n: &[f32], rows: (usize, usize), r: usize, out: &mut [f32]) = super::uv_preprocess::box_columns;
+}
+
+dispatch! {
+    /// Column accumulators of one UV block row: [`super::uv_preprocess::column_sums`].
+    fn column_sums(block_rows: &[f32], width: usize, columns: &mut [f32]) = super::uv_preprocess::column_sums;
+}
+
+dispatch! {
+    /// Sharpened, normalised UV score rows: [`super::uv_preprocess::score_rows`].
+    fn score_rows(job: super::uv_preprocess::ScoreRows<'_>, out: &mut [f32]) = super::uv_preprocess::score_rows;
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -18,7 +18,7 @@
 use rayon::prelude::*;
 
 use super::config::{UvNormalisation, UvPreprocessConfig};
-use super::simd::Simd;
+use super::simd::{self, Simd};
 
 /// A block whose variance exceeds this multiple of the first noise fit is left out of the second.
 const NOISE_FIT_OUTLIER_RATIO: f64 = 2.0;
@@ -84,9 +84,10 @@ pub struct UvPreprocessor {
     /// Per image row: the grid rows interpolated vertically to it (`grid_w` values each).
     row_bg: Vec<f32>,
     row_sigma: Vec<f32>,
-    /// Per image column / row: lower grid index and weight of the upper one, in [0, 1].
-    col_w: Vec<(usize, f32)>,
+    /// Per image row: lower grid index and weight of the upper one, in [0, 1].
     row_w: Vec<(usize, f32)>,
+    /// Per image column: weight of the upper grid column, in [0, 1] (the lower one: `col_runs`).
+    col_a: Vec<f32>,
     /// Runs of columns with the same lower grid index: (first column, end column, grid index).
     col_runs: Vec<(usize, usize, usize)>,
     /// Std of the denoise + sharpen response to unit white noise.
@@ -157,7 +158,7 @@ impl UvPreprocessor {
             grid_sigma: vec![f32::NAN; cells],
             row_bg: vec![f32::NAN; grid_w * height],
             row_sigma: vec![f32::NAN; grid_w * height],
-            col_w,
+            col_a: col_w.iter().map(|&(_, a)| a).collect(),
             row_w: weights(height, grid_h),
             col_runs,
             filter_gain: filter_noise_gain(config.denoise_radius_px, config.laplacian_weight),
@@ -209,32 +210,17 @@ impl UvPreprocessor {
             self.den.copy_from_slice(intensity);
             return;
         }
-        let all_finite = intensity.par_chunks(ROWS_PER_TASK * w).all(|c| c.iter().fold(true, |a, x| a & x.is_finite()));
+        let simd = self.simd;
+        let all_finite = intensity.par_chunks(ROWS_PER_TASK * w).all(|c| simd::all_finite(simd, c));
         let rows = ROWS_PER_TASK * w;
-        self.hsum.par_chunks_mut(rows).zip(intensity.par_chunks(rows)).for_each(|(dst, src)| {
-            for (d, s) in dst.chunks_exact_mut(w).zip(src.chunks_exact(w)) {
-                box_row_sums(s, d, r);
-            }
-        });
+        self.hsum.par_chunks_mut(rows).zip(intensity.par_chunks(rows)).for_each(|(dst, src)| simd::box_rows(simd, src, dst, w, r));
         let (hsum, box_n) = (&self.hsum, &self.box_n);
         if all_finite {
             // Every window is full of finite pixels: its count is the clipped window's area.
-            self.den.par_chunks_mut(rows).enumerate().for_each(|(t, out)| {
-                for (k, o) in out.chunks_exact_mut(w).enumerate() {
-                    let v = t * ROWS_PER_TASK + k;
-                    let (lo, hi) = (v.saturating_sub(r), (v + r).min(h - 1));
-                    o.copy_from_slice(&hsum[lo * w..(lo + 1) * w]);
-                    for vv in lo + 1..=hi {
-                        for (a, &x) in o.iter_mut().zip(&hsum[vv * w..(vv + 1) * w]) {
-                            *a += x;
-                        }
-                    }
-                    let nv = (hi + 1 - lo) as f32;
-                    for (a, &nh) in o.iter_mut().zip(box_n) {
-                        *a /= nh * nv;
-                    }
-                }
-            });
+            self.den
+                .par_chunks_mut(rows)
+                .enumerate()
+                .for_each(|(t, out)| simd::box_columns(simd, hsum, box_n, (t * ROWS_PER_TASK, h), r, out));
             return;
         }
         self.hcnt.par_chunks_mut(rows).zip(intensity.par_chunks(rows)).for_each(|(dst, src)| {
@@ -264,7 +250,7 @@ impl UvPreprocessor {
     fn block_statistics(&mut self, intensity: &[f32]) {
         let (w, h, b, gw) = (self.width, self.height, self.config.block_px.max(1), self.grid_w);
         let step = sample_step(b);
-        let den = &self.den;
+        let (den, simd) = (&self.den, self.simd);
         (
             self.block_level.par_chunks_mut(gw),
             self.block_var.par_chunks_mut(gw),
@@ -280,27 +266,10 @@ impl UvPreprocessor {
                 // Per column over the block row (f32, vectorised across the row): sum and count
                 // of the finite pixels, sum and count of the squared horizontal differences
                 // (pixel u to u + 1, both finite).
-                let (col_sum, rest) = columns.split_at_mut(w);
-                let (col_n, rest) = rest.split_at_mut(w);
-                let (col_sq, col_pairs) = rest.split_at_mut(w);
-                for c in [&mut *col_sum, &mut *col_n, &mut *col_sq, &mut *col_pairs] {
-                    c.fill(0.0);
-                }
-                for v in rows.clone() {
-                    let row = &intensity[v * w..(v + 1) * w];
-                    for ((s, n), &x) in col_sum.iter_mut().zip(col_n.iter_mut()).zip(row) {
-                        let ok = x.is_finite();
-                        *s += if ok { x } else { 0.0 };
-                        *n += if ok { 1.0 } else { 0.0 };
-                    }
-                    let pairs = col_sq.iter_mut().zip(col_pairs.iter_mut()).zip(row.iter().zip(&row[1..]));
-                    for ((q, n), (&x, &y)) in pairs {
-                        let ok = x.is_finite() & y.is_finite();
-                        let d = if ok { y - x } else { 0.0 };
-                        *q += d * d;
-                        *n += if ok { 1.0 } else { 0.0 };
-                    }
-                }
+                simd::column_sums(simd, &intensity[rows.start * w..rows.end * w], w, columns);
+                let (col_sum, rest) = columns.split_at(w);
+                let (col_n, rest) = rest.split_at(w);
+                let (col_sq, col_pairs) = rest.split_at(w);
                 for bx in 0..gw {
                     let (c0, c1) = (bx * b, ((bx + 1) * b).min(w));
                     // Level and variance of horizontal differences over the whole block (pairs
@@ -446,7 +415,7 @@ impl UvPreprocessor {
 
     /// Steps 2 and 5: Laplacian sharpening of D and the normalised score.
     fn score_pass(&mut self) {
-        let (w, h, gw, gh) = (self.width, self.height, self.grid_w, self.grid_h);
+        let (w, gw, gh) = (self.width, self.grid_w, self.grid_h);
         let lw = self.config.laplacian_weight;
         let min_std = self.config.min_std;
         let mode = self.config.normalisation;
@@ -463,40 +432,144 @@ impl UvPreprocessor {
                 }
             }
         });
-        let (col_w, col_runs, row_bg, row_sigma) = (&self.col_w, &self.col_runs, &self.row_bg, &self.row_sigma);
-        let den = &self.den;
-        let rows = ROWS_PER_TASK * w;
-        self.score.par_chunks_mut(rows).enumerate().for_each(|(t, out)| {
-            for (k, out) in out.chunks_exact_mut(w).enumerate() {
-                let v = t * ROWS_PER_TASK + k;
-                let (up, down) = (v.saturating_sub(1), (v + 1).min(h - 1));
-                let row = &den[v * w..(v + 1) * w];
-                let (row_up, row_down) = (&den[up * w..(up + 1) * w], &den[down * w..(down + 1) * w]);
-                // S = D - w * laplacian(D) (4-neighbour, edges replicated).
-                sharpen_row(row, row_up, row_down, lw, out);
-                if mode == UvNormalisation::None {
-                    continue;
+        let job = ScoreRows {
+            first_row: 0,
+            den: &self.den,
+            width: w,
+            grid_w: gw,
+            laplacian_weight: lw,
+            min_std,
+            mode,
+            col_a: &self.col_a,
+            col_runs: &self.col_runs,
+            row_bg: &self.row_bg,
+            row_sigma: &self.row_sigma,
+        };
+        let simd = self.simd;
+        self.score
+            .par_chunks_mut(ROWS_PER_TASK * w)
+            .enumerate()
+            .for_each(|(t, out)| simd::score_rows(simd, ScoreRows { first_row: t * ROWS_PER_TASK, ..job }, out));
+    }
+}
+
+/// What [`score_rows`] reads: the denoised image and the background and sigma grids
+/// interpolated to each image row.
+#[derive(Clone, Copy)]
+pub(super) struct ScoreRows<'a> {
+    /// The image row of the first output row.
+    first_row: usize,
+    den: &'a [f32],
+    width: usize,
+    grid_w: usize,
+    laplacian_weight: f32,
+    min_std: f32,
+    mode: UvNormalisation,
+    /// Per column: the weight of the upper grid knot.
+    col_a: &'a [f32],
+    col_runs: &'a [(usize, usize, usize)],
+    row_bg: &'a [f32],
+    row_sigma: &'a [f32],
+}
+
+/// Steps 2 and 5 for the rows of `out` (image rows from `job.first_row`): sharpen, then
+/// normalise against the interpolated background.
+#[inline(always)]
+pub(super) fn score_rows(job: ScoreRows<'_>, out: &mut [f32]) {
+    let ScoreRows { first_row, den, width: w, grid_w: gw, laplacian_weight: lw, min_std, mode, col_a, col_runs, row_bg, row_sigma } = job;
+    let h = den.len() / w;
+    for (k, out) in out.chunks_exact_mut(w).enumerate() {
+        let v = first_row + k;
+        let (up, down) = (v.saturating_sub(1), (v + 1).min(h - 1));
+        let row = &den[v * w..(v + 1) * w];
+        let (row_up, row_down) = (&den[up * w..(up + 1) * w], &den[down * w..(down + 1) * w]);
+        // S = D - w * laplacian(D) (4-neighbour, edges replicated).
+        sharpen_row(row, row_up, row_down, lw, out);
+        if mode == UvNormalisation::None {
+            continue;
+        }
+        let (rb, rs) = (&row_bg[v * gw..(v + 1) * gw], &row_sigma[v * gw..(v + 1) * gw]);
+        for &(u0, u1, f0) in col_runs {
+            let f1 = (f0 + 1).min(gw - 1);
+            let (b0, db, s0, ds) = (rb[f0], rb[f1] - rb[f0], rs[f0], rs[f1] - rs[f0]);
+            let (seg, weights) = (&mut out[u0..u1], &col_a[u0..u1]);
+            match mode {
+                UvNormalisation::FlatField => {
+                    for (o, &a) in seg.iter_mut().zip(weights) {
+                        *o = *o / (b0 + a * db).max(min_std) - 1.0;
+                    }
                 }
-                let (rb, rs) = (&row_bg[v * gw..(v + 1) * gw], &row_sigma[v * gw..(v + 1) * gw]);
-                for &(u0, u1, f0) in col_runs {
-                    let f1 = (f0 + 1).min(gw - 1);
-                    let (b0, db, s0, ds) = (rb[f0], rb[f1] - rb[f0], rs[f0], rs[f1] - rs[f0]);
-                    let (seg, weights) = (&mut out[u0..u1], &col_w[u0..u1]);
-                    match mode {
-                        UvNormalisation::FlatField => {
-                            for (o, &(_, a)) in seg.iter_mut().zip(weights) {
-                                *o = *o / (b0 + a * db).max(min_std) - 1.0;
-                            }
-                        }
-                        _ => {
-                            for (o, &(_, a)) in seg.iter_mut().zip(weights) {
-                                *o = (*o - (b0 + a * db)) / (s0 + a * ds);
-                            }
-                        }
+                _ => {
+                    for (o, &a) in seg.iter_mut().zip(weights) {
+                        *o = (*o - (b0 + a * db)) / (s0 + a * ds);
                     }
                 }
             }
-        });
+        }
+    }
+}
+
+/// Whether every value of `x` is finite (branch-free, so that it vectorises).
+#[inline(always)]
+pub(super) fn all_finite(x: &[f32]) -> bool {
+    x.iter().fold(true, |a, v| a & v.is_finite())
+}
+
+/// The horizontal box sums ([`box_row_sums`]) of the `width`-wide rows of `src` into `dst`.
+#[inline(always)]
+pub(super) fn box_rows(src: &[f32], dst: &mut [f32], width: usize, r: usize) {
+    for (d, s) in dst.chunks_exact_mut(width).zip(src.chunks_exact(width)) {
+        box_row_sums(s, d, r);
+    }
+}
+
+/// The denoised rows of an image without NaN: per row of `out` (from image row `first`, of
+/// `height`), the vertical sum of the horizontal box sums `hsum` over the clipped window of
+/// radius `r`, divided by the window's area (`box_n`: per column, the horizontal extent).
+#[inline(always)]
+pub(super) fn box_columns(hsum: &[f32], box_n: &[f32], (first, height): (usize, usize), r: usize, out: &mut [f32]) {
+    let w = box_n.len();
+    for (k, o) in out.chunks_exact_mut(w).enumerate() {
+        let v = first + k;
+        let (lo, hi) = (v.saturating_sub(r), (v + r).min(height - 1));
+        o.copy_from_slice(&hsum[lo * w..(lo + 1) * w]);
+        for vv in lo + 1..=hi {
+            for (a, &x) in o.iter_mut().zip(&hsum[vv * w..(vv + 1) * w]) {
+                *a += x;
+            }
+        }
+        let nv = (hi + 1 - lo) as f32;
+        for (a, &nh) in o.iter_mut().zip(box_n) {
+            *a /= nh * nv;
+        }
+    }
+}
+
+/// Column accumulators over the `width`-wide rows of `block_rows` into `columns` (four planes
+/// of `width`): sum and count of the finite pixels, sum and count of the squared horizontal
+/// differences (pixel u to u + 1, both finite). f32, vectorised across the row.
+#[inline(always)]
+pub(super) fn column_sums(block_rows: &[f32], width: usize, columns: &mut [f32]) {
+    let w = width;
+    let (col_sum, rest) = columns.split_at_mut(w);
+    let (col_n, rest) = rest.split_at_mut(w);
+    let (col_sq, col_pairs) = rest.split_at_mut(w);
+    for c in [&mut *col_sum, &mut *col_n, &mut *col_sq, &mut *col_pairs] {
+        c.fill(0.0);
+    }
+    for row in block_rows.chunks_exact(w) {
+        for ((s, n), &x) in col_sum.iter_mut().zip(col_n.iter_mut()).zip(row) {
+            let ok = x.is_finite();
+            *s += if ok { x } else { 0.0 };
+            *n += if ok { 1.0 } else { 0.0 };
+        }
+        let pairs = col_sq.iter_mut().zip(col_pairs.iter_mut()).zip(row.iter().zip(&row[1..]));
+        for ((q, n), (&x, &y)) in pairs {
+            let ok = x.is_finite() & y.is_finite();
+            let d = if ok { y - x } else { 0.0 };
+            *q += d * d;
+            *n += if ok { 1.0 } else { 0.0 };
+        }
     }
 }
 
@@ -559,6 +632,7 @@ fn sample_step(block_px: usize) -> usize {
 }
 
 /// `S = D - w * laplacian(D)` of one row of D (4-neighbour Laplacian, edges replicated).
+#[inline(always)]
 fn sharpen_row(row: &[f32], up: &[f32], down: &[f32], lw: f32, out: &mut [f32]) {
     let w = row.len();
     let at = |u: usize, left: usize, right: usize| {
@@ -582,6 +656,7 @@ fn sharpen_row(row: &[f32], up: &[f32], down: &[f32], lw: f32, out: &mut [f32]) 
 
 /// Per pixel of one row, the sum of the finite values of its horizontal window of radius `r`
 /// (clipped at the border).
+#[inline(always)]
 fn box_row_sums(src: &[f32], dst: &mut [f32], r: usize) {
     let w = src.len();
     for (d, &x) in dst.iter_mut().zip(src) {
