@@ -1,6 +1,6 @@
 //! CPU time of one `Fuser::fuse` call on the analytic 640x480 scene, measured as process CPU time
 //! (user + system, from /proc/self/stat) so that the figure does not depend on how busy the
-//! machine is. Run: `RAYON_NUM_THREADS=1 cargo run --release -p registration --example fusion_cpu_time -- 100`.
+//! machine is, and a hash of the cloud (to check that a change kept it bit for bit). Run: `RAYON_NUM_THREADS=1 cargo run --release -p registration --example fusion_cpu_time -- 100`.
 
 #[path = "../tests/scene/mod.rs"]
 mod scene;
@@ -16,6 +16,26 @@ fn cpu_seconds() -> f64 {
     let f: Vec<&str> = after.split_whitespace().collect();
     let ticks = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(f64::NAN);
     (ticks(11) + ticks(12)) / 100.0 // utime, stime (fields 14, 15 of the file)
+}
+
+/// FNV-1a hash of every array of the cloud as raw bits: equal hashes across builds say the
+/// cloud did not change (e.g. between the AVX2 and the baseline path, or two commits).
+fn cloud_hash(c: &FusedCloud) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    let mut eat = |x: u32| {
+        for b in x.to_le_bytes() {
+            h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for p in c.position.iter().chain(&c.normal) {
+        p.iter().for_each(|x| eat(x.to_bits()));
+    }
+    for v in [&c.temperature, &c.uv, &c.uv_score] {
+        v.iter().for_each(|x| eat(x.to_bits()));
+    }
+    c.rgb.iter().flatten().for_each(|&x| eat(x as u32));
+    c.flags.iter().for_each(|&x| eat(x as u32));
+    h
 }
 
 fn main() {
@@ -35,9 +55,11 @@ fn main() {
     }
     let (cpu, wall) = (cpu_seconds() - c0, w0.elapsed().as_secs_f64());
     println!(
-        "{n} fuses on {} rayon threads: {:.2} ms CPU per frame, {:.2} ms wall per frame",
+        "{n} fuses on {} rayon threads ({:?}): {:.2} ms CPU per frame, {:.2} ms wall per frame, cloud hash {:016x}",
         rayon::current_num_threads(),
+        fuser.simd(),
         cpu * 1e3 / n as f64,
-        wall * 1e3 / n as f64
+        wall * 1e3 / n as f64,
+        cloud_hash(&cloud)
     );
 }

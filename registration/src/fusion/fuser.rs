@@ -108,7 +108,10 @@ struct Target {
     /// The camera used for this frame (motion compensation folded in).
     camera: TargetCamera,
     zbuf: ZBuffer,
-    /// Per pixel, the farthest nearest-depth within the edge radius (thermal only; scratch).
+    /// Per pixel, the nearest depth of the bilinear footprint whose top-left it is.
+    near: Vec<f32>,
+    /// Per pixel, the farthest nearest-depth within the edge radius of the bilinear footprint
+    /// whose top-left it is (thermal only).
     far: Vec<f32>,
     /// Scratch row pass of `far`.
     far_rows: Vec<f32>,
@@ -121,6 +124,7 @@ impl Target {
             cam_from_rgb: rc.cam_from_rgb,
             camera,
             zbuf: ZBuffer::new(camera.width, camera.height, bands),
+            near: Vec::new(),
             far: Vec::new(),
             far_rows: Vec::new(),
         }
@@ -344,12 +348,14 @@ impl Fuser {
         let edge_radius = self.config.thermal_edge_radius_px;
         if let Some(t) = self.thermal.as_mut().filter(|_| use_th) {
             t.zbuf.merge();
+            t.zbuf.nearest_in_footprint(simd, &mut t.near);
             if edge_radius > 0 {
-                t.zbuf.farthest_within(edge_radius, &mut t.far, &mut t.far_rows);
+                t.zbuf.farthest_near_footprint(simd, edge_radius, &mut t.far, &mut t.far_rows);
             }
         }
         if let Some(t) = self.uv.as_mut().filter(|_| use_uv) {
             t.zbuf.merge();
+            t.zbuf.nearest_in_footprint(simd, &mut t.near);
         }
         if let (Some(pre), Some(_)) = (self.uv_pre.as_ref(), uv_in) {
             thresholds.uv = self.picker.uv(&self.config.highlight, pre.score());
@@ -360,14 +366,14 @@ impl Fuser {
         let th = thermal_in.zip(self.thermal.as_ref()).map(|(f, t)| Band {
             data: &f.kelvin.data,
             score: None,
-            zbuf: t.zbuf.depths(),
+            near: &t.near,
             far: (edge_radius > 0).then_some(t.far.as_slice()),
             cam: t.camera,
         });
         let uvb = uv_in.zip(self.uv.as_ref()).zip(self.uv_pre.as_ref()).map(|((f, t), pre)| Band {
             data: &f.intensity.data,
             score: Some(pre.score()),
-            zbuf: t.zbuf.depths(),
+            near: &t.near,
             far: None,
             cam: t.camera,
         });
@@ -657,9 +663,10 @@ pub(super) struct Band<'a> {
     data: &'a [f32],
     /// The UV score image, sampled at the same footprint.
     score: Option<&'a [f32]>,
-    /// Nearest depth per pixel of the camera, metres.
-    zbuf: &'a [f32],
-    /// Farthest nearest-depth within the edge radius per pixel, metres (None: no edge test).
+    /// Per pixel of the camera, the nearest depth of the footprint with its top-left there, metres.
+    near: &'a [f32],
+    /// Per pixel, the farthest nearest-depth within the edge radius of that footprint, metres
+    /// (None: no edge test).
     far: Option<&'a [f32]>,
     cam: TargetCamera,
 }
@@ -686,11 +693,12 @@ impl Band<'_> {
             return Sample::Outside;
         };
         let margin = tol.0 + tol.1 * z;
-        if !(z <= fp.min(self.zbuf) + margin) {
+        // `near` and `far` hold the minimum and maximum over the footprint's four pixels.
+        if !(z <= self.near[fp.idx[0]] + margin) {
             return Sample::Occluded;
         }
         if let Some(far) = self.far {
-            if fp.max(far) > z + margin {
+            if far[fp.idx[0]] > z + margin {
                 return Sample::Mixed;
             }
         }

@@ -125,6 +125,21 @@ dispatch! {
     fn score_rows(job: super::uv_preprocess::ScoreRows<'_>, out: &mut [f32]) = super::uv_preprocess::score_rows;
 }
 
+dispatch! {
+    /// Footprint minimum of z-buffer rows: [`super::visibility::min_quads`].
+    fn min_quads(depths: &[f32], at: (usize, usize), out: &mut [f32]) = super::visibility::min_quads;
+}
+
+dispatch! {
+    /// Horizontal farthest-depth filter: [`super::visibility::max_rows`].
+    fn max_rows(depths: &[f32], width: usize, window: (usize, usize), out: &mut [f32]) = super::visibility::max_rows;
+}
+
+dispatch! {
+    /// Vertical farthest-depth filter: [`super::visibility::max_columns`].
+    fn max_columns(rows: &[f32], at: (usize, usize), window: (usize, usize), out: &mut [f32]) = super::visibility::max_columns;
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

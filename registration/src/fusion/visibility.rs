@@ -7,8 +7,12 @@
 
 use rayon::prelude::*;
 
+use super::simd::{self, Simd};
+
 /// Pixels per parallel task when clearing and merging.
 const CHUNK: usize = 8192;
+/// Image rows per parallel task of the footprint filters.
+const CHUNK_ROWS: usize = 16;
 
 /// Nearest depths (metres along the target camera's axis) of one camera, one buffer per band.
 #[derive(Debug, Default, Clone)]
@@ -79,36 +83,135 @@ impl ZBuffer {
     /// `radius` pixels (a square window), 0 where none was; after [`Self::merge`]. A point whose
     /// depth is well below it sits at a depth edge within `radius` pixels.
     pub fn farthest_within(&self, radius: usize, out: &mut Vec<f32>, row: &mut Vec<f32>) {
+        self.farthest_in_window(Simd::Baseline, (radius, radius), out, row);
+    }
+
+    /// Into `out`: per pixel, the largest of [`Self::farthest_within`]`(radius)` over the 2x2
+    /// pixels a bilinear footprint with its top-left at that pixel reads (the last column and
+    /// row stand for their missing neighbours), i.e. the farthest nearest-depth within `radius`
+    /// pixels of that footprint; 0 where none. Pass 2 reads one value per point instead of four.
+    pub fn farthest_near_footprint(&self, simd: Simd, radius: usize, out: &mut Vec<f32>, row: &mut Vec<f32>) {
+        self.farthest_in_window(simd, (radius, radius + 1), out, row);
+    }
+
+    /// The separable max filter of the nearest depths (infinity read as 0) over the window from
+    /// `before` pixels before to `after` pixels after each pixel, in both axes, clipped at the
+    /// border. The maximum of non-negative values does not depend on the order it is taken in.
+    fn farthest_in_window(&self, simd: Simd, (before, after): (usize, usize), out: &mut Vec<f32>, row: &mut Vec<f32>) {
         let (w, h) = (self.width, self.height);
-        let depths = &self.bands[0];
         out.resize(w * h, 0.0);
         row.resize(w * h, 0.0);
-        let finite = |d: f32| if d < f32::INFINITY { d } else { 0.0 };
-        let max = |a: f32, b: f32| if b > a { b } else { a };
-        // Horizontal pass into `row`, then vertical into `out` (a separable max filter).
-        for y in 0..h {
-            let src = &depths[y * w..(y + 1) * w];
-            let dst = &mut row[y * w..(y + 1) * w];
-            for (x, d) in dst.iter_mut().enumerate() {
-                let (a, b) = (x.saturating_sub(radius), (x + radius + 1).min(w));
-                *d = src[a..b].iter().fold(0.0, |m, &v| max(m, finite(v)));
-            }
+        if w == 0 || h == 0 {
+            return;
         }
-        for y in 0..h {
-            let (a, b) = (y.saturating_sub(radius), (y + radius + 1).min(h));
-            let dst = &mut out[y * w..(y + 1) * w];
-            dst.fill(0.0);
-            for yy in a..b {
-                for (o, &v) in dst.iter_mut().zip(&row[yy * w..(yy + 1) * w]) {
-                    *o = max(*o, v);
-                }
-            }
+        let depths = &self.bands[0];
+        // Horizontal pass into `row`, then vertical into `out`.
+        row.par_chunks_mut(CHUNK_ROWS * w)
+            .zip(depths.par_chunks(CHUNK_ROWS * w))
+            .for_each(|(dst, src)| simd::max_rows(simd, src, w, (before, after), dst));
+        let row = &*row;
+        out.par_chunks_mut(CHUNK_ROWS * w)
+            .enumerate()
+            .for_each(|(t, dst)| simd::max_columns(simd, row, (w, t * CHUNK_ROWS), (before, after), dst));
+    }
+
+    /// Into `out` (resized to the image): per pixel, the smallest nearest-depth of the 2x2
+    /// pixels a bilinear footprint with its top-left at that pixel reads (the last column and
+    /// row stand for their missing neighbours: as [`crate::fusion::align::Footprint::min`]);
+    /// after [`Self::merge`]. Pass 2 reads one value per point instead of four.
+    pub fn nearest_in_footprint(&self, simd: Simd, out: &mut Vec<f32>) {
+        let (w, h) = (self.width, self.height);
+        out.resize(w * h, f32::INFINITY);
+        if w == 0 || h == 0 {
+            return;
         }
+        let depths = &self.bands[0];
+        out.par_chunks_mut(CHUNK_ROWS * w).enumerate().for_each(|(t, dst)| simd::min_quads(simd, depths, (w, t * CHUNK_ROWS), dst));
     }
 
     /// The nearest depth recorded at a pixel (infinity if none), after [`Self::merge`].
     pub fn nearest(&self, iu: usize, iv: usize) -> f32 {
         self.bands[0][iv * self.width + iu]
+    }
+}
+
+/// `a` if it is not below `b`, else `b` (plain comparison, for buffers without NaN).
+#[inline(always)]
+fn min_of(a: f32, b: f32) -> f32 {
+    if b < a {
+        b
+    } else {
+        a
+    }
+}
+
+/// `a` if it is not above `b`, else `b` (plain comparison, for buffers without NaN).
+#[inline(always)]
+fn max_of(a: f32, b: f32) -> f32 {
+    if b > a {
+        b
+    } else {
+        a
+    }
+}
+
+/// Rows of [`ZBuffer::nearest_in_footprint`]: into the rows of `out` (image rows from `first`),
+/// `min(min(d00, d01), min(d10, d11))` of the `width`-wide image `depths`.
+#[inline(always)]
+pub(super) fn min_quads(depths: &[f32], (width, first): (usize, usize), out: &mut [f32]) {
+    let w = width;
+    let h = depths.len() / w;
+    for (k, o) in out.chunks_exact_mut(w).enumerate() {
+        let (v0, v1) = (first + k, (first + k + 1).min(h - 1));
+        let (r0, r1) = (&depths[v0 * w..(v0 + 1) * w], &depths[v1 * w..(v1 + 1) * w]);
+        let quads = o[..w - 1].iter_mut().zip(r0.iter().zip(&r0[1..])).zip(r1.iter().zip(&r1[1..]));
+        for ((o, (&a, &b)), (&c, &d)) in quads {
+            *o = min_of(min_of(a, b), min_of(c, d));
+        }
+        o[w - 1] = min_of(min_of(r0[w - 1], r0[w - 1]), min_of(r1[w - 1], r1[w - 1]));
+    }
+}
+
+/// Horizontal pass of the farthest-depth filter: per pixel of each `width`-wide row of
+/// `depths`, the largest finite depth (infinity read as 0) from `before` pixels before to
+/// `after` pixels after it, clipped at the row's ends.
+#[inline(always)]
+pub(super) fn max_rows(depths: &[f32], width: usize, (before, after): (usize, usize), out: &mut [f32]) {
+    let w = width;
+    let finite = |d: f32| if d < f32::INFINITY { d } else { 0.0 };
+    for (src, dst) in depths.chunks_exact(w).zip(out.chunks_exact_mut(w)) {
+        for (o, &d) in dst.iter_mut().zip(src) {
+            *o = finite(d);
+        }
+        for s in 1..=after.min(w - 1) {
+            for (o, &d) in dst[..w - s].iter_mut().zip(&src[s..]) {
+                *o = max_of(*o, finite(d));
+            }
+        }
+        for s in 1..=before.min(w - 1) {
+            for (o, &d) in dst[s..].iter_mut().zip(&src[..w - s]) {
+                *o = max_of(*o, finite(d));
+            }
+        }
+    }
+}
+
+/// Vertical pass of the farthest-depth filter: into the rows of `out` (image rows from
+/// `first`), the largest of the rows of `rows` (`width` wide) from `before` rows above to
+/// `after` rows below, clipped at the image's top and bottom.
+#[inline(always)]
+pub(super) fn max_columns(rows: &[f32], (width, first): (usize, usize), (before, after): (usize, usize), out: &mut [f32]) {
+    let w = width;
+    let h = rows.len() / w;
+    for (k, dst) in out.chunks_exact_mut(w).enumerate() {
+        let v = first + k;
+        let (lo, hi) = (v.saturating_sub(before), (v + after).min(h - 1));
+        dst.copy_from_slice(&rows[lo * w..(lo + 1) * w]);
+        for vv in lo + 1..=hi {
+            for (o, &d) in dst.iter_mut().zip(&rows[vv * w..(vv + 1) * w]) {
+                *o = max_of(*o, d);
+            }
+        }
     }
 }
 
@@ -182,5 +285,33 @@ mod tests {
         // Radius 0 is the z-buffer itself, with 0 where no point landed.
         zb.farthest_within(0, &mut far, &mut rows);
         assert_eq!((far[3], far[7]), (1.4, 0.0));
+    }
+
+    #[test]
+    fn footprint_filters_are_the_min_and_max_over_the_four_pixels() {
+        use crate::fusion::align::Footprint;
+        // A ragged z-buffer: some pixels empty, depths from a hash.
+        let (w, h) = (13usize, 9usize);
+        let mut zb = ZBuffer::new(w, h, 1);
+        for i in 0..w * h {
+            if (i * 7) % 5 != 0 {
+                splat(&mut zb.bands_mut()[0], w, (i % w) as f32, (i / w) as f32, 1.0 + ((i * 37) % 23) as f32 * 0.05);
+            }
+        }
+        zb.merge();
+        for simd in [Simd::Baseline, Simd::Avx2] {
+            let (mut near, mut far, mut far_fp, mut rows) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            zb.nearest_in_footprint(simd, &mut near);
+            zb.farthest_within(2, &mut far, &mut rows);
+            zb.farthest_near_footprint(simd, 2, &mut far_fp, &mut rows);
+            for v in 0..h {
+                for u in 0..w {
+                    let fp = Footprint::at(w, h, u as f32 + 0.5f32.min((w - 1 - u) as f32), v as f32).expect("inside");
+                    assert_eq!(fp.idx[0], v * w + u);
+                    assert_eq!(near[v * w + u].to_bits(), fp.min(zb.depths()).to_bits(), "({u}, {v})");
+                    assert_eq!(far_fp[v * w + u].to_bits(), fp.max(&far).to_bits(), "({u}, {v})");
+                }
+            }
+        }
     }
 }
