@@ -606,51 +606,34 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
         let (range, range_codes) = (3 * w * v..3 * w * (v + 1), w * v..w * (v + 1));
         c.with_depth += fl.iter().filter(|&&f| f & flags::VALID_DEPTH != 0).count();
         normals_row(&around, v, step, jump, nrm, fl);
-        temp.fill(f32::NAN);
-        uvr.fill(f32::NAN);
-        uvs_out.fill(f32::NAN);
         // Pixels without valid depth have a NaN projection: never in view.
-        if let Some((band, proj_th, codes_th)) = job.thermal {
-            let (qa, rest) = proj_th[range.clone()].split_at(w);
-            let (qb, qz) = rest.split_at(w);
-            let points = codes_th[range_codes.clone()].iter().zip(qa).zip(qb).zip(qz).zip(temp.iter_mut()).zip(fl.iter_mut());
-            for (((((&code, &qa), &qb), &qz), t), f) in points {
-                match band.sample(code, qa, qb, qz, tol) {
-                    Sample::Seen(x, _) => {
-                        *t = x;
-                        *f |= flags::SEEN_THERMAL;
-                        c.seen_thermal += 1;
-                        if x > thr_t {
-                            *f |= flags::HOT;
-                            c.hot += 1;
-                        }
-                    }
-                    Sample::Occluded => c.occluded_thermal += 1,
-                    Sample::Mixed => c.mixed_thermal += 1,
-                    Sample::Outside => {}
-                }
+        match job.thermal {
+            Some((band, proj_th, codes_th)) => {
+                let (qa, rest) = proj_th[range.clone()].split_at(w);
+                let (qb, qz) = rest.split_at(w);
+                let out = SampleOut { value: temp, score: None, flags: fl, seen_flag: flags::SEEN_THERMAL, high_flag: flags::HOT };
+                let n = sample_row(band, (&codes_th[range_codes.clone()], qa, qb, qz), tol, thr_t, out);
+                c.seen_thermal += n.seen;
+                c.occluded_thermal += n.occluded;
+                c.mixed_thermal += n.mixed;
+                c.hot += n.high;
             }
+            None => temp.fill(f32::NAN),
         }
-        if let Some((band, proj_uv, codes_uv)) = job.uv {
-            let (qa, rest) = proj_uv[range].split_at(w);
-            let (qb, qz) = rest.split_at(w);
-            let points =
-                codes_uv[range_codes].iter().zip(qa).zip(qb).zip(qz).zip(uvr.iter_mut().zip(uvs_out.iter_mut())).zip(fl.iter_mut());
-            for (((((&code, &qa), &qb), &qz), (x_out, s_out)), f) in points {
-                match band.sample(code, qa, qb, qz, tol) {
-                    Sample::Seen(x, s) => {
-                        *x_out = x;
-                        *s_out = s;
-                        *f |= flags::SEEN_UV;
-                        c.seen_uv += 1;
-                        if s > thr_u {
-                            *f |= flags::UV_HIGHLIGHT;
-                            c.uv_highlight += 1;
-                        }
-                    }
-                    Sample::Occluded | Sample::Mixed => c.occluded_uv += 1,
-                    Sample::Outside => {}
-                }
+        match job.uv {
+            Some((band, proj_uv, codes_uv)) => {
+                let (qa, rest) = proj_uv[range].split_at(w);
+                let (qb, qz) = rest.split_at(w);
+                let out =
+                    SampleOut { value: uvr, score: Some(uvs_out), flags: fl, seen_flag: flags::SEEN_UV, high_flag: flags::UV_HIGHLIGHT };
+                let n = sample_row(band, (&codes_uv[range_codes], qa, qb, qz), tol, thr_u, out);
+                c.seen_uv += n.seen;
+                c.occluded_uv += n.occluded + n.mixed;
+                c.uv_highlight += n.high;
+            }
+            None => {
+                uvr.fill(f32::NAN);
+                uvs_out.fill(f32::NAN);
             }
         }
     }
@@ -671,41 +654,146 @@ pub(super) struct Band<'a> {
     cam: TargetCamera,
 }
 
-/// The outcome of sampling a target image for one point.
-enum Sample {
-    /// Visible, with the bilinear samples of the image and of the score (NaN without one).
-    Seen(f32, f32),
-    /// In view but hidden by a nearer surface.
-    Occluded,
-    /// Visible, but next to a pixel that sees only a farther surface: the reading mixes both.
-    Mixed,
-    /// Outside the image, behind the camera, or no finite reading.
-    Outside,
+/// Points per block of [`sample_row`]'s two phases (scratch on the stack).
+const SAMPLE_BLOCK: usize = 64;
+
+/// One target camera's outputs for one RGB row: the sampled value and (UV) score, NaN where the
+/// camera did not observe the point, and the flags to set.
+struct SampleOut<'a> {
+    value: &'a mut [f32],
+    /// The score samples (the threshold then applies to them instead of the values).
+    score: Option<&'a mut [f32]>,
+    flags: &'a mut [u8],
+    /// Flag of an observed point.
+    seen_flag: u8,
+    /// Flag of an observed point above the threshold.
+    high_flag: u8,
 }
 
-impl Band<'_> {
-    /// Samples at the stored projection (footprint code, weights a, b, depth z) after the visibility test: hidden when a
-    /// point nearer by more than `tol.0 + tol.1 * z` metres was splatted into any of the four
-    /// pixels read.
-    #[inline(always)]
-    fn sample(&self, code: u32, a: f32, b: f32, z: f32, tol: (f32, f32)) -> Sample {
-        let Some(fp) = Footprint::from_code(code, self.cam.width, a, b) else {
-            return Sample::Outside;
-        };
-        let margin = tol.0 + tol.1 * z;
-        // `near` and `far` hold the minimum and maximum over the footprint's four pixels.
-        if !(z <= self.near[fp.idx[0]] + margin) {
-            return Sample::Occluded;
+/// What [`sample_row`] counted.
+#[derive(Debug, Clone, Copy, Default)]
+struct RowSamples {
+    /// Observed points (in view, visible, unmixed, finite reading).
+    seen: usize,
+    /// In view but hidden by a nearer surface.
+    occluded: usize,
+    /// Visible, but at a depth edge (the reading mixes a farther surface in).
+    mixed: usize,
+    /// Observed and above the threshold.
+    high: usize,
+}
+
+/// One RGB row's samples of a target camera at pass A's projections (footprint codes, weights
+/// a, b and depths z): hidden when a point nearer by more than `tol.0 + tol.1 * z` metres was
+/// splatted into any of the four pixels read, mixed when one of them sees only a surface
+/// farther by as much within the edge radius, else the bilinear samples of the image (and of
+/// the score), observed where finite. Per block of points, a scalar phase loads the footprints'
+/// pixels into stack planes and a branch-free phase (vectorised) tests and interpolates them.
+#[inline(always)]
+fn sample_row(
+    band: &Band<'_>,
+    (code, qa, qb, qz): (&[u32], &[f32], &[f32], &[f32]),
+    tol: (f32, f32),
+    thr: f32,
+    out: SampleOut<'_>,
+) -> RowSamples {
+    // The UV band has a score image and a score output, the thermal band neither.
+    let mut out = out;
+    if band.score.is_none() {
+        if let Some(score) = out.score.take() {
+            score.fill(f32::NAN);
         }
-        if let Some(far) = self.far {
-            if far[fp.idx[0]] > z + margin {
-                return Sample::Mixed;
+    }
+    match (band.far.is_some(), band.score.is_some() && out.score.is_some()) {
+        (true, true) => sample_row_as::<true, true>(band, (code, qa, qb, qz), tol, thr, out),
+        (true, false) => sample_row_as::<true, false>(band, (code, qa, qb, qz), tol, thr, out),
+        (false, true) => sample_row_as::<false, true>(band, (code, qa, qb, qz), tol, thr, out),
+        (false, false) => sample_row_as::<false, false>(band, (code, qa, qb, qz), tol, thr, out),
+    }
+}
+
+/// [`sample_row`] with the edge test (`FAR`: `band.far` is set) and the score (`SCORE`:
+/// `band.score` and `out.score` are set) fixed at compile time.
+#[inline(always)]
+fn sample_row_as<const FAR: bool, const SCORE: bool>(
+    band: &Band<'_>,
+    (code, qa, qb, qz): (&[u32], &[f32], &[f32], &[f32]),
+    tol: (f32, f32),
+    thr: f32,
+    out: SampleOut<'_>,
+) -> RowSamples {
+    let SampleOut { value, score, flags: fl, seen_flag, high_flag } = out;
+    let n = code.len().min(qa.len()).min(qb.len()).min(qz.len()).min(value.len()).min(fl.len());
+    let score = score.unwrap_or_default();
+    let (far_img, score_img) = (band.far.unwrap_or_default(), band.score.unwrap_or_default());
+    let w = band.cam.width;
+    let mut counts = RowSamples::default();
+    // An image without pixels (or a z-test image of another size) observes nothing.
+    if band.data.is_empty() || band.near.len() != band.data.len() {
+        value.fill(f32::NAN);
+        score.fill(f32::NAN);
+        return counts;
+    }
+    const B: usize = SAMPLE_BLOCK;
+    let mut start = 0;
+    while start < n {
+        let len = (n - start).min(B);
+        let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
+        // Phase 1: the footprints' pixels (pixel 0 for a point not in view; masked below).
+        let (mut near, mut far) = ([0.0f32; B], [0.0f32; B]);
+        let (mut d, mut s) = ([[0.0f32; B]; 4], [[0.0f32; B]; 4]);
+        for (k, &c) in code.iter().enumerate() {
+            let idx = Footprint::from_code(c, w, 0.0, 0.0).map_or([0; 4], |f| f.idx);
+            near[k] = band.near[idx[0]];
+            if FAR {
+                far[k] = far_img[idx[0]];
+            }
+            for j in 0..4 {
+                d[j][k] = band.data[idx[j]];
+            }
+            if SCORE {
+                for j in 0..4 {
+                    s[j][k] = score_img[idx[j]];
+                }
             }
         }
-        let x = fp.sample(self.data);
-        if !x.is_finite() {
-            return Sample::Outside;
+        // Phase 2: the tests and the bilinear arithmetic of `Footprint::sample`, branch-free.
+        let value = &mut value[start..start + len];
+        let fl = &mut fl[start..start + len];
+        let score: &mut [f32] = if SCORE { &mut score[start..start + len] } else { &mut [] };
+        let (mut seen_n, mut occluded_n, mut mixed_n, mut high_n) = (0u32, 0u32, 0u32, 0u32);
+        for k in 0..len {
+            let (z, a, b) = (qz[k], qa[k], qb[k]);
+            let in_view = code[k] != NOT_IN_VIEW;
+            let margin = tol.0 + tol.1 * z;
+            let visible = z <= near[k] + margin;
+            let mixed = FAR && far[k] > z + margin;
+            let bilinear = |p: &[[f32; B]; 4]| {
+                let top = p[0][k] + a * (p[1][k] - p[0][k]);
+                let bottom = p[2][k] + a * (p[3][k] - p[2][k]);
+                top + b * (bottom - top)
+            };
+            let x = bilinear(&d);
+            let seen = in_view & visible & !mixed & x.is_finite();
+            value[k] = if seen { x } else { f32::NAN };
+            let high = if SCORE {
+                let sx = bilinear(&s);
+                score[k] = if seen { sx } else { f32::NAN };
+                seen & (sx > thr)
+            } else {
+                seen & (x > thr)
+            };
+            fl[k] |= if seen { seen_flag } else { 0 } | if high { high_flag } else { 0 };
+            seen_n += seen as u32;
+            occluded_n += (in_view & !visible) as u32;
+            mixed_n += (in_view & visible & mixed) as u32;
+            high_n += high as u32;
         }
-        Sample::Seen(x, self.score.map_or(f32::NAN, |s| fp.sample(s)))
+        counts.seen += seen_n as usize;
+        counts.occluded += occluded_n as usize;
+        counts.mixed += mixed_n as usize;
+        counts.high += high_n as usize;
+        start += len;
     }
+    counts
 }
