@@ -594,6 +594,7 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
     let PassBRows { first_row, rows: around, normal_step: step, normal_jump: jump, tol, thresholds: (thr_t, thr_u), .. } = job;
     let w = around.width;
     let mut c = Counts::default();
+    let mut scratch = Scratch::new();
     let rows = (
         job.normal.chunks_exact_mut(w),
         job.temperature.chunks_exact_mut(w),
@@ -612,7 +613,7 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
                 let (qa, rest) = proj_th[range.clone()].split_at(w);
                 let (qb, qz) = rest.split_at(w);
                 let out = SampleOut { value: temp, score: None, flags: fl, seen_flag: flags::SEEN_THERMAL, high_flag: flags::HOT };
-                let n = sample_row(band, (&codes_th[range_codes.clone()], qa, qb, qz), tol, thr_t, out);
+                let n = sample_row(band, (&codes_th[range_codes.clone()], qa, qb, qz), tol, thr_t, out, &mut scratch);
                 c.seen_thermal += n.seen;
                 c.occluded_thermal += n.occluded;
                 c.mixed_thermal += n.mixed;
@@ -626,7 +627,7 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
                 let (qb, qz) = rest.split_at(w);
                 let out =
                     SampleOut { value: uvr, score: Some(uvs_out), flags: fl, seen_flag: flags::SEEN_UV, high_flag: flags::UV_HIGHLIGHT };
-                let n = sample_row(band, (&codes_uv[range_codes], qa, qb, qz), tol, thr_u, out);
+                let n = sample_row(band, (&codes_uv[range_codes], qa, qb, qz), tol, thr_u, out, &mut scratch);
                 c.seen_uv += n.seen;
                 c.occluded_uv += n.occluded + n.mixed;
                 c.uv_highlight += n.high;
@@ -670,6 +671,29 @@ struct SampleOut<'a> {
     high_flag: u8,
 }
 
+/// [`sample_row`]'s planes of one block of points: per point, the footprint's nearest and
+/// farthest depth and its four pixels of the image and of the score.
+struct Scratch {
+    /// Whether the point is in view (a footprint inside the image).
+    in_view: [bool; SAMPLE_BLOCK],
+    near: [f32; SAMPLE_BLOCK],
+    far: [f32; SAMPLE_BLOCK],
+    data: [[f32; SAMPLE_BLOCK]; 4],
+    score: [[f32; SAMPLE_BLOCK]; 4],
+}
+
+impl Scratch {
+    fn new() -> Self {
+        Scratch {
+            in_view: [false; SAMPLE_BLOCK],
+            near: [0.0; SAMPLE_BLOCK],
+            far: [0.0; SAMPLE_BLOCK],
+            data: [[0.0; SAMPLE_BLOCK]; 4],
+            score: [[0.0; SAMPLE_BLOCK]; 4],
+        }
+    }
+}
+
 /// What [`sample_row`] counted.
 #[derive(Debug, Clone, Copy, Default)]
 struct RowSamples {
@@ -696,6 +720,7 @@ fn sample_row(
     tol: (f32, f32),
     thr: f32,
     out: SampleOut<'_>,
+    scratch: &mut Scratch,
 ) -> RowSamples {
     // The UV band has a score image and a score output, the thermal band neither.
     let mut out = out;
@@ -705,10 +730,10 @@ fn sample_row(
         }
     }
     match (band.far.is_some(), band.score.is_some() && out.score.is_some()) {
-        (true, true) => sample_row_as::<true, true>(band, (code, qa, qb, qz), tol, thr, out),
-        (true, false) => sample_row_as::<true, false>(band, (code, qa, qb, qz), tol, thr, out),
-        (false, true) => sample_row_as::<false, true>(band, (code, qa, qb, qz), tol, thr, out),
-        (false, false) => sample_row_as::<false, false>(band, (code, qa, qb, qz), tol, thr, out),
+        (true, true) => sample_row_as::<true, true>(band, (code, qa, qb, qz), tol, thr, out, scratch),
+        (true, false) => sample_row_as::<true, false>(band, (code, qa, qb, qz), tol, thr, out, scratch),
+        (false, true) => sample_row_as::<false, true>(band, (code, qa, qb, qz), tol, thr, out, scratch),
+        (false, false) => sample_row_as::<false, false>(band, (code, qa, qb, qz), tol, thr, out, scratch),
     }
 }
 
@@ -721,6 +746,7 @@ fn sample_row_as<const FAR: bool, const SCORE: bool>(
     tol: (f32, f32),
     thr: f32,
     out: SampleOut<'_>,
+    scratch: &mut Scratch,
 ) -> RowSamples {
     let SampleOut { value, score, flags: fl, seen_flag, high_flag } = out;
     let n = code.len().min(qa.len()).min(qb.len()).min(qz.len()).min(value.len()).min(fl.len());
@@ -728,33 +754,46 @@ fn sample_row_as<const FAR: bool, const SCORE: bool>(
     let (far_img, score_img) = (band.far.unwrap_or_default(), band.score.unwrap_or_default());
     let w = band.cam.width;
     let mut counts = RowSamples::default();
-    // An image without pixels (or a z-test image of another size) observes nothing.
-    if band.data.is_empty() || band.near.len() != band.data.len() {
+    // Every image of the camera has its `pixels` (else it observes nothing), so that one test
+    // per point bounds all its reads.
+    let pixels = band.data.len();
+    let sizes_ok = band.near.len() == pixels && (!FAR || far_img.len() == pixels) && (!SCORE || score_img.len() == pixels);
+    if pixels == 0 || !sizes_ok || w >= MAX_TARGET_PIXELS {
         value.fill(f32::NAN);
         score.fill(f32::NAN);
         return counts;
     }
+    let (data_img, near_img) = (&band.data[..pixels], &band.near[..pixels]);
+    let far_img = if FAR { &far_img[..pixels] } else { &[] };
+    let score_img = if SCORE { &score_img[..pixels] } else { &[] };
+    // Below 2^23 (checked above): the footprint's indices cannot wrap, so the largest, the
+    // bottom-right one, bounds the other three.
+    let w = w as u32 as usize;
     const B: usize = SAMPLE_BLOCK;
+    let Scratch { in_view, near, far, data: d, score: s } = scratch;
     let mut start = 0;
     while start < n {
         let len = (n - start).min(B);
         let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
         // Phase 1: the footprints' pixels (pixel 0 for a point not in view; masked below).
-        let (mut near, mut far) = ([0.0f32; B], [0.0f32; B]);
-        let (mut d, mut s) = ([[0.0f32; B]; 4], [[0.0f32; B]; 4]);
         for (k, &c) in code.iter().enumerate() {
             let idx = Footprint::from_code(c, w, 0.0, 0.0).map_or([0; 4], |f| f.idx);
-            near[k] = band.near[idx[0]];
-            if FAR {
-                far[k] = far_img[idx[0]];
-            }
-            for j in 0..4 {
-                d[j][k] = band.data[idx[j]];
-            }
-            if SCORE {
-                for j in 0..4 {
-                    s[j][k] = score_img[idx[j]];
+            if idx[3] < pixels {
+                in_view[k] = c != NOT_IN_VIEW;
+                near[k] = near_img[idx[0]];
+                if FAR {
+                    far[k] = far_img[idx[0]];
                 }
+                for j in 0..4 {
+                    d[j][k] = data_img[idx[j]];
+                }
+                if SCORE {
+                    for j in 0..4 {
+                        s[j][k] = score_img[idx[j]];
+                    }
+                }
+            } else {
+                in_view[k] = false;
             }
         }
         // Phase 2: the tests and the bilinear arithmetic of `Footprint::sample`, branch-free.
@@ -764,7 +803,7 @@ fn sample_row_as<const FAR: bool, const SCORE: bool>(
         let (mut seen_n, mut occluded_n, mut mixed_n, mut high_n) = (0u32, 0u32, 0u32, 0u32);
         for k in 0..len {
             let (z, a, b) = (qz[k], qa[k], qb[k]);
-            let in_view = code[k] != NOT_IN_VIEW;
+            let in_view = in_view[k];
             let margin = tol.0 + tol.1 * z;
             let visible = z <= near[k] + margin;
             let mixed = FAR && far[k] > z + margin;
@@ -773,11 +812,11 @@ fn sample_row_as<const FAR: bool, const SCORE: bool>(
                 let bottom = p[2][k] + a * (p[3][k] - p[2][k]);
                 top + b * (bottom - top)
             };
-            let x = bilinear(&d);
+            let x = bilinear(d);
             let seen = in_view & visible & !mixed & x.is_finite();
             value[k] = if seen { x } else { f32::NAN };
             let high = if SCORE {
-                let sx = bilinear(&s);
+                let sx = bilinear(s);
                 score[k] = if seen { sx } else { f32::NAN };
                 seen & (sx > thr)
             } else {
