@@ -265,13 +265,9 @@ impl Fuser {
         let th_moved = self.thermal.as_mut().is_some_and(|t| t.set_motion(motion.and_then(|m| m.rgb_at_thermal_from_rgb)));
         let uv_moved = self.uv.as_mut().is_some_and(|t| t.set_motion(motion.and_then(|m| m.rgb_at_uv_from_rgb)));
 
-        // Eq. 7 thresholds: thermal from the kelvin image; UV after preprocessing (below).
         let mut thresholds = Thresholds::default();
-        if let Some(t) = thermal_in {
-            (thresholds.thermal_k, thresholds.ambient_k) = self.picker.thermal(&self.config.highlight, &t.kelvin.data);
-        }
 
-        // Pass A (eqs. 1-3), in parallel with the UV preprocessing: unproject each valid depth
+        // Pass A (eqs. 1-3), in parallel with the UV preprocessing and the thresholds: unproject each valid depth
         // pixel, project it into the thermal and UV cameras, and splat its depth there; one
         // z-buffer per band of rows, merged afterwards.
         let cfg = &self.config;
@@ -301,11 +297,20 @@ impl Fuser {
         let band_px = h.div_ceil(self.bands) * w;
         let (proj_th, proj_uv, depth_m) = (&mut self.proj_th, &mut self.proj_uv, &mut self.depth_m);
         let (codes_th, codes_uv, splat_rows) = (&mut self.codes_th, &mut self.codes_uv, &mut self.splat_rows);
-        rayon::join(
+        // Eq. 7 thresholds, in parallel with pass A: thermal from the kelvin image, UV from the
+        // score of the UV preprocessing.
+        let (picker, highlight) = (&mut self.picker, &cfg.highlight);
+        let ((thermal_thr, uv_thr), ()) = rayon::join(
             || {
-                if let (Some(pre), Some(u)) = (uv_pre, uv_in) {
-                    pre.process(&u.intensity.data);
-                }
+                let thermal = thermal_in.map(|t| picker.thermal(highlight, &t.kelvin.data));
+                let uv = match (uv_pre, uv_in) {
+                    (Some(pre), Some(u)) => {
+                        pre.process(&u.intensity.data);
+                        picker.uv(highlight, pre.score())
+                    }
+                    _ => None,
+                };
+                (thermal, uv)
             },
             || {
                 (
@@ -357,9 +362,10 @@ impl Fuser {
             t.zbuf.merge();
             t.zbuf.nearest_in_footprint(simd, &mut t.near);
         }
-        if let (Some(pre), Some(_)) = (self.uv_pre.as_ref(), uv_in) {
-            thresholds.uv = self.picker.uv(&self.config.highlight, pre.score());
+        if let Some((thermal_k, ambient_k)) = thermal_thr {
+            (thresholds.thermal_k, thresholds.ambient_k) = (thermal_k, ambient_k);
         }
+        thresholds.uv = uv_thr;
 
         // Pass B: normals, visibility test, bilinear sampling, eq. 7 flags.
         let cfg = &self.config;
