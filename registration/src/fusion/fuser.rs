@@ -16,6 +16,7 @@ use super::error::{FusionError, Result};
 use super::highlight::{ThresholdPicker, Thresholds};
 use super::motion::MotionCompensation;
 use super::normals::{normals_row, RowsAround};
+use super::simd::{self, Simd};
 use super::uv_preprocess::UvPreprocessor;
 use super::visibility::ZBuffer;
 use crate::cloud::{flags, FusedCloud};
@@ -73,7 +74,7 @@ pub struct FusionStats {
 
 /// Per-row counts summed across threads.
 #[derive(Debug, Clone, Copy, Default)]
-struct Counts {
+pub(super) struct Counts {
     with_depth: usize,
     seen_thermal: usize,
     occluded_thermal: usize,
@@ -107,7 +108,10 @@ struct Target {
     /// The camera used for this frame (motion compensation folded in).
     camera: TargetCamera,
     zbuf: ZBuffer,
-    /// Per pixel, the farthest nearest-depth within the edge radius (thermal only; scratch).
+    /// Per pixel, the nearest depth of the bilinear footprint whose top-left it is.
+    near: Vec<f32>,
+    /// Per pixel, the farthest nearest-depth within the edge radius of the bilinear footprint
+    /// whose top-left it is (thermal only).
     far: Vec<f32>,
     /// Scratch row pass of `far`.
     far_rows: Vec<f32>,
@@ -120,6 +124,7 @@ impl Target {
             cam_from_rgb: rc.cam_from_rgb,
             camera,
             zbuf: ZBuffer::new(camera.width, camera.height, bands),
+            near: Vec::new(),
             far: Vec::new(),
             far_rows: Vec::new(),
         }
@@ -166,6 +171,8 @@ pub struct Fuser {
     /// Zero-size z-buffers standing in for a camera that is absent from a frame.
     idle_th: ZBuffer,
     idle_uv: ZBuffer,
+    /// The instruction set of the row kernels.
+    simd: Simd,
 }
 
 impl Fuser {
@@ -214,12 +221,28 @@ impl Fuser {
             splat_rows: vec![NOT_IN_VIEW; bands * width],
             idle_th: ZBuffer::new(0, 0, bands),
             idle_uv: ZBuffer::new(0, 0, bands),
+            simd: Simd::detect(),
         })
     }
 
     /// The configuration in use.
     pub fn config(&self) -> &FusionConfig {
         &self.config
+    }
+
+    /// The instruction set the row kernels run on ([`Simd::detect`] unless set).
+    pub fn simd(&self) -> Simd {
+        self.simd
+    }
+
+    /// Runs the row kernels on `simd` where the CPU has it (else on the baseline); returns the
+    /// one in use. Both give the same cloud bit for bit: this is for comparisons and tests.
+    pub fn set_simd(&mut self, simd: Simd) -> Simd {
+        self.simd = simd.effective();
+        if let Some(pre) = self.uv_pre.as_mut() {
+            pre.set_simd(self.simd);
+        }
+        self.simd
     }
 
     /// Fuses one frame into `cloud` (resized to the RGB image if needed, otherwise overwritten in
@@ -242,16 +265,13 @@ impl Fuser {
         let th_moved = self.thermal.as_mut().is_some_and(|t| t.set_motion(motion.and_then(|m| m.rgb_at_thermal_from_rgb)));
         let uv_moved = self.uv.as_mut().is_some_and(|t| t.set_motion(motion.and_then(|m| m.rgb_at_uv_from_rgb)));
 
-        // Eq. 7 thresholds: thermal from the kelvin image; UV after preprocessing (below).
         let mut thresholds = Thresholds::default();
-        if let Some(t) = thermal_in {
-            (thresholds.thermal_k, thresholds.ambient_k) = self.picker.thermal(&self.config.highlight, &t.kelvin.data);
-        }
 
-        // Pass A (eqs. 1-3), in parallel with the UV preprocessing: unproject each valid depth
+        // Pass A (eqs. 1-3), in parallel with the UV preprocessing and the thresholds: unproject each valid depth
         // pixel, project it into the thermal and UV cameras, and splat its depth there; one
         // z-buffer per band of rows, merged afterwards.
         let cfg = &self.config;
+        let simd = self.simd;
         let use_th = thermal_in.is_some() && self.thermal.is_some();
         let use_uv = uv_in.is_some() && self.uv.is_some();
         let (th_cam, zb_th) = match self.thermal.as_mut().filter(|_| use_th) {
@@ -277,11 +297,20 @@ impl Fuser {
         let band_px = h.div_ceil(self.bands) * w;
         let (proj_th, proj_uv, depth_m) = (&mut self.proj_th, &mut self.proj_uv, &mut self.depth_m);
         let (codes_th, codes_uv, splat_rows) = (&mut self.codes_th, &mut self.codes_uv, &mut self.splat_rows);
-        rayon::join(
+        // Eq. 7 thresholds, in parallel with pass A: thermal from the kelvin image, UV from the
+        // score of the UV preprocessing.
+        let (picker, highlight) = (&mut self.picker, &cfg.highlight);
+        let ((thermal_thr, uv_thr), ()) = rayon::join(
             || {
-                if let (Some(pre), Some(u)) = (uv_pre, uv_in) {
-                    pre.process(&u.intensity.data);
-                }
+                let thermal = thermal_in.map(|t| picker.thermal(highlight, &t.kelvin.data));
+                let uv = match (uv_pre, uv_in) {
+                    (Some(pre), Some(u)) => {
+                        pre.process(&u.intensity.data);
+                        picker.uv(highlight, pre.score())
+                    }
+                    _ => None,
+                };
+                (thermal, uv)
             },
             || {
                 (
@@ -302,72 +331,55 @@ impl Fuser {
                     .for_each(|(b, (pos, rgb, fl, zv, zth, zuv, pth, puv, cth, cuv, splat))| {
                         let first = b * band_px;
                         let n = pos.len();
-                        rgb.copy_from_slice(&colour[first..first + n]);
-                        // Eq. 1: unproject each valid depth pixel (NaN otherwise).
-                        let (rx, ry) = (&ray_x[first..first + n], &ray_y[first..first + n]);
-                        let pixels =
-                            pos.iter_mut().zip(fl.iter_mut()).zip(zv.iter_mut()).zip(&depth[first..first + n]).zip(rx.iter().zip(ry));
-                        for ((((p, f), zo), &z), (&x, &y)) in pixels {
-                            let ok = DepthFrame::is_valid(z) && z >= zmin && z <= zmax;
-                            let z = if ok { z } else { f32::NAN };
-                            *zo = z;
-                            *p = [x * z, y * z, z];
-                            *f = if ok { flags::VALID_DEPTH } else { 0 };
-                        }
-                        // Eqs. 2-3 and the splat, per camera and row.
-                        let rows = zv.chunks_exact(w).zip(rx.chunks_exact(w).zip(ry.chunks_exact(w)));
-                        for (r, (z, (rx, ry))) in rows.enumerate() {
-                            if let Some(cam) = th_cam.as_ref() {
-                                project_and_splat(
-                                    cam,
-                                    (z, rx, ry),
-                                    &mut pth[3 * w * r..3 * w * (r + 1)],
-                                    &mut cth[w * r..w * (r + 1)],
-                                    splat,
-                                    zth,
-                                );
-                            }
-                            if let Some(cam) = uv_cam.as_ref() {
-                                project_and_splat(
-                                    cam,
-                                    (z, rx, ry),
-                                    &mut puv[3 * w * r..3 * w * (r + 1)],
-                                    &mut cuv[w * r..w * (r + 1)],
-                                    splat,
-                                    zuv,
-                                );
-                            }
-                        }
+                        let band = PassABand {
+                            width: w,
+                            depth_range: (zmin, zmax),
+                            depth: &depth[first..first + n],
+                            colour: &colour[first..first + n],
+                            ray_x: &ray_x[first..first + n],
+                            ray_y: &ray_y[first..first + n],
+                            position: pos,
+                            rgb,
+                            flags: fl,
+                            depth_m: zv,
+                            splat,
+                            thermal: th_cam.as_ref().map(|cam| (cam, pth, cth, zth.as_mut_slice())),
+                            uv: uv_cam.as_ref().map(|cam| (cam, puv, cuv, zuv.as_mut_slice())),
+                        };
+                        simd::pass_a_band(simd, band);
                     });
             },
         );
         let edge_radius = self.config.thermal_edge_radius_px;
         if let Some(t) = self.thermal.as_mut().filter(|_| use_th) {
             t.zbuf.merge();
+            t.zbuf.nearest_in_footprint(simd, &mut t.near);
             if edge_radius > 0 {
-                t.zbuf.farthest_within(edge_radius, &mut t.far, &mut t.far_rows);
+                t.zbuf.farthest_near_footprint(simd, edge_radius, &mut t.far, &mut t.far_rows);
             }
         }
         if let Some(t) = self.uv.as_mut().filter(|_| use_uv) {
             t.zbuf.merge();
+            t.zbuf.nearest_in_footprint(simd, &mut t.near);
         }
-        if let (Some(pre), Some(_)) = (self.uv_pre.as_ref(), uv_in) {
-            thresholds.uv = self.picker.uv(&self.config.highlight, pre.score());
+        if let Some((thermal_k, ambient_k)) = thermal_thr {
+            (thresholds.thermal_k, thresholds.ambient_k) = (thermal_k, ambient_k);
         }
+        thresholds.uv = uv_thr;
 
         // Pass B: normals, visibility test, bilinear sampling, eq. 7 flags.
         let cfg = &self.config;
         let th = thermal_in.zip(self.thermal.as_ref()).map(|(f, t)| Band {
             data: &f.kelvin.data,
             score: None,
-            zbuf: t.zbuf.depths(),
+            near: &t.near,
             far: (edge_radius > 0).then_some(t.far.as_slice()),
             cam: t.camera,
         });
         let uvb = uv_in.zip(self.uv.as_ref()).zip(self.uv_pre.as_ref()).map(|((f, t), pre)| Band {
             data: &f.intensity.data,
             score: Some(pre.score()),
-            zbuf: t.zbuf.depths(),
+            near: &t.near,
             far: None,
             cam: t.camera,
         });
@@ -389,76 +401,23 @@ impl Fuser {
         )
             .into_par_iter()
             .enumerate()
-            .map(|(t, (nrm, temp, uvr, uvs_out, fl))| {
-                let mut c = Counts::default();
-                let first = t * rows;
-                let rows = (
-                    nrm.chunks_exact_mut(w),
-                    temp.chunks_exact_mut(w),
-                    uvr.chunks_exact_mut(w),
-                    uvs_out.chunks_exact_mut(w),
-                    fl.chunks_exact_mut(w),
-                );
-                for (k, ((((nrm, temp), uvr), uvs_out), fl)) in rows.0.zip(rows.1).zip(rows.2).zip(rows.3).zip(rows.4).enumerate() {
-                    let v = first / w + k;
-                    let (range, range_codes) = (3 * w * v..3 * w * (v + 1), w * v..w * (v + 1));
-                    c.with_depth += fl.iter().filter(|&&f| f & flags::VALID_DEPTH != 0).count();
-                    let rows = RowsAround { depth_m, ray_x, ray_y, position, width: w, height: h };
-                    normals_row(&rows, v, step, jump, nrm, fl);
-                    temp.fill(f32::NAN);
-                    uvr.fill(f32::NAN);
-                    uvs_out.fill(f32::NAN);
-                    // Pixels without valid depth have a NaN projection: never in view.
-                    if let Some(band) = th.as_ref() {
-                        let (qa, rest) = proj_th[range.clone()].split_at(w);
-                        let (qb, qz) = rest.split_at(w);
-                        let points = codes_th[range_codes.clone()].iter().zip(qa).zip(qb).zip(qz).zip(temp.iter_mut()).zip(fl.iter_mut());
-                        for (((((&code, &qa), &qb), &qz), t), f) in points {
-                            match band.sample(code, qa, qb, qz, tol) {
-                                Sample::Seen(x, _) => {
-                                    *t = x;
-                                    *f |= flags::SEEN_THERMAL;
-                                    c.seen_thermal += 1;
-                                    if x > thr_t {
-                                        *f |= flags::HOT;
-                                        c.hot += 1;
-                                    }
-                                }
-                                Sample::Occluded => c.occluded_thermal += 1,
-                                Sample::Mixed => c.mixed_thermal += 1,
-                                Sample::Outside => {}
-                            }
-                        }
-                    }
-                    if let Some(band) = uvb.as_ref() {
-                        let (qa, rest) = proj_uv[range].split_at(w);
-                        let (qb, qz) = rest.split_at(w);
-                        let points = codes_uv[range_codes]
-                            .iter()
-                            .zip(qa)
-                            .zip(qb)
-                            .zip(qz)
-                            .zip(uvr.iter_mut().zip(uvs_out.iter_mut()))
-                            .zip(fl.iter_mut());
-                        for (((((&code, &qa), &qb), &qz), (x_out, s_out)), f) in points {
-                            match band.sample(code, qa, qb, qz, tol) {
-                                Sample::Seen(x, s) => {
-                                    *x_out = x;
-                                    *s_out = s;
-                                    *f |= flags::SEEN_UV;
-                                    c.seen_uv += 1;
-                                    if s > thr_u {
-                                        *f |= flags::UV_HIGHLIGHT;
-                                        c.uv_highlight += 1;
-                                    }
-                                }
-                                Sample::Occluded | Sample::Mixed => c.occluded_uv += 1,
-                                Sample::Outside => {}
-                            }
-                        }
-                    }
-                }
-                c
+            .map(|(t, (normal, temperature, uv, uv_score, fl))| {
+                let job = PassBRows {
+                    first_row: t * PASS_B_ROWS,
+                    rows: RowsAround { depth_m, ray_x, ray_y, position, width: w, height: h },
+                    normal_step: step,
+                    normal_jump: jump,
+                    tol,
+                    thresholds: (thr_t, thr_u),
+                    thermal: th.as_ref().map(|band| (band, proj_th.as_slice(), codes_th.as_slice())),
+                    uv: uvb.as_ref().map(|band| (band, proj_uv.as_slice(), codes_uv.as_slice())),
+                    normal,
+                    temperature,
+                    uv_raw: uv,
+                    uv_score,
+                    flags: fl,
+                };
+                simd::pass_b_rows(simd, job)
             })
             .reduce(Counts::default, Counts::add);
 
@@ -534,10 +493,61 @@ impl Fuser {
     }
 }
 
+/// A target camera's share of one band of pass A: the camera, the band's projection planes
+/// (`3 * width` values per row) and footprint codes (`width` per row), and the band's z-buffer.
+type BandTarget<'a> = (&'a TargetCamera, &'a mut [f32], &'a mut [u32], &'a mut [f32]);
+
+/// One band of RGB rows as pass A reads and writes it (all slices cover the band's pixels).
+pub(super) struct PassABand<'a> {
+    width: usize,
+    /// Valid depth range, metres.
+    depth_range: (f32, f32),
+    /// Raw depth, metres.
+    depth: &'a [f32],
+    colour: &'a [[u8; 3]],
+    ray_x: &'a [f32],
+    ray_y: &'a [f32],
+    position: &'a mut [[f32; 3]],
+    rgb: &'a mut [[u8; 3]],
+    flags: &'a mut [u8],
+    /// Depth used, metres (NaN without valid depth).
+    depth_m: &'a mut [f32],
+    /// Scratch: one row of splat indices.
+    splat: &'a mut [u32],
+    thermal: Option<BandTarget<'a>>,
+    uv: Option<BandTarget<'a>>,
+}
+
+/// Pass A over one band (eqs. 1-3 and the splat); called through [`simd::pass_a_band`].
+#[inline(always)]
+pub(super) fn pass_a_band(band: PassABand<'_>) {
+    let PassABand { width: w, depth_range: (zmin, zmax), depth, colour, ray_x, ray_y, position, rgb, flags: fl, depth_m, splat, .. } = band;
+    rgb.copy_from_slice(colour);
+    // Eq. 1: unproject each valid depth pixel (NaN otherwise).
+    let pixels = position.iter_mut().zip(fl.iter_mut()).zip(depth_m.iter_mut()).zip(depth).zip(ray_x.iter().zip(ray_y));
+    for ((((p, f), zo), &z), (&x, &y)) in pixels {
+        let ok = DepthFrame::is_valid(z) && z >= zmin && z <= zmax;
+        let z = if ok { z } else { f32::NAN };
+        *zo = z;
+        *p = [x * z, y * z, z];
+        *f = if ok { flags::VALID_DEPTH } else { 0 };
+    }
+    // Eqs. 2-3 and the splat, per camera and row.
+    let (mut thermal, mut uv) = (band.thermal, band.uv);
+    let rows = depth_m.chunks_exact(w).zip(ray_x.chunks_exact(w).zip(ray_y.chunks_exact(w)));
+    for (r, (z, (rx, ry))) in rows.enumerate() {
+        for target in [thermal.as_mut(), uv.as_mut()].into_iter().flatten() {
+            let (cam, proj, code, zbuf) = target;
+            project_and_splat(cam, (z, rx, ry), &mut proj[3 * w * r..3 * w * (r + 1)], &mut code[w * r..w * (r + 1)], splat, zbuf);
+        }
+    }
+}
+
 /// Eqs. 2-3 for one RGB row given as (depth, ray x/z, ray y/z): projects each point into a
 /// target camera, storing the planes a, b, z in `proj` (`3 * width` values) and the footprint
 /// codes in `code` (`width`) for pass B, then splats the depths into the band's z-buffer
 /// (`splat`: scratch for one row of pixel indices).
+#[inline(always)]
 fn project_and_splat(
     camera: &TargetCamera,
     (z, ray_x, ray_y): (&[f32], &[f32], &[f32]),
@@ -559,53 +569,276 @@ fn project_and_splat(
     }
 }
 
+/// A target camera as pass B reads it: its images and z-buffer, and pass A's projection planes
+/// and footprint codes of every RGB pixel.
+type RowsTarget<'a> = (&'a Band<'a>, &'a [f32], &'a [u32]);
+
+/// Up to [`PASS_B_ROWS`] RGB rows of pass B: the inputs and the rows of the cloud written.
+pub(super) struct PassBRows<'a> {
+    /// Index of the first RGB row.
+    first_row: usize,
+    rows: RowsAround<'a>,
+    normal_step: usize,
+    normal_jump: f32,
+    /// Occlusion tolerance: absolute (metres) and relative to depth.
+    tol: (f32, f32),
+    /// Eq. 7 thresholds: thermal (kelvin) and UV score.
+    thresholds: (f32, f32),
+    thermal: Option<RowsTarget<'a>>,
+    uv: Option<RowsTarget<'a>>,
+    normal: &'a mut [[f32; 3]],
+    temperature: &'a mut [f32],
+    uv_raw: &'a mut [f32],
+    uv_score: &'a mut [f32],
+    flags: &'a mut [u8],
+}
+
+/// Pass B over a few rows: normals, visibility test, bilinear sampling, eq. 7 flags; called
+/// through [`simd::pass_b_rows`].
+#[inline(always)]
+pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
+    let PassBRows { first_row, rows: around, normal_step: step, normal_jump: jump, tol, thresholds: (thr_t, thr_u), .. } = job;
+    let w = around.width;
+    let mut c = Counts::default();
+    let mut scratch = Scratch::new();
+    let rows = (
+        job.normal.chunks_exact_mut(w),
+        job.temperature.chunks_exact_mut(w),
+        job.uv_raw.chunks_exact_mut(w),
+        job.uv_score.chunks_exact_mut(w),
+        job.flags.chunks_exact_mut(w),
+    );
+    for (k, ((((nrm, temp), uvr), uvs_out), fl)) in rows.0.zip(rows.1).zip(rows.2).zip(rows.3).zip(rows.4).enumerate() {
+        let v = first_row + k;
+        let (range, range_codes) = (3 * w * v..3 * w * (v + 1), w * v..w * (v + 1));
+        c.with_depth += fl.iter().filter(|&&f| f & flags::VALID_DEPTH != 0).count();
+        normals_row(&around, v, step, jump, nrm, fl);
+        // Pixels without valid depth have a NaN projection: never in view.
+        match job.thermal {
+            Some((band, proj_th, codes_th)) => {
+                let (qa, rest) = proj_th[range.clone()].split_at(w);
+                let (qb, qz) = rest.split_at(w);
+                let out = SampleOut { value: temp, score: None, flags: fl, seen_flag: flags::SEEN_THERMAL, high_flag: flags::HOT };
+                let n = sample_row(band, (&codes_th[range_codes.clone()], qa, qb, qz), tol, thr_t, out, &mut scratch);
+                c.seen_thermal += n.seen;
+                c.occluded_thermal += n.occluded;
+                c.mixed_thermal += n.mixed;
+                c.hot += n.high;
+            }
+            None => temp.fill(f32::NAN),
+        }
+        match job.uv {
+            Some((band, proj_uv, codes_uv)) => {
+                let (qa, rest) = proj_uv[range].split_at(w);
+                let (qb, qz) = rest.split_at(w);
+                let out =
+                    SampleOut { value: uvr, score: Some(uvs_out), flags: fl, seen_flag: flags::SEEN_UV, high_flag: flags::UV_HIGHLIGHT };
+                let n = sample_row(band, (&codes_uv[range_codes], qa, qb, qz), tol, thr_u, out, &mut scratch);
+                c.seen_uv += n.seen;
+                c.occluded_uv += n.occluded + n.mixed;
+                c.uv_highlight += n.high;
+            }
+            None => {
+                uvr.fill(f32::NAN);
+                uvs_out.fill(f32::NAN);
+            }
+        }
+    }
+    c
+}
+
 /// A target camera's image (and UV score) as pass B reads them, with its merged z-buffer.
-struct Band<'a> {
+pub(super) struct Band<'a> {
     /// The image sampled (kelvin or UV counts), at the camera's resolution.
     data: &'a [f32],
     /// The UV score image, sampled at the same footprint.
     score: Option<&'a [f32]>,
-    /// Nearest depth per pixel of the camera, metres.
-    zbuf: &'a [f32],
-    /// Farthest nearest-depth within the edge radius per pixel, metres (None: no edge test).
+    /// Per pixel of the camera, the nearest depth of the footprint with its top-left there, metres.
+    near: &'a [f32],
+    /// Per pixel, the farthest nearest-depth within the edge radius of that footprint, metres
+    /// (None: no edge test).
     far: Option<&'a [f32]>,
     cam: TargetCamera,
 }
 
-/// The outcome of sampling a target image for one point.
-enum Sample {
-    /// Visible, with the bilinear samples of the image and of the score (NaN without one).
-    Seen(f32, f32),
-    /// In view but hidden by a nearer surface.
-    Occluded,
-    /// Visible, but next to a pixel that sees only a farther surface: the reading mixes both.
-    Mixed,
-    /// Outside the image, behind the camera, or no finite reading.
-    Outside,
+/// Points per block of [`sample_row`]'s two phases (scratch on the stack).
+const SAMPLE_BLOCK: usize = 64;
+
+/// One target camera's outputs for one RGB row: the sampled value and (UV) score, NaN where the
+/// camera did not observe the point, and the flags to set.
+struct SampleOut<'a> {
+    value: &'a mut [f32],
+    /// The score samples (the threshold then applies to them instead of the values).
+    score: Option<&'a mut [f32]>,
+    flags: &'a mut [u8],
+    /// Flag of an observed point.
+    seen_flag: u8,
+    /// Flag of an observed point above the threshold.
+    high_flag: u8,
 }
 
-impl Band<'_> {
-    /// Samples at the stored projection (footprint code, weights a, b, depth z) after the visibility test: hidden when a
-    /// point nearer by more than `tol.0 + tol.1 * z` metres was splatted into any of the four
-    /// pixels read.
-    #[inline(always)]
-    fn sample(&self, code: u32, a: f32, b: f32, z: f32, tol: (f32, f32)) -> Sample {
-        let Some(fp) = Footprint::from_code(code, self.cam.width, a, b) else {
-            return Sample::Outside;
-        };
-        let margin = tol.0 + tol.1 * z;
-        if !(z <= fp.min(self.zbuf) + margin) {
-            return Sample::Occluded;
+/// [`sample_row`]'s planes of one block of points: per point, the footprint's nearest and
+/// farthest depth and its four pixels of the image and of the score.
+struct Scratch {
+    /// Whether the point is in view (a footprint inside the image).
+    in_view: [bool; SAMPLE_BLOCK],
+    near: [f32; SAMPLE_BLOCK],
+    far: [f32; SAMPLE_BLOCK],
+    data: [[f32; SAMPLE_BLOCK]; 4],
+    score: [[f32; SAMPLE_BLOCK]; 4],
+}
+
+impl Scratch {
+    fn new() -> Self {
+        Scratch {
+            in_view: [false; SAMPLE_BLOCK],
+            near: [0.0; SAMPLE_BLOCK],
+            far: [0.0; SAMPLE_BLOCK],
+            data: [[0.0; SAMPLE_BLOCK]; 4],
+            score: [[0.0; SAMPLE_BLOCK]; 4],
         }
-        if let Some(far) = self.far {
-            if fp.max(far) > z + margin {
-                return Sample::Mixed;
+    }
+}
+
+/// What [`sample_row`] counted.
+#[derive(Debug, Clone, Copy, Default)]
+struct RowSamples {
+    /// Observed points (in view, visible, unmixed, finite reading).
+    seen: usize,
+    /// In view but hidden by a nearer surface.
+    occluded: usize,
+    /// Visible, but at a depth edge (the reading mixes a farther surface in).
+    mixed: usize,
+    /// Observed and above the threshold.
+    high: usize,
+}
+
+/// One RGB row's samples of a target camera at pass A's projections (footprint codes, weights
+/// a, b and depths z): hidden when a point nearer by more than `tol.0 + tol.1 * z` metres was
+/// splatted into any of the four pixels read, mixed when one of them sees only a surface
+/// farther by as much within the edge radius, else the bilinear samples of the image (and of
+/// the score), observed where finite. Per block of points, a scalar phase loads the footprints'
+/// pixels into stack planes and a branch-free phase (vectorised) tests and interpolates them.
+#[inline(always)]
+fn sample_row(
+    band: &Band<'_>,
+    (code, qa, qb, qz): (&[u32], &[f32], &[f32], &[f32]),
+    tol: (f32, f32),
+    thr: f32,
+    out: SampleOut<'_>,
+    scratch: &mut Scratch,
+) -> RowSamples {
+    // The UV band has a score image and a score output, the thermal band neither.
+    let mut out = out;
+    if band.score.is_none() {
+        if let Some(score) = out.score.take() {
+            score.fill(f32::NAN);
+        }
+    }
+    match (band.far.is_some(), band.score.is_some() && out.score.is_some()) {
+        (true, true) => sample_row_as::<true, true>(band, (code, qa, qb, qz), tol, thr, out, scratch),
+        (true, false) => sample_row_as::<true, false>(band, (code, qa, qb, qz), tol, thr, out, scratch),
+        (false, true) => sample_row_as::<false, true>(band, (code, qa, qb, qz), tol, thr, out, scratch),
+        (false, false) => sample_row_as::<false, false>(band, (code, qa, qb, qz), tol, thr, out, scratch),
+    }
+}
+
+/// [`sample_row`] with the edge test (`FAR`: `band.far` is set) and the score (`SCORE`:
+/// `band.score` and `out.score` are set) fixed at compile time.
+#[inline(always)]
+fn sample_row_as<const FAR: bool, const SCORE: bool>(
+    band: &Band<'_>,
+    (code, qa, qb, qz): (&[u32], &[f32], &[f32], &[f32]),
+    tol: (f32, f32),
+    thr: f32,
+    out: SampleOut<'_>,
+    scratch: &mut Scratch,
+) -> RowSamples {
+    let SampleOut { value, score, flags: fl, seen_flag, high_flag } = out;
+    let n = code.len().min(qa.len()).min(qb.len()).min(qz.len()).min(value.len()).min(fl.len());
+    let score = score.unwrap_or_default();
+    let (far_img, score_img) = (band.far.unwrap_or_default(), band.score.unwrap_or_default());
+    let w = band.cam.width;
+    let mut counts = RowSamples::default();
+    // Every image of the camera has its `pixels` (else it observes nothing), so that one test
+    // per point bounds all its reads.
+    let pixels = band.data.len();
+    let sizes_ok = band.near.len() == pixels && (!FAR || far_img.len() == pixels) && (!SCORE || score_img.len() == pixels);
+    if pixels == 0 || !sizes_ok || w >= MAX_TARGET_PIXELS {
+        value.fill(f32::NAN);
+        score.fill(f32::NAN);
+        return counts;
+    }
+    let (data_img, near_img) = (&band.data[..pixels], &band.near[..pixels]);
+    let far_img = if FAR { &far_img[..pixels] } else { &[] };
+    let score_img = if SCORE { &score_img[..pixels] } else { &[] };
+    // Below 2^23 (checked above): the footprint's indices cannot wrap, so the largest, the
+    // bottom-right one, bounds the other three.
+    let w = w as u32 as usize;
+    const B: usize = SAMPLE_BLOCK;
+    let Scratch { in_view, near, far, data: d, score: s } = scratch;
+    let mut start = 0;
+    while start < n {
+        let len = (n - start).min(B);
+        let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
+        // Phase 1: the footprints' pixels (pixel 0 for a point not in view; masked below).
+        for (k, &c) in code.iter().enumerate() {
+            let idx = Footprint::from_code(c, w, 0.0, 0.0).map_or([0; 4], |f| f.idx);
+            if idx[3] < pixels {
+                in_view[k] = c != NOT_IN_VIEW;
+                near[k] = near_img[idx[0]];
+                if FAR {
+                    far[k] = far_img[idx[0]];
+                }
+                for j in 0..4 {
+                    d[j][k] = data_img[idx[j]];
+                }
+                if SCORE {
+                    for j in 0..4 {
+                        s[j][k] = score_img[idx[j]];
+                    }
+                }
+            } else {
+                in_view[k] = false;
             }
         }
-        let x = fp.sample(self.data);
-        if !x.is_finite() {
-            return Sample::Outside;
+        // Phase 2: the tests and the bilinear arithmetic of `Footprint::sample`, branch-free.
+        let value = &mut value[start..start + len];
+        let fl = &mut fl[start..start + len];
+        let score: &mut [f32] = if SCORE { &mut score[start..start + len] } else { &mut [] };
+        let (mut seen_n, mut occluded_n, mut mixed_n, mut high_n) = (0u32, 0u32, 0u32, 0u32);
+        for k in 0..len {
+            let (z, a, b) = (qz[k], qa[k], qb[k]);
+            let in_view = in_view[k];
+            let margin = tol.0 + tol.1 * z;
+            let visible = z <= near[k] + margin;
+            let mixed = FAR && far[k] > z + margin;
+            let bilinear = |p: &[[f32; B]; 4]| {
+                let top = p[0][k] + a * (p[1][k] - p[0][k]);
+                let bottom = p[2][k] + a * (p[3][k] - p[2][k]);
+                top + b * (bottom - top)
+            };
+            let x = bilinear(d);
+            let seen = in_view & visible & !mixed & x.is_finite();
+            value[k] = if seen { x } else { f32::NAN };
+            let high = if SCORE {
+                let sx = bilinear(s);
+                score[k] = if seen { sx } else { f32::NAN };
+                seen & (sx > thr)
+            } else {
+                seen & (x > thr)
+            };
+            fl[k] |= if seen { seen_flag } else { 0 } | if high { high_flag } else { 0 };
+            seen_n += seen as u32;
+            occluded_n += (in_view & !visible) as u32;
+            mixed_n += (in_view & visible & mixed) as u32;
+            high_n += high as u32;
         }
-        Sample::Seen(x, self.score.map_or(f32::NAN, |s| fp.sample(s)))
+        counts.seen += seen_n as usize;
+        counts.occluded += occluded_n as usize;
+        counts.mixed += mixed_n as usize;
+        counts.high += high_n as usize;
+        start += len;
     }
+    counts
 }
