@@ -12,7 +12,9 @@ images of /work/shared/data/discocal_circle_grid/tir (4x3 symmetric grid).
     cargo build --release -p mapping
     cargo run --release -p sensors --example calib_views -- /tmp/simcal 25 1
     python3 bench/calib_vs_opencv.py --sim /tmp/simcal --spectramap $CARGO_TARGET_DIR/release/spectramap \
-        --discocal /work/shared/data/discocal_circle_grid/tir
+        --discocal /work/shared/data/discocal_circle_grid/tir \
+        --centres $CARGO_TARGET_DIR/release/examples/detect_vs_truth   # optional, needs
+                                           # cargo build --release -p calib --example detect_vs_truth
 """
 import argparse
 import json
@@ -105,10 +107,10 @@ def opencv_side(sim, board):
     for cam in CAMS:
         stems = sorted(found[cam])
         if len(stems) < 4:
-            res[cam] = dict(rate=rates[cam])
+            res[cam] = dict(rate=rates[cam], found=found[cam])
             continue
         rms, k, dist, _, _ = cv2.calibrateCamera([obj] * len(stems), [found[cam][s] for s in stems], sizes[cam], None, None, criteria=crit)
-        res[cam] = dict(rate=rates[cam], rms=rms, K=k, D=dist.ravel())
+        res[cam] = dict(rate=rates[cam], rms=rms, K=k, D=dist.ravel(), found=found[cam])
     for cam in ("thermal", "uv"):
         if "K" not in res.get(cam, {}) or "K" not in res.get("rgb", {}):
             continue
@@ -183,11 +185,36 @@ def discocal(folder, exe):
     return len(files), cv_ok, rep["detected"], rep["rms_px"]
 
 
+def centres_vs_truth(sim, exe, cv):
+    """Per camera, the RMS distance (px) of each tool's hole centres from the simulator's truth
+    (the area centroid of the imaged hole, from `detect_vs_truth` run with CSV=...), on the views
+    both tools detect and on all views each detects. OpenCV's centres are matched to the nearest
+    true hole (its ordering may differ by the board's symmetry)."""
+    print("\n| camera | centre error vs truth, RMS px | spectramap | OpenCV |")
+    print("|---|---|---|---|")
+    for cam in CAMS:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, "c.csv")
+            subprocess.run([exe, sim, cam], check=True, stdout=subprocess.DEVNULL, env=dict(os.environ, CSV=path))
+            views = {}
+            for line in open(path):
+                stem, _, *xy = line.strip().split(",")
+                views.setdefault(stem, []).append([float(x) for x in xy])
+        views = {k: np.array(v) for k, v in views.items()}
+        ours = {k: np.linalg.norm(v[:, 2:] - v[:, :2], axis=1) for k, v in views.items() if not np.isnan(v[:, 2:]).any()}
+        theirs = {k: np.linalg.norm(c[:, None, :] - views[k][None, :, :2], axis=2).min(axis=1) for k, c in cv[cam]["found"].items()}
+        both = sorted(set(ours) & set(theirs))
+        rms = lambda e, ks: float(np.sqrt(np.mean(np.square(np.concatenate([e[k] for k in ks]))))) if ks else None
+        print(f"| {cam} | views both detect ({len(both)}) | {fmt(rms(ours, both), 4)} | {fmt(rms(theirs, both), 4)} |")
+        print(f"| {cam} | all views each detects ({len(ours)} / {len(theirs)}) | {fmt(rms(ours, sorted(ours)), 4)} | {fmt(rms(theirs, sorted(theirs)), 4)} |")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sim", required=True, help="folder with calib/{rgb,thermal,uv}, calib/board.json, gt/rig.json")
     ap.add_argument("--spectramap", required=True, help="path to the spectramap binary")
     ap.add_argument("--discocal", help="folder of the real discocal thermal images (optional)")
+    ap.add_argument("--centres", help="path to calib's detect_vs_truth example: also compare hole centres with the truth")
     a = ap.parse_args()
     board = json.load(open(os.path.join(a.sim, "calib", "board.json")))
     gt = json.load(open(os.path.join(a.sim, "gt", "rig.json")))["cameras"]
@@ -208,6 +235,8 @@ def main():
             print(f"| {cam} | {label} | {fmt(g(es), p)} | {fmt(g(eo), p)} |")
     print(f"\nwall time: spectramap {sm_secs:.1f} s (whole command incl. PNG decoding and report), OpenCV {cv_secs:.1f} s")
     print(f"CPU time (user + system, all threads): spectramap {sm_cpu:.1f} s, OpenCV {cv_cpu:.1f} s; load average {os.getloadavg()[0]:.1f}")
+    if a.centres:
+        centres_vs_truth(a.sim, a.centres, cv)
     if a.discocal:
         n, cv_ok, sm_ok, rms = discocal(a.discocal, a.spectramap)
         print(f"\nreal thermal (discocal, {n} images, 4x3 symmetric): spectramap detects {sm_ok}/{n} (RMS {rms:.3f} px), OpenCV {cv_ok}/{n}")

@@ -9,6 +9,12 @@
 //! prints the reason and, with `-v`, which holes have no candidate within a third of the spacing
 //! and which candidates lie on no hole. With `-v` and `DUMP=STEM/HOLE` it prints the image and
 //! its hole depth around that hole.
+//!
+//! Detector settings for comparisons: `VORONOI=0|1` ([`DetectConfig::window_between_neighbours`]),
+//! `EDGE_MAX_SNR=X` ([`DetectConfig::edge_fit_max_snr`]; 0 = centroid only), `REFINE_IT=N`
+//! (refinement iterations). `CSV=PATH` writes every hole's truth and detection
+//! (`stem,hole,truth_x,truth_y,det_x,det_y`, NaN for a rejected view), as
+//! `bench/calib_vs_opencv.py --centres` does.
 
 use std::path::PathBuf;
 
@@ -41,9 +47,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let views: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("gt/calib_views.json"))?)?;
     let views = views["views"].as_array().ok_or("calib_views.json: no views")?;
     let images = calib::dataset::load_folder(&dir.join("calib").join(&camera), &camera)?;
-    let config = DetectConfig::default();
+    let mut config = DetectConfig::default();
+    if let Ok(v) = std::env::var("REFINE_IT") {
+        config.refine_iterations = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("VORONOI") {
+        config.window_between_neighbours = v == "1";
+    }
+    if let Ok(v) = std::env::var("EDGE_MAX_SNR") {
+        config.edge_fit_max_snr = v.parse()?;
+    }
     let (mut edge_sq, mut edge_n, mut inner_sq, mut inner_n, mut found) = (0.0, 0usize, 0.0, 0usize, 0usize);
     let [per_row, rows] = board.pattern_size;
+    // With CSV=PATH, every hole's truth and detection (NaN when rejected): stem,hole,tx,ty,dx,dy.
+    let mut csv = match std::env::var("CSV") {
+        Ok(p) => Some(std::io::BufWriter::new(std::fs::File::create(p)?)),
+        Err(_) => None,
+    };
     for (i, (stem, img)) in images.iter().enumerate() {
         let rows_json = views.get(i).map(|v| &v["rgb_from_board"]).ok_or("fewer poses than images")?;
         let m: Vec<f64> = rows_json
@@ -64,7 +84,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             })
             .collect();
         let spacing = (truth[0] - truth[1]).norm() / 2.0;
-        match detect_board(img, &board, &config) {
+        let det = detect_board(img, &board, &config);
+        if let Some(f) = csv.as_mut() {
+            use std::io::Write;
+            for (h, t) in truth.iter().enumerate() {
+                let d = det.as_ref().ok().map(|d| d.centres[h]).unwrap_or(Point2::new(f64::NAN, f64::NAN));
+                writeln!(f, "{stem},{h},{},{},{},{}", t.x, t.y, d.x, d.y)?;
+            }
+        }
+        match det {
             Ok(d) => {
                 found += 1;
                 let errs: Vec<f64> = d.centres.iter().zip(&truth).map(|(a, b)| (a - b).norm()).collect();

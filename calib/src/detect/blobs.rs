@@ -365,6 +365,26 @@ pub fn refine_centre_on(
     max_reach_px: f64,
     iterations: usize,
 ) -> Option<Refined> {
+    refine_centre_between(depth, plate, start, max_reach_px, &[], iterations)
+}
+
+/// [`refine_centre_on`] with the window bounded by the neighbouring holes' centres `neighbours`
+/// (pixels) instead of a circle of `max_reach_px` when they are given: a pixel counts when it is
+/// nearer the hole's current centre than any neighbour's and than that neighbour's mirror image
+/// through the centre (the hole's Voronoi cell made point-symmetric, so a hole on the board's
+/// edge is bounded on its outer side as on its inner one, and the window stays centred on the
+/// estimate). On a foreshortened board the nearest neighbour lies along the ellipse's minor axis;
+/// a circle of half that distance cuts the hole's ends off along its major axis, where the
+/// centroid then follows the noise inside the hole. `max_reach_px` still sets the plate's
+/// footprint for small holes.
+pub fn refine_centre_between(
+    depth: &Image<f32>,
+    plate: Option<AlongAxes>,
+    start: &Blob,
+    max_reach_px: f64,
+    neighbours: &[Point2<f64>],
+    iterations: usize,
+) -> Option<Refined> {
     let (w, h) = (depth.width as i64, depth.height as i64);
     let mut c = start.centre.coords;
     let mut cov = start.cov;
@@ -378,7 +398,7 @@ pub fn refine_centre_on(
             return None;
         }
         let hole_out = 1.1 + 1.5 / a_min;
-        let reach = (hole_out * a_max).min(max_reach_px);
+        let reach = if neighbours.is_empty() { (hole_out * a_max).min(max_reach_px) } else { hole_out * a_max };
         let edge = a_max + 1.0; // the hole itself must be inside the image; its blur tail may be clipped
         if c.x - edge < 0.0 || c.y - edge < 0.0 || c.x + edge > (w - 1) as f64 || c.y + edge > (h - 1) as f64 {
             return None;
@@ -390,7 +410,15 @@ pub fn refine_centre_on(
             for u in (cu - r).max(0)..=(cu + r).min(w - 1) {
                 let d = Vector2::new(u as f64, v as f64) - c;
                 let rho = (d.transpose() * inv * d)[0].sqrt();
-                if rho <= hole_out && d.norm() <= max_reach_px {
+                let inside = if neighbours.is_empty() {
+                    d.norm() <= max_reach_px
+                } else {
+                    neighbours.iter().all(|q| {
+                        let n = q.coords - c;
+                        d.dot(&n).abs() <= 0.5 * n.norm_squared()
+                    })
+                };
+                if rho <= hole_out && inside {
                     let closing = depth.data[(v * w + u) as usize] as f64;
                     let x = match plate {
                         None => closing,
@@ -481,6 +509,41 @@ mod tests {
         // A blob wider than the finest scale's half-window is one big hole: never split.
         let wide = b(10.0, 10.0, 5.0, 4.0);
         assert_eq!(split_merged(vec![wide.clone()], &peaks, 3.0, 2.0), vec![wide]);
+    }
+
+    #[test]
+    fn a_foreshortened_hole_is_refined_over_its_cell_between_the_neighbours() {
+        // Dark ellipses (semi-axes 8 px along x, 3 px along y) stacked 9 px apart along y, as on a
+        // board seen at a steep angle, with deterministic +-3 grey noise; the middle one is refined.
+        let (w, h) = (48usize, 48usize);
+        let centres = [(23.3, 14.6), (23.3, 23.6), (23.3, 32.6)];
+        let mut img = Image::filled(w as u32, h as u32, 0.0f32);
+        for v in 0..h {
+            for u in 0..w {
+                let mut cover = 0.0;
+                for sy in 0..8 {
+                    for sx in 0..8 {
+                        let x = u as f64 - 0.5 + (sx as f64 + 0.5) / 8.0;
+                        let y = v as f64 - 0.5 + (sy as f64 + 0.5) / 8.0;
+                        if centres.iter().any(|c| ((x - c.0) / 8.0).powi(2) + ((y - c.1) / 3.0).powi(2) < 1.0) {
+                            cover += 1.0 / 64.0;
+                        }
+                    }
+                }
+                let noise = (((u * 7919 + v * 104_729) % 61) as f64 / 30.0 - 1.0) * 3.0;
+                img.data[v * w + u] = (200.0 - 180.0 * cover + noise) as f32;
+            }
+        }
+        let depth = crate::detect::normalise::hole_depth(&img, 12, true);
+        let truth = Point2::new(centres[1].0, centres[1].1);
+        let start = Blob { centre: Point2::new(23.9, 23.8), area: 75.0, cov: Matrix2::new(16.0, 0.0, 0.0, 2.25), support: 3 };
+        let others = [Point2::new(centres[0].0, centres[0].1), Point2::new(centres[2].0, centres[2].1)];
+        let between = refine_centre_between(&depth, None, &start, 4.5, &others, 4).expect("refines");
+        let err = (between.centre - truth).norm();
+        assert!(err < 0.05, "centre error {err} px over the cell between the neighbours");
+        // The circle of half the nearest distance (4.5 px) leaves the hole's ends out: its x stays near the start.
+        let circle = refine_centre_on(&depth, None, &start, 4.5, 4).expect("refines");
+        assert!((circle.centre.x - truth.x).abs() > 2.0 * err, "circle {} vs cell {}", circle.centre, between.centre);
     }
 
     #[test]

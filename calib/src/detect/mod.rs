@@ -8,6 +8,7 @@
 
 pub mod blobs;
 pub mod complete;
+pub mod edge_fit;
 pub mod grid;
 pub mod normalise;
 pub mod plate;
@@ -22,6 +23,12 @@ pub use blobs::Polarity;
 
 /// Two score peaks inside one candidate closer than this (pixels) are one hole's noise, not two holes.
 const SPLIT_MIN_SEPARATION_PX: f64 = 2.0;
+
+/// Holes within this multiple of the nearest one's distance bound a hole's refinement window.
+const NEIGHBOUR_REACH: f64 = 2.5;
+
+/// An edge-fitted centre further than this (pixels) from the hole-depth centroid is not used.
+const EDGE_FIT_MAX_SHIFT_PX: f64 = 1.0;
 
 /// Settings of the detector.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -47,6 +54,19 @@ pub struct DetectConfig {
     /// axes (true, the default; see [`plate`]) rather than below the grey closing, which makes
     /// holes next to the plate's blurred edge look shallower on the edge's side.
     pub plate_along_axes: bool,
+    /// Holes whose contrast is below this multiple of the image's pixel noise get their centre
+    /// from an ellipse fitted to the rim's gradients ([`edge_fit`]) instead of the hole-depth
+    /// centroid (which stays the start and the fallback): at a low signal-to-noise ratio the
+    /// noise of the pixels inside the hole moves the centroid, the rim fit does not use them
+    /// (default 20; measured on the simulator's views: ~12 for the UV camera, ~80-120 for RGB
+    /// and thermal; 0 turns the fit off).
+    pub edge_fit_max_snr: f64,
+    /// Whether a hole whose ellipse reaches beyond half the distance to its nearest neighbour is
+    /// refined over its cell between the neighbouring holes (true, the default) rather than over
+    /// a circle of that radius, which on a foreshortened board cuts the hole's ends off (see
+    /// [`blobs::refine_centre_between`]). Measured with `examples/detect_vs_truth.rs`: RGB centre
+    /// error 0.024 -> 0.017 px, thermal 0.100 -> 0.096 px, UV unchanged (docs/calibration.md).
+    pub window_between_neighbours: bool,
 }
 
 impl Default for DetectConfig {
@@ -59,6 +79,8 @@ impl Default for DetectConfig {
             weak_min_area_px: 2.0,
             split_min_score: 0.5,
             plate_along_axes: true,
+            edge_fit_max_snr: 20.0,
+            window_between_neighbours: true,
         }
     }
 }
@@ -257,6 +279,7 @@ fn refine_all(
     let dark = polarity == Polarity::DarkOnBright;
     let depth = normalise::hole_depth_padded(img, (1.5 * r_big + 3.0).ceil() as usize, dark);
     let smooth = normalise::box3(img);
+    let noise = normalise::pixel_noise(img, &smooth);
     let axes = plate::board_axes_at(board, &ordered.iter().map(|b| b.centre).collect::<Vec<_>>());
     let mut centres = Vec::with_capacity(ordered.len());
     let mut shapes = Vec::with_capacity(ordered.len());
@@ -265,7 +288,19 @@ fn refine_all(
             ordered.iter().enumerate().filter(|&(j, _)| j != k).map(|(_, o)| (o.centre - b.centre).norm()).fold(f64::INFINITY, f64::min);
         let along =
             axes.get(k).copied().flatten().filter(|_| config.plate_along_axes).map(|axes| blobs::AlongAxes { smooth: &smooth, axes, dark });
-        let r = blobs::refine_centre_on(&depth, along, b, 0.5 * nearest, config.refine_iterations).ok_or_else(|| {
+        // Only where the circle of half the nearest distance cuts the hole's own ellipse (elsewhere it is kept).
+        let a_max = 2.0 * b.cov.symmetric_eigenvalues().max().max(0.0).sqrt();
+        let neighbours: Vec<Point2<f64>> = if config.window_between_neighbours && 0.5 * nearest < a_max {
+            ordered
+                .iter()
+                .enumerate()
+                .filter(|&(j, o)| j != k && (o.centre - b.centre).norm() <= NEIGHBOUR_REACH * nearest)
+                .map(|(_, o)| o.centre)
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let r = blobs::refine_centre_between(&depth, along, b, 0.5 * nearest, &neighbours, config.refine_iterations).ok_or_else(|| {
             format!(
                 "hole {k} at ({:.1}, {:.1}) px (area {:.0} px) is too close to the image border or has no contrast",
                 b.centre.x, b.centre.y, b.area
@@ -279,7 +314,13 @@ fn refine_all(
                 (r.centre - b.centre).norm()
             ));
         }
-        centres.push(r.centre);
+        let mut centre = r.centre;
+        if r.contrast < config.edge_fit_max_snr * noise {
+            if let Some(c) = edge_fit::ellipse_centre(img, r.centre, &r.cov, 0.5 * nearest, &neighbours, EDGE_FIT_MAX_SHIFT_PX) {
+                centre = c;
+            }
+        }
+        centres.push(centre);
         shapes.push(r.cov);
     }
     Ok(Detection { centres, shapes, polarity })

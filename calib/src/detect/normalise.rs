@@ -167,10 +167,23 @@ fn contrast_floor(img: &Image<f32>, smooth: &Image<f32>) -> f32 {
         0 => 1.0,
         n => sample[n - 1 - n / 100] - sample[n / 100],
     };
+    let noise = median_deviation(img, smooth) * 1.4826 / 3.0; // after the 3x3 blur
+    ((range as f64 * MIN_CONTRAST_FRACTION).max(noise as f64 * MIN_CONTRAST_NOISE)).max(1e-6) as f32
+}
+
+/// Median absolute deviation of `img` from its 3x3 mean `smooth` (grey units), on a sample of
+/// about 20,000 pixels.
+fn median_deviation(img: &Image<f32>, smooth: &Image<f32>) -> f32 {
+    let step = (img.data.len() / 20_000).max(1);
     let mut dev: Vec<f32> = img.data.iter().zip(&smooth.data).step_by(step).map(|(a, b)| (a - b).abs()).collect();
     dev.sort_by(f32::total_cmp);
-    let noise = dev.get(dev.len() / 2).copied().unwrap_or(0.0) * 1.4826 / 3.0; // after the 3x3 blur
-    ((range as f64 * MIN_CONTRAST_FRACTION).max(noise as f64 * MIN_CONTRAST_NOISE)).max(1e-6) as f32
+    dev.get(dev.len() / 2).copied().unwrap_or(0.0)
+}
+
+/// The image's pixel noise, 1 sigma in grey units, from the median absolute deviation of each
+/// pixel from its 3x3 mean `smooth` (`box3(img)`; that deviation has 8/9 of the pixel variance).
+pub fn pixel_noise(img: &Image<f32>, smooth: &Image<f32>) -> f64 {
+    median_deviation(img, smooth) as f64 * 1.4826 * (9.0f64 / 8.0).sqrt()
 }
 
 /// Hole scores at several square half-sizes (pixels): `sign * (closing - I)` (dark holes) or
