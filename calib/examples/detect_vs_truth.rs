@@ -51,6 +51,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Ok(v) = std::env::var("REFINE_IT") {
         config.refine_iterations = v.parse()?;
     }
+    if let Ok(v) = std::env::var("UPSAMPLE") {
+        config.upsample_small = v == "1";
+    }
     if let Ok(v) = std::env::var("VORONOI") {
         config.window_between_neighbours = v == "1";
     }

@@ -13,6 +13,7 @@ pub mod grid;
 pub mod normalise;
 pub mod plate;
 pub mod runs;
+pub mod upsample;
 pub mod verify;
 
 use nalgebra::{Matrix2, Point2};
@@ -67,6 +68,9 @@ pub struct DetectConfig {
     /// [`blobs::refine_centre_between`]). Measured with `examples/detect_vs_truth.rs`: RGB centre
     /// error 0.024 -> 0.017 px, thermal 0.100 -> 0.096 px, UV unchanged (docs/calibration.md).
     pub window_between_neighbours: bool,
+    /// Whether a small image where the board is not found is searched again upsampled (see
+    /// [`upsample`]; default true).
+    pub upsample_small: bool,
 }
 
 impl Default for DetectConfig {
@@ -81,6 +85,7 @@ impl Default for DetectConfig {
             plate_along_axes: true,
             edge_fit_max_snr: 20.0,
             window_between_neighbours: true,
+            upsample_small: true,
         }
     }
 }
@@ -98,10 +103,25 @@ pub struct Detection {
 
 /// Finds the board in a grey image (any scale: 8-bit, 16-bit counts, kelvin). `Err` holds the
 /// rejection reason in words.
+/// A small image (larger side at most [`upsample::MAX_SIDE_PX`]) where no stage finds the board
+/// gets a second look at [`upsample::FACTOR`] times the resolution ([`upsample`]); its detection passes the same
+/// checks there and is mapped back, else the native rejection reason is kept.
 pub fn detect_board(img: &Image<f32>, board: &Board, config: &DetectConfig) -> Result<Detection, String> {
     if img.width < 8 || img.height < 8 {
         return Err(format!("image {}x{} is too small", img.width, img.height));
     }
+    let native = detect_native(img, board, config);
+    match native {
+        Err(reason) if config.upsample_small && img.width.max(img.height) <= upsample::MAX_SIDE_PX => {
+            let k = upsample::FACTOR;
+            detect_native(&upsample::upsample(img, k), board, config).map(|d| upsample::to_original(d, k)).map_err(|_| reason)
+        }
+        other => other,
+    }
+}
+
+/// [`detect_board`] at the image's own resolution.
+fn detect_native(img: &Image<f32>, board: &Board, config: &DetectConfig) -> Result<Detection, String> {
     let windows = normalise::default_half_windows(img.width, img.height);
     let limits = blobs::BlobLimits {
         min_area: config.min_area_px,
