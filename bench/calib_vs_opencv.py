@@ -209,12 +209,55 @@ def centres_vs_truth(sim, exe, cv):
         print(f"| {cam} | all views each detects ({len(ours)} / {len(theirs)}) | {fmt(rms(ours, sorted(ours)), 4)} | {fmt(rms(theirs, sorted(theirs)), 4)} |")
 
 
+def ridges(sim, exe, spec):
+    """For views `spec` = "camera:stem,stem,..", how well the image separates neighbouring holes:
+    bilinear samples at the true centres of two lattice neighbours (from `detect_vs_truth` with
+    CSV=...) and at their midpoint; the ridge is the midpoint minus the two centres' mean, in units
+    of the pixel noise (MAD of the pixel minus its 3x3 mean). Asymmetric boards only."""
+    cam, stems = spec.split(":")
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "c.csv")
+        subprocess.run([exe, sim, cam], check=True, stdout=subprocess.DEVNULL, env=dict(os.environ, CSV=path))
+        truth = {}
+        for line in open(path):
+            stem, _, tx, ty, *_ = line.strip().split(",")
+            truth.setdefault(stem, []).append([float(tx), float(ty)])
+    per_row = json.load(open(os.path.join(sim, "calib", "board.json")))["pattern_size"][0]
+
+    def bil(img, p):
+        x0, y0 = int(np.floor(p[0])), int(np.floor(p[1]))
+        fx, fy = p[0] - x0, p[1] - y0
+        return (img[y0, x0] * (1 - fx) * (1 - fy) + img[y0, x0 + 1] * fx * (1 - fy) + img[y0 + 1, x0] * (1 - fx) * fy
+                + img[y0 + 1, x0 + 1] * fx * fy)
+
+    for stem in stems.split(","):
+        img = cv2.imread(os.path.join(sim, "calib", cam, stem + ".png"), cv2.IMREAD_UNCHANGED).astype(np.float64)
+        if img.ndim == 3:
+            img = img.mean(axis=2)
+        noise = np.median(np.abs(img - cv2.blur(img, (3, 3)))[1:-1, 1:-1]) * 1.4826 * np.sqrt(9 / 8)
+        t = np.array(truth[stem])
+        rows = len(t) // per_row
+        print(f"\n{cam} {stem}: pixel noise {noise:.1f}; neighbour pairs (holes a-b): distance px, ridge in noise sigmas")
+        out = []
+        for i in range(rows - 1):
+            for j in range(per_row):
+                for jj in (j, j + (1 if i % 2 else -1)):
+                    if 0 <= jj < per_row:
+                        a, b = i * per_row + j, (i + 1) * per_row + jj
+                        m = bil(img, (t[a] + t[b]) / 2) - (bil(img, t[a]) + bil(img, t[b])) / 2
+                        out.append((np.linalg.norm(t[a] - t[b]), m / noise, a, b))
+        out.sort()
+        print("  closest 12: " + ", ".join(f"{a}-{b} {d:.2f} px {r:.1f}" for d, r, a, b in out[:12]))
+        print(f"  median ridge {np.median([r for _, r, _, _ in out]):.1f}, of the 10 closest pairs {np.median([r for _, r, _, _ in out[:10]]):.1f}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sim", required=True, help="folder with calib/{rgb,thermal,uv}, calib/board.json, gt/rig.json")
     ap.add_argument("--spectramap", required=True, help="path to the spectramap binary")
     ap.add_argument("--discocal", help="folder of the real discocal thermal images (optional)")
     ap.add_argument("--centres", help="path to calib's detect_vs_truth example: also compare hole centres with the truth")
+    ap.add_argument("--ridges", help="camera:stem,stem,..: print how well those views separate neighbouring holes (needs --centres)")
     a = ap.parse_args()
     board = json.load(open(os.path.join(a.sim, "calib", "board.json")))
     gt = json.load(open(os.path.join(a.sim, "gt", "rig.json")))["cameras"]
@@ -237,6 +280,8 @@ def main():
     print(f"CPU time (user + system, all threads): spectramap {sm_cpu:.1f} s, OpenCV {cv_cpu:.1f} s; load average {os.getloadavg()[0]:.1f}")
     if a.centres:
         centres_vs_truth(a.sim, a.centres, cv)
+    if a.ridges and a.centres:
+        ridges(a.sim, a.centres, a.ridges)
     if a.discocal:
         n, cv_ok, sm_ok, rms = discocal(a.discocal, a.spectramap)
         print(f"\nreal thermal (discocal, {n} images, 4x3 symmetric): spectramap detects {sm_ok}/{n} (RMS {rms:.3f} px), OpenCV {cv_ok}/{n}")
