@@ -12,7 +12,8 @@
 //!
 //! Detector settings for comparisons: `VORONOI=0|1` ([`DetectConfig::window_between_neighbours`]),
 //! `EDGE_MAX_SNR=X` ([`DetectConfig::edge_fit_max_snr`]; 0 = centroid only), `REFINE_IT=N`
-//! (refinement iterations). `CSV=PATH` writes every hole's truth and detection
+//! (refinement iterations), `SMALL_HOLE_PX=X` ([`DetectConfig::small_hole_px`]; the thermal camera
+//! gets `CalibConfig::thermal_small_hole_px` unless set). `CSV=PATH` writes every hole's truth and detection
 //! (`stem,hole,truth_x,truth_y,det_x,det_y`, NaN for a rejected view), as
 //! `bench/calib_vs_opencv.py --centres` does.
 
@@ -50,6 +51,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut config = DetectConfig::default();
     if let Ok(v) = std::env::var("REFINE_IT") {
         config.refine_iterations = v.parse()?;
+    }
+    if spectrum == Spectrum::Thermal {
+        config.small_hole_px = calib::CalibConfig::default().thermal_small_hole_px;
+    }
+    if let Ok(v) = std::env::var("SMALL_HOLE_PX") {
+        config.small_hole_px = v.parse()?;
     }
     if let Ok(v) = std::env::var("UPSAMPLE") {
         config.upsample_small = v == "1";

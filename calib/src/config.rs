@@ -23,6 +23,11 @@ pub struct CalibConfig {
     pub correct_perspective_bias: bool,
     /// Stopping rules of Levenberg-Marquardt.
     pub lm: LmCriteria,
+    /// The thermal camera's [`DetectConfig::small_hole_px`] (default 3; the other cameras keep
+    /// `detect`'s, 2). Measured on the simulator's 25 views (docs/calibration.md, session 5):
+    /// thermal edge-hole centre error 0.129 -> 0.094 px with 3 instead of 2, while 3 makes the
+    /// far RGB views' small holes worse (0.017 -> 0.022 px).
+    pub thermal_small_hole_px: f64,
 }
 
 impl Default for CalibConfig {
@@ -35,6 +40,7 @@ impl Default for CalibConfig {
             max_outlier_rounds: 5,
             correct_perspective_bias: true,
             lm: LmCriteria::default(),
+            thermal_small_hole_px: 3.0,
         }
     }
 }

@@ -11,7 +11,7 @@ use serde_json::json;
 
 use crate::config::CalibConfig;
 use crate::dataset::Views;
-use crate::detect::{detect_board, Detection};
+use crate::detect::{detect_board, DetectConfig, Detection};
 use crate::error::{CalibError, Result};
 use crate::extrinsics::calibrate_joint;
 use crate::intrinsics::{calibrate_intrinsics, IntrinsicsResult, ViewPoints};
@@ -94,8 +94,8 @@ fn provenance() -> serde_json::Value {
 }
 
 /// Detects the board in every image of one camera (in parallel).
-fn detect_all(views: &Views, board: &Board, cfg: &CalibConfig) -> Vec<(String, std::result::Result<Detection, String>)> {
-    views.par_iter().map(|(stem, img): &(String, Image<f32>)| (stem.clone(), detect_board(img, board, &cfg.detect))).collect()
+fn detect_all(views: &Views, board: &Board, cfg: &DetectConfig) -> Vec<(String, std::result::Result<Detection, String>)> {
+    views.par_iter().map(|(stem, img): &(String, Image<f32>)| (stem.clone(), detect_board(img, board, cfg))).collect()
 }
 
 fn std_map(std: &Intrinsics) -> serde_json::Value {
@@ -132,7 +132,11 @@ pub fn calibrate_rig(input: &CalibInput, cfg: &CalibConfig) -> Result<CalibResul
             });
         }
         sizes.insert(s, (w, h));
-        detections.insert(s, detect_all(v, board, cfg));
+        let detect = match s {
+            Spectrum::Thermal => DetectConfig { small_hole_px: cfg.thermal_small_hole_px, ..cfg.detect.clone() },
+            _ => cfg.detect.clone(),
+        };
+        detections.insert(s, detect_all(v, board, &detect));
     }
 
     // 2. Intrinsics per camera.

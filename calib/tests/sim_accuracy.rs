@@ -38,14 +38,11 @@ fn simulated_rig_is_recovered() {
                 assert!(r.detection_rate >= 0.95, "{}: detection {}", r.camera, r.detection_rate);
             }
             _ => {
-                // Thermal: on this 12-view set the detector finds 11 views (92 %, short of the
-                // issue's 95 %; view 005 orders 42 of 44 holes, also upsampled), RMS 0.077 px,
-                // focal 0.103 %, t 0.90 mm, R 0.171 deg (docs/calibration.md, session 5): the
-                // issue's RMS, focal and extrinsic targets hold; detection is bounded at what is
-                // met (the 25-view set reaches 96 %).
+                // Thermal: the targets; on this 12-view set the detector finds all 12 views,
+                // RMS 0.048 px, focal 0.032 %, t 0.27 mm, R 0.101 deg (docs/calibration.md, session 5).
                 assert!(r.rms_px <= 0.2, "thermal RMS {}", r.rms_px);
                 assert!(r.focal_error_pct <= 0.5, "thermal focal {} %", r.focal_error_pct);
-                assert!(r.detection_rate >= 0.9, "thermal detection {}", r.detection_rate);
+                assert!(r.detection_rate >= 0.95, "thermal detection {}", r.detection_rate);
             }
         }
         if r.camera == "rgb" {

@@ -301,22 +301,16 @@ pub fn split_merged(cands: Vec<Blob>, peaks: &[Blob], max_minor_px: f64, min_sep
     out
 }
 
-/// Holes whose minor semi-axis is at most this (pixels) are "small" (a 160x120 thermal camera's):
-/// their blurred dips reach their neighbours' and the plate edge's, so the plate under them is
-/// interpolated from closer in (see [`plate_footprint`]).
-const SMALL_HOLE_PX: f64 = 2.0;
 /// For small holes the interpolation points lie this fraction of the free gap to the nearest
 /// hole beyond the rim.
 const SMALL_HOLE_GAP_FRACTION: f64 = 0.4;
 
 /// The boundary (in units of the hole's semi-axes) where the plate under a hole is sampled:
-/// the refinement window's `hole_out`, or for small holes the rim plus a fraction of the free gap
-/// to the nearest hole (`2 max_reach_px` away) when that is closer. Measured on the simulator's
-/// views (`examples/detect_vs_truth.rs`, docs/calibration.md): thermal edge-hole RMS 0.140 ->
-/// 0.110 px with this 2 px limit (0.064 px with 3 px, but then the far RGB views' small holes
-/// lose accuracy, 0.023 -> 0.035 px).
-fn plate_footprint(hole_out: f64, a_min: f64, a_max: f64, max_reach_px: f64) -> f64 {
-    if a_min > SMALL_HOLE_PX {
+/// the refinement window's `hole_out`, or for small holes (minor semi-axis at most
+/// `small_hole_px`, see [`super::DetectConfig::small_hole_px`]) the rim plus a fraction of the
+/// free gap to the nearest hole (`2 max_reach_px` away) when that is closer.
+fn plate_footprint(hole_out: f64, a_min: f64, a_max: f64, max_reach_px: f64, small_hole_px: f64) -> f64 {
+    if a_min > small_hole_px {
         return hole_out;
     }
     let gap = 2.0 * max_reach_px - 2.0 * a_max;
@@ -353,6 +347,8 @@ pub struct AlongAxes<'a> {
     pub axes: [Vector2<f64>; 2],
     /// Dark holes on a bright plate.
     pub dark: bool,
+    /// Holes whose minor semi-axis is at most this (pixels) sample the plate nearer their rim.
+    pub small_hole_px: f64,
 }
 
 /// [`refine_centre`] with the hole's depth taken, where `plate` is given, below the plate
@@ -423,7 +419,7 @@ pub fn refine_centre_between(
                     let x = match plate {
                         None => closing,
                         Some(pl) => {
-                            let rho = plate_footprint(hole_out, a_min, a_max, max_reach_px);
+                            let rho = plate_footprint(hole_out, a_min, a_max, max_reach_px, pl.small_hole_px);
                             let f = super::plate::Footprint { centre: c, inv_shape: inv, rho, axes: pl.axes };
                             let here = pl.smooth.data[(v * w + u) as usize] as f64;
                             let pt = Point2::new(u as f64, v as f64);

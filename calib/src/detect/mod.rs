@@ -71,6 +71,11 @@ pub struct DetectConfig {
     /// Whether a small image where the board is not found is searched again upsampled (see
     /// [`upsample`]; default true).
     pub upsample_small: bool,
+    /// Holes whose minor semi-axis is at most this (pixels) are "small": their blurred dips
+    /// reach their neighbours' and the plate edge's, so the plate under them is interpolated from
+    /// nearer their rim (0.4 of the free gap to the nearest hole). Default 2; the calibration
+    /// uses [`crate::CalibConfig::thermal_small_hole_px`] for the thermal camera.
+    pub small_hole_px: f64,
 }
 
 impl Default for DetectConfig {
@@ -86,6 +91,7 @@ impl Default for DetectConfig {
             edge_fit_max_snr: 20.0,
             window_between_neighbours: true,
             upsample_small: true,
+            small_hole_px: 2.0,
         }
     }
 }
@@ -114,7 +120,9 @@ pub fn detect_board(img: &Image<f32>, board: &Board, config: &DetectConfig) -> R
     match native {
         Err(reason) if config.upsample_small && img.width.max(img.height) <= upsample::MAX_SIDE_PX => {
             let k = upsample::FACTOR;
-            detect_native(&upsample::upsample(img, k), board, config).map(|d| upsample::to_original(d, k)).map_err(|_| reason)
+            // Pixel sizes of the settings scale with the image (the minimum areas stay: they bound noise, not holes).
+            let scaled = DetectConfig { small_hole_px: config.small_hole_px * k as f64, ..config.clone() };
+            detect_native(&upsample::upsample(img, k), board, &scaled).map(|d| upsample::to_original(d, k)).map_err(|_| reason)
         }
         other => other,
     }
@@ -306,8 +314,12 @@ fn refine_all(
     for (k, b) in ordered.iter().enumerate() {
         let nearest =
             ordered.iter().enumerate().filter(|&(j, _)| j != k).map(|(_, o)| (o.centre - b.centre).norm()).fold(f64::INFINITY, f64::min);
-        let along =
-            axes.get(k).copied().flatten().filter(|_| config.plate_along_axes).map(|axes| blobs::AlongAxes { smooth: &smooth, axes, dark });
+        let along = axes.get(k).copied().flatten().filter(|_| config.plate_along_axes).map(|axes| blobs::AlongAxes {
+            smooth: &smooth,
+            axes,
+            dark,
+            small_hole_px: config.small_hole_px,
+        });
         // Only where the circle of half the nearest distance cuts the hole's own ellipse (elsewhere it is kept).
         let a_max = 2.0 * b.cov.symmetric_eigenvalues().max().max(0.0).sqrt();
         let neighbours: Vec<Point2<f64>> = if config.window_between_neighbours && 0.5 * nearest < a_max {
