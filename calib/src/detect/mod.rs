@@ -8,10 +8,12 @@
 
 pub mod blobs;
 pub mod complete;
+pub mod edge_fit;
 pub mod grid;
 pub mod normalise;
 pub mod plate;
 pub mod runs;
+pub mod upsample;
 pub mod verify;
 
 use nalgebra::{Matrix2, Point2};
@@ -22,6 +24,12 @@ pub use blobs::Polarity;
 
 /// Two score peaks inside one candidate closer than this (pixels) are one hole's noise, not two holes.
 const SPLIT_MIN_SEPARATION_PX: f64 = 2.0;
+
+/// Holes within this multiple of the nearest one's distance bound a hole's refinement window.
+const NEIGHBOUR_REACH: f64 = 2.5;
+
+/// An edge-fitted centre further than this (pixels) from the hole-depth centroid is not used.
+const EDGE_FIT_MAX_SHIFT_PX: f64 = 1.0;
 
 /// Settings of the detector.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -47,6 +55,27 @@ pub struct DetectConfig {
     /// axes (true, the default; see [`plate`]) rather than below the grey closing, which makes
     /// holes next to the plate's blurred edge look shallower on the edge's side.
     pub plate_along_axes: bool,
+    /// Holes whose contrast is below this multiple of the image's pixel noise get their centre
+    /// from an ellipse fitted to the rim's gradients ([`edge_fit`]) instead of the hole-depth
+    /// centroid (which stays the start and the fallback): at a low signal-to-noise ratio the
+    /// noise of the pixels inside the hole moves the centroid, the rim fit does not use them
+    /// (default 20; measured on the simulator's views: ~12 for the UV camera, ~80-120 for RGB
+    /// and thermal; 0 turns the fit off).
+    pub edge_fit_max_snr: f64,
+    /// Whether a hole whose ellipse reaches beyond half the distance to its nearest neighbour is
+    /// refined over its cell between the neighbouring holes (true, the default) rather than over
+    /// a circle of that radius, which on a foreshortened board cuts the hole's ends off (see
+    /// [`blobs::refine_centre_between`]). Measured with `examples/detect_vs_truth.rs`: RGB centre
+    /// error 0.024 -> 0.017 px, thermal 0.100 -> 0.096 px, UV unchanged (docs/calibration.md).
+    pub window_between_neighbours: bool,
+    /// Whether a small image where the board is not found is searched again upsampled (see
+    /// [`upsample`]; default true).
+    pub upsample_small: bool,
+    /// Holes whose minor semi-axis is at most this (pixels) are "small": their blurred dips
+    /// reach their neighbours' and the plate edge's, so the plate under them is interpolated from
+    /// nearer their rim (0.4 of the free gap to the nearest hole). Default 2; the calibration
+    /// uses [`crate::CalibConfig::thermal_small_hole_px`] for the thermal camera.
+    pub small_hole_px: f64,
 }
 
 impl Default for DetectConfig {
@@ -59,6 +88,10 @@ impl Default for DetectConfig {
             weak_min_area_px: 2.0,
             split_min_score: 0.5,
             plate_along_axes: true,
+            edge_fit_max_snr: 20.0,
+            window_between_neighbours: true,
+            upsample_small: true,
+            small_hole_px: 2.0,
         }
     }
 }
@@ -76,10 +109,27 @@ pub struct Detection {
 
 /// Finds the board in a grey image (any scale: 8-bit, 16-bit counts, kelvin). `Err` holds the
 /// rejection reason in words.
+/// A small image (larger side at most [`upsample::MAX_SIDE_PX`]) where no stage finds the board
+/// gets a second look at [`upsample::FACTOR`] times the resolution ([`upsample`]); its detection passes the same
+/// checks there and is mapped back, else the native rejection reason is kept.
 pub fn detect_board(img: &Image<f32>, board: &Board, config: &DetectConfig) -> Result<Detection, String> {
     if img.width < 8 || img.height < 8 {
         return Err(format!("image {}x{} is too small", img.width, img.height));
     }
+    let native = detect_native(img, board, config);
+    match native {
+        Err(reason) if config.upsample_small && img.width.max(img.height) <= upsample::MAX_SIDE_PX => {
+            let k = upsample::FACTOR;
+            // Pixel sizes of the settings scale with the image (the minimum areas stay: they bound noise, not holes).
+            let scaled = DetectConfig { small_hole_px: config.small_hole_px * k as f64, ..config.clone() };
+            detect_native(&upsample::upsample(img, k), board, &scaled).map(|d| upsample::to_original(d, k)).map_err(|_| reason)
+        }
+        other => other,
+    }
+}
+
+/// [`detect_board`] at the image's own resolution.
+fn detect_native(img: &Image<f32>, board: &Board, config: &DetectConfig) -> Result<Detection, String> {
     let windows = normalise::default_half_windows(img.width, img.height);
     let limits = blobs::BlobLimits {
         min_area: config.min_area_px,
@@ -257,15 +307,32 @@ fn refine_all(
     let dark = polarity == Polarity::DarkOnBright;
     let depth = normalise::hole_depth_padded(img, (1.5 * r_big + 3.0).ceil() as usize, dark);
     let smooth = normalise::box3(img);
+    let noise = normalise::pixel_noise(img, &smooth);
     let axes = plate::board_axes_at(board, &ordered.iter().map(|b| b.centre).collect::<Vec<_>>());
     let mut centres = Vec::with_capacity(ordered.len());
     let mut shapes = Vec::with_capacity(ordered.len());
     for (k, b) in ordered.iter().enumerate() {
         let nearest =
             ordered.iter().enumerate().filter(|&(j, _)| j != k).map(|(_, o)| (o.centre - b.centre).norm()).fold(f64::INFINITY, f64::min);
-        let along =
-            axes.get(k).copied().flatten().filter(|_| config.plate_along_axes).map(|axes| blobs::AlongAxes { smooth: &smooth, axes, dark });
-        let r = blobs::refine_centre_on(&depth, along, b, 0.5 * nearest, config.refine_iterations).ok_or_else(|| {
+        let along = axes.get(k).copied().flatten().filter(|_| config.plate_along_axes).map(|axes| blobs::AlongAxes {
+            smooth: &smooth,
+            axes,
+            dark,
+            small_hole_px: config.small_hole_px,
+        });
+        // Only where the circle of half the nearest distance cuts the hole's own ellipse (elsewhere it is kept).
+        let a_max = 2.0 * b.cov.symmetric_eigenvalues().max().max(0.0).sqrt();
+        let neighbours: Vec<Point2<f64>> = if config.window_between_neighbours && 0.5 * nearest < a_max {
+            ordered
+                .iter()
+                .enumerate()
+                .filter(|&(j, o)| j != k && (o.centre - b.centre).norm() <= NEIGHBOUR_REACH * nearest)
+                .map(|(_, o)| o.centre)
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let r = blobs::refine_centre_between(&depth, along, b, 0.5 * nearest, &neighbours, config.refine_iterations).ok_or_else(|| {
             format!(
                 "hole {k} at ({:.1}, {:.1}) px (area {:.0} px) is too close to the image border or has no contrast",
                 b.centre.x, b.centre.y, b.area
@@ -279,7 +346,13 @@ fn refine_all(
                 (r.centre - b.centre).norm()
             ));
         }
-        centres.push(r.centre);
+        let mut centre = r.centre;
+        if r.contrast < config.edge_fit_max_snr * noise {
+            if let Some(c) = edge_fit::ellipse_centre(img, r.centre, &r.cov, 0.5 * nearest, &neighbours, EDGE_FIT_MAX_SHIFT_PX) {
+                centre = c;
+            }
+        }
+        centres.push(centre);
         shapes.push(r.cov);
     }
     Ok(Detection { centres, shapes, polarity })
