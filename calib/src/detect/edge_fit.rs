@@ -41,7 +41,7 @@ pub fn ellipse_centre(
     let inv = shape.try_inverse()?;
     let eig = shape.symmetric_eigenvalues();
     let (a_max, a_min) = (eig[0].max(eig[1]).sqrt(), eig[0].min(eig[1]).sqrt());
-    if !(a_min > 0.3) {
+    if a_min.partial_cmp(&0.3) != Some(std::cmp::Ordering::Greater) {
         return None;
     }
     let rho_out = 1.0 + BAND_PX / a_min;
@@ -113,7 +113,8 @@ pub fn ellipse_centre(
     );
     let point = dual.try_inverse()?;
     let q = Matrix2::new(point[(0, 0)], point[(0, 1)], point[(1, 0)], point[(1, 1)]);
-    if !(q.determinant() > 0.0) || !c.iter().all(|x| x.is_finite()) || c.norm() > max_shift_px {
+    let ellipse = q.determinant().partial_cmp(&0.0) == Some(std::cmp::Ordering::Greater);
+    if !ellipse || !c.iter().all(|x| x.is_finite()) || c.norm() > max_shift_px {
         return None;
     }
     Some(centre + c)
