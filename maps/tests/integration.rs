@@ -55,6 +55,36 @@ fn tilted_plane_area_is_measured_from_normals() {
 }
 
 #[test]
+fn a_stain_on_a_plane_tilted_against_the_grid_keeps_its_area() {
+    // A floor as the first camera of a hand-held walk sees it: tilted against every voxel axis,
+    // so each voxel column holds two or three voxels of it, and the stain's rim columns are
+    // only partly stain (counted whole, this disc came out +10 %; now +3 %).
+    let n = {
+        let n = [-0.25f64, -0.70, -0.67];
+        let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        n.map(|c| c / l)
+    };
+    let center = [0.05, 0.4, 2.0];
+    let d = n[0] * center[0] + n[1] * center[1] + n[2] * center[2];
+    let scene = Scene { normal: n, d, stains: vec![common::Disc { center, radius: 0.07 }], warm: vec![], ambient_k: 295.0, warm_k: 300.0 };
+    let poses: Vec<_> = (0..8)
+        .map(|k| {
+            let a = k as f64 * std::f64::consts::TAU / 8.0;
+            let eye = [center[0] - 0.7 * n[0] + 0.15 * a.cos(), center[1] - 0.7 * n[1] + 0.1 * a.sin(), center[2] - 0.7 * n[2]];
+            look_at(eye, center, [0.0, -1.0, 0.0])
+        })
+        .collect();
+    let map = build(&scene, &poses);
+    let regions = query::contaminated(&map, &QueryConfig::default());
+    assert_eq!(regions.len(), 1, "{regions:#?}");
+    let truth = std::f64::consts::PI * 0.07 * 0.07;
+    assert!((regions[0].area_m2 - truth).abs() < 0.06 * truth, "area {} vs {truth}", regions[0].area_m2);
+    // The whole detected set (no contour level) is measured the same way.
+    let all = query::area::surface_area(&map, &regions[0].voxels).0;
+    assert!((all - truth).abs() < 0.12 * truth, "detected area {all} vs {truth}");
+}
+
+#[test]
 fn ratio_statistics_stay_true_with_many_views_and_one_glancing_view() {
     let scene = Scene::floor();
     let poses = ring_poses(20, 0.6);

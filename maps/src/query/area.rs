@@ -16,6 +16,22 @@
 //! crossings. For a planar set (the mean normal's length is at least [`PLANAR_AGREEMENT`]) one
 //! axis and one normal serve every voxel; otherwise each voxel uses its own normal's dominant
 //! axis and crossings are counted per (axis, normal sign).
+//!
+//! A region is part of a surface, and a column of a tilted surface holds several voxels, each
+//! covering a piece of the column's patch (and depth noise adds layers that cover the same
+//! pieces again). So in [`surface_area`] a crossing of a set of voxels counts for the share of
+//! its column's patch that the set holds, measured by the points that fell there: the hits of
+//! the crossing's voxels over the hits of the whole surface's voxels in that run of the column
+//! (the map's occupied voxels along it with normals within [`RUN_NORMAL_AGREEMENT`] of the
+//! crossing's, followed at either end while they are at most [`RUN_GAP`] apart). Counting the
+//! whole patch whenever any of its voxels was in the set grew every region by a rim up to a
+//! voxel wide on a surface tilted against the grid: the simulated floor stains came out
+//! +33..+53 % in a map built in the first camera's frame (as `spectramap build` builds it)
+//! against +9..+12 % in a grid aligned with the floor, the same frames and poses. For a set that
+//! holds the whole surface the share is 1 and the estimate is the crossings count above. Hit
+//! counts saturate at 65,535 points, after which the share leans towards the saturated voxels.
+//! [`total_area`] and [`total_areas`] (coverage: the whole mapped surface and what each camera
+//! saw of it) count whole crossings.
 
 use crate::block::{voxel_of, VoxelIndex};
 use crate::map::VoxelMap;
@@ -25,6 +41,11 @@ use crate::voxel::Voxel;
 pub const PLANAR_AGREEMENT: f32 = 0.7;
 /// Voxels of one column at most this far apart along it belong to one crossing of the surface.
 pub const RUN_GAP: i32 = 2;
+/// A map voxel belongs to the surface of a crossing (for the share of the column's patch a set
+/// holds) when its normal, if known, has at least this cosine with the crossing's.
+pub const RUN_NORMAL_AGREEMENT: f32 = 0.5;
+/// How far beyond its own voxels a crossing's run is followed along the column, voxels.
+const MAX_RUN_EXTENSION: i32 = 16;
 
 fn dominant(n: [f32; 3]) -> usize {
     let a = n.map(f32::abs);
@@ -68,7 +89,9 @@ fn crossings_area(mut entries: Vec<(u64, f32)>) -> f64 {
     area
 }
 
-/// Area in m^2 of the surface covered by `voxels`, and the mean unit normal (None if no voxel has a normal).
+/// Area in m^2 of the surface covered by `voxels`, a part of the map's surface (each crossing
+/// counts for the share of its column's patch the set holds: see the module's doc), and the mean
+/// unit normal (None if no voxel has a normal).
 pub fn surface_area(map: &VoxelMap, voxels: &[VoxelIndex]) -> (f64, Option<[f32; 3]>) {
     let s2 = map.voxel_size() * map.voxel_size();
     let normals: Vec<Option<[f32; 3]>> = voxels.iter().map(|v| map.voxel(*v).and_then(|x| x.normal())).collect();
@@ -88,17 +111,69 @@ pub fn surface_area(map: &VoxelMap, voxels: &[VoxelIndex]) -> (f64, Option<[f32;
     let mean = if len > 0.0 { Some(m.map(|c| c / len)) } else { None };
     let planar = len / with_normal as f32 >= PLANAR_AGREEMENT;
     let fallback = mean.unwrap_or([0.0, 0.0, 1.0]);
-    let entries: Vec<(u64, f32)> = voxels
+    // (column key, patch weight, the voxel's position in `voxels`).
+    let mut entries: Vec<(u64, f32, u32)> = voxels
         .iter()
         .zip(&normals)
-        .map(|(v, n)| {
+        .enumerate()
+        .map(|(i, (v, n))| {
             let n = if planar { fallback } else { n.unwrap_or(fallback) };
             let k = dominant(n);
             let key = if planar { column_key(*v, k, true) } else { column_key(*v, k, n[k] >= 0.0) };
-            (key, s2 / n[k].abs().max(1e-3))
+            (key, s2 / n[k].abs().max(1e-3), i as u32)
         })
         .collect();
-    (crossings_area(entries), mean)
+    entries.sort_unstable_by_key(|e| e.0);
+    let low = (1u64 << 21) - 1;
+    let mut area = 0f64;
+    let mut start = 0;
+    while start < entries.len() {
+        // One crossing: entries[start..end], one column, each step at most RUN_GAP.
+        let mut end = start + 1;
+        while end < entries.len()
+            && (entries[end].0 >> 21) == (entries[start].0 >> 21)
+            && (entries[end].0 & low) - (entries[end - 1].0 & low) <= RUN_GAP as u64
+        {
+            end += 1;
+        }
+        let run = &entries[start..end];
+        let k = (run[0].0 >> 62) as usize;
+        let first = run[0].2 as usize;
+        let normal = if planar { fallback } else { normals[first].unwrap_or(fallback) };
+        let positions: Vec<i32> = run.iter().map(|e| voxels[e.2 as usize][k]).collect();
+        let held: u64 = run.iter().filter_map(|e| map.voxel(voxels[e.2 as usize])).map(|x| x.hits() as u64).sum();
+        let total = held + surface_hits_beside(map, voxels[first], k, &positions, normal);
+        area += run[0].1 as f64 * if total == 0 { 1.0 } else { held as f64 / total as f64 };
+        start = end;
+    }
+    (area, mean)
+}
+
+/// The hits (points) of the map's voxels of the surface with `normal` in the column of `at`
+/// along axis `k` that are not at `positions` (the crossing's own, sorted) but lie between them
+/// or continue their run at either end (steps of at most [`RUN_GAP`], at most
+/// [`MAX_RUN_EXTENSION`] beyond).
+fn surface_hits_beside(map: &VoxelMap, at: VoxelIndex, k: usize, positions: &[i32], normal: [f32; 3]) -> u64 {
+    let hits = |p: i32| {
+        let mut v = at;
+        v[k] = p;
+        map.voxel(v)
+            .filter(|x| x.normal().is_none_or(|n| n[0] * normal[0] + n[1] * normal[1] + n[2] * normal[2] >= RUN_NORMAL_AGREEMENT))
+            .map(|x| x.hits() as u64)
+    };
+    let (Some(&lo), Some(&hi)) = (positions.first(), positions.last()) else { return 0 };
+    let mut sum: u64 = positions.windows(2).flat_map(|w| (w[0] + 1..w[1]).filter_map(hits)).sum();
+    for dir in [-1i32, 1] {
+        let mut end = if dir < 0 { lo } else { hi };
+        let limit = end + dir * MAX_RUN_EXTENSION;
+        while let Some((next, h)) =
+            (1..=RUN_GAP).map(|d| end + dir * d).take_while(|p| (*p - limit) * dir <= 0).find_map(|p| hits(p).map(|h| (p, h)))
+        {
+            sum += h;
+            end = next;
+        }
+    }
+    sum
 }
 
 /// Area in m^2 of the whole surface covered by `voxels` when they need not form one region
