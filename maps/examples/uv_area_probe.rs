@@ -3,7 +3,7 @@
 //! drip is taken apart voxel by voxel against the simulator's analytic decal.
 //!
 //! ```text
-//! cargo run --release -p maps --example uv_area_probe -- [--frames N] [--first K] [--skip J] [--every M] [--max-range R]
+//! cargo run --release -p maps --example uv_area_probe -- [--frames N] [--first K] [--skip J] [--every M] [--max-range R] [--max-incidence DEG]
 //! cargo run --release -p maps --example uv_area_probe -- --log DIR [--rig RIG.json] [--poses EST.tum] [...]
 //! ```
 //!
@@ -16,8 +16,9 @@
 //! `DIR/gt/groundtruth.tum`; another trajectory, such as the one `spectramap build --trajectory`
 //! writes, is moved into the true world by its first pose), the skew compensated with those
 //! poses. `--skip J --first K`: integrate frames J..K only; `--every M`: every M-th of them;
-//! `--max-range R`: drop the UV observations of points farther than R metres from the RGB
-//! camera before integrating (an experiment, not the pipeline); `--camera-frame`: build the map
+//! `--max-range R`, `--max-incidence DEG`: drop the UV observations of points farther than R
+//! metres from the RGB camera, or seen at more than DEG degrees from their normal, before
+//! integrating (experiments, not the pipeline); `--camera-frame`: build the map
 //! in the first integrated frame's camera frame, as `spectramap build` does, rather than in the
 //! simulator's world (whose floor and walls are axis-aligned).
 //!
@@ -91,6 +92,7 @@ struct Probe {
     obs: HashMap<[i32; 3], Vec<Obs>>,
     uv_boxes: Vec<([f64; 3], [f64; 3])>,
     max_range: f32,
+    max_incidence_deg: f64,
     /// The map's frame in the true world: identity, or with `--camera-frame` the first integrated
     /// frame's camera, as in `spectramap build` (set by the first frame).
     world_from_map: Option<Isometry3<f64>>,
@@ -118,11 +120,6 @@ impl Probe {
                 cloud.uv[k] = f32::NAN;
                 continue;
             }
-            let m = pose * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-            let w = world_from_map * m;
-            if !self.uv_boxes.iter().any(|(lo, hi)| (0..3).all(|a| w[a] >= lo[a] - 0.05 && w[a] <= hi[a] + 0.05)) {
-                continue;
-            }
             let n = cloud.normal[k];
             let incidence = if n[0].is_finite() {
                 let c = -(n[0] * p[0] + n[1] * p[1] + n[2] * p[2]) / range;
@@ -130,6 +127,17 @@ impl Probe {
             } else {
                 f64::NAN
             };
+            if incidence > self.max_incidence_deg {
+                cloud.flags[k] &= !(flags::SEEN_UV | flags::UV_HIGHLIGHT);
+                cloud.uv_score[k] = f32::NAN;
+                cloud.uv[k] = f32::NAN;
+                continue;
+            }
+            let m = pose * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            let w = world_from_map * m;
+            if !self.uv_boxes.iter().any(|(lo, hi)| (0..3).all(|a| w[a] >= lo[a] - 0.05 && w[a] <= hi[a] + 0.05)) {
+                continue;
+            }
             let v = [0, 1, 2].map(|a| (m[a] / s).floor() as i32);
             let o = frame_obs.entry(v).or_insert(Obs { points: 0, highlighted: 0, range_sum: 0.0, incidence_sum: 0.0 });
             o.points += 1;
@@ -157,6 +165,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let skip: usize = arg(&args, "--skip").unwrap_or(0);
     let every: usize = arg::<usize>(&args, "--every").unwrap_or(1).max(1);
     let max_range: f32 = arg(&args, "--max-range").unwrap_or(f32::INFINITY);
+    let max_incidence_deg: f64 = arg(&args, "--max-incidence").unwrap_or(f64::INFINITY);
     let log: Option<std::path::PathBuf> = arg(&args, "--log");
     let scene = sensors::sim::scene_by_name("toilet")?;
     let truth = sensors::sim::ground_truth::regions(&scene);
@@ -171,6 +180,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         obs: HashMap::new(),
         uv_boxes: uv_truth.iter().map(|t| (t.bbox_min, t.bbox_max)).collect(),
         max_range,
+        max_incidence_deg,
         world_from_map: None,
         camera_frame,
     };
