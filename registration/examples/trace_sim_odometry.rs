@@ -2,12 +2,15 @@
 //! the error of the prediction and of the estimate against the simulator's truth, so that a
 //! failure can be seen where it starts.
 //!
-//! `cargo run --release -p registration --example trace_sim_odometry -- [--scene toilet|ward] [--frames N] [--seed S] [--geometric] [--photometric-weight W] [--direct-weight W] [--direct-kernel K] [--normal-radius PX] [--texture-gradient G] [--no-coarse] [--no-prior] [--no-noise] [--no-vignetting] [--duration S] [--fine-iterations N] [--stop N] [--cache DIR] [--out est.tum] [--quiet]`
+//! `cargo run --release -p registration --example trace_sim_odometry -- [--scene toilet|ward] [--frames N] [--seed S] [--geometric] [--photometric-weight W] [--direct-weight W] [--direct-kernel K] [--edge-margin PX] [--normal-radius PX] [--texture-gradient G] [--no-coarse] [--no-prior] [--no-noise] [--no-vignetting] [--duration S] [--fine-iterations N] [--start K] [--stop N] [--fast] [--cache DIR] [--out est.tum] [--quiet]`
 //!
 //! `--cache DIR` keeps each fused frame in `DIR` (raw little-endian arrays, one file per scene,
 //! walk length, seed and frame) and reads it from there on later runs, so that the odometry alone can
 //! be timed or profiled (`valgrind --tool=callgrind`) without the simulator's rendering;
-//! `--stop N` tracks only the first N frames of the walk (whose speed is set by `--frames`).
+//! `--stop N` tracks only the first N frames of the walk (whose speed is set by `--frames`);
+//! `--start K` starts tracking at frame K from its true pose (frames before it are not rendered), so
+//! that a failure deep into a long walk can be traced without the frames before it; `--fast`
+//! renders as `spectramap simulate --fast` does (RGB-D ray cast at half resolution).
 
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -26,6 +29,7 @@ fn main() -> ExitCode {
     let mut cfg = OdometryConfig::default();
     let mut quiet = false;
     let mut stop = usize::MAX;
+    let mut start = 0usize;
     let mut cache: Option<PathBuf> = None;
     let mut out: Option<PathBuf> = None;
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -39,12 +43,15 @@ fn main() -> ExitCode {
             "--geometric" => cfg.loss.photometric_weight = 0.0,
             "--photometric-weight" => cfg.loss.photometric_weight = value().parse().unwrap_or(0.05),
             "--direct-weight" => cfg.direct.weight = value().parse().unwrap_or(0.1),
+            "--edge-margin" => cfg.direct.edge_margin_px = value().parse().unwrap_or(0),
             "--direct-kernel" => cfg.direct.kernel_scale = value().parse().unwrap_or(0.05),
             "--normal-radius" => cfg.preprocess.normal_radius_px = value().parse().unwrap_or(6),
             "--texture-gradient" => cfg.preprocess.min_texture_gradient = value().parse().unwrap_or(3.0),
             "--no-coarse" => cfg.convergence.coarse_iterations = 0,
             "--quiet" => quiet = true,
             "--stop" => stop = value().parse().unwrap_or(usize::MAX),
+            "--start" => start = value().parse().unwrap_or(0),
+            "--fast" => sim_cfg.render = sensors::sim::RenderMode::Fast,
             "--cache" => cache = Some(PathBuf::from(value())),
             "--out" => out = Some(PathBuf::from(value())),
             "--duration" => sim_cfg.walk_duration_s = value().parse().unwrap_or(0.0),
@@ -99,8 +106,11 @@ fn main() -> ExitCode {
     let mut bad = 0;
     let mut ms = Vec::new();
     let mut cpu_s = 0.0;
-    for i in 0..sim_cfg.frames.min(stop) {
-        let cached = cache.as_ref().map(|d| d.join(format!("{}_{}_{}_{i:04}.cloud", sim_cfg.scene, sim_cfg.frames, sim_cfg.seed)));
+    for i in start..sim_cfg.frames.min(stop) {
+        let cached = cache.as_ref().map(|d| {
+            let fast = if sim_cfg.render == sensors::sim::RenderMode::Fast { "_fast" } else { "" };
+            d.join(format!("{}_{}_{}{fast}_{i:04}.cloud", sim_cfg.scene, sim_cfg.frames, sim_cfg.seed))
+        });
         let rgbd = match cached.as_deref().and_then(|f| read_cloud(f).ok()) {
             Some(c) => {
                 cloud = c;
@@ -249,7 +259,7 @@ fn main() -> ExitCode {
 /// Direct term alone between frames n-1 and n with the true poses: where does Gauss-Newton go
 /// from the truth, and what is the energy there?
 fn oracle(sim: &Simulator, fuser: &mut Fuser, n: usize, cfg: &OdometryConfig) {
-    use registration::odometry::direct::{select_points, DirectReference, DirectTerm, ImagePyramid};
+    use registration::odometry::direct::{select_points, DirectReference, DirectTerm, ImagePyramid, Selection};
     use registration::odometry::kernel::Kernel;
     let mut clouds = Vec::new();
     for i in [n - 1, n] {
@@ -262,7 +272,7 @@ fn oracle(sim: &Simulator, fuser: &mut Fuser, n: usize, cfg: &OdometryConfig) {
     let b = sim.world_from_rgb(clouds[1].stamp);
     let reference = DirectReference { pyramid: ImagePyramid::from_cloud(&clouds[0], 3).expect("pyramid"), world_from_rgb: a };
     let pyr = ImagePyramid::from_cloud(&clouds[1], 3).expect("pyramid");
-    let pts = select_points(&clouds[1], &pyr, cfg.direct.min_gradient as f32, cfg.direct.max_points);
+    let pts = select_points(&clouds[1], &pyr, &Selection::new(&cfg.direct));
     let term = DirectTerm::new(
         &sim.rig().rgb.camera,
         &reference,

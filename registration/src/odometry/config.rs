@@ -258,11 +258,25 @@ pub struct DirectConfig {
     pub min_gradient: f64,
     /// Pyramid levels, coarse to fine, 1-3 (default 3).
     pub levels: usize,
+    /// Pixels with a depth jump (occlusion boundary) within this many pixels are not used, pixels;
+    /// 0 keeps them (default 4).
+    pub edge_margin_px: usize,
+    /// Relative depth difference between a pixel and its neighbour `edge_margin_px` away that
+    /// counts as a jump (default 0.05).
+    pub max_depth_jump: f64,
 }
 
 impl Default for DirectConfig {
     fn default() -> Self {
-        DirectConfig { weight: 0.1, kernel_scale: 0.05, max_points: 3000, min_gradient: 0.01, levels: 3 }
+        DirectConfig {
+            weight: 0.1,
+            kernel_scale: 0.05,
+            max_points: 3000,
+            min_gradient: 0.01,
+            levels: 3,
+            edge_margin_px: 4,
+            max_depth_jump: 0.05,
+        }
     }
 }
 
@@ -336,6 +350,10 @@ impl OdometryConfig {
         nonneg("odometry.direct.weight", d.weight)?;
         pos("odometry.direct.kernel_scale", d.kernel_scale)?;
         nonneg("odometry.direct.min_gradient", d.min_gradient)?;
+        pos("odometry.direct.max_depth_jump", d.max_depth_jump)?;
+        if d.edge_margin_px > 32 {
+            return Err(OdometryError::config("odometry.direct.edge_margin_px", format!("must be 0..=32, got {}", d.edge_margin_px)));
+        }
         if !(1..=3).contains(&d.levels) {
             return Err(OdometryError::config("odometry.direct.levels", format!("must be 1..=3, got {}", d.levels)));
         }

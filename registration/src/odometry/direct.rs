@@ -199,9 +199,59 @@ pub struct DirectPoint {
     pub intensity: [f32; 3],
 }
 
+/// How [`select_points`] picks the direct term's pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Selection {
+    /// Smallest level-1 intensity gradient of a used pixel, per half-resolution pixel.
+    pub min_gradient: f32,
+    /// Most pixels used.
+    pub max_points: usize,
+    /// Pixels with a depth jump within this many pixels are not used (0: no check).
+    pub edge_margin_px: usize,
+    /// Relative depth difference that counts as a jump.
+    pub max_depth_jump: f32,
+}
+
+impl Selection {
+    /// The selection of `[odometry.direct]`.
+    pub fn new(cfg: &super::config::DirectConfig) -> Self {
+        Selection {
+            min_gradient: cfg.min_gradient as f32,
+            max_points: cfg.max_points,
+            edge_margin_px: cfg.edge_margin_px,
+            max_depth_jump: cfg.max_depth_jump as f32,
+        }
+    }
+}
+
+/// Whether the depth around pixel (u, v) (at `depth`) is continuous: the eight pixels `r` away
+/// have depth within `max_jump` (relative) of it. Off the image counts as continuous.
+fn depth_continuous(cloud: &FusedCloud, w: usize, h: usize, u: usize, v: usize, depth: f32, r: usize, max_jump: f32) -> bool {
+    if r == 0 {
+        return true;
+    }
+    let (u, v, r) = (u as isize, v as isize, r as isize);
+    let limit = max_jump * depth;
+    for (du, dv) in [(-r, -r), (0, -r), (r, -r), (-r, 0), (r, 0), (-r, r), (0, r), (r, r)] {
+        let (nu, nv) = (u + du, v + dv);
+        if nu < 0 || nv < 0 || nu >= w as isize || nv >= h as isize {
+            continue;
+        }
+        match point_at(cloud, nv as usize * w + nu as usize) {
+            Some(p) if (p.z - depth).abs() <= limit => {}
+            _ => return false,
+        }
+    }
+    true
+}
+
 /// Picks up to `max_points` pixels with depth whose level-1 gradient is strongest, spread over
-/// the image (one candidate per 4x4 cell), with their intensities in `pyramid`.
-pub fn select_points(cloud: &FusedCloud, pyramid: &ImagePyramid, min_gradient: f32, max_points: usize) -> Vec<DirectPoint> {
+/// the image (one candidate per 4x4 cell), with their intensities in `pyramid`. Pixels near a
+/// depth jump are left out: at an occlusion boundary the colour seen next to the edge belongs
+/// to whichever surface is in front from each viewpoint, so such pixels pull the pose along the
+/// boundary (on a floor seen between boxes the walk slid by centimetres).
+pub fn select_points(cloud: &FusedCloud, pyramid: &ImagePyramid, sel: &Selection) -> Vec<DirectPoint> {
+    let (min_gradient, max_points) = (sel.min_gradient, sel.max_points);
     let (w, h) = (cloud.width as usize, cloud.height as usize);
     let Some(l1) = pyramid.levels.get(1).or(pyramid.levels.first()) else { return Vec::new() };
     let f1 = if pyramid.levels.len() > 1 { 2 } else { 1 };
@@ -221,7 +271,11 @@ pub fn select_points(cloud: &FusedCloud, pyramid: &ImagePyramid, min_gradient: f
                     }
                 }
             }
-            if best.1 != usize::MAX && best.0 >= min_gradient * min_gradient && point_at(cloud, best.1).is_some() {
+            if best.1 == usize::MAX || best.0 < min_gradient * min_gradient {
+                continue;
+            }
+            let Some(p) = point_at(cloud, best.1) else { continue };
+            if depth_continuous(cloud, w, h, best.1 % w, best.1 / w, p.z, sel.edge_margin_px, sel.max_depth_jump) {
                 candidates.push(best);
             }
         }
@@ -413,7 +467,7 @@ mod tests {
         // The current camera sits 1 cm to the right: its points, moved by the truth, land on the same texture.
         let cur = plane_view(&cam, &Isometry3::translation(0.01, 0.0, 0.0));
         let pyr = ImagePyramid::from_cloud(&cur, 3).expect("pyramid");
-        let pts = select_points(&cur, &pyr, 0.005, 2000);
+        let pts = select_points(&cur, &pyr, &test_selection(2000));
         assert!(pts.len() > 200, "{} points", pts.len());
         let term = DirectTerm::new(&cam, &reference, &pts, 1.0, Kernel::new(KernelKind::GemanMcClure, 0.2));
         let truth = Isometry3::translation(0.01, 0.0, 0.0);
@@ -424,6 +478,10 @@ mod tests {
             x -= ne.b[0] / ne.h[(0, 0)];
         }
         assert!((x - truth.translation.x).abs() < 1e-3, "x = {x}");
+    }
+
+    fn test_selection(max_points: usize) -> Selection {
+        Selection { min_gradient: 0.005, max_points, edge_margin_px: 4, max_depth_jump: 0.05 }
     }
 
     /// The floor-like plane z = 1 (world) seen by `cam` at `world_from_cam`, textured in world x, y.
@@ -463,7 +521,7 @@ mod tests {
             DirectReference { pyramid: ImagePyramid::from_cloud(&plane_view(&cam, &a), 3).expect("pyramid"), world_from_rgb: a };
         let cur = plane_view(&cam, &b);
         let pyr = ImagePyramid::from_cloud(&cur, 3).expect("pyramid");
-        let pts = select_points(&cur, &pyr, 0.005, 3000);
+        let pts = select_points(&cur, &pyr, &test_selection(3000));
         let term = DirectTerm::new(&cam, &reference, &pts, 1.0, Kernel::new(KernelKind::GemanMcClure, 0.2));
         let mut pose = Isometry3::new(nalgebra::Vector3::new(0.006, 0.004, -0.003), nalgebra::Vector3::new(0.004, -0.003, 0.005)) * b;
         for level in [2, 1, 0] {

@@ -9,7 +9,7 @@ use sensors::{PinholeCamera, Stamp};
 use super::config::KernelKind;
 use super::config::{OdometryConfig, TrackingConfig};
 use super::degeneracy::degenerate_directions;
-use super::direct::{luma_image, select_points, DirectPoint, DirectReference, DirectTerm, ImagePyramid};
+use super::direct::{luma_image, select_points, DirectPoint, DirectReference, DirectTerm, ImagePyramid, Selection};
 use super::error::Result;
 use super::gauss_newton::{Alignment, GaussNewton, MotionPrior};
 use super::kernel::Kernel;
@@ -108,7 +108,7 @@ impl Odometry {
             || {
                 let pyramid = self.direct_enabled().then(|| ImagePyramid::from_luma(w, h, &luma, direct.levels)).flatten();
                 let points = match &pyramid {
-                    Some(p) => select_points(cloud, p, direct.min_gradient as f32, direct.max_points),
+                    Some(p) => select_points(cloud, p, &Selection::new(direct)),
                     None => Vec::new(),
                 };
                 (pyramid, points)
