@@ -232,11 +232,26 @@ pub struct TrackingConfig {
     /// loss (the camera has moved on and no longer sees the old map there); 0 never drops it
     /// (default 15: half a second at 30 Hz).
     pub max_lost_frames: usize,
+    /// Fastest believable motion of the rig since its last trusted pose, metres per second; a
+    /// registration implying more is not trusted (a hand-held rig walks at about 1.2 m/s; default
+    /// 3; 0 turns the check off).
+    pub max_speed_mps: f64,
+    /// Fastest believable turn of the rig since its last trusted pose, degrees per second
+    /// (a quick look round is about 135 deg/s; default 360; 0 turns the check off).
+    pub max_turn_deg_s: f64,
 }
 
 impl Default for TrackingConfig {
     fn default() -> Self {
-        TrackingConfig { min_points: 100, min_fitness: 0.5, max_inlier_rmse_m: 0.03, degeneracy_ratio: 0.02, max_lost_frames: 15 }
+        TrackingConfig {
+            min_points: 100,
+            min_fitness: 0.5,
+            max_inlier_rmse_m: 0.03,
+            degeneracy_ratio: 0.02,
+            max_lost_frames: 15,
+            max_speed_mps: 3.0,
+            max_turn_deg_s: 360.0,
+        }
     }
 }
 
@@ -367,6 +382,8 @@ impl OdometryConfig {
         }
         pos("odometry.tracking.max_inlier_rmse_m", k.max_inlier_rmse_m)?;
         pos("odometry.tracking.degeneracy_ratio", k.degeneracy_ratio)?;
+        nonneg("odometry.tracking.max_speed_mps", k.max_speed_mps)?;
+        nonneg("odometry.tracking.max_turn_deg_s", k.max_turn_deg_s)?;
         Ok(())
     }
 }

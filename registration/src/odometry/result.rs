@@ -53,6 +53,14 @@ pub enum FrameQuality {
         /// Distance from the predicted position, metres (infinite when the pose is not finite).
         moved_m: f64,
     },
+    /// The registration implies a motion since the last trusted pose faster than a hand-held rig
+    /// moves (`[odometry.tracking] max_speed_mps`, `max_turn_deg_s`): the map has slid.
+    ImplausibleMotion {
+        /// Speed since the last trusted pose, metres per second.
+        speed_mps: f64,
+        /// Turn rate since the last trusted pose, degrees per second.
+        turn_deg_s: f64,
+    },
 }
 
 impl FrameQuality {

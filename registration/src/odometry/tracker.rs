@@ -151,7 +151,10 @@ impl Odometry {
             let pose = alignment.world_from_rgb;
             let quality = match divergence(&predicted, &pose) {
                 Some(moved_m) => FrameQuality::Diverged { moved_m },
-                None => judge(&self.cfg.tracking, &icp),
+                None => match self.trusted.last().and_then(|(s, p)| implausible(&self.cfg.tracking, stamp.secs_since(*s), p, &pose)) {
+                    Some(q) => q,
+                    None => judge(&self.cfg.tracking, &icp),
+                },
             };
             result.icp = Some(icp);
             if quality.is_good() {
@@ -396,6 +399,20 @@ fn divergence(predicted: &Isometry3<f64>, pose: &Isometry3<f64>) -> Option<f64> 
     (moved > MAX_CORRECTION_M || d.rotation.angle() > MAX_CORRECTION_RAD).then_some(moved)
 }
 
+/// `ImplausibleMotion` when going from `last` (the last trusted pose) to `pose` in `dt` seconds
+/// is faster than `cfg` believes a hand-held rig moves (None when it is not, or `dt` is unknown).
+fn implausible(cfg: &TrackingConfig, dt: f64, last: &Isometry3<f64>, pose: &Isometry3<f64>) -> Option<FrameQuality> {
+    if !(dt > 0.0) {
+        return None;
+    }
+    let d = last.inverse() * pose;
+    let speed_mps = d.translation.vector.norm() / dt;
+    let turn_deg_s = d.rotation.angle().to_degrees() / dt;
+    let too_fast = cfg.max_speed_mps > 0.0 && speed_mps > cfg.max_speed_mps;
+    let too_quick = cfg.max_turn_deg_s > 0.0 && turn_deg_s > cfg.max_turn_deg_s;
+    (too_fast || too_quick).then_some(FrameQuality::ImplausibleMotion { speed_mps, turn_deg_s })
+}
+
 /// The quality gate of a registration.
 fn judge(cfg: &TrackingConfig, icp: &IcpResult) -> FrameQuality {
     if icp.fitness < cfg.min_fitness {
@@ -427,5 +444,25 @@ mod tests {
         assert!(divergence(&p, &(p * Isometry3::translation(0.8, 0.0, 0.0))).is_some());
         assert!(divergence(&p, &(p * Isometry3::rotation(Vector3::new(0.0, 1.0, 0.0)))).is_some());
         assert_eq!(divergence(&p, &Isometry3::translation(f64::NAN, 0.0, 0.0)), Some(f64::INFINITY));
+    }
+
+    #[test]
+    fn a_motion_faster_than_a_hand_held_rig_is_implausible() {
+        let cfg = TrackingConfig::default();
+        let p = Isometry3::translation(1.0, 2.0, 0.5);
+        // A walk (1.2 m/s) and a quick look round (135 deg/s) at 30 Hz are believable.
+        let walk = p * Isometry3::new(Vector3::new(0.04, 0.0, 0.0), Vector3::new(0.0, 4.5f64.to_radians(), 0.0));
+        assert_eq!(implausible(&cfg, 1.0 / 30.0, &p, &walk), None);
+        // 20 degrees in one frame (600 deg/s) or 15 cm (4.5 m/s) are not.
+        let spin = p * Isometry3::rotation(Vector3::new(0.0, 20f64.to_radians(), 0.0));
+        assert!(matches!(implausible(&cfg, 1.0 / 30.0, &p, &spin), Some(FrameQuality::ImplausibleMotion { .. })));
+        let jump = p * Isometry3::translation(0.15, 0.0, 0.0);
+        assert!(matches!(implausible(&cfg, 1.0 / 30.0, &p, &jump), Some(FrameQuality::ImplausibleMotion { .. })));
+        // The same motions spread over a second (keyframes) are, and 0 turns the check off.
+        assert_eq!(implausible(&cfg, 1.0, &p, &spin), None);
+        let off = TrackingConfig { max_speed_mps: 0.0, max_turn_deg_s: 0.0, ..cfg };
+        assert_eq!(implausible(&off, 1.0 / 30.0, &p, &spin), None);
+        // Unknown time between the frames: no judgement.
+        assert_eq!(implausible(&cfg, 0.0, &p, &spin), None);
     }
 }
