@@ -2,26 +2,15 @@
 //! bands, the UV preprocessing's row tasks and pass 2's row tasks are fixed by the image, not
 //! by the scheduling), with and without motion compensation and with a missing camera.
 
+#[path = "support/cloud_bits.rs"]
+mod cloud_bits;
 mod scene;
+use cloud_bits::bits;
 
 use nalgebra::{Isometry3, Vector3};
 use registration::fusion::{FuseInput, Fuser, FusionConfig, FusionStats, MotionCompensation};
 use registration::FusedCloud;
 use sensors::Stamp;
-
-/// Every array of the cloud as raw bits (NaN compares equal to itself).
-fn bits(c: &FusedCloud) -> Vec<u32> {
-    let mut out = Vec::new();
-    for p in c.position.iter().chain(&c.normal) {
-        out.extend(p.iter().map(|x| x.to_bits()));
-    }
-    for v in [&c.temperature, &c.uv, &c.uv_score] {
-        out.extend(v.iter().map(|x| x.to_bits()));
-    }
-    out.extend(c.rgb.iter().flatten().map(|&x| x as u32));
-    out.extend(c.flags.iter().map(|&x| x as u32));
-    out
-}
 
 #[test]
 fn the_cloud_does_not_depend_on_the_thread_count() {

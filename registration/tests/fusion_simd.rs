@@ -4,27 +4,16 @@
 //! UV images, noise, occlusion, pixels without depth). On a CPU without AVX2 both runs take the
 //! baseline path and the test says so.
 
+#[path = "support/cloud_bits.rs"]
+mod cloud_bits;
 mod scene;
+use cloud_bits::bits;
 
 use nalgebra::{Isometry3, Vector3};
 use registration::fusion::{FuseInput, Fuser, FusionConfig, FusionStats, MotionCompensation, Simd};
 use registration::FusedCloud;
 use sensors::sim::{SimConfig, Simulator};
 use sensors::{Rig, Spectrum, Stamp};
-
-/// Every array of the cloud as raw bits (NaN compares equal to itself).
-fn bits(c: &FusedCloud) -> Vec<u32> {
-    let mut out = Vec::new();
-    for p in c.position.iter().chain(&c.normal) {
-        out.extend(p.iter().map(|x| x.to_bits()));
-    }
-    for v in [&c.temperature, &c.uv, &c.uv_score] {
-        out.extend(v.iter().map(|x| x.to_bits()));
-    }
-    out.extend(c.rgb.iter().flatten().map(|&x| x as u32));
-    out.extend(c.flags.iter().map(|&x| x as u32));
-    out
-}
 
 /// Fuses every input on `simd` with one fuser (buffers reused from frame to frame, as in use).
 fn fuse_all(rig: &Rig, simd: Simd, inputs: &[(FuseInput<'_>, Option<&MotionCompensation>)]) -> Vec<(Vec<u32>, FusionStats)> {
