@@ -88,8 +88,9 @@ def rot_err_deg(r_est, r_gt):
     return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
 
 
-def opencv_side(sim, board):
-    obj = object_points(board)
+def opencv_detect(sim, board):
+    """Per camera: {stem: centres} of the views OpenCV's findCirclesGrid orders, the detection
+    rate, and the image size."""
     found, sizes, rates = {}, {}, {}
     for cam in CAMS:
         d = os.path.join(sim, "calib", cam)
@@ -102,15 +103,22 @@ def opencv_side(sim, board):
             if c is not None:
                 found[cam][os.path.splitext(f)[0]] = c.astype(np.float32)
         rates[cam] = len(found[cam]) / max(1, len(files))
+    return found, sizes, rates
+
+
+def opencv_calibrate(board, found, sizes, rates):
+    """calibrateCamera per camera on the views in `found`, stereoCalibrate (intrinsics fixed, RGB
+    first) on the views both RGB and the camera have in `found`."""
+    obj = object_points(board)
     res = {}
     crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-12)
     for cam in CAMS:
         stems = sorted(found[cam])
         if len(stems) < 4:
-            res[cam] = dict(rate=rates[cam], found=found[cam])
+            res[cam] = dict(rate=rates[cam], found=found[cam], views=len(stems))
             continue
         rms, k, dist, _, _ = cv2.calibrateCamera([obj] * len(stems), [found[cam][s] for s in stems], sizes[cam], None, None, criteria=crit)
-        res[cam] = dict(rate=rates[cam], rms=rms, K=k, D=dist.ravel(), found=found[cam])
+        res[cam] = dict(rate=rates[cam], rms=rms, K=k, D=dist.ravel(), found=found[cam], views=len(stems))
     for cam in ("thermal", "uv"):
         if "K" not in res.get(cam, {}) or "K" not in res.get("rgb", {}):
             continue
@@ -122,6 +130,11 @@ def opencv_side(sim, board):
                                   flags=cv2.CALIB_FIX_INTRINSIC, criteria=crit)
         res[cam]["R"], res[cam]["T"] = out[5], out[6].ravel()
     return res
+
+
+def opencv_side(sim, board):
+    found, sizes, rates = opencv_detect(sim, board)
+    return opencv_calibrate(board, found, sizes, rates), (found, sizes, rates)
 
 
 def child_cpu():
@@ -147,7 +160,8 @@ def spectramap_side(sim, exe):
         cam = c["camera"]
         j = rig["cameras"][cam]
         k = np.array([[j["fx"], 0, j["cx"]], [0, j["fy"], j["cy"]], [0, 0, 1]])
-        r = dict(rate=c["detected"] / max(1, c["images"]), rms=c["rms_px"], K=k)
+        r = dict(rate=c["detected"] / max(1, c["images"]), rms=c["rms_px"], K=k, views=c["used"],
+                 detected={v["stem"] for v in c["views"] if v["detected"]})
         if "cam_from_rgb" in j:
             m = np.array(j["cam_from_rgb"])
             r["R"], r["T"] = m[:3, :3], m[:3, 3]
@@ -155,8 +169,24 @@ def spectramap_side(sim, exe):
     return res, secs, cpu
 
 
+def common_sim(sim, sm, cv_found):
+    """A copy of the set (symlinks) holding, per camera, only the views both tools detect."""
+    tmp = tempfile.mkdtemp()
+    os.makedirs(os.path.join(tmp, "gt"))
+    os.symlink(os.path.join(os.path.abspath(sim), "gt", "rig.json"), os.path.join(tmp, "gt", "rig.json"))
+    os.makedirs(os.path.join(tmp, "calib"))
+    os.symlink(os.path.join(os.path.abspath(sim), "calib", "board.json"), os.path.join(tmp, "calib", "board.json"))
+    common = {}
+    for cam in CAMS:
+        os.makedirs(os.path.join(tmp, "calib", cam))
+        common[cam] = sorted(sm.get(cam, {}).get("detected", set()) & set(cv_found[cam]))
+        for stem in common[cam]:
+            os.symlink(os.path.join(os.path.abspath(sim), "calib", cam, stem + ".png"), os.path.join(tmp, "calib", cam, stem + ".png"))
+    return tmp, common
+
+
 def errors(r, gt_cam):
-    e = dict(rate=r.get("rate"), rms=r.get("rms"))
+    e = dict(rate=r.get("rate"), rms=r.get("rms"), views=r.get("views"))
     if "K" in r:
         k = r["K"]
         e["focal"] = 100 * max(abs(k[0, 0] - gt_cam["fx"]) / gt_cam["fx"], abs(k[1, 1] - gt_cam["fy"]) / gt_cam["fy"])
@@ -251,37 +281,95 @@ def ridges(sim, exe, spec):
         print(f"  median ridge {np.median([r for _, r, _, _ in out]):.1f}, of the 10 closest pairs {np.median([r for _, r, _, _ in out[:10]]):.1f}")
 
 
+ROWS = [("detection rate %", "rate", 1, 100.0), ("views used", "views", 0, 1.0), ("RMS px", "rms", 3, 1.0),
+        ("focal error %", "focal", 3, 1.0), ("principal point error px", "pp", 2, 1.0),
+        ("cam_from_rgb translation error mm", "t", 2, 1.0), ("cam_from_rgb rotation error deg", "R", 3, 1.0)]
+
+
+def table_rows(cam):
+    return [r for r in ROWS if cam != "rgb" or r[1] not in ("t", "R")]
+
+
+def one_set(sim, exe):
+    """Both tools on all views and on the views both detect; per camera and metric the four
+    errors (spectramap all, OpenCV all, spectramap common, OpenCV common), and timings."""
+    board = json.load(open(os.path.join(sim, "calib", "board.json")))
+    gt = json.load(open(os.path.join(sim, "gt", "rig.json")))["cameras"]
+    t0, c0 = time.time(), time.process_time()
+    cv, (found, sizes, rates) = opencv_side(sim, board)
+    cv_secs, cv_cpu = time.time() - t0, time.process_time() - c0
+    sm, sm_secs, sm_cpu = spectramap_side(sim, exe)
+    csim, common = common_sim(sim, sm, found)
+    sm_c, _, _ = spectramap_side(csim, exe)
+    cv_c = opencv_calibrate(board, {c: {s: found[c][s] for s in common[c]} for c in CAMS}, sizes, rates)
+    out = {}
+    for cam in CAMS:
+        out[cam] = [errors(x.get(cam, {}), gt[cam]) for x in (sm, cv, sm_c, cv_c)]
+        for e in out[cam][2:]:
+            e["rate"] = None  # the common views are detected by both by construction
+    return out, cv, dict(sm_secs=sm_secs, sm_cpu=sm_cpu, cv_secs=cv_secs, cv_cpu=cv_cpu)
+
+
+def print_set(out):
+    print(f"| camera | metric | spectramap, all views | OpenCV {cv2.__version__}, all views | spectramap, views both detect | OpenCV, views both detect |")
+    print("|---|---|---|---|---|---|")
+    for cam in CAMS:
+        for label, key, p, scale in table_rows(cam):
+            g = lambda e: None if e.get(key) is None else e[key] * scale
+            print(f"| {cam} | {label} | " + " | ".join(fmt(g(e), p) for e in out[cam]) + " |")
+
+
+def print_spread(sims, outs):
+    """Mean and sample standard deviation over the sets, and of the paired difference
+    spectramap - OpenCV (same set): 'worse'/'better' only where |mean difference| exceeds the
+    difference's set-to-set standard deviation."""
+    n = len(outs)
+    print(f"\nOver {n} sets ({', '.join(sims)}): mean (sd) per metric; diff = spectramap - OpenCV on the same set")
+    print("| camera | metric | views | spectramap | OpenCV | diff | verdict |")
+    print("|---|---|---|---|---|---|---|")
+    ms = lambda v: f"{np.mean(v):.{p}f} ({np.std(v, ddof=1):.{p}f})" if len(v) > 1 else "-"
+    for cam in CAMS:
+        for label, key, p, scale in table_rows(cam):
+            if key == "views":
+                continue
+            for which, (a, b) in (("all", (0, 1)), ("both detect", (2, 3))):
+                va = [o[cam][a].get(key) for o in outs]
+                vb = [o[cam][b].get(key) for o in outs]
+                if any(v is None for v in va + vb):
+                    continue
+                va, vb = np.array(va) * scale, np.array(vb) * scale
+                d = va - vb
+                if key == "rate":
+                    d = -d  # a higher rate is better: report OpenCV - spectramap as the "worse" direction
+                sd = np.std(d, ddof=1)
+                verdict = "worse" if d.mean() > sd else "better" if d.mean() < -sd else "within spread"
+                sign = "" if key != "rate" else " (OpenCV - spectramap)"
+                print(f"| {cam} | {label} | {which} | {ms(va)} | {ms(vb)} | {d.mean():+.{p}f} ({sd:.{p}f}){sign} | {verdict} |")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--sim", required=True, help="folder with calib/{rgb,thermal,uv}, calib/board.json, gt/rig.json")
+    ap.add_argument("--sim", required=True, nargs="+", help="folder(s) with calib/{rgb,thermal,uv}, calib/board.json, gt/rig.json; "
+                    "several: each set's table, then mean and spread over the sets")
     ap.add_argument("--spectramap", required=True, help="path to the spectramap binary")
     ap.add_argument("--discocal", help="folder of the real discocal thermal images (optional)")
-    ap.add_argument("--centres", help="path to calib's detect_vs_truth example: also compare hole centres with the truth")
+    ap.add_argument("--centres", help="path to calib's detect_vs_truth example: also compare hole centres with the truth (first set)")
     ap.add_argument("--ridges", help="camera:stem,stem,..: print how well those views separate neighbouring holes (needs --centres)")
     a = ap.parse_args()
-    board = json.load(open(os.path.join(a.sim, "calib", "board.json")))
-    gt = json.load(open(os.path.join(a.sim, "gt", "rig.json")))["cameras"]
-    t0, c0 = time.time(), time.process_time()
-    cv = opencv_side(a.sim, board)
-    cv_secs, cv_cpu = time.time() - t0, time.process_time() - c0
-    sm, sm_secs, sm_cpu = spectramap_side(a.sim, a.spectramap)
-    print(f"| camera | metric | spectramap | OpenCV {cv2.__version__} |")
-    print("|---|---|---|---|")
-    for cam in CAMS:
-        es, eo = errors(sm.get(cam, {}), gt[cam]), errors(cv.get(cam, {}), gt[cam])
-        rows = [("detection rate %", "rate", 1, 100.0), ("RMS px", "rms", 3, 1.0), ("focal error %", "focal", 3, 1.0),
-                ("principal point error px", "pp", 2, 1.0)]
-        if cam != "rgb":
-            rows += [("cam_from_rgb translation error mm", "t", 2, 1.0), ("cam_from_rgb rotation error deg", "R", 3, 1.0)]
-        for label, key, p, scale in rows:
-            g = lambda e: None if e.get(key) is None else e[key] * scale
-            print(f"| {cam} | {label} | {fmt(g(es), p)} | {fmt(g(eo), p)} |")
-    print(f"\nwall time: spectramap {sm_secs:.1f} s (whole command incl. PNG decoding and report), OpenCV {cv_secs:.1f} s")
-    print(f"CPU time (user + system, all threads): spectramap {sm_cpu:.1f} s, OpenCV {cv_cpu:.1f} s; load average {os.getloadavg()[0]:.1f}")
-    if a.centres:
-        centres_vs_truth(a.sim, a.centres, cv)
-    if a.ridges and a.centres:
-        ridges(a.sim, a.centres, a.ridges)
+    outs = []
+    for i, sim in enumerate(a.sim):
+        out, cv, t = one_set(sim, a.spectramap)
+        outs.append(out)
+        print(f"\n{sim}:")
+        print_set(out)
+        print(f"\nwall time: spectramap {t['sm_secs']:.1f} s (whole command incl. PNG decoding and report, all views), OpenCV {t['cv_secs']:.1f} s")
+        print(f"CPU time (user + system, all threads): spectramap {t['sm_cpu']:.1f} s, OpenCV {t['cv_cpu']:.1f} s; load average {os.getloadavg()[0]:.1f}")
+        if i == 0 and a.centres:
+            centres_vs_truth(sim, a.centres, cv)
+        if i == 0 and a.ridges and a.centres:
+            ridges(sim, a.centres, a.ridges)
+    if len(outs) > 1:
+        print_spread(a.sim, outs)
     if a.discocal:
         n, cv_ok, sm_ok, rms = discocal(a.discocal, a.spectramap)
         print(f"\nreal thermal (discocal, {n} images, 4x3 symmetric): spectramap detects {sm_ok}/{n} (RMS {rms:.3f} px), OpenCV {cv_ok}/{n}")
