@@ -1,6 +1,8 @@
 //! Calibrates a simulated calibration set and compares with its ground truth:
-//! `cargo run --release -p calib --example eval_sim -- DIR` where DIR holds `calib/{rgb,thermal,uv}`,
-//! `calib/board.json` and `gt/rig.json` (as `cargo run -p sensors --example calib_views -- DIR` writes).
+//! `cargo run --release -p calib --example eval_sim -- DIR [DIR ...]` where each DIR holds
+//! `calib/{rgb,thermal,uv}`, `calib/board.json` and `gt/rig.json` (as
+//! `cargo run -p sensors --example calib_views -- DIR` writes). `CONFIG=PATH` reads the
+//! `CalibConfig` from a JSON file (fields left out keep their defaults), to compare settings.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -8,7 +10,24 @@ use std::time::Instant;
 use calib::{calibrate_rig, CalibConfig, CalibInput};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let dir = PathBuf::from(std::env::args().nth(1).ok_or("usage: eval_sim DIR")?);
+    let dirs: Vec<PathBuf> = std::env::args().skip(1).map(PathBuf::from).collect();
+    if dirs.is_empty() {
+        return Err("usage: eval_sim DIR [DIR ...]".into());
+    }
+    let config: CalibConfig = match std::env::var("CONFIG") {
+        Ok(path) => serde_json::from_str(&std::fs::read_to_string(&path).map_err(|e| format!("{path}: {e}"))?)
+            .map_err(|e| format!("{path}: {e}"))?,
+        Err(_) => CalibConfig::default(),
+    };
+    for dir in &dirs {
+        println!("{}:", dir.display());
+        eval(dir, &config)?;
+    }
+    Ok(())
+}
+
+/// Calibrates one simulated set with `config` and prints its errors against the truth.
+fn eval(dir: &std::path::Path, config: &CalibConfig) -> Result<(), Box<dyn std::error::Error>> {
     let board = sensors::Board::load(&dir.join("calib/board.json"))?;
     let truth = sensors::Rig::load(&dir.join("gt/rig.json"))?;
     let t0 = Instant::now();
@@ -19,7 +38,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         uv: calib::dataset::load_folder(&dir.join("calib/uv"), "uv")?,
     };
     let t1 = Instant::now();
-    let result = calibrate_rig(&input, &CalibConfig::default())?;
+    let result = calibrate_rig(&input, config)?;
     let t2 = Instant::now();
     println!("{}", calib::evaluate::table(&calib::evaluate::compare(&result, &truth)));
     println!("load {:.2} s, calibrate {:.2} s", (t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64());
