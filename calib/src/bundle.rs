@@ -45,6 +45,12 @@ pub struct Bundle<'a> {
     pub free_extrinsics: Vec<bool>,
     /// Number of views.
     pub views: usize,
+    /// Per camera, the noise of its hole centres (pixels, per axis): residuals are divided by it,
+    /// so each camera weighs by 1/σ² (empty = every camera 1 px, plain least squares).
+    pub noise_px: Vec<f64>,
+    /// Huber threshold on a hole's residual norm, in units of its camera's `noise_px` (None =
+    /// squared loss): beyond it a hole's cost grows linearly, so a few bad holes pull less.
+    pub huber: Option<f64>,
     intr_cols: Vec<[Option<usize>; 9]>,
     extr_cols: Vec<Option<usize>>,
     view_cols: Vec<usize>,
@@ -98,7 +104,46 @@ impl<'a> Bundle<'a> {
                 dim - 6
             })
             .collect();
-        Bundle { object, observations, free_intrinsics, free_extrinsics, views, intr_cols, extr_cols, view_cols, dim }
+        Bundle {
+            object,
+            observations,
+            free_intrinsics,
+            free_extrinsics,
+            views,
+            noise_px: Vec::new(),
+            huber: None,
+            intr_cols,
+            extr_cols,
+            view_cols,
+            dim,
+        }
+    }
+
+    /// The same problem with per-camera centre noise `noise_px` (pixels) and an optional Huber
+    /// threshold in units of that noise.
+    pub fn with_noise(mut self, noise_px: Vec<f64>, huber: Option<f64>) -> Self {
+        self.noise_px = noise_px;
+        self.huber = huber;
+        self
+    }
+
+    /// Whether residuals are weighted at all (else plain least squares, bit for bit).
+    fn weighted(&self) -> bool {
+        self.huber.is_some() || !self.noise_px.is_empty()
+    }
+
+    /// Weight on |r|² and cost of one hole's pixel residual `r` seen by camera `c`.
+    fn weight_and_cost(&self, c: usize, r: &nalgebra::Vector2<f64>) -> (f64, f64) {
+        let sigma = self.noise_px.get(c).copied().unwrap_or(1.0);
+        let inv2 = 1.0 / (sigma * sigma);
+        let e2 = r.norm_squared() * inv2;
+        match self.huber {
+            Some(k) if e2 > k * k => {
+                let e = e2.sqrt();
+                (inv2 * k / e, k * e - 0.5 * k * k)
+            }
+            _ => (inv2, 0.5 * e2),
+        }
     }
 
     /// Column of intrinsic `i` of camera `c` in the parameter vector, if free.
@@ -179,7 +224,12 @@ impl Problem for Bundle<'_> {
                     cols.push(col + 3 + k);
                     jac.push([jr[(0, k)], jr[(1, k)]]);
                 }
-                ne.add2([r.x, r.y], &cols, &jac);
+                if self.weighted() {
+                    let (w, cost) = self.weight_and_cost(o.camera, &r);
+                    ne.add2_weighted([r.x, r.y], &cols, &jac, w, cost);
+                } else {
+                    ne.add2([r.x, r.y], &cols, &jac);
+                }
             }
         }
         Some(ne)
@@ -191,7 +241,7 @@ impl Problem for Bundle<'_> {
             let pose = s.cam_from_ref[o.camera] * s.ref_from_board[o.view];
             for (x, px) in self.object.iter().zip(&o.pixels) {
                 let r = project(&s.intrinsics[o.camera], &(pose * x).coords)?.uv - px;
-                cost += 0.5 * r.norm_squared();
+                cost += if self.weighted() { self.weight_and_cost(o.camera, &r).1 } else { 0.5 * r.norm_squared() };
             }
         }
         Some(cost)
@@ -223,10 +273,11 @@ mod tests {
     use super::*;
     use crate::lm::{solve, LmCriteria};
 
-    #[test]
-    fn recovers_a_two_camera_rig_from_points() {
-        let board = sensors::Board::default();
-        let object = board.object_points();
+    /// A two-camera rig seeing the default board in 12 views: object points, true intrinsics,
+    /// true `cam_from_ref`, board poses, exact observations.
+    #[allow(clippy::type_complexity)]
+    fn two_camera_views() -> (Vec<Point3<f64>>, Vec<Intrinsics>, Vec<Isometry3<f64>>, Vec<Isometry3<f64>>, Vec<Observation>) {
+        let object = sensors::Board::default().object_points();
         let truth_k: Vec<Intrinsics> = vec![
             [600.0, 601.0, 321.0, 239.0, 0.08, -0.17, 0.001, -0.0006, 0.06],
             [140.0, 139.8, 80.9, 59.2, -0.28, 0.11, 0.0018, -0.0012, -0.016],
@@ -247,6 +298,59 @@ mod tests {
             }
             boards.push(b);
         }
+        (object, truth_k, truth_c, boards, obs)
+    }
+
+    /// Pseudo-random numbers in [-1, 1) (a fixed LCG, so the test is repeatable).
+    fn jitter(seed: &mut u64) -> f64 {
+        *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+
+    /// Principal point error of camera `c` after solving `bundle` from the truth.
+    fn pp_error(bundle: &Bundle, k: &[Intrinsics], c: &[Isometry3<f64>], b: &[Isometry3<f64>], cam: usize) -> f64 {
+        let start = BundleState { intrinsics: k.to_vec(), cam_from_ref: c.to_vec(), ref_from_board: b.to_vec() };
+        let (s, _) = solve(bundle, start, &LmCriteria::default()).expect("valid");
+        (s.intrinsics[cam][2] - k[cam][2]).hypot(s.intrinsics[cam][3] - k[cam][3])
+    }
+
+    #[test]
+    fn a_huber_loss_keeps_one_bad_hole_from_moving_the_principal_point() {
+        let (object, k, c, b, mut obs) = two_camera_views();
+        let mut seed = 7;
+        for o in obs.iter_mut() {
+            for p in o.pixels.iter_mut() {
+                p.x += 0.02 * jitter(&mut seed);
+                p.y += 0.02 * jitter(&mut seed);
+            }
+        }
+        obs[3].pixels[0] += nalgebra::Vector2::new(4.0, -3.0);
+        let plain = Bundle::new(&object, &obs, vec![[true; 9]; 2], vec![false, true], b.len());
+        let robust = Bundle::new(&object, &obs, vec![[true; 9]; 2], vec![false, true], b.len()).with_noise(vec![0.012; 2], Some(2.0));
+        let (e_plain, e_robust) = (pp_error(&plain, &k, &c, &b, 1), pp_error(&robust, &k, &c, &b, 1));
+        assert!(e_robust < 0.1 * e_plain, "principal point error {e_robust} px with the Huber loss, {e_plain} px without");
+    }
+
+    #[test]
+    fn weighting_by_camera_noise_keeps_the_noisy_camera_from_degrading_the_precise_one() {
+        let (object, k, c, b, mut obs) = two_camera_views();
+        let mut seed = 11;
+        for o in obs.iter_mut() {
+            let amp = if o.camera == 0 { 0.02 } else { 0.3 };
+            for p in o.pixels.iter_mut() {
+                p.x += amp * jitter(&mut seed);
+                p.y += amp * jitter(&mut seed);
+            }
+        }
+        let plain = Bundle::new(&object, &obs, vec![[true; 9]; 2], vec![false, true], b.len());
+        let weighted = Bundle::new(&object, &obs, vec![[true; 9]; 2], vec![false, true], b.len()).with_noise(vec![0.012, 0.17], None);
+        let (e_plain, e_weighted) = (pp_error(&plain, &k, &c, &b, 0), pp_error(&weighted, &k, &c, &b, 0));
+        assert!(e_weighted < 0.4 * e_plain, "camera 0's principal point error {e_weighted} px weighted, {e_plain} px unweighted");
+    }
+
+    #[test]
+    fn recovers_a_two_camera_rig_from_points() {
+        let (object, truth_k, truth_c, boards, obs) = two_camera_views();
         let bundle = Bundle::new(&object, &obs, vec![[true; 9]; 2], vec![false, true], boards.len());
         let mut k0 = truth_k.clone();
         k0[0][0] *= 1.03;

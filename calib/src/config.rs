@@ -28,6 +28,13 @@ pub struct CalibConfig {
     /// thermal edge-hole centre error 0.129 -> 0.094 px with 3 instead of 2, while 3 makes the
     /// far RGB views' small holes worse (0.017 -> 0.022 px).
     pub thermal_small_hole_px: f64,
+    /// In the joint step, weigh each camera's residuals by 1/σ², σ its measured centre noise
+    /// (pixels, `intrinsics::centre_noise`), instead of every pixel alike (default true).
+    pub noise_weighting: bool,
+    /// Huber threshold on each hole's residual, in units of its camera's measured centre noise;
+    /// with `noise_weighting` off, in units of the cameras' mean noise; 0 = plain squared loss
+    /// (default 0).
+    pub huber_k: f64,
 }
 
 impl Default for CalibConfig {
@@ -41,6 +48,8 @@ impl Default for CalibConfig {
             correct_perspective_bias: true,
             lm: LmCriteria::default(),
             thermal_small_hole_px: 3.0,
+            noise_weighting: true,
+            huber_k: 0.0,
         }
     }
 }

@@ -10,7 +10,7 @@ use nalgebra::{Isometry3, Point2, Point3, Quaternion, Translation3, UnitQuaterni
 use crate::bundle::{Bundle, BundleState, Observation};
 use crate::config::CalibConfig;
 use crate::error::{CalibError, Result};
-use crate::intrinsics::{debias, observation_rms, parameter_std, DroppedView, IntrinsicsResult};
+use crate::intrinsics::{centre_noise, debias, observation_rms, parameter_std, DroppedView, IntrinsicsResult};
 use crate::lm::solve;
 use crate::projection::Intrinsics;
 
@@ -94,6 +94,9 @@ pub fn calibrate_joint(
     let mut excluded: Vec<Vec<usize>> = vec![Vec::new(); cams.len()];
     let mut dropped: Vec<Vec<DroppedView>> = vec![Vec::new(); cams.len()];
     let free_extr: Vec<bool> = (0..cams.len()).map(|c| c != 0).collect();
+    // Each camera's centre noise: from its own calibration first, then from the joint residuals.
+    let mut noise: Vec<f64> = cams.iter().map(|r| r.noise_px).collect();
+    let huber = (cfg.huber_k > 0.0).then_some(cfg.huber_k);
     for round in 0.. {
         let obs: Vec<Observation> = raw
             .iter()
@@ -111,9 +114,14 @@ pub fn calibrate_joint(
                 })
             })
             .collect();
-        let bundle = Bundle::new(object, &obs, vec![[true; 9]; cams.len()], free_extr.clone(), stems.len());
+        let mut bundle = Bundle::new(object, &obs, vec![[true; 9]; cams.len()], free_extr.clone(), stems.len());
+        if cfg.noise_weighting || huber.is_some() {
+            let sigma = if cfg.noise_weighting { noise.clone() } else { vec![noise.iter().sum::<f64>() / noise.len() as f64; cams.len()] };
+            bundle = bundle.with_noise(sigma, huber);
+        }
         let (s, rep) = solve(&bundle, state.clone(), &cfg.lm).ok_or_else(|| fail("a board pose put holes behind a camera".into()))?;
         state = s;
+        noise = centre_noise(&bundle, &state, cams.len());
         let rms = observation_rms(&bundle, &state);
         // Outliers per camera.
         let mut any = false;

@@ -41,6 +41,8 @@ pub struct IntrinsicsResult {
     pub rms_px: f64,
     /// Views dropped as outliers.
     pub dropped: Vec<DroppedView>,
+    /// The measured noise of the hole centres (pixels per axis, [`centre_noise`]) at the solution.
+    pub noise_px: f64,
 }
 
 /// Detections minus the predicted perspective bias of each hole at the current estimate.
@@ -65,6 +67,29 @@ pub fn observation_rms(bundle: &Bundle, s: &BundleState) -> Vec<f64> {
                 None => (a + 1e6, n + 1),
             });
             (sum / n.max(1) as f64).sqrt()
+        })
+        .collect()
+}
+
+/// Smallest centre noise [`centre_noise`] reports, pixels (exact synthetic data would give 0).
+pub const MIN_NOISE_PX: f64 = 1e-3;
+
+/// Per camera (`cameras` of them), the noise of its hole centres at a solution, pixels per axis:
+/// the median residual norm / sqrt(2 ln 2) (the median of a 2-D isotropic Gaussian's norm), so
+/// a few bad holes do not set it; at least [`MIN_NOISE_PX`].
+pub fn centre_noise(bundle: &Bundle, s: &BundleState, cameras: usize) -> Vec<f64> {
+    let mut norms: Vec<Vec<f64>> = vec![Vec::new(); cameras];
+    for (o, rs) in bundle.observations.iter().zip(bundle.residuals(s)) {
+        norms[o.camera].extend(rs.iter().flatten().map(|r| r.norm()));
+    }
+    norms
+        .into_iter()
+        .map(|mut n| {
+            if n.is_empty() {
+                return 1.0;
+            }
+            n.sort_by(f64::total_cmp);
+            (n[n.len() / 2] / (2.0 * std::f64::consts::LN_2).sqrt()).max(MIN_NOISE_PX)
         })
         .collect()
 }
@@ -110,6 +135,9 @@ pub fn calibrate_intrinsics(
     let stage_masks = [[true, true, true, true, true, true, false, false, false], [true; 9]];
     let mut round = 0;
     let mut bias_rounds = 0;
+    // The centres' noise, measured after each round; it sets the Huber threshold of the next.
+    let mut noise: Option<f64> = None;
+    let huber = (cfg.huber_k > 0.0).then_some(cfg.huber_k);
     loop {
         round += 1;
         let obs: Vec<Observation> =
@@ -124,7 +152,10 @@ pub fn calibrate_intrinsics(
             if stage == 0 && round > 1 {
                 continue;
             }
-            let bundle = Bundle::new(object, &obs, vec![*mask], vec![false], active.len());
+            let mut bundle = Bundle::new(object, &obs, vec![*mask], vec![false], active.len());
+            if let (Some(n), Some(_)) = (noise, huber) {
+                bundle = bundle.with_noise(vec![n], huber);
+            }
             let (s, rep) = solve(&bundle, state, &cfg.lm).ok_or_else(|| fail("a board pose put holes behind the camera".into()))?;
             state = s;
             last = Some(rep);
@@ -133,8 +164,13 @@ pub fn calibrate_intrinsics(
         for (i, &v) in active.iter().enumerate() {
             poses[v] = state.ref_from_board[i];
         }
-        let bundle = Bundle::new(object, &obs, vec![[true; 9]], vec![false], active.len());
+        let mut bundle = Bundle::new(object, &obs, vec![[true; 9]], vec![false], active.len());
+        if let (Some(n), Some(_)) = (noise, huber) {
+            bundle = bundle.with_noise(vec![n], huber);
+        }
         let rms = observation_rms(&bundle, &state);
+        let measured = centre_noise(&bundle, &state, 1)[0];
+        noise = Some(measured);
         let mut sorted = rms.clone();
         sorted.sort_by(f64::total_cmp);
         let median = sorted[sorted.len() / 2];
@@ -179,6 +215,7 @@ pub fn calibrate_intrinsics(
             view_rms: active.iter().zip(&rms).map(|(&v, &r)| (views[v].0.clone(), r)).collect(),
             rms_px: total.sqrt(),
             dropped,
+            noise_px: measured,
         });
     }
 }

@@ -56,6 +56,23 @@ impl NormalEquations {
             }
         }
     }
+
+    /// Adds a 2-row residual `r` with weight `w` on its squared norm (JᵀWJ, JᵀWr) and its
+    /// contribution `cost` to the objective (½ w |r|² for a plain weight; a robust loss's value).
+    pub fn add2_weighted(&mut self, r: [f64; 2], cols: &[usize], j: &[[f64; 2]], w: f64, cost: f64) {
+        self.cost += cost;
+        self.residuals += 2;
+        for (a, &ca) in cols.iter().enumerate() {
+            self.jtr[ca] += w * (j[a][0] * r[0] + j[a][1] * r[1]);
+            for (b, &cb) in cols.iter().enumerate().skip(a) {
+                let v = w * (j[a][0] * j[b][0] + j[a][1] * j[b][1]);
+                self.jtj[(ca, cb)] += v;
+                if a != b {
+                    self.jtj[(cb, ca)] += v;
+                }
+            }
+        }
+    }
 }
 
 /// A least-squares problem the solver can minimise.
