@@ -33,7 +33,9 @@ pub struct CalibConfig {
     pub noise_weighting: bool,
     /// Huber threshold on each hole's residual, in units of its camera's measured centre noise;
     /// with `noise_weighting` off, in units of the cameras' mean noise; 0 = plain squared loss
-    /// (default 0).
+    /// (default 2). Measured on the simulator's seeds 1-4 (docs/calibration.md, session 6): the
+    /// thermal principal point error 0.22/0.08/0.11/0.17 -> 0.07/0.05/0.07/0.14 px and rotation
+    /// 0.090/0.039/0.031/0.063 -> 0.031/0.010/0.021/0.052 deg; 1.345 and 3 give about the same.
     pub huber_k: f64,
 }
 
@@ -49,7 +51,7 @@ impl Default for CalibConfig {
             lm: LmCriteria::default(),
             thermal_small_hole_px: 3.0,
             noise_weighting: true,
-            huber_k: 0.0,
+            huber_k: 2.0,
         }
     }
 }
