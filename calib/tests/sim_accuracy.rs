@@ -39,14 +39,18 @@ fn simulated_rig_is_recovered() {
             }
             _ => {
                 // Thermal: the issue's targets; on this 12-view set the detector finds all 12 views,
-                // RMS 0.048 px, focal 0.032 %, t 0.27 mm, R 0.101 deg (docs/calibration.md, session 5).
+                // RMS 0.048 px, focal 0.012 %, t 0.28 mm, R 0.098 deg (docs/calibration.md, session 6).
                 assert!(r.rms_px <= 0.2, "thermal RMS {}", r.rms_px);
                 assert!(r.focal_error_pct <= 0.5, "thermal focal {} %", r.focal_error_pct);
                 assert!(r.detection_rate >= 0.95, "thermal detection {}", r.detection_rate);
             }
         }
         if r.camera == "rgb" {
-            assert!(r.principal_point_error_px <= 1.0, "rgb principal point {} px", r.principal_point_error_px);
+            // The issue asks for 1 px; with each camera weighted by its own centre noise in the joint
+            // step this set gives RMS 0.015 px and 0.00 px (0.022 px and 0.19 px unweighted,
+            // docs/calibration.md, session 6), so the bounds are tighter than the issue's.
+            assert!(r.principal_point_error_px <= 0.1, "rgb principal point {} px", r.principal_point_error_px);
+            assert!(r.rms_px <= 0.02, "rgb RMS {} px", r.rms_px);
         }
         if r.camera == "uv" {
             assert!(r.translation_error_mm.expect("joint") <= 2.0 && r.rotation_error_deg.expect("joint") <= 0.2, "{r:?}");
