@@ -15,6 +15,12 @@ images of /work/shared/data/discocal_circle_grid/tir (4x3 symmetric grid).
         --discocal /work/shared/data/discocal_circle_grid/tir \
         --centres $CARGO_TARGET_DIR/release/examples/detect_vs_truth   # optional, needs
                                            # cargo build --release -p calib --example detect_vs_truth
+
+Each set gets one table with four columns: both tools on all their views, and both on only the
+views both detect (per camera; spectramap is run again on a copy of the set holding just those).
+With several sets (`--sim /tmp/simcal1 /tmp/simcal2 ...`, e.g. `calib_views DIR 25 SEED` for seeds
+1-4) it then prints each metric's mean and standard deviation over the sets and the paired
+difference spectramap - OpenCV, judged "worse"/"better" only beyond that difference's sd.
 """
 import argparse
 import json
@@ -222,6 +228,7 @@ def centres_vs_truth(sim, exe, cv):
     true hole (its ordering may differ by the board's symmetry)."""
     print("\n| camera | centre error vs truth, RMS px | spectramap | OpenCV |")
     print("|---|---|---|---|")
+    out = {}
     for cam in CAMS:
         with tempfile.TemporaryDirectory() as tmp:
             path = os.path.join(tmp, "c.csv")
@@ -237,6 +244,8 @@ def centres_vs_truth(sim, exe, cv):
         rms = lambda e, ks: float(np.sqrt(np.mean(np.square(np.concatenate([e[k] for k in ks]))))) if ks else None
         print(f"| {cam} | views both detect ({len(both)}) | {fmt(rms(ours, both), 4)} | {fmt(rms(theirs, both), 4)} |")
         print(f"| {cam} | all views each detects ({len(ours)} / {len(theirs)}) | {fmt(rms(ours, sorted(ours)), 4)} | {fmt(rms(theirs, sorted(theirs)), 4)} |")
+        out[cam] = (rms(ours, sorted(ours)), rms(theirs, sorted(theirs)), rms(ours, both), rms(theirs, both))
+    return out
 
 
 def ridges(sim, exe, spec):
@@ -282,6 +291,7 @@ def ridges(sim, exe, spec):
 
 
 ROWS = [("detection rate %", "rate", 1, 100.0), ("views used", "views", 0, 1.0), ("RMS px", "rms", 3, 1.0),
+        ("centre error vs truth, RMS px (--centres)", "centres", 4, 1.0),
         ("focal error %", "focal", 3, 1.0), ("principal point error px", "pp", 2, 1.0),
         ("cam_from_rgb translation error mm", "t", 2, 1.0), ("cam_from_rgb rotation error deg", "R", 3, 1.0)]
 
@@ -316,6 +326,8 @@ def print_set(out):
     for cam in CAMS:
         for label, key, p, scale in table_rows(cam):
             g = lambda e: None if e.get(key) is None else e[key] * scale
+            if all(g(e) is None for e in out[cam]):
+                continue
             print(f"| {cam} | {label} | " + " | ".join(fmt(g(e), p) for e in out[cam]) + " |")
 
 
@@ -353,7 +365,7 @@ def main():
                     "several: each set's table, then mean and spread over the sets")
     ap.add_argument("--spectramap", required=True, help="path to the spectramap binary")
     ap.add_argument("--discocal", help="folder of the real discocal thermal images (optional)")
-    ap.add_argument("--centres", help="path to calib's detect_vs_truth example: also compare hole centres with the truth (first set)")
+    ap.add_argument("--centres", help="path to calib's detect_vs_truth example: also compare hole centres with the truth")
     ap.add_argument("--ridges", help="camera:stem,stem,..: print how well those views separate neighbouring holes (needs --centres)")
     a = ap.parse_args()
     outs = []
@@ -361,11 +373,14 @@ def main():
         out, cv, t = one_set(sim, a.spectramap)
         outs.append(out)
         print(f"\n{sim}:")
-        print_set(out)
         print(f"\nwall time: spectramap {t['sm_secs']:.1f} s (whole command incl. PNG decoding and report, all views), OpenCV {t['cv_secs']:.1f} s")
         print(f"CPU time (user + system, all threads): spectramap {t['sm_cpu']:.1f} s, OpenCV {t['cv_cpu']:.1f} s; load average {os.getloadavg()[0]:.1f}")
-        if i == 0 and a.centres:
-            centres_vs_truth(sim, a.centres, cv)
+        if a.centres:
+            for cam, c in centres_vs_truth(sim, a.centres, cv).items():
+                for k in range(4):
+                    out[cam][k]["centres"] = c[k]
+        print()
+        print_set(out)
         if i == 0 and a.ridges and a.centres:
             ridges(sim, a.centres, a.ridges)
     if len(outs) > 1:
