@@ -28,6 +28,15 @@ pub struct CalibConfig {
     /// thermal edge-hole centre error 0.129 -> 0.094 px with 3 instead of 2, while 3 makes the
     /// far RGB views' small holes worse (0.017 -> 0.022 px).
     pub thermal_small_hole_px: f64,
+    /// In the joint step, weigh each camera's residuals by 1/σ², σ its measured centre noise
+    /// (pixels, `intrinsics::centre_noise`), instead of every pixel alike (default true).
+    pub noise_weighting: bool,
+    /// Huber threshold on each hole's residual, in units of its camera's measured centre noise;
+    /// with `noise_weighting` off, in units of the cameras' mean noise; 0 = plain squared loss
+    /// (default 2). Measured on the simulator's seeds 1-4 (docs/calibration.md, session 6): the
+    /// thermal principal point error 0.22/0.08/0.11/0.17 -> 0.07/0.05/0.07/0.14 px and rotation
+    /// 0.090/0.039/0.031/0.063 -> 0.031/0.010/0.021/0.052 deg; 1.345 and 3 give about the same.
+    pub huber_k: f64,
 }
 
 impl Default for CalibConfig {
@@ -41,6 +50,8 @@ impl Default for CalibConfig {
             correct_perspective_bias: true,
             lm: LmCriteria::default(),
             thermal_small_hole_px: 3.0,
+            noise_weighting: true,
+            huber_k: 2.0,
         }
     }
 }
