@@ -35,15 +35,13 @@ pub struct TargetCamera {
 
 /// Footprint code of a point a camera cannot sample (see [`TargetCamera::project_row`]).
 pub const NOT_IN_VIEW: u32 = u32::MAX;
-/// Footprint code bit: the point lies on the last column (no right neighbour).
-const RIGHT_EDGE: u32 = 1 << 31;
-/// Footprint code bit: the point lies on the last row (no lower neighbour).
-const BOTTOM_EDGE: u32 = 1 << 30;
-/// Largest target image (pixels) whose indices fit a footprint code.
+/// Bound on a target image's padded size, (width + 1) * (height + 1) pixels: its indices are
+/// carried exactly in f32 and fit a footprint code.
 pub const MAX_TARGET_PIXELS: usize = 1 << 23;
 
 /// One RGB row projected into a target camera by [`TargetCamera::project_row`]: per point the
-/// footprint code (top-left pixel index with edge bits, [`NOT_IN_VIEW`] if not sampleable),
+/// footprint code (the top-left pixel's index `v * (width + 1) + u` in the camera's padded
+/// layout, [`NOT_IN_VIEW`] if not sampleable),
 /// the nearest-pixel index for the z-buffer splat ([`NOT_IN_VIEW`] if outside), the bilinear
 /// weights a, b and the depth z along the camera's axis (metres).
 #[derive(Debug)]
@@ -89,6 +87,11 @@ impl TargetCamera {
         };
         c.set_pose(cam_from_rgb);
         c
+    }
+
+    /// Row stride of the footprint codes (the padded layout): width + 1 pixels.
+    pub fn stride(&self) -> usize {
+        self.width + 1
     }
 
     /// Replaces cam_from_rgb (e.g. with motion compensation folded in).
@@ -159,7 +162,7 @@ impl TargetCamera {
     /// the rays of the undistortion LUT (x/z, y/z): projects every point and precomputes what
     /// the z-buffer splat and the bilinear sampling need, without branches, so that the
     /// compiler vectorises the row. Same arithmetic as [`Self::project_or_nan`] and
-    /// [`Footprint::at`]; the target image must have fewer than [`MAX_TARGET_PIXELS`] pixels.
+    /// [`Footprint::at`]; the target image's padded size must be below [`MAX_TARGET_PIXELS`].
     #[inline(always)]
     pub fn project_row(&self, depth_m: &[f32], ray_x: &[f32], ray_y: &[f32], out: ProjectedRow<'_>) {
         let n = depth_m.len().min(ray_x.len()).min(ray_y.len()).min(out.code.len()).min(out.splat.len());
@@ -174,8 +177,8 @@ impl TargetCamera {
             // All in f32 (SSE2 has no packed 32-bit multiply or unsigned compare); the pixel
             // indices are integers below 2^23, exact in f32, and only used where in range.
             let (u0, v0) = (floor_small(u), floor_small(v));
-            let edges = if u0 >= self.umax { RIGHT_EDGE } else { 0 } | if v0 >= self.vmax { BOTTOM_EDGE } else { 0 };
-            code[k] = if inside { small_to_u32(v0 * self.wf + u0) | edges } else { NOT_IN_VIEW };
+            // The padded layout's index v0 * (width + 1) + u0 (integers below 2^23: exact).
+            code[k] = if inside { small_to_u32(v0 * self.wf + (v0 + u0)) } else { NOT_IN_VIEW };
             a[k] = u - u0;
             b[k] = v - v0;
             z[k] = zc;
@@ -243,17 +246,18 @@ impl Footprint {
         Some(Footprint { idx: [r0 + u0, r0 + u1, r1 + u0, r1 + u1], a: u - u0 as f32, b: v - v0 as f32 })
     }
 
-    /// The footprint of a code made by [`TargetCamera::project_row`] for a `width`-wide image
-    /// with weights `a`, `b`; `None` for [`NOT_IN_VIEW`].
-    #[inline(always)]
-    pub fn from_code(code: u32, width: usize, a: f32, b: f32) -> Option<Footprint> {
-        if code == NOT_IN_VIEW {
+    /// The footprint in a `width` x `height` image of a code made by
+    /// [`TargetCamera::project_row`] (a padded-layout index) with weights `a`, `b`; `None` for
+    /// [`NOT_IN_VIEW`] or a code outside the image. (Pass B reads codes through its texels,
+    /// `super::texels`; this is the reference decoding.)
+    pub fn from_code(code: u32, width: usize, height: usize, a: f32, b: f32) -> Option<Footprint> {
+        let (u0, v0) = (code as usize % (width + 1), code as usize / (width + 1));
+        if code == NOT_IN_VIEW || u0 >= width || v0 >= height {
             return None;
         }
-        let i00 = (code & !(RIGHT_EDGE | BOTTOM_EDGE)) as usize;
-        let i01 = i00 + (code & RIGHT_EDGE == 0) as usize;
-        let dv = if code & BOTTOM_EDGE == 0 { width } else { 0 };
-        Some(Footprint { idx: [i00, i01, i00 + dv, i01 + dv], a, b })
+        let (u1, v1) = ((u0 + 1).min(width - 1), (v0 + 1).min(height - 1));
+        let (r0, r1) = (v0 * width, v1 * width);
+        Some(Footprint { idx: [r0 + u0, r0 + u1, r1 + u0, r1 + u1], a, b })
     }
 
     /// Bilinear sample of `data` (the image the footprint was made for); NaN when any of the
@@ -349,7 +353,7 @@ mod tests {
                 assert_eq!(q[2].to_bits(), z[k].to_bits());
             }
             let want = Footprint::at(t.width, t.height, q[0], q[1]);
-            let got = Footprint::from_code(code[k], t.width, a[k], b[k]);
+            let got = Footprint::from_code(code[k], t.width, t.height, a[k], b[k]);
             assert_eq!(
                 got.map(|f| (f.idx, f.a.to_bits(), f.b.to_bits())),
                 want.map(|f| (f.idx, f.a.to_bits(), f.b.to_bits())),

@@ -10,13 +10,14 @@ const PASS_B_ROWS: usize = 8;
 
 use sensors::{DepthFrame, RgbdFrame, Rig, SyncedFrame, ThermalFrame, UndistortLut, UvFrame};
 
-use super::align::{Footprint, ProjectedRow, TargetCamera, MAX_TARGET_PIXELS, NOT_IN_VIEW};
+use super::align::{ProjectedRow, TargetCamera, MAX_TARGET_PIXELS, NOT_IN_VIEW};
 use super::config::FusionConfig;
 use super::error::{FusionError, Result};
 use super::highlight::{ThresholdPicker, Thresholds};
 use super::motion::MotionCompensation;
 use super::normals::{normals_row, RowsAround};
 use super::simd::{self, Simd};
+use super::texels::{self, Texel};
 use super::uv_preprocess::UvPreprocessor;
 use super::visibility::ZBuffer;
 use crate::cloud::{flags, FusedCloud};
@@ -108,13 +109,18 @@ struct Target {
     /// The camera used for this frame (motion compensation folded in).
     camera: TargetCamera,
     zbuf: ZBuffer,
-    /// Per pixel, the nearest depth of the bilinear footprint whose top-left it is.
+    /// Per pixel of the camera, the nearest depth of the bilinear footprint whose top-left it
+    /// is (thermal: rows of `width`; UV: of `width + 1`, the padded layout of the codes).
     near: Vec<f32>,
     /// Per pixel, the farthest nearest-depth within the edge radius of the bilinear footprint
     /// whose top-left it is (thermal only).
     far: Vec<f32>,
     /// Scratch row pass of `far`.
     far_rows: Vec<f32>,
+    /// Thermal: the footprints as pass B reads them (`texels::thermal_texels`).
+    tex: Vec<Texel>,
+    /// UV: image and score pixels paired in the padded layout (`texels::uv_pairs`).
+    pairs: Vec<[f32; 2]>,
 }
 
 impl Target {
@@ -127,6 +133,8 @@ impl Target {
             near: Vec::new(),
             far: Vec::new(),
             far_rows: Vec::new(),
+            tex: Vec::new(),
+            pairs: Vec::new(),
         }
     }
 
@@ -191,7 +199,7 @@ impl Fuser {
         if let Some(big) = [rig.thermal.as_ref(), rig.uv.as_ref()]
             .into_iter()
             .flatten()
-            .find(|c| c.camera.width as usize * c.camera.height as usize >= MAX_TARGET_PIXELS)
+            .find(|c| (c.camera.width as usize + 1) * (c.camera.height as usize + 1) >= MAX_TARGET_PIXELS)
         {
             return Err(FusionError::Config {
                 field: "rig".into(),
@@ -281,12 +289,12 @@ impl Fuser {
             }
             None => (None, &mut self.idle_th),
         };
-        let (uv_cam, zb_uv) = match self.uv.as_mut().filter(|_| use_uv) {
+        let (uv_cam, zb_uv, uv_pairs) = match self.uv.as_mut().filter(|_| use_uv) {
             Some(t) => {
                 t.zbuf.clear();
-                (Some(t.camera), &mut t.zbuf)
+                (Some(t.camera), &mut t.zbuf, Some(&mut t.pairs))
             }
-            None => (None, &mut self.idle_uv),
+            None => (None, &mut self.idle_uv, None),
         };
         let (bands_th, bands_uv) = (zb_th.bands_mut(), zb_uv.bands_mut());
         let uv_pre = self.uv_pre.as_mut().filter(|_| use_uv);
@@ -303,9 +311,11 @@ impl Fuser {
         let ((thermal_thr, uv_thr), ()) = rayon::join(
             || {
                 let thermal = thermal_in.map(|t| picker.thermal(highlight, &t.kelvin.data));
-                let uv = match (uv_pre, uv_in) {
-                    (Some(pre), Some(u)) => {
+                let uv = match (uv_pre, uv_in, uv_pairs) {
+                    (Some(pre), Some(u), Some(pairs)) => {
                         pre.process(&u.intensity.data);
+                        let size = (u.intensity.width as usize, u.intensity.height as usize);
+                        texels::uv_pairs(&u.intensity.data, pre.score(), size, pairs);
                         picker.uv(highlight, pre.score())
                     }
                     _ => None,
@@ -351,16 +361,18 @@ impl Fuser {
             },
         );
         let edge_radius = self.config.thermal_edge_radius_px;
-        if let Some(t) = self.thermal.as_mut().filter(|_| use_th) {
+        if let Some((t, f)) = self.thermal.as_mut().filter(|_| use_th).zip(thermal_in) {
             t.zbuf.merge();
-            t.zbuf.nearest_in_footprint(simd, &mut t.near);
+            t.zbuf.nearest_in_footprint(simd, t.camera.width, &mut t.near);
             if edge_radius > 0 {
                 t.zbuf.farthest_near_footprint(simd, edge_radius, &mut t.far, &mut t.far_rows);
             }
+            let far = (edge_radius > 0).then_some(t.far.as_slice());
+            texels::thermal_texels(&f.kelvin.data, &t.near, far, (t.camera.width, t.camera.height), &mut t.tex);
         }
         if let Some(t) = self.uv.as_mut().filter(|_| use_uv) {
             t.zbuf.merge();
-            t.zbuf.nearest_in_footprint(simd, &mut t.near);
+            t.zbuf.nearest_in_footprint(simd, t.camera.stride(), &mut t.near);
         }
         if let Some((thermal_k, ambient_k)) = thermal_thr {
             (thresholds.thermal_k, thresholds.ambient_k) = (thermal_k, ambient_k);
@@ -369,19 +381,11 @@ impl Fuser {
 
         // Pass B: normals, visibility test, bilinear sampling, eq. 7 flags.
         let cfg = &self.config;
-        let th = thermal_in.zip(self.thermal.as_ref()).map(|(f, t)| Band {
-            data: &f.kelvin.data,
-            score: None,
+        let th = thermal_in.zip(self.thermal.as_ref()).map(|(_, t)| Band::Texels { texels: &t.tex, edge_test: edge_radius > 0 });
+        let uvb = uv_in.zip(self.uv.as_ref()).zip(self.uv_pre.as_ref()).map(|((_, t), _)| Band::Pairs {
+            pairs: &t.pairs,
             near: &t.near,
-            far: (edge_radius > 0).then_some(t.far.as_slice()),
-            cam: t.camera,
-        });
-        let uvb = uv_in.zip(self.uv.as_ref()).zip(self.uv_pre.as_ref()).map(|((f, t), pre)| Band {
-            data: &f.intensity.data,
-            score: Some(pre.score()),
-            near: &t.near,
-            far: None,
-            cam: t.camera,
+            stride: t.camera.stride(),
         });
         let (step, jump) = (cfg.normal_step_px, cfg.normal_max_jump_rel);
         let tol = (cfg.occlusion_abs_m, cfg.occlusion_rel);
@@ -647,18 +651,16 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
     c
 }
 
-/// A target camera's image (and UV score) as pass B reads them, with its merged z-buffer.
-pub(super) struct Band<'a> {
-    /// The image sampled (kelvin or UV counts), at the camera's resolution.
-    data: &'a [f32],
-    /// The UV score image, sampled at the same footprint.
-    score: Option<&'a [f32]>,
-    /// Per pixel of the camera, the nearest depth of the footprint with its top-left there, metres.
-    near: &'a [f32],
-    /// Per pixel, the farthest nearest-depth within the edge radius of that footprint, metres
-    /// (None: no edge test).
-    far: Option<&'a [f32]>,
-    cam: TargetCamera,
+/// A target camera's images as pass B reads them (see [`texels`]), indexed by the footprint
+/// codes of pass A.
+pub(super) enum Band<'a> {
+    /// The thermal camera: one [`Texel`] per footprint (visibility inputs and the four kelvin
+    /// pixels); `edge_test`: whether the texels' far depths are used (the mixed-pixel test).
+    Texels { texels: &'a [Texel], edge_test: bool },
+    /// The UV camera: `[intensity, score]` per pixel of the padded layout (`stride` = width +
+    /// 1 per row, one row more than the image) and the nearest depth of each footprint (rows
+    /// of `stride`).
+    Pairs { pairs: &'a [[f32; 2]], near: &'a [f32], stride: usize },
 }
 
 /// Points per block of [`sample_row`]'s two phases (scratch on the stack).
@@ -677,25 +679,25 @@ struct SampleOut<'a> {
     high_flag: u8,
 }
 
-/// [`sample_row`]'s planes of one block of points: per point, the footprint's nearest and
-/// farthest depth and its four pixels of the image and of the score.
+/// [`sample_row`]'s planes of one block of points: whether each point is in view, and what its
+/// footprint reads: the thermal texel, or the UV footprint's nearest depth and its top and
+/// bottom pixel pairs (`[d_left, s_left, d_right, s_right]`).
 struct Scratch {
-    /// Whether the point is in view (a footprint inside the image).
     in_view: [bool; SAMPLE_BLOCK],
+    texel: [Texel; SAMPLE_BLOCK],
     near: [f32; SAMPLE_BLOCK],
-    far: [f32; SAMPLE_BLOCK],
-    data: [[f32; SAMPLE_BLOCK]; 4],
-    score: [[f32; SAMPLE_BLOCK]; 4],
+    top: [[f32; 4]; SAMPLE_BLOCK],
+    bottom: [[f32; 4]; SAMPLE_BLOCK],
 }
 
 impl Scratch {
     fn new() -> Self {
         Scratch {
             in_view: [false; SAMPLE_BLOCK],
+            texel: [[0.0; 8]; SAMPLE_BLOCK],
             near: [0.0; SAMPLE_BLOCK],
-            far: [0.0; SAMPLE_BLOCK],
-            data: [[0.0; SAMPLE_BLOCK]; 4],
-            score: [[0.0; SAMPLE_BLOCK]; 4],
+            top: [[0.0; 4]; SAMPLE_BLOCK],
+            bottom: [[0.0; 4]; SAMPLE_BLOCK],
         }
     }
 }
@@ -717,8 +719,9 @@ struct RowSamples {
 /// a, b and depths z): hidden when a point nearer by more than `tol.0 + tol.1 * z` metres was
 /// splatted into any of the four pixels read, mixed when one of them sees only a surface
 /// farther by as much within the edge radius, else the bilinear samples of the image (and of
-/// the score), observed where finite. Per block of points, a scalar phase loads the footprints'
-/// pixels into stack planes and a branch-free phase (vectorised) tests and interpolates them.
+/// the score), observed where finite. Per block of points, a load phase copies each footprint's
+/// texel (thermal) or pixel pairs (UV) into stack planes and a branch-free phase (vectorised)
+/// tests and interpolates them.
 #[inline(always)]
 fn sample_row(
     band: &Band<'_>,
@@ -728,106 +731,72 @@ fn sample_row(
     out: SampleOut<'_>,
     scratch: &mut Scratch,
 ) -> RowSamples {
-    // The UV band has a score image and a score output, the thermal band neither.
-    let mut out = out;
-    if band.score.is_none() {
-        if let Some(score) = out.score.take() {
-            score.fill(f32::NAN);
+    let SampleOut { value, score, flags: fl, seen_flag, high_flag } = out;
+    let flag_bits = (seen_flag, high_flag);
+    match *band {
+        Band::Texels { texels, edge_test } => {
+            if let Some(score) = score {
+                score.fill(f32::NAN);
+            }
+            if edge_test {
+                sample_texels::<true>(texels, (code, qa, qb, qz), tol, thr, (value, fl, flag_bits), scratch)
+            } else {
+                sample_texels::<false>(texels, (code, qa, qb, qz), tol, thr, (value, fl, flag_bits), scratch)
+            }
         }
-    }
-    match (band.far.is_some(), band.score.is_some() && out.score.is_some()) {
-        (true, true) => sample_row_as::<true, true>(band, (code, qa, qb, qz), tol, thr, out, scratch),
-        (true, false) => sample_row_as::<true, false>(band, (code, qa, qb, qz), tol, thr, out, scratch),
-        (false, true) => sample_row_as::<false, true>(band, (code, qa, qb, qz), tol, thr, out, scratch),
-        (false, false) => sample_row_as::<false, false>(band, (code, qa, qb, qz), tol, thr, out, scratch),
+        Band::Pairs { pairs, near, stride } => {
+            sample_pairs((pairs, near, stride), (code, qa, qb, qz), tol, thr, (value, score, fl, flag_bits), scratch)
+        }
     }
 }
 
-/// [`sample_row`] with the edge test (`FAR`: `band.far` is set) and the score (`SCORE`:
-/// `band.score` and `out.score` are set) fixed at compile time.
+/// [`sample_row`] on thermal texels, with the edge test when `FAR`.
 #[inline(always)]
-fn sample_row_as<const FAR: bool, const SCORE: bool>(
-    band: &Band<'_>,
+fn sample_texels<const FAR: bool>(
+    texels: &[Texel],
     (code, qa, qb, qz): (&[u32], &[f32], &[f32], &[f32]),
     tol: (f32, f32),
     thr: f32,
-    out: SampleOut<'_>,
+    (value, fl, (seen_flag, high_flag)): (&mut [f32], &mut [u8], (u8, u8)),
     scratch: &mut Scratch,
 ) -> RowSamples {
-    let SampleOut { value, score, flags: fl, seen_flag, high_flag } = out;
     let n = code.len().min(qa.len()).min(qb.len()).min(qz.len()).min(value.len()).min(fl.len());
-    let score = score.unwrap_or_default();
-    let (far_img, score_img) = (band.far.unwrap_or_default(), band.score.unwrap_or_default());
-    let w = band.cam.width;
     let mut counts = RowSamples::default();
-    // Every image of the camera has its `pixels` (else it observes nothing), so that one test
-    // per point bounds all its reads.
-    let pixels = band.data.len();
-    let sizes_ok = band.near.len() == pixels && (!FAR || far_img.len() == pixels) && (!SCORE || score_img.len() == pixels);
-    if pixels == 0 || !sizes_ok || w >= MAX_TARGET_PIXELS {
+    if texels.is_empty() {
         value.fill(f32::NAN);
-        score.fill(f32::NAN);
         return counts;
     }
-    let (data_img, near_img) = (&band.data[..pixels], &band.near[..pixels]);
-    let far_img = if FAR { &far_img[..pixels] } else { &[] };
-    let score_img = if SCORE { &score_img[..pixels] } else { &[] };
-    // Below 2^23 (checked above): the footprint's indices cannot wrap, so the largest, the
-    // bottom-right one, bounds the other three.
-    let w = w as u32 as usize;
     const B: usize = SAMPLE_BLOCK;
-    let Scratch { in_view, near, far, data: d, score: s } = scratch;
+    let Scratch { in_view, texel, .. } = scratch;
     let mut start = 0;
     while start < n {
         let len = (n - start).min(B);
         let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
-        // Phase 1: the footprints' pixels (pixel 0 for a point not in view; masked below).
+        // Phase 1: one texel per point (texel 0 for a point not in view, masked below;
+        // NOT_IN_VIEW is beyond every texel).
         for (k, &c) in code.iter().enumerate() {
-            let idx = Footprint::from_code(c, w, 0.0, 0.0).map_or([0; 4], |f| f.idx);
-            if idx[3] < pixels {
-                in_view[k] = c != NOT_IN_VIEW;
-                near[k] = near_img[idx[0]];
-                if FAR {
-                    far[k] = far_img[idx[0]];
-                }
-                for j in 0..4 {
-                    d[j][k] = data_img[idx[j]];
-                }
-                if SCORE {
-                    for j in 0..4 {
-                        s[j][k] = score_img[idx[j]];
-                    }
-                }
-            } else {
-                in_view[k] = false;
-            }
+            let c = c as usize;
+            let ok = c < texels.len();
+            in_view[k] = ok;
+            texel[k] = texels[if ok { c } else { 0 }];
         }
         // Phase 2: the tests and the bilinear arithmetic of `Footprint::sample`, branch-free.
         let value = &mut value[start..start + len];
         let fl = &mut fl[start..start + len];
-        let score: &mut [f32] = if SCORE { &mut score[start..start + len] } else { &mut [] };
         let (mut seen_n, mut occluded_n, mut mixed_n, mut high_n) = (0u32, 0u32, 0u32, 0u32);
         for k in 0..len {
             let (z, a, b) = (qz[k], qa[k], qb[k]);
+            let [near, far, d00, d01, d10, d11, _, _] = texel[k];
             let in_view = in_view[k];
             let margin = tol.0 + tol.1 * z;
-            let visible = z <= near[k] + margin;
-            let mixed = FAR && far[k] > z + margin;
-            let bilinear = |p: &[[f32; B]; 4]| {
-                let top = p[0][k] + a * (p[1][k] - p[0][k]);
-                let bottom = p[2][k] + a * (p[3][k] - p[2][k]);
-                top + b * (bottom - top)
-            };
-            let x = bilinear(d);
+            let visible = z <= near + margin;
+            let mixed = FAR && far > z + margin;
+            let top = d00 + a * (d01 - d00);
+            let bottom = d10 + a * (d11 - d10);
+            let x = top + b * (bottom - top);
             let seen = in_view & visible & !mixed & x.is_finite();
             value[k] = if seen { x } else { f32::NAN };
-            let high = if SCORE {
-                let sx = bilinear(s);
-                score[k] = if seen { sx } else { f32::NAN };
-                seen & (sx > thr)
-            } else {
-                seen & (x > thr)
-            };
+            let high = seen & (x > thr);
             fl[k] |= if seen { seen_flag } else { 0 } | if high { high_flag } else { 0 };
             seen_n += seen as u32;
             occluded_n += (in_view & !visible) as u32;
@@ -837,6 +806,93 @@ fn sample_row_as<const FAR: bool, const SCORE: bool>(
         counts.seen += seen_n as usize;
         counts.occluded += occluded_n as usize;
         counts.mixed += mixed_n as usize;
+        counts.high += high_n as usize;
+        start += len;
+    }
+    counts
+}
+
+/// The UV camera's images as [`sample_pairs`] reads them: the pixel pairs, the footprints'
+/// nearest depths and the row stride of both.
+type PairImages<'a> = (&'a [[f32; 2]], &'a [f32], usize);
+
+/// The outputs of [`sample_pairs`]: values, scores (None: nothing is observed), flags, and the
+/// seen and high flag bits.
+type PairOut<'a> = (&'a mut [f32], Option<&'a mut [f32]>, &'a mut [u8], (u8, u8));
+
+/// [`sample_row`] on UV pixel pairs: the threshold applies to the score.
+#[inline(always)]
+fn sample_pairs(
+    (pairs, near_img, stride): PairImages<'_>,
+    (code, qa, qb, qz): (&[u32], &[f32], &[f32], &[f32]),
+    tol: (f32, f32),
+    thr: f32,
+    (value, score, fl, (seen_flag, high_flag)): PairOut<'_>,
+    scratch: &mut Scratch,
+) -> RowSamples {
+    let mut counts = RowSamples::default();
+    let Some(score) = score else {
+        value.fill(f32::NAN);
+        return counts;
+    };
+    let n = code.len().min(qa.len()).min(qb.len()).min(qz.len()).min(value.len()).min(fl.len()).min(score.len());
+    // A code c reads pairs[c..c + 2] and pairs[c + stride..c + stride + 2]: valid below `limit`
+    // (NOT_IN_VIEW is beyond it).
+    let limit = pairs.len().saturating_sub(stride + 1).min(near_img.len());
+    if limit == 0 {
+        value.fill(f32::NAN);
+        score.fill(f32::NAN);
+        return counts;
+    }
+    const B: usize = SAMPLE_BLOCK;
+    let Scratch { in_view, near, top, bottom, .. } = scratch;
+    let mut start = 0;
+    while start < n {
+        let len = (n - start).min(B);
+        let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
+        // Phase 1: per point the footprint's nearest depth and its two pixel pairs (those of
+        // code 0 for a point not in view, masked below).
+        for (k, &c) in code.iter().enumerate() {
+            let c = c as usize;
+            let ok = c < limit;
+            let c = if ok { c } else { 0 };
+            in_view[k] = ok;
+            near[k] = near_img[c];
+            let p = &pairs[c..c + stride + 2];
+            let (t, b) = ((p[0], p[1]), (p[stride], p[stride + 1]));
+            top[k] = [t.0[0], t.0[1], t.1[0], t.1[1]];
+            bottom[k] = [b.0[0], b.0[1], b.1[0], b.1[1]];
+        }
+        // Phase 2: the tests and the bilinear arithmetic of `Footprint::sample`, branch-free.
+        let value = &mut value[start..start + len];
+        let score = &mut score[start..start + len];
+        let fl = &mut fl[start..start + len];
+        let (mut seen_n, mut occluded_n, mut high_n) = (0u32, 0u32, 0u32);
+        for k in 0..len {
+            let (z, a, b) = (qz[k], qa[k], qb[k]);
+            let [d00, s00, d01, s01] = top[k];
+            let [d10, s10, d11, s11] = bottom[k];
+            let in_view = in_view[k];
+            let margin = tol.0 + tol.1 * z;
+            let visible = z <= near[k] + margin;
+            let bilinear = |p00: f32, p01: f32, p10: f32, p11: f32| {
+                let top = p00 + a * (p01 - p00);
+                let bottom = p10 + a * (p11 - p10);
+                top + b * (bottom - top)
+            };
+            let x = bilinear(d00, d01, d10, d11);
+            let sx = bilinear(s00, s01, s10, s11);
+            let seen = in_view & visible & x.is_finite();
+            value[k] = if seen { x } else { f32::NAN };
+            score[k] = if seen { sx } else { f32::NAN };
+            let high = seen & (sx > thr);
+            fl[k] |= if seen { seen_flag } else { 0 } | if high { high_flag } else { 0 };
+            seen_n += seen as u32;
+            occluded_n += (in_view & !visible) as u32;
+            high_n += high as u32;
+        }
+        counts.seen += seen_n as usize;
+        counts.occluded += occluded_n as usize;
         counts.high += high_n as usize;
         start += len;
     }

@@ -35,6 +35,7 @@ pub mod highlight;
 pub mod motion;
 pub mod normals;
 pub mod simd;
+mod texels;
 pub mod uv_preprocess;
 pub mod visibility;
 

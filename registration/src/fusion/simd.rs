@@ -127,7 +127,7 @@ dispatch! {
 
 dispatch! {
     /// Footprint minimum of z-buffer rows: [`super::visibility::min_quads`].
-    fn min_quads(depths: &[f32], at: (usize, usize), out: &mut [f32]) = super::visibility::min_quads;
+    fn min_quads(depths: &[f32], at: (usize, usize, usize), out: &mut [f32]) = super::visibility::min_quads;
 }
 
 dispatch! {

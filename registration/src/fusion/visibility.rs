@@ -115,18 +115,22 @@ impl ZBuffer {
             .for_each(|(t, dst)| simd::max_columns(simd, row, (w, t * CHUNK_ROWS), (before, after), dst));
     }
 
-    /// Into `out` (resized to the image): per pixel, the smallest nearest-depth of the 2x2
-    /// pixels a bilinear footprint with its top-left at that pixel reads (the last column and
-    /// row stand for their missing neighbours: as [`crate::fusion::align::Footprint::min`]);
-    /// after [`Self::merge`]. Pass 2 reads one value per point instead of four.
-    pub fn nearest_in_footprint(&self, simd: Simd, out: &mut Vec<f32>) {
+    /// Into `out` (resized to `stride` x height, `stride` >= width): per pixel, the smallest
+    /// nearest-depth of the 2x2 pixels a bilinear footprint with its top-left at that pixel
+    /// reads (the last column and row stand for their missing neighbours: as
+    /// [`crate::fusion::align::Footprint::min`]), in rows of `stride` values (infinity past the
+    /// width); after [`Self::merge`]. Pass 2 reads one value per point instead of four.
+    pub fn nearest_in_footprint(&self, simd: Simd, stride: usize, out: &mut Vec<f32>) {
         let (w, h) = (self.width, self.height);
-        out.resize(w * h, f32::INFINITY);
+        let stride = stride.max(w);
+        out.resize(stride * h, f32::INFINITY);
         if w == 0 || h == 0 {
             return;
         }
         let depths = &self.bands[0];
-        out.par_chunks_mut(CHUNK_ROWS * w).enumerate().for_each(|(t, dst)| simd::min_quads(simd, depths, (w, t * CHUNK_ROWS), dst));
+        out.par_chunks_mut(CHUNK_ROWS * stride)
+            .enumerate()
+            .for_each(|(t, dst)| simd::min_quads(simd, depths, (w, stride, t * CHUNK_ROWS), dst));
     }
 
     /// The nearest depth recorded at a pixel (infinity if none), after [`Self::merge`].
@@ -155,13 +159,16 @@ fn max_of(a: f32, b: f32) -> f32 {
     }
 }
 
-/// Rows of [`ZBuffer::nearest_in_footprint`]: into the rows of `out` (image rows from `first`),
-/// `min(min(d00, d01), min(d10, d11))` of the `width`-wide image `depths`.
+/// Rows of [`ZBuffer::nearest_in_footprint`]: into the rows of `out` (`stride` >= `width` values
+/// each, image rows from `first`), `min(min(d00, d01), min(d10, d11))` of the `width`-wide image
+/// `depths`, infinity past the width.
 #[inline(always)]
-pub(super) fn min_quads(depths: &[f32], (width, first): (usize, usize), out: &mut [f32]) {
+pub(super) fn min_quads(depths: &[f32], (width, stride, first): (usize, usize, usize), out: &mut [f32]) {
     let w = width;
     let h = depths.len() / w;
-    for (k, o) in out.chunks_exact_mut(w).enumerate() {
+    for (k, o) in out.chunks_exact_mut(stride).enumerate() {
+        let (o, pad) = o.split_at_mut(w);
+        pad.fill(f32::INFINITY);
         let (v0, v1) = (first + k, (first + k + 1).min(h - 1));
         let (r0, r1) = (&depths[v0 * w..(v0 + 1) * w], &depths[v1 * w..(v1 + 1) * w]);
         let quads = o[..w - 1].iter_mut().zip(r0.iter().zip(&r0[1..])).zip(r1.iter().zip(&r1[1..]));
@@ -301,16 +308,17 @@ mod tests {
         zb.merge();
         for simd in [Simd::Baseline, Simd::Avx2] {
             let (mut near, mut far, mut far_fp, mut rows) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-            zb.nearest_in_footprint(simd, &mut near);
+            zb.nearest_in_footprint(simd, w + 1, &mut near);
             zb.farthest_within(2, &mut far, &mut rows);
             zb.farthest_near_footprint(simd, 2, &mut far_fp, &mut rows);
             for v in 0..h {
                 for u in 0..w {
                     let fp = Footprint::at(w, h, u as f32 + 0.5f32.min((w - 1 - u) as f32), v as f32).expect("inside");
                     assert_eq!(fp.idx[0], v * w + u);
-                    assert_eq!(near[v * w + u].to_bits(), fp.min(zb.depths()).to_bits(), "({u}, {v})");
+                    assert_eq!(near[v * (w + 1) + u].to_bits(), fp.min(zb.depths()).to_bits(), "({u}, {v})");
                     assert_eq!(far_fp[v * w + u].to_bits(), fp.max(&far).to_bits(), "({u}, {v})");
                 }
+                assert_eq!(near[v * (w + 1) + w], f32::INFINITY, "padding of row {v}");
             }
         }
     }

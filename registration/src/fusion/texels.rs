@@ -1,0 +1,104 @@
+//! Pass B's copies of a target camera's images laid out so that one point's bilinear
+//! footprint is read with one or two contiguous loads instead of six to nine scattered ones.
+//!
+//! Both layouts are indexed by the footprint codes of `align::TargetCamera::project_row`: the
+//! top-left pixel's index `v * (width + 1) + u` in a layout padded by one column (and, for the
+//! pairs, one row), so that a footprint on the last column or row reads its missing neighbours
+//! from the padding, which repeats the last column and row (as [`super::align::Footprint::at`]
+//! clamps them). The values are copies: sampling them gives the same results bit for bit.
+
+use rayon::prelude::*;
+
+/// Rows per parallel task.
+const CHUNK_ROWS: usize = 16;
+
+/// One bilinear footprint of the thermal image with its visibility inputs:
+/// `[near, far, d00, d01, d10, d11, 0, 0]` (nearest depth of the footprint and farthest depth
+/// within the edge radius, metres; the four pixels top-left, top-right, bottom-left,
+/// bottom-right, kelvin). 32 bytes: one AVX load.
+pub(super) type Texel = [f32; 8];
+
+/// Into `out` (resized to `(width + 1) * height`): the [`Texel`] of every footprint top-left of
+/// a `width` x `height` image `data`, with `near` and `far` (per top-left, unpadded, as
+/// `visibility::ZBuffer::nearest_in_footprint` and `farthest_near_footprint` make them; `far`
+/// None: 0). The padding column is zero (no code points there).
+pub(super) fn thermal_texels(data: &[f32], near: &[f32], far: Option<&[f32]>, (width, height): (usize, usize), out: &mut Vec<Texel>) {
+    let (w, h) = (width, height);
+    let stride = w + 1;
+    out.resize(stride * h, [0.0; 8]);
+    if w == 0 || h == 0 || data.len() < w * h || near.len() < w * h || far.is_some_and(|f| f.len() < w * h) {
+        out.fill([0.0; 8]);
+        return;
+    }
+    out.par_chunks_mut(CHUNK_ROWS * stride).enumerate().for_each(|(t, rows)| {
+        for (k, row) in rows.chunks_exact_mut(stride).enumerate() {
+            let v = t * CHUNK_ROWS + k;
+            let v1 = (v + 1).min(h - 1);
+            let (top, bottom) = (&data[v * w..(v + 1) * w], &data[v1 * w..(v1 + 1) * w]);
+            let nr = &near[v * w..(v + 1) * w];
+            for (u, texel) in row[..w].iter_mut().enumerate() {
+                let u1 = (u + 1).min(w - 1);
+                let fr = far.map_or(0.0, |f| f[v * w + u]);
+                *texel = [nr[u], fr, top[u], top[u1], bottom[u], bottom[u1], 0.0, 0.0];
+            }
+            row[w] = [0.0; 8];
+        }
+    });
+}
+
+/// Into `out` (resized to `(width + 1) * (height + 1)`): per pixel of the padded layout,
+/// `[data, score]` of a `width` x `height` image and its score image, the last column and row
+/// repeated into the padding. A footprint with top-left code `c` reads `out[c..c + 2]` (top
+/// row) and `out[c + width + 1..c + width + 3]` (bottom row).
+pub(super) fn uv_pairs(data: &[f32], score: &[f32], (width, height): (usize, usize), out: &mut Vec<[f32; 2]>) {
+    let (w, h) = (width, height);
+    let stride = w + 1;
+    out.resize(stride * (h + 1), [f32::NAN; 2]);
+    if w == 0 || h == 0 || data.len() < w * h || score.len() < w * h {
+        out.fill([f32::NAN; 2]);
+        return;
+    }
+    out.par_chunks_mut(CHUNK_ROWS * stride).enumerate().for_each(|(t, rows)| {
+        for (k, row) in rows.chunks_exact_mut(stride).enumerate() {
+            let v = (t * CHUNK_ROWS + k).min(h - 1);
+            let (d, s) = (&data[v * w..(v + 1) * w], &score[v * w..(v + 1) * w]);
+            for ((o, &x), &y) in row[..w].iter_mut().zip(d).zip(s) {
+                *o = [x, y];
+            }
+            row[w] = [d[w - 1], s[w - 1]];
+        }
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fusion::align::Footprint;
+
+    #[test]
+    fn texels_and_pairs_hold_the_footprints_pixels() {
+        let (w, h) = (7usize, 5usize);
+        let data: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 29) as f32 * 0.5 + 280.0).collect();
+        let score: Vec<f32> = (0..w * h).map(|i| ((i * 11) % 13) as f32 - 6.0).collect();
+        let near: Vec<f32> = (0..w * h).map(|i| 1.0 + i as f32 * 0.01).collect();
+        let far: Vec<f32> = (0..w * h).map(|i| 2.0 + i as f32 * 0.01).collect();
+        let (mut tex, mut pairs) = (Vec::new(), Vec::new());
+        thermal_texels(&data, &near, Some(&far), (w, h), &mut tex);
+        uv_pairs(&data, &score, (w, h), &mut pairs);
+        let s = w + 1;
+        for v in 0..h {
+            for u in 0..w {
+                let c = v * s + u;
+                let fp = Footprint::from_code(c as u32, w, h, 0.0, 0.0).expect("inside");
+                let [i00, i01, i10, i11] = fp.idx;
+                assert_eq!(tex[c], [near[i00], far[i00], data[i00], data[i01], data[i10], data[i11], 0.0, 0.0], "({u}, {v})");
+                let (top, bottom) = ([pairs[c], pairs[c + 1]], [pairs[c + s], pairs[c + s + 1]]);
+                assert_eq!(top, [[data[i00], score[i00]], [data[i01], score[i01]]], "({u}, {v})");
+                assert_eq!(bottom, [[data[i10], score[i10]], [data[i11], score[i11]]], "({u}, {v})");
+            }
+        }
+        // No far image: 0 (no point is farther than it).
+        thermal_texels(&data, &near, None, (w, h), &mut tex);
+        assert!(tex.iter().all(|t| t[1] == 0.0));
+    }
+}
