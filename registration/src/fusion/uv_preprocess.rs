@@ -608,6 +608,29 @@ fn merge_sorted(a: &[i32], b: &[i32], out: &mut [i32]) -> usize {
 fn kth_of_sorted(lists: &[&[i32]; 3], idx: usize) -> i32 {
     let mut pos = [0usize; 3];
     let head = |pos: &[usize; 3], j: usize| lists[j].get(pos[j]).copied().unwrap_or(i32::MAX);
+    // While at least three elements are to be skipped, skip t = idx / 3 at once from the list
+    // whose t-th remaining key is the smallest (the first such list on ties): each of those t
+    // keys has at most 3 (t - 1) < idx keys before it (a list with fewer than t left counts as
+    // i32::MAX), so none is the answer. Then walk the last few steps one key at a time.
+    let mut idx = idx;
+    while idx >= 3 {
+        let t = idx / 3;
+        let at = |j: usize| lists[j].get(pos[j] + t - 1).copied().unwrap_or(i32::MAX);
+        let (a0, a1, a2) = (at(0), at(1), at(2));
+        let best = if a1 < a0 {
+            if a2 < a1 {
+                2
+            } else {
+                1
+            }
+        } else if a2 < a0 {
+            2
+        } else {
+            0
+        };
+        pos[best] += t;
+        idx -= t;
+    }
     for _ in 0..idx {
         let (h0, h1, h2) = (head(&pos, 0), head(&pos, 1), head(&pos, 2));
         let best = if h1 < h0 {
@@ -872,6 +895,18 @@ mod tests {
             let want = *all.clone().select_nth_unstable_by(idx, f32::total_cmp).1;
             assert_eq!(from_order_key(kth_of_sorted(&[&ab, &[], &c], idx)).to_bits(), want.to_bits(), "{idx}");
             assert_eq!(from_order_key(kth_of_sorted(&[&c, &a, &b], idx)).to_bits(), want.to_bits(), "{idx}");
+        }
+        // Many ties across lists of uneven lengths (the skipping steps meet equal keys).
+        let tied: Vec<i32> = (0..300).map(|i| ((i * 7) % 5) as i32).collect();
+        let (mut p, mut q, mut r) = (tied[..17].to_vec(), tied[17..200].to_vec(), tied[200..].to_vec());
+        for l in [&mut p, &mut q, &mut r] {
+            l.sort_unstable();
+        }
+        let mut sorted = tied.clone();
+        sorted.sort_unstable();
+        for (idx, &want) in sorted.iter().enumerate() {
+            assert_eq!(kth_of_sorted(&[&p, &q, &r], idx), want, "{idx}");
+            assert_eq!(kth_of_sorted(&[&r, &p, &q], idx), want, "{idx}");
         }
     }
 
