@@ -3,6 +3,9 @@
 
 use crate::cloud::flags;
 
+/// Pixels per block of [`normals_row`]'s interior pass.
+const NORMAL_BLOCK: usize = 64;
+
 /// The unit normal at pixel (u, v) of an organised `width` x `height` cloud (RGB frame, metres),
 /// facing the camera; `None` without enough valid neighbours on the same surface.
 /// `step` is the pixel offset of the differences, `max_jump_rel` the largest depth change
@@ -83,38 +86,59 @@ pub fn normals_row(cloud: &RowsAround<'_>, v: usize, step: usize, max_jump_rel: 
         let (xc, xl, xr, xu, xd) = (plane(x, c), plane(x, l), plane(x, r), plane(x, up), plane(x, dn));
         let (yc, yl, yr, yu, yd) = (plane(y, c), plane(y, l), plane(y, r), plane(y, up), plane(y, dn));
         let inner = &mut out[s..w - s];
-        for k in 0..n {
-            let zp = zc[k];
-            let p = [xc[k] * zp, yc[k] * zp, zp];
-            let point = |x: &[f32], y: &[f32], z: &[f32]| [x[k] * z[k], y[k] * z[k], z[k]];
-            let (left, right, up, down) = (point(xl, yl, zl), point(xr, yr, zr), point(xu, yu, zu), point(xd, yd, zd));
-            let max_jump = max_jump_rel * zp;
-            // False for a NaN depth on either side, so such pixels take the general path.
-            let on = |q: [f32; 3]| (q[2] - zp).abs() <= max_jump;
-            let ok = on(right) & on(left) & on(down) & on(up);
-            let dx = [right[0] - left[0], right[1] - left[1], right[2] - left[2]];
-            let dy = [down[0] - up[0], down[1] - up[1], down[2] - up[2]];
-            inner[k] = match facing_unit_normal(p, dx, dy) {
-                Some(n) if ok => n,
-                _ => [f32::NAN; 3],
-            };
+        let inner_flags = &mut flags[s..w - s];
+        // In blocks: the branch-free pass, then the general path only for a block's pixels
+        // that have a depth but no interior normal (counted by the branch-free pass).
+        let mut start = 0;
+        while start < n {
+            let end = (start + NORMAL_BLOCK).min(n);
+            let mut fallback = 0u32;
+            let m = end - start;
+            fn sub(p: &[f32], start: usize, m: usize) -> &[f32] {
+                &p[start..start + m]
+            }
+            let sub = |p| sub(p, start, m);
+            let (zc, zl, zr, zu, zd) = (sub(zc), sub(zl), sub(zr), sub(zu), sub(zd));
+            let (xc, xl, xr, xu, xd) = (sub(xc), sub(xl), sub(xr), sub(xu), sub(xd));
+            let (yc, yl, yr, yu, yd) = (sub(yc), sub(yl), sub(yr), sub(yu), sub(yd));
+            let (block, block_flags) = (&mut inner[start..start + m], &mut inner_flags[start..start + m]);
+            for k in 0..m {
+                let zp = zc[k];
+                let p = [xc[k] * zp, yc[k] * zp, zp];
+                let point = |x: &[f32], y: &[f32], z: &[f32]| [x[k] * z[k], y[k] * z[k], z[k]];
+                let (left, right, up, down) = (point(xl, yl, zl), point(xr, yr, zr), point(xu, yu, zu), point(xd, yd, zd));
+                let max_jump = max_jump_rel * zp;
+                // False for a NaN depth on either side, so such pixels take the general path.
+                let on = |q: [f32; 3]| (q[2] - zp).abs() <= max_jump;
+                let ok = on(right) & on(left) & on(down) & on(up);
+                let dx = [right[0] - left[0], right[1] - left[1], right[2] - left[2]];
+                let dy = [down[0] - up[0], down[1] - up[1], down[2] - up[2]];
+                let nrm = match facing_unit_normal(p, dx, dy) {
+                    Some(n) if ok => n,
+                    _ => [f32::NAN; 3],
+                };
+                block[k] = nrm;
+                block_flags[k] |= if nrm[0].is_nan() { 0 } else { flags::HAS_NORMAL };
+                fallback += (nrm[0].is_nan() & zp.is_finite()) as u32;
+            }
+            if fallback > 0 {
+                for k in start..end {
+                    if inner[k][0].is_nan() && cloud.depth_m[v * w + s + k].is_finite() {
+                        inner[k] = general(s + k);
+                        inner_flags[k] |= if inner[k][0].is_nan() { 0 } else { flags::HAS_NORMAL };
+                    }
+                }
+            }
+            start = end;
         }
         for u in (0..s).chain(w - s..w) {
             out[u] = general(u);
-        }
-        for u in s..w - s {
-            if out[u][0].is_nan() && position[v * w + u][2].is_finite() {
-                out[u] = general(u);
-            }
+            flags[u] |= if out[u][0].is_nan() { 0 } else { flags::HAS_NORMAL };
         }
     } else {
-        for (u, o) in out.iter_mut().enumerate() {
+        for ((o, f), u) in out.iter_mut().zip(flags.iter_mut()).zip(0..) {
             *o = general(u);
-        }
-    }
-    for (f, o) in flags.iter_mut().zip(out.iter()) {
-        if !o[0].is_nan() {
-            *f |= flags::HAS_NORMAL;
+            *f |= if o[0].is_nan() { 0 } else { flags::HAS_NORMAL };
         }
     }
 }
@@ -174,6 +198,29 @@ mod tests {
                 normals_row(&cloud, v, 2, 0.05, &mut row, &mut fl);
                 for u in 0..w {
                     let want = normal_at(&points, w, h, u, v, 2, 0.05);
+                    assert_eq!(want.is_some(), fl[u] & flags::HAS_NORMAL != 0, "({u}, {v})");
+                    assert_eq!(row[u].map(f32::to_bits), want.unwrap_or([f32::NAN; 3]).map(f32::to_bits), "({u}, {v})");
+                }
+            }
+        }
+        // Rows wider than a block of the interior pass: holes and an edge in later blocks.
+        {
+            let (w, h) = (150usize, 7usize);
+            let mut depth: Vec<f32> = (0..w * h).map(|i| 1.5 + 0.002 * (i % w) as f32 + 0.001 * (i / w) as f32).collect();
+            depth[3 * w + 70] = f32::NAN;
+            depth[2 * w + 131] = f32::NAN;
+            for d in depth[4 * w + 100..5 * w].iter_mut() {
+                *d += 0.4; // a depth edge from column 100 of row 4
+            }
+            let ray_x: Vec<f32> = (0..w * h).map(|i| ((i % w) as f32 - 75.0) * 0.004).collect();
+            let ray_y: Vec<f32> = (0..w * h).map(|i| ((i / w) as f32 - 3.0) * 0.004).collect();
+            let points: Vec<[f32; 3]> = (0..w * h).map(|i| [ray_x[i] * depth[i], ray_y[i] * depth[i], depth[i]]).collect();
+            let cloud = RowsAround { depth_m: &depth, ray_x: &ray_x, ray_y: &ray_y, position: &points, width: w, height: h };
+            for v in 0..h {
+                let (mut row, mut fl) = (vec![[0.0f32; 3]; w], vec![0u8; w]);
+                normals_row(&cloud, v, 1, 0.05, &mut row, &mut fl);
+                for u in 0..w {
+                    let want = normal_at(&points, w, h, u, v, 1, 0.05);
                     assert_eq!(want.is_some(), fl[u] & flags::HAS_NORMAL != 0, "({u}, {v})");
                     assert_eq!(row[u].map(f32::to_bits), want.unwrap_or([f32::NAN; 3]).map(f32::to_bits), "({u}, {v})");
                 }
