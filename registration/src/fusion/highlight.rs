@@ -56,8 +56,17 @@ impl ThresholdPicker {
     /// entries taken evenly.
     fn median_of(&mut self, values: &[f32], max_samples: usize) -> Option<(f32, f32)> {
         let stride = values.len().div_ceil(max_samples.max(1)).max(1);
-        self.scratch.clear();
-        self.scratch.extend(values.iter().step_by(stride).copied().filter(|x| x.is_finite()));
+        // Branch-free compaction of the finite samples (a NaN or infinite sample's slot is
+        // overwritten by the next one).
+        let n = values.len().div_ceil(stride);
+        self.scratch.resize(n + 1, 0.0);
+        let mut m = 0;
+        for i in 0..n {
+            let x = values[i * stride];
+            self.scratch[m] = x;
+            m += x.is_finite() as usize;
+        }
+        self.scratch.truncate(m);
         if self.scratch.is_empty() {
             return None;
         }
