@@ -162,6 +162,12 @@ pub struct LossParams {
     /// (symmetric ICP, Rusinkiewicz 2019) instead of the map point's alone (default true: toilet
     /// 300 frames ATE 4.30 -> 3.60 mm, 7-Scenes 2.81 -> 2.71 cm, see docs/odometry.md).
     pub symmetric_point_to_plane: bool,
+    /// Whiten each point-to-plane pair by its depth noise, which grows with z² (structured light
+    /// and stereo): by `z_med² · sqrt(2 / (z_f⁴ + z_m⁴))`, `z_f` and `z_m` the depths the frame and
+    /// map points were seen at and `z_med` the frame's median depth (default true: 7-Scenes ATE
+    /// 2.71 -> 2.36 cm, TUM keyframes 1.03 -> 0.14 m, toilet 3.15 -> 2.79 mm, ward 4.50 -> 3.21 mm,
+    /// see docs/odometry.md).
+    pub depth_noise_weighting: bool,
     /// Weight of the photometric residual relative to the point-to-plane one, in metres per
     /// unit intensity (default 0.05; 0 switches the photometric term off, e.g. for depth-only data).
     pub photometric_weight: f64,
@@ -186,6 +192,7 @@ impl Default for LossParams {
             geometric_kernel_fraction: 1.0 / 3.0,
             min_geometric_kernel_m: 0.005,
             symmetric_point_to_plane: true,
+            depth_noise_weighting: true,
             photometric_weight: 0.05,
             photometric_kernel_scale: 0.3,
             thermal_weight: 0.0,

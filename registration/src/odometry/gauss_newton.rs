@@ -166,7 +166,7 @@ impl GaussNewton<'_> {
                     acc.n += 1;
                     for (res, (kernel, w2, geometric)) in self.residuals.iter().zip(&kernels) {
                         let Some(l) = res.linearize(p, &q, rot.matrix(), target) else { continue };
-                        let w = kernel.weight(l.r) * w2;
+                        let w = kernel.weight(l.r * l.scale) * w2 * l.scale * l.scale;
                         let j: [f64; 6] = l.j.into();
                         if *geometric {
                             acc.h.add_weighted_outer_twice(&mut acc.hg, &j, w);

@@ -24,6 +24,8 @@ pub struct MapPoint {
     pub temperature: f32,
     /// Temperature gradient in the tangent plane, kelvin per metre.
     pub temperature_gradient: Vector3<f32>,
+    /// Depth it was seen at, metres (its noise grows with it).
+    pub depth: f32,
 }
 
 /// How much nearer than computed a neighbour voxel's box is taken to be, voxel edges (4 µm of a
@@ -123,6 +125,7 @@ impl LocalMap {
                 gradient: rot * p.gradient,
                 temperature: p.temperature,
                 temperature_gradient: rot * p.temperature_gradient,
+                depth: p.position.z,
             };
             let voxel = self.voxels.entry(voxel_key(&mp.position, self.inv_voxel)).or_insert_with(|| Voxel {
                 positions: Vec::with_capacity(max_pts.min(8)),

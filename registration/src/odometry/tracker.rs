@@ -272,6 +272,8 @@ impl Odometry {
             let (t, r) = (l.prior_translation_weight, l.prior_rotation_weight);
             MotionPrior { predicted, information: Vector6::new(t, t, t, r, r, r) }
         });
+        // Depth noise grows with z²: pairs are whitened relative to the frame's median depth.
+        let noise_reference_m = if l.depth_noise_weighting { median_depth(&frame.register_points) } else { 0.0 };
         let crit = &self.cfg.convergence;
         let mut pose = predicted;
         let mut iterations = 0;
@@ -291,7 +293,11 @@ impl Odometry {
         // 27-neighbourhood reaches further; the direct term on the coarsest image.
         if crit.coarse_iterations > 0 && !frame.coarse_points.is_empty() && !self.coarse_map.is_empty() {
             let thr = (2.0 * threshold).min(self.cfg.threshold.max_m.max(threshold));
-            let p2p = PointToPlane { kernel: Kernel::new(l.geometric_kernel, geometric_scale(thr)), symmetric: l.symmetric_point_to_plane };
+            let p2p = PointToPlane {
+                kernel: Kernel::new(l.geometric_kernel, geometric_scale(thr)),
+                symmetric: l.symmetric_point_to_plane,
+                noise_reference_m,
+            };
             let terms = residual_set(&p2p, &photometric, &thermal);
             let gn = GaussNewton {
                 map: &self.coarse_map,
@@ -309,8 +315,11 @@ impl Odometry {
         // Fine stage: the 27-neighbourhood of the fine map; with the direct term once per
         // pyramid level, coarse to fine.
         let radius = 1;
-        let p2p =
-            PointToPlane { kernel: Kernel::new(l.geometric_kernel, geometric_scale(threshold)), symmetric: l.symmetric_point_to_plane };
+        let p2p = PointToPlane {
+            kernel: Kernel::new(l.geometric_kernel, geometric_scale(threshold)),
+            symmetric: l.symmetric_point_to_plane,
+            noise_reference_m,
+        };
         let terms = residual_set(&p2p, &photometric, &thermal);
         let Some(direct) = &direct else {
             let gn = GaussNewton { map: &self.map, residuals: &terms, prior, min_update: crit.min_update, direct: None };
@@ -353,6 +362,17 @@ impl Odometry {
             points: a.points,
         }
     }
+}
+
+/// Median depth of `points`, metres (0 when there are none).
+fn median_depth(points: &[super::preprocess::FramePoint]) -> f64 {
+    let mut z: Vec<f32> = points.iter().map(|p| p.position.z).collect();
+    if z.is_empty() {
+        return 0.0;
+    }
+    let mid = z.len() / 2;
+    let (_, m, _) = z.select_nth_unstable_by(mid, f32::total_cmp);
+    *m as f64
 }
 
 /// Pyramid levels of the direct term's reference image.

@@ -27,6 +27,9 @@ pub struct Linearized {
     pub r: f64,
     /// ∂r/∂δ, δ = (translation, rotation).
     pub j: Vector6<f64>,
+    /// Whitening factor of this pair: its residual counts as `scale · r` (1 when every pair of
+    /// the term has the same noise).
+    pub scale: f64,
 }
 
 /// A residual term of the registration cost.

@@ -43,7 +43,7 @@ impl Residual for Photometric {
         }
         let d = d.cast::<f64>();
         let r = cm as f64 + d.dot(&(q - target.position.cast::<f64>())) - cs as f64;
-        Some(Linearized { r, j: jacobian_of_linear(&d, q) })
+        Some(Linearized { r, j: jacobian_of_linear(&d, q), scale: 1.0 })
     }
 
     fn weight2(&self) -> f64 {

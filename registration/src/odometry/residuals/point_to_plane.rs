@@ -16,6 +16,10 @@ pub struct PointToPlane {
     pub kernel: Kernel,
     /// Whether the plane's normal is the mean of both points' normals (symmetric ICP).
     pub symmetric: bool,
+    /// Depth at which a pair counts fully, metres: a pair whose frame and map points were seen at
+    /// depths `z_f`, `z_m` is whitened by `reference² · sqrt(2 / (z_f⁴ + z_m⁴))`, as depth noise
+    /// grows with `z²` (structured light, Khoshelham and Elberink 2012); 0 weights every pair alike.
+    pub noise_reference_m: f64,
 }
 
 impl Residual for PointToPlane {
@@ -31,7 +35,8 @@ impl Residual for PointToPlane {
             }
         }
         let r = n.dot(&(q - target.position.cast::<f64>()));
-        Some(Linearized { r, j: jacobian_of_linear(&n, q) })
+        let scale = if self.noise_reference_m > 0.0 { noise_scale(self.noise_reference_m, source.position.z, target.depth) } else { 1.0 };
+        Some(Linearized { r, j: jacobian_of_linear(&n, q), scale })
     }
 
     fn weight2(&self) -> f64 {
@@ -44,6 +49,19 @@ impl Residual for PointToPlane {
 
     fn is_geometric(&self) -> bool {
         true
+    }
+}
+
+/// Whitening factor of a pair seen at depths `z_frame` and `z_map`: depth noise grows with z², so
+/// the pair's variance with `z_frame⁴ + z_map⁴`; 1 when both are at `reference_m`.
+#[inline]
+fn noise_scale(reference_m: f64, z_frame: f32, z_map: f32) -> f64 {
+    let (a, b) = (z_frame as f64, z_map as f64);
+    let v = a.powi(4) + b.powi(4);
+    if v > 0.0 && v.is_finite() {
+        reference_m * reference_m * (2.0 / v).sqrt()
+    } else {
+        1.0
     }
 }
 
@@ -64,6 +82,18 @@ mod tests {
     }
 
     #[test]
+    fn a_pair_seen_farther_counts_less_as_depth_noise_grows_with_z_squared() {
+        // Both points at the reference depth: full weight; both twice as far: a quarter of the
+        // residual (noise four times larger); only one twice as far: in between.
+        assert!((noise_scale(1.5, 1.5, 1.5) - 1.0).abs() < 1e-12);
+        assert!((noise_scale(1.5, 3.0, 3.0) - 0.25).abs() < 1e-12);
+        let one = noise_scale(1.5, 1.5, 3.0);
+        assert!((one - (2.0f64 / 17.0).sqrt()).abs() < 1e-9, "{one}");
+        // Unknown depth (non-finite): no whitening.
+        assert_eq!(noise_scale(1.5, f32::NAN, 1.0), 1.0);
+    }
+
+    #[test]
     fn the_symmetric_plane_is_the_mean_of_both_normals_whatever_their_sides() {
         let target = MapPoint {
             position: Vector3::zeros(),
@@ -72,11 +102,15 @@ mod tests {
             gradient: Vector3::zeros(),
             temperature: f32::NAN,
             temperature_gradient: Vector3::zeros(),
+            depth: 1.0,
         };
         let q = Vector3::new(0.1, 0.0, 0.02);
         let id = Matrix3::identity();
         let kernel = Kernel::new(KernelKind::GemanMcClure, 0.01);
-        let (plain, sym) = (PointToPlane { kernel, symmetric: false }, PointToPlane { kernel, symmetric: true });
+        let (plain, sym) = (
+            PointToPlane { kernel, symmetric: false, noise_reference_m: 0.0 },
+            PointToPlane { kernel, symmetric: true, noise_reference_m: 0.0 },
+        );
         let tilted = source(Vector3::new(0.6, 0.0, -0.8));
         let r = |res: &PointToPlane, s: &FramePoint, rot: &Matrix3<f64>| res.linearize(s, &q, rot, &target).expect("a residual");
         // The map point's plane alone: r = n_m · q.
