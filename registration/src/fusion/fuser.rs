@@ -527,19 +527,23 @@ pub(super) struct PassABand<'a> {
 pub(super) fn pass_a_band(band: PassABand<'_>) {
     let PassABand { width: w, depth_range: (zmin, zmax), depth, colour, ray_x, ray_y, position, rgb, flags: fl, depth_m, splat, .. } = band;
     rgb.copy_from_slice(colour);
-    // Eq. 1: unproject each valid depth pixel (NaN otherwise).
-    let pixels = position.iter_mut().zip(fl.iter_mut()).zip(depth_m.iter_mut()).zip(depth).zip(ray_x.iter().zip(ray_y));
-    for ((((p, f), zo), &z), (&x, &y)) in pixels {
-        let ok = DepthFrame::is_valid(z) && z >= zmin && z <= zmax;
-        let z = if ok { z } else { f32::NAN };
-        *zo = z;
-        *p = [x * z, y * z, z];
-        *f = if ok { flags::VALID_DEPTH } else { 0 };
-    }
-    // Eqs. 2-3 and the splat, per camera and row.
+    // Row by row, so that eqs. 2-3 read the row eq. 1 has just written while it is in L1
+    // (a band's depth and rays do not fit in the caches: a second pass read them again from memory).
     let (mut thermal, mut uv) = (band.thermal, band.uv);
-    let rows = depth_m.chunks_exact(w).zip(ray_x.chunks_exact(w).zip(ray_y.chunks_exact(w)));
-    for (r, (z, (rx, ry))) in rows.enumerate() {
+    let rows = depth_m.chunks_exact_mut(w).zip(ray_x.chunks_exact(w).zip(ray_y.chunks_exact(w)));
+    let rows = rows.zip(position.chunks_exact_mut(w).zip(fl.chunks_exact_mut(w)).zip(depth.chunks_exact(w)));
+    for (r, ((z, (rx, ry)), ((pos, fl), raw))) in rows.enumerate() {
+        // Eq. 1: unproject each valid depth pixel (NaN otherwise).
+        let pixels = pos.iter_mut().zip(fl.iter_mut()).zip(z.iter_mut()).zip(raw).zip(rx.iter().zip(ry));
+        for ((((p, f), zo), &z), (&x, &y)) in pixels {
+            let ok = DepthFrame::is_valid(z) && z >= zmin && z <= zmax;
+            let z = if ok { z } else { f32::NAN };
+            *zo = z;
+            *p = [x * z, y * z, z];
+            *f = if ok { flags::VALID_DEPTH } else { 0 };
+        }
+        // Eqs. 2-3 and the splat, per camera.
+        let z = &*z;
         for target in [thermal.as_mut(), uv.as_mut()].into_iter().flatten() {
             let (cam, proj, code, zbuf) = target;
             project_and_splat(cam, (z, rx, ry), &mut proj[3 * w * r..3 * w * (r + 1)], &mut code[w * r..w * (r + 1)], splat, zbuf);
