@@ -189,6 +189,18 @@ impl TargetCamera {
         }
     }
 
+    /// The depth along the camera's optical axis (metres) of each point of a row given as
+    /// depth (metres) and rays (x/z, y/z), bit for bit as [`Self::project_row`] computes it, so
+    /// that pass B recomputes it instead of reading it back from memory.
+    #[inline(always)]
+    pub fn depth_row(&self, depth_m: &[f32], ray_x: &[f32], ray_y: &[f32], out: &mut [f32]) {
+        let r = &self.r[2];
+        for (((o, &d), &x), &y) in out.iter_mut().zip(depth_m).zip(ray_x).zip(ray_y) {
+            let p = [x * d, y * d, d];
+            *o = r[0] * p[0] + r[1] * p[1] + r[2] * p[2] + self.t[2];
+        }
+    }
+
     /// Whether a sub-pixel position can be sampled bilinearly (inside the outermost pixel centres).
     #[inline]
     pub fn contains(&self, u: f32, v: f32) -> bool {
@@ -346,6 +358,9 @@ mod tests {
         let (mut code, mut splat, mut a, mut b, mut z) =
             (vec![0u32; 400], vec![0u32; 400], vec![0.0f32; 400], vec![0.0f32; 400], vec![0.0f32; 400]);
         t.project_row(&depth, &rays_x, &rays_y, ProjectedRow { code: &mut code, splat: &mut splat, a: &mut a, b: &mut b, z: &mut z });
+        let mut z_again = vec![0.0f32; 400];
+        t.depth_row(&depth, &rays_x, &rays_y, &mut z_again);
+        assert_eq!(z_again.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), z.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
         let (mut sampled, mut splatted) = (0, 0);
         for k in 0..400 {
             let q = t.project_or_nan([rays_x[k] * depth[k], rays_y[k] * depth[k], depth[k]]);

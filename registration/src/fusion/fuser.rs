@@ -168,14 +168,19 @@ pub struct Fuser {
     uv_pre: Option<UvPreprocessor>,
     picker: ThresholdPicker,
     /// Pass 1's projection of each RGB pixel into the thermal / UV camera, read by pass 2
-    /// instead of projecting again (see `align::ProjectedRow`): per RGB row, the planes a, b
-    /// and z (`3 * width` values) and the footprint codes (`width`).
+    /// instead of projecting again (see `align::ProjectedRow`): per RGB row, the planes a and b
+    /// (`2 * width` values) and the footprint codes (`width`). Pass 2 recomputes the depth z
+    /// (`TargetCamera::depth_row`: 7 operations, cheaper than a plane read from memory).
     proj_th: Vec<f32>,
     proj_uv: Vec<f32>,
     codes_th: Vec<u32>,
     codes_uv: Vec<u32>,
     /// Per band of pass 1: one row of splat indices (used right after they are computed).
     splat_rows: Vec<u32>,
+    /// Per band of pass 1: one row of target-camera depths (used right after they are computed).
+    z_rows: Vec<f32>,
+    /// Per task of pass 2: one row of thermal and one of UV target-camera depths.
+    z_rows_b: Vec<f32>,
     /// Zero-size z-buffers standing in for a camera that is absent from a frame.
     idle_th: ZBuffer,
     idle_uv: ZBuffer,
@@ -222,11 +227,13 @@ impl Fuser {
             uv: rig.uv.as_ref().map(|c| Target::new(c, bands)),
             uv_pre,
             picker: ThresholdPicker::new(max_target),
-            proj_th: vec![f32::NAN; 3 * width * height],
-            proj_uv: vec![f32::NAN; 3 * width * height],
+            proj_th: vec![f32::NAN; 2 * width * height],
+            proj_uv: vec![f32::NAN; 2 * width * height],
             codes_th: vec![NOT_IN_VIEW; width * height],
             codes_uv: vec![NOT_IN_VIEW; width * height],
             splat_rows: vec![NOT_IN_VIEW; bands * width],
+            z_rows: vec![f32::NAN; bands * width],
+            z_rows_b: vec![f32::NAN; height.div_ceil(PASS_B_ROWS) * 2 * width],
             idle_th: ZBuffer::new(0, 0, bands),
             idle_uv: ZBuffer::new(0, 0, bands),
             simd: Simd::detect(),
@@ -304,7 +311,7 @@ impl Fuser {
         let (zmin, zmax) = (cfg.min_depth_m, cfg.max_depth_m);
         let band_px = h.div_ceil(self.bands) * w;
         let (proj_th, proj_uv, depth_m) = (&mut self.proj_th, &mut self.proj_uv, &mut self.depth_m);
-        let (codes_th, codes_uv, splat_rows) = (&mut self.codes_th, &mut self.codes_uv, &mut self.splat_rows);
+        let (codes_th, codes_uv, splat_rows, z_rows) = (&mut self.codes_th, &mut self.codes_uv, &mut self.splat_rows, &mut self.z_rows);
         // Eq. 7 thresholds, in parallel with pass A: thermal from the kelvin image, UV from the
         // score of the UV preprocessing.
         let (picker, highlight) = (&mut self.picker, &cfg.highlight);
@@ -330,15 +337,15 @@ impl Fuser {
                     depth_m.par_chunks_mut(band_px),
                     bands_th.par_iter_mut(),
                     bands_uv.par_iter_mut(),
-                    proj_th.par_chunks_mut(3 * band_px),
-                    proj_uv.par_chunks_mut(3 * band_px),
+                    proj_th.par_chunks_mut(2 * band_px),
+                    proj_uv.par_chunks_mut(2 * band_px),
                     codes_th.par_chunks_mut(band_px),
                     codes_uv.par_chunks_mut(band_px),
-                    splat_rows.par_chunks_mut(w.max(1)),
+                    (splat_rows.par_chunks_mut(w.max(1)), z_rows.par_chunks_mut(w.max(1))),
                 )
                     .into_par_iter()
                     .enumerate()
-                    .for_each(|(b, (pos, rgb, fl, zv, zth, zuv, pth, puv, cth, cuv, splat))| {
+                    .for_each(|(b, (pos, rgb, fl, zv, zth, zuv, pth, puv, cth, cuv, (splat, z_row)))| {
                         let first = b * band_px;
                         let n = pos.len();
                         let band = PassABand {
@@ -353,6 +360,7 @@ impl Fuser {
                             flags: fl,
                             depth_m: zv,
                             splat,
+                            z_row,
                             thermal: th_cam.as_ref().map(|cam| (cam, pth, cth, zth.as_mut_slice())),
                             uv: uv_cam.as_ref().map(|cam| (cam, puv, cuv, zuv.as_mut_slice())),
                         };
@@ -393,6 +401,8 @@ impl Fuser {
         let thr_u = thresholds.uv.unwrap_or(f32::INFINITY);
         let position = &cloud.position;
         let (proj_th, proj_uv) = (&self.proj_th, &self.proj_uv);
+        let cam_th = self.thermal.as_ref().map(|t| t.camera);
+        let cam_uv = self.uv.as_ref().map(|t| t.camera);
         let (codes_th, codes_uv) = (&self.codes_th, &self.codes_uv);
         let (depth_m, ray_x, ray_y) = (&self.depth_m, &self.ray_x, &self.ray_y);
         let rows = PASS_B_ROWS * w;
@@ -402,10 +412,11 @@ impl Fuser {
             cloud.uv.par_chunks_mut(rows),
             cloud.uv_score.par_chunks_mut(rows),
             cloud.flags.par_chunks_mut(rows),
+            self.z_rows_b.par_chunks_mut(2 * w.max(1)),
         )
             .into_par_iter()
             .enumerate()
-            .map(|(t, (normal, temperature, uv, uv_score, fl))| {
+            .map(|(t, (normal, temperature, uv, uv_score, fl, z_rows))| {
                 let job = PassBRows {
                     first_row: t * PASS_B_ROWS,
                     rows: RowsAround { depth_m, ray_x, ray_y, position, width: w, height: h },
@@ -413,8 +424,9 @@ impl Fuser {
                     normal_jump: jump,
                     tol,
                     thresholds: (thr_t, thr_u),
-                    thermal: th.as_ref().map(|band| (band, proj_th.as_slice(), codes_th.as_slice())),
-                    uv: uvb.as_ref().map(|band| (band, proj_uv.as_slice(), codes_uv.as_slice())),
+                    thermal: th.as_ref().zip(cam_th.as_ref()).map(|(band, cam)| (band, cam, proj_th.as_slice(), codes_th.as_slice())),
+                    uv: uvb.as_ref().zip(cam_uv.as_ref()).map(|(band, cam)| (band, cam, proj_uv.as_slice(), codes_uv.as_slice())),
+                    z_rows,
                     normal,
                     temperature,
                     uv_raw: uv,
@@ -518,6 +530,8 @@ pub(super) struct PassABand<'a> {
     depth_m: &'a mut [f32],
     /// Scratch: one row of splat indices.
     splat: &'a mut [u32],
+    /// Scratch: one row of target-camera depths.
+    z_row: &'a mut [f32],
     thermal: Option<BandTarget<'a>>,
     uv: Option<BandTarget<'a>>,
 }
@@ -525,7 +539,9 @@ pub(super) struct PassABand<'a> {
 /// Pass A over one band (eqs. 1-3 and the splat); called through [`simd::pass_a_band`].
 #[inline(always)]
 pub(super) fn pass_a_band(band: PassABand<'_>) {
-    let PassABand { width: w, depth_range: (zmin, zmax), depth, colour, ray_x, ray_y, position, rgb, flags: fl, depth_m, splat, .. } = band;
+    let PassABand {
+        width: w, depth_range: (zmin, zmax), depth, colour, ray_x, ray_y, position, rgb, flags: fl, depth_m, splat, z_row, ..
+    } = band;
     rgb.copy_from_slice(colour);
     // Row by row, so that eqs. 2-3 read the row eq. 1 has just written while it is in L1
     // (a band's depth and rays do not fit in the caches: a second pass read them again from memory).
@@ -546,27 +562,26 @@ pub(super) fn pass_a_band(band: PassABand<'_>) {
         let z = &*z;
         for target in [thermal.as_mut(), uv.as_mut()].into_iter().flatten() {
             let (cam, proj, code, zbuf) = target;
-            project_and_splat(cam, (z, rx, ry), &mut proj[3 * w * r..3 * w * (r + 1)], &mut code[w * r..w * (r + 1)], splat, zbuf);
+            let (proj, code) = (&mut proj[2 * w * r..2 * w * (r + 1)], &mut code[w * r..w * (r + 1)]);
+            project_and_splat(cam, (z, rx, ry), (proj, code), (splat, &mut *z_row), zbuf);
         }
     }
 }
 
 /// Eqs. 2-3 for one RGB row given as (depth, ray x/z, ray y/z): projects each point into a
-/// target camera, storing the planes a, b, z in `proj` (`3 * width` values) and the footprint
+/// target camera, storing the planes a, b in `proj` (`2 * width` values) and the footprint
 /// codes in `code` (`width`) for pass B, then splats the depths into the band's z-buffer
-/// (`splat`: scratch for one row of pixel indices).
+/// (`splat`, `pz`: scratch for one row of pixel indices and depths).
 #[inline(always)]
 fn project_and_splat(
     camera: &TargetCamera,
     (z, ray_x, ray_y): (&[f32], &[f32], &[f32]),
-    proj: &mut [f32],
-    code: &mut [u32],
-    splat: &mut [u32],
+    (proj, code): (&mut [f32], &mut [u32]),
+    (splat, pz): (&mut [u32], &mut [f32]),
     zbuf: &mut [f32],
 ) {
     let w = z.len();
-    let (a, rest) = proj.split_at_mut(w);
-    let (b, pz) = rest.split_at_mut(w);
+    let (a, b) = proj.split_at_mut(w);
     camera.project_row(z, ray_x, ray_y, ProjectedRow { code, splat, a, b, z: pz });
     for (&i, &z) in splat.iter().zip(pz.iter()) {
         if let Some(d) = zbuf.get_mut(i as usize) {
@@ -577,9 +592,9 @@ fn project_and_splat(
     }
 }
 
-/// A target camera as pass B reads it: its images and z-buffer, and pass A's projection planes
-/// and footprint codes of every RGB pixel.
-type RowsTarget<'a> = (&'a Band<'a>, &'a [f32], &'a [u32]);
+/// A target camera as pass B reads it: its images and z-buffer, the camera (for the depths),
+/// and pass A's projection planes and footprint codes of every RGB pixel.
+type RowsTarget<'a> = (&'a Band<'a>, &'a TargetCamera, &'a [f32], &'a [u32]);
 
 /// Up to [`PASS_B_ROWS`] RGB rows of pass B: the inputs and the rows of the cloud written.
 pub(super) struct PassBRows<'a> {
@@ -599,14 +614,17 @@ pub(super) struct PassBRows<'a> {
     uv_raw: &'a mut [f32],
     uv_score: &'a mut [f32],
     flags: &'a mut [u8],
+    /// Scratch: one row of thermal and one of UV target-camera depths.
+    z_rows: &'a mut [f32],
 }
 
 /// Pass B over a few rows: normals, visibility test, bilinear sampling, eq. 7 flags; called
 /// through [`simd::pass_b_rows`].
 #[inline(always)]
 pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
-    let PassBRows { first_row, rows: around, normal_step: step, normal_jump: jump, tol, thresholds: (thr_t, thr_u), .. } = job;
+    let PassBRows { first_row, rows: around, normal_step: step, normal_jump: jump, tol, thresholds: (thr_t, thr_u), z_rows, .. } = job;
     let w = around.width;
+    let (z_th, z_uv) = z_rows.split_at_mut(w);
     let mut c = Counts::default();
     let mut scratch = Scratch::new();
     let rows = (
@@ -618,14 +636,17 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
     );
     for (k, ((((nrm, temp), uvr), uvs_out), fl)) in rows.0.zip(rows.1).zip(rows.2).zip(rows.3).zip(rows.4).enumerate() {
         let v = first_row + k;
-        let (range, range_codes) = (3 * w * v..3 * w * (v + 1), w * v..w * (v + 1));
+        let (range, range_codes) = (2 * w * v..2 * w * (v + 1), w * v..w * (v + 1));
+        let (depth_row, rx, ry) =
+            (&around.depth_m[w * v..w * (v + 1)], &around.ray_x[w * v..w * (v + 1)], &around.ray_y[w * v..w * (v + 1)]);
         c.with_depth += fl.iter().filter(|&&f| f & flags::VALID_DEPTH != 0).count();
         normals_row(&around, v, step, jump, nrm, fl);
         // Pixels without valid depth have a NaN projection: never in view.
         match job.thermal {
-            Some((band, proj_th, codes_th)) => {
-                let (qa, rest) = proj_th[range.clone()].split_at(w);
-                let (qb, qz) = rest.split_at(w);
+            Some((band, cam, proj_th, codes_th)) => {
+                let (qa, qb) = proj_th[range.clone()].split_at(w);
+                cam.depth_row(depth_row, rx, ry, z_th);
+                let qz = &*z_th;
                 let out = SampleOut { value: temp, score: None, flags: fl, seen_flag: flags::SEEN_THERMAL, high_flag: flags::HOT };
                 let n = sample_row(band, (&codes_th[range_codes.clone()], qa, qb, qz), tol, thr_t, out, &mut scratch);
                 c.seen_thermal += n.seen;
@@ -636,9 +657,10 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
             None => temp.fill(f32::NAN),
         }
         match job.uv {
-            Some((band, proj_uv, codes_uv)) => {
-                let (qa, rest) = proj_uv[range].split_at(w);
-                let (qb, qz) = rest.split_at(w);
+            Some((band, cam, proj_uv, codes_uv)) => {
+                let (qa, qb) = proj_uv[range].split_at(w);
+                cam.depth_row(depth_row, rx, ry, z_uv);
+                let qz = &*z_uv;
                 let out =
                     SampleOut { value: uvr, score: Some(uvs_out), flags: fl, seen_flag: flags::SEEN_UV, high_flag: flags::UV_HIGHLIGHT };
                 let n = sample_row(band, (&codes_uv[range_codes], qa, qb, qz), tol, thr_u, out, &mut scratch);
