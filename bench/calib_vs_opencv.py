@@ -21,6 +21,10 @@ views both detect (per camera; spectramap is run again on a copy of the set hold
 With several sets (`--sim /tmp/simcal1 /tmp/simcal2 ...`, e.g. `calib_views DIR 25 SEED` for seeds
 1-4) it then prints each metric's mean and standard deviation over the sets and the paired
 difference spectramap - OpenCV, judged "worse"/"better" only beyond that difference's sd.
+With --same-solver (and --centres) it also fits cv2.calibrateCamera to spectramap's, OpenCV's
+and the true centres of the views both detect, so an RMS gap can be told apart into the solver
+and the centres (how much of each tool's centre error the camera model absorbs into its
+parameters, and how much it leaves as RMS).
 """
 import argparse
 import json
@@ -245,7 +249,58 @@ def centres_vs_truth(sim, exe, cv):
         print(f"| {cam} | views both detect ({len(both)}) | {fmt(rms(ours, both), 4)} | {fmt(rms(theirs, both), 4)} |")
         print(f"| {cam} | all views each detects ({len(ours)} / {len(theirs)}) | {fmt(rms(ours, sorted(ours)), 4)} | {fmt(rms(theirs, sorted(theirs)), 4)} |")
         out[cam] = (rms(ours, sorted(ours)), rms(theirs, sorted(theirs)), rms(ours, both), rms(theirs, both))
+        out[cam + "/views"] = views
     return out
+
+
+def same_solver(sim, board, cv, sizes, views):
+    """cv2.calibrateCamera on three sets of centres of the same views (those both tools detect):
+    spectramap's (from `detect_vs_truth`), OpenCV's, and the simulator's truth. Tells how much of
+    an RMS difference is the solver and how much the centres; with the truth fitting the model to
+    ~0 px, a tool's centre error e splits into a part the model absorbs (into wrong parameters),
+    sqrt(e^2 - RMS^2), and the RMS it leaves."""
+    gt = json.load(open(os.path.join(sim, "gt", "rig.json")))["cameras"]
+    obj = object_points(board)
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-12)
+    print("\n| camera | views | centres | error vs truth px | calibrateCamera RMS px | absorbed px | focal error % | principal point error px |")
+    print("|---|---|---|---|---|---|---|---|")
+    out = {}
+    for cam in CAMS:
+        v = views[cam]
+        both = sorted(k for k in cv[cam]["found"] if k in v and not np.isnan(v[k][:, 2:]).any())
+        if len(both) < 4:
+            continue
+
+        def theirs(k):  # OpenCV's centres in the truth's hole order (its ordering may differ by symmetry)
+            c = cv[cam]["found"][k]
+            return c[np.linalg.norm(v[k][:, None, :2] - c[None], axis=2).argmin(axis=1)].astype(np.float32)
+
+        out[cam] = {}
+        for name, pts in (("spectramap", lambda k: v[k][:, 2:4].astype(np.float32)), ("OpenCV", theirs),
+                          ("truth", lambda k: v[k][:, :2].astype(np.float32))):
+            rms, k_, _, _, _ = cv2.calibrateCamera([obj] * len(both), [pts(k) for k in both], sizes[cam], None, None, criteria=crit)
+            g = gt[cam]
+            f = 100 * max(abs(k_[0, 0] - g["fx"]) / g["fx"], abs(k_[1, 1] - g["fy"]) / g["fy"])
+            pp = float(np.hypot(k_[0, 2] - g["cx"], k_[1, 2] - g["cy"]))
+            e = float(np.sqrt(np.mean(np.concatenate([np.sum((pts(k) - v[k][:, :2]) ** 2, axis=1) for k in both]))))
+            ab = float(np.sqrt(max(0.0, e * e - rms * rms)))
+            out[cam][name] = dict(err=e, rms=rms, absorbed=ab, focal=f, pp=pp)
+            print(f"| {cam} | {len(both)} | {name} | {e:.4f} | {rms:.4f} | {ab:.4f} | {f:.3f} | {pp:.2f} |")
+    return out
+
+
+def print_same_solver_spread(outs):
+    """Mean (sd) over the sets of the same-solver table."""
+    print("\nSame solver (cv2.calibrateCamera) on each tool's centres, views both detect: mean (sd) over the sets")
+    print("| camera | centres | error vs truth px | RMS px | absorbed px | focal error % | principal point error px |")
+    print("|---|---|---|---|---|---|---|")
+    for cam in CAMS:
+        for name in ("spectramap", "OpenCV", "truth"):
+            rows = [o[cam][name] for o in outs if cam in o]
+            if len(rows) < 2:
+                continue
+            ms = lambda key, p: f"{np.mean([r[key] for r in rows]):.{p}f} ({np.std([r[key] for r in rows], ddof=1):.{p}f})"
+            print(f"| {cam} | {name} | {ms('err', 4)} | {ms('rms', 4)} | {ms('absorbed', 4)} | {ms('focal', 3)} | {ms('pp', 2)} |")
 
 
 def ridges(sim, exe, spec):
@@ -366,9 +421,11 @@ def main():
     ap.add_argument("--spectramap", required=True, help="path to the spectramap binary")
     ap.add_argument("--discocal", help="folder of the real discocal thermal images (optional)")
     ap.add_argument("--centres", help="path to calib's detect_vs_truth example: also compare hole centres with the truth")
+    ap.add_argument("--same-solver", action="store_true", help="also fit cv2.calibrateCamera to spectramap's, OpenCV's and the true "
+                    "centres of the views both detect (needs --centres): is an RMS gap the solver or the centres?")
     ap.add_argument("--ridges", help="camera:stem,stem,..: print how well those views separate neighbouring holes (needs --centres)")
     a = ap.parse_args()
-    outs = []
+    outs, same = [], []
     for i, sim in enumerate(a.sim):
         out, cv, t = one_set(sim, a.spectramap)
         outs.append(out)
@@ -376,15 +433,23 @@ def main():
         print(f"\nwall time: spectramap {t['sm_secs']:.1f} s (whole command incl. PNG decoding and report, all views), OpenCV {t['cv_secs']:.1f} s")
         print(f"CPU time (user + system, all threads): spectramap {t['sm_cpu']:.1f} s, OpenCV {t['cv_cpu']:.1f} s; load average {os.getloadavg()[0]:.1f}")
         if a.centres:
-            for cam, c in centres_vs_truth(sim, a.centres, cv).items():
+            cvt = centres_vs_truth(sim, a.centres, cv)
+            for cam in CAMS:
                 for k in range(4):
-                    out[cam][k]["centres"] = c[k]
+                    out[cam][k]["centres"] = cvt[cam][k]
+            if a.same_solver:
+                board = json.load(open(os.path.join(sim, "calib", "board.json")))
+                sizes = {cam: tuple(cv2.imread(os.path.join(sim, "calib", cam, sorted(os.listdir(os.path.join(sim, "calib", cam)))[0]),
+                                               cv2.IMREAD_UNCHANGED).shape[1::-1]) for cam in CAMS}
+                same.append(same_solver(sim, board, cv, sizes, {cam: cvt[cam + "/views"] for cam in CAMS}))
         print()
         print_set(out)
         if i == 0 and a.ridges and a.centres:
             ridges(sim, a.centres, a.ridges)
     if len(outs) > 1:
         print_spread(a.sim, outs)
+    if len(same) > 1:
+        print_same_solver_spread(same)
     if a.discocal:
         n, cv_ok, sm_ok, rms = discocal(a.discocal, a.spectramap)
         print(f"\nreal thermal (discocal, {n} images, 4x3 symmetric): spectramap detects {sm_ok}/{n} (RMS {rms:.3f} px), OpenCV {cv_ok}/{n}")

@@ -152,10 +152,10 @@ pub fn calibrate_rig(input: &CalibInput, cfg: &CalibConfig) -> Result<CalibResul
                 let detail = [
                     detail,
                     format!(
-                        "{} of {} images rejected by detection; {}",
+                        "{} of {} images rejected by detection{}",
                         detections[&s].len() - found.len(),
                         detections[&s].len(),
-                        rejected.join("; ")
+                        if rejected.is_empty() { String::new() } else { format!(": {}", rejected.join("; ")) }
                     ),
                 ]
                 .into_iter()

@@ -27,3 +27,14 @@ fn wrong_size_and_bad_board_are_named() {
     let e = calibrate_rig(&CalibInput::default(), &CalibConfig::default()).unwrap_err().to_string();
     assert!(e.contains("no images"), "{e}");
 }
+
+#[test]
+fn too_few_detected_views_name_the_count_without_a_dangling_list() {
+    let rig = sensors::sim::default_rig();
+    let set = sensors::sim::calibration_set(&rig, &Board::default(), 2, 1);
+    let thermal = set.views.iter().enumerate().map(|(i, v)| (format!("{i:03}"), v.thermal_kelvin.clone())).collect();
+    let input = CalibInput { board: set.board.clone(), thermal, ..Default::default() };
+    let text = calibrate_rig(&input, &CalibConfig::default()).unwrap_err().to_string();
+    assert!(text.contains("only 2 usable views") && text.contains("0 of 2 images rejected by detection"), "{text}");
+    assert!(!text.trim_end().ends_with(';'), "{text}");
+}

@@ -14,6 +14,14 @@ fn luma(img: &Image<[u8; 3]>) -> Image<f32> {
     }
 }
 
+/// Focal length bound, percent (issue: 0.5 %). This set gives 0.008 / 0.012 / 0.016 % (RGB, thermal, UV); the six
+/// 25-view sets of docs/calibration.md session 7 at most 0.023 / 0.072 / 0.037 %.
+const FOCAL_PCT: f64 = 0.1;
+/// cam_from_rgb translation bound, millimetres (issue: 2 mm). This set: thermal 0.28, UV 0.03 mm; the six 25-view
+/// sets at most 0.64 and 0.20 mm. (Rotation: thermal keeps the issue's 0.2 deg, measured 0.098; UV 0.020, bounded
+/// at 0.1 deg.)
+const T_MM: f64 = 1.0;
+
 #[test]
 fn simulated_rig_is_recovered() {
     let rig = default_rig();
@@ -34,14 +42,15 @@ fn simulated_rig_is_recovered() {
             "rgb" | "uv" => {
                 // The issue's targets.
                 assert!(r.rms_px <= 0.15, "{}: RMS {}", r.camera, r.rms_px);
-                assert!(r.focal_error_pct <= 0.5, "{}: focal {} %", r.camera, r.focal_error_pct);
+                assert!(r.focal_error_pct <= FOCAL_PCT, "{}: focal {} %", r.camera, r.focal_error_pct);
                 assert!(r.detection_rate >= 0.95, "{}: detection {}", r.camera, r.detection_rate);
             }
             _ => {
                 // Thermal: the issue's targets; on this 12-view set the detector finds all 12 views,
-                // RMS 0.048 px, focal 0.012 %, t 0.28 mm, R 0.098 deg (docs/calibration.md, session 6).
-                assert!(r.rms_px <= 0.2, "thermal RMS {}", r.rms_px);
-                assert!(r.focal_error_pct <= 0.5, "thermal focal {} %", r.focal_error_pct);
+                // RMS 0.048 px (bounded at 0.1 px, issue 0.2; the six 25-view sets of session 7 at most 0.077 px),
+                // focal 0.012 %, t 0.28 mm, R 0.098 deg (docs/calibration.md, session 6).
+                assert!(r.rms_px <= 0.1, "thermal RMS {}", r.rms_px);
+                assert!(r.focal_error_pct <= FOCAL_PCT, "thermal focal {} %", r.focal_error_pct);
                 assert!(r.detection_rate >= 0.95, "thermal detection {}", r.detection_rate);
             }
         }
@@ -53,10 +62,10 @@ fn simulated_rig_is_recovered() {
             assert!(r.rms_px <= 0.02, "rgb RMS {} px", r.rms_px);
         }
         if r.camera == "uv" {
-            assert!(r.translation_error_mm.expect("joint") <= 2.0 && r.rotation_error_deg.expect("joint") <= 0.2, "{r:?}");
+            assert!(r.translation_error_mm.expect("joint") <= T_MM && r.rotation_error_deg.expect("joint") <= 0.1, "{r:?}");
         }
         if r.camera == "thermal" {
-            assert!(r.translation_error_mm.expect("joint") <= 2.0 && r.rotation_error_deg.expect("joint") <= 0.2, "{r:?}");
+            assert!(r.translation_error_mm.expect("joint") <= T_MM && r.rotation_error_deg.expect("joint") <= 0.2, "{r:?}");
         }
     }
 }
