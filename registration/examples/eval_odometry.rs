@@ -98,6 +98,7 @@ fn main() -> ExitCode {
     let mut est = Trajectory::default();
     let mut times = Vec::new();
     let mut bad = 0;
+    let mut unobservable = 0;
     let mut cpu_total = 0.0;
     for i in 0..seq.frames.len() {
         let cloud = match seq.cloud(&lut, i) {
@@ -118,16 +119,21 @@ fn main() -> ExitCode {
             let err = (start.inverse() * r.world_from_rgb).translation.vector - (start.inverse() * gt).translation.vector;
             let icp = r.icp.as_ref().map(|x| {
                 format!(
-                    "fitness {:.3} rmse {:.4} it {} thr {:.3} pts {} degenerate {}",
+                    "fitness {:.3} rmse {:.4} it {} thr {:.3} pts {} degenerate {} std {:.2}mm unobservable {}",
                     x.fitness,
                     x.inlier_rmse,
                     x.iterations,
                     x.threshold_m,
                     x.points,
-                    x.degenerate_directions.len()
+                    x.degenerate_directions.len(),
+                    x.weakest_std_m * 1e3,
+                    x.unobservable
                 )
             });
             println!("{i} {:?} {} err {:.4} m {:.1} ms", r.quality, icp.unwrap_or_default(), err.norm(), r.seconds * 1e3);
+        }
+        if r.icp.as_ref().is_some_and(|x| x.unobservable) {
+            unobservable += 1;
         }
         if !r.quality.is_good() {
             bad += 1;
@@ -152,6 +158,7 @@ fn main() -> ExitCode {
         ),
         None => println!("{}: too few frames matched the ground truth", seq.name),
     }
+    println!("{unobservable} frames reported unobservable (pose std above [odometry.tracking] max_pose_std_m)");
     println!("odometry CPU time (all threads, from /proc/self/stat): {:.2} ms per frame", cpu_total * 1e3 / times.len().max(1) as f64);
     ExitCode::SUCCESS
 }

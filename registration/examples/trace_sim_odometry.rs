@@ -104,6 +104,7 @@ fn main() -> ExitCode {
     let mut prev_gt: Option<Isometry3<f64>> = None;
     let mut prev_est: Option<Isometry3<f64>> = None;
     let mut bad = 0;
+    let mut unobservable = 0;
     let mut ms = Vec::new();
     let mut cpu_s = 0.0;
     for i in start..sim_cfg.frames.min(stop) {
@@ -181,6 +182,9 @@ fn main() -> ExitCode {
             cpu_s += b - a;
         }
         ms.push(r.seconds * 1e3);
+        if r.icp.as_ref().is_some_and(|x| x.unobservable) {
+            unobservable += 1;
+        }
         if !r.quality.is_good() {
             bad += 1;
         }
@@ -196,12 +200,14 @@ fn main() -> ExitCode {
                 .as_ref()
                 .map(|x| {
                     format!(
-                        "fit {:.2} rmse {:.1}mm it {:2} thr {:.1}cm pts {} degen {}",
+                        "fit {:.2} rmse {:.1}mm it {:2} thr {:.1}cm pts {} std {:.2}mm{} degen {}",
                         x.fitness,
                         x.inlier_rmse * 1e3,
                         x.iterations,
                         x.threshold_m * 1e2,
                         x.points,
+                        x.weakest_std_m * 1e3,
+                        if x.unobservable { " UNOBSERVABLE" } else { "" },
                         x.degenerate_directions
                             .iter()
                             .map(|d| format!(
@@ -241,7 +247,7 @@ fn main() -> ExitCode {
     println!("track CPU time (all threads, from /proc/self/stat): {:.2} ms per frame", cpu_s * 1e3 / tracked.max(1) as f64);
     match evaluate(&est, &sim.trajectory(), 1e-3) {
         Some(e) => println!(
-            "{} {} frames seed {}: {bad} not tracked, ATE RMSE {:.2} mm (max {:.2}), RPE {:.2} mm / {:.3} deg per frame, track {:.1} ms median",
+            "{} {} frames seed {}: {bad} not tracked, {unobservable} unobservable, ATE RMSE {:.2} mm (max {:.2}), RPE {:.2} mm / {:.3} deg per frame, track {:.1} ms median",
             sim_cfg.scene,
             e.matched,
             sim_cfg.seed,

@@ -49,6 +49,7 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
     let mut motion = MotionQueue::default();
     let mut cloud = FusedCloud::default();
     let (mut frames, mut good, mut degenerate, mut skipped) = (0usize, 0usize, 0usize, 0usize);
+    let mut unobservable = 0usize;
     let mut track_s = Vec::new();
     let t0 = Instant::now();
     for frame in sync.by_ref() {
@@ -74,6 +75,15 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
         if r.icp.as_ref().is_some_and(|i| i.degenerate_directions.iter().any(|d| !d.constrained_by_appearance)) {
             degenerate += 1;
         }
+        if r.icp.as_ref().is_some_and(|i| i.unobservable) {
+            unobservable += 1;
+            tracing::info!(
+                "frame {} at {}: the data cannot place the pose (std {:.1} mm along its weakest direction)",
+                frame.index,
+                r.stamp,
+                r.icp.as_ref().map_or(0.0, |i| i.weakest_std_m * 1e3)
+            );
+        }
     }
     let losses = track.odometry().losses().to_vec();
     let traj = track.into_trajectory();
@@ -89,7 +99,7 @@ pub fn run(args: Args, quiet: bool) -> anyhow::Result<u8> {
         }
     }
     println!(
-        "wrote {}: {frames} frames ({good} tracked, {skipped} skipped, {degenerate} geometrically degenerate and not held by appearance), odometry {median_ms:.1} ms per frame (median), {:.1} s total",
+        "wrote {}: {frames} frames ({good} tracked, {skipped} skipped, {degenerate} geometrically degenerate and not held by appearance, {unobservable} unobservable: pose std above [odometry.tracking] max_pose_std_m), odometry {median_ms:.1} ms per frame (median), {:.1} s total",
         args.out.display(),
         t0.elapsed().as_secs_f64()
     );

@@ -234,6 +234,11 @@ pub struct TrackingConfig {
     /// An eigenvalue of the scaled geometric Hessian below this fraction of the largest marks a
     /// degenerate direction (default 0.02).
     pub degeneracy_ratio: f64,
+    /// A frame whose pose's standard deviation along its least constrained direction
+    /// (`IcpResult::weakest_std_m`) exceeds this is reported unobservable (`IcpResult::unobservable`):
+    /// the data cannot place it, as in front of a featureless flat wall, metres; 0 turns the
+    /// report off (default 0.003).
+    pub max_pose_std_m: f64,
     /// After this many failed frames in a row the local map is dropped and the next usable frame
     /// starts a new one where the rig is believed to be, so that tracking resumes after a long
     /// loss (the camera has moved on and no longer sees the old map there); 0 never drops it
@@ -255,6 +260,7 @@ impl Default for TrackingConfig {
             min_fitness: 0.5,
             max_inlier_rmse_m: 0.03,
             degeneracy_ratio: 0.02,
+            max_pose_std_m: 0.003,
             max_lost_frames: 15,
             max_speed_mps: 3.0,
             max_turn_deg_s: 360.0,
@@ -389,6 +395,7 @@ impl OdometryConfig {
         }
         pos("odometry.tracking.max_inlier_rmse_m", k.max_inlier_rmse_m)?;
         pos("odometry.tracking.degeneracy_ratio", k.degeneracy_ratio)?;
+        nonneg("odometry.tracking.max_pose_std_m", k.max_pose_std_m)?;
         nonneg("odometry.tracking.max_speed_mps", k.max_speed_mps)?;
         nonneg("odometry.tracking.max_turn_deg_s", k.max_turn_deg_s)?;
         Ok(())

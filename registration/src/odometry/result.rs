@@ -23,6 +23,13 @@ pub struct IcpResult {
     pub threshold_m: f64,
     /// Points registered in the fine stage.
     pub points: usize,
+    /// Standard deviation of the pose along its least constrained direction given every term
+    /// (inlier RMSE over the square root of the cost's smallest curvature; rotations as metres of
+    /// arc at half the threshold range), metres: the absolute degeneracy measure.
+    pub weakest_std_m: f64,
+    /// Whether `weakest_std_m` exceeds `[odometry.tracking] max_pose_std_m`: the data cannot place
+    /// the pose (it may slide), though the frame is still integrated.
+    pub unobservable: bool,
 }
 
 /// Why a frame was or was not used.

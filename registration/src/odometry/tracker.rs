@@ -8,7 +8,7 @@ use sensors::{PinholeCamera, Stamp};
 
 use super::config::KernelKind;
 use super::config::{OdometryConfig, TrackingConfig};
-use super::degeneracy::degenerate_directions;
+use super::degeneracy::{degenerate_directions, unobservable_directions};
 use super::direct::{luma_image, select_points, DirectPoint, DirectReference, DirectTerm, ImagePyramid, Selection};
 use super::error::Result;
 use super::gauss_newton::{Alignment, GaussNewton, MotionPrior};
@@ -351,7 +351,8 @@ impl Odometry {
     fn icp_result(&self, a: &Alignment, iterations: usize, threshold: f64) -> IcpResult {
         let fitness = if a.points == 0 { 0.0 } else { a.correspondences as f64 / a.points as f64 };
         let inlier_rmse = if a.correspondences == 0 { f64::INFINITY } else { (a.geometric_sse / a.correspondences as f64).sqrt() };
-        let range = self.cfg.threshold.range_m.min(self.cfg.preprocess.max_range_m) / 2.0;
+        let range = self.observability_range();
+        let (weakest_std_m, _) = unobservable_directions(&a.hessian, range, inlier_rmse, f64::INFINITY);
         IcpResult {
             rgb_from_map: a.world_from_rgb.inverse(),
             fitness,
@@ -360,7 +361,14 @@ impl Odometry {
             degenerate_directions: degenerate_directions(&a.hessian_geometric, &a.hessian, range, self.cfg.tracking.degeneracy_ratio),
             threshold_m: threshold,
             points: a.points,
+            weakest_std_m,
+            unobservable: self.cfg.tracking.max_pose_std_m > 0.0 && weakest_std_m > self.cfg.tracking.max_pose_std_m,
         }
+    }
+
+    /// Range that turns rotations into metres of arc for the degeneracy measures, metres.
+    fn observability_range(&self) -> f64 {
+        self.cfg.threshold.range_m.min(self.cfg.preprocess.max_range_m) / 2.0
     }
 }
 
