@@ -3,7 +3,7 @@
 //! every voxel so two builds (or two thread counts) can be compared bit for bit:
 //!
 //! ```text
-//! cargo run --release -p maps --example integrate_cpu -- [FRAMES] [--sim[=N]]
+//! cargo run --release -p maps --example integrate_cpu -- [FRAMES] [--sim[=N]] [--incidence=DEG]
 //! RAYON_NUM_THREADS=1 cargo run --release -p maps --example integrate_cpu
 //! ```
 //!
@@ -11,7 +11,8 @@
 //! 10th; `--sim=N`: N frames evenly spaced) of the simulator's 300-frame toilet walk, fused by registration's `Fuser` at their
 //! true poses (noisy depth with holes, walls, fixtures: what `spectramap build` integrates).
 //! Either way the map is first warmed with every input frame once, then `FRAMES` integrations
-//! cycle through them.
+//! cycle through them. `--incidence=DEG` sets both of the map's incidence limits
+//! (`max_uv_incidence_deg`, `max_thermal_incidence_deg`; 90 keeps every view, as before they existed).
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -30,6 +31,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let sim = args.iter().find_map(|a| if a == "--sim" { Some(Ok(30)) } else { a.strip_prefix("--sim=").map(|n| n.parse::<usize>()) });
     let sim = sim.transpose()?.map(|n| n.clamp(1, 300));
     let frames: usize = args.iter().find(|a| !a.starts_with("--")).map(|a| a.parse()).transpose()?.unwrap_or(200);
+    let incidence = args.iter().find_map(|a| a.strip_prefix("--incidence=").map(|d| d.parse::<f32>())).transpose()?;
     let t_in = Instant::now();
     let (input, cfg): (Vec<(FusedCloud, Isometry3<f64>)>, MapConfig) = if let Some(n) = sim {
         (common::sim::toilet_walk(300, (0..n).map(|k| k * 300 / n)), common::sim::toilet_map_config())
@@ -50,6 +52,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         t_in.elapsed().as_secs_f64(),
         100.0 * valid as f64 / input.iter().map(|(c, _)| c.len()).sum::<usize>().max(1) as f64
     );
+    let cfg = match incidence {
+        Some(d) => MapConfig { max_uv_incidence_deg: d, max_thermal_incidence_deg: d, ..cfg },
+        None => cfg,
+    };
     let mut map = VoxelMap::new(cfg)?;
     let mut integ = Integrator::new();
     let mut stats = Vec::new();

@@ -16,9 +16,10 @@
 //! `DIR/gt/groundtruth.tum`; another trajectory, such as the one `spectramap build --trajectory`
 //! writes, is moved into the true world by its first pose), the skew compensated with those
 //! poses. `--skip J --first K`: integrate frames J..K only; `--every M`: every M-th of them;
-//! `--max-range R`, `--max-incidence DEG`: drop the UV observations of points farther than R
-//! metres from the RGB camera, or seen at more than DEG degrees from their normal, before
-//! integrating (experiments, not the pipeline); `--camera-frame`: build the map
+//! `--max-range R`: drop the UV observations of points farther than R metres from the RGB
+//! camera before integrating (an experiment, not the pipeline); `--max-incidence DEG`: the map's
+//! `max_uv_incidence_deg` (default the `MapConfig` default; 90 counts every view), which the
+//! probe's own records follow; `--camera-frame`: build the map
 //! in the first integrated frame's camera frame, as `spectramap build` does, rather than in the
 //! simulator's world (whose floor and walls are axis-aligned).
 //!
@@ -127,10 +128,8 @@ impl Probe {
             } else {
                 f64::NAN
             };
+            // The map drops these itself (MapConfig::max_uv_incidence_deg); the records follow it.
             if incidence > self.max_incidence_deg {
-                cloud.flags[k] &= !(flags::SEEN_UV | flags::UV_HIGHLIGHT);
-                cloud.uv_score[k] = f32::NAN;
-                cloud.uv[k] = f32::NAN;
                 continue;
             }
             let m = pose * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
@@ -165,7 +164,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let skip: usize = arg(&args, "--skip").unwrap_or(0);
     let every: usize = arg::<usize>(&args, "--every").unwrap_or(1).max(1);
     let max_range: f32 = arg(&args, "--max-range").unwrap_or(f32::INFINITY);
-    let max_incidence_deg: f64 = arg(&args, "--max-incidence").unwrap_or(f64::INFINITY);
+    let max_incidence_deg: Option<f32> = arg(&args, "--max-incidence");
     let log: Option<std::path::PathBuf> = arg(&args, "--log");
     let scene = sensors::sim::scene_by_name("toilet")?;
     let truth = sensors::sim::ground_truth::regions(&scene);
@@ -173,6 +172,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let camera_frame = args.iter().any(|a| a == "--camera-frame");
     // The simulator's world has z up; a first camera frame has y down (the map's default).
     let map_cfg = if camera_frame { MapConfig::default() } else { MapConfig { up: [0.0, 0.0, 1.0], ..MapConfig::default() } };
+    let map_cfg = MapConfig { max_uv_incidence_deg: max_incidence_deg.unwrap_or(map_cfg.max_uv_incidence_deg), ..map_cfg };
+    let max_incidence_deg = map_cfg.max_uv_incidence_deg as f64;
     let vote = map_cfg.vote_fraction;
     let mut probe = Probe {
         map: VoxelMap::new(map_cfg)?,

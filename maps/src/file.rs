@@ -12,7 +12,10 @@
 //!
 //! Writes are atomic (temporary file, fsync, rename): an interrupted save leaves the previous
 //! map intact. Loading checks magic, version, length and checksum, in that order, before it
-//! trusts any field; every allocation is bounded by the file's size.
+//! trusts any field; every allocation is bounded by the file's size. The header's config may
+//! lack fields added since version 1 (the voxel layout did not change): a map saved before the
+//! incidence limits (`max_uv_incidence_deg`, `max_thermal_incidence_deg`) existed loads with
+//! them at 90 degrees, the setting it was integrated with, not at today's default.
 
 use std::io::Write;
 use std::path::Path;
@@ -29,6 +32,9 @@ pub const MAGIC: [u8; 8] = *b"SMAP\0\r\n\x1a";
 /// The format version this build writes and reads.
 pub const FORMAT_VERSION: u32 = 1;
 const PREAMBLE: usize = 8 + 4 + 8;
+/// `MapConfig` fields added after format version 1 was fixed (session 7): a header's config
+/// without them was integrated with every view counted, so they load as 90 degrees.
+const PRE_INCIDENCE_FIELDS: [&str; 2] = ["max_uv_incidence_deg", "max_thermal_incidence_deg"];
 const BLOCK_FIXED: usize = 12 + 64;
 
 /// Bytes per CRC task: the checksum is computed over fixed slices in parallel and combined in
@@ -240,8 +246,17 @@ fn decode_checked(bytes: &[u8], path: &Path, crc: Option<u32>) -> Result<VoxelMa
     let mut r = Reader { b: content, at: PREAMBLE, path };
     let header_len = r.u32()? as usize;
     let header = r.take(header_len, "header")?;
-    let meta: MapMeta =
+    let mut meta: serde_json::Value =
         serde_json::from_slice(header).map_err(|e| r.err(PREAMBLE as u64 + 4, format!("header is not valid map metadata JSON: {e}")))?;
+    if let Some(cfg) = meta.get_mut("config").and_then(|c| c.as_object_mut()) {
+        // Maps written before the incidence limits existed counted every view: that is the
+        // config they were integrated with, not today's default.
+        for field in PRE_INCIDENCE_FIELDS {
+            cfg.entry(field).or_insert(serde_json::json!(90.0));
+        }
+    }
+    let meta: MapMeta =
+        serde_json::from_value(meta).map_err(|e| r.err(PREAMBLE as u64 + 4, format!("header is not valid map metadata JSON: {e}")))?;
     meta.config.validate().map_err(|e| r.err(PREAMBLE as u64 + 4, format!("header config: {e}")))?;
     let block_count = r.u64()?;
     let remaining = (content.len() - r.at) as u64;

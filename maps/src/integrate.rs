@@ -1,6 +1,8 @@
 //! Integrating one fused frame into the map at a pose: every point with depth is moved into the
 //! world frame and binned into runs of consecutive points that share a voxel, the runs are
 //! grouped by block, and each touched block folds its runs into its voxels once per frame.
+//! A point's thermal and UV observations are dropped when the angle between its normal and the
+//! RGB camera's ray exceeds the map's incidence limits (its geometry is still integrated).
 //! Blocks are updated in parallel (rayon), each by exactly one task: no locks on the hot path.
 
 use std::ops::Range;
@@ -44,6 +46,29 @@ struct Xf {
     cols: [[f32; 4]; 4],
     /// Points farther than this (RGB-frame z, metres) are skipped.
     max_depth: f32,
+    /// Which spectral observations are too glancing to count.
+    glance: Glance,
+}
+
+/// The incidence limits of [`crate::MapConfig`] as squared cosines: a point with a usable
+/// normal `n` at `p` (RGB frame) is seen at more than the limit when `(n . p)^2 < cos2 |p|^2`
+/// (no root, no division; 0 when the limit is 90 degrees, so nothing is dropped).
+#[derive(Clone, Copy)]
+struct Glance {
+    /// Squared cosine of the UV limit.
+    uv_cos2: f32,
+    /// Squared cosine of the thermal limit.
+    thermal_cos2: f32,
+}
+
+/// cos^2 of an incidence limit in degrees (exactly 0 at 90 degrees and above).
+fn cos2(deg: f32) -> f32 {
+    if deg >= 90.0 {
+        0.0
+    } else {
+        let c = (deg as f64).to_radians().cos();
+        (c * c) as f32
+    }
 }
 
 /// Grid coordinates must stay below this magnitude (voxel units) for the i32 block keys.
@@ -261,6 +286,7 @@ impl Integrator {
             gt: [(m[(0, 3)] * inv_s) as f32, (m[(1, 3)] * inv_s) as f32, (m[(2, 3)] * inv_s) as f32],
             cols: [[0.0; 4]; 4],
             max_depth: cfg.max_depth_m,
+            glance: Glance { uv_cos2: cos2(cfg.max_uv_incidence_deg), thermal_cos2: cos2(cfg.max_thermal_incidence_deg) },
         };
         for c in 0..3 {
             xf.cols[c] = [xf.g[0][c], xf.g[1][c], xf.g[2][c], 0.0];
@@ -354,6 +380,7 @@ const NO_VOXEL: [i32; 4] = [i32::MIN; 4];
 /// The arrays of one chunk of the cloud (every field the same length).
 struct ChunkFields<'a> {
     flags: &'a [u8],
+    position: &'a [[f32; 3]],
     normal: &'a [[f32; 3]],
     rgb: &'a [[u8; 3]],
     temperature: &'a [f32],
@@ -393,7 +420,7 @@ fn bin_chunk(
         out.skipped = (b - a) as u32;
         return;
     };
-    let fields = ChunkFields { flags, normal, rgb, temperature, uv, uv_score };
+    let fields = ChunkFields { flags, position, normal, rgb, temperature, uv, uv_score };
     let len = flags.len();
     scratch.vox.resize(len, NO_VOXEL);
     scratch.frac.resize(len, [0.0; 4]);
@@ -427,10 +454,11 @@ fn bin_chunk(
     //    72-byte record in and out at every voxel change cost more than it saved. The record
     //    of a new voxel is found through the voxel table (created on first sight). Every field
     //    is re-sliced to the chunk's length, so the per-point loads need no bounds checks.
-    let (Some(vox), Some(frac), Some(flags), Some(normal), Some(rgb), Some(temperature), Some(uv), Some(uv_score)) = (
+    let (Some(vox), Some(frac), Some(flags), Some(position), Some(normal), Some(rgb), Some(temperature), Some(uv), Some(uv_score)) = (
         scratch.vox.get(..len),
         scratch.frac.get(..len),
         fields.flags.get(..len),
+        fields.position.get(..len),
         fields.normal.get(..len),
         fields.rgb.get(..len),
         fields.temperature.get(..len),
@@ -439,7 +467,8 @@ fn bin_chunk(
     ) else {
         return;
     };
-    let fields = ChunkFields { flags, normal, rgb, temperature, uv, uv_score };
+    let fields = ChunkFields { flags, position, normal, rgb, temperature, uv, uv_score };
+    let glance = xf.glance;
     let mut state = Records {
         runs: &mut out.runs,
         blocks: &mut out.blocks,
@@ -466,7 +495,7 @@ fn bin_chunk(
             let Some(r) = state.runs.get_mut(at) else { return };
             run = r;
         }
-        add_point(run, &fields, frac, k);
+        add_point(run, &fields, frac, k, glance);
     }
 }
 
@@ -543,29 +572,43 @@ fn group_by_block(ch: &mut ChunkRuns) {
     }
 }
 
-/// Adds point `k` of the chunk to `run`.
+/// Adds point `k` of the chunk to `run`; its thermal and UV observations only when it was not
+/// seen at a glancing angle (`glance`).
 #[inline(always)]
 #[allow(clippy::eq_op)] // `x - x` on purpose: 0 for a finite x, NaN for an infinite or NaN one.
-fn add_point(run: &mut Run, f: &ChunkFields, frac: &[[f32; 4]], k: usize) {
-    let (Some(o), Some(&fl), Some(n), Some(c), Some(&t), Some(&u), Some(&sc)) =
-        (frac.get(k), f.flags.get(k), f.normal.get(k), f.rgb.get(k), f.temperature.get(k), f.uv.get(k), f.uv_score.get(k))
-    else {
+fn add_point(run: &mut Run, f: &ChunkFields, frac: &[[f32; 4]], k: usize, glance: Glance) {
+    let (Some(o), Some(&fl), Some(p), Some(n), Some(c), Some(&t), Some(&u), Some(&sc)) = (
+        frac.get(k),
+        f.flags.get(k),
+        f.position.get(k),
+        f.normal.get(k),
+        f.rgb.get(k),
+        f.temperature.get(k),
+        f.uv.get(k),
+        f.uv_score.get(k),
+    ) else {
         return;
     };
     run.points += 1;
     run.offset_sum = [run.offset_sum[0] + o[0], run.offset_sum[1] + o[1], run.offset_sum[2] + o[2]];
     run.rgb_sum = [run.rgb_sum[0] + c[0] as u32, run.rgb_sum[1] + c[1] as u32, run.rgb_sum[2] + c[2] as u32];
     // x - x is 0 for a finite x and NaN otherwise: one test for "all three finite".
-    if fl & flags::HAS_NORMAL != 0 && (n[0] - n[0]) + (n[1] - n[1]) + (n[2] - n[2]) == 0.0 {
+    let has_normal = fl & flags::HAS_NORMAL != 0 && (n[0] - n[0]) + (n[1] - n[1]) + (n[2] - n[2]) == 0.0;
+    // (n . p)^2 and |p|^2 for the incidence tests; a point without a normal is never glancing.
+    let (dot2, range2) = if has_normal {
         run.normal_points += 1;
         run.normal_sum = [run.normal_sum[0] + n[0], run.normal_sum[1] + n[1], run.normal_sum[2] + n[2]];
-    }
-    if fl & flags::SEEN_THERMAL != 0 && t.is_finite() {
+        let d = n[0] * p[0] + n[1] * p[1] + n[2] * p[2];
+        (d * d, p[0] * p[0] + p[1] * p[1] + p[2] * p[2])
+    } else {
+        (0.0, 0.0)
+    };
+    if fl & flags::SEEN_THERMAL != 0 && t.is_finite() && !(dot2 < glance.thermal_cos2 * range2) {
         run.thermal_points += 1;
         run.temperature_sum += t as f64;
         run.hot_points += (fl & flags::HOT != 0) as u16;
     }
-    if fl & flags::SEEN_UV != 0 && sc.is_finite() {
+    if fl & flags::SEEN_UV != 0 && sc.is_finite() && !(dot2 < glance.uv_cos2 * range2) {
         run.uv_points += 1;
         run.uv_sum += if u.is_finite() { u } else { 0.0 };
         run.uv_score_sum += sc;

@@ -23,11 +23,31 @@ pub struct MapConfig {
     pub vote_fraction: f32,
     /// The world's "up" direction in the world frame (unit vector), used to tell floors from walls. Default [0, -1, 0] (ROS optical frame of a level first camera: y down).
     pub up: [f32; 3],
+    /// A point's UV observation is not counted (neither observed nor highlighted) when the angle
+    /// between its surface normal and the RGB camera's viewing ray exceeds this, degrees; 90
+    /// keeps every view, points without a normal are always kept. At 70 degrees a pixel's
+    /// footprint on the surface is 2.9 times as long as head-on, and a depth or registration
+    /// error moves the UV sample 2.7 times as far along the surface (tan 70): glancing views
+    /// smear a stain's highlight past its edge. Default 90.0 (off): on the simulated toilet walk
+    /// a limit of 80 or less leaves parts of the drip on the bowl's curve with too few views
+    /// (docs/regions.md, session 7).
+    pub max_uv_incidence_deg: f32,
+    /// The same limit for a point's thermal observation, degrees (emissivity, hence the apparent
+    /// temperature, falls at glancing angles). Default 70.0.
+    pub max_thermal_incidence_deg: f32,
 }
 
 impl Default for MapConfig {
     fn default() -> Self {
-        MapConfig { voxel_size_m: 0.01, max_depth_m: 6.0, recency_time_constant_s: 60.0, vote_fraction: 0.5, up: [0.0, -1.0, 0.0] }
+        MapConfig {
+            voxel_size_m: 0.01,
+            max_depth_m: 6.0,
+            recency_time_constant_s: 60.0,
+            vote_fraction: 0.5,
+            up: [0.0, -1.0, 0.0],
+            max_uv_incidence_deg: 90.0,
+            max_thermal_incidence_deg: 70.0,
+        }
     }
 }
 
@@ -46,6 +66,13 @@ impl MapConfig {
         }
         if !(self.vote_fraction > 0.0 && self.vote_fraction <= 1.0) {
             return bad("vote_fraction", format!("{} is not in (0, 1]", self.vote_fraction));
+        }
+        for (field, deg) in
+            [("max_uv_incidence_deg", self.max_uv_incidence_deg), ("max_thermal_incidence_deg", self.max_thermal_incidence_deg)]
+        {
+            if !(deg > 0.0 && deg <= 90.0) {
+                return bad(field, format!("{deg} is not in (0, 90] degrees"));
+            }
         }
         let n = (self.up.iter().map(|c| c * c).sum::<f32>()).sqrt();
         if !(n.is_finite() && (n - 1.0).abs() < 1e-3) {

@@ -6,7 +6,9 @@
 //! with the mean of the points of that frame that fell into it. So `thermal.count` is the number
 //! of frames in which the voxel was inside the thermal camera's view and visible (SEEN_THERMAL),
 //! `thermal.hot_count` the number of those frames in which it was hot, and likewise for UV:
-//! `highlighted / count` is a true ratio of frames, not of points.
+//! `highlighted / count` is a true ratio of frames, not of points. A point seen at a glancing
+//! angle (past `MapConfig::max_uv_incidence_deg` / `max_thermal_incidence_deg`) is not a
+//! spectral observation: a frame that saw the voxel only that way does not count.
 //!
 //! Storage is quantised to 56 bytes where it loses nothing that matters: centroid offsets as
 //! u8 fixed point (1/255 voxel, 40 um at 1 cm, far below depth noise; rounded with a

@@ -89,6 +89,46 @@ fn a_wrong_version_or_foreign_file_is_refused() {
     assert!(e.to_string().contains("not a spectramap map"), "{e}");
 }
 
+/// `bytes` (an encoded map) with its header JSON replaced by `edit(header)`, lengths and
+/// checksum fixed up: what an older build that wrote a different header would have saved.
+fn with_header(bytes: &[u8], edit: impl Fn(&mut serde_json::Value)) -> Vec<u8> {
+    let len = u32::from_le_bytes(bytes[20..24].try_into().unwrap()) as usize;
+    let mut header: serde_json::Value = serde_json::from_slice(&bytes[24..24 + len]).unwrap();
+    edit(&mut header);
+    let header = serde_json::to_vec(&header).unwrap();
+    let rest = &bytes[24 + len..bytes.len() - 4];
+    let mut out = bytes[..12].to_vec();
+    out.extend_from_slice(&((4 + header.len() + rest.len()) as u64).to_le_bytes());
+    out.extend_from_slice(&(header.len() as u32).to_le_bytes());
+    out.extend_from_slice(&header);
+    out.extend_from_slice(rest);
+    let crc = crc32fast::hash(&out);
+    out.extend_from_slice(&crc.to_le_bytes());
+    out
+}
+
+#[test]
+fn a_map_saved_before_the_incidence_limits_loads_with_every_view_counted() {
+    let map = small_map(2);
+    let bytes = file::encode(&map);
+    // The rewrite itself (keys re-ordered by serde_json) keeps the map.
+    assert_eq!(file::decode(&with_header(&bytes, |_| {}), std::path::Path::new("same.smap")).unwrap(), map);
+    let old = with_header(&bytes, |h| {
+        let cfg = h["config"].as_object_mut().unwrap();
+        cfg.remove("max_uv_incidence_deg").unwrap();
+        cfg.remove("max_thermal_incidence_deg").unwrap();
+    });
+    let back = file::decode(&old, std::path::Path::new("old.smap")).unwrap();
+    let cfg = &back.meta().config;
+    assert_eq!((cfg.max_uv_incidence_deg, cfg.max_thermal_incidence_deg), (90.0, 90.0));
+    assert_eq!(back.len(), map.len());
+    assert!(back.voxels().zip(map.voxels()).all(|(a, b)| a == b));
+    // A header whose limit is out of range is refused, naming the field.
+    let bad = with_header(&bytes, |h| h["config"]["max_uv_incidence_deg"] = serde_json::json!(120.0));
+    let e = file::decode(&bad, std::path::Path::new("bad.smap")).unwrap_err();
+    assert!(e.to_string().contains("map.max_uv_incidence_deg") && e.to_string().contains("bad.smap"), "{e}");
+}
+
 #[test]
 fn a_huge_block_count_does_not_allocate() {
     // A file whose checksum is valid but whose block count is absurd is refused, not allocated.

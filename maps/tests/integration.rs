@@ -84,10 +84,16 @@ fn a_stain_on_a_plane_tilted_against_the_grid_keeps_its_area() {
     assert!((all - truth).abs() < 0.12 * truth, "detected area {all} vs {truth}");
 }
 
+/// Every view counts, however glancing (the incidence limits off).
+fn every_view() -> MapConfig {
+    MapConfig { max_uv_incidence_deg: 90.0, max_thermal_incidence_deg: 90.0, ..MapConfig::default() }
+}
+
 #[test]
 fn ratio_statistics_stay_true_with_many_views_and_one_glancing_view() {
     let scene = Scene::floor();
     let poses = ring_poses(20, 0.6);
+    // The default config (the UV incidence limit off): the glancing view is one more observed frame.
     let mut map = VoxelMap::new(MapConfig::default()).unwrap();
     let mut integ = Integrator::new();
     for (k, p) in poses.iter().enumerate() {
@@ -113,6 +119,92 @@ fn ratio_statistics_stay_true_with_many_views_and_one_glancing_view() {
     assert!((regions[0].area_m2 - truth).abs() < 0.1 * truth, "area {}", regions[0].area_m2);
 }
 
+/// The floor scene seen by 12 views from about 31 degrees of incidence and by 20 glancing views
+/// (80 degrees, from all around, full resolution) whose UV highlight is smeared 4 cm past the
+/// stain's edge and whose thermal camera reads the warm print 1 K above ambient, not HOT (the
+/// emissivity falls at grazing angles), integrated with `cfg`.
+fn many_views_and_glancing_ones(cfg: MapConfig) -> VoxelMap {
+    let scene = Scene::floor();
+    let mut map = VoxelMap::new(cfg).unwrap();
+    let mut integ = Integrator::new();
+    for (k, p) in ring_poses(12, 0.6).iter().enumerate() {
+        let cloud = render(&scene, p, 320, 240, 260.0, Stamp::from_secs(k as f64 * 0.1), true);
+        integ.integrate(&mut map, &cloud, p).unwrap();
+    }
+    let (stain, warm) = (scene.stains[0], scene.warm[0]);
+    for k in 0..20 {
+        let a = k as f64 / 20.0 * std::f64::consts::TAU;
+        let (d, elevation) = (1.0, 10f64.to_radians());
+        let eye = [stain.center[0] + d * a.cos(), 1.005 - d * elevation.tan(), stain.center[2] + d * a.sin()];
+        let pose = look_at(eye, stain.center, [0.0, -1.0, 0.0]);
+        let mut cloud = render(&scene, &pose, 640, 480, 525.0, Stamp::from_secs(2.0 + k as f64 * 0.1), true);
+        for i in 0..cloud.len() {
+            let p = cloud.position[i];
+            let w = pose * nalgebra::Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            let dist = |c: [f64; 3]| ((w.x - c[0]).powi(2) + (w.z - c[2]).powi(2)).sqrt();
+            if dist(stain.center) <= stain.radius + 0.04 {
+                cloud.flags[i] |= registration::flags::UV_HIGHLIGHT;
+                cloud.uv_score[i] = 0.9;
+            }
+            if dist(warm.center) <= warm.radius {
+                cloud.flags[i] &= !registration::flags::HOT;
+                cloud.temperature[i] = scene.ambient_k + 1.0;
+            }
+        }
+        integ.integrate(&mut map, &cloud, &pose).unwrap();
+    }
+    map
+}
+
+#[test]
+fn glancing_views_neither_smear_a_stain_nor_cool_a_hand_print() {
+    let scene = Scene::floor();
+    let truth = std::f64::consts::PI * 0.01;
+    // Both limits at 70 degrees (the thermal default; UV's default is 90, off): the glancing
+    // views update the geometry only.
+    let map = many_views_and_glancing_ones(MapConfig { max_uv_incidence_deg: 70.0, ..MapConfig::default() });
+    let uv = map.voxel(map.voxel_index_of([0.005, 1.005, 2.005])).expect("stain centre voxel").uv();
+    assert_eq!((uv.count, uv.highlighted), (12, 12), "{uv:?}");
+    // Just outside the stain, where only the glancing views smeared the highlight.
+    let rim = map.voxel(map.voxel_index_of([0.125, 1.005, 2.005])).expect("rim voxel").uv();
+    assert_eq!((rim.count, rim.highlighted), (12, 0), "{rim:?}");
+    let regions = query::contaminated(&map, &QueryConfig::default());
+    assert_eq!(regions.len(), 1, "{regions:#?}");
+    assert!((regions[0].area_m2 - truth).abs() < 0.1 * truth, "area {} vs {truth}", regions[0].area_m2);
+    let warm = map.voxel(map.voxel_index_of([0.405, 1.005, 2.005])).expect("warm print voxel").thermal();
+    assert_eq!((warm.count, warm.hot_count), (12, 12), "{warm:?}");
+    assert!((warm.mean_k - scene.warm_k).abs() < 0.01, "{warm:?}");
+    let heat = query::heat(&map, &QueryConfig::default());
+    eprintln!(
+        "limits 70 deg: stain {:.1} cm2 (true {:.1}), print {:.1} cm2, {:.2} K",
+        regions[0].area_m2 * 1e4,
+        truth * 1e4,
+        heat.first().map_or(0.0, |r| r.area_m2 * 1e4),
+        warm.mean_k
+    );
+    assert_eq!(heat.len(), 1, "{heat:#?}");
+    let print = std::f64::consts::PI * 0.06 * 0.06;
+    assert!((heat[0].area_m2 - print).abs() < 0.15 * print, "heat area {} vs {print}", heat[0].area_m2);
+
+    // Every view counted: the smear is highlighted in most of its frames (a glancing view's
+    // pixels lie 1.1 cm apart along its ray, so not every one hits a given voxel), a ratio
+    // above tau, and the print's mean is pulled down by more than 3 K.
+    let map = many_views_and_glancing_ones(every_view());
+    let rim = map.voxel(map.voxel_index_of([0.125, 1.005, 2.005])).expect("rim voxel").uv();
+    assert!(rim.count > 12 && rim.highlight_ratio() > QueryConfig::default().tau, "{rim:?}");
+    let regions = query::contaminated(&map, &QueryConfig::default());
+    assert!(regions.iter().map(|r| r.area_m2).sum::<f64>() > 1.5 * truth, "{regions:#?}");
+    let warm = map.voxel(map.voxel_index_of([0.405, 1.005, 2.005])).expect("warm print voxel").thermal();
+    eprintln!(
+        "every view: stain {:.1} cm2, rim {}/{} frames, print {:.2} K",
+        regions.iter().map(|r| r.area_m2).sum::<f64>() * 1e4,
+        rim.highlighted,
+        rim.count,
+        warm.mean_k
+    );
+    assert!(warm.mean_k < scene.warm_k - 3.0, "{warm:?}");
+}
+
 #[test]
 fn heat_trace_is_found_against_the_robust_ambient() {
     let scene = Scene::floor();
@@ -132,7 +224,9 @@ fn heat_trace_is_found_against_the_robust_ambient() {
 fn coverage_reports_what_the_cameras_missed() {
     let scene = Scene::floor();
     let poses = ring_poses(6, 0.8);
-    let mut map = VoxelMap::new(MapConfig::default()).unwrap();
+    // The far floor is seen at more than 70 degrees of incidence, which the default thermal
+    // limit would report as blind to the thermal camera; here every view counts.
+    let mut map = VoxelMap::new(every_view()).unwrap();
     let mut integ = Integrator::new();
     for (k, p) in poses.iter().enumerate() {
         let mut cloud = render(&scene, p, 320, 240, 260.0, Stamp::from_secs(k as f64), true);

@@ -1,7 +1,7 @@
 //! The integrator (runs, counting sort, per-block fold) against a plain per-point reference:
 //! a cloud with every kind of point the integrator must skip or only partly use (no depth, NaN
 //! or infinite positions, beyond the depth limit, NaN normals, thermal or UV flags with NaN
-//! values, mixed HOT / UV_HIGHLIGHT votes), integrated twice at two poses so that the second
+//! values, mixed HOT / UV_HIGHLIGHT votes, glancing normals), integrated twice at two poses so that the second
 //! frame both revisits blocks and creates new ones.
 
 use std::collections::HashMap;
@@ -55,6 +55,10 @@ fn cloud(seed: u64, stamp: f64) -> FusedCloud {
                 7 => c.uv[i] = f32::NAN,
                 8 => f &= !flags::SEEN_THERMAL,
                 9 => f &= !(flags::SEEN_UV | flags::HAS_NORMAL),
+                // Seen at about 80 degrees of incidence (past the test's 70-degree limits: no
+                // thermal or UV observation) and at about 60 (kept).
+                10 => c.normal[i] = [-(80f32.to_radians().sin()), 0.0, -(80f32.to_radians().cos())],
+                11 => c.normal[i] = [0.0, 60f32.to_radians().sin(), -(60f32.to_radians().cos())],
                 _ => {}
             }
             c.flags[i] = f;
@@ -67,6 +71,7 @@ fn cloud(seed: u64, stamp: f64) -> FusedCloud {
 #[derive(Default, Debug)]
 struct Expect {
     hits: u32,
+    frames: u32,
     t_frames: u32,
     t_hot: u32,
     t_sum_of_means: f64,
@@ -76,9 +81,11 @@ struct Expect {
 }
 
 /// The per-point reference: each frame, group the usable points by voxel, then count frames.
-fn reference(frames: &[(FusedCloud, Isometry3<f64>)], cfg: &MapConfig) -> (HashMap<[i32; 3], Expect>, Vec<(usize, usize)>) {
+/// Also returns per frame (points integrated, points skipped) and the UV observations dropped as glancing.
+fn reference(frames: &[(FusedCloud, Isometry3<f64>)], cfg: &MapConfig) -> (HashMap<[i32; 3], Expect>, Vec<(usize, usize)>, usize) {
     let mut out: HashMap<[i32; 3], Expect> = HashMap::new();
     let mut counts = Vec::new();
+    let mut glancing = 0usize;
     for (c, pose) in frames {
         #[derive(Default)]
         struct Frame {
@@ -103,11 +110,21 @@ fn reference(frames: &[(FusedCloud, Isometry3<f64>)], cfg: &MapConfig) -> (HashM
             let e = per.entry(v).or_insert_with(|| Frame { max: f32::NEG_INFINITY, ..Frame::default() });
             e.n += 1;
             let f = c.flags[i];
-            if f & flags::SEEN_THERMAL != 0 && c.temperature[i].is_finite() {
+            // The incidence limits (MapConfig::max_*_incidence_deg), against the RGB camera's ray.
+            let n = c.normal[i];
+            let has_normal = f & flags::HAS_NORMAL != 0 && n.iter().all(|x| x.is_finite());
+            let incidence = |limit: f32| {
+                let d = (n[0] as f64 * p[0] as f64 + n[1] as f64 * p[1] as f64 + n[2] as f64 * p[2] as f64).abs();
+                let r = p.iter().map(|&x| x as f64 * x as f64).sum::<f64>().sqrt();
+                has_normal && (d / r).acos().to_degrees() > limit as f64
+            };
+            if f & flags::SEEN_THERMAL != 0 && c.temperature[i].is_finite() && !incidence(cfg.max_thermal_incidence_deg) {
                 e.t.push(c.temperature[i]);
                 e.hot += (f & flags::HOT != 0) as u32;
             }
-            if f & flags::SEEN_UV != 0 && c.uv_score[i].is_finite() {
+            let seen_uv = f & flags::SEEN_UV != 0 && c.uv_score[i].is_finite();
+            glancing += (seen_uv && incidence(cfg.max_uv_incidence_deg)) as usize;
+            if seen_uv && !incidence(cfg.max_uv_incidence_deg) {
                 e.uv += 1;
                 e.lit += (f & flags::UV_HIGHLIGHT != 0) as u32;
                 e.max = e.max.max(c.uv_score[i]);
@@ -117,6 +134,7 @@ fn reference(frames: &[(FusedCloud, Isometry3<f64>)], cfg: &MapConfig) -> (HashM
         for (v, fr) in per {
             let e = out.entry(v).or_default();
             e.hits += fr.n;
+            e.frames += 1;
             if !fr.t.is_empty() {
                 e.t_frames += 1;
                 e.t_hot += (fr.hot as f32 >= cfg.vote_fraction * fr.t.len() as f32) as u32;
@@ -129,12 +147,14 @@ fn reference(frames: &[(FusedCloud, Isometry3<f64>)], cfg: &MapConfig) -> (HashM
             }
         }
     }
-    (out, counts)
+    (out, counts, glancing)
 }
 
 #[test]
 fn integrator_matches_a_per_point_reference() {
-    let cfg = MapConfig::default();
+    // Both incidence limits on (70 degrees; the UV one is off by default), so the glancing
+    // points of the cloud are dropped from both spectra.
+    let cfg = MapConfig { max_uv_incidence_deg: 70.0, max_thermal_incidence_deg: 70.0, ..MapConfig::default() };
     let pose0 = Isometry3::identity();
     // Half a block to the side and slightly turned: some blocks revisited, some new.
     let pose1 = Isometry3::from_parts(Translation3::new(0.05, 0.0, 0.0), UnitQuaternion::from_euler_angles(0.0, 0.05, 0.0));
@@ -145,7 +165,8 @@ fn integrator_matches_a_per_point_reference() {
     for (c, p) in &frames {
         stats.push(integ.integrate(&mut map, c, p).expect("integrate"));
     }
-    let (want, counts) = reference(&frames, &cfg);
+    let (want, counts, glancing) = reference(&frames, &cfg);
+    assert!(glancing > 100, "the cloud should carry many glancing UV observations: {glancing}");
     for (s, (integrated, skipped)) in stats.iter().zip(&counts) {
         assert_eq!((s.points_integrated, s.points_skipped), (*integrated, *skipped));
     }
@@ -173,7 +194,7 @@ fn integrator_matches_a_per_point_reference() {
             assert!((u.max_score - e.uv_max).abs() <= 1e-3 * e.uv_max.max(1.0), "voxel {v:?} max score {} vs {}", u.max_score, e.uv_max);
         }
     }
-    let revisited = want.values().filter(|e| e.t_frames == 2).count();
+    let revisited = want.values().filter(|e| e.frames == 2).count();
     assert!(revisited * 4 >= want.len(), "only {revisited} of {} voxels were seen in both frames", want.len());
     assert!(boundary * 100 <= want.len(), "{boundary} of {} voxels differ in their points", want.len());
     assert_eq!(map.len(), map.voxels().count());
