@@ -227,7 +227,7 @@ def discocal(folder, exe):
 
 def centres_vs_truth(sim, exe, cv):
     """Per camera, the RMS distance (px) of each tool's hole centres from the simulator's truth
-    (the area centroid of the imaged hole, from `detect_vs_truth` run with CSV=...), on the views
+    (the area centroid of the imaged hole, from `detect_vs_truth --csv`), on the views
     both tools detect and on all views each detects. OpenCV's centres are matched to the nearest
     true hole (its ordering may differ by the board's symmetry)."""
     print("\n| camera | centre error vs truth, RMS px | spectramap | OpenCV |")
@@ -236,7 +236,7 @@ def centres_vs_truth(sim, exe, cv):
     for cam in CAMS:
         with tempfile.TemporaryDirectory() as tmp:
             path = os.path.join(tmp, "c.csv")
-            subprocess.run([exe, sim, cam], check=True, stdout=subprocess.DEVNULL, env=dict(os.environ, CSV=path))
+            subprocess.run([exe, sim, cam, "--csv", path], check=True, stdout=subprocess.DEVNULL)
             views = {}
             for line in open(path):
                 stem, _, *xy = line.strip().split(",")
@@ -305,13 +305,13 @@ def print_same_solver_spread(outs):
 
 def ridges(sim, exe, spec):
     """For views `spec` = "camera:stem,stem,..", how well the image separates neighbouring holes:
-    bilinear samples at the true centres of two lattice neighbours (from `detect_vs_truth` with
-    CSV=...) and at their midpoint; the ridge is the midpoint minus the two centres' mean, in units
+    bilinear samples at the true centres of two lattice neighbours (from `detect_vs_truth --csv`)
+    and at their midpoint; the ridge is the midpoint minus the two centres' mean, in units
     of the pixel noise (MAD of the pixel minus its 3x3 mean). Asymmetric boards only."""
     cam, stems = spec.split(":")
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "c.csv")
-        subprocess.run([exe, sim, cam], check=True, stdout=subprocess.DEVNULL, env=dict(os.environ, CSV=path))
+        subprocess.run([exe, sim, cam, "--csv", path], check=True, stdout=subprocess.DEVNULL)
         truth = {}
         for line in open(path):
             stem, _, tx, ty, *_ = line.strip().split(",")

@@ -1,19 +1,20 @@
 //! Compares one camera's detected hole centres with the simulator's ground truth, view by view:
-//! `cargo run --release -p calib --example detect_vs_truth -- DIR [rgb|thermal|uv] [-v]` where DIR is a
-//! simulated calibration set (`cargo run -p sensors --example calib_views -- DIR`).
+//! `cargo run --release -p calib --example detect_vs_truth -- DIR [rgb|thermal|uv] [-v] [--config PATH]
+//! [--csv PATH] [--dump STEM/HOLE]` where DIR is a simulated calibration set (`cargo run -p sensors --example calib_views -- DIR`).
 //!
 //! The truth of a hole is the area centroid of its imaged rim (projected with the true intrinsics,
 //! distortion and pose), i.e. what a perfect centroid detector returns. Per detected view it prints
 //! the RMS and worst centre error (px), and over all views the RMS of holes next to the plate's
 //! edge (first or last row, first or last hole of a row) and of inner holes. For rejected views it
 //! prints the reason and, with `-v`, which holes have no candidate within a third of the spacing
-//! and which candidates lie on no hole. With `-v` and `DUMP=STEM/HOLE` it prints the image and
+//! and which candidates lie on no hole. With `-v` and `--dump STEM/HOLE` it prints the image and
 //! its hole depth around that hole.
 //!
-//! Detector settings for comparisons: `VORONOI=0|1` ([`DetectConfig::window_between_neighbours`]),
-//! `EDGE_MAX_SNR=X` ([`DetectConfig::edge_fit_max_snr`]; 0 = centroid only), `REFINE_IT=N`
-//! (refinement iterations), `SMALL_HOLE_PX=X` ([`DetectConfig::small_hole_px`]; the thermal camera
-//! gets `CalibConfig::thermal_small_hole_px` unless set). `CSV=PATH` writes every hole's truth and detection
+//! Detector settings for comparisons: `--config PATH` reads a `CalibConfig` JSON (fields left out
+//! keep their defaults; e.g. `{"detect": {"window_between_neighbours": false, "edge_fit_max_snr": 0,
+//! "upsample_small": false, "refine_iterations": 4}, "thermal_small_hole_px": 2}`), and the camera's
+//! detector settings are derived from it as `calibrate_rig` does (the thermal camera takes
+//! `thermal_small_hole_px`). `--csv PATH` writes every hole's truth and detection
 //! (`stem,hole,truth_x,truth_y,det_x,det_y`, NaN for a rejected view), as
 //! `bench/calib_vs_opencv.py --centres` does.
 
@@ -26,11 +27,22 @@ use sensors::rig::isometry_from_matrix;
 use sensors::{Board, Rig, Spectrum};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let usage = "usage: detect_vs_truth DIR [rgb|thermal|uv] [-v] [--config PATH] [--csv PATH] [--dump STEM/HOLE]";
+    let (mut positional, mut verbose, mut config_path, mut csv_path, mut dump_at) = (Vec::new(), false, None, None, None);
     let mut args = std::env::args().skip(1);
-    let usage = "usage: detect_vs_truth DIR [rgb|thermal|uv] [-v]";
-    let dir = PathBuf::from(args.next().ok_or(usage)?);
-    let camera = args.next().unwrap_or_else(|| "thermal".into());
-    let verbose = args.next().as_deref() == Some("-v");
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "-v" => verbose = true,
+            "--config" => config_path = Some(args.next().ok_or(usage)?),
+            "--csv" => csv_path = Some(args.next().ok_or(usage)?),
+            "--dump" => dump_at = Some(args.next().ok_or(usage)?),
+            _ if a.starts_with('-') => return Err(format!("unknown option {a}; {usage}").into()),
+            _ => positional.push(a),
+        }
+    }
+    let mut positional = positional.into_iter();
+    let dir = PathBuf::from(positional.next().ok_or(usage)?);
+    let camera = positional.next().unwrap_or_else(|| "thermal".into());
     let spectrum = match camera.as_str() {
         "rgb" => Spectrum::Rgb,
         "thermal" => Spectrum::Thermal,
@@ -48,31 +60,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let views: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("gt/calib_views.json"))?)?;
     let views = views["views"].as_array().ok_or("calib_views.json: no views")?;
     let images = calib::dataset::load_folder(&dir.join("calib").join(&camera), &camera)?;
-    let mut config = DetectConfig::default();
-    if let Ok(v) = std::env::var("REFINE_IT") {
-        config.refine_iterations = v.parse()?;
-    }
+    let calib_config: calib::CalibConfig = match &config_path {
+        Some(path) => {
+            serde_json::from_str(&std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?).map_err(|e| format!("{path}: {e}"))?
+        }
+        None => calib::CalibConfig::default(),
+    };
+    let mut config: DetectConfig = calib_config.detect.clone();
     if spectrum == Spectrum::Thermal {
-        config.small_hole_px = calib::CalibConfig::default().thermal_small_hole_px;
-    }
-    if let Ok(v) = std::env::var("SMALL_HOLE_PX") {
-        config.small_hole_px = v.parse()?;
-    }
-    if let Ok(v) = std::env::var("UPSAMPLE") {
-        config.upsample_small = v == "1";
-    }
-    if let Ok(v) = std::env::var("VORONOI") {
-        config.window_between_neighbours = v == "1";
-    }
-    if let Ok(v) = std::env::var("EDGE_MAX_SNR") {
-        config.edge_fit_max_snr = v.parse()?;
+        config.small_hole_px = calib_config.thermal_small_hole_px;
     }
     let (mut edge_sq, mut edge_n, mut inner_sq, mut inner_n, mut found) = (0.0, 0usize, 0.0, 0usize, 0usize);
     let [per_row, rows] = board.pattern_size;
-    // With CSV=PATH, every hole's truth and detection (NaN when rejected): stem,hole,tx,ty,dx,dy.
-    let mut csv = match std::env::var("CSV") {
-        Ok(p) => Some(std::io::BufWriter::new(std::fs::File::create(p)?)),
-        Err(_) => None,
+    // With --csv PATH, every hole's truth and detection (NaN when rejected): stem,hole,tx,ty,dx,dy.
+    let mut csv = match &csv_path {
+        Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p).map_err(|e| format!("{p}: {e}"))?)),
+        None => None,
     };
     for (i, (stem, img)) in images.iter().enumerate() {
         let rows_json = views.get(i).map(|v| &v["rgb_from_board"]).ok_or("fewer poses than images")?;
@@ -138,7 +141,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     if verbose && *e > 0.4 {
                         let dv = d.centres[h] - truth[h];
                         println!("    hole {h} (row {r}, {j}) off ({:+.2}, {:+.2}) px", dv.x, dv.y);
-                        if std::env::var("DUMP").is_ok_and(|v| v == format!("{stem}/{h}")) {
+                        if dump_at.as_deref() == Some(format!("{stem}/{h}").as_str()) {
                             dump(img, truth[h]);
                         }
                     }

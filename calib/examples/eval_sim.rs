@@ -1,7 +1,7 @@
 //! Calibrates a simulated calibration set and compares with its ground truth:
-//! `cargo run --release -p calib --example eval_sim -- DIR [DIR ...]` where each DIR holds
-//! `calib/{rgb,thermal,uv}`, `calib/board.json` and `gt/rig.json` (as
-//! `cargo run -p sensors --example calib_views -- DIR` writes). `CONFIG=PATH` reads the
+//! `cargo run --release -p calib --example eval_sim -- [--config PATH] DIR [DIR ...]` where each DIR
+//! holds `calib/{rgb,thermal,uv}`, `calib/board.json` and `gt/rig.json` (as
+//! `cargo run -p sensors --example calib_views -- DIR` writes). `--config PATH` reads the
 //! `CalibConfig` from a JSON file (fields left out keep their defaults), to compare settings.
 
 use std::path::PathBuf;
@@ -10,14 +10,24 @@ use std::time::Instant;
 use calib::{calibrate_rig, CalibConfig, CalibInput};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let dirs: Vec<PathBuf> = std::env::args().skip(1).map(PathBuf::from).collect();
-    if dirs.is_empty() {
-        return Err("usage: eval_sim DIR [DIR ...]".into());
+    let usage = "usage: eval_sim [--config PATH] DIR [DIR ...]";
+    let (mut dirs, mut config_path) = (Vec::new(), None);
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--config" => config_path = Some(args.next().ok_or(usage)?),
+            _ if a.starts_with('-') => return Err(format!("unknown option {a}; {usage}").into()),
+            _ => dirs.push(PathBuf::from(a)),
+        }
     }
-    let config: CalibConfig = match std::env::var("CONFIG") {
-        Ok(path) => serde_json::from_str(&std::fs::read_to_string(&path).map_err(|e| format!("{path}: {e}"))?)
-            .map_err(|e| format!("{path}: {e}"))?,
-        Err(_) => CalibConfig::default(),
+    if dirs.is_empty() {
+        return Err(usage.into());
+    }
+    let config: CalibConfig = match &config_path {
+        Some(path) => {
+            serde_json::from_str(&std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?).map_err(|e| format!("{path}: {e}"))?
+        }
+        None => CalibConfig::default(),
     };
     for dir in &dirs {
         println!("{}:", dir.display());
