@@ -451,10 +451,29 @@ fn place(l: &Lattice, pts: &[&Blob], target: &[(i32, i32)]) -> Placement {
         let support = |s: &Vec<usize>| s.iter().map(|&k| pts[k].support as f64 * pts[k].area.sqrt()).sum::<f64>();
         let mut scored: Vec<(f64, &Vec<usize>)> = sets.iter().map(|s| (support(s), s)).collect();
         scored.sort_by(|a, b| b.0.total_cmp(&a.0));
-        if scored[0].0 < 1.2 * scored[1].0 {
-            return Placement::Many(sets.len());
-        }
-        let best = scored[0].1.clone();
+        let best = if scored[0].0 >= 1.2 * scored[1].0 {
+            scored[0].1.clone()
+        } else {
+            // Support does not tell them apart (e.g. a dark background patch in line with the
+            // board's edge holes): take the hole set that lies clearly better on one plane
+            // projectively, else it stays ambiguous.
+            let fit = |set: &Vec<usize>| {
+                pool.iter()
+                    .find(|(a, _)| {
+                        let mut x = a.clone();
+                        x.sort();
+                        &x == set
+                    })
+                    .and_then(|(a, _)| homography_rms(a, pts, target))
+                    .unwrap_or(f64::INFINITY)
+            };
+            let mut fitted: Vec<(f64, &Vec<usize>)> = sets.iter().map(|s| (fit(s), s)).collect();
+            fitted.sort_by(|a, b| a.0.total_cmp(&b.0));
+            if !(fitted[0].0 <= HOMOGRAPHY_TIE_MAX_STEP * l.step && 3.0 * fitted[0].0 <= fitted[1].0) {
+                return Placement::Many(sets.len());
+            }
+            fitted[0].1.clone()
+        };
         pool.retain(|(a, _)| {
             let mut s = a.clone();
             s.sort();
@@ -477,6 +496,27 @@ fn place(l: &Lattice, pts: &[&Blob], target: &[(i32, i32)]) -> Placement {
 /// Least-squares affine map's 2x2 part from board lattice (u, v) to image pixels for an assignment,
 /// expressed along the board's X axis (u - v) and Y axis (u + v) for the rotated lattice: the
 /// columns are the image directions of board +X and +Y.
+/// Largest homography RMS, in lattice steps, of a hole set that breaks a support tie between
+/// placements (see [`place`]): a lens's distortion over one board stays well below it.
+const HOMOGRAPHY_TIE_MAX_STEP: f64 = 0.05;
+
+/// RMS (pixels) of the candidates' centres about the homography from the board's lattice
+/// coordinates of `target` to them (None when it cannot be fitted).
+fn homography_rms(assign: &[usize], pts: &[&Blob], target: &[(i32, i32)]) -> Option<f64> {
+    let obj: Vec<nalgebra::Point3<f64>> = target.iter().map(|&(u, v)| nalgebra::Point3::new(u as f64, v as f64, 0.0)).collect();
+    let img: Vec<Point2<f64>> = assign.iter().map(|&k| pts[k].centre).collect();
+    let h = crate::zhang::homography(&obj, &img)?;
+    let sq: f64 = obj
+        .iter()
+        .zip(&img)
+        .map(|(o, i)| {
+            let q = h * nalgebra::Vector3::new(o.x, o.y, 1.0);
+            (Point2::new(q.x / q.z, q.y / q.z) - i).norm_squared()
+        })
+        .sum();
+    Some((sq / obj.len() as f64).sqrt())
+}
+
 fn board_axes(assign: &[usize], pts: &[&Blob], target: &[(i32, i32)]) -> Matrix2<f64> {
     let n = assign.len() as f64;
     let obj: Vec<Vector2<f64>> = target.iter().map(|&(u, v)| Vector2::new(u as f64, v as f64)).collect();
