@@ -24,40 +24,42 @@ const MAX_NORMAL_STEP: f32 = 1.0;
 /// are known, agree, and the step between them is within a voxel of both tangent planes.
 pub fn clusters(map: &VoxelMap, selected: &[VoxelIndex], min_normal_dot: f32, gap: u32) -> Vec<Vec<VoxelIndex>> {
     let n = selected.len();
-    let mut at: KeyMap<VoxelIndex, u32> = KeyMap::default();
-    at.reserve(n);
-    let mut normals: Vec<Option<[f32; 3]>> = Vec::with_capacity(n);
-    for (i, v) in selected.iter().enumerate() {
-        at.insert(*v, i as u32);
-        normals.push(map.voxel(*v).and_then(|x| x.normal()));
-    }
+    let normals: Vec<Option<[f32; 3]>> = selected.iter().map(|v| map.voxel(*v).and_then(|x| x.normal())).collect();
+    let mut index = SelIndex::new(selected);
     let mut parent: Vec<u32> = (0..n as u32).collect();
-    for (i, v) in selected.iter().enumerate() {
-        for o in half_offsets(1) {
-            let q = [v[0] + o[0], v[1] + o[1], v[2] + o[2]];
-            if let Some(&j) = at.get(&q) {
-                let agree = match (normals[i], normals[j as usize]) {
+    // Touching neighbours, found through the block index (a hash probe per neighbour of a
+    // million-voxel selection misses the cache nearly every time).
+    let touch: Vec<[i32; 3]> = half_offsets(1).collect();
+    for bi in 0..index.keys.len() {
+        let near = index.near(bi);
+        let key = index.keys[bi];
+        for &(_, _, i) in index.voxels(bi) {
+            let v = selected[i as usize];
+            for o in &touch {
+                let Some(j) = index.lookup(&near, key, [v[0] + o[0], v[1] + o[1], v[2] + o[2]]) else { continue };
+                let agree = match (normals[i as usize], normals[j as usize]) {
                     (Some(a), Some(b)) => dot(a, b) >= min_normal_dot,
                     _ => true,
                 };
                 if agree {
-                    union(&mut parent, i as u32, j);
+                    union(&mut parent, i, j);
                 }
             }
         }
     }
     if gap > 0 && n > 1 {
-        bridge_gaps(selected, &normals, min_normal_dot, gap.min(MAX_GAP_VOXELS) as i32 + 1, &mut parent);
+        bridge_gaps(&mut index, selected, &normals, min_normal_dot, gap.min(MAX_GAP_VOXELS) as i32 + 1, &mut parent);
     }
-    let mut label: KeyMap<u32, usize> = KeyMap::default();
+    // Each root's cluster, in order of first appearance (a root is a position in `selected`).
+    let mut label: Vec<u32> = vec![u32::MAX; n];
     let mut out: Vec<Vec<VoxelIndex>> = Vec::new();
     for (i, v) in selected.iter().enumerate() {
-        let r = find(&mut parent, i as u32);
-        let c = *label.entry(r).or_insert_with(|| {
+        let r = find(&mut parent, i as u32) as usize;
+        if label[r] == u32::MAX {
+            label[r] = out.len() as u32;
             out.push(Vec::new());
-            out.len() - 1
-        });
-        out[c].push(*v);
+        }
+        out[label[r] as usize].push(*v);
     }
     out
 }
@@ -85,64 +87,119 @@ struct BlockSel {
 
 const MIXED: u32 = u32::MAX;
 
+/// The selection indexed by block: voxels in (block, local) order and each block's mask, so
+/// that a neighbour within one block's distance is found by mask and rank, without hashing.
+struct SelIndex {
+    /// (block, local index, position in the selection), sorted.
+    order: Vec<(BlockIndex, u16, u32)>,
+    /// Block -> its entry in `keys` and `sel`.
+    blocks: KeyMap<BlockIndex, u32>,
+    keys: Vec<BlockIndex>,
+    sel: Vec<BlockSel>,
+}
+
+impl SelIndex {
+    fn new(selected: &[VoxelIndex]) -> Self {
+        let mut order: Vec<(BlockIndex, u16, u32)> =
+            selected.iter().enumerate().map(|(i, v)| (block_of(*v), local_index(*v), i as u32)).collect();
+        order.sort_unstable();
+        let mut blocks: KeyMap<BlockIndex, u32> = KeyMap::default();
+        let mut sel: Vec<BlockSel> = Vec::new();
+        let mut keys: Vec<BlockIndex> = Vec::new();
+        for (pos, &(b, l, _)) in order.iter().enumerate() {
+            if keys.last() != Some(&b) {
+                blocks.insert(b, sel.len() as u32);
+                keys.push(b);
+                sel.push(BlockSel { mask: [0; 8], base: pos as u32, root: MIXED });
+            }
+            if let Some(s) = sel.last_mut() {
+                s.mask[(l >> 6) as usize] |= 1u64 << (l & 63);
+            }
+        }
+        SelIndex { order, blocks, keys, sel }
+    }
+
+    /// The entries of block `bi` in `order`.
+    fn voxels(&self, bi: usize) -> &[(BlockIndex, u16, u32)] {
+        let s = &self.sel[bi];
+        let count: u32 = s.mask.iter().map(|m| m.count_ones()).sum();
+        &self.order[s.base as usize..(s.base + count) as usize]
+    }
+
+    /// The 27 blocks around block `bi` (None where nothing is selected).
+    fn near(&self, bi: usize) -> [Option<u32>; 27] {
+        let key = self.keys[bi];
+        let mut near: [Option<u32>; 27] = [None; 27];
+        for (k, slot) in near.iter_mut().enumerate() {
+            let d = [(k % 3) as i32 - 1, (k / 3 % 3) as i32 - 1, (k / 9) as i32 - 1];
+            *slot = self.blocks.get(&[key[0] + d[0], key[1] + d[1], key[2] + d[2]]).copied();
+        }
+        near
+    }
+
+    /// The selection's position of voxel `q`, if selected; `q` lies within one block of block
+    /// `key`, whose neighbourhood is `near`.
+    #[inline]
+    fn lookup(&self, near: &[Option<u32>; 27], key: BlockIndex, q: VoxelIndex) -> Option<u32> {
+        let qb = block_of(q);
+        let d = [qb[0] - key[0] + 1, qb[1] - key[1] + 1, qb[2] - key[2] + 1];
+        if d.iter().any(|c| !(0..3).contains(c)) {
+            return None;
+        }
+        let s = &self.sel[near[(d[0] + 3 * d[1] + 9 * d[2]) as usize]? as usize];
+        let l = local_index(q);
+        let (w, bit) = ((l >> 6) as usize, l & 63);
+        if s.mask[w] >> bit & 1 == 0 {
+            return None;
+        }
+        let rank = s.mask[..w].iter().map(|m| m.count_ones()).sum::<u32>() + (s.mask[w] & ((1u64 << bit) - 1)).count_ones();
+        self.order.get((s.base + rank) as usize).map(|e| e.2)
+    }
+}
+
 /// Joins voxels up to `reach` apart on each axis (see [`clusters`]). Bounded cost: the selection
 /// is indexed by block (mask and rank, no hashing per offset), and a block whose neighbouring
 /// blocks hold a single component, the same as its own, is skipped, so only places where two
 /// components come within a block of each other are searched.
-fn bridge_gaps(selected: &[VoxelIndex], normals: &[Option<[f32; 3]>], min_normal_dot: f32, reach: i32, parent: &mut [u32]) {
-    // Voxels in (block, local) order, and each block's mask.
-    let mut order: Vec<(BlockIndex, u16, u32)> =
-        selected.iter().enumerate().map(|(i, v)| (block_of(*v), local_index(*v), i as u32)).collect();
-    order.sort_unstable();
-    let mut blocks: KeyMap<BlockIndex, u32> = KeyMap::default();
-    let mut sel: Vec<BlockSel> = Vec::new();
-    let mut keys: Vec<BlockIndex> = Vec::new();
-    for (pos, &(b, l, i)) in order.iter().enumerate() {
-        if keys.last() != Some(&b) {
-            blocks.insert(b, sel.len() as u32);
-            keys.push(b);
-            sel.push(BlockSel { mask: [0; 8], base: pos as u32, root: find(parent, i) });
-        }
-        if let Some(s) = sel.last_mut() {
-            s.mask[(l >> 6) as usize] |= 1u64 << (l & 63);
-            if s.root != MIXED && find(parent, i) != s.root {
-                s.root = MIXED;
+fn bridge_gaps(
+    index: &mut SelIndex,
+    selected: &[VoxelIndex],
+    normals: &[Option<[f32; 3]>],
+    min_normal_dot: f32,
+    reach: i32,
+    parent: &mut [u32],
+) {
+    // Each block's component after the touching pass (MIXED when it holds several).
+    for bi in 0..index.keys.len() {
+        let mut root = None;
+        for k in 0..index.voxels(bi).len() {
+            let i = index.voxels(bi)[k].2;
+            let r = find(parent, i);
+            match root {
+                None => root = Some(r),
+                Some(x) if x != r => {
+                    root = Some(MIXED);
+                    break;
+                }
+                _ => {}
             }
         }
+        index.sel[bi].root = root.unwrap_or(MIXED);
     }
+    let index = &*index;
     let offsets: Vec<[i32; 3]> = half_offsets(reach).filter(|o| o.iter().any(|c| c.abs() > 1)).collect();
-    for (bi, key) in keys.iter().enumerate() {
-        // The 27 blocks around this one (None where nothing is selected).
-        let mut near: [Option<u32>; 27] = [None; 27];
-        let mut single = sel[bi].root != MIXED;
-        for (k, slot) in near.iter_mut().enumerate() {
-            let d = [(k % 3) as i32 - 1, (k / 3 % 3) as i32 - 1, (k / 9) as i32 - 1];
-            *slot = blocks.get(&[key[0] + d[0], key[1] + d[1], key[2] + d[2]]).copied();
-            if let Some(j) = *slot {
-                single &= sel[j as usize].root == sel[bi].root;
-            }
-        }
+    for (bi, key) in index.keys.iter().enumerate() {
+        let near = index.near(bi);
+        let own = index.sel[bi].root;
+        let single = own != MIXED && near.iter().flatten().all(|&j| index.sel[j as usize].root == own);
         if single {
             continue;
         }
-        let start = sel[bi].base as usize;
-        let count: u32 = sel[bi].mask.iter().map(|m| m.count_ones()).sum();
-        for &(_, _, i) in &order[start..start + count as usize] {
+        for &(_, _, i) in index.voxels(bi) {
             let Some(ni) = normals[i as usize] else { continue };
             let v = selected[i as usize];
             for o in &offsets {
-                let q = [v[0] + o[0], v[1] + o[1], v[2] + o[2]];
-                let qb = block_of(q);
-                let d = [qb[0] - key[0] + 1, qb[1] - key[1] + 1, qb[2] - key[2] + 1];
-                let Some(sj) = near[(d[0] + 3 * d[1] + 9 * d[2]) as usize] else { continue };
-                let s = &sel[sj as usize];
-                let l = local_index(q);
-                let (w, bit) = ((l >> 6) as usize, l & 63);
-                if s.mask[w] >> bit & 1 == 0 {
-                    continue;
-                }
-                let rank = s.mask[..w].iter().map(|m| m.count_ones()).sum::<u32>() + (s.mask[w] & ((1u64 << bit) - 1)).count_ones();
-                let j = order[(s.base + rank) as usize].2;
+                let Some(j) = index.lookup(&near, *key, [v[0] + o[0], v[1] + o[1], v[2] + o[2]]) else { continue };
                 if find(parent, i) == find(parent, j) {
                     continue;
                 }
