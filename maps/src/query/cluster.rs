@@ -172,17 +172,13 @@ fn bridge_gaps(
     // Each block's component after the touching pass (MIXED when it holds several).
     for bi in 0..index.keys.len() {
         let mut root = None;
-        for k in 0..index.voxels(bi).len() {
-            let i = index.voxels(bi)[k].2;
+        for &(_, _, i) in index.voxels(bi) {
             let r = find(parent, i);
-            match root {
-                None => root = Some(r),
-                Some(x) if x != r => {
-                    root = Some(MIXED);
-                    break;
-                }
-                _ => {}
+            if root.is_some_and(|x| x != r) {
+                root = Some(MIXED);
+                break;
             }
+            root = Some(r);
         }
         index.sel[bi].root = root.unwrap_or(MIXED);
     }
