@@ -62,6 +62,12 @@ pub struct DetectConfig {
     /// (default 20; measured on the simulator's views: ~12 for the UV camera, ~80-120 for RGB
     /// and thermal; 0 turns the fit off).
     pub edge_fit_max_snr: f64,
+    /// Where the rim's ellipse fit applies ([`Self::edge_fit_max_snr`]), the weight of its centre
+    /// against the hole-depth centroid's (default 0.5: the two estimators' errors are partly
+    /// independent, so their mean is closer to the truth than either; measured on six simulated
+    /// sets with `examples/detect_vs_truth.rs`, UV centre error 0.073 -> 0.065 px per axis, see
+    /// docs/calibration.md; 1 takes the fit alone, as before).
+    pub edge_fit_weight: f64,
     /// Whether a hole whose ellipse reaches beyond half the distance to its nearest neighbour is
     /// refined over its cell between the neighbouring holes (true, the default) rather than over
     /// a circle of that radius, which on a foreshortened board cuts the hole's ends off (see
@@ -89,6 +95,7 @@ impl Default for DetectConfig {
             split_min_score: 0.5,
             plate_along_axes: true,
             edge_fit_max_snr: 20.0,
+            edge_fit_weight: 0.5,
             window_between_neighbours: true,
             upsample_small: true,
             small_hole_px: 2.0,
@@ -349,7 +356,8 @@ fn refine_all(
         let mut centre = r.centre;
         if r.contrast < config.edge_fit_max_snr * noise {
             if let Some(c) = edge_fit::ellipse_centre(img, r.centre, &r.cov, 0.5 * nearest, &neighbours, EDGE_FIT_MAX_SHIFT_PX) {
-                centre = c;
+                let w = config.edge_fit_weight.clamp(0.0, 1.0);
+                centre = Point2::from(c.coords * w + r.centre.coords * (1.0 - w));
             }
         }
         centres.push(centre);
