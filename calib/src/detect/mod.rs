@@ -25,6 +25,19 @@ pub use blobs::Polarity;
 /// Two score peaks inside one candidate closer than this (pixels) are one hole's noise, not two holes.
 const SPLIT_MIN_SEPARATION_PX: f64 = 2.0;
 
+/// A candidate this many times smaller than its neighbours' median area is only part of its hole.
+const SMALL_CANDIDATE_FACTOR: f64 = 2.0;
+
+/// Holes whose neighbours' minor semi-axis is below this (pixels) keep their own shape however
+/// small their candidate: a few pixels wide (the thermal camera's), a candidate's size is noise
+/// and blur, and a neighbour's larger window takes in the plate's and the next holes' dips
+/// (measured with the rule ungated: thermal centre error over all detected views rose on seeds 5
+/// and 6 of the six simulated sets, 0.051 -> 0.053 and 0.048 -> 0.056 px).
+const GROW_MIN_SEMI_AXIS_PX: f64 = 4.0;
+
+/// A hole that took its neighbour's shape is refined this many times [`DetectConfig::refine_iterations`].
+const GROWN_ITERATIONS_FACTOR: usize = 3;
+
 /// Holes within this multiple of the nearest one's distance bound a hole's refinement window.
 const NEIGHBOUR_REACH: f64 = 2.5;
 
@@ -276,26 +289,39 @@ fn check_consistency(d: Detection, board: &Board) -> Result<Detection, String> {
 
 /// A copy of each ordered hole whose area is far above its nearest ordered neighbours' (a small
 /// hole's candidate that took its size from a coarse scale's halo) with its shape scaled down to
-/// theirs, so the refinement window does not reach into the plate around it.
-fn with_neighbour_shapes(ordered: &[&blobs::Blob]) -> Vec<blobs::Blob> {
+/// theirs, so the refinement window does not reach into the plate around it; and of each whose
+/// area is far below theirs (a corner hole whose candidate covers only the part away from the
+/// plate's corner) with the median neighbour's shape, so the window covers the whole hole.
+/// The second vector marks the holes that took a neighbour's shape.
+fn with_neighbour_shapes(ordered: &[&blobs::Blob]) -> (Vec<blobs::Blob>, Vec<bool>) {
     ordered
         .iter()
         .map(|b| {
-            let mut near: Vec<(f64, f64)> =
-                ordered.iter().filter(|o| !std::ptr::eq(**o, *b)).map(|o| ((o.centre - b.centre).norm(), o.area)).collect();
+            let mut near: Vec<(f64, &blobs::Blob)> =
+                ordered.iter().filter(|o| !std::ptr::eq(**o, *b)).map(|o| ((o.centre - b.centre).norm(), *o)).collect();
             near.sort_by(|x, y| x.0.total_cmp(&y.0));
-            let mut areas: Vec<f64> = near.iter().take(4).map(|x| x.1).collect();
-            areas.sort_by(f64::total_cmp);
+            let mut by_area: Vec<&blobs::Blob> = near.iter().take(4).map(|x| x.1).collect();
+            by_area.sort_by(|x, y| x.area.total_cmp(&y.area));
             let mut out = (*b).clone();
-            if let Some(&a) = areas.get(areas.len() / 2) {
-                if b.area > 2.5 * a {
-                    out.cov *= a / b.area;
-                    out.area = a;
+            let mut grown = false;
+            if let Some(&m) = by_area.get(by_area.len() / 2) {
+                if b.area > 2.5 * m.area {
+                    out.cov *= m.area / b.area;
+                    out.area = m.area;
+                } else if b.area * SMALL_CANDIDATE_FACTOR < m.area && minor_semi_axis(&m.cov) >= GROW_MIN_SEMI_AXIS_PX {
+                    out.cov = m.cov;
+                    out.area = m.area;
+                    grown = true;
                 }
             }
-            out
+            (out, grown)
         })
-        .collect()
+        .unzip()
+}
+
+/// The minor semi-axis (pixels) of the ellipse of a hole's pixel covariance (a disc of radius r has covariance r²/4).
+fn minor_semi_axis(cov: &Matrix2<f64>) -> f64 {
+    2.0 * cov.symmetric_eigenvalues().min().max(0.0).sqrt()
 }
 
 /// Sub-pixel centres of ordered holes, on the hole-depth image at a square just larger than the holes.
@@ -306,7 +332,7 @@ fn refine_all(
     ordered: &[&blobs::Blob],
     config: &DetectConfig,
 ) -> Result<Detection, String> {
-    let shaped = with_neighbour_shapes(ordered);
+    let (shaped, grown) = with_neighbour_shapes(ordered);
     let ordered: Vec<&blobs::Blob> = shaped.iter().collect();
     let mut radii: Vec<f64> = ordered.iter().map(|b| 2.0 * b.cov.symmetric_eigenvalues().max().max(0.0).sqrt()).collect();
     radii.sort_by(f64::total_cmp);
@@ -339,13 +365,17 @@ fn refine_all(
         } else {
             Vec::new()
         };
-        let r = blobs::refine_centre_between(&depth, along, b, 0.5 * nearest, &neighbours, config.refine_iterations).ok_or_else(|| {
+        // A grown window starts off the hole's centre: it needs more steps to get there.
+        let iterations = if grown[k] { GROWN_ITERATIONS_FACTOR * config.refine_iterations } else { config.refine_iterations };
+        let r = blobs::refine_centre_between(&depth, along, b, 0.5 * nearest, &neighbours, iterations).ok_or_else(|| {
             format!(
                 "hole {k} at ({:.1}, {:.1}) px (area {:.0} px) is too close to the image border or has no contrast",
                 b.centre.x, b.centre.y, b.area
             )
         })?;
-        if (r.centre - b.centre).norm() > 0.5 * b.radius().max(1.0) + 1.0 {
+        // A grown hole's candidate lay inside the hole, off its centre by up to its major semi-axis.
+        let max_move = if grown[k] { a_max + 1.0 } else { 0.5 * b.radius().max(1.0) + 1.0 };
+        if (r.centre - b.centre).norm() > max_move {
             return Err(format!(
                 "hole {k} at ({:.1}, {:.1}) px moved {:.1} px while refining: not a clean hole",
                 b.centre.x,
@@ -381,6 +411,29 @@ mod tests {
                 Point2::new(300.0 + x / w, 100.0 + y / w)
             })
             .collect()
+    }
+
+    fn blob_at(x: f64, y: f64, r: f64) -> blobs::Blob {
+        blobs::Blob { centre: Point2::new(x, y), area: std::f64::consts::PI * r * r, cov: Matrix2::identity() * (r * r / 4.0), support: 1 }
+    }
+
+    #[test]
+    fn a_partial_candidate_takes_its_neighbours_shape_only_when_holes_are_large() {
+        // A row of 8 px holes 30 px apart, the third candidate only a 3 px sliver of its hole.
+        let mut row: Vec<blobs::Blob> = (0..5).map(|i| blob_at(30.0 * i as f64, 0.0, 8.0)).collect();
+        row[2] = blob_at(60.0, -5.0, 3.0);
+        let refs: Vec<&blobs::Blob> = row.iter().collect();
+        let (shaped, grown) = with_neighbour_shapes(&refs);
+        assert_eq!(grown, [false, false, true, false, false]);
+        assert_eq!(shaped[2].cov, row[1].cov);
+        assert_eq!(shaped[2].centre, row[2].centre);
+        // Thermal-sized holes (3 px, a 1.2 px candidate) keep their own shape.
+        let mut small: Vec<blobs::Blob> = (0..5).map(|i| blob_at(8.0 * i as f64, 0.0, 3.0)).collect();
+        small[2] = blob_at(16.0, -1.0, 1.2);
+        let refs: Vec<&blobs::Blob> = small.iter().collect();
+        let (shaped, grown) = with_neighbour_shapes(&refs);
+        assert!(grown.iter().all(|g| !g));
+        assert_eq!(shaped[2].cov, small[2].cov);
     }
 
     #[test]
