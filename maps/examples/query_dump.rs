@@ -1,0 +1,70 @@
+//! Every query's answer in full (coverage figures, and per region its id, kind, voxel count,
+//! area, centroid, bounding box, normal and a checksum of its voxel list), so that two builds
+//! can be diffed line by line on the same map:
+//!
+//! ```text
+//! cargo run --release -p maps --example query_dump -- bench          # the 1 M-voxel bench map
+//! cargo run --release -p maps --example query_dump -- sim [FRAMES]   # the simulated toilet walk (default 30 frames)
+//! cargo run --release -p maps --example query_dump -- MAP.smap       # a saved map (e.g. the demo's)
+//! ```
+
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use maps::{file, query, Integrator, QueryConfig, Region, VoxelMap};
+
+fn print(kind: &str, regions: &[Region]) {
+    println!("{kind}: {} regions", regions.len());
+    for r in regions {
+        let mut h = crc32fast::Hasher::new();
+        for v in &r.voxels {
+            for c in v {
+                h.update(&c.to_le_bytes());
+            }
+        }
+        println!(
+            "  {} {} voxels {} area {:e} centroid {:?} bbox {:?} {:?} normal {:?} surface {} obs {} conf {} blind {:?} voxel crc {:08x}",
+            r.id,
+            r.kind.name(),
+            r.voxel_count,
+            r.area_m2,
+            r.centroid,
+            r.bbox_min,
+            r.bbox_max,
+            r.normal,
+            r.surface.name(),
+            r.observations,
+            r.confidence,
+            r.blind_to,
+            h.finalize()
+        );
+    }
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let what = std::env::args().nth(1).unwrap_or_else(|| "bench".into());
+    let map: VoxelMap = match what.as_str() {
+        "bench" => common::million_voxel_map(),
+        "sim" => {
+            let n: usize = std::env::args().nth(2).map(|a| a.parse()).transpose()?.unwrap_or(30).clamp(1, 300);
+            let mut map = VoxelMap::new(common::sim::toilet_map_config())?;
+            let mut integ = Integrator::new();
+            for (cloud, pose) in common::sim::toilet_walk(300, (0..n).map(|k| k * 300 / n)) {
+                integ.integrate(&mut map, &cloud, &pose)?;
+            }
+            map
+        }
+        path => file::load(std::path::Path::new(path))?,
+    };
+    println!("{} voxels in {} blocks", map.len(), map.block_count());
+    let q = QueryConfig::default();
+    let cov = query::coverage(&map, &q);
+    println!(
+        "coverage: surface {:e} m2, thermal {:e} m2 ({:e} %), uv {:e} m2 ({:e} %)",
+        cov.surface_m2, cov.thermal_observed_m2, cov.thermal_percent, cov.uv_observed_m2, cov.uv_percent
+    );
+    print("unobserved", &cov.regions);
+    print("contaminated", &query::contaminated(&map, &q));
+    print("heat", &query::heat(&map, &q));
+    Ok(())
+}
