@@ -16,6 +16,7 @@ mod fastmath;
 pub mod file;
 pub mod hash;
 pub mod integrate;
+pub mod lookup;
 pub mod map;
 pub mod query;
 pub mod render;

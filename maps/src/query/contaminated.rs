@@ -2,6 +2,7 @@
 //! reaches tau with at least the minimum number of observations, clustered along the surface.
 
 use crate::block::VoxelIndex;
+use crate::lookup::VoxelLookup;
 use crate::map::VoxelMap;
 use crate::query::region::{contour_area, geometry, median_u32, wilson_lower, Region, RegionKind};
 use crate::query::{cluster::clusters, finish, QueryConfig};
@@ -24,7 +25,8 @@ pub fn contaminated(map: &VoxelMap, cfg: &QueryConfig) -> Vec<Region> {
             let (mut sum_score, mut max_score, mut conf) = (0f64, f32::NEG_INFINITY, 0f64);
             let (mut first, mut last) = (f32::INFINITY, f32::NEG_INFINITY);
             let mut counts = Vec::with_capacity(r.voxels.len());
-            for v in r.voxels.iter().filter_map(|i| map.voxel(*i)) {
+            let mut lookup = VoxelLookup::new(map);
+            for v in r.voxels.iter().filter_map(|i| lookup.get(*i)) {
                 let uv = v.uv();
                 sum_score += uv.mean_score as f64;
                 max_score = max_score.max(uv.max_score);

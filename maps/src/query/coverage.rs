@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::block::VoxelIndex;
+use crate::lookup::VoxelLookup;
 use crate::map::VoxelMap;
 use crate::query::area::total_areas;
 use crate::query::region::{geometry, Region, RegionKind};
@@ -39,9 +40,10 @@ pub fn coverage(map: &VoxelMap, cfg: &QueryConfig) -> Coverage {
         .into_iter()
         .map(|vs| {
             let (mut no_t, mut no_u) = (false, false);
-            for v in vs.iter().filter_map(|i| map.voxel(*i)) {
-                no_t |= v.thermal().count == 0;
-                no_u |= v.uv().count == 0;
+            let mut lookup = VoxelLookup::new(map);
+            for v in vs.iter().filter_map(|i| lookup.get(*i)) {
+                no_t |= v.t_count == 0;
+                no_u |= v.uv_count == 0;
             }
             let mut r = geometry(map, RegionKind::Unobserved, vs);
             r.confidence = 1.0;

@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::block::VoxelIndex;
+use crate::lookup::VoxelLookup;
 use crate::map::VoxelMap;
 use crate::query::region::{contour_area, geometry, median_u32, wilson_lower, Region, RegionKind};
 use crate::query::{cluster::clusters, finish, QueryConfig};
@@ -87,7 +88,8 @@ pub fn heat(map: &VoxelMap, cfg: &QueryConfig) -> Vec<Region> {
             let (mut peak, mut sum, mut conf) = (f32::NEG_INFINITY, 0f64, 0f64);
             let (mut first, mut last) = (f32::INFINITY, f32::NEG_INFINITY);
             let mut counts = Vec::with_capacity(r.voxels.len());
-            for v in r.voxels.iter().filter_map(|i| map.voxel(*i)) {
+            let mut lookup = VoxelLookup::new(map);
+            for v in r.voxels.iter().filter_map(|i| lookup.get(*i)) {
                 let t = v.thermal();
                 peak = peak.max(t.max_k);
                 sum += t.mean_k as f64;

@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::block::VoxelIndex;
+use crate::lookup::VoxelLookup;
 use crate::map::VoxelMap;
 use crate::query::area::surface_area;
 use crate::voxel::Voxel;
@@ -138,8 +139,9 @@ pub fn geometry(map: &VoxelMap, kind: RegionKind, voxels: Vec<VoxelIndex>) -> Re
     let mut c = [0f64; 3];
     let mut lo = [i32::MAX; 3];
     let mut hi = [i32::MIN; 3];
+    let mut lookup = VoxelLookup::new(map);
     for v in &voxels {
-        if let Some(x) = map.voxel(*v) {
+        if let Some(x) = lookup.get(*v) {
             let p = map.centroid(*v, x);
             for k in 0..3 {
                 c[k] += p[k] as f64;
@@ -183,7 +185,8 @@ pub const CONTOUR_PEAK_QUANTILE: f64 = 0.95;
 /// being the [`CONTOUR_PEAK_QUANTILE`] of `value` over the region (all voxels when `level` is 0,
 /// or when no voxel has a finite value).
 pub fn contour_area(map: &VoxelMap, voxels: &[VoxelIndex], value: impl Fn(&Voxel) -> f32, base: f32, level: f32) -> f64 {
-    let values: Vec<f32> = voxels.iter().map(|v| map.voxel(*v).map_or(f32::NAN, &value)).collect();
+    let mut lookup = VoxelLookup::new(map);
+    let values: Vec<f32> = voxels.iter().map(|v| lookup.get(*v).map_or(f32::NAN, &value)).collect();
     let mut finite: Vec<f32> = values.iter().copied().filter(|x| x.is_finite()).collect();
     if level <= 0.0 || finite.is_empty() {
         return surface_area(map, voxels).0;
