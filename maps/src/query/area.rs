@@ -34,6 +34,7 @@
 //! saw of it) count whole crossings.
 
 use crate::block::{voxel_of, VoxelIndex};
+use crate::lookup::VoxelLookup;
 use crate::map::VoxelMap;
 use crate::voxel::Voxel;
 
@@ -70,9 +71,54 @@ fn column_key(v: VoxelIndex, k: usize, positive: bool) -> u64 {
     ((k as u64 * 2 + positive as u64) << 61) | (b(i, 20) << 41) | (b(j, 20) << 21) | b(v[k], 21)
 }
 
-/// Sum of `weight` over the crossings among `entries` (column key, weight of that voxel).
-fn crossings_area(mut entries: Vec<(u64, f32)>) -> f64 {
-    entries.sort_unstable_by_key(|e| e.0);
+/// The bits of a column key shifted down by 21 (class, i, j) that name the column's block
+/// column (class, i / 8, j / 8): the low three bits of i and of j cleared.
+const BLOCK_COLUMN: u64 = !((7u64 << 20) | 7);
+
+/// `entries` ordered so that each column's entries are together and in order along it (by
+/// `key`, a [`column_key`]), without a sort of the whole set: the entries are cut into runs of
+/// one block column (a selection in block order gives one run a block), the runs ordered by
+/// block column, and each block column's entries sorted (in parallel). Block columns come in
+/// the order of their key, so the result depends only on the set of entries, not on their order.
+fn sort_by_column<T: Copy + Send>(entries: &[T], key: impl Fn(&T) -> u64 + Sync) -> Vec<T> {
+    use rayon::prelude::*;
+    let block_column = |e: &T| (key(e) >> 21) & BLOCK_COLUMN;
+    // (block column, start, end) of each run of entries of one block column.
+    let mut runs: Vec<(u64, usize, usize)> = Vec::new();
+    for (i, e) in entries.iter().enumerate() {
+        let g = block_column(e);
+        match runs.last_mut() {
+            Some(r) if r.0 == g => r.2 = i + 1,
+            _ => runs.push((g, i, i + 1)),
+        }
+    }
+    runs.sort_by_key(|r| r.0);
+    let mut out: Vec<T> = Vec::with_capacity(entries.len());
+    let mut groups: Vec<usize> = Vec::new();
+    for (k, r) in runs.iter().enumerate() {
+        if k > 0 && runs[k - 1].0 != r.0 {
+            groups.push(out.len());
+        }
+        out.extend_from_slice(&entries[r.1..r.2]);
+    }
+    let mut slices: Vec<&mut [T]> = Vec::with_capacity(groups.len() + 1);
+    let mut rest = &mut out[..];
+    let mut done = 0;
+    for end in groups {
+        let (a, b) = rest.split_at_mut(end - done);
+        slices.push(a);
+        rest = b;
+        done = end;
+    }
+    slices.push(rest);
+    slices.par_iter_mut().with_min_len(64).for_each(|s| s.sort_unstable_by_key(&key));
+    out
+}
+
+/// Sum of `weight` over the crossings among `entries` (column key, weight of that voxel), in
+/// the order of [`sort_by_column`].
+fn crossings_area(entries: Vec<(u64, f32)>) -> f64 {
+    let entries = sort_by_column(&entries, |e| e.0);
     let mut area = 0f64;
     let mut prev: Option<u64> = None;
     let low = (1u64 << 21) - 1;
@@ -94,7 +140,14 @@ fn crossings_area(mut entries: Vec<(u64, f32)>) -> f64 {
 /// unit normal (None if no voxel has a normal).
 pub fn surface_area(map: &VoxelMap, voxels: &[VoxelIndex]) -> (f64, Option<[f32; 3]>) {
     let s2 = map.voxel_size() * map.voxel_size();
-    let normals: Vec<Option<[f32; 3]>> = voxels.iter().map(|v| map.voxel(*v).and_then(|x| x.normal())).collect();
+    let mut lookup = VoxelLookup::new(map);
+    let mut normals: Vec<Option<[f32; 3]>> = Vec::with_capacity(voxels.len());
+    let mut hits: Vec<u16> = Vec::with_capacity(voxels.len());
+    for v in voxels {
+        let x = lookup.get(*v);
+        normals.push(x.and_then(|x| x.normal()));
+        hits.push(x.map_or(0, |x| x.hits()));
+    }
     let mut m = [0f32; 3];
     let mut with_normal = 0usize;
     for n in normals.iter().flatten() {
@@ -112,7 +165,7 @@ pub fn surface_area(map: &VoxelMap, voxels: &[VoxelIndex]) -> (f64, Option<[f32;
     let planar = len / with_normal as f32 >= PLANAR_AGREEMENT;
     let fallback = mean.unwrap_or([0.0, 0.0, 1.0]);
     // (column key, patch weight, the voxel's position in `voxels`).
-    let mut entries: Vec<(u64, f32, u32)> = voxels
+    let entries: Vec<(u64, f32, u32)> = voxels
         .iter()
         .zip(&normals)
         .enumerate()
@@ -123,10 +176,11 @@ pub fn surface_area(map: &VoxelMap, voxels: &[VoxelIndex]) -> (f64, Option<[f32;
             (key, s2 / n[k].abs().max(1e-3), i as u32)
         })
         .collect();
-    entries.sort_unstable_by_key(|e| e.0);
+    let entries = sort_by_column(&entries, |e| e.0);
     let low = (1u64 << 21) - 1;
     let mut area = 0f64;
     let mut start = 0;
+    let mut positions: Vec<i32> = Vec::new();
     while start < entries.len() {
         // One crossing: entries[start..end], one column, each step at most RUN_GAP.
         let mut end = start + 1;
@@ -140,9 +194,10 @@ pub fn surface_area(map: &VoxelMap, voxels: &[VoxelIndex]) -> (f64, Option<[f32;
         let k = (run[0].0 >> 62) as usize;
         let first = run[0].2 as usize;
         let normal = if planar { fallback } else { normals[first].unwrap_or(fallback) };
-        let positions: Vec<i32> = run.iter().map(|e| voxels[e.2 as usize][k]).collect();
-        let held: u64 = run.iter().filter_map(|e| map.voxel(voxels[e.2 as usize])).map(|x| x.hits() as u64).sum();
-        let total = held + surface_hits_beside(map, voxels[first], k, &positions, normal);
+        positions.clear();
+        positions.extend(run.iter().map(|e| voxels[e.2 as usize][k]));
+        let held: u64 = run.iter().map(|e| hits[e.2 as usize] as u64).sum();
+        let total = held + surface_hits_beside(&mut lookup, voxels[first], k, &positions, normal);
         area += run[0].1 as f64 * if total == 0 { 1.0 } else { held as f64 / total as f64 };
         start = end;
     }
@@ -153,24 +208,39 @@ pub fn surface_area(map: &VoxelMap, voxels: &[VoxelIndex]) -> (f64, Option<[f32;
 /// along axis `k` that are not at `positions` (the crossing's own, sorted) but lie between them
 /// or continue their run at either end (steps of at most [`RUN_GAP`], at most
 /// [`MAX_RUN_EXTENSION`] beyond).
-fn surface_hits_beside(map: &VoxelMap, at: VoxelIndex, k: usize, positions: &[i32], normal: [f32; 3]) -> u64 {
-    let hits = |p: i32| {
+fn surface_hits_beside(lookup: &mut VoxelLookup, at: VoxelIndex, k: usize, positions: &[i32], normal: [f32; 3]) -> u64 {
+    let mut hits = |p: i32| {
         let mut v = at;
         v[k] = p;
-        map.voxel(v)
+        lookup
+            .get(v)
             .filter(|x| x.normal().is_none_or(|n| n[0] * normal[0] + n[1] * normal[1] + n[2] * normal[2] >= RUN_NORMAL_AGREEMENT))
             .map(|x| x.hits() as u64)
     };
     let (Some(&lo), Some(&hi)) = (positions.first(), positions.last()) else { return 0 };
-    let mut sum: u64 = positions.windows(2).flat_map(|w| (w[0] + 1..w[1]).filter_map(hits)).sum();
+    let mut sum: u64 = 0;
+    for w in positions.windows(2) {
+        for p in w[0] + 1..w[1] {
+            sum += hits(p).unwrap_or(0);
+        }
+    }
     for dir in [-1i32, 1] {
         let mut end = if dir < 0 { lo } else { hi };
         let limit = end + dir * MAX_RUN_EXTENSION;
-        while let Some((next, h)) =
-            (1..=RUN_GAP).map(|d| end + dir * d).take_while(|p| (*p - limit) * dir <= 0).find_map(|p| hits(p).map(|h| (p, h)))
-        {
-            sum += h;
-            end = next;
+        // Step to the nearest surface voxel at most RUN_GAP on, while within the limit.
+        'run: loop {
+            for d in 1..=RUN_GAP {
+                let p = end + dir * d;
+                if (p - limit) * dir > 0 {
+                    break 'run;
+                }
+                if let Some(h) = hits(p) {
+                    sum += h;
+                    end = p;
+                    continue 'run;
+                }
+            }
+            break;
         }
     }
     sum
@@ -180,9 +250,10 @@ fn surface_hits_beside(map: &VoxelMap, at: VoxelIndex, k: usize, positions: &[i3
 /// (coverage): each voxel uses its own normal (the planar shortcut does not apply).
 pub fn total_area(map: &VoxelMap, voxels: impl Iterator<Item = VoxelIndex>) -> f64 {
     let s2 = map.voxel_size() * map.voxel_size();
+    let mut lookup = VoxelLookup::new(map);
     let entries: Vec<(u64, f32)> = voxels
         .map(|v| {
-            let n = map.voxel(v).and_then(|x| x.normal()).unwrap_or([0.0, 0.0, 1.0]);
+            let n = lookup.get(v).and_then(|x| x.normal()).unwrap_or([0.0, 0.0, 1.0]);
             let k = dominant(n);
             (column_key(v, k, n[k] >= 0.0), s2 / n[k].abs().max(1e-3))
         })
@@ -192,14 +263,14 @@ pub fn total_area(map: &VoxelMap, voxels: impl Iterator<Item = VoxelIndex>) -> f
 
 /// Areas in m^2 (as [`total_area`] computes them) of the whole surface covered by the map's
 /// voxels and of up to eight subsets of it at once: bit `s` of `subsets(voxel)` puts a voxel in
-/// subset `s`. One parallel pass builds the column entries of every voxel, one parallel sort
-/// orders them, and one pass counts the crossings of the whole set and of each subset (a
-/// subset's crossings are those of its own entries in the same order, so each figure equals
-/// [`total_area`] over that subset).
+/// subset `s`. One parallel pass builds the column entries of every voxel, `sort_by_column`
+/// orders them (block columns in parallel), and one pass counts the crossings of the whole set
+/// and of each subset (a subset's crossings are those of its own entries in the same order, so
+/// each figure equals [`total_area`] over that subset, bit for bit).
 pub fn total_areas(map: &VoxelMap, subsets: impl Fn(&Voxel) -> u8 + Sync) -> (f64, [f64; 8]) {
     use rayon::prelude::*;
     let s2 = map.voxel_size() * map.voxel_size();
-    let mut entries: Vec<(u64, f32, u8)> = map
+    let entries: Vec<(u64, f32, u8)> = map
         .keys
         .par_iter()
         .zip(map.blocks.par_iter())
@@ -213,7 +284,7 @@ pub fn total_areas(map: &VoxelMap, subsets: impl Fn(&Voxel) -> u8 + Sync) -> (f6
             })
         })
         .collect();
-    entries.par_sort_unstable_by_key(|e| e.0);
+    let entries = sort_by_column(&entries, |e| e.0);
     let low = (1u64 << 21) - 1;
     let new_run = |prev: Option<u64>, key: u64| match prev {
         Some(p) => (p >> 21) != (key >> 21) || (key & low) - (p & low) > RUN_GAP as u64,
