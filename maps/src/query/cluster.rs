@@ -6,9 +6,10 @@
 //! cooler crease between a hand print's palm and its fingers, without joining across a depth
 //! step (a grab bar in front of a wall) or between stains a hand's width apart.
 
-use crate::block::{block_of, local_index, BlockIndex, VoxelIndex, BLOCK_EDGE};
+use crate::block::{block_of, local_index, BlockIndex, MaskIter, VoxelIndex, BLOCK_EDGE};
 use crate::hash::KeyMap;
 use crate::map::VoxelMap;
+use crate::query::blockmask::{self, Mask};
 
 /// Largest bridged gap, voxels: the gap search then stays within the neighbouring blocks.
 pub const MAX_GAP_VOXELS: u32 = (BLOCK_EDGE - 1) as u32;
@@ -17,36 +18,28 @@ pub const MAX_GAP_VOXELS: u32 = (BLOCK_EDGE - 1) as u32;
 /// lie on one surface (depth noise and the normals' spread are a fraction of a voxel).
 const MAX_NORMAL_STEP: f32 = 1.0;
 
+/// How far above the normal-agreement cosine the cosine of a bound on the angle between two
+/// blocks' normals must be for every pair of them to agree without testing each pair: well
+/// above the f32 rounding of a voxel's dot product (about 1e-7).
+const DOT_MARGIN: f64 = 1e-5;
+
 /// Groups `selected` voxels (each once) into clusters; each cluster lists its voxels.
 /// Touching neighbours join when both normals are known and their dot product is at least
 /// `min_normal_dot`, or when either normal is unknown. With `gap` > 0 (voxels, at most
 /// [`MAX_GAP_VOXELS`]), voxels up to `gap + 1` apart on each axis also join when both normals
 /// are known, agree, and the step between them is within a voxel of both tangent planes.
+///
+/// Clusters come in the order of their first voxel in `selected`, and list their voxels in
+/// that order. The touching pass works per block where it can: where every normal of a block
+/// (and of a neighbouring block) lies in a cone narrow enough that every pair agrees, the
+/// block's voxels join by bit masks (its 26-connected parts, and which parts touch across the
+/// face), and only the other pairs are tested voxel by voxel.
 pub fn clusters(map: &VoxelMap, selected: &[VoxelIndex], min_normal_dot: f32, gap: u32) -> Vec<Vec<VoxelIndex>> {
     let n = selected.len();
-    let normals: Vec<Option<[f32; 3]>> = selected.iter().map(|v| map.voxel(*v).and_then(|x| x.normal())).collect();
     let mut index = SelIndex::new(selected);
+    let normals = index.normals(map, selected);
     let mut parent: Vec<u32> = (0..n as u32).collect();
-    // Touching neighbours, found through the block index (a hash probe per neighbour of a
-    // million-voxel selection misses the cache nearly every time).
-    let touch: Vec<[i32; 3]> = half_offsets(1).collect();
-    for bi in 0..index.keys.len() {
-        let near = index.near(bi);
-        let key = index.keys[bi];
-        for &(_, _, i) in index.voxels(bi) {
-            let v = selected[i as usize];
-            for o in &touch {
-                let Some(j) = index.lookup(&near, key, [v[0] + o[0], v[1] + o[1], v[2] + o[2]]) else { continue };
-                let agree = match (normals[i as usize], normals[j as usize]) {
-                    (Some(a), Some(b)) => dot(a, b) >= min_normal_dot,
-                    _ => true,
-                };
-                if agree {
-                    union(&mut parent, i, j);
-                }
-            }
-        }
-    }
+    join_touching(&index, selected, &normals, min_normal_dot, &mut parent);
     if gap > 0 && n > 1 {
         bridge_gaps(&mut index, selected, &normals, min_normal_dot, gap.min(MAX_GAP_VOXELS) as i32 + 1, &mut parent);
     }
@@ -64,6 +57,162 @@ pub fn clusters(map: &VoxelMap, selected: &[VoxelIndex], min_normal_dot: f32, ga
     out
 }
 
+/// The normals of a block's voxels: none known, or all within `half_angle` (radians) of `axis`.
+#[derive(Debug, Clone, Copy)]
+enum Cone {
+    /// No voxel has a known normal (an unknown normal agrees with every other).
+    Free,
+    /// Every known normal is within `half_angle` of the unit `axis`.
+    Within { axis: [f64; 3], half_angle: f64 },
+}
+
+impl Cone {
+    /// The cone of `normals` (unknown ones left out).
+    fn of(normals: impl Iterator<Item = Option<[f32; 3]>> + Clone) -> Cone {
+        let mut sum = [0f64; 3];
+        let mut first: Option<[f32; 3]> = None;
+        let mut same = true;
+        for n in normals.clone().flatten() {
+            same &= first.is_none_or(|f| f == n);
+            first = first.or(Some(n));
+            for k in 0..3 {
+                sum[k] += n[k] as f64;
+            }
+        }
+        let Some(first) = first else { return Cone::Free };
+        let len = (sum[0] * sum[0] + sum[1] * sum[1] + sum[2] * sum[2]).sqrt();
+        if !(len > 1e-6) {
+            return Cone::Within { axis: [0.0, 0.0, 1.0], half_angle: std::f64::consts::PI };
+        }
+        let axis = sum.map(|c| c / len);
+        let cos_to_axis = |n: [f32; 3]| {
+            let n = n.map(|c| c as f64);
+            (n[0] * axis[0] + n[1] * axis[1] + n[2] * axis[2]) / (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt()
+        };
+        // One normal throughout (a flat patch) needs one test, not one a voxel.
+        let least = if same { cos_to_axis(first) } else { normals.flatten().map(cos_to_axis).fold(1.0, f64::min) };
+        Cone::Within { axis, half_angle: least.clamp(-1.0, 1.0).acos() }
+    }
+
+    /// Whether every known normal of `self` agrees with every known normal of `other`
+    /// (dot product at least `min_normal_dot`), by the bound on the angle between them.
+    fn all_agree(&self, other: &Cone, min_normal_dot: f32) -> bool {
+        match (self, other) {
+            (Cone::Free, _) | (_, Cone::Free) => true,
+            (Cone::Within { axis: a, half_angle: ha }, Cone::Within { axis: b, half_angle: hb }) => {
+                let between = (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]).clamp(-1.0, 1.0).acos();
+                let bound = ha + hb + between;
+                bound < std::f64::consts::PI && bound.cos() >= min_normal_dot as f64 + DOT_MARGIN
+            }
+        }
+    }
+}
+
+/// Offset `d` (each component -1, 0, 1) of slot `k` of [`SelIndex::near`].
+#[inline]
+fn slot_offset(k: usize) -> [i32; 3] {
+    [(k % 3) as i32 - 1, (k / 3 % 3) as i32 - 1, (k / 9) as i32 - 1]
+}
+
+/// The slot of [`SelIndex::near`] holding the block itself.
+const SELF_SLOT: usize = 13;
+
+/// Joins every touching pair of selected voxels whose normals agree (see [`clusters`]).
+fn join_touching(index: &SelIndex, selected: &[VoxelIndex], normals: &[Option<[f32; 3]>], min_normal_dot: f32, parent: &mut [u32]) {
+    let nb = index.keys.len();
+    let cones: Vec<Cone> =
+        (0..nb).map(|bi| Cone::of(index.positions(bi).map(|p| normals[index.at(p) as usize]))).collect();
+    // Blocks in which every pair of normals agrees: their voxels join by their parts' masks.
+    let whole: Vec<bool> = cones.iter().map(|c| c.all_agree(c, min_normal_dot)).collect();
+    let mut parts: Vec<Mask> = Vec::new();
+    let mut part_rep: Vec<u32> = Vec::new();
+    let mut part_start: Vec<u32> = Vec::with_capacity(nb + 1);
+    for bi in 0..nb {
+        part_start.push(parts.len() as u32);
+        if !whole[bi] {
+            continue;
+        }
+        let s = &index.sel[bi];
+        let first = parts.len();
+        blockmask::components(&s.mask, &mut parts);
+        if parts.len() - first == 1 {
+            let rep = index.at(s.base);
+            for p in index.positions(bi) {
+                parent[index.at(p) as usize] = rep;
+            }
+            part_rep.push(rep);
+        } else {
+            part_rep.resize(parts.len(), u32::MAX);
+            for (r, l) in MaskIter::new(s.mask).enumerate() {
+                let (w, bit) = ((l >> 6) as usize, l & 63);
+                let Some(c) = (first..parts.len()).find(|&c| parts[c][w] >> bit & 1 == 1) else { continue };
+                let i = index.at(s.base + r as u32);
+                if part_rep[c] == u32::MAX {
+                    part_rep[c] = i;
+                } else {
+                    parent[i as usize] = part_rep[c];
+                }
+            }
+        }
+    }
+    part_start.push(parts.len() as u32);
+    let offsets: Vec<[i32; 3]> = half_offsets(1).collect();
+    for bi in 0..nb {
+        let near = index.near(bi);
+        // Slots whose voxel pairs with this block's are all joined by masks (or hold nothing).
+        let by_mask: [bool; 27] = std::array::from_fn(|k| match near[k] {
+            None => true,
+            Some(bj) => {
+                let bj = bj as usize;
+                whole[bi] && whole[bj] && (k == SELF_SLOT || cones[bi].all_agree(&cones[bj], min_normal_dot))
+            }
+        });
+        // Parts that touch across a face, edge or corner, each block pair once (the later slots).
+        for k in SELF_SLOT + 1..27 {
+            let Some(bj) = near[k] else { continue };
+            let bj = bj as usize;
+            if !by_mask[k] {
+                continue;
+            }
+            for ca in part_start[bi]..part_start[bi + 1] {
+                let t = blockmask::touching(&parts[ca as usize], slot_offset(k));
+                if blockmask::is_empty(&blockmask::and(&t, &index.sel[bj].mask)) {
+                    continue;
+                }
+                for cb in part_start[bj]..part_start[bj + 1] {
+                    if !blockmask::is_empty(&blockmask::and(&t, &parts[cb as usize])) {
+                        union(parent, part_rep[ca as usize], part_rep[cb as usize]);
+                    }
+                }
+            }
+        }
+        if by_mask.iter().all(|m| *m) {
+            continue;
+        }
+        // The other pairs, voxel by voxel.
+        let key = index.keys[bi];
+        for p in index.positions(bi) {
+            let i = index.at(p);
+            let v = selected[i as usize];
+            for o in &offsets {
+                let q = [v[0] + o[0], v[1] + o[1], v[2] + o[2]];
+                let Some(k) = near_slot(key, q) else { continue };
+                if by_mask[k] {
+                    continue;
+                }
+                let Some(j) = index.lookup_in(near[k], q) else { continue };
+                let agree = match (normals[i as usize], normals[j as usize]) {
+                    (Some(a), Some(b)) => dot(a, b) >= min_normal_dot,
+                    _ => true,
+                };
+                if agree {
+                    union(parent, i, j);
+                }
+            }
+        }
+    }
+}
+
 /// The offsets of the cube of half-width `r` that come after zero in (z, y, x) order: half of
 /// the neighbourhood, so each pair is visited once.
 fn half_offsets(r: i32) -> impl Iterator<Item = [i32; 3]> {
@@ -76,11 +225,24 @@ fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
+/// The slot of [`SelIndex::near`] of block `key` that holds voxel `q`, if `q` lies within one block of it.
+#[inline]
+fn near_slot(key: BlockIndex, q: VoxelIndex) -> Option<usize> {
+    let qb = block_of(q);
+    let d = [qb[0] - key[0] + 1, qb[1] - key[1] + 1, qb[2] - key[2] + 1];
+    if d.iter().any(|c| !(0..3).contains(c)) {
+        return None;
+    }
+    Some((d[0] + 3 * d[1] + 9 * d[2]) as usize)
+}
+
 /// The selected voxels of one block: an occupancy mask and where they start in block order.
 struct BlockSel {
-    mask: [u64; 8],
-    /// Position of the block's first voxel in the block-ordered list.
+    mask: Mask,
+    /// Position of the block's first voxel in block order.
     base: u32,
+    /// Number of its voxels.
+    count: u32,
     /// The component of all its voxels after the touching pass, or `MIXED`.
     root: u32,
 }
@@ -90,8 +252,10 @@ const MIXED: u32 = u32::MAX;
 /// The selection indexed by block: voxels in (block, local) order and each block's mask, so
 /// that a neighbour within one block's distance is found by mask and rank, without hashing.
 struct SelIndex {
-    /// (block, local index, position in the selection), sorted.
-    order: Vec<(BlockIndex, u16, u32)>,
+    /// The selection's position of each voxel in (block, local) order; empty when the selection
+    /// is in that order already (grouped by block, local indices increasing, as
+    /// [`VoxelMap::select`] returns it), so that no sort is needed.
+    perm: Vec<u32>,
     /// Block -> its entry in `keys` and `sel`.
     blocks: KeyMap<BlockIndex, u32>,
     keys: Vec<BlockIndex>,
@@ -100,60 +264,114 @@ struct SelIndex {
 
 impl SelIndex {
     fn new(selected: &[VoxelIndex]) -> Self {
+        if let Some(index) = Self::grouped(selected) {
+            return index;
+        }
         let mut order: Vec<(BlockIndex, u16, u32)> =
             selected.iter().enumerate().map(|(i, v)| (block_of(*v), local_index(*v), i as u32)).collect();
         order.sort_unstable();
-        let mut blocks: KeyMap<BlockIndex, u32> = KeyMap::default();
-        let mut sel: Vec<BlockSel> = Vec::new();
-        let mut keys: Vec<BlockIndex> = Vec::new();
-        for (pos, &(b, l, _)) in order.iter().enumerate() {
-            if keys.last() != Some(&b) {
-                blocks.insert(b, sel.len() as u32);
-                keys.push(b);
-                sel.push(BlockSel { mask: [0; 8], base: pos as u32, root: MIXED });
+        let mut index = SelIndex { perm: Vec::with_capacity(order.len()), blocks: KeyMap::default(), keys: Vec::new(), sel: Vec::new() };
+        for (pos, &(b, l, i)) in order.iter().enumerate() {
+            index.push(pos as u32, b, l);
+            index.perm.push(i);
+        }
+        index
+    }
+
+    /// The index of a selection already in block order (each block's voxels together, local
+    /// indices increasing), or None.
+    fn grouped(selected: &[VoxelIndex]) -> Option<Self> {
+        let mut index = SelIndex { perm: Vec::new(), blocks: KeyMap::default(), keys: Vec::new(), sel: Vec::new() };
+        let mut last_local = 0u16;
+        for (pos, v) in selected.iter().enumerate() {
+            let (b, l) = (block_of(*v), local_index(*v));
+            if index.keys.last() == Some(&b) && l <= last_local {
+                return None;
             }
-            if let Some(s) = sel.last_mut() {
-                s.mask[(l >> 6) as usize] |= 1u64 << (l & 63);
+            if index.keys.last() != Some(&b) && index.blocks.contains_key(&b) {
+                return None;
+            }
+            index.push(pos as u32, b, l);
+            last_local = l;
+        }
+        Some(index)
+    }
+
+    /// Adds the voxel at block-order position `pos`, of block `b`, local index `l` (blocks in order).
+    fn push(&mut self, pos: u32, b: BlockIndex, l: u16) {
+        if self.keys.last() != Some(&b) {
+            self.blocks.insert(b, self.sel.len() as u32);
+            self.keys.push(b);
+            self.sel.push(BlockSel { mask: [0; 8], base: pos, count: 0, root: MIXED });
+        }
+        if let Some(s) = self.sel.last_mut() {
+            s.mask[(l >> 6) as usize] |= 1u64 << (l & 63);
+            s.count += 1;
+        }
+    }
+
+    /// The selection's position of the voxel at block-order position `pos`.
+    #[inline]
+    fn at(&self, pos: u32) -> u32 {
+        if self.perm.is_empty() {
+            pos
+        } else {
+            self.perm[pos as usize]
+        }
+    }
+
+    /// The block-order positions of block `bi`'s voxels.
+    fn positions(&self, bi: usize) -> std::ops::Range<u32> {
+        let s = &self.sel[bi];
+        s.base..s.base + s.count
+    }
+
+    /// Each selected voxel's normal (None when unknown or not in the map), by position in the
+    /// selection: one block look-up per block.
+    fn normals(&self, map: &VoxelMap, selected: &[VoxelIndex]) -> Vec<Option<[f32; 3]>> {
+        let mut out = vec![None; selected.len()];
+        for (bi, key) in self.keys.iter().enumerate() {
+            let Some(block) = map.block(*key) else { continue };
+            // The block's voxels and the selected ones are both in local order: one merge walk.
+            let mask = self.sel[bi].mask;
+            let mut p = self.sel[bi].base;
+            for (l, x) in block.iter() {
+                if mask[(l >> 6) as usize] >> (l & 63) & 1 == 1 {
+                    out[self.at(p) as usize] = x.normal();
+                    p += 1;
+                }
             }
         }
-        SelIndex { order, blocks, keys, sel }
+        out
     }
 
-    /// The entries of block `bi` in `order`.
-    fn voxels(&self, bi: usize) -> &[(BlockIndex, u16, u32)] {
-        let s = &self.sel[bi];
-        let count: u32 = s.mask.iter().map(|m| m.count_ones()).sum();
-        &self.order[s.base as usize..(s.base + count) as usize]
-    }
-
-    /// The 27 blocks around block `bi` (None where nothing is selected).
+    /// The 27 blocks around block `bi` (None where nothing is selected), slot `k` at offset [`slot_offset`]`(k)`.
     fn near(&self, bi: usize) -> [Option<u32>; 27] {
         let key = self.keys[bi];
-        let mut near: [Option<u32>; 27] = [None; 27];
-        for (k, slot) in near.iter_mut().enumerate() {
-            let d = [(k % 3) as i32 - 1, (k / 3 % 3) as i32 - 1, (k / 9) as i32 - 1];
-            *slot = self.blocks.get(&[key[0] + d[0], key[1] + d[1], key[2] + d[2]]).copied();
-        }
-        near
+        std::array::from_fn(|k| {
+            let d = slot_offset(k);
+            self.blocks.get(&[key[0] + d[0], key[1] + d[1], key[2] + d[2]]).copied()
+        })
     }
 
-    /// The selection's position of voxel `q`, if selected; `q` lies within one block of block
-    /// `key`, whose neighbourhood is `near`.
+    /// The selection's position of voxel `q` in block `block` (an entry of `sel`), if selected.
     #[inline]
-    fn lookup(&self, near: &[Option<u32>; 27], key: BlockIndex, q: VoxelIndex) -> Option<u32> {
-        let qb = block_of(q);
-        let d = [qb[0] - key[0] + 1, qb[1] - key[1] + 1, qb[2] - key[2] + 1];
-        if d.iter().any(|c| !(0..3).contains(c)) {
-            return None;
-        }
-        let s = &self.sel[near[(d[0] + 3 * d[1] + 9 * d[2]) as usize]? as usize];
+    fn lookup_in(&self, block: Option<u32>, q: VoxelIndex) -> Option<u32> {
+        let s = &self.sel[block? as usize];
         let l = local_index(q);
         let (w, bit) = ((l >> 6) as usize, l & 63);
         if s.mask[w] >> bit & 1 == 0 {
             return None;
         }
         let rank = s.mask[..w].iter().map(|m| m.count_ones()).sum::<u32>() + (s.mask[w] & ((1u64 << bit) - 1)).count_ones();
-        self.order.get((s.base + rank) as usize).map(|e| e.2)
+        Some(self.at(s.base + rank))
+    }
+
+    /// The selection's position of voxel `q`, if selected; `q` lies within one block of block
+    /// `key`, whose neighbourhood is `near`.
+    #[inline]
+    fn lookup(&self, near: &[Option<u32>; 27], key: BlockIndex, q: VoxelIndex) -> Option<u32> {
+        self.lookup_in(near[near_slot(key, q)?], q)
     }
 }
 
@@ -172,8 +390,8 @@ fn bridge_gaps(
     // Each block's component after the touching pass (MIXED when it holds several).
     for bi in 0..index.keys.len() {
         let mut root = None;
-        for &(_, _, i) in index.voxels(bi) {
-            let r = find(parent, i);
+        for p in index.positions(bi) {
+            let r = find(parent, index.at(p));
             if root.is_some_and(|x| x != r) {
                 root = Some(MIXED);
                 break;
@@ -191,7 +409,8 @@ fn bridge_gaps(
         if single {
             continue;
         }
-        for &(_, _, i) in index.voxels(bi) {
+        for p in index.positions(bi) {
+            let i = index.at(p);
             let Some(ni) = normals[i as usize] else { continue };
             let v = selected[i as usize];
             for o in &offsets {
@@ -273,6 +492,101 @@ mod tests {
         // A gap of five empty voxels is bridged only with a gap setting of at least five.
         assert_eq!(sizes(&clusters(&map, &vs, dot, 4)), vec![9, 45]);
         assert_eq!(sizes(&clusters(&map, &vs, dot, 5)), vec![54]);
+    }
+
+    /// A map whose voxels `vs` have the normals `ns` (zero: unknown).
+    fn map_with_normals(vs: &[VoxelIndex], ns: &[[f32; 3]]) -> VoxelMap {
+        let mut map = VoxelMap::new(MapConfig::default()).unwrap();
+        for (v, n) in vs.iter().zip(ns) {
+            let slot = map.block_slot(block_of(*v));
+            let l = local_index(*v);
+            let mut add = [0u64; 8];
+            add[(l >> 6) as usize] = 1 << (l & 63);
+            let b = &mut map.blocks[slot];
+            b.occupy(&add);
+            b.get_mut(l).unwrap().normal = n.map(|c| (c * 32767.0) as i16);
+        }
+        map
+    }
+
+    /// Touching clusters by testing every pair of neighbours through a hash of the selection.
+    fn clusters_pairwise(map: &VoxelMap, selected: &[VoxelIndex], min_normal_dot: f32) -> Vec<Vec<VoxelIndex>> {
+        let at: std::collections::HashMap<VoxelIndex, u32> = selected.iter().enumerate().map(|(i, v)| (*v, i as u32)).collect();
+        let normals: Vec<Option<[f32; 3]>> = selected.iter().map(|v| map.voxel(*v).and_then(|x| x.normal())).collect();
+        let mut parent: Vec<u32> = (0..selected.len() as u32).collect();
+        for (i, v) in selected.iter().enumerate() {
+            for o in half_offsets(1) {
+                let Some(&j) = at.get(&[v[0] + o[0], v[1] + o[1], v[2] + o[2]]) else { continue };
+                let agree = match (normals[i], normals[j as usize]) {
+                    (Some(a), Some(b)) => dot(a, b) >= min_normal_dot,
+                    _ => true,
+                };
+                if agree {
+                    union(&mut parent, i as u32, j);
+                }
+            }
+        }
+        let mut label = vec![u32::MAX; selected.len()];
+        let mut out: Vec<Vec<VoxelIndex>> = Vec::new();
+        for (i, v) in selected.iter().enumerate() {
+            let r = find(&mut parent, i as u32) as usize;
+            if label[r] == u32::MAX {
+                label[r] = out.len() as u32;
+                out.push(Vec::new());
+            }
+            out[label[r] as usize].push(*v);
+        }
+        out
+    }
+
+    #[test]
+    fn block_masks_join_the_same_voxels_as_every_pair_tested() {
+        // A 24 x 24 x 4 slab over several blocks, 45 % of it selected: blocks of one flat
+        // normal, of normals spread by up to 40 degrees, blocks on either side of a 60 degree
+        // fold, and unknown normals here and there.
+        let mut seed = 11u64;
+        let mut rand = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 33) as f32 / (1u64 << 31) as f32
+        };
+        let (mut vs, mut ns) = (Vec::new(), Vec::new());
+        for z in -4i32..0 {
+            for y in -8i32..16 {
+                for x in -8i32..16 {
+                    if rand() > 0.45 {
+                        continue;
+                    }
+                    let n = match (x.div_euclid(8), y.div_euclid(8)) {
+                        (-1, _) => [0.0, 0.0, -1.0],
+                        (0, _) => {
+                            let (a, b) = ((rand() - 0.5) * 0.7, (rand() - 0.5) * 0.7);
+                            let l = (a * a + b * b + 1.0f32).sqrt();
+                            [a / l, b / l, -1.0 / l]
+                        }
+                        (_, 1) => [0.0, 0.0, 0.0],
+                        _ => [60f32.to_radians().sin(), 0.0, -60f32.to_radians().cos()],
+                    };
+                    let n = if rand() < 0.05 { [0.0; 3] } else { n };
+                    vs.push([x, y, z]);
+                    ns.push(n);
+                }
+            }
+        }
+        let map = map_with_normals(&vs, &ns);
+        // In the map's block order (no sort), and shuffled (sorted into block order inside).
+        let in_order = map.select(|_| true);
+        let mut shuffled = vs.clone();
+        for i in (1..shuffled.len()).rev() {
+            shuffled.swap(i, (rand() * i as f32) as usize);
+        }
+        for deg in [20f32, 45.0, 70.0] {
+            let dot = deg.to_radians().cos();
+            for sel in [&in_order, &shuffled] {
+                let want = clusters_pairwise(&map, sel, dot);
+                assert!(want.len() > 1, "{deg}: {} clusters", want.len());
+                assert_eq!(clusters(&map, sel, dot, 0), want, "{deg} degrees");
+            }
+        }
     }
 
     #[test]

@@ -9,6 +9,7 @@
 //! from the surface the voxels cover ([`area`]).
 
 pub mod area;
+pub(crate) mod blockmask;
 pub mod cluster;
 pub mod contaminated;
 pub mod coverage;
