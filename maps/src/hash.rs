@@ -16,7 +16,12 @@ impl Hasher for KeyHasher {
     }
     #[inline]
     fn write(&mut self, bytes: &[u8]) {
-        for b in bytes {
+        // Four bytes a round (an index array such as [i32; 3] arrives here as its bytes).
+        let mut words = bytes.chunks_exact(4);
+        for w in &mut words {
+            self.write_i32(i32::from_le_bytes([w[0], w[1], w[2], w[3]]));
+        }
+        for b in words.remainder() {
             self.0 = (self.0 ^ *b as u64).wrapping_mul(K);
         }
     }

@@ -42,6 +42,15 @@ impl<'a> VoxelLookup<'a> {
         block.voxels.get(rank as usize)
     }
 
+    /// The occupancy mask of block `b`, if allocated (see [`crate::block::Block::mask`]).
+    #[inline]
+    pub fn mask(&mut self, b: BlockIndex) -> Option<&'a [u64; 8]> {
+        if !self.loaded || b != self.key {
+            self.load(b);
+        }
+        self.block.map(|block| &block.mask)
+    }
+
     /// Caches block `b` (kept out of line: it runs once a block).
     #[inline(never)]
     fn load(&mut self, b: BlockIndex) {

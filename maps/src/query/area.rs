@@ -33,7 +33,7 @@
 //! [`total_area`] and [`total_areas`] (coverage: the whole mapped surface and what each camera
 //! saw of it) count whole crossings.
 
-use crate::block::{voxel_of, VoxelIndex};
+use crate::block::{block_of, voxel_of, VoxelIndex, BLOCK_SHIFT};
 use crate::lookup::VoxelLookup;
 use crate::map::VoxelMap;
 use crate::voxel::Voxel;
@@ -71,32 +71,39 @@ fn column_key(v: VoxelIndex, k: usize, positive: bool) -> u64 {
     ((k as u64 * 2 + positive as u64) << 61) | (b(i, 20) << 41) | (b(j, 20) << 21) | b(v[k], 21)
 }
 
-/// The bits of a column key shifted down by 21 (class, i, j) that name the column's block
-/// column (class, i / 8, j / 8): the low three bits of i and of j cleared.
-const BLOCK_COLUMN: u64 = !((7u64 << 20) | 7);
+/// The bits of a column key that name its voxel's block (class, i / 8, j / 8, position / 8):
+/// the low three bits of i, j and the position cleared.
+const BLOCK_OF_KEY: u64 = !((7u64 << 41) | (7u64 << 21) | 7);
 
-/// `entries` ordered so that each column's entries are together and in order along it (by
-/// `key`, a [`column_key`]), without a sort of the whole set: the entries are cut into runs of
-/// one block column (a selection in block order gives one run a block), the runs ordered by
-/// block column, and each block column's entries sorted (in parallel). Block columns come in
-/// the order of their key, so the result depends only on the set of entries, not on their order.
-fn sort_by_column<T: Copy + Send>(entries: &[T], key: impl Fn(&T) -> u64 + Sync) -> Vec<T> {
+/// The column of a key inside its block column, 0..64 (i mod 8, j mod 8).
+#[inline]
+fn column_in_block(key: u64) -> usize {
+    ((((key >> 41) & 7) << 3) | ((key >> 21) & 7)) as usize
+}
+
+/// `entries` ordered by `key` (a [`column_key`]), so that each column's entries are together
+/// and in order along it, without a comparison sort in the common case: the entries are cut
+/// into runs of one block (a selection in block order gives one run a block), the runs ordered
+/// by block, and each block column's entries (in parallel) put in column order by a counting
+/// sort over its 64 columns, which keeps each column in order along it when every run was (a
+/// block's voxels in local order are); a block column that is not then in key order is sorted.
+fn sort_by_column<T: Copy + Send + Sync>(entries: &[T], key: impl Fn(&T) -> u64 + Sync) -> Vec<T> {
     use rayon::prelude::*;
-    let block_column = |e: &T| (key(e) >> 21) & BLOCK_COLUMN;
-    // (block column, start, end) of each run of entries of one block column.
+    // (block, start, end) of each run of entries of one block.
     let mut runs: Vec<(u64, usize, usize)> = Vec::new();
     for (i, e) in entries.iter().enumerate() {
-        let g = block_column(e);
+        let b = key(e) & BLOCK_OF_KEY;
         match runs.last_mut() {
-            Some(r) if r.0 == g => r.2 = i + 1,
-            _ => runs.push((g, i, i + 1)),
+            Some(r) if r.0 == b => r.2 = i + 1,
+            _ => runs.push((b, i, i + 1)),
         }
     }
     runs.sort_by_key(|r| r.0);
     let mut out: Vec<T> = Vec::with_capacity(entries.len());
+    // Where each block column starts in `out` (class, i / 8 and j / 8 equal).
     let mut groups: Vec<usize> = Vec::new();
     for (k, r) in runs.iter().enumerate() {
-        if k > 0 && runs[k - 1].0 != r.0 {
+        if k > 0 && runs[k - 1].0 >> 21 != r.0 >> 21 {
             groups.push(out.len());
         }
         out.extend_from_slice(&entries[r.1..r.2]);
@@ -111,7 +118,30 @@ fn sort_by_column<T: Copy + Send>(entries: &[T], key: impl Fn(&T) -> u64 + Sync)
         done = end;
     }
     slices.push(rest);
-    slices.par_iter_mut().with_min_len(64).for_each(|s| s.sort_unstable_by_key(&key));
+    slices.par_iter_mut().with_min_len(64).for_each_init(Vec::new, |scratch, s| {
+        if s.len() < 2 {
+            return;
+        }
+        let mut start = [0u32; 65];
+        for e in s.iter() {
+            start[column_in_block(key(e)) + 1] += 1;
+        }
+        for c in 0..64 {
+            start[c + 1] += start[c];
+        }
+        scratch.clear();
+        scratch.extend_from_slice(s);
+        for e in scratch.iter() {
+            let c = column_in_block(key(e));
+            if let Some(slot) = s.get_mut(start[c] as usize) {
+                *slot = *e;
+            }
+            start[c] += 1;
+        }
+        if !s.windows(2).all(|w| key(&w[0]) < key(&w[1])) {
+            s.sort_unstable_by_key(&key);
+        }
+    });
     out
 }
 
@@ -204,11 +234,37 @@ pub fn surface_area(map: &VoxelMap, voxels: &[VoxelIndex]) -> (f64, Option<[f32;
     (area, mean)
 }
 
+/// The occupied voxels of a block (`mask`) along axis `k` through voxel `v` of it: bit `p` for
+/// the voxel at `p` (0..8) along the axis.
+fn column_bits(mask: &[u64; 8], v: VoxelIndex, k: usize) -> u32 {
+    let (x, y, z) = ((v[0] & 7) as u32, (v[1] & 7) as u32, (v[2] & 7) as usize);
+    match k {
+        0 => ((mask[z] >> (8 * y)) & 0xff) as u32,
+        // Bit x of each byte gathered into the top byte.
+        1 => (((mask[z] >> x) & 0x0101_0101_0101_0101).wrapping_mul(0x0102_0408_1020_4080) >> 56) as u32,
+        _ => (0..8).fold(0, |a, w| a | (((mask[w] >> (x + 8 * y)) & 1) as u32) << w),
+    }
+}
+
 /// The hits (points) of the map's voxels of the surface with `normal` in the column of `at`
 /// along axis `k` that are not at `positions` (the crossing's own, sorted) but lie between them
 /// or continue their run at either end (steps of at most [`RUN_GAP`], at most
 /// [`MAX_RUN_EXTENSION`] beyond).
 fn surface_hits_beside(lookup: &mut VoxelLookup, at: VoxelIndex, k: usize, positions: &[i32], normal: [f32; 3]) -> u64 {
+    let (Some(&lo), Some(&hi)) = (positions.first(), positions.last()) else { return 0 };
+    // Within one block, one look at the column's bits tells whether any map voxel lies between
+    // the crossing's voxels or within a step of its ends (if none, there is nothing to walk).
+    let kb = at[k] >> BLOCK_SHIFT;
+    if (lo - RUN_GAP) >> BLOCK_SHIFT == kb && (hi + RUN_GAP) >> BLOCK_SHIFT == kb {
+        if let Some(mask) = lookup.mask(block_of(at)) {
+            let base = kb << BLOCK_SHIFT;
+            let window = ((1u32 << (hi + RUN_GAP - base + 1)) - 1) & !((1u32 << (lo - RUN_GAP - base)) - 1);
+            let own = positions.iter().fold(0u32, |a, p| a | 1 << (p - base));
+            if column_bits(mask, at, k) & window & !own == 0 {
+                return 0;
+            }
+        }
+    }
     let mut hits = |p: i32| {
         let mut v = at;
         v[k] = p;
@@ -217,7 +273,6 @@ fn surface_hits_beside(lookup: &mut VoxelLookup, at: VoxelIndex, k: usize, posit
             .filter(|x| x.normal().is_none_or(|n| n[0] * normal[0] + n[1] * normal[1] + n[2] * normal[2] >= RUN_NORMAL_AGREEMENT))
             .map(|x| x.hits() as u64)
     };
-    let (Some(&lo), Some(&hi)) = (positions.first(), positions.last()) else { return 0 };
     let mut sum: u64 = 0;
     for w in positions.windows(2) {
         for p in w[0] + 1..w[1] {

@@ -282,17 +282,30 @@ impl SelIndex {
     /// indices increasing), or None.
     fn grouped(selected: &[VoxelIndex]) -> Option<Self> {
         let mut index = SelIndex { perm: Vec::new(), blocks: KeyMap::default(), keys: Vec::new(), sel: Vec::new() };
-        let mut last_local = 0u16;
-        for (pos, v) in selected.iter().enumerate() {
-            let (b, l) = (block_of(*v), local_index(*v));
-            if index.keys.last() == Some(&b) && l <= last_local {
+        let mut pos = 0;
+        while let Some(first) = selected.get(pos) {
+            // One block's run: its voxels' bits, local indices increasing.
+            let b = block_of(*first);
+            if index.blocks.insert(b, index.sel.len() as u32).is_some() {
                 return None;
             }
-            if index.keys.last() != Some(&b) && index.blocks.contains_key(&b) {
-                return None;
+            let mut s = BlockSel { mask: [0; 8], base: pos as u32, count: 0, root: MIXED };
+            let mut last: i32 = -1;
+            for v in &selected[pos..] {
+                if block_of(*v) != b {
+                    break;
+                }
+                let l = local_index(*v);
+                if l as i32 <= last {
+                    return None;
+                }
+                s.mask[(l >> 6) as usize] |= 1u64 << (l & 63);
+                last = l as i32;
+                s.count += 1;
             }
-            index.push(pos as u32, b, l);
-            last_local = l;
+            pos += s.count as usize;
+            index.keys.push(b);
+            index.sel.push(s);
         }
         Some(index)
     }
