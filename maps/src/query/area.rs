@@ -33,7 +33,9 @@
 //! [`total_area`] and [`total_areas`] (coverage: the whole mapped surface and what each camera
 //! saw of it) count whole crossings.
 
-use crate::block::{block_of, voxel_of, VoxelIndex, BLOCK_SHIFT};
+use crate::block::{block_of, local_index, voxel_of, BlockIndex, VoxelIndex, BLOCK_SHIFT};
+use crate::hash::KeyMap;
+use crate::query::blockmask::{self, Mask};
 use crate::lookup::VoxelLookup;
 use crate::map::VoxelMap;
 use crate::voxel::Voxel;
@@ -194,11 +196,15 @@ pub fn surface_area(map: &VoxelMap, voxels: &[VoxelIndex]) -> (f64, Option<[f32;
     let mean = if len > 0.0 { Some(m.map(|c| c / len)) } else { None };
     let planar = len / with_normal as f32 >= PLANAR_AGREEMENT;
     let fallback = mean.unwrap_or([0.0, 0.0, 1.0]);
+    // A planar set's whole columns, counted by block (see `whole_columns`); the other voxels
+    // by their crossings below.
+    let (whole, rest) = if planar { whole_columns(&mut lookup, voxels, dominant(fallback)) } else { (0, None) };
     // (column key, patch weight, the voxel's position in `voxels`).
     let entries: Vec<(u64, f32, u32)> = voxels
         .iter()
         .zip(&normals)
         .enumerate()
+        .filter(|(i, _)| rest.as_ref().is_none_or(|r| r[*i]))
         .map(|(i, (v, n))| {
             let n = if planar { fallback } else { n.unwrap_or(fallback) };
             let k = dominant(n);
@@ -208,7 +214,8 @@ pub fn surface_area(map: &VoxelMap, voxels: &[VoxelIndex]) -> (f64, Option<[f32;
         .collect();
     let entries = sort_by_column(&entries, |e| e.0);
     let low = (1u64 << 21) - 1;
-    let mut area = 0f64;
+    let k = dominant(fallback);
+    let mut area = whole as f64 * (s2 / fallback[k].abs().max(1e-3)) as f64;
     let mut start = 0;
     let mut positions: Vec<i32> = Vec::new();
     while start < entries.len() {
@@ -232,6 +239,65 @@ pub fn surface_area(map: &VoxelMap, voxels: &[VoxelIndex]) -> (f64, Option<[f32;
         start = end;
     }
     (area, mean)
+}
+
+/// The crossings along axis `k` of the columns of a set of `voxels` in which the set holds
+/// every map voxel of the column's block and none within two voxels of the block's faces
+/// across the axis, and, when some voxels are not in such columns, which ones (by position in
+/// `voxels`). Such a column's crossings lie inside its block with no map voxel beside them, so
+/// each counts for its whole patch: counted by bit masks, a block at a time.
+fn whole_columns(lookup: &mut VoxelLookup, voxels: &[VoxelIndex], k: usize) -> (u64, Option<Vec<bool>>) {
+    // The set's blocks (in order of first appearance) and each voxel's block.
+    let mut index: KeyMap<BlockIndex, u32> = KeyMap::default();
+    let mut sets: Vec<(BlockIndex, Mask)> = Vec::new();
+    let mut of: Vec<u32> = Vec::with_capacity(voxels.len());
+    let mut last: Option<(BlockIndex, u32)> = None;
+    for v in voxels {
+        let b = block_of(*v);
+        let at = match last {
+            Some((key, at)) if key == b => at,
+            _ => {
+                let at = *index.entry(b).or_insert_with(|| {
+                    sets.push((b, [0; 8]));
+                    sets.len() as u32 - 1
+                });
+                last = Some((b, at));
+                at
+            }
+        };
+        let l = local_index(*v);
+        sets[at as usize].1[(l >> 6) as usize] |= 1u64 << (l & 63);
+        of.push(at);
+    }
+    let mut whole = 0u64;
+    let mut all_whole = true;
+    // Per block, the set's voxels left to the crossing walk.
+    let left: Vec<Mask> = sets
+        .iter()
+        .map(|(b, set)| {
+            let map = lookup.mask(*b).copied().unwrap_or([0; 8]);
+            let differs: Mask = std::array::from_fn(|z| set[z] ^ map[z]);
+            let bad = blockmask::columns_of(&blockmask::or(&differs, &blockmask::and(set, &blockmask::ends(k))), k);
+            let good = blockmask::and_not(set, &bad);
+            let (up1, up2) = (blockmask::shift_up(&good, k, 1), blockmask::shift_up(&good, k, 2));
+            whole += (0..8).map(|z| (good[z] & !up1[z] & !up2[z]).count_ones() as u64).sum::<u64>();
+            let left = blockmask::and(set, &bad);
+            all_whole &= blockmask::is_empty(&left);
+            left
+        })
+        .collect();
+    if all_whole {
+        return (whole, Some(vec![false; voxels.len()]));
+    }
+    let rest = voxels
+        .iter()
+        .zip(&of)
+        .map(|(v, at)| {
+            let l = local_index(*v);
+            left[*at as usize][(l >> 6) as usize] >> (l & 63) & 1 == 1
+        })
+        .collect();
+    (whole, Some(rest))
 }
 
 /// The occupied voxels of a block (`mask`) along axis `k` through voxel `v` of it: bit `p` for

@@ -22,6 +22,12 @@ pub fn and(a: &Mask, b: &Mask) -> Mask {
     std::array::from_fn(|z| a[z] & b[z])
 }
 
+/// Bitwise or.
+#[inline]
+pub fn or(a: &Mask, b: &Mask) -> Mask {
+    std::array::from_fn(|z| a[z] | b[z])
+}
+
 /// Bits of `a` not in `b`.
 #[inline]
 pub fn and_not(a: &Mask, b: &Mask) -> Mask {
@@ -88,6 +94,53 @@ pub fn components(m: &Mask, out: &mut Vec<Mask>) {
     }
 }
 
+/// `m` moved `d` (1 or 2) voxels up along axis `k` inside the block (bits leaving it dropped).
+#[inline]
+pub fn shift_up(m: &Mask, k: usize, d: u32) -> Mask {
+    match k {
+        0 => {
+            let keep = if d == 1 { !X0 } else { !(X0 | X0 << 1) };
+            std::array::from_fn(|z| (m[z] << d) & keep)
+        }
+        1 => std::array::from_fn(|z| m[z] << (8 * d)),
+        _ => std::array::from_fn(|z| if z >= d as usize { m[z - d as usize] } else { 0 }),
+    }
+}
+
+/// Every voxel of each column along axis `k` that holds a bit of `m`.
+#[inline]
+pub fn columns_of(m: &Mask, k: usize) -> Mask {
+    match k {
+        0 => std::array::from_fn(|z| {
+            // Each byte (a row along x) to 0xff when any of its bits is set.
+            let mut t = m[z];
+            t |= (t >> 1) & 0x7f7f_7f7f_7f7f_7f7f;
+            t |= (t >> 2) & 0x3f3f_3f3f_3f3f_3f3f;
+            t |= (t >> 4) & 0x0f0f_0f0f_0f0f_0f0f;
+            (t & X0) * 0xff
+        }),
+        1 => std::array::from_fn(|z| {
+            // The bytes (rows along y) of a slice or-ed together, then repeated.
+            let mut t = m[z];
+            t |= t >> 32;
+            t |= t >> 16;
+            t |= t >> 8;
+            (t & 0xff) * X0
+        }),
+        _ => [m.iter().fold(0, |a, w| a | w); 8],
+    }
+}
+
+/// The voxels within two of either end of the block along axis `k` (positions 0, 1, 6, 7).
+#[inline]
+pub fn ends(k: usize) -> Mask {
+    match k {
+        0 => [0xc3c3_c3c3_c3c3_c3c3; 8],
+        1 => [0xffff_0000_0000_ffff; 8],
+        _ => [u64::MAX, u64::MAX, 0, 0, 0, 0, u64::MAX, u64::MAX],
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -147,6 +200,44 @@ mod tests {
             for k in 0..27 {
                 let d = [(k % 3) as i32 - 1, (k / 3 % 3) as i32 - 1, (k / 9) as i32 - 1];
                 assert_eq!(touching(&m, d), touching_slow(&m, d), "offset {d:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn column_operations_match_their_voxel_by_voxel_definitions() {
+        let get = |m: &Mask, p: [i32; 3]| {
+            let (z, b) = bit(p[0], p[1], p[2]);
+            m[z] & b != 0
+        };
+        let mut seed = 3u64;
+        for _ in 0..20 {
+            let mut m = [0u64; 8];
+            for w in m.iter_mut() {
+                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                *w = seed & (seed >> 9) & (seed >> 17) & (seed >> 23);
+            }
+            for k in 0..3 {
+                let (cols, end) = (columns_of(&m, k), ends(k));
+                let up = [shift_up(&m, k, 1), shift_up(&m, k, 2)];
+                for z in 0..8 {
+                    for y in 0..8 {
+                        for x in 0..8 {
+                            let p = [x, y, z];
+                            let along = |q: i32| {
+                                let mut r = p;
+                                r[k] = q;
+                                r
+                            };
+                            assert_eq!(get(&cols, p), (0..8).any(|q| get(&m, along(q))), "columns, axis {k}");
+                            assert_eq!(get(&end, p), [0, 1, 6, 7].contains(&p[k]), "ends, axis {k}");
+                            for d in 1..=2 {
+                                let want = p[k] >= d && get(&m, along(p[k] - d));
+                                assert_eq!(get(&up[d as usize - 1], p), want, "shift {d}, axis {k}");
+                            }
+                        }
+                    }
+                }
             }
         }
     }
