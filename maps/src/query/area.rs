@@ -33,7 +33,7 @@
 //! [`total_area`] and [`total_areas`] (coverage: the whole mapped surface and what each camera
 //! saw of it) count whole crossings.
 
-use crate::block::{block_of, local_index, voxel_of, BlockIndex, VoxelIndex, BLOCK_SHIFT};
+use crate::block::{block_of, local_index, voxel_of, Block, BlockIndex, VoxelIndex, BLOCK_SHIFT};
 use crate::hash::KeyMap;
 use crate::query::blockmask::{self, Mask};
 use crate::lookup::VoxelLookup;
@@ -367,65 +367,142 @@ fn surface_hits_beside(lookup: &mut VoxelLookup, at: VoxelIndex, k: usize, posit
     sum
 }
 
+/// A map block whose crossings can be counted by bit masks: every voxel has the same stored
+/// normal, hence one column axis `k` and one patch weight `w` (m^2), and none lies within two
+/// voxels of the block's faces across that axis, so no crossing of its voxels reaches another
+/// block. None for any other block.
+fn uniform_block(block: &Block, s2: f32) -> Option<(usize, f32)> {
+    let first = block.voxels.first()?;
+    if block.voxels.iter().any(|x| x.normal != first.normal) {
+        return None;
+    }
+    let n = first.normal().unwrap_or([0.0, 0.0, 1.0]);
+    let k = dominant(n);
+    if !blockmask::is_empty(&blockmask::and(&block.mask, &blockmask::ends(k))) {
+        return None;
+    }
+    Some((k, s2 / n[k].abs().max(1e-3)))
+}
+
+/// Crossings along axis `k` of the voxels `m` of a block with none near its faces across `k`.
+fn crossings_in_block(m: &Mask, k: usize) -> u64 {
+    let (up1, up2) = (blockmask::shift_up(m, k, 1), blockmask::shift_up(m, k, 2));
+    (0..8).map(|z| (m[z] & !up1[z] & !up2[z]).count_ones() as u64).sum()
+}
+
 /// Area in m^2 of the whole surface covered by `voxels` when they need not form one region
-/// (coverage): each voxel uses its own normal (the planar shortcut does not apply).
+/// (coverage): each voxel uses its own normal (the planar shortcut does not apply). Computed as
+/// [`total_areas`] computes each of its figures (the voxels of uniform blocks by bit masks, the
+/// rest by their crossings), so that the two agree bit for bit; voxels not in the map (the
+/// normal of an unknown voxel is taken along z) all go by their crossings.
 pub fn total_area(map: &VoxelMap, voxels: impl Iterator<Item = VoxelIndex>) -> f64 {
     let s2 = map.voxel_size() * map.voxel_size();
+    let voxels: Vec<VoxelIndex> = voxels.collect();
     let mut lookup = VoxelLookup::new(map);
-    let entries: Vec<(u64, f32)> = voxels
-        .map(|v| {
-            let n = lookup.get(v).and_then(|x| x.normal()).unwrap_or([0.0, 0.0, 1.0]);
-            let k = dominant(n);
-            (column_key(v, k, n[k] >= 0.0), s2 / n[k].abs().max(1e-3))
-        })
-        .collect();
-    crossings_area(entries)
+    let all_in_map = voxels.iter().all(|v| lookup.get(*v).is_some());
+    let uniform: Vec<Option<(usize, f32)>> =
+        if all_in_map { map.blocks.iter().map(|b| uniform_block(b, s2)).collect() } else { vec![None; map.blocks.len()] };
+    // The set's voxels in uniform blocks, by block slot.
+    let mut masks: Vec<Mask> = vec![[0; 8]; map.blocks.len()];
+    let mut entries: Vec<(u64, f32)> = Vec::new();
+    for v in &voxels {
+        let slot = map.index.get(&block_of(*v)).map(|s| *s as usize);
+        if let Some(slot) = slot.filter(|s| uniform[*s].is_some()) {
+            let l = local_index(*v);
+            masks[slot][(l >> 6) as usize] |= 1u64 << (l & 63);
+            continue;
+        }
+        let n = lookup.get(*v).and_then(|x| x.normal()).unwrap_or([0.0, 0.0, 1.0]);
+        let k = dominant(n);
+        entries.push((column_key(*v, k, n[k] >= 0.0), s2 / n[k].abs().max(1e-3)));
+    }
+    let mut area = 0f64;
+    for (m, u) in masks.iter().zip(&uniform) {
+        if let Some((k, w)) = u {
+            area += *w as f64 * crossings_in_block(m, *k) as f64;
+        }
+    }
+    area + crossings_area(entries)
 }
 
 /// Areas in m^2 (as [`total_area`] computes them) of the whole surface covered by the map's
 /// voxels and of up to eight subsets of it at once: bit `s` of `subsets(voxel)` puts a voxel in
-/// subset `s`. One parallel pass builds the column entries of every voxel, `sort_by_column`
-/// orders them (block columns in parallel), and one pass counts the crossings of the whole set
-/// and of each subset (a subset's crossings are those of its own entries in the same order, so
-/// each figure equals [`total_area`] over that subset, bit for bit).
+/// subset `s`. Blocks whose voxels share one normal and keep off the faces across their column
+/// axis count their crossings by bit masks (in parallel, summed in block order); the other
+/// voxels' column entries are built in parallel, ordered by `sort_by_column`, and one pass counts
+/// the crossings of the whole set and of each subset (a subset's crossings are those of its own
+/// entries in the same order, so each figure equals [`total_area`] over that subset, bit for bit).
 pub fn total_areas(map: &VoxelMap, subsets: impl Fn(&Voxel) -> u8 + Sync) -> (f64, [f64; 8]) {
     use rayon::prelude::*;
     let s2 = map.voxel_size() * map.voxel_size();
-    let entries: Vec<(u64, f32, u8)> = map
+    /// A block's part: counted by masks (weight, crossings of all, of each subset), or entries.
+    enum Part {
+        Masks(f32, u64, [u64; 8]),
+        Entries(Vec<(u64, f32, u8)>),
+    }
+    let parts: Vec<Part> = map
         .keys
         .par_iter()
         .zip(map.blocks.par_iter())
-        .flat_map_iter(|(key, block)| {
-            let subsets = &subsets;
-            block.iter().map(move |(l, x)| {
-                let v = voxel_of(*key, l);
-                let n = x.normal().unwrap_or([0.0, 0.0, 1.0]);
-                let k = dominant(n);
-                (column_key(v, k, n[k] >= 0.0), s2 / n[k].abs().max(1e-3), subsets(x))
-            })
+        .with_min_len(64)
+        .map(|(key, block)| {
+            if let Some((k, w)) = uniform_block(block, s2) {
+                let mut sub = [[0u64; 8]; 8];
+                for (l, x) in block.iter() {
+                    let m = subsets(x);
+                    for (s, mask) in sub.iter_mut().enumerate() {
+                        mask[(l >> 6) as usize] |= ((m >> s & 1) as u64) << (l & 63);
+                    }
+                }
+                return Part::Masks(w, crossings_in_block(&block.mask, k), sub.map(|m| crossings_in_block(&m, k)));
+            }
+            Part::Entries(
+                block
+                    .iter()
+                    .map(|(l, x)| {
+                        let v = voxel_of(*key, l);
+                        let n = x.normal().unwrap_or([0.0, 0.0, 1.0]);
+                        let k = dominant(n);
+                        (column_key(v, k, n[k] >= 0.0), s2 / n[k].abs().max(1e-3), subsets(x))
+                    })
+                    .collect(),
+            )
         })
         .collect();
+    let (mut all, mut area) = (0f64, [0f64; 8]);
+    let mut entries: Vec<(u64, f32, u8)> = Vec::new();
+    for p in &parts {
+        match p {
+            Part::Masks(w, n, sub) => {
+                all += *w as f64 * *n as f64;
+                for s in 0..8 {
+                    area[s] += *w as f64 * sub[s] as f64;
+                }
+            }
+            Part::Entries(e) => entries.extend_from_slice(e),
+        }
+    }
     let entries = sort_by_column(&entries, |e| e.0);
     let low = (1u64 << 21) - 1;
     let new_run = |prev: Option<u64>, key: u64| match prev {
         Some(p) => (p >> 21) != (key >> 21) || (key & low) - (p & low) > RUN_GAP as u64,
         None => true,
     };
-    let (mut all, mut prev_all) = (0f64, None);
-    let (mut area, mut prev) = ([0f64; 8], [None; 8]);
+    let (mut rest_all, mut prev_all) = (0f64, None);
+    let (mut rest, mut prev) = ([0f64; 8], [None; 8]);
     for (key, w, m) in entries {
         if new_run(prev_all, key) {
-            all += w as f64;
+            rest_all += w as f64;
         }
         prev_all = Some(key);
         for s in 0..8 {
             if m >> s & 1 == 1 {
                 if new_run(prev[s], key) {
-                    area[s] += w as f64;
+                    rest[s] += w as f64;
                 }
                 prev[s] = Some(key);
             }
         }
     }
-    (all, area)
+    (all + rest_all, std::array::from_fn(|s| area[s] + rest[s]))
 }

@@ -43,16 +43,23 @@ pub fn clusters(map: &VoxelMap, selected: &[VoxelIndex], min_normal_dot: f32, ga
     if gap > 0 && n > 1 {
         bridge_gaps(&mut index, selected, &normals, min_normal_dot, gap.min(MAX_GAP_VOXELS) as i32 + 1, &mut parent);
     }
-    // Each root's cluster, in order of first appearance (a root is a position in `selected`).
+    // Each root's cluster, in order of first appearance (a root is a position in `selected`);
+    // the clusters' sizes first, so that each list is allocated once.
     let mut label: Vec<u32> = vec![u32::MAX; n];
-    let mut out: Vec<Vec<VoxelIndex>> = Vec::new();
-    for (i, v) in selected.iter().enumerate() {
+    let mut sizes: Vec<usize> = Vec::new();
+    for i in 0..n {
         let r = find(&mut parent, i as u32) as usize;
         if label[r] == u32::MAX {
-            label[r] = out.len() as u32;
-            out.push(Vec::new());
+            label[r] = sizes.len() as u32;
+            sizes.push(0);
         }
-        out[label[r] as usize].push(*v);
+        // Each voxel's own entry now holds its cluster (entries of roots are read after theirs).
+        label[i] = label[r];
+        sizes[label[r] as usize] += 1;
+    }
+    let mut out: Vec<Vec<VoxelIndex>> = sizes.iter().map(|s| Vec::with_capacity(*s)).collect();
+    for (v, l) in selected.iter().zip(&label) {
+        out[*l as usize].push(*v);
     }
     out
 }
