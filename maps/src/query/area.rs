@@ -171,12 +171,25 @@ fn crossings_area(entries: Vec<(u64, f32)>) -> f64 {
 /// counts for the share of its column's patch the set holds: see the module's doc), and the mean
 /// unit normal (None if no voxel has a normal).
 pub fn surface_area(map: &VoxelMap, voxels: &[VoxelIndex]) -> (f64, Option<[f32; 3]>) {
+    surface_area_visiting(map, voxels, |_, _| {})
+}
+
+/// [`surface_area`], calling `visit` with each of `voxels` that is in the map (in order) on the
+/// way, so that a caller reads the voxels in the same pass.
+pub(crate) fn surface_area_visiting(
+    map: &VoxelMap,
+    voxels: &[VoxelIndex],
+    mut visit: impl FnMut(VoxelIndex, &Voxel),
+) -> (f64, Option<[f32; 3]>) {
     let s2 = map.voxel_size() * map.voxel_size();
     let mut lookup = VoxelLookup::new(map);
     let mut normals: Vec<Option<[f32; 3]>> = Vec::with_capacity(voxels.len());
     let mut hits: Vec<u16> = Vec::with_capacity(voxels.len());
     for v in voxels {
         let x = lookup.get(*v);
+        if let Some(x) = x {
+            visit(*v, x);
+        }
         normals.push(x.and_then(|x| x.normal()));
         hits.push(x.map_or(0, |x| x.hits()));
     }

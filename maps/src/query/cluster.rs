@@ -10,6 +10,7 @@ use crate::block::{block_of, local_index, BlockIndex, MaskIter, VoxelIndex, BLOC
 use crate::hash::KeyMap;
 use crate::map::VoxelMap;
 use crate::query::blockmask::{self, Mask};
+use crate::voxel::Voxel;
 
 /// Largest bridged gap, voxels: the gap search then stays within the neighbouring blocks.
 pub const MAX_GAP_VOXELS: u32 = (BLOCK_EDGE - 1) as u32;
@@ -37,11 +38,13 @@ const DOT_MARGIN: f64 = 1e-5;
 pub fn clusters(map: &VoxelMap, selected: &[VoxelIndex], min_normal_dot: f32, gap: u32) -> Vec<Vec<VoxelIndex>> {
     let n = selected.len();
     let mut index = SelIndex::new(selected);
-    let normals = index.normals(map, selected);
+    // Each voxel's normal, read when first needed (a selection joined by masks alone needs none).
+    let mut normals: Option<Vec<Option<[f32; 3]>>> = None;
     let mut parent: Vec<u32> = (0..n as u32).collect();
-    join_touching(&index, selected, &normals, min_normal_dot, &mut parent);
+    join_touching(map, &index, selected, &mut normals, min_normal_dot, &mut parent);
     if gap > 0 && n > 1 {
-        bridge_gaps(&mut index, selected, &normals, min_normal_dot, gap.min(MAX_GAP_VOXELS) as i32 + 1, &mut parent);
+        let normals = normals.get_or_insert_with(|| index.normals(map, selected));
+        bridge_gaps(&mut index, selected, normals, min_normal_dot, gap.min(MAX_GAP_VOXELS) as i32 + 1, &mut parent);
     }
     // Each root's cluster, in order of first appearance (a root is a position in `selected`);
     // the clusters' sizes first, so that each list is allocated once.
@@ -125,10 +128,17 @@ fn slot_offset(k: usize) -> [i32; 3] {
 const SELF_SLOT: usize = 13;
 
 /// Joins every touching pair of selected voxels whose normals agree (see [`clusters`]).
-fn join_touching(index: &SelIndex, selected: &[VoxelIndex], normals: &[Option<[f32; 3]>], min_normal_dot: f32, parent: &mut [u32]) {
+fn join_touching(
+    map: &VoxelMap,
+    index: &SelIndex,
+    selected: &[VoxelIndex],
+    normals: &mut Option<Vec<Option<[f32; 3]>>>,
+    min_normal_dot: f32,
+    parent: &mut [u32],
+) {
     let nb = index.keys.len();
-    let cones: Vec<Cone> =
-        (0..nb).map(|bi| Cone::of(index.positions(bi).map(|p| normals[index.at(p) as usize]))).collect();
+    let mut scratch = Vec::new();
+    let cones: Vec<Cone> = (0..nb).map(|bi| index.cone(map, bi, &mut scratch)).collect();
     // Blocks in which every pair of normals agrees: their voxels join by their parts' masks.
     let whole: Vec<bool> = cones.iter().map(|c| c.all_agree(c, min_normal_dot)).collect();
     let mut parts: Vec<Mask> = Vec::new();
@@ -197,6 +207,7 @@ fn join_touching(index: &SelIndex, selected: &[VoxelIndex], normals: &[Option<[f
             continue;
         }
         // The other pairs, voxel by voxel.
+        let normals = normals.get_or_insert_with(|| index.normals(map, selected));
         let key = index.keys[bi];
         for p in index.positions(bi) {
             let i = index.at(p);
@@ -363,6 +374,30 @@ impl SelIndex {
             }
         }
         out
+    }
+
+    /// The cone of the normals of block `bi`'s selected voxels: from one normal when their stored
+    /// normals are all the same (a flat patch), else from each (`scratch` holds them).
+    fn cone(&self, map: &VoxelMap, bi: usize, scratch: &mut Vec<Option<[f32; 3]>>) -> Cone {
+        let Some(block) = map.block(self.keys[bi]) else { return Cone::Free };
+        let mask = self.sel[bi].mask;
+        let mut first: Option<&Voxel> = None;
+        let mut same = true;
+        for (l, x) in block.iter() {
+            if mask[(l >> 6) as usize] >> (l & 63) & 1 == 1 {
+                same &= first.is_none_or(|f| f.normal == x.normal);
+                first = first.or(Some(x));
+            }
+        }
+        match first {
+            None => Cone::Free,
+            Some(f) if same => Cone::of(std::iter::once(f.normal())),
+            Some(_) => {
+                scratch.clear();
+                scratch.extend(block.iter().filter(|(l, _)| mask[(l >> 6) as usize] >> (l & 63) & 1 == 1).map(|(_, x)| x.normal()));
+                Cone::of(scratch.iter().copied())
+            }
+        }
     }
 
     /// The 27 blocks around block `bi` (None where nothing is selected), slot `k` at offset [`slot_offset`]`(k)`.

@@ -4,10 +4,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::block::VoxelIndex;
-use crate::lookup::VoxelLookup;
 use crate::map::VoxelMap;
 use crate::query::area::total_areas;
-use crate::query::region::{geometry, Region, RegionKind};
+use crate::query::region::{geometry_visiting, Region, RegionKind};
 use crate::query::{cluster::clusters, finish, QueryConfig};
 
 /// The coverage answer.
@@ -40,12 +39,10 @@ pub fn coverage(map: &VoxelMap, cfg: &QueryConfig) -> Coverage {
         .into_iter()
         .map(|vs| {
             let (mut no_t, mut no_u) = (false, false);
-            let mut lookup = VoxelLookup::new(map);
-            for v in vs.iter().filter_map(|i| lookup.get(*i)) {
+            let mut r = geometry_visiting(map, RegionKind::Unobserved, vs, |v| {
                 no_t |= v.t_count == 0;
                 no_u |= v.uv_count == 0;
-            }
-            let mut r = geometry(map, RegionKind::Unobserved, vs);
+            });
             r.confidence = 1.0;
             r.blind_to = Some(
                 match (no_t, no_u) {

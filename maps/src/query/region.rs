@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use crate::block::VoxelIndex;
 use crate::lookup::VoxelLookup;
 use crate::map::VoxelMap;
-use crate::query::area::surface_area;
+use crate::query::area::{surface_area, surface_area_visiting};
 use crate::voxel::Voxel;
 
 /// What a region is.
@@ -135,25 +135,30 @@ pub fn wilson_lower(k: u32, n: u32) -> f32 {
 
 /// The geometric part of a region from its voxels (kind-specific fields left empty).
 pub fn geometry(map: &VoxelMap, kind: RegionKind, voxels: Vec<VoxelIndex>) -> Region {
+    geometry_visiting(map, kind, voxels, |_| {})
+}
+
+/// [`geometry`], calling `visit` with each of the region's voxels that is in the map on the
+/// way (one pass over the voxels for both).
+pub(crate) fn geometry_visiting(map: &VoxelMap, kind: RegionKind, voxels: Vec<VoxelIndex>, mut visit: impl FnMut(&Voxel)) -> Region {
     let s = map.voxel_size();
     let mut c = [0f64; 3];
     let mut lo = [i32::MAX; 3];
     let mut hi = [i32::MIN; 3];
-    let mut lookup = VoxelLookup::new(map);
     for v in &voxels {
-        if let Some(x) = lookup.get(*v) {
-            let p = map.centroid(*v, x);
-            for k in 0..3 {
-                c[k] += p[k] as f64;
-            }
-        }
         for k in 0..3 {
             lo[k] = lo[k].min(v[k]);
             hi[k] = hi[k].max(v[k]);
         }
     }
     let n = voxels.len().max(1) as f64;
-    let (area, normal) = surface_area(map, &voxels);
+    let (area, normal) = surface_area_visiting(map, &voxels, |v, x| {
+        let p = map.centroid(v, x);
+        for k in 0..3 {
+            c[k] += p[k] as f64;
+        }
+        visit(x);
+    });
     Region {
         id: 0,
         kind,
