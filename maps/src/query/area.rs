@@ -35,9 +35,9 @@
 
 use crate::block::{block_of, local_index, voxel_of, Block, BlockIndex, VoxelIndex, BLOCK_SHIFT};
 use crate::hash::KeyMap;
-use crate::query::blockmask::{self, Mask};
 use crate::lookup::VoxelLookup;
 use crate::map::VoxelMap;
+use crate::query::blockmask::{self, Mask};
 use crate::voxel::Voxel;
 
 /// A set whose mean unit normal is at least this long is treated as one plane.
