@@ -33,8 +33,11 @@
 //! [`total_area`] and [`total_areas`] (coverage: the whole mapped surface and what each camera
 //! saw of it) count whole crossings.
 
-use crate::block::{voxel_of, VoxelIndex};
+use crate::block::{block_of, local_index, voxel_of, Block, BlockIndex, VoxelIndex, BLOCK_SHIFT};
+use crate::hash::KeyMap;
+use crate::lookup::VoxelLookup;
 use crate::map::VoxelMap;
+use crate::query::blockmask::{self, Mask};
 use crate::voxel::Voxel;
 
 /// A set whose mean unit normal is at least this long is treated as one plane.
@@ -70,9 +73,84 @@ fn column_key(v: VoxelIndex, k: usize, positive: bool) -> u64 {
     ((k as u64 * 2 + positive as u64) << 61) | (b(i, 20) << 41) | (b(j, 20) << 21) | b(v[k], 21)
 }
 
-/// Sum of `weight` over the crossings among `entries` (column key, weight of that voxel).
-fn crossings_area(mut entries: Vec<(u64, f32)>) -> f64 {
-    entries.sort_unstable_by_key(|e| e.0);
+/// The bits of a column key that name its voxel's block (class, i / 8, j / 8, position / 8):
+/// the low three bits of i, j and the position cleared.
+const BLOCK_OF_KEY: u64 = !((7u64 << 41) | (7u64 << 21) | 7);
+
+/// The column of a key inside its block column, 0..64 (i mod 8, j mod 8).
+#[inline]
+fn column_in_block(key: u64) -> usize {
+    ((((key >> 41) & 7) << 3) | ((key >> 21) & 7)) as usize
+}
+
+/// `entries` ordered by `key` (a [`column_key`]), so that each column's entries are together
+/// and in order along it, without a comparison sort in the common case: the entries are cut
+/// into runs of one block (a selection in block order gives one run a block), the runs ordered
+/// by block, and each block column's entries (in parallel) put in column order by a counting
+/// sort over its 64 columns, which keeps each column in order along it when every run was (a
+/// block's voxels in local order are); a block column that is not then in key order is sorted.
+fn sort_by_column<T: Copy + Send + Sync>(entries: &[T], key: impl Fn(&T) -> u64 + Sync) -> Vec<T> {
+    use rayon::prelude::*;
+    // (block, start, end) of each run of entries of one block.
+    let mut runs: Vec<(u64, usize, usize)> = Vec::new();
+    for (i, e) in entries.iter().enumerate() {
+        let b = key(e) & BLOCK_OF_KEY;
+        match runs.last_mut() {
+            Some(r) if r.0 == b => r.2 = i + 1,
+            _ => runs.push((b, i, i + 1)),
+        }
+    }
+    runs.sort_by_key(|r| r.0);
+    let mut out: Vec<T> = Vec::with_capacity(entries.len());
+    // Where each block column starts in `out` (class, i / 8 and j / 8 equal).
+    let mut groups: Vec<usize> = Vec::new();
+    for (k, r) in runs.iter().enumerate() {
+        if k > 0 && runs[k - 1].0 >> 21 != r.0 >> 21 {
+            groups.push(out.len());
+        }
+        out.extend_from_slice(&entries[r.1..r.2]);
+    }
+    let mut slices: Vec<&mut [T]> = Vec::with_capacity(groups.len() + 1);
+    let mut rest = &mut out[..];
+    let mut done = 0;
+    for end in groups {
+        let (a, b) = rest.split_at_mut(end - done);
+        slices.push(a);
+        rest = b;
+        done = end;
+    }
+    slices.push(rest);
+    slices.par_iter_mut().with_min_len(64).for_each_init(Vec::new, |scratch, s| {
+        if s.len() < 2 {
+            return;
+        }
+        let mut start = [0u32; 65];
+        for e in s.iter() {
+            start[column_in_block(key(e)) + 1] += 1;
+        }
+        for c in 0..64 {
+            start[c + 1] += start[c];
+        }
+        scratch.clear();
+        scratch.extend_from_slice(s);
+        for e in scratch.iter() {
+            let c = column_in_block(key(e));
+            if let Some(slot) = s.get_mut(start[c] as usize) {
+                *slot = *e;
+            }
+            start[c] += 1;
+        }
+        if !s.windows(2).all(|w| key(&w[0]) < key(&w[1])) {
+            s.sort_unstable_by_key(&key);
+        }
+    });
+    out
+}
+
+/// Sum of `weight` over the crossings among `entries` (column key, weight of that voxel), in
+/// the order of [`sort_by_column`].
+fn crossings_area(entries: Vec<(u64, f32)>) -> f64 {
+    let entries = sort_by_column(&entries, |e| e.0);
     let mut area = 0f64;
     let mut prev: Option<u64> = None;
     let low = (1u64 << 21) - 1;
@@ -93,8 +171,28 @@ fn crossings_area(mut entries: Vec<(u64, f32)>) -> f64 {
 /// counts for the share of its column's patch the set holds: see the module's doc), and the mean
 /// unit normal (None if no voxel has a normal).
 pub fn surface_area(map: &VoxelMap, voxels: &[VoxelIndex]) -> (f64, Option<[f32; 3]>) {
+    surface_area_visiting(map, voxels, |_, _| {})
+}
+
+/// [`surface_area`], calling `visit` with each of `voxels` that is in the map (in order) on the
+/// way, so that a caller reads the voxels in the same pass.
+pub(crate) fn surface_area_visiting(
+    map: &VoxelMap,
+    voxels: &[VoxelIndex],
+    mut visit: impl FnMut(VoxelIndex, &Voxel),
+) -> (f64, Option<[f32; 3]>) {
     let s2 = map.voxel_size() * map.voxel_size();
-    let normals: Vec<Option<[f32; 3]>> = voxels.iter().map(|v| map.voxel(*v).and_then(|x| x.normal())).collect();
+    let mut lookup = VoxelLookup::new(map);
+    let mut normals: Vec<Option<[f32; 3]>> = Vec::with_capacity(voxels.len());
+    let mut hits: Vec<u16> = Vec::with_capacity(voxels.len());
+    for v in voxels {
+        let x = lookup.get(*v);
+        if let Some(x) = x {
+            visit(*v, x);
+        }
+        normals.push(x.and_then(|x| x.normal()));
+        hits.push(x.map_or(0, |x| x.hits()));
+    }
     let mut m = [0f32; 3];
     let mut with_normal = 0usize;
     for n in normals.iter().flatten() {
@@ -111,11 +209,15 @@ pub fn surface_area(map: &VoxelMap, voxels: &[VoxelIndex]) -> (f64, Option<[f32;
     let mean = if len > 0.0 { Some(m.map(|c| c / len)) } else { None };
     let planar = len / with_normal as f32 >= PLANAR_AGREEMENT;
     let fallback = mean.unwrap_or([0.0, 0.0, 1.0]);
+    // A planar set's whole columns, counted by block (see `whole_columns`); the other voxels
+    // by their crossings below.
+    let (whole, rest) = if planar { whole_columns(&mut lookup, voxels, dominant(fallback)) } else { (0, None) };
     // (column key, patch weight, the voxel's position in `voxels`).
-    let mut entries: Vec<(u64, f32, u32)> = voxels
+    let entries: Vec<(u64, f32, u32)> = voxels
         .iter()
         .zip(&normals)
         .enumerate()
+        .filter(|(i, _)| rest.as_ref().is_none_or(|r| r[*i]))
         .map(|(i, (v, n))| {
             let n = if planar { fallback } else { n.unwrap_or(fallback) };
             let k = dominant(n);
@@ -123,10 +225,12 @@ pub fn surface_area(map: &VoxelMap, voxels: &[VoxelIndex]) -> (f64, Option<[f32;
             (key, s2 / n[k].abs().max(1e-3), i as u32)
         })
         .collect();
-    entries.sort_unstable_by_key(|e| e.0);
+    let entries = sort_by_column(&entries, |e| e.0);
     let low = (1u64 << 21) - 1;
-    let mut area = 0f64;
+    let k = dominant(fallback);
+    let mut area = whole as f64 * (s2 / fallback[k].abs().max(1e-3)) as f64;
     let mut start = 0;
+    let mut positions: Vec<i32> = Vec::new();
     while start < entries.len() {
         // One crossing: entries[start..end], one column, each step at most RUN_GAP.
         let mut end = start + 1;
@@ -140,100 +244,278 @@ pub fn surface_area(map: &VoxelMap, voxels: &[VoxelIndex]) -> (f64, Option<[f32;
         let k = (run[0].0 >> 62) as usize;
         let first = run[0].2 as usize;
         let normal = if planar { fallback } else { normals[first].unwrap_or(fallback) };
-        let positions: Vec<i32> = run.iter().map(|e| voxels[e.2 as usize][k]).collect();
-        let held: u64 = run.iter().filter_map(|e| map.voxel(voxels[e.2 as usize])).map(|x| x.hits() as u64).sum();
-        let total = held + surface_hits_beside(map, voxels[first], k, &positions, normal);
+        positions.clear();
+        positions.extend(run.iter().map(|e| voxels[e.2 as usize][k]));
+        let held: u64 = run.iter().map(|e| hits[e.2 as usize] as u64).sum();
+        let total = held + surface_hits_beside(&mut lookup, voxels[first], k, &positions, normal);
         area += run[0].1 as f64 * if total == 0 { 1.0 } else { held as f64 / total as f64 };
         start = end;
     }
     (area, mean)
 }
 
+/// The crossings along axis `k` of the columns of a set of `voxels` in which the set holds
+/// every map voxel of the column's block and none within two voxels of the block's faces
+/// across the axis, and, when some voxels are not in such columns, which ones (by position in
+/// `voxels`). Such a column's crossings lie inside its block with no map voxel beside them, so
+/// each counts for its whole patch: counted by bit masks, a block at a time.
+fn whole_columns(lookup: &mut VoxelLookup, voxels: &[VoxelIndex], k: usize) -> (u64, Option<Vec<bool>>) {
+    // The set's blocks (in order of first appearance) and each voxel's block.
+    let mut index: KeyMap<BlockIndex, u32> = KeyMap::default();
+    let mut sets: Vec<(BlockIndex, Mask)> = Vec::new();
+    let mut of: Vec<u32> = Vec::with_capacity(voxels.len());
+    let mut last: Option<(BlockIndex, u32)> = None;
+    for v in voxels {
+        let b = block_of(*v);
+        let at = match last {
+            Some((key, at)) if key == b => at,
+            _ => {
+                let at = *index.entry(b).or_insert_with(|| {
+                    sets.push((b, [0; 8]));
+                    sets.len() as u32 - 1
+                });
+                last = Some((b, at));
+                at
+            }
+        };
+        let l = local_index(*v);
+        sets[at as usize].1[(l >> 6) as usize] |= 1u64 << (l & 63);
+        of.push(at);
+    }
+    let mut whole = 0u64;
+    let mut all_whole = true;
+    // Per block, the set's voxels left to the crossing walk.
+    let left: Vec<Mask> = sets
+        .iter()
+        .map(|(b, set)| {
+            let map = lookup.mask(*b).copied().unwrap_or([0; 8]);
+            let differs: Mask = std::array::from_fn(|z| set[z] ^ map[z]);
+            let bad = blockmask::columns_of(&blockmask::or(&differs, &blockmask::and(set, &blockmask::ends(k))), k);
+            let good = blockmask::and_not(set, &bad);
+            let (up1, up2) = (blockmask::shift_up(&good, k, 1), blockmask::shift_up(&good, k, 2));
+            whole += (0..8).map(|z| (good[z] & !up1[z] & !up2[z]).count_ones() as u64).sum::<u64>();
+            let left = blockmask::and(set, &bad);
+            all_whole &= blockmask::is_empty(&left);
+            left
+        })
+        .collect();
+    if all_whole {
+        return (whole, Some(vec![false; voxels.len()]));
+    }
+    let rest = voxels
+        .iter()
+        .zip(&of)
+        .map(|(v, at)| {
+            let l = local_index(*v);
+            left[*at as usize][(l >> 6) as usize] >> (l & 63) & 1 == 1
+        })
+        .collect();
+    (whole, Some(rest))
+}
+
+/// The occupied voxels of a block (`mask`) along axis `k` through voxel `v` of it: bit `p` for
+/// the voxel at `p` (0..8) along the axis.
+fn column_bits(mask: &[u64; 8], v: VoxelIndex, k: usize) -> u32 {
+    let (x, y, z) = ((v[0] & 7) as u32, (v[1] & 7) as u32, (v[2] & 7) as usize);
+    match k {
+        0 => ((mask[z] >> (8 * y)) & 0xff) as u32,
+        // Bit x of each byte gathered into the top byte.
+        1 => (((mask[z] >> x) & 0x0101_0101_0101_0101).wrapping_mul(0x0102_0408_1020_4080) >> 56) as u32,
+        _ => (0..8).fold(0, |a, w| a | (((mask[w] >> (x + 8 * y)) & 1) as u32) << w),
+    }
+}
+
 /// The hits (points) of the map's voxels of the surface with `normal` in the column of `at`
 /// along axis `k` that are not at `positions` (the crossing's own, sorted) but lie between them
 /// or continue their run at either end (steps of at most [`RUN_GAP`], at most
 /// [`MAX_RUN_EXTENSION`] beyond).
-fn surface_hits_beside(map: &VoxelMap, at: VoxelIndex, k: usize, positions: &[i32], normal: [f32; 3]) -> u64 {
-    let hits = |p: i32| {
+fn surface_hits_beside(lookup: &mut VoxelLookup, at: VoxelIndex, k: usize, positions: &[i32], normal: [f32; 3]) -> u64 {
+    let (Some(&lo), Some(&hi)) = (positions.first(), positions.last()) else { return 0 };
+    // Within one block, one look at the column's bits tells whether any map voxel lies between
+    // the crossing's voxels or within a step of its ends (if none, there is nothing to walk).
+    let kb = at[k] >> BLOCK_SHIFT;
+    if (lo - RUN_GAP) >> BLOCK_SHIFT == kb && (hi + RUN_GAP) >> BLOCK_SHIFT == kb {
+        if let Some(mask) = lookup.mask(block_of(at)) {
+            let base = kb << BLOCK_SHIFT;
+            let window = ((1u32 << (hi + RUN_GAP - base + 1)) - 1) & !((1u32 << (lo - RUN_GAP - base)) - 1);
+            let own = positions.iter().fold(0u32, |a, p| a | 1 << (p - base));
+            if column_bits(mask, at, k) & window & !own == 0 {
+                return 0;
+            }
+        }
+    }
+    let mut hits = |p: i32| {
         let mut v = at;
         v[k] = p;
-        map.voxel(v)
+        lookup
+            .get(v)
             .filter(|x| x.normal().is_none_or(|n| n[0] * normal[0] + n[1] * normal[1] + n[2] * normal[2] >= RUN_NORMAL_AGREEMENT))
             .map(|x| x.hits() as u64)
     };
-    let (Some(&lo), Some(&hi)) = (positions.first(), positions.last()) else { return 0 };
-    let mut sum: u64 = positions.windows(2).flat_map(|w| (w[0] + 1..w[1]).filter_map(hits)).sum();
+    let mut sum: u64 = 0;
+    for w in positions.windows(2) {
+        for p in w[0] + 1..w[1] {
+            sum += hits(p).unwrap_or(0);
+        }
+    }
     for dir in [-1i32, 1] {
         let mut end = if dir < 0 { lo } else { hi };
         let limit = end + dir * MAX_RUN_EXTENSION;
-        while let Some((next, h)) =
-            (1..=RUN_GAP).map(|d| end + dir * d).take_while(|p| (*p - limit) * dir <= 0).find_map(|p| hits(p).map(|h| (p, h)))
-        {
-            sum += h;
-            end = next;
+        // Step to the nearest surface voxel at most RUN_GAP on, while within the limit.
+        'run: loop {
+            for d in 1..=RUN_GAP {
+                let p = end + dir * d;
+                if (p - limit) * dir > 0 {
+                    break 'run;
+                }
+                if let Some(h) = hits(p) {
+                    sum += h;
+                    end = p;
+                    continue 'run;
+                }
+            }
+            break;
         }
     }
     sum
 }
 
+/// A map block whose crossings can be counted by bit masks: every voxel has the same stored
+/// normal, hence one column axis `k` and one patch weight `w` (m^2), and none lies within two
+/// voxels of the block's faces across that axis, so no crossing of its voxels reaches another
+/// block. None for any other block.
+fn uniform_block(block: &Block, s2: f32) -> Option<(usize, f32)> {
+    let first = block.voxels.first()?;
+    if block.voxels.iter().any(|x| x.normal != first.normal) {
+        return None;
+    }
+    let n = first.normal().unwrap_or([0.0, 0.0, 1.0]);
+    let k = dominant(n);
+    if !blockmask::is_empty(&blockmask::and(&block.mask, &blockmask::ends(k))) {
+        return None;
+    }
+    Some((k, s2 / n[k].abs().max(1e-3)))
+}
+
+/// Crossings along axis `k` of the voxels `m` of a block with none near its faces across `k`.
+fn crossings_in_block(m: &Mask, k: usize) -> u64 {
+    let (up1, up2) = (blockmask::shift_up(m, k, 1), blockmask::shift_up(m, k, 2));
+    (0..8).map(|z| (m[z] & !up1[z] & !up2[z]).count_ones() as u64).sum()
+}
+
 /// Area in m^2 of the whole surface covered by `voxels` when they need not form one region
-/// (coverage): each voxel uses its own normal (the planar shortcut does not apply).
+/// (coverage): each voxel uses its own normal (the planar shortcut does not apply). Computed as
+/// [`total_areas`] computes each of its figures (the voxels of uniform blocks by bit masks, the
+/// rest by their crossings), so that the two agree bit for bit; voxels not in the map (the
+/// normal of an unknown voxel is taken along z) all go by their crossings.
 pub fn total_area(map: &VoxelMap, voxels: impl Iterator<Item = VoxelIndex>) -> f64 {
     let s2 = map.voxel_size() * map.voxel_size();
-    let entries: Vec<(u64, f32)> = voxels
-        .map(|v| {
-            let n = map.voxel(v).and_then(|x| x.normal()).unwrap_or([0.0, 0.0, 1.0]);
-            let k = dominant(n);
-            (column_key(v, k, n[k] >= 0.0), s2 / n[k].abs().max(1e-3))
-        })
-        .collect();
-    crossings_area(entries)
+    let voxels: Vec<VoxelIndex> = voxels.collect();
+    let mut lookup = VoxelLookup::new(map);
+    let all_in_map = voxels.iter().all(|v| lookup.get(*v).is_some());
+    let uniform: Vec<Option<(usize, f32)>> =
+        if all_in_map { map.blocks.iter().map(|b| uniform_block(b, s2)).collect() } else { vec![None; map.blocks.len()] };
+    // The set's voxels in uniform blocks, by block slot.
+    let mut masks: Vec<Mask> = vec![[0; 8]; map.blocks.len()];
+    let mut entries: Vec<(u64, f32)> = Vec::new();
+    for v in &voxels {
+        let slot = map.index.get(&block_of(*v)).map(|s| *s as usize);
+        if let Some(slot) = slot.filter(|s| uniform[*s].is_some()) {
+            let l = local_index(*v);
+            masks[slot][(l >> 6) as usize] |= 1u64 << (l & 63);
+            continue;
+        }
+        let n = lookup.get(*v).and_then(|x| x.normal()).unwrap_or([0.0, 0.0, 1.0]);
+        let k = dominant(n);
+        entries.push((column_key(*v, k, n[k] >= 0.0), s2 / n[k].abs().max(1e-3)));
+    }
+    let mut area = 0f64;
+    for (m, u) in masks.iter().zip(&uniform) {
+        if let Some((k, w)) = u {
+            area += *w as f64 * crossings_in_block(m, *k) as f64;
+        }
+    }
+    area + crossings_area(entries)
 }
 
 /// Areas in m^2 (as [`total_area`] computes them) of the whole surface covered by the map's
 /// voxels and of up to eight subsets of it at once: bit `s` of `subsets(voxel)` puts a voxel in
-/// subset `s`. One parallel pass builds the column entries of every voxel, one parallel sort
-/// orders them, and one pass counts the crossings of the whole set and of each subset (a
-/// subset's crossings are those of its own entries in the same order, so each figure equals
-/// [`total_area`] over that subset).
+/// subset `s`. Blocks whose voxels share one normal and keep off the faces across their column
+/// axis count their crossings by bit masks (in parallel, summed in block order); the other
+/// voxels' column entries are built in parallel, ordered by `sort_by_column`, and one pass counts
+/// the crossings of the whole set and of each subset (a subset's crossings are those of its own
+/// entries in the same order, so each figure equals [`total_area`] over that subset, bit for bit).
 pub fn total_areas(map: &VoxelMap, subsets: impl Fn(&Voxel) -> u8 + Sync) -> (f64, [f64; 8]) {
     use rayon::prelude::*;
     let s2 = map.voxel_size() * map.voxel_size();
-    let mut entries: Vec<(u64, f32, u8)> = map
+    /// A block's part: counted by masks (weight, crossings of all, of each subset), or entries.
+    enum Part {
+        Masks(f32, u64, [u64; 8]),
+        Entries(Vec<(u64, f32, u8)>),
+    }
+    let parts: Vec<Part> = map
         .keys
         .par_iter()
         .zip(map.blocks.par_iter())
-        .flat_map_iter(|(key, block)| {
-            let subsets = &subsets;
-            block.iter().map(move |(l, x)| {
-                let v = voxel_of(*key, l);
-                let n = x.normal().unwrap_or([0.0, 0.0, 1.0]);
-                let k = dominant(n);
-                (column_key(v, k, n[k] >= 0.0), s2 / n[k].abs().max(1e-3), subsets(x))
-            })
+        .with_min_len(64)
+        .map(|(key, block)| {
+            if let Some((k, w)) = uniform_block(block, s2) {
+                let mut sub = [[0u64; 8]; 8];
+                for (l, x) in block.iter() {
+                    let m = subsets(x);
+                    for (s, mask) in sub.iter_mut().enumerate() {
+                        mask[(l >> 6) as usize] |= ((m >> s & 1) as u64) << (l & 63);
+                    }
+                }
+                return Part::Masks(w, crossings_in_block(&block.mask, k), sub.map(|m| crossings_in_block(&m, k)));
+            }
+            Part::Entries(
+                block
+                    .iter()
+                    .map(|(l, x)| {
+                        let v = voxel_of(*key, l);
+                        let n = x.normal().unwrap_or([0.0, 0.0, 1.0]);
+                        let k = dominant(n);
+                        (column_key(v, k, n[k] >= 0.0), s2 / n[k].abs().max(1e-3), subsets(x))
+                    })
+                    .collect(),
+            )
         })
         .collect();
-    entries.par_sort_unstable_by_key(|e| e.0);
+    let (mut all, mut area) = (0f64, [0f64; 8]);
+    let mut entries: Vec<(u64, f32, u8)> = Vec::new();
+    for p in &parts {
+        match p {
+            Part::Masks(w, n, sub) => {
+                all += *w as f64 * *n as f64;
+                for s in 0..8 {
+                    area[s] += *w as f64 * sub[s] as f64;
+                }
+            }
+            Part::Entries(e) => entries.extend_from_slice(e),
+        }
+    }
+    let entries = sort_by_column(&entries, |e| e.0);
     let low = (1u64 << 21) - 1;
     let new_run = |prev: Option<u64>, key: u64| match prev {
         Some(p) => (p >> 21) != (key >> 21) || (key & low) - (p & low) > RUN_GAP as u64,
         None => true,
     };
-    let (mut all, mut prev_all) = (0f64, None);
-    let (mut area, mut prev) = ([0f64; 8], [None; 8]);
+    let (mut rest_all, mut prev_all) = (0f64, None);
+    let (mut rest, mut prev) = ([0f64; 8], [None; 8]);
     for (key, w, m) in entries {
         if new_run(prev_all, key) {
-            all += w as f64;
+            rest_all += w as f64;
         }
         prev_all = Some(key);
         for s in 0..8 {
             if m >> s & 1 == 1 {
                 if new_run(prev[s], key) {
-                    area[s] += w as f64;
+                    rest[s] += w as f64;
                 }
                 prev[s] = Some(key);
             }
         }
     }
-    (all, area)
+    (all + rest_all, std::array::from_fn(|s| area[s] + rest[s]))
 }
