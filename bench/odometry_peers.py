@@ -10,6 +10,13 @@ table: ATE RMSE (rigid Umeyama, no scale), RPE between consecutive frames, time 
     python3 bench/odometry_peers.py --data ../shared/data \
         --spectramap $CARGO_TARGET_DIR/release/examples/eval_odometry
 
+A simulated walk runs the same way once exported as a frame folder (undistorted depth and
+colour with the true poses; `--folder` can be given several times):
+
+    $CARGO_TARGET_DIR/release/examples/trace_sim_odometry --frames 300 --quiet --export-frames /tmp/toilet_300
+    python3 bench/odometry_peers.py --sequences "" --folder /tmp/toilet_300 \
+        --spectramap $CARGO_TARGET_DIR/release/examples/eval_odometry
+
 Time per frame is wall time of the registration call(s) only (not image loading), on this
 machine's 2 cores; Open3D and KISS-ICP use their default thread counts.
 """
@@ -60,6 +67,23 @@ def load_sequence(kind, root):
             frames.append((os.path.join(d, f"depth/{i:04d}_depth_raw.png"), os.path.join(d, f"rgb/{i:04d}_rgb_raw.jpg"), v[0]))
     intr = (640, 480, 535.4, 539.2, 320.1, 247.6)
     return frames, gt, intr, 5000.0, False
+
+
+def load_folder(d):
+    """A frame folder written by `trace_sim_odometry --export-frames`: camera.txt
+    (`width height fx fy cx cy`), depth/NNNNNN.png (1/5000 m), rgb/NNNNNN.png, groundtruth.tum."""
+    with open(os.path.join(d, "camera.txt")) as f:
+        w, h, fx, fy, cx, cy = (float(x) for x in f.read().split())
+    frames, gt = [], []
+    with open(os.path.join(d, "groundtruth.tum")) as f:
+        for i, line in enumerate(l for l in f if l.strip() and not l.startswith("#")):
+            v = [float(x) for x in line.split()]
+            T = np.eye(4)
+            T[:3, :3] = quat_to_rot(*v[4:8])
+            T[:3, 3] = v[1:4]
+            gt.append(T)
+            frames.append((os.path.join(d, f"depth/{i:06d}.png"), os.path.join(d, f"rgb/{i:06d}.png"), v[0]))
+    return frames, gt, (int(w), int(h), fx, fy, cx, cy), 5000.0, False
 
 
 def umeyama_rigid(a, b):
@@ -159,8 +183,7 @@ def run_kiss(clouds, gt0, initial_threshold):
     return poses, times[1:]
 
 
-def run_spectramap(binary, kind, root):
-    d = os.path.join(root, "7scenes_tsdf_demo" if kind == "7scenes" else "tum_fr3_cabinet_cubeslam")
+def run_spectramap(binary, kind, d):
     out = subprocess.run([binary, kind, d], capture_output=True, text=True, check=True).stdout
     m = re.search(r"ATE RMSE ([0-9.]+) m .*RPE ([0-9.]+) m / ([0-9.]+) deg.* ([0-9.]+) ms median", out)
     if not m:
@@ -172,13 +195,20 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", default=os.path.join(os.path.dirname(__file__), "../../shared/data"))
     ap.add_argument("--spectramap", help="path to the eval_odometry example binary")
-    ap.add_argument("--sequences", default="7scenes,tum")
+    ap.add_argument("--sequences", default="7scenes,tum", help="of 7scenes,tum; empty for none")
+    ap.add_argument("--folder", action="append", default=[], help="a frame folder (trace_sim_odometry --export-frames)")
     args = ap.parse_args()
     rows = []
-    for kind in args.sequences.split(","):
-        frames, gt, intr, scale, depth_only = load_sequence(kind, args.data)
+    datasets = {"7scenes": "7scenes_tsdf_demo", "tum": "tum_fr3_cabinet_cubeslam"}
+    runs = [(k, os.path.join(args.data, datasets[k])) for k in args.sequences.split(",") if k]
+    runs += [("folder", d) for d in args.folder]
+    for kind, path in runs:
+        if kind == "folder":
+            frames, gt, intr, scale, depth_only = load_folder(path)
+        else:
+            frames, gt, intr, scale, depth_only = load_sequence(kind, args.data)
         max_depth = 4.0
-        name = "7scenes_tsdf_demo" if kind == "7scenes" else "tum_fr3_cabinet_cubeslam"
+        name = os.path.basename(os.path.normpath(path))
         rgbd = rgbd_images(frames, scale, max_depth)
         clouds = [depth_cloud(f[0], intr, scale, max_depth) for f in frames]
         wide = kind == "tum"
@@ -192,8 +222,9 @@ def main():
             rows.append((name, peer, ate, rpe_t, rpe_r, 1e3 * float(np.median(times))))
             print(rows[-1], file=sys.stderr)
         if args.spectramap:
-            ate, rpe_t, rpe_r, ms = run_spectramap(args.spectramap, kind, args.data)
-            rows.append((name, "spectramap" + (" (depth only)" if depth_only else " (point-to-plane + photometric)"), ate, rpe_t, rpe_r, ms))
+            ate, rpe_t, rpe_r, ms = run_spectramap(args.spectramap, kind, path)
+            terms = " (depth only)" if depth_only else " (point-to-plane + photometric" + (" + direct)" if kind == "folder" else ")")
+            rows.append((name, "spectramap" + terms, ate, rpe_t, rpe_r, ms))
             print(rows[-1], file=sys.stderr)
     print("| sequence | method | ATE RMSE (m) | RPE trans (m/frame) | RPE rot (deg/frame) | time per frame, median (ms) |")
     print("|---|---|---|---|---|---|")

@@ -1,7 +1,7 @@
 //! Evaluates the odometry on a real RGB-D sequence: ATE and RPE against its ground truth and
 //! the time per frame.
 //!
-//! `cargo run --release -p registration --example eval_odometry -- <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse] [--gradient-step PX] [--kernel-fraction F] [--config odometry.toml]`
+//! `cargo run --release -p registration --example eval_odometry -- <7scenes|tum|folder> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse] [--gradient-step PX] [--kernel-fraction F] [--config odometry.toml]`
 
 #[path = "../tests/support/datasets.rs"]
 mod datasets;
@@ -16,7 +16,7 @@ use sensors::Trajectory;
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 3 {
-        eprintln!("usage: eval_odometry <7scenes|tum> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse] [--gradient-step PX] [--kernel-fraction F] [--config odometry.toml]");
+        eprintln!("usage: eval_odometry <7scenes|tum|folder> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse] [--gradient-step PX] [--kernel-fraction F] [--config odometry.toml]");
         return ExitCode::from(2);
     }
     let mut frames = usize::MAX;
@@ -59,7 +59,8 @@ fn main() -> ExitCode {
     let seq = match args[1].as_str() {
         "7scenes" => datasets::seven_scenes(&dir, frames),
         "tum" => datasets::tum_cubeslam(&dir, frames),
-        other => Err(format!("unknown dataset kind {other} (7scenes or tum)")),
+        "folder" => datasets::folder(&dir, frames),
+        other => Err(format!("unknown dataset kind {other} (7scenes, tum or folder)")),
     };
     let seq = match seq {
         Ok(s) => s,
@@ -89,6 +90,10 @@ fn main() -> ExitCode {
     let lut = seq.camera.undistort_lut();
     let start = seq.ground_truth.world_from_rgb[0];
     let mut odo = match Odometry::with_start_pose(cfg, start) {
+        // An exported simulated walk is tracked as `spectramap odometry` tracks the bag: with the
+        // RGB camera, so the direct photometric term is on (its images are undistorted: the
+        // folder's ideal camera is theirs).
+        Ok(o) if args[1] == "folder" => o.with_camera(seq.camera.clone()),
         Ok(o) => o,
         Err(e) => {
             eprintln!("error: {e}");

@@ -2,7 +2,7 @@
 //! the error of the prediction and of the estimate against the simulator's truth, so that a
 //! failure can be seen where it starts.
 //!
-//! `cargo run --release -p registration --example trace_sim_odometry -- [--scene toilet|ward] [--frames N] [--seed S] [--geometric] [--photometric-weight W] [--direct-weight W] [--direct-kernel K] [--edge-margin PX] [--normal-radius PX] [--texture-gradient G] [--no-coarse] [--no-prior] [--no-noise] [--no-vignetting] [--duration S] [--fine-iterations N] [--start K] [--stop N] [--fast] [--cache DIR] [--out est.tum] [--quiet]`
+//! `cargo run --release -p registration --example trace_sim_odometry -- [--scene toilet|ward] [--frames N] [--seed S] [--geometric] [--photometric-weight W] [--direct-weight W] [--direct-kernel K] [--edge-margin PX] [--normal-radius PX] [--texture-gradient G] [--no-coarse] [--no-prior] [--no-noise] [--no-vignetting] [--duration S] [--fine-iterations N] [--start K] [--stop N] [--fast] [--cache DIR] [--out est.tum] [--export-frames DIR] [--quiet]`
 //!
 //! `--cache DIR` keeps each fused frame in `DIR` (raw little-endian arrays, one file per scene,
 //! walk length, seed and frame) and reads it from there on later runs, so that the odometry alone can
@@ -10,7 +10,13 @@
 //! `--stop N` tracks only the first N frames of the walk (whose speed is set by `--frames`);
 //! `--start K` starts tracking at frame K from its true pose (frames before it are not rendered), so
 //! that a failure deep into a long walk can be traced without the frames before it; `--fast`
-//! renders as `spectramap simulate --fast` does (RGB-D ray cast at half resolution).
+//! renders as `spectramap simulate --fast` does (RGB-D ray cast at half resolution);
+//! `--export-frames DIR` also writes every tracked frame, undistorted, with its true pose as a
+//! frame folder (`tests/support/frame_folder.rs`), which `bench/odometry_peers.py --folder DIR`
+//! and `eval_odometry folder DIR` read, so that other odometries run on the same frames.
+
+#[path = "../tests/support/frame_folder.rs"]
+mod frame_folder;
 
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -32,6 +38,7 @@ fn main() -> ExitCode {
     let mut start = 0usize;
     let mut cache: Option<PathBuf> = None;
     let mut out: Option<PathBuf> = None;
+    let mut export: Option<PathBuf> = None;
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -54,6 +61,7 @@ fn main() -> ExitCode {
             "--fast" => sim_cfg.render = sensors::sim::RenderMode::Fast,
             "--cache" => cache = Some(PathBuf::from(value())),
             "--out" => out = Some(PathBuf::from(value())),
+            "--export-frames" => export = Some(PathBuf::from(value())),
             "--duration" => sim_cfg.walk_duration_s = value().parse().unwrap_or(0.0),
             "--no-noise" => {
                 sim_cfg.sensors.depth_sigma_per_z2 = 0.0;
@@ -95,6 +103,13 @@ fn main() -> ExitCode {
         }
     };
     let mut cloud = FusedCloud::default();
+    let mut truth = Trajectory::default();
+    if let Some(dir) = &export {
+        if let Err(e) = frame_folder::create(dir, &sim.rig().rgb.camera) {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    }
     if let Some(n) = std::env::var("TRACE_ORACLE").ok().and_then(|v| v.parse::<usize>().ok()) {
         oracle(&sim, &mut fuser, n, &cfg);
         return ExitCode::SUCCESS;
@@ -132,6 +147,13 @@ fn main() -> ExitCode {
             }
         };
         let gt = sim.world_from_rgb(cloud.stamp);
+        if let Some(dir) = &export {
+            if let Err(e) = frame_folder::write_frame(dir, truth.stamps.len(), &sim.rig().rgb.camera, &cloud) {
+                eprintln!("error: frame {i}: {e}");
+                return ExitCode::from(1);
+            }
+            truth.push(cloud.stamp, gt);
+        }
         if std::env::var("TRACE_PROJ").is_ok() && i == 0 {
             let cam = &sim.rig().rgb.camera;
             let w = cloud.width as usize;
@@ -236,6 +258,12 @@ fn main() -> ExitCode {
         prev_gt = Some(gt);
         prev_est = Some(r.world_from_rgb);
         est.push(r.stamp, r.world_from_rgb);
+    }
+    if let Some(dir) = &export {
+        if let Err(e) = truth.save(&dir.join("groundtruth.tum")) {
+            eprintln!("error: {}: {e}", dir.join("groundtruth.tum").display());
+            return ExitCode::from(1);
+        }
     }
     if let Some(path) = &out {
         if let Err(e) = est.save(path) {

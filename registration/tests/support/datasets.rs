@@ -12,6 +12,9 @@ use sensors::{PinholeCamera, Stamp, Trajectory};
 #[path = "rgbd.rs"]
 mod rgbd;
 
+#[path = "frame_folder.rs"]
+mod frame_folder;
+
 /// A sequence of RGB-D frames on disk with ground truth.
 pub struct Sequence {
     /// Dataset name.
@@ -73,6 +76,30 @@ pub fn tum_cubeslam(dir: &Path, max_frames: usize) -> Result<Sequence, String> {
         truth.push(*s, *p);
     }
     Ok(Sequence { name: "tum_fr3_cabinet_cubeslam".into(), camera, frames, depth_per_m: 5000.0, ground_truth: truth })
+}
+
+/// A frame folder (`frame_folder`'s layout, e.g. a simulated walk written by
+/// `trace_sim_odometry --export-frames DIR`): undistorted depth and colour with true poses.
+pub fn folder(dir: &Path, max_frames: usize) -> Result<Sequence, String> {
+    let camera = frame_folder::read_camera(dir)?;
+    let gt_path = dir.join("groundtruth.tum");
+    let gt = Trajectory::load(&gt_path).map_err(|e| format!("{}: {e}", gt_path.display()))?;
+    let mut frames = Vec::new();
+    let mut truth = Trajectory::default();
+    for (i, (s, p)) in gt.stamps.iter().zip(&gt.world_from_rgb).enumerate().take(max_frames) {
+        let depth = dir.join(format!("depth/{i:06}.png"));
+        let rgb = dir.join(format!("rgb/{i:06}.png"));
+        if !depth.exists() {
+            return Err(format!("{} is missing", depth.display()));
+        }
+        frames.push((depth, Some(rgb), *s));
+        truth.push(*s, *p);
+    }
+    if frames.is_empty() {
+        return Err(format!("{}: no frames", gt_path.display()));
+    }
+    let name = dir.file_name().map_or_else(|| "folder".to_string(), |n| n.to_string_lossy().into_owned());
+    Ok(Sequence { name, camera, frames, depth_per_m: frame_folder::DEPTH_PER_M, ground_truth: truth })
 }
 
 impl Sequence {
