@@ -32,7 +32,8 @@ pub enum GridFailure {
         /// Candidates found.
         found: usize,
     },
-    /// A partial grid that runs to the image border: the board is partly outside.
+    /// A partial grid whose missing holes fall outside the image (where they cannot be predicted:
+    /// a partial grid that runs to the image border): the board is partly outside.
     PartlyOutside {
         /// Holes in the largest grid found.
         found: usize,
@@ -220,11 +221,71 @@ pub fn order_grid_rescued(
         let c = pool[k].centre;
         c.x < step || c.y < step || c.x > width as f64 - 1.0 - step || c.y > height as f64 - 1.0 - step
     });
-    if near_border && found > 1 {
+    // Where the missing holes would be, when the partial grid can say: outside the image, or not.
+    let outside = missing_holes_outside(&l, &pool, &target, width, height).unwrap_or(near_border);
+    if outside && found > 1 {
         Err(GridFailure::PartlyOutside { found })
     } else {
         Err(GridFailure::Incomplete { found })
     }
+}
+
+/// Whether a board hole that a partial lattice misses lies outside the image: over the
+/// placements of the lattice on the board that cover the most of its cells (every unimodular
+/// basis change and translation, as in [`place`]), each missing hole's position predicted by the
+/// local homography of its neighbours ([`super::complete::predict`]). `None` when those
+/// placements cover less than half the lattice or no missing hole can be predicted.
+fn missing_holes_outside(l: &Lattice, pool: &[&Blob], target: &[(i32, i32)], width: u32, height: u32) -> Option<bool> {
+    let vals: [i32; 3] = [-1, 0, 1];
+    let mut best = 0;
+    let mut placements: Vec<([i32; 4], i32, i32)> = Vec::new();
+    for t00 in vals {
+        for t01 in vals {
+            for t10 in vals {
+                for t11 in vals {
+                    if (t00 * t11 - t01 * t10).abs() != 1 {
+                        continue;
+                    }
+                    let cells: std::collections::HashSet<(i32, i32)> =
+                        l.cells.keys().map(|&(m, n)| (t00 * m + t01 * n, t10 * m + t11 * n)).collect();
+                    let mut shifts: Vec<(i32, i32)> =
+                        cells.iter().flat_map(|&(u, v)| target.iter().map(move |&(a, b)| (u - a, v - b))).collect();
+                    shifts.sort();
+                    shifts.dedup();
+                    for (dx, dy) in shifts {
+                        let covered = target.iter().filter(|&&(a, b)| cells.contains(&(a + dx, b + dy))).count();
+                        if covered > best {
+                            best = covered;
+                            placements.clear();
+                        }
+                        if covered == best {
+                            placements.push(([t00, t01, t10, t11], dx, dy));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    if 2 * best < l.cells.len() {
+        return None;
+    }
+    let (mut predicted, mut outside) = (false, false);
+    for ([t00, t01, t10, t11], dx, dy) in placements {
+        let det = t00 * t11 - t01 * t10;
+        for &(a, b) in target {
+            let (u, v) = (a + dx, b + dy);
+            // Back to lattice coordinates: the inverse of a unimodular matrix is its adjugate times det.
+            let cell = (det * (t11 * u - t01 * v), det * (-t10 * u + t00 * v));
+            if l.cells.contains_key(&cell) {
+                continue;
+            }
+            if let Some((p, _)) = super::complete::predict(&l.cells, pool, cell) {
+                predicted = true;
+                outside |= p.x < 0.0 || p.y < 0.0 || p.x > width as f64 - 1.0 || p.y > height as f64 - 1.0;
+            }
+        }
+    }
+    predicted.then_some(outside)
 }
 
 /// Places a lattice on the board and checks the placed grid's consistency: `Some(assignment)`
@@ -607,6 +668,25 @@ mod tests {
         let e = order_grid(&blobs, &[], &board, 1000, 1000).unwrap_err();
         assert!(matches!(e, GridFailure::Incomplete { .. } | GridFailure::TooFewCandidates { .. }), "{e:?}");
         assert!(!e.describe(44).is_empty());
+    }
+
+    #[test]
+    fn partly_outside_only_when_the_missing_holes_fall_outside_the_image() {
+        let board = Board::default();
+        // Four stray blobs far from the board, so there are as many candidates as holes.
+        let (blobs, truth) = project(&board, 0.0, &[(20.0, 30.0), (40.0, 20.0), (900.0, 30.0), (950.0, 20.0)]);
+        // The last row of the board (holes 40-43, the largest y) leaves the image when it ends 1 px above them.
+        let last: Vec<usize> = truth[40..].to_vec();
+        let top_of_last = last.iter().map(|&k| blobs[k].centre.y).fold(f64::INFINITY, f64::min);
+        let bottom = last.iter().map(|&k| blobs[k].centre.y).fold(f64::NEG_INFINITY, f64::max);
+        let kept: Vec<Blob> = (0..blobs.len()).filter(|k| !last.contains(k)).map(|k| blobs[k].clone()).collect();
+        assert!(kept.iter().all(|b| b.centre.y < top_of_last - 1.0) && kept.len() == 44);
+        let e = order_grid(&kept, &[], &board, 1000, (top_of_last - 1.0) as u32).unwrap_err();
+        assert!(matches!(e, GridFailure::PartlyOutside { found: 40 }), "{e:?}");
+        // The same holes missing with the image reaching 5 px past them: inside, so incomplete,
+        // although the partial grid runs within a step of the border.
+        let e = order_grid(&kept, &[], &board, 1000, (bottom + 5.0) as u32).unwrap_err();
+        assert!(matches!(e, GridFailure::Incomplete { found: 40 }), "{e:?}");
     }
 
     #[test]
