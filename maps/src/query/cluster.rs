@@ -56,7 +56,8 @@ pub fn clusters(map: &VoxelMap, selected: &[VoxelIndex], min_normal_dot: f32, ga
             label[r] = sizes.len() as u32;
             sizes.push(0);
         }
-        // Each voxel's own entry now holds its cluster (entries of roots are read after theirs).
+        // `label` is read only at roots, where it holds the root's cluster: each voxel's own entry
+        // can hold its cluster from here on.
         label[i] = label[r];
         sizes[label[r] as usize] += 1;
     }
