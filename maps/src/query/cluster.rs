@@ -262,6 +262,8 @@ struct BlockSel {
     base: u32,
     /// Number of its voxels.
     count: u32,
+    /// Its voxels in the words of `mask` before each word (a rank is then one popcount).
+    before: [u16; 8],
     /// The component of all its voxels after the touching pass, or `MIXED`.
     root: u32,
 }
@@ -283,9 +285,19 @@ struct SelIndex {
 
 impl SelIndex {
     fn new(selected: &[VoxelIndex]) -> Self {
-        if let Some(index) = Self::grouped(selected) {
-            return index;
+        let mut index = Self::grouped(selected).unwrap_or_else(|| Self::sorted(selected));
+        for s in index.sel.iter_mut() {
+            let mut n = 0u16;
+            for (b, m) in s.before.iter_mut().zip(&s.mask) {
+                *b = n;
+                n += m.count_ones() as u16;
+            }
         }
+        index
+    }
+
+    /// The index of a selection in any order: its voxels sorted into block order.
+    fn sorted(selected: &[VoxelIndex]) -> Self {
         let mut order: Vec<(BlockIndex, u16, u32)> =
             selected.iter().enumerate().map(|(i, v)| (block_of(*v), local_index(*v), i as u32)).collect();
         order.sort_unstable();
@@ -308,7 +320,7 @@ impl SelIndex {
             if index.blocks.insert(b, index.sel.len() as u32).is_some() {
                 return None;
             }
-            let mut s = BlockSel { mask: [0; 8], base: pos as u32, count: 0, root: MIXED };
+            let mut s = BlockSel { mask: [0; 8], base: pos as u32, count: 0, before: [0; 8], root: MIXED };
             let mut last: i32 = -1;
             for v in &selected[pos..] {
                 if block_of(*v) != b {
@@ -334,7 +346,7 @@ impl SelIndex {
         if self.keys.last() != Some(&b) {
             self.blocks.insert(b, self.sel.len() as u32);
             self.keys.push(b);
-            self.sel.push(BlockSel { mask: [0; 8], base: pos, count: 0, root: MIXED });
+            self.sel.push(BlockSel { mask: [0; 8], base: pos, count: 0, before: [0; 8], root: MIXED });
         }
         if let Some(s) = self.sel.last_mut() {
             s.mask[(l >> 6) as usize] |= 1u64 << (l & 63);
@@ -419,7 +431,7 @@ impl SelIndex {
         if s.mask[w] >> bit & 1 == 0 {
             return None;
         }
-        let rank = s.mask[..w].iter().map(|m| m.count_ones()).sum::<u32>() + (s.mask[w] & ((1u64 << bit) - 1)).count_ones();
+        let rank = s.before[w] as u32 + (s.mask[w] & ((1u64 << bit) - 1)).count_ones();
         Some(self.at(s.base + rank))
     }
 
