@@ -519,3 +519,52 @@ pub fn total_areas(map: &VoxelMap, subsets: impl Fn(&Voxel) -> u8 + Sync) -> (f6
     }
     (all + rest_all, std::array::from_fn(|s| area[s] + rest[s]))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::MapConfig;
+
+    /// A map whose voxels `vs` all have the unit normal `n`.
+    fn map_with(vs: &[VoxelIndex], n: [f32; 3]) -> VoxelMap {
+        let mut map = VoxelMap::new(MapConfig::default()).unwrap();
+        for v in vs {
+            let slot = map.block_slot(block_of(*v));
+            let l = local_index(*v);
+            let mut add = [0u64; 8];
+            add[(l >> 6) as usize] = 1 << (l & 63);
+            let b = &mut map.blocks[slot];
+            b.occupy(&add);
+            b.get_mut(l).unwrap().normal = n.map(|c| (c * 32767.0) as i16);
+        }
+        map
+    }
+
+    /// A 20 x 20 patch facing -z, in the layers `zs`.
+    fn patch(zs: &[i32]) -> Vec<VoxelIndex> {
+        zs.iter().flat_map(|&z| (0..20).flat_map(move |y| (0..20).map(move |x| [x - 6, y - 3, z]))).collect()
+    }
+
+    #[test]
+    fn a_flat_patch_is_one_crossing_a_column_by_masks_or_by_walking_its_columns() {
+        // One layer inside its blocks (masks), on a block face (walked), two layers inside
+        // (masks, one run a column) and two layers across a block face (walked).
+        for zs in [&[12][..], &[8], &[11, 12], &[7, 8]] {
+            let vs = patch(zs);
+            let map = map_with(&vs, [0.0, 0.0, -1.0]);
+            let s2 = (map.voxel_size() * map.voxel_size()) as f64;
+            let want = 400.0 * s2;
+            let (area, normal) = surface_area(&map, &vs);
+            assert!((area - want).abs() < 1e-9 * want, "{zs:?}: {area} vs {want}");
+            assert_eq!(normal, Some([0.0, 0.0, -1.0]));
+            // The same in the whole-map totals, and each subset equal to the per-set figure.
+            let (all, sub) = total_areas(&map, |v| (v.hits() == 0) as u8);
+            assert!((all - want).abs() < 1e-9 * want, "{zs:?}: {all}");
+            assert_eq!(sub[0], total_area(&map, vs.iter().copied()));
+            // Half the patch: the other half's columns are no longer the set's.
+            let half: Vec<VoxelIndex> = vs.iter().copied().filter(|v| v[0] < 4).collect();
+            let (area, _) = surface_area(&map, &half);
+            assert!((area - want / 2.0).abs() < 1e-9 * want, "{zs:?}: half {area}");
+        }
+    }
+}
