@@ -197,8 +197,8 @@ mod tests {
                 // Sparse masks, so that faces are partly set.
                 *w = seed & (seed >> 7) & (seed >> 13);
             }
-            for k in 0..27 {
-                let d = [(k % 3) as i32 - 1, (k / 3 % 3) as i32 - 1, (k / 9) as i32 - 1];
+            for k in 0..27i32 {
+                let d = [k % 3 - 1, k / 3 % 3 - 1, k / 9 - 1];
                 assert_eq!(touching(&m, d), touching_slow(&m, d), "offset {d:?}");
             }
         }

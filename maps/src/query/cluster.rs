@@ -92,7 +92,7 @@ impl Cone {
         }
         let Some(first) = first else { return Cone::Free };
         let len = (sum[0] * sum[0] + sum[1] * sum[1] + sum[2] * sum[2]).sqrt();
-        if !(len > 1e-6) {
+        if len.is_nan() || len <= 1e-6 {
             return Cone::Within { axis: [0.0, 0.0, 1.0], half_angle: std::f64::consts::PI };
         }
         let axis = sum.map(|c| c / len);
