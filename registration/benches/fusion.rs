@@ -3,6 +3,8 @@
 //! `cargo bench -p registration --bench fusion` (2 cores) and
 //! `RAYON_NUM_THREADS=1 cargo bench -p registration --bench fusion` (one core).
 
+#![allow(missing_docs)] // criterion_group! generates an undocumented pub fn
+
 #[path = "../tests/scene/mod.rs"]
 mod scene;
 
