@@ -395,8 +395,10 @@ pub fn refine_centre_between(
         }
         let hole_out = 1.1 + 1.5 / a_min;
         let reach = if neighbours.is_empty() { (hole_out * a_max).min(max_reach_px) } else { hole_out * a_max };
-        let edge = a_max + 1.0; // the hole itself must be inside the image; its blur tail may be clipped
-        if c.x - edge < 0.0 || c.y - edge < 0.0 || c.x + edge > (w - 1) as f64 || c.y + edge > (h - 1) as f64 {
+        // The hole itself must be inside the image (its ellipse's extent along each image axis, plus
+        // a pixel); its blur tail may be clipped.
+        let (edge_x, edge_y) = (shape[(0, 0)].max(0.0).sqrt() + 1.0, shape[(1, 1)].max(0.0).sqrt() + 1.0);
+        if c.x - edge_x < 0.0 || c.y - edge_y < 0.0 || c.x + edge_x > (w - 1) as f64 || c.y + edge_y > (h - 1) as f64 {
             return None;
         }
         let r = reach.ceil() as i64 + 1;
@@ -540,6 +542,39 @@ mod tests {
         // The circle of half the nearest distance (4.5 px) leaves the hole's ends out: its x stays near the start.
         let circle = refine_centre_on(&depth, None, &start, 4.5, 4).expect("refines");
         assert!((circle.centre.x - truth.x).abs() > 2.0 * err, "circle {} vs cell {}", circle.centre, between.centre);
+    }
+
+    #[test]
+    fn a_flat_hole_near_the_bottom_border_is_refined_while_inside_the_image() {
+        // A dark ellipse (semi-axes 8 px along x, 3 px along y) whose centre is 5.6 px above the
+        // last row: inside the image, though its major semi-axis is longer than that.
+        let (w, h) = (48usize, 30usize);
+        let ellipse = |cy: f64| {
+            let mut img = Image::filled(w as u32, h as u32, 200.0f32);
+            for v in 0..h {
+                for u in 0..w {
+                    let mut cover = 0.0;
+                    for sy in 0..8 {
+                        for sx in 0..8 {
+                            let x = u as f64 - 0.5 + (sx as f64 + 0.5) / 8.0;
+                            let y = v as f64 - 0.5 + (sy as f64 + 0.5) / 8.0;
+                            if ((x - 23.3) / 8.0).powi(2) + ((y - cy) / 3.0).powi(2) < 1.0 {
+                                cover += 1.0 / 64.0;
+                            }
+                        }
+                    }
+                    img.data[v * w + u] = (200.0 - 180.0 * cover) as f32;
+                }
+            }
+            img
+        };
+        let start = |cy: f64| Blob { centre: Point2::new(23.0, cy), area: 75.0, cov: Matrix2::new(16.0, 0.0, 0.0, 2.25), support: 3 };
+        let depth = crate::detect::normalise::hole_depth(&ellipse(23.4), 12, true);
+        let r = refine_centre_between(&depth, None, &start(23.4), 12.0, &[], 4).expect("a hole inside the image is refined");
+        assert!((r.centre - Point2::new(23.3, 23.4)).norm() < 0.1, "{}", r.centre);
+        // Cut by the border (centre 1.6 px above the last row): refused.
+        let depth = crate::detect::normalise::hole_depth(&ellipse(27.4), 12, true);
+        assert!(refine_centre_between(&depth, None, &start(27.4), 12.0, &[], 4).is_none());
     }
 
     #[test]
