@@ -23,6 +23,12 @@ impl Polarity {
     pub const BOTH: [Polarity; 2] = [Polarity::DarkOnBright, Polarity::BrightOnDark];
 }
 
+/// Holes whose moment ellipse has a minor semi-axis of at least this (pixels) are "large": a
+/// fragment inside their ellipse is part of them (see [`find_blobs`]'s merge), and a candidate of
+/// under half their area is only part of its hole (see `detect::with_neighbour_shapes`). Holes of a
+/// few pixels (the thermal camera's) are not: their blurred ellipses reach the next holes.
+pub const LARGE_HOLE_SEMI_AXIS_PX: f64 = 4.0;
+
 /// A blob candidate: centre and shape in pixels.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Blob {
@@ -37,6 +43,18 @@ pub struct Blob {
 }
 
 impl Blob {
+    /// The minor semi-axis of the blob's moment ellipse, pixels.
+    pub fn minor_semi_axis(&self) -> f64 {
+        2.0 * self.cov.symmetric_eigenvalues().min().max(0.0).sqrt()
+    }
+
+    /// Whether point `p` (pixels) lies inside the blob's moment ellipse (semi-axes twice the
+    /// square roots of the covariance's eigenvalues).
+    pub fn ellipse_holds(&self, p: Point2<f64>) -> bool {
+        let d = p - self.centre;
+        (self.cov * 4.0).try_inverse().is_some_and(|inv| (d.transpose() * inv * d)[0] <= 1.0)
+    }
+
     /// Radius of the circle of the same area, pixels.
     pub fn radius(&self) -> f64 {
         (self.area / std::f64::consts::PI).sqrt()
@@ -180,8 +198,12 @@ fn merge(mut raw: Vec<Blob>) -> Vec<Blob> {
                         hit = Some(g);
                         break 'search;
                     }
-                    // A fragment inside a much larger blob (part of a big hole seen at a small scale).
-                    if dist < head.radius() && b.area <= 0.25 * head.area {
+                    // A fragment inside a much larger blob (part of a big hole seen at a small scale):
+                    // for a large foreshortened hole, inside its ellipse, which reaches further than
+                    // its radius along the long axis (small holes keep the radius: their blurred
+                    // ellipses take in the next holes' fragments).
+                    let large = head.minor_semi_axis() >= LARGE_HOLE_SEMI_AXIS_PX;
+                    if b.area <= 0.25 * head.area && (dist < head.radius() || (large && head.ellipse_holds(b.centre))) {
                         inside_bigger = true;
                     }
                 }
@@ -575,6 +597,23 @@ mod tests {
         // Cut by the border (centre 1.6 px above the last row): refused.
         let depth = crate::detect::normalise::hole_depth(&ellipse(27.4), 12, true);
         assert!(refine_centre_between(&depth, None, &start(27.4), 12.0, &[], 4).is_none());
+    }
+
+    #[test]
+    fn a_fragment_at_a_large_foreshortened_holes_end_is_part_of_it() {
+        // A hole with semi-axes 4.5 px (x) and 8.6 px (y) and a 16 px² fragment 7.9 px along its long
+        // axis, past its equal-area radius (6.2 px) but inside its ellipse: one candidate, the hole.
+        let hole = Blob { centre: Point2::new(180.4, 130.3), area: 122.0, cov: Matrix2::new(4.5f64.powi(2) / 4.0, 0.0, 0.0, 8.6f64.powi(2) / 4.0), support: 1 };
+        let tip = Blob { centre: Point2::new(180.4, 122.4), area: 16.0, cov: Matrix2::identity() * (16.0 / std::f64::consts::PI / 4.0), support: 1 };
+        assert!(tip.centre.y < hole.centre.y - hole.radius());
+        let out = merge(vec![hole.clone(), tip.clone()]);
+        assert_eq!(out.len(), 1);
+        assert_eq!(out[0].centre, hole.centre);
+        // Small holes (a minor semi-axis under 4 px) keep the radius test: the fragment stays its own candidate.
+        let small = Blob { cov: hole.cov / 4.0, area: hole.area / 4.0, ..hole.clone() };
+        let near = Blob { centre: Point2::new(180.4, 126.35), area: 3.0, ..tip };
+        assert!(near.centre.y < small.centre.y - small.radius() && small.ellipse_holds(near.centre));
+        assert_eq!(merge(vec![small, near]).len(), 2);
     }
 
     #[test]

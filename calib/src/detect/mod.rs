@@ -28,13 +28,6 @@ const SPLIT_MIN_SEPARATION_PX: f64 = 2.0;
 /// A candidate this many times smaller than its neighbours' median area is only part of its hole.
 const SMALL_CANDIDATE_FACTOR: f64 = 2.0;
 
-/// Holes whose neighbours' minor semi-axis is below this (pixels) keep their own shape however
-/// small their candidate: a few pixels wide (the thermal camera's), a candidate's size is noise
-/// and blur, and a neighbour's larger window takes in the plate's and the next holes' dips
-/// (measured with the rule ungated: thermal centre error over all detected views rose on seeds 5
-/// and 6 of the six simulated sets, 0.051 -> 0.053 and 0.048 -> 0.056 px).
-const GROW_MIN_SEMI_AXIS_PX: f64 = 4.0;
-
 /// A hole that took its neighbour's shape is refined this many times [`DetectConfig::refine_iterations`].
 const GROWN_ITERATIONS_FACTOR: usize = 3;
 
@@ -291,7 +284,11 @@ fn check_consistency(d: Detection, board: &Board) -> Result<Detection, String> {
 /// hole's candidate that took its size from a coarse scale's halo) with its shape scaled down to
 /// theirs, so the refinement window does not reach into the plate around it; and of each whose
 /// area is far below theirs (a corner hole whose candidate covers only the part away from the
-/// plate's corner) with the median neighbour's shape, so the window covers the whole hole.
+/// plate's corner) with the median neighbour's shape, so the window covers the whole hole, among
+/// large holes only ([`blobs::LARGE_HOLE_SEMI_AXIS_PX`]; a few pixels wide, a candidate's size is
+/// noise and blur, and a neighbour's larger window takes in the plate's and the next holes' dips:
+/// with the rule ungated, thermal centre error over all detected views rose on seeds 5 and 6 of
+/// the six simulated sets, 0.051 -> 0.053 and 0.048 -> 0.056 px).
 /// The second vector marks the holes that took a neighbour's shape.
 fn with_neighbour_shapes(ordered: &[&blobs::Blob]) -> (Vec<blobs::Blob>, Vec<bool>) {
     ordered
@@ -308,7 +305,7 @@ fn with_neighbour_shapes(ordered: &[&blobs::Blob]) -> (Vec<blobs::Blob>, Vec<boo
                 if b.area > 2.5 * m.area {
                     out.cov *= m.area / b.area;
                     out.area = m.area;
-                } else if b.area * SMALL_CANDIDATE_FACTOR < m.area && minor_semi_axis(&m.cov) >= GROW_MIN_SEMI_AXIS_PX {
+                } else if b.area * SMALL_CANDIDATE_FACTOR < m.area && m.minor_semi_axis() >= blobs::LARGE_HOLE_SEMI_AXIS_PX {
                     out.cov = m.cov;
                     out.area = m.area;
                     grown = true;
@@ -317,11 +314,6 @@ fn with_neighbour_shapes(ordered: &[&blobs::Blob]) -> (Vec<blobs::Blob>, Vec<boo
             (out, grown)
         })
         .unzip()
-}
-
-/// The minor semi-axis (pixels) of the ellipse of a hole's pixel covariance (a disc of radius r has covariance r²/4).
-fn minor_semi_axis(cov: &Matrix2<f64>) -> f64 {
-    2.0 * cov.symmetric_eigenvalues().min().max(0.0).sqrt()
 }
 
 /// Sub-pixel centres of ordered holes, on the hole-depth image at a square just larger than the holes.
