@@ -531,12 +531,9 @@ mod tests {
         assert_eq!(split_merged(vec![wide.clone()], &peaks, 3.0, 2.0), vec![wide]);
     }
 
-    #[test]
-    fn a_foreshortened_hole_is_refined_over_its_cell_between_the_neighbours() {
-        // Dark ellipses (semi-axes 8 px along x, 3 px along y) stacked 9 px apart along y, as on a
-        // board seen at a steep angle, with deterministic +-3 grey noise; the middle one is refined.
-        let (w, h) = (48usize, 48usize);
-        let centres = [(23.3, 14.6), (23.3, 23.6), (23.3, 32.6)];
+    /// A grey image (200) of dark ellipses (down to 20) with semi-axes 8 px along x and 3 px along
+    /// y at `centres`, 8x8 supersampled, plus a deterministic grey noise of +-`noise`.
+    fn flat_ellipses(w: usize, h: usize, centres: &[(f64, f64)], noise: f64) -> Image<f32> {
         let mut img = Image::filled(w as u32, h as u32, 0.0f32);
         for v in 0..h {
             for u in 0..w {
@@ -550,10 +547,19 @@ mod tests {
                         }
                     }
                 }
-                let noise = (((u * 7919 + v * 104_729) % 61) as f64 / 30.0 - 1.0) * 3.0;
-                img.data[v * w + u] = (200.0 - 180.0 * cover + noise) as f32;
+                let grain = (((u * 7919 + v * 104_729) % 61) as f64 / 30.0 - 1.0) * noise;
+                img.data[v * w + u] = (200.0 - 180.0 * cover + grain) as f32;
             }
         }
+        img
+    }
+
+    #[test]
+    fn a_foreshortened_hole_is_refined_over_its_cell_between_the_neighbours() {
+        // Dark ellipses (semi-axes 8 px along x, 3 px along y) stacked 9 px apart along y, as on a
+        // board seen at a steep angle, with deterministic +-3 grey noise; the middle one is refined.
+        let centres = [(23.3, 14.6), (23.3, 23.6), (23.3, 32.6)];
+        let img = flat_ellipses(48, 48, &centres, 3.0);
         let depth = crate::detect::normalise::hole_depth(&img, 12, true);
         let truth = Point2::new(centres[1].0, centres[1].1);
         let start = Blob { centre: Point2::new(23.9, 23.8), area: 75.0, cov: Matrix2::new(16.0, 0.0, 0.0, 2.25), support: 3 };
@@ -570,26 +576,7 @@ mod tests {
     fn a_flat_hole_near_the_bottom_border_is_refined_while_inside_the_image() {
         // A dark ellipse (semi-axes 8 px along x, 3 px along y) whose centre is 5.6 px above the
         // last row: inside the image, though its major semi-axis is longer than that.
-        let (w, h) = (48usize, 30usize);
-        let ellipse = |cy: f64| {
-            let mut img = Image::filled(w as u32, h as u32, 200.0f32);
-            for v in 0..h {
-                for u in 0..w {
-                    let mut cover = 0.0;
-                    for sy in 0..8 {
-                        for sx in 0..8 {
-                            let x = u as f64 - 0.5 + (sx as f64 + 0.5) / 8.0;
-                            let y = v as f64 - 0.5 + (sy as f64 + 0.5) / 8.0;
-                            if ((x - 23.3) / 8.0).powi(2) + ((y - cy) / 3.0).powi(2) < 1.0 {
-                                cover += 1.0 / 64.0;
-                            }
-                        }
-                    }
-                    img.data[v * w + u] = (200.0 - 180.0 * cover) as f32;
-                }
-            }
-            img
-        };
+        let ellipse = |cy: f64| flat_ellipses(48, 30, &[(23.3, cy)], 0.0);
         let start = |cy: f64| Blob { centre: Point2::new(23.0, cy), area: 75.0, cov: Matrix2::new(16.0, 0.0, 0.0, 2.25), support: 3 };
         let depth = crate::detect::normalise::hole_depth(&ellipse(23.4), 12, true);
         let r = refine_centre_between(&depth, None, &start(23.4), 12.0, &[], 4).expect("a hole inside the image is refined");
