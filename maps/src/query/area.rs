@@ -523,22 +523,8 @@ pub fn total_areas(map: &VoxelMap, subsets: impl Fn(&Voxel) -> u8 + Sync) -> (f6
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::map::MapConfig;
+    use crate::query::test_maps::*;
 
-    /// A map whose voxels `vs` all have the unit normal `n`.
-    fn map_with(vs: &[VoxelIndex], n: [f32; 3]) -> VoxelMap {
-        let mut map = VoxelMap::new(MapConfig::default()).unwrap();
-        for v in vs {
-            let slot = map.block_slot(block_of(*v));
-            let l = local_index(*v);
-            let mut add = [0u64; 8];
-            add[(l >> 6) as usize] = 1 << (l & 63);
-            let b = &mut map.blocks[slot];
-            b.occupy(&add);
-            b.get_mut(l).unwrap().normal = n.map(|c| (c * 32767.0) as i16);
-        }
-        map
-    }
 
     /// A 20 x 20 patch facing -z, in the layers `zs`.
     fn patch(zs: &[i32]) -> Vec<VoxelIndex> {

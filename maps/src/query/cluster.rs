@@ -516,24 +516,8 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::block::{block_of, local_index};
-    use crate::map::MapConfig;
+    use crate::query::test_maps::*;
 
-    /// A map whose voxels `vs` all have the unit normal `n`.
-    fn map_with(vs: &[VoxelIndex], n: [f32; 3]) -> VoxelMap {
-        let mut map = VoxelMap::new(MapConfig::default()).unwrap();
-        for v in vs {
-            let slot = map.block_slot(block_of(*v));
-            let l = local_index(*v);
-            let mut add = [0u64; 8];
-            add[(l >> 6) as usize] = 1 << (l & 63);
-            let b = &mut map.blocks[slot];
-            b.occupy(&add);
-            let x = b.get_mut(l).unwrap();
-            x.normal = n.map(|c| (c * 32767.0) as i16);
-        }
-        map
-    }
 
     /// A square patch of `side` voxels in the plane z = `z`, from (`x0`, `y0`).
     fn patch(x0: i32, y0: i32, z: i32, side: i32) -> Vec<VoxelIndex> {
@@ -562,20 +546,6 @@ mod tests {
         assert_eq!(sizes(&clusters(&map, &vs, dot, 5)), vec![54]);
     }
 
-    /// A map whose voxels `vs` have the normals `ns` (zero: unknown).
-    fn map_with_normals(vs: &[VoxelIndex], ns: &[[f32; 3]]) -> VoxelMap {
-        let mut map = VoxelMap::new(MapConfig::default()).unwrap();
-        for (v, n) in vs.iter().zip(ns) {
-            let slot = map.block_slot(block_of(*v));
-            let l = local_index(*v);
-            let mut add = [0u64; 8];
-            add[(l >> 6) as usize] = 1 << (l & 63);
-            let b = &mut map.blocks[slot];
-            b.occupy(&add);
-            b.get_mut(l).unwrap().normal = n.map(|c| (c * 32767.0) as i16);
-        }
-        map
-    }
 
     /// Touching clusters by testing every pair of neighbours through a hash of the selection.
     fn clusters_pairwise(map: &VoxelMap, selected: &[VoxelIndex], min_normal_dot: f32) -> Vec<Vec<VoxelIndex>> {

@@ -16,6 +16,8 @@ pub mod coverage;
 pub mod heat;
 pub mod region;
 pub mod spatial;
+#[cfg(test)]
+pub(crate) mod test_maps;
 
 use serde::{Deserialize, Serialize};
 
