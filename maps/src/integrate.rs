@@ -612,7 +612,12 @@ fn add_point(run: &mut Run, f: &ChunkFields, frac: &[[f32; 4]], k: usize, glance
         run.uv_points += 1;
         run.uv_sum += if u.is_finite() { u } else { 0.0 };
         run.uv_score_sum += sc;
-        run.uv_score_max = run.uv_score_max.max(sc);
+        // `sc` is finite here and the record's maximum starts at -inf and only ever takes such
+        // scores, so neither is NaN and one compare gives `f32::max`'s result (the old value
+        // when they are equal) without its NaN fix-ups.
+        if sc > run.uv_score_max {
+            run.uv_score_max = sc;
+        }
         run.highlight_points += (fl & flags::UV_HIGHLIGHT != 0) as u16;
     }
 }
