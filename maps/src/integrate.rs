@@ -606,7 +606,11 @@ fn add_point(run: &mut Run, f: &ChunkFields, frac: &[[f32; 4]], k: usize, glance
     if fl & flags::SEEN_THERMAL != 0 && t.is_finite() && !(dot2 < glance.thermal_cos2 * range2) {
         run.thermal_points += 1;
         run.temperature_sum += t as f64;
-        run.hot_points += (fl & flags::HOT != 0) as u16;
+        // A branch, not `+= flag as u16`: the compiler packed that and the count above into
+        // one two-lane vector add (8 instructions a point).
+        if fl & flags::HOT != 0 {
+            run.hot_points += 1;
+        }
     }
     if fl & flags::SEEN_UV != 0 && sc.is_finite() && !(dot2 < glance.uv_cos2 * range2) {
         run.uv_points += 1;
