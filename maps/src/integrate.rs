@@ -434,8 +434,10 @@ fn bin_chunk(
         let g = xf.grid4(p);
         let in_depth = (f & flags::VALID_DEPTH != 0) & (p[2] > 0.0) & (p[2] <= xf.max_depth);
         *v = if in_depth & floor4_exact(g) {
-            let (c, rem) = floor4(g);
-            *o = rem;
+            // The offset as g minus the floor converted back (exact: |c| < 2^21): floor4's own
+            // remainders were assembled through a dozen shuffles.
+            let (c, _) = floor4(g);
+            *o = [g[0] - c[0] as f32, g[1] - c[1] as f32, g[2] - c[2] as f32, g[3] - c[3] as f32];
             integrated += 1;
             c
         } else if in_depth & (g[0].abs() < LIMIT) & (g[1].abs() < LIMIT) & (g[2].abs() < LIMIT) {
