@@ -434,8 +434,10 @@ fn bin_chunk(
         let g = xf.grid4(p);
         let in_depth = (f & flags::VALID_DEPTH != 0) & (p[2] > 0.0) & (p[2] <= xf.max_depth);
         *v = if in_depth & floor4_exact(g) {
-            let (c, rem) = floor4(g);
-            *o = rem;
+            // The offset as g minus the floor converted back (exact: |c| < 2^21): floor4's own
+            // remainders were assembled through a dozen shuffles.
+            let (c, _) = floor4(g);
+            *o = [g[0] - c[0] as f32, g[1] - c[1] as f32, g[2] - c[2] as f32, g[3] - c[3] as f32];
             integrated += 1;
             c
         } else if in_depth & (g[0].abs() < LIMIT) & (g[1].abs() < LIMIT) & (g[2].abs() < LIMIT) {
@@ -606,13 +608,22 @@ fn add_point(run: &mut Run, f: &ChunkFields, frac: &[[f32; 4]], k: usize, glance
     if fl & flags::SEEN_THERMAL != 0 && t.is_finite() && !(dot2 < glance.thermal_cos2 * range2) {
         run.thermal_points += 1;
         run.temperature_sum += t as f64;
-        run.hot_points += (fl & flags::HOT != 0) as u16;
+        // A branch, not `+= flag as u16`: the compiler packed that and the count above into
+        // one two-lane vector add (8 instructions a point).
+        if fl & flags::HOT != 0 {
+            run.hot_points += 1;
+        }
     }
     if fl & flags::SEEN_UV != 0 && sc.is_finite() && !(dot2 < glance.uv_cos2 * range2) {
         run.uv_points += 1;
         run.uv_sum += if u.is_finite() { u } else { 0.0 };
         run.uv_score_sum += sc;
-        run.uv_score_max = run.uv_score_max.max(sc);
+        // `sc` is finite here and the record's maximum starts at -inf and only ever takes such
+        // scores, so neither is NaN and one compare gives `f32::max`'s result (the old value
+        // when they are equal) without its NaN fix-ups.
+        if sc > run.uv_score_max {
+            run.uv_score_max = sc;
+        }
         run.highlight_points += (fl & flags::UV_HIGHLIGHT != 0) as u16;
     }
 }
