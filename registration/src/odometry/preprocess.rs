@@ -21,9 +21,11 @@ pub struct FramePoint {
     pub position: Vector3<f32>,
     /// Unit normal facing the camera (NaN when unknown).
     pub normal: Vector3<f32>,
-    /// Grey intensity in [0, 1] (3x3 box mean of the RGB luma, or the window's least-squares fit).
+    /// Grey intensity in [0, 1] (3x3 box mean of the RGB luma, or the window's least-squares fit);
+    /// NaN from a preprocessor without an appearance term (`texture` false, central differences).
     pub intensity: f32,
-    /// Intensity gradient in the tangent plane, per metre (zero when it cannot be estimated).
+    /// Intensity gradient in the tangent plane, per metre (zero when it cannot be estimated, or
+    /// from a preprocessor without an appearance term).
     pub gradient: Vector3<f32>,
     /// Temperature, kelvin (NaN when the thermal camera did not see the point).
     pub temperature: f32,
@@ -60,7 +62,9 @@ pub struct Preprocessor {
 
 impl Preprocessor {
     /// A preprocessor for a map whose voxels are `map_voxel_m` metres.
-    /// `texture`: whether to add the strongly textured points for an appearance term.
+    /// `texture`: whether an appearance term (photometric or thermal) reads the points: then the
+    /// strongly textured points are added, and every point gets its intensity and gradients;
+    /// without one they are left out (NaN intensity, zero gradients) as nothing reads them.
     pub fn new(cfg: PreprocessConfig, map_voxel_m: f64, texture: bool) -> Self {
         Preprocessor { cfg, map_voxel_m: map_voxel_m as f32, texture }
     }
@@ -112,7 +116,7 @@ impl Preprocessor {
             // Fixed chunks in order, as below.
             picked
                 .par_chunks(1024)
-                .flat_map_iter(|chunk| chunk.iter().filter_map(|&i| grid.frame_point(i, window.step_px, window.max_jump_rel)))
+                .flat_map_iter(|chunk| chunk.iter().filter_map(|&i| grid.frame_point(i, window.step_px, window.max_jump_rel, self.texture)))
                 .collect()
         } else {
             // Fixed chunks in order: the same points whatever thread fitted which chunk.
@@ -212,8 +216,26 @@ impl<'a> Grid<'a> {
         ((p.z - z).abs() <= jump * z).then_some((uu, vv, p))
     }
 
-    fn frame_point(&self, i: usize, step: usize, jump: f32) -> Option<FramePoint> {
+    /// The frame point of pixel `i`; `shading`: with its intensity and intensity/temperature
+    /// gradients (else NaN intensity and zero gradients, and the image neighbours are looked up only
+    /// when the cloud has no normal there).
+    fn frame_point(&self, i: usize, step: usize, jump: f32, shading: bool) -> Option<FramePoint> {
         let p = self.point(i)?;
+        let unshaded = |normal: Vector3<f32>| FramePoint {
+            position: p,
+            normal,
+            intensity: f32::NAN,
+            gradient: Vector3::zeros(),
+            temperature: self.cloud.temperature[i],
+            temperature_gradient: Vector3::zeros(),
+        };
+        if !shading {
+            let normal = Vector3::from(self.cloud.normal[i]);
+            if self.cloud.flags[i] & flags::HAS_NORMAL != 0 && normal.x.is_finite() {
+                // The neighbours below serve only the gradients and a missing normal.
+                return Some(unshaded(normal));
+            }
+        }
         let (u, v) = (i % self.w, i / self.w);
         let s = step as isize;
         let nb = [
@@ -255,6 +277,9 @@ impl<'a> Grid<'a> {
                 }
                 _ => Vector3::repeat(f32::NAN),
             };
+        }
+        if !shading {
+            return Some(unshaded(normal));
         }
         let intensity = self.intensity(u, v);
         let temperature = self.cloud.temperature[i];
