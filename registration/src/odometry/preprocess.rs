@@ -69,15 +69,22 @@ impl Preprocessor {
         Preprocessor { cfg, map_voxel_m: map_voxel_m as f32, texture }
     }
 
+    /// Whether [`Self::preprocess_with_luma`] reads the grey image (only with an appearance term).
+    pub fn reads_luma(&self) -> bool {
+        self.texture
+    }
+
     /// Preprocesses one fused cloud.
     pub fn preprocess(&self, cloud: &FusedCloud) -> Preprocessed {
-        self.preprocess_with_luma(cloud, &luma_image(cloud))
+        let luma = if self.reads_luma() { luma_image(cloud) } else { Vec::new() };
+        self.preprocess_with_luma(cloud, &luma)
     }
 
     /// Preprocesses one fused cloud whose grey image ([`luma_image`], one value per pixel) is
-    /// already computed (the direct term's pyramid is built from the same image).
+    /// already computed (the direct term's pyramid is built from the same image); `luma` may be
+    /// empty when [`Self::reads_luma`] is false.
     pub fn preprocess_with_luma(&self, cloud: &FusedCloud, luma: &[f32]) -> Preprocessed {
-        let Some(grid) = Grid::new(cloud, luma) else { return Preprocessed::default() };
+        let Some(grid) = Grid::new(cloud, luma, self.texture) else { return Preprocessed::default() };
         let (w, h) = (grid.w, grid.h);
         let stride = self.cfg.pixel_stride.max(1);
         let (rmin, rmax) = (self.cfg.min_range_m as f32, self.cfg.max_range_m as f32);
@@ -159,13 +166,16 @@ struct Grid<'a> {
 }
 
 impl<'a> Grid<'a> {
-    fn new(cloud: &'a FusedCloud, luma: &'a [f32]) -> Option<Self> {
+    /// The grid of `cloud`; `luma` (one value per pixel) may be empty when not `shading`, as
+    /// only the intensities read it.
+    fn new(cloud: &'a FusedCloud, luma: &'a [f32], shading: bool) -> Option<Self> {
         let (w, h) = (cloud.width as usize, cloud.height as usize);
         let n = w * h;
         let ok = n > 0
-            && [cloud.position.len(), cloud.normal.len(), cloud.rgb.len(), cloud.temperature.len(), cloud.flags.len(), luma.len()]
+            && [cloud.position.len(), cloud.normal.len(), cloud.rgb.len(), cloud.temperature.len(), cloud.flags.len()]
                 .iter()
-                .all(|&l| l == n);
+                .all(|&l| l == n)
+            && (luma.len() == n || (!shading && luma.is_empty()));
         ok.then_some(Grid { cloud, luma, w, h })
     }
 

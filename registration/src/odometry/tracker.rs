@@ -100,7 +100,8 @@ impl Odometry {
         let stamp = cloud.stamp;
         // 1. Downsample: fine points for the map, coarser ones to register.
         // The direct term's pyramid and textured pixels are built on the other core meanwhile.
-        let luma = luma_image(cloud);
+        // The grey image, when the preprocessing or the direct term reads it.
+        let luma = if self.preprocessor.reads_luma() || self.direct_enabled() { luma_image(cloud) } else { Vec::new() };
         let (w, h) = (cloud.width as usize, cloud.height as usize);
         let direct = &self.cfg.direct;
         let (frame, (pyramid, direct_points)) = rayon::join(
