@@ -220,7 +220,13 @@ impl LocalMap {
             let mut out = [(0i32, 0.0f32); 2 * MAX_FAST_RADIUS as usize + 1];
             let mut n = 0;
             for c in k[a] - r..=k[a] + r {
-                let g = ((qv[a] - (c + 1) as f32).max(c as f32 - qv[a]) - BOX_MARGIN_VOXELS).max(0.0);
+                // Only the slab face toward the query can be the nearer one (the query lies in slab
+                // k[a]): the same value as the larger of both face distances, without comparing them.
+                let g = match c.cmp(&k[a]) {
+                    std::cmp::Ordering::Less => ((qv[a] - (c + 1) as f32) - BOX_MARGIN_VOXELS).max(0.0),
+                    std::cmp::Ordering::Equal => 0.0,
+                    std::cmp::Ordering::Greater => ((c as f32 - qv[a]) - BOX_MARGIN_VOXELS).max(0.0),
+                };
                 if g * g <= limit {
                     out[n] = (c, g * g);
                     n += 1;
