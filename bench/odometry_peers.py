@@ -32,15 +32,7 @@ import open3d as o3d
 from kiss_icp.config import KISSConfig
 from kiss_icp.kiss_icp import KissICP
 
-
-def quat_to_rot(qx, qy, qz, qw):
-    q = np.array([qw, qx, qy, qz]) / np.linalg.norm([qw, qx, qy, qz])
-    w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+from tum_poses import read_tum
 
 
 def load_sequence(kind, root):
@@ -57,14 +49,9 @@ def load_sequence(kind, root):
         return frames, gt, intr, 1000.0, True
     d = os.path.join(root, "tum_fr3_cabinet_cubeslam")
     frames, gt = [], []
-    with open(os.path.join(d, "truth_cam_poses.txt")) as f:
-        for i, line in enumerate(l for l in f if l.strip()):
-            v = [float(x) for x in line.split()]
-            T = np.eye(4)
-            T[:3, :3] = quat_to_rot(*v[4:8])
-            T[:3, 3] = v[1:4]
-            gt.append(T)
-            frames.append((os.path.join(d, f"depth/{i:04d}_depth_raw.png"), os.path.join(d, f"rgb/{i:04d}_rgb_raw.jpg"), v[0]))
+    for i, (stamp, T) in enumerate(read_tum(os.path.join(d, "truth_cam_poses.txt"))):
+        gt.append(T)
+        frames.append((os.path.join(d, f"depth/{i:04d}_depth_raw.png"), os.path.join(d, f"rgb/{i:04d}_rgb_raw.jpg"), stamp))
     intr = (640, 480, 535.4, 539.2, 320.1, 247.6)
     return frames, gt, intr, 5000.0, False
 
@@ -75,14 +62,9 @@ def load_folder(d):
     with open(os.path.join(d, "camera.txt")) as f:
         w, h, fx, fy, cx, cy = (float(x) for x in f.read().split())
     frames, gt = [], []
-    with open(os.path.join(d, "groundtruth.tum")) as f:
-        for i, line in enumerate(l for l in f if l.strip() and not l.startswith("#")):
-            v = [float(x) for x in line.split()]
-            T = np.eye(4)
-            T[:3, :3] = quat_to_rot(*v[4:8])
-            T[:3, 3] = v[1:4]
-            gt.append(T)
-            frames.append((os.path.join(d, f"depth/{i:06d}.png"), os.path.join(d, f"rgb/{i:06d}.png"), v[0]))
+    for i, (stamp, T) in enumerate(read_tum(os.path.join(d, "groundtruth.tum"))):
+        gt.append(T)
+        frames.append((os.path.join(d, f"depth/{i:06d}.png"), os.path.join(d, f"rgb/{i:06d}.png"), stamp))
     return frames, gt, (int(w), int(h), fx, fy, cx, cy), 5000.0, False
 
 
