@@ -13,20 +13,11 @@ import os
 
 import numpy as np
 
-from tum_poses import quat_to_rot
+from tum_poses import read_tum
 
 
 def load_tum(path):
-    poses = []
-    for line in open(path):
-        if not line.strip() or line.startswith("#"):
-            continue
-        v = [float(x) for x in line.split()]
-        T = np.eye(4)
-        T[:3, :3] = quat_to_rot(*v[4:8])
-        T[:3, 3] = v[1:4]
-        poses.append(T)
-    return poses
+    return [T for _, T in read_tum(path)]
 
 
 def load_pose_txt(path):

@@ -590,8 +590,18 @@ mod tests {
     fn a_fragment_at_a_large_foreshortened_holes_end_is_part_of_it() {
         // A hole with semi-axes 4.5 px (x) and 8.6 px (y) and a 16 px² fragment 7.9 px along its long
         // axis, past its equal-area radius (6.2 px) but inside its ellipse: one candidate, the hole.
-        let hole = Blob { centre: Point2::new(180.4, 130.3), area: 122.0, cov: Matrix2::new(4.5f64.powi(2) / 4.0, 0.0, 0.0, 8.6f64.powi(2) / 4.0), support: 1 };
-        let tip = Blob { centre: Point2::new(180.4, 122.4), area: 16.0, cov: Matrix2::identity() * (16.0 / std::f64::consts::PI / 4.0), support: 1 };
+        let hole = Blob {
+            centre: Point2::new(180.4, 130.3),
+            area: 122.0,
+            cov: Matrix2::new(4.5f64.powi(2) / 4.0, 0.0, 0.0, 8.6f64.powi(2) / 4.0),
+            support: 1,
+        };
+        let tip = Blob {
+            centre: Point2::new(180.4, 122.4),
+            area: 16.0,
+            cov: Matrix2::identity() * (16.0 / std::f64::consts::PI / 4.0),
+            support: 1,
+        };
         assert!(tip.centre.y < hole.centre.y - hole.radius());
         let out = merge(vec![hole.clone(), tip.clone()]);
         assert_eq!(out.len(), 1);

@@ -525,7 +525,6 @@ mod tests {
     use super::*;
     use crate::query::test_maps::*;
 
-
     /// A 20 x 20 patch facing -z, in the layers `zs`.
     fn patch(zs: &[i32]) -> Vec<VoxelIndex> {
         zs.iter().flat_map(|&z| (0..20).flat_map(move |y| (0..20).map(move |x| [x - 6, y - 3, z]))).collect()

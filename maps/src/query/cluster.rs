@@ -518,7 +518,6 @@ mod tests {
     use super::*;
     use crate::query::test_maps::*;
 
-
     /// A square patch of `side` voxels in the plane z = `z`, from (`x0`, `y0`).
     fn patch(x0: i32, y0: i32, z: i32, side: i32) -> Vec<VoxelIndex> {
         (0..side).flat_map(|dy| (0..side).map(move |dx| [x0 + dx, y0 + dy, z])).collect()
@@ -545,7 +544,6 @@ mod tests {
         assert_eq!(sizes(&clusters(&map, &vs, dot, 4)), vec![9, 45]);
         assert_eq!(sizes(&clusters(&map, &vs, dot, 5)), vec![54]);
     }
-
 
     /// Touching clusters by testing every pair of neighbours through a hash of the selection.
     fn clusters_pairwise(map: &VoxelMap, selected: &[VoxelIndex], min_normal_dot: f32) -> Vec<Vec<VoxelIndex>> {
