@@ -236,33 +236,21 @@ pub fn order_grid_rescued(
 /// local homography of its neighbours ([`super::complete::predict`]). `None` when those
 /// placements cover less than half the lattice or no missing hole can be predicted.
 fn missing_holes_outside(l: &Lattice, pool: &[&Blob], target: &[(i32, i32)], width: u32, height: u32) -> Option<bool> {
-    let vals: [i32; 3] = [-1, 0, 1];
     let mut best = 0;
     let mut placements: Vec<([i32; 4], i32, i32)> = Vec::new();
-    for t00 in vals {
-        for t01 in vals {
-            for t10 in vals {
-                for t11 in vals {
-                    if (t00 * t11 - t01 * t10).abs() != 1 {
-                        continue;
-                    }
-                    let cells: std::collections::HashSet<(i32, i32)> =
-                        l.cells.keys().map(|&(m, n)| (t00 * m + t01 * n, t10 * m + t11 * n)).collect();
-                    let mut shifts: Vec<(i32, i32)> =
-                        cells.iter().flat_map(|&(u, v)| target.iter().map(move |&(a, b)| (u - a, v - b))).collect();
-                    shifts.sort();
-                    shifts.dedup();
-                    for (dx, dy) in shifts {
-                        let covered = target.iter().filter(|&&(a, b)| cells.contains(&(a + dx, b + dy))).count();
-                        if covered > best {
-                            best = covered;
-                            placements.clear();
-                        }
-                        if covered == best {
-                            placements.push(([t00, t01, t10, t11], dx, dy));
-                        }
-                    }
-                }
+    for [t00, t01, t10, t11] in unimodular_bases() {
+        let cells: std::collections::HashSet<(i32, i32)> = l.cells.keys().map(|&(m, n)| (t00 * m + t01 * n, t10 * m + t11 * n)).collect();
+        let mut shifts: Vec<(i32, i32)> = cells.iter().flat_map(|&(u, v)| target.iter().map(move |&(a, b)| (u - a, v - b))).collect();
+        shifts.sort();
+        shifts.dedup();
+        for (dx, dy) in shifts {
+            let covered = target.iter().filter(|&&(a, b)| cells.contains(&(a + dx, b + dy))).count();
+            if covered > best {
+                best = covered;
+                placements.clear();
+            }
+            if covered == best {
+                placements.push(([t00, t01, t10, t11], dx, dy));
             }
         }
     }
@@ -406,6 +394,16 @@ fn local_step(cells: &HashMap<(i32, i32), usize>, pts: &[&Blob], at: (i32, i32),
     (count > 0.0).then(|| sum / count)
 }
 
+/// The basis changes of a square lattice tried when matching it to the board: the 2x2 integer
+/// matrices `[t00, t01, t10, t11]` (row-major) with entries in {-1, 0, 1} and determinant +-1, in
+/// lexicographic order.
+fn unimodular_bases() -> impl Iterator<Item = [i32; 4]> {
+    const VALS: [i32; 3] = [-1, 0, 1];
+    VALS.into_iter()
+        .flat_map(|a| VALS.into_iter().flat_map(move |b| VALS.into_iter().flat_map(move |c| VALS.into_iter().map(move |d| [a, b, c, d]))))
+        .filter(|t| (t[0] * t[3] - t[1] * t[2]).abs() == 1)
+}
+
 enum Placement {
     None,
     One(Vec<usize>),
@@ -416,32 +414,19 @@ enum Placement {
 /// (every unimodular basis change and translation, as in [`place`]).
 fn missing_cells(l: &Lattice, target: &[(i32, i32)]) -> Vec<(i32, i32)> {
     let mut out = Vec::new();
-    let vals: [i32; 3] = [-1, 0, 1];
-    for &t00 in &vals {
-        for &t01 in &vals {
-            for &t10 in &vals {
-                for &t11 in &vals {
-                    let det = t00 * t11 - t01 * t10;
-                    if det.abs() != 1 {
-                        continue;
-                    }
-                    let map: HashMap<(i32, i32), usize> =
-                        l.cells.iter().map(|(&(m, n), &k)| ((t00 * m + t01 * n, t10 * m + t11 * n), k)).collect();
-                    let mut anchors: Vec<(i32, i32)> =
-                        map.keys().flat_map(|&(u, v)| target.iter().map(move |&(a, b)| (u - a, v - b))).collect();
-                    anchors.sort();
-                    anchors.dedup();
-                    for (dx, dy) in anchors {
-                        let absent: Vec<(i32, i32)> =
-                            target.iter().map(|&(u, v)| (u + dx, v + dy)).filter(|c| !map.contains_key(c)).take(2).collect();
-                        if let [(u, v)] = absent[..] {
-                            // Back to grown-lattice coordinates: the inverse of a unimodular matrix is its adjugate times det.
-                            let cell = (det * (t11 * u - t01 * v), det * (-t10 * u + t00 * v));
-                            if !out.contains(&cell) {
-                                out.push(cell);
-                            }
-                        }
-                    }
+    for [t00, t01, t10, t11] in unimodular_bases() {
+        let det = t00 * t11 - t01 * t10;
+        let map: HashMap<(i32, i32), usize> = l.cells.iter().map(|(&(m, n), &k)| ((t00 * m + t01 * n, t10 * m + t11 * n), k)).collect();
+        let mut anchors: Vec<(i32, i32)> = map.keys().flat_map(|&(u, v)| target.iter().map(move |&(a, b)| (u - a, v - b))).collect();
+        anchors.sort();
+        anchors.dedup();
+        for (dx, dy) in anchors {
+            let absent: Vec<(i32, i32)> = target.iter().map(|&(u, v)| (u + dx, v + dy)).filter(|c| !map.contains_key(c)).take(2).collect();
+            if let [(u, v)] = absent[..] {
+                // Back to grown-lattice coordinates: the inverse of a unimodular matrix is its adjugate times det.
+                let cell = (det * (t11 * u - t01 * v), det * (-t10 * u + t00 * v));
+                if !out.contains(&cell) {
+                    out.push(cell);
                 }
             }
         }
@@ -458,25 +443,14 @@ fn missing_cells(l: &Lattice, target: &[(i32, i32)]) -> Vec<(i32, i32)> {
 fn place(l: &Lattice, pts: &[&Blob], target: &[(i32, i32)]) -> Placement {
     let mut found: Vec<Vec<usize>> = Vec::new();
     let base = target[0];
-    let vals: [i32; 3] = [-1, 0, 1];
-    for &t00 in &vals {
-        for &t01 in &vals {
-            for &t10 in &vals {
-                for &t11 in &vals {
-                    if (t00 * t11 - t01 * t10).abs() != 1 {
-                        continue;
-                    }
-                    let map: HashMap<(i32, i32), usize> =
-                        l.cells.iter().map(|(&(m, n), &k)| ((t00 * m + t01 * n, t10 * m + t11 * n), k)).collect();
-                    for &anchor in map.keys() {
-                        let (dx, dy) = (anchor.0 - base.0, anchor.1 - base.1);
-                        let assign: Option<Vec<usize>> = target.iter().map(|&(u, v)| map.get(&(u + dx, v + dy)).copied()).collect();
-                        if let Some(a) = assign {
-                            if !found.contains(&a) {
-                                found.push(a);
-                            }
-                        }
-                    }
+    for [t00, t01, t10, t11] in unimodular_bases() {
+        let map: HashMap<(i32, i32), usize> = l.cells.iter().map(|(&(m, n), &k)| ((t00 * m + t01 * n, t10 * m + t11 * n), k)).collect();
+        for &anchor in map.keys() {
+            let (dx, dy) = (anchor.0 - base.0, anchor.1 - base.1);
+            let assign: Option<Vec<usize>> = target.iter().map(|&(u, v)| map.get(&(u + dx, v + dy)).copied()).collect();
+            if let Some(a) = assign {
+                if !found.contains(&a) {
+                    found.push(a);
                 }
             }
         }
