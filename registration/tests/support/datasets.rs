@@ -64,17 +64,8 @@ pub fn tum_cubeslam(dir: &Path, max_frames: usize) -> Result<Sequence, String> {
     let camera = PinholeCamera::ideal(640, 480, 535.4, 539.2, 320.1, 247.6);
     let gt_path = dir.join("truth_cam_poses.txt");
     let gt = Trajectory::load(&gt_path).map_err(|e| e.to_string())?;
-    let mut frames = Vec::new();
-    let mut truth = Trajectory::default();
-    for (i, (s, p)) in gt.stamps.iter().zip(&gt.world_from_rgb).enumerate().take(max_frames) {
-        let depth = dir.join(format!("depth/{i:04}_depth_raw.png"));
-        let rgb = dir.join(format!("rgb/{i:04}_rgb_raw.jpg"));
-        if !depth.exists() {
-            return Err(format!("{} is missing", depth.display()));
-        }
-        frames.push((depth, Some(rgb), *s));
-        truth.push(*s, *p);
-    }
+    let (frames, truth) =
+        frames_along(&gt, max_frames, |i| (dir.join(format!("depth/{i:04}_depth_raw.png")), dir.join(format!("rgb/{i:04}_rgb_raw.jpg"))))?;
     Ok(Sequence { name: "tum_fr3_cabinet_cubeslam".into(), camera, frames, depth_per_m: 5000.0, ground_truth: truth })
 }
 
@@ -84,22 +75,32 @@ pub fn folder(dir: &Path, max_frames: usize) -> Result<Sequence, String> {
     let camera = frame_folder::read_camera(dir)?;
     let gt_path = dir.join("groundtruth.tum");
     let gt = Trajectory::load(&gt_path).map_err(|e| format!("{}: {e}", gt_path.display()))?;
+    let (frames, truth) = frames_along(&gt, max_frames, |i| (dir.join(format!("depth/{i:06}.png")), dir.join(format!("rgb/{i:06}.png"))))?;
+    if frames.is_empty() {
+        return Err(format!("{}: no frames", gt_path.display()));
+    }
+    let name = dir.file_name().map_or_else(|| "folder".to_string(), |n| n.to_string_lossy().into_owned());
+    Ok(Sequence { name, camera, frames, depth_per_m: frame_folder::DEPTH_PER_M, ground_truth: truth })
+}
+
+/// The frames of the first `max_frames` poses of `gt`, frame `i`'s depth and colour at `paths(i)`,
+/// with those poses; an error names the first depth image that is missing.
+fn frames_along(
+    gt: &Trajectory,
+    max_frames: usize,
+    paths: impl Fn(usize) -> (PathBuf, PathBuf),
+) -> Result<(Vec<(PathBuf, Option<PathBuf>, Stamp)>, Trajectory), String> {
     let mut frames = Vec::new();
     let mut truth = Trajectory::default();
     for (i, (s, p)) in gt.stamps.iter().zip(&gt.world_from_rgb).enumerate().take(max_frames) {
-        let depth = dir.join(format!("depth/{i:06}.png"));
-        let rgb = dir.join(format!("rgb/{i:06}.png"));
+        let (depth, rgb) = paths(i);
         if !depth.exists() {
             return Err(format!("{} is missing", depth.display()));
         }
         frames.push((depth, Some(rgb), *s));
         truth.push(*s, *p);
     }
-    if frames.is_empty() {
-        return Err(format!("{}: no frames", gt_path.display()));
-    }
-    let name = dir.file_name().map_or_else(|| "folder".to_string(), |n| n.to_string_lossy().into_owned());
-    Ok(Sequence { name, camera, frames, depth_per_m: frame_folder::DEPTH_PER_M, ground_truth: truth })
+    Ok((frames, truth))
 }
 
 impl Sequence {
