@@ -7,7 +7,7 @@ mod datasets;
 #[path = "support/frame_folder.rs"]
 mod frame_folder;
 
-use nalgebra::{Isometry3, Point2, Point3, Vector3};
+use nalgebra::{Isometry3, Point2, Vector3};
 use registration::cloud::flags;
 use registration::FusedCloud;
 use sensors::{PinholeCamera, Stamp, Trajectory};
@@ -82,16 +82,14 @@ fn an_exported_frame_reads_back_as_the_same_wall_on_the_ideal_camera() {
             if !p[2].is_finite() {
                 continue;
             }
-            // On the ideal camera pixel (u, v) sees the wall along its pinhole ray, with the depth
-            // of the nearest source pixel (to the PNG's 0.2 mm step): within half a source
-            // pixel's change of depth of the ray's own (up to 11 mm a pixel at the edges here;
-            // without undistortion the ray is up to ~4 px off, 3-4 cm).
+            // On the ideal camera pixel (u, v) sees the wall along its pinhole ray: the depth is
+            // interpolated between the four source pixels around where the distorted camera sees
+            // that ray, so it is the ray's own to well under a millimetre (the PNG's step is
+            // 0.2 mm; the nearest source pixel's depth is up to 11 mm a pixel off at the edges
+            // here, and without undistortion the ray is up to ~4 px off, 3-4 cm).
             let xn = (u as f64 - ideal.cx) / ideal.fx;
             let yn = (v as f64 - ideal.cy) / ideal.fy;
-            let src = camera.project(&Point3::new(xn, yn, 1.0)).expect("in front");
-            let nearest = camera.unproject(Point2::new(src.x.round(), src.y.round()), 1.0);
-            assert!((p[2] as f64 - wall_depth(nearest.x)).abs() <= 1.5e-4, "depth {} at ({u}, {v}), want {}", p[2], wall_depth(nearest.x));
-            assert!((p[2] as f64 - wall_depth(xn)).abs() <= 1e-2, "depth {} at ({u}, {v}), the ray's {}", p[2], wall_depth(xn));
+            assert!((p[2] as f64 - wall_depth(xn)).abs() <= 5e-4, "depth {} at ({u}, {v}), the ray's {}", p[2], wall_depth(xn));
             // Its colour is the one the distorted image had on the same ray (bilinear: within 2
             // counts; 3 counts a pixel here, so ~12 without undistortion).
             let want = wall_colour(xn, yn);
@@ -113,4 +111,47 @@ fn a_folder_with_a_bad_camera_file_is_a_clear_error() {
     let missing = tempfile::tempdir().expect("a temporary folder");
     let e = datasets::folder(missing.path(), usize::MAX).err().expect("an error");
     assert!(e.contains("camera.txt"), "{e}");
+}
+
+#[test]
+fn depth_is_not_interpolated_across_a_depth_edge() {
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let camera = distorted_camera();
+    let mut cloud = wall_cloud(&camera);
+    // A second wall 0.5 m behind the first on the image's right half.
+    let w = camera.width as usize;
+    for (i, p) in cloud.position.iter_mut().enumerate() {
+        if i % w >= w / 2 {
+            let s = (p[2] + 0.5) / p[2];
+            *p = [p[0] * s, p[1] * s, p[2] * s];
+        }
+    }
+    frame_folder::create(dir.path(), &camera).expect("folder created");
+    frame_folder::write_frame(dir.path(), 0, &camera, &cloud).expect("frame written");
+    let mut truth = Trajectory::default();
+    truth.push(cloud.stamp, Isometry3::identity());
+    truth.save(&dir.path().join("groundtruth.tum")).expect("poses written");
+    let seq = datasets::folder(dir.path(), usize::MAX).expect("folder read");
+    let ideal = &seq.camera;
+    let read = seq.cloud(&ideal.undistort_lut(), 0).expect("frame read");
+    let (mut near, mut far) = (0, 0);
+    for v in 0..ideal.height as usize {
+        for u in 0..ideal.width as usize {
+            let z = read.position[v * w + u][2] as f64;
+            if !z.is_finite() {
+                continue;
+            }
+            // Every depth lies on one of the two walls along its ray, none in the gap between them.
+            let xn = (u as f64 - ideal.cx) / ideal.fx;
+            let (a, b) = (wall_depth(xn), wall_depth(xn) + 0.5);
+            if (z - a).abs() <= 2e-3 {
+                near += 1;
+            } else if (z - b).abs() <= 0.05 {
+                far += 1;
+            } else {
+                panic!("depth {z} at ({u}, {v}) is on neither wall ({a}, {b})");
+            }
+        }
+    }
+    assert!(near > 100 && far > 100, "{near} near and {far} far pixels");
 }

@@ -27,6 +27,9 @@ pub struct Sequence {
     pub depth_per_m: f32,
     /// Ground truth, world_from_rgb.
     pub ground_truth: Trajectory,
+    /// Normals as the fuser computes them (step px, largest relative depth jump) instead of
+    /// `rgbd`'s wider central differences: for frames exported from the fusion.
+    pub fusion_normals: Option<(usize, f32)>,
 }
 
 /// The 7-Scenes redkitchen subset (depth only: its colour is not registered to depth).
@@ -56,7 +59,7 @@ pub fn seven_scenes(dir: &Path, max_frames: usize) -> Result<Sequence, String> {
     if frames.is_empty() {
         return Err(format!("{}: no frame-000000.depth.png", dir.display()));
     }
-    Ok(Sequence { name: "7scenes_tsdf_demo".into(), camera, frames, depth_per_m: 1000.0, ground_truth: gt })
+    Ok(Sequence { name: "7scenes_tsdf_demo".into(), camera, frames, depth_per_m: 1000.0, ground_truth: gt, fusion_normals: None })
 }
 
 /// The TUM fr3/cabinet keyframes of cube_slam (colour registered to depth; 0.67 s apart).
@@ -66,7 +69,7 @@ pub fn tum_cubeslam(dir: &Path, max_frames: usize) -> Result<Sequence, String> {
     let gt = Trajectory::load(&gt_path).map_err(|e| e.to_string())?;
     let (frames, truth) =
         frames_along(&gt, max_frames, |i| (dir.join(format!("depth/{i:04}_depth_raw.png")), dir.join(format!("rgb/{i:04}_rgb_raw.jpg"))))?;
-    Ok(Sequence { name: "tum_fr3_cabinet_cubeslam".into(), camera, frames, depth_per_m: 5000.0, ground_truth: truth })
+    Ok(Sequence { name: "tum_fr3_cabinet_cubeslam".into(), camera, frames, depth_per_m: 5000.0, ground_truth: truth, fusion_normals: None })
 }
 
 /// A frame folder (`frame_folder`'s layout, e.g. a simulated walk written by
@@ -80,7 +83,9 @@ pub fn folder(dir: &Path, max_frames: usize) -> Result<Sequence, String> {
         return Err(format!("{}: no frames", gt_path.display()));
     }
     let name = dir.file_name().map_or_else(|| "folder".to_string(), |n| n.to_string_lossy().into_owned());
-    Ok(Sequence { name, camera, frames, depth_per_m: frame_folder::DEPTH_PER_M, ground_truth: truth })
+    let fusion = registration::fusion::FusionConfig::default();
+    let fusion_normals = Some((fusion.normal_step_px, fusion.normal_max_jump_rel));
+    Ok(Sequence { name, camera, frames, depth_per_m: frame_folder::DEPTH_PER_M, ground_truth: truth, fusion_normals })
 }
 
 /// The frames of the first `max_frames` poses of `gt`, frame `i`'s depth and colour at `paths(i)`,
@@ -119,6 +124,10 @@ impl Sequence {
             }
             None => None,
         };
-        Ok(rgbd::cloud_from_rgbd(lut, &depth, rgb.as_deref(), *stamp))
+        let mut cloud = rgbd::cloud_from_rgbd(lut, &depth, rgb.as_deref(), *stamp);
+        if let Some((step, jump)) = self.fusion_normals {
+            rgbd::with_fusion_normals(&mut cloud, step, jump);
+        }
+        Ok(cloud)
     }
 }

@@ -46,7 +46,8 @@ pub fn read_camera(dir: &Path) -> Result<PinholeCamera, String> {
 }
 
 /// Writes frame `index` of `cloud` (on the grid of the distorted `camera`) resampled onto the
-/// ideal camera's grid: depth from the nearest source pixel, colour interpolated bilinearly.
+/// ideal camera's grid: depth and colour interpolated bilinearly where the ray lands, the depth
+/// from the nearest source pixel where the four around it are not on one surface.
 pub fn write_frame(dir: &Path, index: usize, camera: &PinholeCamera, cloud: &FusedCloud) -> Result<(), String> {
     let (w, h) = (camera.width as usize, camera.height as usize);
     if cloud.width as usize != w || cloud.height as usize != h {
@@ -60,12 +61,7 @@ pub fn write_frame(dir: &Path, index: usize, camera: &PinholeCamera, cloud: &Fus
             let ray = Point3::new((u as f64 - camera.cx) / camera.fx, (v as f64 - camera.cy) / camera.fy, 1.0);
             let Some(src) = camera.project(&ray) else { continue };
             rgb.put_pixel(u as u32, v as u32, image::Rgb(bilinear_rgb(cloud, src)));
-            let (su, sv) = (src.x.round(), src.y.round());
-            if su < 0.0 || sv < 0.0 || su >= w as f64 || sv >= h as f64 {
-                continue;
-            }
-            let z = cloud.position[sv as usize * w + su as usize][2];
-            if z.is_finite() && z > 0.0 {
+            if let Some(z) = depth_at(cloud, src) {
                 depth.put_pixel(u as u32, v as u32, image::Luma([(z * DEPTH_PER_M).round().min(u16::MAX as f32) as u16]));
             }
         }
@@ -73,6 +69,40 @@ pub fn write_frame(dir: &Path, index: usize, camera: &PinholeCamera, cloud: &Fus
     let name = format!("{index:06}.png");
     depth.save(dir.join("depth").join(&name)).map_err(|e| format!("{}: {e}", dir.join("depth").join(&name).display()))?;
     rgb.save(dir.join("rgb").join(&name)).map_err(|e| format!("{}: {e}", dir.join("rgb").join(&name).display()))
+}
+
+/// Largest relative depth difference among the four source pixels around a ray for their
+/// depths to be interpolated (one surface); beyond it the nearest pixel's depth is taken.
+const MAX_JUMP_REL: f32 = 0.02;
+
+/// Depth along z of `cloud` at the sub-pixel position `p`, metres: bilinear over the four pixels
+/// around it when all have depth on one surface (a plane's depth to second order in the
+/// offset, where the nearest pixel's is up to half a pixel's change off), else the nearest
+/// pixel's; `None` outside the image or without depth there.
+fn depth_at(cloud: &FusedCloud, p: Point2<f64>) -> Option<f32> {
+    let (w, h) = (cloud.width as usize, cloud.height as usize);
+    let z_at = |x: usize, y: usize| -> Option<f32> {
+        let z = cloud.position[y * w + x][2];
+        (z.is_finite() && z > 0.0).then_some(z)
+    };
+    let (x0, y0) = (p.x.floor(), p.y.floor());
+    if x0 >= 0.0 && y0 >= 0.0 && x0 + 1.0 < w as f64 && y0 + 1.0 < h as f64 {
+        let (x0, y0) = (x0 as usize, y0 as usize);
+        if let (Some(a), Some(b), Some(c), Some(d)) = (z_at(x0, y0), z_at(x0 + 1, y0), z_at(x0, y0 + 1), z_at(x0 + 1, y0 + 1)) {
+            let (lo, hi) = (a.min(b).min(c).min(d), a.max(b).max(c).max(d));
+            if hi - lo <= MAX_JUMP_REL * lo {
+                let (fx, fy) = ((p.x - x0 as f64) as f32, (p.y - y0 as f64) as f32);
+                let top = a + (b - a) * fx;
+                let bottom = c + (d - c) * fx;
+                return Some(top + (bottom - top) * fy);
+            }
+        }
+    }
+    let (su, sv) = (p.x.round(), p.y.round());
+    if su < 0.0 || sv < 0.0 || su >= w as f64 || sv >= h as f64 {
+        return None;
+    }
+    z_at(su as usize, sv as usize)
 }
 
 /// The colour of `cloud` at the sub-pixel position `p`, interpolated bilinearly (clamped at the border).

@@ -66,3 +66,21 @@ pub fn cloud_from_rgbd(lut: &UndistortLut, depth: &[f32], rgb: Option<&[[u8; 3]]
     }
     c
 }
+
+/// Replaces `cloud`'s normals by the fuser's (`registration::fusion::normals::normal_at`: central
+/// differences `step` pixels apart, one-sided across a depth edge), as `spectramap odometry` gets
+/// them from the fusion of a bag's frames.
+pub fn with_fusion_normals(cloud: &mut FusedCloud, step: usize, max_jump_rel: f32) {
+    let (w, h) = (cloud.width as usize, cloud.height as usize);
+    for v in 0..h {
+        for u in 0..w {
+            let i = v * w + u;
+            cloud.flags[i] &= !flags::HAS_NORMAL;
+            cloud.normal[i] = [f32::NAN; 3];
+            if let Some(n) = registration::fusion::normals::normal_at(&cloud.position, w, h, u, v, step, max_jump_rel) {
+                cloud.normal[i] = n;
+                cloud.flags[i] |= flags::HAS_NORMAL;
+            }
+        }
+    }
+}
