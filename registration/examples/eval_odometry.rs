@@ -158,7 +158,7 @@ fn main() -> ExitCode {
     let mean = times.iter().sum::<f64>() / times.len() as f64;
     match evaluate(&est, &seq.ground_truth, 1e-3) {
         Some(e) => println!(
-            "{}: {} frames, {} not tracked, ATE RMSE {:.4} m (max {:.4}), RPE {:.4} m / {:.3} deg per frame, odometry {:.2} ms median, {:.2} ms mean per frame",
+            "{}: {} frames, {} not tracked, ATE RMSE {:.5} m (max {:.5}), RPE {:.5} m / {:.3} deg per frame, odometry {:.2} ms median, {:.2} ms mean per frame",
             seq.name, e.matched, bad, e.ate_rmse_m, e.ate_max_m, e.rpe_trans_rmse_m, e.rpe_rot_rmse_deg, median, mean
         ),
         None => println!("{}: too few frames matched the ground truth", seq.name),
