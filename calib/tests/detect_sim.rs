@@ -29,3 +29,32 @@ fn a_background_patch_in_line_with_the_board_does_not_make_the_grid_ambiguous() 
         .fold(0.0, f64::max);
     assert!(worst < 1.0, "worst centre {worst} px from the true projection");
 }
+
+/// Seed 5's thermal view 008 (`calib_views DIR 25 5`): a steep board whose holes are 4.4 px apart
+/// along one diagonal, ordered only in the image upsampled 3x, where hole 41's candidate covers
+/// half of it and its refinement moves 2.5 px (0.8 native px) to the hole's centre; it was refused
+/// as "moved while refining: not a clean hole". A candidate under half its neighbours' area may
+/// now move by half their radius and a pixel; every centre must be where the true pose projects it.
+#[test]
+fn a_steep_thermal_view_whose_candidate_covers_part_of_a_hole_is_detected() {
+    let rig = default_rig();
+    let board = Board::default();
+    let set = calibration_set(&rig, &board, 25, 5);
+    let dir = tempfile::tempdir().expect("tempdir");
+    write_calibration_set(&set, rig.thermal_kelvin_per_count, dir.path()).expect("write");
+    let images = calib::dataset::load_folder(&dir.path().join("calib/thermal"), "thermal").expect("load");
+    let (stem, img) = &images[8];
+    assert_eq!(stem, "008");
+    let config = DetectConfig { small_hole_px: calib::CalibConfig::default().thermal_small_hole_px, ..DetectConfig::default() };
+    let d = detect_board(img, &board, &config).expect("view 008 detected");
+    let thermal = rig.thermal.as_ref().expect("thermal camera");
+    let pose = thermal.cam_from_rgb * set.views[8].rgb_from_board;
+    let worst = board
+        .object_points()
+        .iter()
+        .zip(&d.centres)
+        .map(|(o, c)| (thermal.camera.project(&(pose * o)).expect("in front") - c).norm())
+        .fold(0.0, f64::max);
+    // Neighbouring holes are 4.4 px apart: a shifted placement would be off by that much.
+    assert!(worst < 1.0, "worst centre {worst} px from the true projection");
+}

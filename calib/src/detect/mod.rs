@@ -294,14 +294,9 @@ fn with_neighbour_shapes(ordered: &[&blobs::Blob]) -> (Vec<blobs::Blob>, Vec<boo
     ordered
         .iter()
         .map(|b| {
-            let mut near: Vec<(f64, &blobs::Blob)> =
-                ordered.iter().filter(|o| !std::ptr::eq(**o, *b)).map(|o| ((o.centre - b.centre).norm(), *o)).collect();
-            near.sort_by(|x, y| x.0.total_cmp(&y.0));
-            let mut by_area: Vec<&blobs::Blob> = near.iter().take(4).map(|x| x.1).collect();
-            by_area.sort_by(|x, y| x.area.total_cmp(&y.area));
             let mut out = (*b).clone();
             let mut grown = false;
-            if let Some(&m) = by_area.get(by_area.len() / 2) {
+            if let Some(m) = median_neighbour(ordered, b) {
                 if b.area > 2.5 * m.area {
                     out.cov *= m.area / b.area;
                     out.area = m.area;
@@ -314,6 +309,27 @@ fn with_neighbour_shapes(ordered: &[&blobs::Blob]) -> (Vec<blobs::Blob>, Vec<boo
             (out, grown)
         })
         .unzip()
+}
+
+/// How far (pixels) refinement may move a candidate `b` that kept its own shape before it counts
+/// as "not a clean hole": half its hole's radius and a pixel, the hole's radius being the
+/// candidate's own or, for a candidate under half the area of its median neighbour `median`
+/// (only part of its hole, at any size: in a steep upsampled thermal view a hole's candidate can
+/// cover a fifth of it and lie 2 px off its centre), the neighbour's. (A candidate that took its
+/// neighbour's shape, `with_neighbour_shapes`, may move up to its major semi-axis and a pixel.)
+fn refine_move_limit(b: &blobs::Blob, median: Option<&blobs::Blob>) -> f64 {
+    let hole_radius = median.filter(|m| b.area * SMALL_CANDIDATE_FACTOR < m.area).map_or(b.radius(), |m| m.radius());
+    0.5 * hole_radius.max(1.0) + 1.0
+}
+
+/// Of the 4 ordered holes nearest to `b`, the one of median area.
+fn median_neighbour<'a>(ordered: &[&'a blobs::Blob], b: &blobs::Blob) -> Option<&'a blobs::Blob> {
+    let mut near: Vec<(f64, &blobs::Blob)> =
+        ordered.iter().filter(|o| !std::ptr::eq(**o, b)).map(|o| ((o.centre - b.centre).norm(), *o)).collect();
+    near.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let mut by_area: Vec<&blobs::Blob> = near.iter().take(4).map(|x| x.1).collect();
+    by_area.sort_by(|x, y| x.area.total_cmp(&y.area));
+    by_area.get(by_area.len() / 2).copied()
 }
 
 /// Sub-pixel centres of ordered holes, on the hole-depth image at a square just larger than the holes.
@@ -365,8 +381,7 @@ fn refine_all(
                 b.centre.x, b.centre.y, b.area
             )
         })?;
-        // A grown hole's candidate lay inside the hole, off its centre by up to its major semi-axis.
-        let max_move = if grown[k] { a_max + 1.0 } else { 0.5 * b.radius().max(1.0) + 1.0 };
+        let max_move = if grown[k] { a_max + 1.0 } else { refine_move_limit(b, median_neighbour(&ordered, b)) };
         if (r.centre - b.centre).norm() > max_move {
             return Err(format!(
                 "hole {k} at ({:.1}, {:.1}) px moved {:.1} px while refining: not a clean hole",
@@ -426,6 +441,23 @@ mod tests {
         let (shaped, grown) = with_neighbour_shapes(&refs);
         assert!(grown.iter().all(|g| !g));
         assert_eq!(shaped[2].cov, small[2].cov);
+    }
+
+    #[test]
+    fn a_candidate_under_half_its_neighbours_area_may_move_by_half_their_radius() {
+        // Thermal-sized holes upsampled (radius ~4 px): a 25 px² candidate beside 50 px² holes is
+        // only part of its hole and may move 0.5 * 4.0 + 1 px; one at 0.7 of their area keeps its own bound.
+        let row: Vec<blobs::Blob> = (0..5).map(|i| blob_at(14.0 * i as f64, 0.0, 4.0)).collect();
+        let part = blob_at(28.0, -1.0, (25.0 / std::f64::consts::PI).sqrt());
+        let refs: Vec<&blobs::Blob> = row.iter().filter(|b| b.centre.x != 28.0).chain([&part]).collect();
+        let limit = refine_move_limit(&part, median_neighbour(&refs, &part));
+        assert!((limit - (0.5 * 4.0 + 1.0)).abs() < 1e-9, "{limit}");
+        let most = blob_at(28.0, -1.0, 4.0 * 0.7f64.sqrt());
+        let refs: Vec<&blobs::Blob> = row.iter().filter(|b| b.centre.x != 28.0).chain([&most]).collect();
+        let limit = refine_move_limit(&most, median_neighbour(&refs, &most));
+        assert!((limit - (0.5 * most.radius() + 1.0)).abs() < 1e-9, "{limit}");
+        // Without neighbours, the candidate's own radius.
+        assert!((refine_move_limit(&part, None) - (0.5 * part.radius() + 1.0)).abs() < 1e-9);
     }
 
     #[test]
