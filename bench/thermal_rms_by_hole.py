@@ -8,10 +8,10 @@ carry, not how to detect them).
     for n in 1 2 3 4 5 6; do $B /tmp/calib8/sim$n thermal --csv C/$n-thermal.csv > /dev/null; done
     python3 bench/thermal_rms_by_hole.py --csv-dir C --sim /tmp/calib8/sim{1,2,3,4,5,6}
 
-Per set it prints: views both detect, spectramap's centre error against the truth, calibrateCamera
-RMS on spectramap's centres, on the same with the board's four corner holes (0, first and last of
-the first and last rows) at the truth, with every hole more than 0.2 px off at the truth, and on
-OpenCV's centres (findCirclesGrid as in calib_vs_opencv.py); the corner holes' share of the squared
+Per set it prints: views both detect, spectramap's centre error against the truth (all holes, the
+board's four corner holes, i.e. first and last of the first and last rows, and the others),
+calibrateCamera RMS on spectramap's centres, on the same with the corner holes at the truth, with
+every hole more than 0.2 px off at the truth, and on OpenCV's centres (findCirclesGrid as in calib_vs_opencv.py); the corner holes' share of the squared
 residuals; and the three views with the largest share, with their worst hole.
 """
 
@@ -69,6 +69,8 @@ def main():
             print(f"{sim}: only {len(both)} views both detect")
             continue
         err = {k: np.linalg.norm(v[k][:, 2:4] - v[k][:, :2], axis=1) for k in both}
+        corner_mask = np.zeros(len(obj), bool)
+        corner_mask[corners] = True
 
         def fit(pts):
             rms, K, D, rv, tv = cv2.calibrateCamera([obj] * len(both), [pts(k).astype(np.float32) for k in both], size, None, None,
@@ -94,20 +96,20 @@ def main():
             c = found[k]
             return c[np.linalg.norm(v[k][:, None, :2] - c[None], axis=2).argmin(axis=1)]
 
-        corner_mask = np.zeros(len(obj), bool)
-        corner_mask[corners] = True
         rms, sq = fit(ours)
         rms_c, _ = fit(with_truth(lambda k: corner_mask))
         rms_b, _ = fit(with_truth(lambda k: err[k] > 0.2))
         rms_cv, _ = fit(theirs)
         n_big = sum(int((err[k] > 0.2).sum()) for k in both)
         e = math.sqrt(np.mean(np.concatenate([err[k] ** 2 for k in both])))
+        e_corner = math.sqrt(np.mean(np.concatenate([err[k][corners] ** 2 for k in both])))
+        e_other = math.sqrt(np.mean(np.concatenate([err[k][~corner_mask] ** 2 for k in both])))
         total = sum(x.sum() for x in sq.values())
         share = sum(x[corners].sum() for x in sq.values()) / total
         top = sorted(sq.items(), key=lambda kv: -kv[1].sum())[:3]
         tops = "; ".join(f"{k} {100 * x.sum() / total:.0f} % (hole {int(x.argmax())}: residual {math.sqrt(x.max()):.2f}, "
                          f"error {err[k][int(x.argmax())]:.2f} px)" for k, x in top)
-        print(f"{sim}: {len(both)} views, error {e:.4f} px; RMS {rms:.4f}, corners at truth {rms_c:.4f}, "
+        print(f"{sim}: {len(both)} views, error {e:.4f} px (corners {e_corner:.4f}, others {e_other:.4f}); RMS {rms:.4f}, corners at truth {rms_c:.4f}, "
               f"{n_big} holes > 0.2 px at truth {rms_b:.4f}, OpenCV {rms_cv:.4f} px; corners' share {100 * share:.0f} %; "
               f"largest: {tops}")
 
