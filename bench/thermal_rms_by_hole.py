@@ -11,8 +11,8 @@ carry, not how to detect them).
 Per set it prints: views both detect, spectramap's centre error against the truth (all holes, the
 board's four corner holes, i.e. first and last of the first and last rows, and the others),
 calibrateCamera RMS on spectramap's centres, on the same with the corner holes at the truth, with
-every hole more than 0.2 px off at the truth, and on OpenCV's centres (findCirclesGrid as in calib_vs_opencv.py); the corner holes' share of the squared
-residuals; and the three views with the largest share, with their worst hole.
+every hole more than 0.2 px off at the truth, and on OpenCV's centres (findCirclesGrid as in
+calib_vs_opencv.py); the corner holes' share of the squared residuals; and the three views with the largest share, with their worst hole.
 """
 
 import argparse
