@@ -315,7 +315,7 @@ fn with_neighbour_shapes(ordered: &[&blobs::Blob]) -> (Vec<blobs::Blob>, Vec<boo
 /// as "not a clean hole": half its hole's radius and a pixel, the hole's radius being the
 /// candidate's own or, for a candidate under half the area of its median neighbour `median`
 /// (only part of its hole, at any size: in a steep upsampled thermal view a hole's candidate can
-/// cover a fifth of it and lie 2 px off its centre), the neighbour's. (A candidate that took its
+/// cover a tenth of it and lie 2 px off its centre), the neighbour's. (A candidate that took its
 /// neighbour's shape, `with_neighbour_shapes`, may move up to its major semi-axis and a pixel.)
 fn refine_move_limit(b: &blobs::Blob, median: Option<&blobs::Blob>) -> f64 {
     let hole_radius = median.filter(|m| b.area * SMALL_CANDIDATE_FACTOR < m.area).map_or(b.radius(), |m| m.radius());
