@@ -17,6 +17,7 @@
 //! stamps as f32 seconds since the map's start. Means of the temperature stay f32 (0.01 K at 300 K).
 
 use half::f16;
+use half::slice::HalfFloatSliceExt;
 
 use crate::fastmath::round_i32;
 
@@ -24,6 +25,18 @@ use crate::fastmath::round_i32;
 const CK: f32 = 0.01;
 /// Units of the stored min/max temperature per kelvin.
 const PER_K: f32 = 100.0;
+/// Lanes of the f16 fields in `Voxel::update`'s one-conversion batch: the recency-weighted
+/// mean's offset (kelvin), the temperature variance (kelvin^2), the mean UV intensity, the mean
+/// UV score and the largest UV score.
+const F_RECENT: usize = 0;
+/// See [`F_RECENT`].
+const F_VAR: usize = 1;
+/// See [`F_RECENT`].
+const F_UV_MEAN: usize = 2;
+/// See [`F_RECENT`].
+const F_UV_SCORE: usize = 3;
+/// See [`F_RECENT`].
+const F_UV_MAX: usize = 4;
 /// Stored normal component (i16 fixed point) to its value: 1 / 32767.
 const NORMAL_UNIT: f32 = 1.0 / 32767.0;
 /// A stored centroid coordinate (u8 fixed point, 1/255 voxel) to voxel units: entry `c` is `c / 255` exactly as divided.
@@ -286,11 +299,30 @@ impl Voxel {
             return;
         }
         self.update_geometry(s, seed);
-        if s.thermal_points > 0 {
-            self.update_thermal(s, t_s, p);
+        let (thermal, uv) = (s.thermal_points > 0, s.uv_points > 0);
+        if !(thermal || uv) {
+            return;
         }
-        if s.uv_points > 0 {
-            self.update_uv(s, t_s, p);
+        // The five f16 fields decoded in one slice conversion and encoded in one (one F16C
+        // feature test and one vector instruction each way, instead of one per value); a field
+        // is written back only when its statistic was updated, so its bits are never touched
+        // otherwise.
+        let mut h = [self.t_recent_delta, self.t_var, self.uv_mean, self.uv_score_mean, self.uv_score_max, f16::ZERO, f16::ZERO, f16::ZERO];
+        let mut f = [0f32; 8];
+        h.convert_to_f32_slice(&mut f);
+        if thermal {
+            self.update_thermal(s, t_s, p, &mut f);
+        }
+        let raised = uv && self.update_uv(s, t_s, p, &mut f);
+        h.convert_from_f32_slice(&f);
+        if thermal {
+            [self.t_recent_delta, self.t_var] = [h[F_RECENT], h[F_VAR]];
+        }
+        if uv {
+            [self.uv_mean, self.uv_score_mean] = [h[F_UV_MEAN], h[F_UV_SCORE]];
+        }
+        if raised {
+            self.uv_score_max = h[F_UV_MAX];
         }
     }
 
@@ -326,17 +358,19 @@ impl Voxel {
         self.hits = new_hits;
     }
 
-    fn update_thermal(&mut self, s: &FrameSample, t_s: f32, p: &UpdateParams) {
+    /// The temperature statistics; `f` holds the decoded f16 fields (see `F_RECENT`) and
+    /// receives their new values.
+    fn update_thermal(&mut self, s: &FrameSample, t_s: f32, p: &UpdateParams, f: &mut [f32; 8]) {
         let x = (s.temperature_sum / s.thermal_points as f64) as f32;
         let hot = s.hot_points as f32 >= p.vote_fraction * s.thermal_points as f32;
         if self.t_count == 0 {
             self.t_mean_k = x;
-            self.t_var = f16::ZERO;
+            f[F_VAR] = 0.0;
             self.t_min_ck = ck(x);
             self.t_max_ck = ck(x);
             self.t_first_s = t_s;
             self.t_last_s = t_s;
-            self.t_recent_delta = f16::ZERO;
+            f[F_RECENT] = 0.0;
             self.t_count = 1;
             self.t_hot = hot as u16;
             return;
@@ -344,13 +378,13 @@ impl Voxel {
         let n_old = self.t_count as f32;
         let n = (n_old + 1.0).min(u16::MAX as f32);
         let inv_n = 1.0 / n;
-        let recent_old = self.t_mean_k + self.t_recent_delta.to_f32();
+        let recent_old = self.t_mean_k + f[F_RECENT];
         // Welford on the frame temperatures.
         let d = x - self.t_mean_k;
         let mean = self.t_mean_k + d * inv_n;
-        let m2 = self.t_var.to_f32() * n_old + d * (x - mean);
+        let m2 = f[F_VAR] * n_old + d * (x - mean);
         self.t_mean_k = mean;
-        self.t_var = f16::from_f32((m2 * inv_n).max(0.0));
+        f[F_VAR] = (m2 * inv_n).max(0.0);
         self.t_min_ck = self.t_min_ck.min(ck(x));
         self.t_max_ck = self.t_max_ck.max(ck(x));
         // Recency weighting: the old estimate decays with the time since it was last updated,
@@ -359,40 +393,44 @@ impl Voxel {
         let tau = p.recency_time_constant_s.max(1e-3);
         let alpha = (1.0 - (-dt / tau).exp()).max(inv_n);
         let recent = recent_old + alpha * (x - recent_old);
-        self.t_recent_delta = f16::from_f32(recent - mean);
+        f[F_RECENT] = recent - mean;
         self.t_first_s = self.t_first_s.min(t_s);
         self.t_last_s = self.t_last_s.max(t_s);
         self.t_count = sat_add(self.t_count, 1);
         self.t_hot = sat_add(self.t_hot, hot as u32);
     }
 
-    fn update_uv(&mut self, s: &FrameSample, t_s: f32, p: &UpdateParams) {
+    /// The UV statistics; `f` as in `update_thermal`. Returns whether the maximum score was
+    /// raised (`f[F_UV_MAX]` then holds the new one).
+    fn update_uv(&mut self, s: &FrameSample, t_s: f32, p: &UpdateParams, f: &mut [f32; 8]) -> bool {
         let inv_np = 1.0 / s.uv_points as f64;
         let intensity = (s.uv_sum * inv_np) as f32;
         let score = (s.uv_score_sum * inv_np) as f32;
         let lit = s.highlight_points as f32 >= p.vote_fraction * s.uv_points as f32;
         if self.uv_count == 0 {
-            self.uv_mean = f16::from_f32(intensity);
-            self.uv_score_mean = f16::from_f32(score);
-            self.uv_score_max = f16::from_f32(s.uv_score_max);
+            f[F_UV_MEAN] = intensity;
+            f[F_UV_SCORE] = score;
+            f[F_UV_MAX] = s.uv_score_max;
             self.uv_first_s = t_s;
             self.uv_last_s = t_s;
             self.uv_count = 1;
             self.uv_highlighted = lit as u16;
-            return;
+            return true;
         }
         let inv_n = 1.0 / (self.uv_count as f32 + 1.0).min(u16::MAX as f32);
-        let m = self.uv_mean.to_f32();
-        self.uv_mean = f16::from_f32(m + (intensity - m) * inv_n);
-        let m = self.uv_score_mean.to_f32();
-        self.uv_score_mean = f16::from_f32(m + (score - m) * inv_n);
-        if s.uv_score_max > self.uv_score_max.to_f32() {
-            self.uv_score_max = f16::from_f32(s.uv_score_max);
+        let m = f[F_UV_MEAN];
+        f[F_UV_MEAN] = m + (intensity - m) * inv_n;
+        let m = f[F_UV_SCORE];
+        f[F_UV_SCORE] = m + (score - m) * inv_n;
+        let raised = s.uv_score_max > f[F_UV_MAX];
+        if raised {
+            f[F_UV_MAX] = s.uv_score_max;
         }
         self.uv_first_s = self.uv_first_s.min(t_s);
         self.uv_last_s = self.uv_last_s.max(t_s);
         self.uv_count = sat_add(self.uv_count, 1);
         self.uv_highlighted = sat_add(self.uv_highlighted, lit as u32);
+        raised
     }
 
     /// Appends the voxel's [`VOXEL_BYTES`] little-endian bytes to `out` (the `.smap` encoding).
