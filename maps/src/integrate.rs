@@ -433,21 +433,19 @@ fn bin_chunk(
         // a NaN or infinite coordinate makes g NaN or infinite, which fails the range tests.
         let g = xf.grid4(p);
         let in_depth = (f & flags::VALID_DEPTH != 0) & (p[2] > 0.0) & (p[2] <= xf.max_depth);
-        *v = if in_depth & floor4_exact(g) {
+        if in_depth & floor4_exact(g) {
             // The offset as g minus the floor converted back (exact: |c| < 2^21): floor4's own
             // remainders were assembled through a dozen shuffles.
             let (c, _) = floor4(g);
             *o = [g[0] - c[0] as f32, g[1] - c[1] as f32, g[2] - c[2] as f32, g[3] - c[3] as f32];
+            *v = c;
             integrated += 1;
-            c
         } else if in_depth & (g[0].abs() < LIMIT) & (g[1].abs() < LIMIT) & (g[2].abs() < LIMIT) {
-            let c = [floor_i32(g[0]), floor_i32(g[1]), floor_i32(g[2]), 0];
-            *o = [g[0] - c[0] as f32, g[1] - c[1] as f32, g[2] - c[2] as f32, 0.0];
+            far_voxel(g[0], g[1], g[2], v, o);
             integrated += 1;
-            c
         } else {
-            NO_VOXEL
-        };
+            *v = NO_VOXEL;
+        }
     }
     out.skipped = len as u32 - integrated;
 
@@ -499,6 +497,18 @@ fn bin_chunk(
         }
         add_point(run, &fields, frac, k, glance);
     }
+}
+
+/// The voxel `v` of grid point (x, y, z) beyond the fast path's 2^21 voxels (each |.| below
+/// [`LIMIT`]), and its offset `o` inside it. Out of line and with the point's coordinates as
+/// scalars: inlined, its tail was merged with the fast path's, which then built its offset lane
+/// by lane.
+#[cold]
+#[inline(never)]
+fn far_voxel(x: f32, y: f32, z: f32, v: &mut [i32; 4], o: &mut [f32; 4]) {
+    let c = [floor_i32(x), floor_i32(y), floor_i32(z), 0];
+    *o = [x - c[0] as f32, y - c[1] as f32, z - c[2] as f32, 0.0];
+    *v = c;
 }
 
 /// A chunk's records and blocks while it is being binned.
