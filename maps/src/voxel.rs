@@ -231,6 +231,23 @@ fn dithers(seed: u64) -> [f32; 6] {
     [0, 10, 20, 30, 40, 50].map(|s| ((z >> s) & 1023) as u32 as f32 * SCALE)
 }
 
+/// Weight of a new frame in the recency-weighted mean: `1 - exp(-dt / tau)` for `dt` seconds
+/// since the voxel's last frame and time constant `tau` seconds, but at least `inv_n` (one over
+/// the frame count, so it never moves slower than the plain mean).
+#[inline]
+fn recency_weight(dt: f32, tau: f32, inv_n: f32) -> f32 {
+    let age = dt / tau.max(1e-3);
+    // 1 - e^-a <= a, and the computed 1 - e^-a exceeds its exact value by under 2e-7 (expf is
+    // within one ulp of values <= 1, the subtraction exact or within half an ulp): when a falls
+    // short of inv_n by more, the max is inv_n and the exponential is not needed (the common
+    // case: a voxel seen again within seconds). The same value either way.
+    if age + 1e-6 < inv_n {
+        inv_n
+    } else {
+        (1.0 - (-age).exp()).max(inv_n)
+    }
+}
+
 impl Voxel {
     /// Point hits (saturating at 65535).
     pub fn hits(&self) -> u16 {
@@ -390,8 +407,7 @@ impl Voxel {
         // Recency weighting: the old estimate decays with the time since it was last updated,
         // but never faster than the plain mean would move (so it equals the mean over a short burst).
         let dt = (t_s - self.t_last_s).max(0.0);
-        let tau = p.recency_time_constant_s.max(1e-3);
-        let alpha = (1.0 - (-dt / tau).exp()).max(inv_n);
+        let alpha = recency_weight(dt, p.recency_time_constant_s, inv_n);
         let recent = recent_old + alpha * (x - recent_old);
         f[F_RECENT] = recent - mean;
         self.t_first_s = self.t_first_s.min(t_s);
@@ -517,6 +533,25 @@ mod tests {
             hot_points: if hot { 4 } else { 0 },
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn recency_weight_skips_the_exponential_only_where_it_would_not_matter() {
+        let mut skipped = 0;
+        for tau in [1e-4f32, 0.5, 30.0, 60.0, 3600.0] {
+            for n in [1u32, 2, 3, 7, 30, 100, 1000, 65535] {
+                let inv_n = 1.0 / n as f32;
+                for i in 0..4000 {
+                    // Ages from 0 through a few time constants, densest near inv_n.
+                    let dt = (i as f32 / 4000.0).powi(3) * 4.0 * tau;
+                    let full = (1.0 - (-dt / tau.max(1e-3)).exp()).max(inv_n);
+                    let w = recency_weight(dt, tau, inv_n);
+                    assert!(w.to_bits() == full.to_bits(), "tau {tau} n {n} dt {dt}: {w} vs {full}");
+                    skipped += (dt / tau.max(1e-3) + 1e-6 < inv_n) as u32;
+                }
+            }
+        }
+        assert!(skipped > 10_000, "the shortcut was taken {skipped} times");
     }
 
     #[test]
