@@ -484,7 +484,8 @@ fn bin_chunk(
     // The current voxel's record (`spare` only until the first integrated point).
     let mut spare = Run::default();
     let mut run = &mut spare;
-    for (k, &v) in vox.iter().enumerate() {
+    for k in 0..len {
+        let Some(&v) = vox.get(k) else { break };
         if v != cur {
             if v == NO_VOXEL {
                 continue;
