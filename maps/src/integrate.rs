@@ -672,9 +672,10 @@ fn integrate_block(
             let (w, b) = (l >> 6, 1u64 << (l & 63));
             if add[w] & b == 0 {
                 add[w] |= b;
-                *s = FrameSample { uv_score_max: f32::NEG_INFINITY, ..Default::default() };
+                *s = first_sample(run);
+            } else {
+                fold(s, run);
             }
-            fold(s, run);
         }
     }
     block.occupy(&add);
@@ -707,6 +708,27 @@ fn integrate_block(
     voxels
 }
 
+/// The frame aggregate of a voxel's first run: exactly what [`fold`] makes of it on an empty
+/// aggregate (`0.0 + x` kept: it turns -0.0 into +0.0), without reading one.
+#[inline]
+fn first_sample(r: &Run) -> FrameSample {
+    FrameSample {
+        points: r.points as u32,
+        offset_sum: r.offset_sum.map(|x| 0.0 + x),
+        normal_points: r.normal_points as u32,
+        normal_sum: r.normal_sum.map(|x| 0.0 + x),
+        rgb_sum: r.rgb_sum.map(|x| 0.0 + x as f32),
+        thermal_points: r.thermal_points as u32,
+        temperature_sum: 0.0 + r.temperature_sum,
+        hot_points: r.hot_points as u32,
+        uv_points: r.uv_points as u32,
+        uv_sum: 0.0 + r.uv_sum as f64,
+        uv_score_sum: 0.0 + r.uv_score_sum as f64,
+        uv_score_max: f32::NEG_INFINITY.max(r.uv_score_max),
+        highlight_points: r.highlight_points as u32,
+    }
+}
+
 /// Adds one run's sums to its voxel's frame aggregate.
 #[inline]
 fn fold(s: &mut FrameSample, r: &Run) {
@@ -730,6 +752,36 @@ fn fold(s: &mut FrameSample, r: &Run) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn first_sample_is_fold_on_an_empty_aggregate() {
+        let runs = [
+            Run::default(),
+            Run { uv_score_max: f32::NEG_INFINITY, ..Run::default() },
+            Run {
+                points: 3,
+                offset_sum: [-0.0, 0.25, 2.5],
+                normal_sum: [-0.0, -0.5, 1.0e-30],
+                normal_points: 2,
+                thermal_points: 1,
+                hot_points: 1,
+                uv_points: 2,
+                highlight_points: 1,
+                rgb_sum: [0, 255, 765],
+                temperature_sum: -0.0,
+                uv_sum: -0.0,
+                uv_score_sum: 1.5,
+                uv_score_max: 0.75,
+                ..Run::default()
+            },
+        ];
+        for r in &runs {
+            let mut s = FrameSample { uv_score_max: f32::NEG_INFINITY, ..Default::default() };
+            fold(&mut s, r);
+            // Debug tells -0.0 from 0.0, which `==` does not.
+            assert_eq!(format!("{:?}", first_sample(r)), format!("{s:?}"));
+        }
+    }
 
     #[test]
     fn tag_table_holds_a_full_chunk_even_when_every_hash_collides() {
