@@ -7,7 +7,9 @@
 //! cargo run --release -p maps --example map_1m_cpu -- [REPEATS] [DIR]
 //! ```
 //!
-//! `DIR` (default the system temp dir) holds the `.smap` file while it runs.
+//! `DIR` (default the system temp dir) holds the `.smap` file while it runs. A third argument
+//! `MAP.smap` measures that map instead of the bench map (e.g. a simulated walk saved by
+//! `query_dump sim ... --save=MAP.smap`).
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -37,7 +39,10 @@ fn measure<T>(name: &str, n: usize, mut f: impl FnMut() -> T) -> Result<T, Box<d
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let n: usize = std::env::args().nth(1).map(|a| a.parse()).transpose()?.unwrap_or(10).max(1);
     let dir = std::env::args().nth(2).map(std::path::PathBuf::from).unwrap_or_else(std::env::temp_dir);
-    let map = common::million_voxel_map();
+    let map = match std::env::args().nth(3) {
+        Some(p) => file::load(std::path::Path::new(&p))?,
+        None => common::million_voxel_map(),
+    };
     let path = dir.join(format!("map_1m_cpu_{}.smap", std::process::id()));
     println!(
         "{} voxels in {} blocks, {} threads; {:.1} bytes per voxel in memory",

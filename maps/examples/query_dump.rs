@@ -7,6 +7,11 @@
 //! cargo run --release -p maps --example query_dump -- sim [FRAMES]   # the simulated toilet walk (default 30 frames)
 //! cargo run --release -p maps --example query_dump -- MAP.smap       # a saved map (e.g. the demo's)
 //! ```
+//!
+//! With `sim`, FRAMES up to 300 are evenly spaced frames of a 300-frame walk, more are every
+//! frame of a FRAMES-frame walk; `--scene=ward` walks the simulator's ward instead of the
+//! toilet, `--seeds=K` integrates the walks of seeds 1 to K (each as above) into one map, and
+//! `--save=MAP.smap` keeps the map built.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -46,11 +51,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let map: VoxelMap = match what.as_str() {
         "bench" => common::million_voxel_map(),
         "sim" => {
-            let n: usize = std::env::args().nth(2).map(|a| a.parse()).transpose()?.unwrap_or(30).clamp(1, 300);
+            let args: Vec<String> = std::env::args().skip(2).collect();
+            let n: usize = args.iter().find(|a| !a.starts_with("--")).map(|a| a.parse()).transpose()?.unwrap_or(30).clamp(1, 3000);
+            let scene = args.iter().find_map(|a| a.strip_prefix("--scene=")).unwrap_or("toilet");
+            // Up to 300 frames: n evenly spaced frames of a 300-frame walk (as before); more: a
+            // walk of n frames.
+            let walk = n.max(300);
             let mut map = VoxelMap::new(common::sim::toilet_map_config())?;
             let mut integ = Integrator::new();
-            for (cloud, pose) in common::sim::toilet_walk(300, (0..n).map(|k| k * 300 / n)) {
-                integ.integrate(&mut map, &cloud, &pose)?;
+            let mut failed = None;
+            let seeds: u64 = args.iter().find_map(|a| a.strip_prefix("--seeds=")).map(|a| a.parse()).transpose()?.unwrap_or(1).max(1);
+            for seed in 1..=seeds {
+                common::sim::walk_each(scene, seed, walk, (0..n).map(|k| k * walk / n), |cloud, pose| {
+                    if let Err(e) = integ.integrate(&mut map, &cloud, &pose) {
+                        failed.get_or_insert(e);
+                    }
+                });
+            }
+            if let Some(e) = failed {
+                return Err(e.into());
+            }
+            if let Some(path) = args.iter().find_map(|a| a.strip_prefix("--save=")) {
+                file::save(&map, std::path::Path::new(path))?;
             }
             map
         }

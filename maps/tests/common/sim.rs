@@ -16,9 +16,18 @@ fn nearest(stamps: &[Stamp], s: Stamp) -> Option<usize> {
 
 /// The fused clouds of frames `picks` of a `walk_frames`-frame toilet walk, with their true poses.
 pub fn toilet_walk(walk_frames: usize, picks: impl IntoIterator<Item = usize>) -> Vec<(FusedCloud, Isometry3<f64>)> {
-    let sim = Simulator::new(SimConfig { scene: "toilet".into(), frames: walk_frames, ..SimConfig::default() }).expect("simulator");
-    let mut fuser = Fuser::new(sim.rig(), &FusionConfig::default()).expect("fuser");
     let mut out = Vec::new();
+    walk_each("toilet", 1, walk_frames, picks, |cloud, pose| out.push((cloud, pose)));
+    out
+}
+
+/// Hands `f` the fused cloud and true pose of each frame `picks` of a `walk_frames`-frame walk
+/// with seed `seed` through the simulator's scene `scene` (`toilet` or `ward`), one at a time (a
+/// long walk's clouds do not fit in memory together). Walks of any seed share the scene's world
+/// frame, so they can be integrated into one map.
+pub fn walk_each(scene: &str, seed: u64, walk_frames: usize, picks: impl IntoIterator<Item = usize>, mut f: impl FnMut(FusedCloud, Isometry3<f64>)) {
+    let sim = Simulator::new(SimConfig { scene: scene.into(), frames: walk_frames, seed, ..SimConfig::default() }).expect("simulator");
+    let mut fuser = Fuser::new(sim.rig(), &FusionConfig::default()).expect("fuser");
     for i in picks {
         let Some(rgbd) = sim.render_rgbd(i) else { continue };
         let stamp = rgbd.stamp();
@@ -26,9 +35,8 @@ pub fn toilet_walk(walk_frames: usize, picks: impl IntoIterator<Item = usize>) -
         let uv = nearest(sim.stamps(Spectrum::Uv), stamp).and_then(|j| sim.render_uv(j));
         let mut cloud = FusedCloud::default();
         fuser.fuse(FuseInput { rgbd: &rgbd, thermal: thermal.as_ref(), uv: uv.as_ref() }, None, &mut cloud).expect("fuse");
-        out.push((cloud, sim.world_from_rgb(stamp)));
+        f(cloud, sim.world_from_rgb(stamp));
     }
-    out
 }
 
 /// The simulated map config (the simulator's world has z up).
