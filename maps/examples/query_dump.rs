@@ -11,7 +11,8 @@
 //! With `sim`, FRAMES up to 300 are evenly spaced frames of a 300-frame walk, more are every
 //! frame of a FRAMES-frame walk; `--scene=ward` walks the simulator's ward instead of the
 //! toilet, `--seeds=K` integrates the walks of seeds 1 to K (each as above) into one map, and
-//! `--save=MAP.smap` keeps the map built.
+//! `--voxel=M` sets the voxel size (metres, default 0.01), and `--save=MAP.smap` keeps the map
+//! built.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -57,7 +58,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             // Up to 300 frames: n evenly spaced frames of a 300-frame walk (as before); more: a
             // walk of n frames.
             let walk = n.max(300);
-            let mut map = VoxelMap::new(common::sim::toilet_map_config())?;
+            let mut cfg = common::sim::toilet_map_config();
+            if let Some(v) = args.iter().find_map(|a| a.strip_prefix("--voxel=")) {
+                cfg.voxel_size_m = v.parse()?;
+            }
+            let mut map = VoxelMap::new(cfg)?;
             let mut integ = Integrator::new();
             let mut failed = None;
             let seeds: u64 = args.iter().find_map(|a| a.strip_prefix("--seeds=")).map(|a| a.parse()).transpose()?.unwrap_or(1).max(1);
