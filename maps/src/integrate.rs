@@ -160,19 +160,25 @@ struct ChunkBlock {
 
 /// An open-addressing index from keys to positions (below 2^16) in a list the caller owns,
 /// emptied in O(1) per use by a generation tag (slot = generation << 16 | position), so the
-/// 32,768-slot table is not reset every chunk and frame.
-#[derive(Debug, Default)]
+/// 32,768-slot table is not reset every chunk and frame. The slots are a fixed-size array, so
+/// a probe's index needs no bounds check.
+#[derive(Debug)]
 struct TagTable {
-    slots: Vec<u32>,
+    slots: Box<[u32; 1 << TABLE_BITS]>,
     generation: u32,
+}
+
+impl Default for TagTable {
+    fn default() -> Self {
+        TagTable { slots: Box::new([0; 1 << TABLE_BITS]), generation: 0 }
+    }
 }
 
 impl TagTable {
     /// Empties the table.
     fn clear(&mut self) {
-        if self.slots.len() != 1 << TABLE_BITS || self.generation >= 0xFFFF {
-            self.slots.clear();
-            self.slots.resize(1 << TABLE_BITS, 0);
+        if self.generation >= 0xFFFF {
+            self.slots.fill(0);
             self.generation = 0;
         }
         self.generation += 1;
@@ -186,7 +192,7 @@ impl TagTable {
         let mut i = (hash >> (32 - TABLE_BITS)) as usize;
         // At most CHUNK entries in twice as many slots: an empty slot is always found.
         for _ in 0..=mask {
-            let Some(e) = self.slots.get_mut(i) else { break };
+            let e = &mut self.slots[i];
             if *e >> 16 != self.generation {
                 *e = self.generation << 16 | next;
                 return (next, true);
