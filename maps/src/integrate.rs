@@ -647,7 +647,8 @@ fn add_point(run: &mut Run, f: &ChunkFields, frac: &[[f32; 4]], k: usize, glance
 
 thread_local! {
     /// Per-thread per-voxel frame aggregates of the block being integrated (512 entries).
-    static SCRATCH: std::cell::RefCell<Vec<FrameSample>> = std::cell::RefCell::new(vec![FrameSample::default(); BLOCK_VOXELS]);
+    /// A fixed-size array, so a local index (below 512 by construction) needs no bounds check.
+    static SCRATCH: std::cell::RefCell<Box<[FrameSample; BLOCK_VOXELS]>> = std::cell::RefCell::new(Box::new([FrameSample::default(); BLOCK_VOXELS]));
 }
 
 /// Folds one block's records (its segments: chunk and chunk block, in chunk order) into its
@@ -662,7 +663,7 @@ fn integrate_block(
     world_from_rgb: &[[f32; 3]; 3],
     params: &UpdateParams,
     t_s: f32,
-    scratch: &mut [FrameSample],
+    scratch: &mut [FrameSample; BLOCK_VOXELS],
 ) -> usize {
     let mut add = [0u64; 8];
     for &g in segments {
@@ -673,8 +674,8 @@ fn integrate_block(
         let Some(ids) = ch.order.get(cb.start as usize..(cb.start + cb.len) as usize) else { continue };
         for &id in ids {
             let Some(run) = ch.runs.get(id as usize) else { continue };
-            let l = run.local as usize;
-            let Some(s) = scratch.get_mut(l) else { continue };
+            let l = run.local as usize & (BLOCK_VOXELS - 1);
+            let s = &mut scratch[l];
             let (w, b) = (l >> 6, 1u64 << (l & 63));
             if add[w] & b == 0 {
                 add[w] |= b;
@@ -700,7 +701,8 @@ fn integrate_block(
                 continue;
             }
             let local = ((w as u16) << 6) | bit as u16;
-            let (Some(s), Some(v)) = (scratch.get_mut(local as usize), block.voxels.get_mut(idx - 1)) else { continue };
+            let s = &mut scratch[local as usize & (BLOCK_VOXELS - 1)];
+            let Some(v) = block.voxels.get_mut(idx - 1) else { continue };
             if s.uv_points == 0 {
                 s.uv_score_max = 0.0;
             }
