@@ -160,19 +160,25 @@ struct ChunkBlock {
 
 /// An open-addressing index from keys to positions (below 2^16) in a list the caller owns,
 /// emptied in O(1) per use by a generation tag (slot = generation << 16 | position), so the
-/// 32,768-slot table is not reset every chunk and frame.
-#[derive(Debug, Default)]
+/// 32,768-slot table is not reset every chunk and frame. The slots are a fixed-size array, so
+/// a probe's index needs no bounds check.
+#[derive(Debug)]
 struct TagTable {
-    slots: Vec<u32>,
+    slots: Box<[u32; 1 << TABLE_BITS]>,
     generation: u32,
+}
+
+impl Default for TagTable {
+    fn default() -> Self {
+        TagTable { slots: Box::new([0; 1 << TABLE_BITS]), generation: 0 }
+    }
 }
 
 impl TagTable {
     /// Empties the table.
     fn clear(&mut self) {
-        if self.slots.len() != 1 << TABLE_BITS || self.generation >= 0xFFFF {
-            self.slots.clear();
-            self.slots.resize(1 << TABLE_BITS, 0);
+        if self.generation >= 0xFFFF {
+            self.slots.fill(0);
             self.generation = 0;
         }
         self.generation += 1;
@@ -186,7 +192,7 @@ impl TagTable {
         let mut i = (hash >> (32 - TABLE_BITS)) as usize;
         // At most CHUNK entries in twice as many slots: an empty slot is always found.
         for _ in 0..=mask {
-            let Some(e) = self.slots.get_mut(i) else { break };
+            let e = &mut self.slots[i];
             if *e >> 16 != self.generation {
                 *e = self.generation << 16 | next;
                 return (next, true);
@@ -433,21 +439,19 @@ fn bin_chunk(
         // a NaN or infinite coordinate makes g NaN or infinite, which fails the range tests.
         let g = xf.grid4(p);
         let in_depth = (f & flags::VALID_DEPTH != 0) & (p[2] > 0.0) & (p[2] <= xf.max_depth);
-        *v = if in_depth & floor4_exact(g) {
+        if in_depth & floor4_exact(g) {
             // The offset as g minus the floor converted back (exact: |c| < 2^21): floor4's own
             // remainders were assembled through a dozen shuffles.
             let (c, _) = floor4(g);
             *o = [g[0] - c[0] as f32, g[1] - c[1] as f32, g[2] - c[2] as f32, g[3] - c[3] as f32];
+            *v = c;
             integrated += 1;
-            c
         } else if in_depth & (g[0].abs() < LIMIT) & (g[1].abs() < LIMIT) & (g[2].abs() < LIMIT) {
-            let c = [floor_i32(g[0]), floor_i32(g[1]), floor_i32(g[2]), 0];
-            *o = [g[0] - c[0] as f32, g[1] - c[1] as f32, g[2] - c[2] as f32, 0.0];
+            far_voxel(g[0], g[1], g[2], v, o);
             integrated += 1;
-            c
         } else {
-            NO_VOXEL
-        };
+            *v = NO_VOXEL;
+        }
     }
     out.skipped = len as u32 - integrated;
 
@@ -486,7 +490,8 @@ fn bin_chunk(
     // The current voxel's record (`spare` only until the first integrated point).
     let mut spare = Run::default();
     let mut run = &mut spare;
-    for (k, &v) in vox.iter().enumerate() {
+    for k in 0..len {
+        let Some(&v) = vox.get(k) else { break };
         if v != cur {
             if v == NO_VOXEL {
                 continue;
@@ -499,6 +504,18 @@ fn bin_chunk(
         }
         add_point(run, &fields, frac, k, glance);
     }
+}
+
+/// The voxel `v` of grid point (x, y, z) beyond the fast path's 2^21 voxels (each |.| below
+/// [`LIMIT`]), and its offset `o` inside it. Out of line and with the point's coordinates as
+/// scalars: inlined, its tail was merged with the fast path's, which then built its offset lane
+/// by lane.
+#[cold]
+#[inline(never)]
+fn far_voxel(x: f32, y: f32, z: f32, v: &mut [i32; 4], o: &mut [f32; 4]) {
+    let c = [floor_i32(x), floor_i32(y), floor_i32(z), 0];
+    *o = [x - c[0] as f32, y - c[1] as f32, z - c[2] as f32, 0.0];
+    *v = c;
 }
 
 /// A chunk's records and blocks while it is being binned.
@@ -630,7 +647,8 @@ fn add_point(run: &mut Run, f: &ChunkFields, frac: &[[f32; 4]], k: usize, glance
 
 thread_local! {
     /// Per-thread per-voxel frame aggregates of the block being integrated (512 entries).
-    static SCRATCH: std::cell::RefCell<Vec<FrameSample>> = std::cell::RefCell::new(vec![FrameSample::default(); BLOCK_VOXELS]);
+    /// A fixed-size array, so a local index (below 512 by construction) needs no bounds check.
+    static SCRATCH: std::cell::RefCell<Box<[FrameSample; BLOCK_VOXELS]>> = std::cell::RefCell::new(Box::new([FrameSample::default(); BLOCK_VOXELS]));
 }
 
 /// Folds one block's records (its segments: chunk and chunk block, in chunk order) into its
@@ -645,7 +663,7 @@ fn integrate_block(
     world_from_rgb: &[[f32; 3]; 3],
     params: &UpdateParams,
     t_s: f32,
-    scratch: &mut [FrameSample],
+    scratch: &mut [FrameSample; BLOCK_VOXELS],
 ) -> usize {
     let mut add = [0u64; 8];
     for &g in segments {
@@ -656,14 +674,15 @@ fn integrate_block(
         let Some(ids) = ch.order.get(cb.start as usize..(cb.start + cb.len) as usize) else { continue };
         for &id in ids {
             let Some(run) = ch.runs.get(id as usize) else { continue };
-            let l = run.local as usize;
-            let Some(s) = scratch.get_mut(l) else { continue };
+            let l = run.local as usize & (BLOCK_VOXELS - 1);
+            let s = &mut scratch[l];
             let (w, b) = (l >> 6, 1u64 << (l & 63));
             if add[w] & b == 0 {
                 add[w] |= b;
-                *s = FrameSample { uv_score_max: f32::NEG_INFINITY, ..Default::default() };
+                *s = first_sample(run);
+            } else {
+                fold(s, run);
             }
-            fold(s, run);
         }
     }
     block.occupy(&add);
@@ -682,7 +701,8 @@ fn integrate_block(
                 continue;
             }
             let local = ((w as u16) << 6) | bit as u16;
-            let (Some(s), Some(v)) = (scratch.get_mut(local as usize), block.voxels.get_mut(idx - 1)) else { continue };
+            let s = &mut scratch[local as usize & (BLOCK_VOXELS - 1)];
+            let Some(v) = block.voxels.get_mut(idx - 1) else { continue };
             if s.uv_points == 0 {
                 s.uv_score_max = 0.0;
             }
@@ -694,6 +714,27 @@ fn integrate_block(
         }
     }
     voxels
+}
+
+/// The frame aggregate of a voxel's first run: exactly what [`fold`] makes of it on an empty
+/// aggregate (`0.0 + x` kept: it turns -0.0 into +0.0), without reading one.
+#[inline]
+fn first_sample(r: &Run) -> FrameSample {
+    FrameSample {
+        points: r.points as u32,
+        offset_sum: r.offset_sum.map(|x| 0.0 + x),
+        normal_points: r.normal_points as u32,
+        normal_sum: r.normal_sum.map(|x| 0.0 + x),
+        rgb_sum: r.rgb_sum.map(|x| 0.0 + x as f32),
+        thermal_points: r.thermal_points as u32,
+        temperature_sum: 0.0 + r.temperature_sum,
+        hot_points: r.hot_points as u32,
+        uv_points: r.uv_points as u32,
+        uv_sum: 0.0 + r.uv_sum as f64,
+        uv_score_sum: 0.0 + r.uv_score_sum as f64,
+        uv_score_max: f32::NEG_INFINITY.max(r.uv_score_max),
+        highlight_points: r.highlight_points as u32,
+    }
 }
 
 /// Adds one run's sums to its voxel's frame aggregate.
@@ -719,6 +760,36 @@ fn fold(s: &mut FrameSample, r: &Run) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn first_sample_is_fold_on_an_empty_aggregate() {
+        let runs = [
+            Run::default(),
+            Run { uv_score_max: f32::NEG_INFINITY, ..Run::default() },
+            Run {
+                points: 3,
+                offset_sum: [-0.0, 0.25, 2.5],
+                normal_sum: [-0.0, -0.5, 1.0e-30],
+                normal_points: 2,
+                thermal_points: 1,
+                hot_points: 1,
+                uv_points: 2,
+                highlight_points: 1,
+                rgb_sum: [0, 255, 765],
+                temperature_sum: -0.0,
+                uv_sum: -0.0,
+                uv_score_sum: 1.5,
+                uv_score_max: 0.75,
+                ..Run::default()
+            },
+        ];
+        for r in &runs {
+            let mut s = FrameSample { uv_score_max: f32::NEG_INFINITY, ..Default::default() };
+            fold(&mut s, r);
+            // Debug tells -0.0 from 0.0, which `==` does not.
+            assert_eq!(format!("{:?}", first_sample(r)), format!("{s:?}"));
+        }
+    }
 
     #[test]
     fn tag_table_holds_a_full_chunk_even_when_every_hash_collides() {

@@ -17,6 +17,7 @@
 //! stamps as f32 seconds since the map's start. Means of the temperature stay f32 (0.01 K at 300 K).
 
 use half::f16;
+use half::slice::HalfFloatSliceExt;
 
 use crate::fastmath::round_i32;
 
@@ -24,6 +25,18 @@ use crate::fastmath::round_i32;
 const CK: f32 = 0.01;
 /// Units of the stored min/max temperature per kelvin.
 const PER_K: f32 = 100.0;
+/// Lanes of the f16 fields in `Voxel::update`'s one-conversion batch: the recency-weighted
+/// mean's offset (kelvin), the temperature variance (kelvin^2), the mean UV intensity, the mean
+/// UV score and the largest UV score.
+const F_RECENT: usize = 0;
+/// See [`F_RECENT`].
+const F_VAR: usize = 1;
+/// See [`F_RECENT`].
+const F_UV_MEAN: usize = 2;
+/// See [`F_RECENT`].
+const F_UV_SCORE: usize = 3;
+/// See [`F_RECENT`].
+const F_UV_MAX: usize = 4;
 /// Stored normal component (i16 fixed point) to its value: 1 / 32767.
 const NORMAL_UNIT: f32 = 1.0 / 32767.0;
 /// A stored centroid coordinate (u8 fixed point, 1/255 voxel) to voxel units: entry `c` is `c / 255` exactly as divided.
@@ -218,6 +231,23 @@ fn dithers(seed: u64) -> [f32; 6] {
     [0, 10, 20, 30, 40, 50].map(|s| ((z >> s) & 1023) as u32 as f32 * SCALE)
 }
 
+/// Weight of a new frame in the recency-weighted mean: `1 - exp(-dt / tau)` for `dt` seconds
+/// since the voxel's last frame and time constant `tau` seconds, but at least `inv_n` (one over
+/// the frame count, so it never moves slower than the plain mean).
+#[inline]
+fn recency_weight(dt: f32, tau: f32, inv_n: f32) -> f32 {
+    let age = dt / tau.max(1e-3);
+    // 1 - e^-a <= a, and the computed 1 - e^-a exceeds its exact value by under 2e-7 (expf is
+    // within one ulp of values <= 1, the subtraction exact or within half an ulp): when a falls
+    // short of inv_n by more, the max is inv_n and the exponential is not needed (the common
+    // case: a voxel seen again within seconds). The same value either way.
+    if age + 1e-6 < inv_n {
+        inv_n
+    } else {
+        (1.0 - (-age).exp()).max(inv_n)
+    }
+}
+
 impl Voxel {
     /// Point hits (saturating at 65535).
     pub fn hits(&self) -> u16 {
@@ -286,11 +316,30 @@ impl Voxel {
             return;
         }
         self.update_geometry(s, seed);
-        if s.thermal_points > 0 {
-            self.update_thermal(s, t_s, p);
+        let (thermal, uv) = (s.thermal_points > 0, s.uv_points > 0);
+        if !(thermal || uv) {
+            return;
         }
-        if s.uv_points > 0 {
-            self.update_uv(s, t_s, p);
+        // The five f16 fields decoded in one slice conversion and encoded in one (one F16C
+        // feature test and one vector instruction each way, instead of one per value); a field
+        // is written back only when its statistic was updated, so its bits are never touched
+        // otherwise.
+        let mut h = [self.t_recent_delta, self.t_var, self.uv_mean, self.uv_score_mean, self.uv_score_max, f16::ZERO, f16::ZERO, f16::ZERO];
+        let mut f = [0f32; 8];
+        h.convert_to_f32_slice(&mut f);
+        if thermal {
+            self.update_thermal(s, t_s, p, &mut f);
+        }
+        let raised = uv && self.update_uv(s, t_s, p, &mut f);
+        h.convert_from_f32_slice(&f);
+        if thermal {
+            [self.t_recent_delta, self.t_var] = [h[F_RECENT], h[F_VAR]];
+        }
+        if uv {
+            [self.uv_mean, self.uv_score_mean] = [h[F_UV_MEAN], h[F_UV_SCORE]];
+        }
+        if raised {
+            self.uv_score_max = h[F_UV_MAX];
         }
     }
 
@@ -326,17 +375,19 @@ impl Voxel {
         self.hits = new_hits;
     }
 
-    fn update_thermal(&mut self, s: &FrameSample, t_s: f32, p: &UpdateParams) {
+    /// The temperature statistics; `f` holds the decoded f16 fields (see `F_RECENT`) and
+    /// receives their new values.
+    fn update_thermal(&mut self, s: &FrameSample, t_s: f32, p: &UpdateParams, f: &mut [f32; 8]) {
         let x = (s.temperature_sum / s.thermal_points as f64) as f32;
         let hot = s.hot_points as f32 >= p.vote_fraction * s.thermal_points as f32;
         if self.t_count == 0 {
             self.t_mean_k = x;
-            self.t_var = f16::ZERO;
+            f[F_VAR] = 0.0;
             self.t_min_ck = ck(x);
             self.t_max_ck = ck(x);
             self.t_first_s = t_s;
             self.t_last_s = t_s;
-            self.t_recent_delta = f16::ZERO;
+            f[F_RECENT] = 0.0;
             self.t_count = 1;
             self.t_hot = hot as u16;
             return;
@@ -344,55 +395,58 @@ impl Voxel {
         let n_old = self.t_count as f32;
         let n = (n_old + 1.0).min(u16::MAX as f32);
         let inv_n = 1.0 / n;
-        let recent_old = self.t_mean_k + self.t_recent_delta.to_f32();
+        let recent_old = self.t_mean_k + f[F_RECENT];
         // Welford on the frame temperatures.
         let d = x - self.t_mean_k;
         let mean = self.t_mean_k + d * inv_n;
-        let m2 = self.t_var.to_f32() * n_old + d * (x - mean);
+        let m2 = f[F_VAR] * n_old + d * (x - mean);
         self.t_mean_k = mean;
-        self.t_var = f16::from_f32((m2 * inv_n).max(0.0));
+        f[F_VAR] = (m2 * inv_n).max(0.0);
         self.t_min_ck = self.t_min_ck.min(ck(x));
         self.t_max_ck = self.t_max_ck.max(ck(x));
         // Recency weighting: the old estimate decays with the time since it was last updated,
         // but never faster than the plain mean would move (so it equals the mean over a short burst).
         let dt = (t_s - self.t_last_s).max(0.0);
-        let tau = p.recency_time_constant_s.max(1e-3);
-        let alpha = (1.0 - (-dt / tau).exp()).max(inv_n);
+        let alpha = recency_weight(dt, p.recency_time_constant_s, inv_n);
         let recent = recent_old + alpha * (x - recent_old);
-        self.t_recent_delta = f16::from_f32(recent - mean);
+        f[F_RECENT] = recent - mean;
         self.t_first_s = self.t_first_s.min(t_s);
         self.t_last_s = self.t_last_s.max(t_s);
         self.t_count = sat_add(self.t_count, 1);
         self.t_hot = sat_add(self.t_hot, hot as u32);
     }
 
-    fn update_uv(&mut self, s: &FrameSample, t_s: f32, p: &UpdateParams) {
+    /// The UV statistics; `f` as in `update_thermal`. Returns whether the maximum score was
+    /// raised (`f[F_UV_MAX]` then holds the new one).
+    fn update_uv(&mut self, s: &FrameSample, t_s: f32, p: &UpdateParams, f: &mut [f32; 8]) -> bool {
         let inv_np = 1.0 / s.uv_points as f64;
         let intensity = (s.uv_sum * inv_np) as f32;
         let score = (s.uv_score_sum * inv_np) as f32;
         let lit = s.highlight_points as f32 >= p.vote_fraction * s.uv_points as f32;
         if self.uv_count == 0 {
-            self.uv_mean = f16::from_f32(intensity);
-            self.uv_score_mean = f16::from_f32(score);
-            self.uv_score_max = f16::from_f32(s.uv_score_max);
+            f[F_UV_MEAN] = intensity;
+            f[F_UV_SCORE] = score;
+            f[F_UV_MAX] = s.uv_score_max;
             self.uv_first_s = t_s;
             self.uv_last_s = t_s;
             self.uv_count = 1;
             self.uv_highlighted = lit as u16;
-            return;
+            return true;
         }
         let inv_n = 1.0 / (self.uv_count as f32 + 1.0).min(u16::MAX as f32);
-        let m = self.uv_mean.to_f32();
-        self.uv_mean = f16::from_f32(m + (intensity - m) * inv_n);
-        let m = self.uv_score_mean.to_f32();
-        self.uv_score_mean = f16::from_f32(m + (score - m) * inv_n);
-        if s.uv_score_max > self.uv_score_max.to_f32() {
-            self.uv_score_max = f16::from_f32(s.uv_score_max);
+        let m = f[F_UV_MEAN];
+        f[F_UV_MEAN] = m + (intensity - m) * inv_n;
+        let m = f[F_UV_SCORE];
+        f[F_UV_SCORE] = m + (score - m) * inv_n;
+        let raised = s.uv_score_max > f[F_UV_MAX];
+        if raised {
+            f[F_UV_MAX] = s.uv_score_max;
         }
         self.uv_first_s = self.uv_first_s.min(t_s);
         self.uv_last_s = self.uv_last_s.max(t_s);
         self.uv_count = sat_add(self.uv_count, 1);
         self.uv_highlighted = sat_add(self.uv_highlighted, lit as u32);
+        raised
     }
 
     /// Appends the voxel's [`VOXEL_BYTES`] little-endian bytes to `out` (the `.smap` encoding).
@@ -479,6 +533,25 @@ mod tests {
             hot_points: if hot { 4 } else { 0 },
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn recency_weight_skips_the_exponential_only_where_it_would_not_matter() {
+        let mut skipped = 0;
+        for tau in [1e-4f32, 0.5, 30.0, 60.0, 3600.0] {
+            for n in [1u32, 2, 3, 7, 30, 100, 1000, 65535] {
+                let inv_n = 1.0 / n as f32;
+                for i in 0..4000 {
+                    // Ages from 0 through a few time constants, densest near inv_n.
+                    let dt = (i as f32 / 4000.0).powi(3) * 4.0 * tau;
+                    let full = (1.0 - (-dt / tau.max(1e-3)).exp()).max(inv_n);
+                    let w = recency_weight(dt, tau, inv_n);
+                    assert!(w.to_bits() == full.to_bits(), "tau {tau} n {n} dt {dt}: {w} vs {full}");
+                    skipped += (dt / tau.max(1e-3) + 1e-6 < inv_n) as u32;
+                }
+            }
+        }
+        assert!(skipped > 10_000, "the shortcut was taken {skipped} times");
     }
 
     #[test]
