@@ -27,10 +27,6 @@ fn fuse_frame(c: &mut Criterion) {
     c.bench_function(&format!("fuse_640x480_thermal_uv_{threads}threads"), |b| {
         b.iter(|| fuser.fuse(std::hint::black_box(input), None, &mut cloud).expect("fuse"))
     });
-    let mut reproject = Fuser::new(&rig, &FusionConfig { project_in_pass_b: true, ..FusionConfig::default() }).expect("fuser");
-    c.bench_function(&format!("fuse_640x480_thermal_uv_project_in_pass_b_{threads}threads"), |b| {
-        b.iter(|| reproject.fuse(std::hint::black_box(input), None, &mut cloud).expect("fuse"))
-    });
     let rgbd_only = FuseInput { rgbd: &rgbd, thermal: None, uv: None };
     c.bench_function(&format!("fuse_640x480_depth_only_{threads}threads"), |b| {
         b.iter(|| fuser.fuse(std::hint::black_box(rgbd_only), None, &mut cloud).expect("fuse"))

@@ -1,7 +1,6 @@
 //! CPU time of one `Fuser::fuse` call on the analytic 640x480 scene, measured as process CPU time
 //! (user + system, from /proc/self/stat) so that the figure does not depend on how busy the
-//! machine is, and a hash of the cloud (to check that a change kept it bit for bit). Run: `RAYON_NUM_THREADS=1 cargo run --release -p registration --example fusion_cpu_time -- 100`
-//! (a second argument `project-in-pass-b` sets that `[fusion]` option).
+//! machine is, and a hash of the cloud (to check that a change kept it bit for bit). Run: `RAYON_NUM_THREADS=1 cargo run --release -p registration --example fusion_cpu_time -- 100`.
 
 #[path = "../tests/scene/mod.rs"]
 mod scene;
@@ -46,9 +45,7 @@ fn main() {
     let rgbd = scene::rgbd(&rig, &sc, Stamp(0));
     let t = scene::thermal(&rig, &sc, &rig.thermal.as_ref().expect("thermal").cam_from_rgb, Stamp(10_000_000));
     let u = scene::uv(&rig, &sc, &rig.uv.as_ref().expect("uv").cam_from_rgb, Stamp(-5_000_000));
-    let config =
-        FusionConfig { project_in_pass_b: std::env::args().nth(2).is_some_and(|a| a == "project-in-pass-b"), ..FusionConfig::default() };
-    let mut fuser = Fuser::new(&rig, &config).expect("fuser");
+    let mut fuser = Fuser::new(&rig, &FusionConfig::default()).expect("fuser");
     let mut cloud = FusedCloud::default();
     let input = FuseInput { rgbd: &rgbd, thermal: Some(&t), uv: Some(&u) };
     fuser.fuse(input, None, &mut cloud).expect("warm-up");

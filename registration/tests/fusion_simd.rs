@@ -1,8 +1,8 @@
 //! The AVX2 row kernels (`registration::fusion::simd`) give the same cloud and stats bit for
 //! bit as the baseline (SSE2) build, on the analytic wall-and-box scene (with and without
 //! motion compensation, with a missing camera) and on simulated toilet frames (real thermal and
-//! UV images, noise, occlusion, pixels without depth); so does `[fusion] project_in_pass_b`.
-//! On a CPU without AVX2 both runs take the baseline path and the test says so.
+//! UV images, noise, occlusion, pixels without depth). On a CPU without AVX2 both runs take the
+//! baseline path and the test says so.
 
 #[path = "support/cloud_bits.rs"]
 mod cloud_bits;
@@ -17,17 +17,7 @@ use sensors::{Rig, Spectrum, Stamp};
 
 /// Fuses every input on `simd` with one fuser (buffers reused from frame to frame, as in use).
 fn fuse_all(rig: &Rig, simd: Simd, inputs: &[(FuseInput<'_>, Option<&MotionCompensation>)]) -> Vec<(Vec<u32>, FusionStats)> {
-    fuse_all_with(rig, simd, &FusionConfig::default(), inputs)
-}
-
-/// As [`fuse_all`] with `config`.
-fn fuse_all_with(
-    rig: &Rig,
-    simd: Simd,
-    config: &FusionConfig,
-    inputs: &[(FuseInput<'_>, Option<&MotionCompensation>)],
-) -> Vec<(Vec<u32>, FusionStats)> {
-    let mut fuser = Fuser::new(rig, config).expect("fuser");
+    let mut fuser = Fuser::new(rig, &FusionConfig::default()).expect("fuser");
     let used = fuser.set_simd(simd);
     assert_eq!(used, simd.effective());
     let mut cloud = FusedCloud::default();
@@ -74,11 +64,6 @@ fn avx2_and_baseline_fuse_the_analytic_scene_identically() {
     let base = fuse_all(&rig, Simd::Baseline, &inputs);
     assert!(base[0].1.seen_thermal > 100_000 && base[0].1.occluded_thermal > 1_000, "{:?}", base[0].1);
     assert_same("analytic scene", &base, &fuse_all(&rig, Simd::Avx2, &inputs));
-    // `project_in_pass_b` is a speed setting: the same clouds on both paths.
-    let again = FusionConfig { project_in_pass_b: true, ..FusionConfig::default() };
-    for simd in [Simd::Baseline, Simd::Avx2] {
-        assert_same("analytic scene, project_in_pass_b", &base, &fuse_all_with(&rig, simd, &again, &inputs));
-    }
 }
 
 #[test]
@@ -110,6 +95,4 @@ fn avx2_and_baseline_fuse_simulated_frames_identically() {
     let s = &base[0].1;
     assert!(s.with_depth < s.pixels && s.seen_thermal > 10_000 && s.seen_uv > 10_000 && s.uv_highlight > 100, "{s:?}");
     assert_same("toilet sim", &base, &fuse_all(sim.rig(), Simd::Avx2, &inputs));
-    let again = FusionConfig { project_in_pass_b: true, ..FusionConfig::default() };
-    assert_same("toilet sim, project_in_pass_b", &base, &fuse_all_with(sim.rig(), Simd::Avx2, &again, &inputs));
 }

@@ -130,11 +130,6 @@ pub struct FusionConfig {
     pub normal_max_jump_rel: f32,
     /// Compensate the rig's motion during the thermal/UV skew when poses are given (default true).
     pub motion_compensation: bool,
-    /// Speed only, the same cloud bit for bit: pass B projects each point into the thermal / UV
-    /// camera again instead of reading pass A's projection planes back from memory (about 10 M
-    /// more instructions and 15 MB less memory traffic per 640x480 frame; default false, see
-    /// docs/performance.md, session 7).
-    pub project_in_pass_b: bool,
     /// UV preprocessing.
     pub uv: UvPreprocessConfig,
     /// Highlighting (eq. 7).
@@ -152,7 +147,6 @@ impl Default for FusionConfig {
             normal_step_px: 2,
             normal_max_jump_rel: 0.05,
             motion_compensation: true,
-            project_in_pass_b: false,
             uv: UvPreprocessConfig::default(),
             highlight: HighlightConfig::default(),
         }

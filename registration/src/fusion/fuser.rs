@@ -1,8 +1,6 @@
 //! The one-frame fuser: eqs. 1-3 (unproject, map, project), visibility, normals, sampling and
 //! eq. 7 highlighting, with every buffer allocated once in [`Fuser::new`].
 
-use std::ops::Range;
-
 use nalgebra::Isometry3;
 use rayon::prelude::*;
 /// Most bands (parallel tasks) of pass 1.
@@ -183,10 +181,6 @@ pub struct Fuser {
     z_rows: Vec<f32>,
     /// Per task of pass 2: one row of thermal and one of UV target-camera depths.
     z_rows_b: Vec<f32>,
-    /// Per task of pass 2, when it projects again (`project_in_pass_b`): one row of the
-    /// planes a and b, and one of footprint codes and one of splat indices.
-    ab_rows_b: Vec<f32>,
-    code_rows_b: Vec<u32>,
     /// Zero-size z-buffers standing in for a camera that is absent from a frame.
     idle_th: ZBuffer,
     idle_uv: ZBuffer,
@@ -221,8 +215,6 @@ impl Fuser {
             });
         }
         let lut: UndistortLut = rig.rgb.camera.undistort_lut();
-        // The projection planes: every RGB pixel, or one row per band when pass B projects again.
-        let plane_px = if config.project_in_pass_b { bands * width } else { width * height };
         Ok(Fuser {
             config: config.clone(),
             width,
@@ -235,15 +227,13 @@ impl Fuser {
             uv: rig.uv.as_ref().map(|c| Target::new(c, bands)),
             uv_pre,
             picker: ThresholdPicker::new(max_target),
-            proj_th: vec![f32::NAN; 2 * plane_px],
-            proj_uv: vec![f32::NAN; 2 * plane_px],
-            codes_th: vec![NOT_IN_VIEW; plane_px],
-            codes_uv: vec![NOT_IN_VIEW; plane_px],
+            proj_th: vec![f32::NAN; 2 * width * height],
+            proj_uv: vec![f32::NAN; 2 * width * height],
+            codes_th: vec![NOT_IN_VIEW; width * height],
+            codes_uv: vec![NOT_IN_VIEW; width * height],
             splat_rows: vec![NOT_IN_VIEW; bands * width],
             z_rows: vec![f32::NAN; bands * width],
             z_rows_b: vec![f32::NAN; height.div_ceil(PASS_B_ROWS) * 2 * width],
-            ab_rows_b: vec![f32::NAN; height.div_ceil(PASS_B_ROWS) * 2 * width],
-            code_rows_b: vec![NOT_IN_VIEW; height.div_ceil(PASS_B_ROWS) * 2 * width],
             idle_th: ZBuffer::new(0, 0, bands),
             idle_uv: ZBuffer::new(0, 0, bands),
             simd: Simd::detect(),
@@ -320,9 +310,6 @@ impl Fuser {
         let colour = &input.rgbd.color.image.data;
         let (zmin, zmax) = (cfg.min_depth_m, cfg.max_depth_m);
         let band_px = h.div_ceil(self.bands) * w;
-        // Pixels per band of the projection planes: every row, or one when pass B projects again.
-        let row_planes = cfg.project_in_pass_b;
-        let plane_px = if row_planes { w } else { band_px };
         let (proj_th, proj_uv, depth_m) = (&mut self.proj_th, &mut self.proj_uv, &mut self.depth_m);
         let (codes_th, codes_uv, splat_rows, z_rows) = (&mut self.codes_th, &mut self.codes_uv, &mut self.splat_rows, &mut self.z_rows);
         // Eq. 7 thresholds, in parallel with pass A: thermal from the kelvin image, UV from the
@@ -350,10 +337,10 @@ impl Fuser {
                     depth_m.par_chunks_mut(band_px),
                     bands_th.par_iter_mut(),
                     bands_uv.par_iter_mut(),
-                    proj_th.par_chunks_mut(2 * plane_px),
-                    proj_uv.par_chunks_mut(2 * plane_px),
-                    codes_th.par_chunks_mut(plane_px),
-                    codes_uv.par_chunks_mut(plane_px),
+                    proj_th.par_chunks_mut(2 * band_px),
+                    proj_uv.par_chunks_mut(2 * band_px),
+                    codes_th.par_chunks_mut(band_px),
+                    codes_uv.par_chunks_mut(band_px),
                     (splat_rows.par_chunks_mut(w.max(1)), z_rows.par_chunks_mut(w.max(1))),
                 )
                     .into_par_iter()
@@ -374,7 +361,6 @@ impl Fuser {
                             depth_m: zv,
                             splat,
                             z_row,
-                            row_planes,
                             thermal: th_cam.as_ref().map(|cam| (cam, pth, cth, zth.as_mut_slice())),
                             uv: uv_cam.as_ref().map(|cam| (cam, puv, cuv, zuv.as_mut_slice())),
                         };
@@ -415,7 +401,6 @@ impl Fuser {
         let thr_u = thresholds.uv.unwrap_or(f32::INFINITY);
         let position = &cloud.position;
         let (proj_th, proj_uv) = (&self.proj_th, &self.proj_uv);
-        let project_b = cfg.project_in_pass_b;
         let cam_th = self.thermal.as_ref().map(|t| t.camera);
         let cam_uv = self.uv.as_ref().map(|t| t.camera);
         let (codes_th, codes_uv) = (&self.codes_th, &self.codes_uv);
@@ -427,15 +412,11 @@ impl Fuser {
             cloud.uv.par_chunks_mut(rows),
             cloud.uv_score.par_chunks_mut(rows),
             cloud.flags.par_chunks_mut(rows),
-            (
-                self.z_rows_b.par_chunks_mut(2 * w.max(1)),
-                self.ab_rows_b.par_chunks_mut(2 * w.max(1)),
-                self.code_rows_b.par_chunks_mut(2 * w.max(1)),
-            ),
+            self.z_rows_b.par_chunks_mut(2 * w.max(1)),
         )
             .into_par_iter()
             .enumerate()
-            .map(|(t, (normal, temperature, uv, uv_score, fl, (z_rows, ab_rows, code_rows)))| {
+            .map(|(t, (normal, temperature, uv, uv_score, fl, z_rows))| {
                 let job = PassBRows {
                     first_row: t * PASS_B_ROWS,
                     rows: RowsAround { depth_m, ray_x, ray_y, position, width: w, height: h },
@@ -446,7 +427,6 @@ impl Fuser {
                     thermal: th.as_ref().zip(cam_th.as_ref()).map(|(band, cam)| (band, cam, proj_th.as_slice(), codes_th.as_slice())),
                     uv: uvb.as_ref().zip(cam_uv.as_ref()).map(|(band, cam)| (band, cam, proj_uv.as_slice(), codes_uv.as_slice())),
                     z_rows,
-                    project: project_b.then_some((simd, ab_rows, code_rows)),
                     normal,
                     temperature,
                     uv_raw: uv,
@@ -552,9 +532,6 @@ pub(super) struct PassABand<'a> {
     splat: &'a mut [u32],
     /// Scratch: one row of target-camera depths.
     z_row: &'a mut [f32],
-    /// Whether the band's projection planes and codes hold one row (pass B projects again)
-    /// instead of every row of the band.
-    row_planes: bool,
     thermal: Option<BandTarget<'a>>,
     uv: Option<BandTarget<'a>>,
 }
@@ -563,20 +540,7 @@ pub(super) struct PassABand<'a> {
 #[inline(always)]
 pub(super) fn pass_a_band(band: PassABand<'_>) {
     let PassABand {
-        width: w,
-        depth_range: (zmin, zmax),
-        depth,
-        colour,
-        ray_x,
-        ray_y,
-        position,
-        rgb,
-        flags: fl,
-        depth_m,
-        splat,
-        z_row,
-        row_planes,
-        ..
+        width: w, depth_range: (zmin, zmax), depth, colour, ray_x, ray_y, position, rgb, flags: fl, depth_m, splat, z_row, ..
     } = band;
     rgb.copy_from_slice(colour);
     // Row by row, so that eqs. 2-3 read the row eq. 1 has just written while it is in L1
@@ -598,8 +562,6 @@ pub(super) fn pass_a_band(band: PassABand<'_>) {
         let z = &*z;
         for target in [thermal.as_mut(), uv.as_mut()].into_iter().flatten() {
             let (cam, proj, code, zbuf) = target;
-            // Planes of one row per band (reused row after row) when pass B projects again.
-            let r = if row_planes { 0 } else { r };
             let (proj, code) = (&mut proj[2 * w * r..2 * w * (r + 1)], &mut code[w * r..w * (r + 1)]);
             project_and_splat(cam, (z, rx, ry), (proj, code), (splat, &mut *z_row), zbuf);
         }
@@ -654,9 +616,6 @@ pub(super) struct PassBRows<'a> {
     flags: &'a mut [u8],
     /// Scratch: one row of thermal and one of UV target-camera depths.
     z_rows: &'a mut [f32],
-    /// When pass B projects again (`project_in_pass_b`): the row kernels' instruction set and
-    /// scratch for one row of the planes a, b and one of codes and splat indices.
-    project: Option<(Simd, &'a mut [f32], &'a mut [u32])>,
 }
 
 /// Pass B over a few rows: normals, visibility test, bilinear sampling, eq. 7 flags; called
@@ -666,7 +625,6 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
     let PassBRows { first_row, rows: around, normal_step: step, normal_jump: jump, tol, thresholds: (thr_t, thr_u), z_rows, .. } = job;
     let w = around.width;
     let (z_th, z_uv) = z_rows.split_at_mut(w);
-    let mut project = job.project;
     let mut c = Counts::default();
     let mut scratch = Scratch::new();
     let rows = (
@@ -686,15 +644,11 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
         // Pixels without valid depth have a NaN projection: never in view.
         match job.thermal {
             Some((band, cam, proj_th, codes_th)) => {
-                let q = project_or_read(
-                    cam,
-                    (depth_row, rx, ry),
-                    planes_of(proj_th, codes_th, project.is_none(), (range.clone(), range_codes.clone())),
-                    project.as_mut(),
-                    z_th,
-                );
+                let (qa, qb) = proj_th[range.clone()].split_at(w);
+                cam.depth_row(depth_row, rx, ry, z_th);
+                let qz = &*z_th;
                 let out = SampleOut { value: temp, score: None, flags: fl, seen_flag: flags::SEEN_THERMAL, high_flag: flags::HOT };
-                let n = sample_row(band, q, tol, thr_t, out, &mut scratch);
+                let n = sample_row(band, (&codes_th[range_codes.clone()], qa, qb, qz), tol, thr_t, out, &mut scratch);
                 c.seen_thermal += n.seen;
                 c.occluded_thermal += n.occluded;
                 c.mixed_thermal += n.mixed;
@@ -704,16 +658,12 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
         }
         match job.uv {
             Some((band, cam, proj_uv, codes_uv)) => {
-                let q = project_or_read(
-                    cam,
-                    (depth_row, rx, ry),
-                    planes_of(proj_uv, codes_uv, project.is_none(), (range, range_codes)),
-                    project.as_mut(),
-                    z_uv,
-                );
+                let (qa, qb) = proj_uv[range].split_at(w);
+                cam.depth_row(depth_row, rx, ry, z_uv);
+                let qz = &*z_uv;
                 let out =
                     SampleOut { value: uvr, score: Some(uvs_out), flags: fl, seen_flag: flags::SEEN_UV, high_flag: flags::UV_HIGHLIGHT };
-                let n = sample_row(band, q, tol, thr_u, out, &mut scratch);
+                let n = sample_row(band, (&codes_uv[range_codes], qa, qb, qz), tol, thr_u, out, &mut scratch);
                 c.seen_uv += n.seen;
                 c.occluded_uv += n.occluded + n.mixed;
                 c.uv_highlight += n.high;
@@ -725,48 +675,6 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
         }
     }
     c
-}
-
-/// Pass A's planes and codes of one RGB row when it kept every row (`full`), else nothing.
-#[inline(always)]
-fn planes_of<'r>(
-    planes: &'r [f32],
-    codes: &'r [u32],
-    full: bool,
-    (range, range_codes): (Range<usize>, Range<usize>),
-) -> (&'r [f32], &'r [u32]) {
-    if full {
-        (&planes[range], &codes[range_codes])
-    } else {
-        (&[], &[])
-    }
-}
-
-/// Pass B's footprint codes, weights a, b and depths z of one RGB row given as (depth, ray x/z,
-/// ray y/z) for one target camera: projected again into `project`'s scratch when given (see
-/// `project_in_pass_b`), else pass A's planes `(a, b)` and codes, with z recomputed into `z`.
-#[inline(always)]
-fn project_or_read<'r>(
-    camera: &TargetCamera,
-    (depth, ray_x, ray_y): (&[f32], &[f32], &[f32]),
-    (planes, codes): (&'r [f32], &'r [u32]),
-    project: Option<&'r mut (Simd, &mut [f32], &mut [u32])>,
-    z: &'r mut [f32],
-) -> (&'r [u32], &'r [f32], &'r [f32], &'r [f32]) {
-    let w = depth.len();
-    match project {
-        Some((simd, ab, code_splat)) => {
-            let (a, b) = ab.split_at_mut(w);
-            let (code, splat) = code_splat.split_at_mut(w);
-            simd::project_row(*simd, camera, (depth, ray_x, ray_y), ProjectedRow { code, splat, a, b, z });
-            (&*code, &*a, &*b, &*z)
-        }
-        None => {
-            camera.depth_row(depth, ray_x, ray_y, z);
-            let (a, b) = planes.split_at(w);
-            (codes, a, b, &*z)
-        }
-    }
 }
 
 /// A target camera's images as pass B reads them (see [`texels`]), indexed by the footprint

@@ -167,33 +167,3 @@ mod tests {
         assert_eq!(Simd::Baseline.effective(), Simd::Baseline);
     }
 }
-
-/// Eqs. 2-3 for one RGB row in pass B ([`super::align::TargetCamera::project_row`]), out of
-/// line: inlined into pass B's kernel the loop is not vectorised (85.6 M instructions per
-/// 640x480 frame for both cameras against 9.4 M in pass A).
-#[inline(never)]
-pub(super) fn project_row(
-    simd: Simd,
-    camera: &super::align::TargetCamera,
-    (depth, ray_x, ray_y): (&[f32], &[f32], &[f32]),
-    out: super::align::ProjectedRow<'_>,
-) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx2")]
-        #[inline(never)]
-        fn avx2(camera: &super::align::TargetCamera, (depth, ray_x, ray_y): (&[f32], &[f32], &[f32]), out: super::align::ProjectedRow<'_>) {
-            camera.project_row(depth, ray_x, ray_y, out)
-        }
-        if use_avx2(simd) {
-            #[allow(unsafe_code)]
-            // SAFETY: `avx2` requires only that the CPU supports AVX2, which `use_avx2` has just
-            // confirmed with `is_x86_feature_detected!("avx2")`.
-            unsafe {
-                avx2(camera, (depth, ray_x, ray_y), out)
-            };
-            return;
-        }
-    }
-    camera.project_row(depth, ray_x, ray_y, out)
-}
