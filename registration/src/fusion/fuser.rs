@@ -812,13 +812,13 @@ fn sample_texels<const FAR: bool>(
         let (mut seen_n, mut occluded_n, mut mixed_n, mut high_n) = (0u32, 0u32, 0u32, 0u32);
         for k in 0..len {
             let (z, a, b) = (qz[k], qa[k], qb[k]);
-            let [near, far, d00, d01, d10, d11, _, _] = texel[k];
+            let [near, far, d00, _, d10, _, d_top, d_bottom] = texel[k];
             let in_view = in_view[k];
             let margin = tol.0 + tol.1 * z;
             let visible = z <= near + margin;
             let mixed = FAR && far > z + margin;
-            let top = d00 + a * (d01 - d00);
-            let bottom = d10 + a * (d11 - d10);
+            let top = d00 + a * d_top;
+            let bottom = d10 + a * d_bottom;
             let x = top + b * (bottom - top);
             let seen = in_view & visible & !mixed & x.is_finite();
             value[k] = if seen { x } else { f32::NAN };

@@ -13,9 +13,12 @@ use rayon::prelude::*;
 const CHUNK_ROWS: usize = 16;
 
 /// One bilinear footprint of the thermal image with its visibility inputs:
-/// `[near, far, d00, d01, d10, d11, 0, 0]` (nearest depth of the footprint and farthest depth
-/// within the edge radius, metres; the four pixels top-left, top-right, bottom-left,
-/// bottom-right, kelvin). 32 bytes: one AVX load.
+/// `[near, far, d00, d01, d10, d11, d01 - d00, d11 - d10]` (nearest depth of the footprint and
+/// farthest depth within the edge radius, metres; the four pixels top-left, top-right,
+/// bottom-left, bottom-right, and the top and bottom rows' differences, kelvin). 32 bytes: one
+/// AVX load. Pass B reads the differences (the same subtractions it would make) and so every
+/// 8th value: an interleaved load group without a gap at its end, which the vectoriser runs
+/// without a scalar epilogue.
 pub(super) type Texel = [f32; 8];
 
 /// Into `out` (resized to `(width + 1) * height`): the [`Texel`] of every footprint top-left of
@@ -39,7 +42,8 @@ pub(super) fn thermal_texels(data: &[f32], near: &[f32], far: Option<&[f32]>, (w
             for (u, texel) in row[..w].iter_mut().enumerate() {
                 let u1 = (u + 1).min(w - 1);
                 let fr = far.map_or(0.0, |f| f[v * w + u]);
-                *texel = [nr[u], fr, top[u], top[u1], bottom[u], bottom[u1], 0.0, 0.0];
+                let (d00, d01, d10, d11) = (top[u], top[u1], bottom[u], bottom[u1]);
+                *texel = [nr[u], fr, d00, d01, d10, d11, d01 - d00, d11 - d10];
             }
             row[w] = [0.0; 8];
         }
@@ -91,7 +95,8 @@ mod tests {
                 let c = v * s + u;
                 let fp = Footprint::from_code(c as u32, w, h, 0.0, 0.0).expect("inside");
                 let [i00, i01, i10, i11] = fp.idx;
-                assert_eq!(tex[c], [near[i00], far[i00], data[i00], data[i01], data[i10], data[i11], 0.0, 0.0], "({u}, {v})");
+                let (d00, d01, d10, d11) = (data[i00], data[i01], data[i10], data[i11]);
+                assert_eq!(tex[c], [near[i00], far[i00], d00, d01, d10, d11, d01 - d00, d11 - d10], "({u}, {v})");
                 let (top, bottom) = ([pairs[c], pairs[c + 1]], [pairs[c + s], pairs[c + s + 1]]);
                 assert_eq!(top, [[data[i00], score[i00]], [data[i01], score[i01]]], "({u}, {v})");
                 assert_eq!(bottom, [[data[i10], score[i10]], [data[i11], score[i11]]], "({u}, {v})");
