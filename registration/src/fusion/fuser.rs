@@ -585,9 +585,8 @@ fn project_and_splat(
     camera.project_row(z, ray_x, ray_y, ProjectedRow { code, splat, a, b, z: pz });
     for (&i, &z) in splat.iter().zip(pz.iter()) {
         if let Some(d) = zbuf.get_mut(i as usize) {
-            if z < *d {
-                *d = z;
-            }
+            // Stored unconditionally: a select (one `minss`) instead of a data-dependent branch.
+            *d = if z < *d { z } else { *d };
         }
     }
 }
