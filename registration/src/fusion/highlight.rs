@@ -22,18 +22,21 @@ pub struct Thresholds {
 /// Picks eq. 7's thresholds from the config and the frame, reusing `scratch` for the statistics.
 #[derive(Debug, Clone, Default)]
 pub struct ThresholdPicker {
+    /// The finite samples.
     scratch: Vec<f32>,
+    /// Their [`total_order_key`]s (reordered by [`select_key`]).
+    keys: Vec<u32>,
 }
 
 impl ThresholdPicker {
     /// A picker with buffers for images of up to `max_pixels` pixels.
     pub fn new(max_pixels: usize) -> Self {
-        ThresholdPicker { scratch: Vec::with_capacity(max_pixels) }
+        ThresholdPicker { scratch: Vec::with_capacity(max_pixels + 1), keys: Vec::with_capacity(max_pixels) }
     }
 
     /// The thermal threshold (and ambient) from a kelvin image.
     pub fn thermal(&mut self, config: &HighlightConfig, kelvin: &[f32]) -> (Option<f32>, Option<f32>) {
-        let ambient = self.median_of(kelvin, config.stats_max_samples).map(|(m, _)| m);
+        let ambient = self.median_of(kelvin, config.stats_max_samples, false).map(|(m, _)| m);
         let thr = match config.thermal_mode {
             ThresholdMode::Fixed => Some(config.thermal_threshold_k),
             ThresholdMode::Auto => ambient.map(|a| a + config.thermal_delta_k),
@@ -46,15 +49,16 @@ impl ThresholdPicker {
         match config.uv_mode {
             ThresholdMode::Fixed => Some(config.uv_threshold),
             ThresholdMode::Auto => {
-                let (median, mad) = self.median_of(score, config.stats_max_samples)?;
+                let (median, mad) = self.median_of(score, config.stats_max_samples, true)?;
                 Some(median + config.uv_z * (MAD_TO_SIGMA * mad).max(config.uv_min_spread))
             }
         }
     }
 
-    /// Median and median absolute deviation of the finite values among at most `max_samples`
-    /// entries taken evenly.
-    fn median_of(&mut self, values: &[f32], max_samples: usize) -> Option<(f32, f32)> {
+    /// Median and (when `with_mad`, else 0) median absolute deviation of the finite values
+    /// among at most `max_samples` entries taken evenly; the median is the sample of rank
+    /// `len / 2` in [`f32::total_cmp`]'s order.
+    fn median_of(&mut self, values: &[f32], max_samples: usize, with_mad: bool) -> Option<(f32, f32)> {
         let stride = values.len().div_ceil(max_samples.max(1)).max(1);
         // Branch-free compaction of the finite samples (a NaN or infinite sample's slot is
         // overwritten by the next one).
@@ -71,13 +75,68 @@ impl ThresholdPicker {
             return None;
         }
         let mid = self.scratch.len() / 2;
-        let median = *self.scratch.select_nth_unstable_by(mid, f32::total_cmp).1;
-        for x in self.scratch.iter_mut() {
-            *x = (*x - median).abs();
+        self.keys.clear();
+        self.keys.extend(self.scratch.iter().map(|&x| total_order_key(x)));
+        let median = from_total_order_key(select_key(&mut self.keys, mid));
+        if !with_mad {
+            return Some((median, 0.0));
         }
-        let mad = *self.scratch.select_nth_unstable_by(mid, f32::total_cmp).1;
+        self.keys.clear();
+        self.keys.extend(self.scratch.iter().map(|&x| total_order_key((x - median).abs())));
+        let mad = from_total_order_key(select_key(&mut self.keys, mid));
         Some((median, mad))
     }
+}
+
+/// An unsigned integer whose order is [`f32::total_cmp`]'s order of the floats (negative
+/// floats bit-inverted, the sign bit of the others set).
+#[inline]
+fn total_order_key(x: f32) -> u32 {
+    let b = x.to_bits();
+    b ^ (((b as i32) >> 31) as u32 | 0x8000_0000)
+}
+
+/// The float of a [`total_order_key`].
+#[inline]
+fn from_total_order_key(k: u32) -> f32 {
+    f32::from_bits(k ^ (((!k as i32) >> 31) as u32 | 0x8000_0000))
+}
+
+/// Bits of the key per pass of [`select_key`], from the top.
+const SELECT_PASSES: [(u32, u32); 3] = [(21, 11), (10, 11), (0, 10)];
+
+/// The key of rank `k` (0-based, below `keys.len()`) of `keys`, by an exact radix select: per
+/// pass a histogram of 11 (or 10) bits picks the bucket holding rank `k`, and the keys of that
+/// bucket are moved to the front (the order of `keys` is lost). O(len), no allocation.
+fn select_key(keys: &mut [u32], mut k: usize) -> u32 {
+    debug_assert!(k < keys.len());
+    let mut hist = [0u32; 1 << 11];
+    let (mut n, mut key) = (keys.len(), 0u32);
+    for (pass, &(shift, bits)) in SELECT_PASSES.iter().enumerate() {
+        let mask = (1u32 << bits) - 1;
+        let hist = &mut hist[..1 << bits];
+        hist.fill(0);
+        for &x in &keys[..n] {
+            hist[((x >> shift) & mask) as usize] += 1;
+        }
+        let mut bucket = 0;
+        while k >= hist[bucket] as usize {
+            k -= hist[bucket] as usize;
+            bucket += 1;
+        }
+        key |= (bucket as u32) << shift;
+        if pass + 1 < SELECT_PASSES.len() {
+            // Branch-free compaction of the bucket's keys to the front.
+            let mut m = 0;
+            for i in 0..n {
+                let x = keys[i];
+                keys[m] = x;
+                m += (((x >> shift) & mask) == bucket as u32) as usize;
+            }
+            n = m;
+        }
+    }
+    key
 }
 
 #[cfg(test)]
@@ -98,6 +157,22 @@ mod tests {
         let fixed = HighlightConfig { thermal_mode: ThresholdMode::Fixed, ..cfg.clone() };
         assert_eq!(ThresholdPicker::default().thermal(&fixed, &img).0, Some(303.15));
         assert_eq!(ThresholdPicker::default().thermal(&cfg, &[f32::NAN; 4]), (None, None));
+    }
+
+    #[test]
+    fn radix_select_is_select_nth_in_total_order() {
+        let mut x: Vec<f32> = (0..5000).map(|i| ((i * 7919) % 1013) as f32 * 0.37 - 150.0).collect();
+        x.extend([0.0, -0.0, f32::MIN_POSITIVE, -f32::MIN_POSITIVE, 1e-40, -1e-40, f32::MAX, f32::MIN]);
+        x.extend([294.15f32; 700]); // a run of equal keys
+        for &v in &x {
+            assert_eq!(from_total_order_key(total_order_key(v)).to_bits(), v.to_bits());
+        }
+        let mut sorted = x.clone();
+        sorted.sort_by(f32::total_cmp);
+        for k in [0, 1, 17, x.len() / 2, x.len() - 300, x.len() - 1] {
+            let mut keys: Vec<u32> = x.iter().map(|&v| total_order_key(v)).collect();
+            assert_eq!(from_total_order_key(select_key(&mut keys, k)).to_bits(), sorted[k].to_bits(), "rank {k}");
+        }
     }
 
     #[test]
