@@ -839,6 +839,34 @@ fn sample_texels<const FAR: bool>(
     counts
 }
 
+/// [`sample_pairs`]' load phase for one block: per code `c`, whether it is in view (below
+/// `near_img.len()`), the footprint's nearest depth `near_img[c]` and its pixel pairs
+/// `top_row[c..c + 2]` and `bottom_row[c..c + 2]` (those of the last code for a point not in
+/// view, masked by the caller). The code is clamped by `min`, which the compiler sees is in
+/// bounds of the three slices (one more pair in the rows than depths), so nothing is checked
+/// per point. Out of line: inlined into pass B, the loop reloaded its pointers from the stack.
+#[inline(never)]
+fn load_pairs(
+    code: &[u32],
+    (near_img, top_row, bottom_row): (&[f32], &[[f32; 2]], &[[f32; 2]]),
+    (in_view, near, top, bottom): (&mut [bool], &mut [f32], &mut [[f32; 4]], &mut [[f32; 4]]),
+) {
+    let limit = near_img.len();
+    if limit == 0 || top_row.len() <= limit || bottom_row.len() <= limit {
+        return;
+    }
+    let outs = in_view.iter_mut().zip(near.iter_mut()).zip(top.iter_mut().zip(bottom.iter_mut()));
+    for (&c, ((in_view, near), (top, bottom))) in code.iter().zip(outs) {
+        let c = c as usize;
+        *in_view = c < limit;
+        let c = c.min(limit - 1);
+        *near = near_img[c];
+        let (t0, t1, b0, b1) = (top_row[c], top_row[c + 1], bottom_row[c], bottom_row[c + 1]);
+        *top = [t0[0], t0[1], t1[0], t1[1]];
+        *bottom = [b0[0], b0[1], b1[0], b1[1]];
+    }
+}
+
 /// The UV camera's images as [`sample_pairs`] reads them: the pixel pairs, the footprints'
 /// nearest depths and the row stride of both.
 type PairImages<'a> = (&'a [[f32; 2]], &'a [f32], usize);
@@ -873,23 +901,14 @@ fn sample_pairs(
     }
     const B: usize = SAMPLE_BLOCK;
     let Scratch { in_view, near, top, bottom, .. } = scratch;
+    // The footprints' top and bottom rows from code c: top_row[c..c + 2], bottom_row[c..c + 2].
+    let (near_img, top_row, bottom_row) = (&near_img[..limit], &pairs[..limit + 1], &pairs[stride..stride + limit + 1]);
     let mut start = 0;
     while start < n {
         let len = (n - start).min(B);
         let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
-        // Phase 1: per point the footprint's nearest depth and its two pixel pairs (those of
-        // code 0 for a point not in view, masked below).
-        for (k, &c) in code.iter().enumerate() {
-            let c = c as usize;
-            let ok = c < limit;
-            let c = if ok { c } else { 0 };
-            in_view[k] = ok;
-            near[k] = near_img[c];
-            let p = &pairs[c..c + stride + 2];
-            let (t, b) = ((p[0], p[1]), (p[stride], p[stride + 1]));
-            top[k] = [t.0[0], t.0[1], t.1[0], t.1[1]];
-            bottom[k] = [b.0[0], b.0[1], b.1[0], b.1[1]];
-        }
+        // Phase 1: per point the footprint's nearest depth and its two pixel pairs.
+        load_pairs(code, (near_img, top_row, bottom_row), (&mut in_view[..len], &mut near[..len], &mut top[..len], &mut bottom[..len]));
         // Phase 2: the tests and the bilinear arithmetic of `Footprint::sample`, branch-free.
         let value = &mut value[start..start + len];
         let score = &mut score[start..start + len];
