@@ -427,6 +427,7 @@ impl Fuser {
                     thermal: th.as_ref().zip(cam_th.as_ref()).map(|(band, cam)| (band, cam, proj_th.as_slice(), codes_th.as_slice())),
                     uv: uvb.as_ref().zip(cam_uv.as_ref()).map(|(band, cam)| (band, cam, proj_uv.as_slice(), codes_uv.as_slice())),
                     z_rows,
+                    simd,
                     normal,
                     temperature,
                     uv_raw: uv,
@@ -615,13 +616,15 @@ pub(super) struct PassBRows<'a> {
     flags: &'a mut [u8],
     /// Scratch: one row of thermal and one of UV target-camera depths.
     z_rows: &'a mut [f32],
+    /// The instruction set of the row kernels (for [`simd::transpose_rows`]).
+    simd: Simd,
 }
 
 /// Pass B over a few rows: normals, visibility test, bilinear sampling, eq. 7 flags; called
 /// through [`simd::pass_b_rows`].
 #[inline(always)]
 pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
-    let PassBRows { first_row, rows: around, normal_step: step, normal_jump: jump, tol, thresholds: (thr_t, thr_u), z_rows, .. } = job;
+    let PassBRows { first_row, rows: around, normal_step: step, normal_jump: jump, tol, thresholds: (thr_t, thr_u), z_rows, simd, .. } = job;
     let w = around.width;
     let (z_th, z_uv) = z_rows.split_at_mut(w);
     let mut c = Counts::default();
@@ -647,7 +650,7 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
                 cam.depth_row(depth_row, rx, ry, z_th);
                 let qz = &*z_th;
                 let out = SampleOut { value: temp, score: None, flags: fl, seen_flag: flags::SEEN_THERMAL, high_flag: flags::HOT };
-                let n = sample_row(band, (&codes_th[range_codes.clone()], qa, qb, qz), tol, thr_t, out, &mut scratch);
+                let n = sample_row(band, (&codes_th[range_codes.clone()], qa, qb, qz), tol, thr_t, out, (simd, &mut scratch));
                 c.seen_thermal += n.seen;
                 c.occluded_thermal += n.occluded;
                 c.mixed_thermal += n.mixed;
@@ -662,7 +665,7 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
                 let qz = &*z_uv;
                 let out =
                     SampleOut { value: uvr, score: Some(uvs_out), flags: fl, seen_flag: flags::SEEN_UV, high_flag: flags::UV_HIGHLIGHT };
-                let n = sample_row(band, (&codes_uv[range_codes], qa, qb, qz), tol, thr_u, out, &mut scratch);
+                let n = sample_row(band, (&codes_uv[range_codes], qa, qb, qz), tol, thr_u, out, (simd, &mut scratch));
                 c.seen_uv += n.seen;
                 c.occluded_uv += n.occluded + n.mixed;
                 c.uv_highlight += n.high;
@@ -706,25 +709,24 @@ struct SampleOut<'a> {
     high_flag: u8,
 }
 
-/// [`sample_row`]'s planes of one block of points: whether each point is in view, and what its
-/// footprint reads: the thermal texel, or the UV footprint's nearest depth and its top and
-/// bottom pixel pairs (`[d_left, s_left, d_right, s_right]`).
+/// [`sample_row`]'s scratch for one block of points: whether each point is in view, what its
+/// footprint reads as one row of 8 values per point (the thermal [`Texel`], or the UV
+/// footprint's pixel pairs `[d00, s00, d01, s01, d10, s10, d11, s11]`), the same transposed
+/// into one plane per value ([`simd::transpose_rows`]), and the UV footprint's nearest depth.
 struct Scratch {
     in_view: [bool; SAMPLE_BLOCK],
-    texel: [Texel; SAMPLE_BLOCK],
+    rows: [[f32; simd::ROW_LANES]; SAMPLE_BLOCK],
+    planes: [[f32; SAMPLE_BLOCK]; simd::ROW_LANES],
     near: [f32; SAMPLE_BLOCK],
-    top: [[f32; 4]; SAMPLE_BLOCK],
-    bottom: [[f32; 4]; SAMPLE_BLOCK],
 }
 
 impl Scratch {
     fn new() -> Self {
         Scratch {
             in_view: [false; SAMPLE_BLOCK],
-            texel: [[0.0; 8]; SAMPLE_BLOCK],
+            rows: [[0.0; simd::ROW_LANES]; SAMPLE_BLOCK],
+            planes: [[0.0; SAMPLE_BLOCK]; simd::ROW_LANES],
             near: [0.0; SAMPLE_BLOCK],
-            top: [[0.0; 4]; SAMPLE_BLOCK],
-            bottom: [[0.0; 4]; SAMPLE_BLOCK],
         }
     }
 }
@@ -756,7 +758,7 @@ fn sample_row(
     tol: (f32, f32),
     thr: f32,
     out: SampleOut<'_>,
-    scratch: &mut Scratch,
+    (simd, scratch): (Simd, &mut Scratch),
 ) -> RowSamples {
     let SampleOut { value, score, flags: fl, seen_flag, high_flag } = out;
     let flag_bits = (seen_flag, high_flag);
@@ -766,13 +768,13 @@ fn sample_row(
                 score.fill(f32::NAN);
             }
             if edge_test {
-                sample_texels::<true>(texels, (code, qa, qb, qz), tol, thr, (value, fl, flag_bits), scratch)
+                sample_texels::<true>(texels, (code, qa, qb, qz), tol, thr, (value, fl, flag_bits), (simd, scratch))
             } else {
-                sample_texels::<false>(texels, (code, qa, qb, qz), tol, thr, (value, fl, flag_bits), scratch)
+                sample_texels::<false>(texels, (code, qa, qb, qz), tol, thr, (value, fl, flag_bits), (simd, scratch))
             }
         }
         Band::Pairs { pairs, near, stride } => {
-            sample_pairs((pairs, near, stride), (code, qa, qb, qz), tol, thr, (value, score, fl, flag_bits), scratch)
+            sample_pairs((pairs, near, stride), (code, qa, qb, qz), tol, thr, (value, score, fl, flag_bits), (simd, scratch))
         }
     }
 }
@@ -785,7 +787,7 @@ fn sample_texels<const FAR: bool>(
     tol: (f32, f32),
     thr: f32,
     (value, fl, (seen_flag, high_flag)): (&mut [f32], &mut [u8], (u8, u8)),
-    scratch: &mut Scratch,
+    (simd, scratch): (Simd, &mut Scratch),
 ) -> RowSamples {
     let n = code.len().min(qa.len()).min(qb.len()).min(qz.len()).min(value.len()).min(fl.len());
     let mut counts = RowSamples::default();
@@ -794,26 +796,28 @@ fn sample_texels<const FAR: bool>(
         return counts;
     }
     const B: usize = SAMPLE_BLOCK;
-    let Scratch { in_view, texel, .. } = scratch;
+    let Scratch { in_view, rows, planes, .. } = scratch;
     let mut start = 0;
     while start < n {
         let len = (n - start).min(B);
         let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
         // Phase 1: one texel per point (texel 0 for a point not in view, masked below;
-        // NOT_IN_VIEW is beyond every texel).
+        // NOT_IN_VIEW is beyond every texel), then one plane per value.
         for (k, &c) in code.iter().enumerate() {
             let c = c as usize;
             let ok = c < texels.len();
             in_view[k] = ok;
-            texel[k] = texels[if ok { c } else { 0 }];
+            rows[k] = texels[if ok { c } else { 0 }];
         }
+        simd::transpose_rows(simd, &rows[..len], planes);
         // Phase 2: the tests and the bilinear arithmetic of `Footprint::sample`, branch-free.
         let value = &mut value[start..start + len];
         let fl = &mut fl[start..start + len];
+        let [p_near, p_far, p_d00, _, p_d10, _, p_top, p_bottom] = &*planes;
         let (mut seen_n, mut occluded_n, mut mixed_n, mut high_n) = (0u32, 0u32, 0u32, 0u32);
         for k in 0..len {
             let (z, a, b) = (qz[k], qa[k], qb[k]);
-            let [near, far, d00, _, d10, _, d_top, d_bottom] = texel[k];
+            let (near, far, d00, d10, d_top, d_bottom) = (p_near[k], p_far[k], p_d00[k], p_d10[k], p_top[k], p_bottom[k]);
             let in_view = in_view[k];
             let margin = tol.0 + tol.1 * z;
             let visible = z <= near + margin;
@@ -841,29 +845,28 @@ fn sample_texels<const FAR: bool>(
 
 /// [`sample_pairs`]' load phase for one block: per code `c`, whether it is in view (below
 /// `near_img.len()`), the footprint's nearest depth `near_img[c]` and its pixel pairs
-/// `top_row[c..c + 2]` and `bottom_row[c..c + 2]` (those of the last code for a point not in
-/// view, masked by the caller). The code is clamped by `min`, which the compiler sees is in
+/// `top_row[c..c + 2]` and `bottom_row[c..c + 2]` as one row (those of the last code for a
+/// point not in view, masked by the caller). The code is clamped by `min`, which the compiler sees is in
 /// bounds of the three slices (one more pair in the rows than depths), so nothing is checked
 /// per point. Out of line: inlined into pass B, the loop reloaded its pointers from the stack.
 #[inline(never)]
 fn load_pairs(
     code: &[u32],
     (near_img, top_row, bottom_row): (&[f32], &[[f32; 2]], &[[f32; 2]]),
-    (in_view, near, top, bottom): (&mut [bool], &mut [f32], &mut [[f32; 4]], &mut [[f32; 4]]),
+    (in_view, near, rows): (&mut [bool], &mut [f32], &mut [[f32; simd::ROW_LANES]]),
 ) {
     let limit = near_img.len();
     if limit == 0 || top_row.len() <= limit || bottom_row.len() <= limit {
         return;
     }
-    let outs = in_view.iter_mut().zip(near.iter_mut()).zip(top.iter_mut().zip(bottom.iter_mut()));
-    for (&c, ((in_view, near), (top, bottom))) in code.iter().zip(outs) {
+    let outs = in_view.iter_mut().zip(near.iter_mut()).zip(rows.iter_mut());
+    for (&c, ((in_view, near), row)) in code.iter().zip(outs) {
         let c = c as usize;
         *in_view = c < limit;
         let c = c.min(limit - 1);
         *near = near_img[c];
         let (t0, t1, b0, b1) = (top_row[c], top_row[c + 1], bottom_row[c], bottom_row[c + 1]);
-        *top = [t0[0], t0[1], t1[0], t1[1]];
-        *bottom = [b0[0], b0[1], b1[0], b1[1]];
+        *row = [t0[0], t0[1], t1[0], t1[1], b0[0], b0[1], b1[0], b1[1]];
     }
 }
 
@@ -883,7 +886,7 @@ fn sample_pairs(
     tol: (f32, f32),
     thr: f32,
     (value, score, fl, (seen_flag, high_flag)): PairOut<'_>,
-    scratch: &mut Scratch,
+    (simd, scratch): (Simd, &mut Scratch),
 ) -> RowSamples {
     let mut counts = RowSamples::default();
     let Some(score) = score else {
@@ -900,7 +903,7 @@ fn sample_pairs(
         return counts;
     }
     const B: usize = SAMPLE_BLOCK;
-    let Scratch { in_view, near, top, bottom, .. } = scratch;
+    let Scratch { in_view, rows, planes, near } = scratch;
     // The footprints' top and bottom rows from code c: top_row[c..c + 2], bottom_row[c..c + 2].
     let (near_img, top_row, bottom_row) = (&near_img[..limit], &pairs[..limit + 1], &pairs[stride..stride + limit + 1]);
     let mut start = 0;
@@ -908,7 +911,8 @@ fn sample_pairs(
         let len = (n - start).min(B);
         let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
         // Phase 1: per point the footprint's nearest depth and its two pixel pairs.
-        load_pairs(code, (near_img, top_row, bottom_row), (&mut in_view[..len], &mut near[..len], &mut top[..len], &mut bottom[..len]));
+        load_pairs(code, (near_img, top_row, bottom_row), (&mut in_view[..len], &mut near[..len], &mut rows[..len]));
+        simd::transpose_rows(simd, &rows[..len], planes);
         // Phase 2: the tests and the bilinear arithmetic of `Footprint::sample`, branch-free.
         let value = &mut value[start..start + len];
         let score = &mut score[start..start + len];
@@ -916,8 +920,8 @@ fn sample_pairs(
         let (mut seen_n, mut occluded_n, mut high_n) = (0u32, 0u32, 0u32);
         for k in 0..len {
             let (z, a, b) = (qz[k], qa[k], qb[k]);
-            let [d00, s00, d01, s01] = top[k];
-            let [d10, s10, d11, s11] = bottom[k];
+            let (d00, s00, d01, s01) = (planes[0][k], planes[1][k], planes[2][k], planes[3][k]);
+            let (d10, s10, d11, s11) = (planes[4][k], planes[5][k], planes[6][k], planes[7][k]);
             let in_view = in_view[k];
             let margin = tol.0 + tol.1 * z;
             let visible = z <= near[k] + margin;

@@ -140,9 +140,111 @@ dispatch! {
     fn max_columns(rows: &[f32], at: (usize, usize), window: (usize, usize), out: &mut [f32]) = super::visibility::max_columns;
 }
 
+/// Lanes of a row of [`transpose_rows`].
+pub(super) const ROW_LANES: usize = 8;
+
+/// Transposes `rows` (one `[f32; 8]` per point) into the planes of `planes` (plane `j` gets
+/// element `j` of every row, `planes[j][k] = rows[k][j]`, for `k < rows.len() <= N`): pass B's
+/// footprints turned from one load per point into one plane per value, so that the arithmetic
+/// reads them with plain vector loads. Under AVX2 eight rows at a time by 24 shuffles (the
+/// vectoriser's own transposition of the array-of-rows loads took about three times as many);
+/// a copy, so both paths give the same planes bit for bit.
+#[inline]
+pub(super) fn transpose_rows<const N: usize>(simd: Simd, rows: &[[f32; ROW_LANES]], planes: &mut [[f32; N]; ROW_LANES]) {
+    let n = rows.len().min(N);
+    let mut done = 0;
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2(simd) {
+        #[allow(unsafe_code)]
+        // SAFETY: `transpose8_avx` requires only that the CPU supports AVX2 (which `use_avx2`
+        // has just confirmed with `is_x86_feature_detected!("avx2")`).
+        unsafe {
+            done = transpose8_avx(&rows[..n], planes)
+        };
+    }
+    for (k, row) in rows[..n].iter().enumerate().skip(done) {
+        for (plane, &x) in planes.iter_mut().zip(row) {
+            plane[k] = x;
+        }
+    }
+}
+
+/// [`transpose_rows`] for the first multiple of 8 rows under AVX2; returns how many it did.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn transpose8_avx<const N: usize>(rows: &[[f32; ROW_LANES]], planes: &mut [[f32; N]; ROW_LANES]) -> usize {
+    use std::arch::x86_64::*;
+    let groups = rows.len().min(N) / 8;
+    for g in 0..groups {
+        let (first, rows) = (8 * g, &rows[8 * g..8 * g + 8]);
+        #[allow(unsafe_code)]
+        // SAFETY: each load reads the 8 f32 of one row (`rows` has 8 of them); each store
+        // writes 8 f32 at `first..first + 8` of a plane, within its N (first + 8 <= rows.len() <= N).
+        unsafe {
+            let r = [
+                _mm256_loadu_ps(rows[0].as_ptr()),
+                _mm256_loadu_ps(rows[1].as_ptr()),
+                _mm256_loadu_ps(rows[2].as_ptr()),
+                _mm256_loadu_ps(rows[3].as_ptr()),
+                _mm256_loadu_ps(rows[4].as_ptr()),
+                _mm256_loadu_ps(rows[5].as_ptr()),
+                _mm256_loadu_ps(rows[6].as_ptr()),
+                _mm256_loadu_ps(rows[7].as_ptr()),
+            ];
+            let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+            let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+            let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+            let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+            let t4 = _mm256_unpacklo_ps(r[4], r[5]);
+            let t5 = _mm256_unpackhi_ps(r[4], r[5]);
+            let t6 = _mm256_unpacklo_ps(r[6], r[7]);
+            let t7 = _mm256_unpackhi_ps(r[6], r[7]);
+            let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+            let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+            let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+            let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+            let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+            let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+            let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+            let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+            let columns = [
+                _mm256_permute2f128_ps::<0x20>(u0, u4),
+                _mm256_permute2f128_ps::<0x20>(u1, u5),
+                _mm256_permute2f128_ps::<0x20>(u2, u6),
+                _mm256_permute2f128_ps::<0x20>(u3, u7),
+                _mm256_permute2f128_ps::<0x31>(u0, u4),
+                _mm256_permute2f128_ps::<0x31>(u1, u5),
+                _mm256_permute2f128_ps::<0x31>(u2, u6),
+                _mm256_permute2f128_ps::<0x31>(u3, u7),
+            ];
+            for (plane, c) in planes.iter_mut().zip(columns) {
+                _mm256_storeu_ps(plane[first..first + 8].as_mut_ptr(), c);
+            }
+        }
+    }
+    8 * groups
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn both_paths_transpose_rows_alike() {
+        let rows: Vec<[f32; 8]> = (0..37).map(|k| std::array::from_fn(|j| (k * 8 + j) as f32 * 0.5 - 3.0)).collect();
+        for n in [0, 5, 8, 16, 37] {
+            for simd in [Simd::Baseline, Simd::Avx2] {
+                let mut planes = [[f32::NAN; 40]; 8];
+                transpose_rows(simd, &rows[..n], &mut planes);
+                for k in 0..n {
+                    for j in 0..8 {
+                        assert_eq!(planes[j][k].to_bits(), rows[k][j].to_bits(), "{simd:?} n={n} ({k}, {j})");
+                    }
+                }
+                assert!(planes.iter().all(|p| p[n..].iter().all(|x| x.is_nan())), "{simd:?} n={n}: wrote past the rows");
+            }
+        }
+    }
 
     /// A row kernel with a division, a square root and a minimum.
     #[inline(always)]
