@@ -641,7 +641,9 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
         let (range, range_codes) = (2 * w * v..2 * w * (v + 1), w * v..w * (v + 1));
         let (depth_row, rx, ry) =
             (&around.depth_m[w * v..w * (v + 1)], &around.ray_x[w * v..w * (v + 1)], &around.ray_y[w * v..w * (v + 1)]);
-        c.with_depth += fl.iter().filter(|&&f| f & flags::VALID_DEPTH != 0).count();
+        // Summed in u8 lanes over chunks of 255 (32 lanes per AVX2 register; a usize count took
+        // 64-bit lanes, 4 per register).
+        c.with_depth += fl.chunks(255).map(|f| f.iter().fold(0u8, |n, &f| n + (f & flags::VALID_DEPTH != 0) as u8) as usize).sum::<usize>();
         normals_row(&around, v, step, jump, nrm, fl);
         // Pixels without valid depth have a NaN projection: never in view.
         match job.thermal {
