@@ -3,8 +3,10 @@
 
 use crate::cloud::flags;
 
-/// Pixels per block of [`normals_row`]'s interior pass.
-const NORMAL_BLOCK: usize = 64;
+/// Pixels per block of [`normals_row`]'s interior pass. Each block pays about 350 instructions
+/// of set-up (its fifteen sub-slices and the vector loop's checks); 160 against 64 saves 0.7 M
+/// a 640x480 frame, 320 saves less (a block with one edge pixel scans all its pixels again).
+const NORMAL_BLOCK: usize = 160;
 
 /// The unit normal at pixel (u, v) of an organised `width` x `height` cloud (RGB frame, metres),
 /// facing the camera; `None` without enough valid neighbours on the same surface.
@@ -205,14 +207,15 @@ mod tests {
         }
         // Rows wider than a block of the interior pass: holes and an edge in later blocks.
         {
-            let (w, h) = (150usize, 7usize);
-            let mut depth: Vec<f32> = (0..w * h).map(|i| 1.5 + 0.002 * (i % w) as f32 + 0.001 * (i / w) as f32).collect();
-            depth[3 * w + 70] = f32::NAN;
-            depth[2 * w + 131] = f32::NAN;
-            for d in depth[4 * w + 100..5 * w].iter_mut() {
-                *d += 0.4; // a depth edge from column 100 of row 4
+            let (w, h) = (400usize, 7usize);
+            let mut depth: Vec<f32> = (0..w * h).map(|i| 0.9 + 0.002 * (i % w) as f32 + 0.001 * (i / w) as f32).collect();
+            for i in [3 * w + 70, 2 * w + 131, 3 * w + 250, 2 * w + 341] {
+                depth[i] = f32::NAN;
             }
-            let ray_x: Vec<f32> = (0..w * h).map(|i| ((i % w) as f32 - 75.0) * 0.004).collect();
+            for d in depth[4 * w + 300..5 * w].iter_mut() {
+                *d += 0.4; // a depth edge from column 300 of row 4 (the third block)
+            }
+            let ray_x: Vec<f32> = (0..w * h).map(|i| ((i % w) as f32 - 200.0) * 0.002).collect();
             let ray_y: Vec<f32> = (0..w * h).map(|i| ((i / w) as f32 - 3.0) * 0.004).collect();
             let points: Vec<[f32; 3]> = (0..w * h).map(|i| [ray_x[i] * depth[i], ray_y[i] * depth[i], depth[i]]).collect();
             let cloud = RowsAround { depth_m: &depth, ray_x: &ray_x, ray_y: &ray_y, position: &points, width: w, height: h };
