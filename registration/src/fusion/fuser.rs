@@ -616,7 +616,7 @@ pub(super) struct PassBRows<'a> {
     flags: &'a mut [u8],
     /// Scratch: one row of thermal and one of UV target-camera depths.
     z_rows: &'a mut [f32],
-    /// The instruction set of the row kernels (for [`simd::transpose_rows`]).
+    /// The instruction set of the row kernels (for pass B's gathers, [`simd::gather_texels`]).
     simd: Simd,
 }
 
@@ -712,24 +712,18 @@ struct SampleOut<'a> {
 }
 
 /// [`sample_row`]'s scratch for one block of points: whether each point is in view, what its
-/// footprint reads as one row of 8 values per point (the thermal [`Texel`], or the UV
-/// footprint's pixel pairs `[d00, s00, d01, s01, d10, s10, d11, s11]`), the same transposed
-/// into one plane per value ([`simd::transpose_rows`]), and the UV footprint's nearest depth.
+/// footprint reads as one plane per value (the 8 values of the thermal [`Texel`], or the UV
+/// footprint's pixel pairs `[d00, s00, d01, s01, d10, s10, d11, s11]`: [`simd::gather_texels`],
+/// [`simd::gather_pairs`]), and the UV footprint's nearest depth.
 struct Scratch {
     in_view: [bool; SAMPLE_BLOCK],
-    rows: [[f32; simd::ROW_LANES]; SAMPLE_BLOCK],
     planes: [[f32; SAMPLE_BLOCK]; simd::ROW_LANES],
     near: [f32; SAMPLE_BLOCK],
 }
 
 impl Scratch {
     fn new() -> Self {
-        Scratch {
-            in_view: [false; SAMPLE_BLOCK],
-            rows: [[0.0; simd::ROW_LANES]; SAMPLE_BLOCK],
-            planes: [[0.0; SAMPLE_BLOCK]; simd::ROW_LANES],
-            near: [0.0; SAMPLE_BLOCK],
-        }
+        Scratch { in_view: [false; SAMPLE_BLOCK], planes: [[0.0; SAMPLE_BLOCK]; simd::ROW_LANES], near: [0.0; SAMPLE_BLOCK] }
     }
 }
 
@@ -798,20 +792,14 @@ fn sample_texels<const FAR: bool>(
         return counts;
     }
     const B: usize = SAMPLE_BLOCK;
-    let Scratch { in_view, rows, planes, .. } = scratch;
+    let Scratch { in_view, planes, .. } = scratch;
     let mut start = 0;
     while start < n {
         let len = (n - start).min(B);
         let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
-        // Phase 1: one texel per point (texel 0 for a point not in view, masked below;
-        // NOT_IN_VIEW is beyond every texel), then one plane per value.
-        for (k, &c) in code.iter().enumerate() {
-            let c = c as usize;
-            let ok = c < texels.len();
-            in_view[k] = ok;
-            rows[k] = texels[if ok { c } else { 0 }];
-        }
-        simd::transpose_rows(simd, &rows[..len], planes);
+        // Phase 1: one texel per point as one plane per value (the last texel for a point not
+        // in view, masked below; NOT_IN_VIEW is beyond every texel).
+        simd::gather_texels(simd, texels, code, in_view, planes);
         // Phase 2: the tests and the bilinear arithmetic of `Footprint::sample`, branch-free.
         let value = &mut value[start..start + len];
         let fl = &mut fl[start..start + len];
@@ -843,33 +831,6 @@ fn sample_texels<const FAR: bool>(
         start += len;
     }
     counts
-}
-
-/// [`sample_pairs`]' load phase for one block: per code `c`, whether it is in view (below
-/// `near_img.len()`), the footprint's nearest depth `near_img[c]` and its pixel pairs
-/// `top_row[c..c + 2]` and `bottom_row[c..c + 2]` as one row (those of the last code for a
-/// point not in view, masked by the caller). The code is clamped by `min`, which the compiler sees is in
-/// bounds of the three slices (one more pair in the rows than depths), so nothing is checked
-/// per point. Out of line: inlined into pass B, the loop reloaded its pointers from the stack.
-#[inline(never)]
-fn load_pairs(
-    code: &[u32],
-    (near_img, top_row, bottom_row): (&[f32], &[[f32; 2]], &[[f32; 2]]),
-    (in_view, near, rows): (&mut [bool], &mut [f32], &mut [[f32; simd::ROW_LANES]]),
-) {
-    let limit = near_img.len();
-    if limit == 0 || top_row.len() <= limit || bottom_row.len() <= limit {
-        return;
-    }
-    let outs = in_view.iter_mut().zip(near.iter_mut()).zip(rows.iter_mut());
-    for (&c, ((in_view, near), row)) in code.iter().zip(outs) {
-        let c = c as usize;
-        *in_view = c < limit;
-        let c = c.min(limit - 1);
-        *near = near_img[c];
-        let (t0, t1, b0, b1) = (top_row[c], top_row[c + 1], bottom_row[c], bottom_row[c + 1]);
-        *row = [t0[0], t0[1], t1[0], t1[1], b0[0], b0[1], b1[0], b1[1]];
-    }
 }
 
 /// The UV camera's images as [`sample_pairs`] reads them: the pixel pairs, the footprints'
@@ -905,7 +866,7 @@ fn sample_pairs(
         return counts;
     }
     const B: usize = SAMPLE_BLOCK;
-    let Scratch { in_view, rows, planes, near } = scratch;
+    let Scratch { in_view, planes, near } = scratch;
     // The footprints' top and bottom rows from code c: top_row[c..c + 2], bottom_row[c..c + 2].
     let (near_img, top_row, bottom_row) = (&near_img[..limit], &pairs[..limit + 1], &pairs[stride..stride + limit + 1]);
     let mut start = 0;
@@ -913,8 +874,7 @@ fn sample_pairs(
         let len = (n - start).min(B);
         let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
         // Phase 1: per point the footprint's nearest depth and its two pixel pairs.
-        load_pairs(code, (near_img, top_row, bottom_row), (&mut in_view[..len], &mut near[..len], &mut rows[..len]));
-        simd::transpose_rows(simd, &rows[..len], planes);
+        simd::gather_pairs(simd, (near_img, top_row, bottom_row), code, (in_view, near), planes);
         // Phase 2: the tests and the bilinear arithmetic of `Footprint::sample`, branch-free.
         let value = &mut value[start..start + len];
         let score = &mut score[start..start + len];

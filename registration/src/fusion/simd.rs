@@ -140,89 +140,209 @@ dispatch! {
     fn max_columns(rows: &[f32], at: (usize, usize), window: (usize, usize), out: &mut [f32]) = super::visibility::max_columns;
 }
 
-/// Lanes of a row of [`transpose_rows`].
+/// Values per footprint of pass B's gathers ([`gather_texels`], [`gather_pairs`]).
 pub(super) const ROW_LANES: usize = 8;
 
-/// Transposes `rows` (one `[f32; 8]` per point) into the planes of `planes` (plane `j` gets
-/// element `j` of every row, `planes[j][k] = rows[k][j]`, for `k < rows.len() <= N`): pass B's
-/// footprints turned from one load per point into one plane per value, so that the arithmetic
-/// reads them with plain vector loads. Under AVX2 eight rows at a time by 24 shuffles (the
-/// vectoriser's own transposition of the array-of-rows loads took about three times as many);
-/// a copy, so both paths give the same planes bit for bit.
+/// Pass B's load phase on thermal texels: per code `c = code[k]` (for `k < code.len() <= N`),
+/// whether it is in view (`c < texels.len()`) and the 8 values of `texels[c]` (of the last
+/// texel for a point not in view: the caller masks it) into element `k` of the 8 `planes`, so
+/// that the arithmetic reads one plane per value with plain vector loads. Under AVX2 eight
+/// points at a time: 8 row loads and a 24-shuffle transpose (the vectoriser's own
+/// transposition of per-point rows took about three times as many). Copies only: both paths
+/// give the same planes bit for bit. `texels` must not be empty (else nothing is written).
 #[inline]
-pub(super) fn transpose_rows<const N: usize>(simd: Simd, rows: &[[f32; ROW_LANES]], planes: &mut [[f32; N]; ROW_LANES]) {
-    let n = rows.len().min(N);
+pub(super) fn gather_texels<const N: usize>(
+    simd: Simd,
+    texels: &[[f32; ROW_LANES]],
+    code: &[u32],
+    in_view: &mut [bool; N],
+    planes: &mut [[f32; N]; ROW_LANES],
+) {
+    let n = code.len().min(N);
+    if texels.is_empty() {
+        return;
+    }
+    let last = texels.len() - 1;
     let mut done = 0;
     #[cfg(target_arch = "x86_64")]
     if use_avx2(simd) {
         #[allow(unsafe_code)]
-        // SAFETY: `transpose8_avx` requires only that the CPU supports AVX2 (which `use_avx2`
-        // has just confirmed with `is_x86_feature_detected!("avx2")`).
+        // SAFETY: `gather_texels_avx` requires only that the CPU supports AVX2 (which
+        // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
         unsafe {
-            done = transpose8_avx(&rows[..n], planes)
+            done = gather_texels_avx(texels, &code[..n], in_view, planes)
         };
     }
-    for (k, row) in rows[..n].iter().enumerate().skip(done) {
-        for (plane, &x) in planes.iter_mut().zip(row) {
+    for k in done..n {
+        let c = code[k] as usize;
+        in_view[k] = c <= last;
+        for (plane, &x) in planes.iter_mut().zip(&texels[c.min(last)]) {
             plane[k] = x;
         }
     }
 }
 
-/// [`transpose_rows`] for the first multiple of 8 rows under AVX2; returns how many it did.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn transpose8_avx<const N: usize>(rows: &[[f32; ROW_LANES]], planes: &mut [[f32; N]; ROW_LANES]) -> usize {
-    use std::arch::x86_64::*;
-    let groups = rows.len().min(N) / 8;
-    for g in 0..groups {
-        let (first, rows) = (8 * g, &rows[8 * g..8 * g + 8]);
+/// Pass B's load phase on the UV camera's pixel pairs: per code `c = code[k]` (for
+/// `k < code.len() <= N`), whether it is in view (`c < near_img.len()`), the footprint's nearest
+/// depth `near_img[c]` into `near[k]`, and its pixel pairs `top_row[c..c + 2]`,
+/// `bottom_row[c..c + 2]` as the 8 values `[d00, s00, d01, s01, d10, s10, d11, s11]` into
+/// element `k` of the `planes` (those of the last code for a point not in view: the caller
+/// masks them). As [`gather_texels`]; both rows must hold at least one pair more than
+/// `near_img` holds depths, and `near_img` must not be empty (else nothing is written).
+#[inline]
+pub(super) fn gather_pairs<const N: usize>(
+    simd: Simd,
+    (near_img, top_row, bottom_row): (&[f32], &[[f32; 2]], &[[f32; 2]]),
+    code: &[u32],
+    (in_view, near): (&mut [bool; N], &mut [f32; N]),
+    planes: &mut [[f32; N]; ROW_LANES],
+) {
+    let (n, limit) = (code.len().min(N), near_img.len());
+    if limit == 0 || top_row.len() <= limit || bottom_row.len() <= limit {
+        return;
+    }
+    let mut done = 0;
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2(simd) {
         #[allow(unsafe_code)]
-        // SAFETY: each load reads the 8 f32 of one row (`rows` has 8 of them); each store
-        // writes 8 f32 at `first..first + 8` of a plane, within its N (first + 8 <= rows.len() <= N).
+        // SAFETY: `gather_pairs_avx` requires only that the CPU supports AVX2 (which
+        // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
         unsafe {
-            let r = [
-                _mm256_loadu_ps(rows[0].as_ptr()),
-                _mm256_loadu_ps(rows[1].as_ptr()),
-                _mm256_loadu_ps(rows[2].as_ptr()),
-                _mm256_loadu_ps(rows[3].as_ptr()),
-                _mm256_loadu_ps(rows[4].as_ptr()),
-                _mm256_loadu_ps(rows[5].as_ptr()),
-                _mm256_loadu_ps(rows[6].as_ptr()),
-                _mm256_loadu_ps(rows[7].as_ptr()),
-            ];
-            let t0 = _mm256_unpacklo_ps(r[0], r[1]);
-            let t1 = _mm256_unpackhi_ps(r[0], r[1]);
-            let t2 = _mm256_unpacklo_ps(r[2], r[3]);
-            let t3 = _mm256_unpackhi_ps(r[2], r[3]);
-            let t4 = _mm256_unpacklo_ps(r[4], r[5]);
-            let t5 = _mm256_unpackhi_ps(r[4], r[5]);
-            let t6 = _mm256_unpacklo_ps(r[6], r[7]);
-            let t7 = _mm256_unpackhi_ps(r[6], r[7]);
-            let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
-            let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
-            let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
-            let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
-            let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
-            let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
-            let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
-            let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
-            let columns = [
-                _mm256_permute2f128_ps::<0x20>(u0, u4),
-                _mm256_permute2f128_ps::<0x20>(u1, u5),
-                _mm256_permute2f128_ps::<0x20>(u2, u6),
-                _mm256_permute2f128_ps::<0x20>(u3, u7),
-                _mm256_permute2f128_ps::<0x31>(u0, u4),
-                _mm256_permute2f128_ps::<0x31>(u1, u5),
-                _mm256_permute2f128_ps::<0x31>(u2, u6),
-                _mm256_permute2f128_ps::<0x31>(u3, u7),
-            ];
-            for (plane, c) in planes.iter_mut().zip(columns) {
-                _mm256_storeu_ps(plane[first..first + 8].as_mut_ptr(), c);
-            }
+            done = gather_pairs_avx((near_img, top_row, bottom_row), &code[..n], (in_view, near), planes)
+        };
+    }
+    for k in done..n {
+        let c = code[k] as usize;
+        in_view[k] = c < limit;
+        let c = c.min(limit - 1);
+        near[k] = near_img[c];
+        let (t0, t1, b0, b1) = (top_row[c], top_row[c + 1], bottom_row[c], bottom_row[c + 1]);
+        for (plane, x) in planes.iter_mut().zip([t0[0], t0[1], t1[0], t1[1], b0[0], b0[1], b1[0], b1[1]]) {
+            plane[k] = x;
         }
     }
-    8 * groups
+}
+
+/// The 8x8 transpose of eight rows of 8 f32: column `j` of the result holds element `j` of
+/// every row (24 shuffles).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn transpose8(r: [std::arch::x86_64::__m256; 8]) -> [std::arch::x86_64::__m256; 8] {
+    use std::arch::x86_64::*;
+    let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+    let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+    let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+    let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+    let t4 = _mm256_unpacklo_ps(r[4], r[5]);
+    let t5 = _mm256_unpackhi_ps(r[4], r[5]);
+    let t6 = _mm256_unpacklo_ps(r[6], r[7]);
+    let t7 = _mm256_unpackhi_ps(r[6], r[7]);
+    let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+    let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+    let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+    let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+    let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+    let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+    let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+    let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+    [
+        _mm256_permute2f128_ps::<0x20>(u0, u4),
+        _mm256_permute2f128_ps::<0x20>(u1, u5),
+        _mm256_permute2f128_ps::<0x20>(u2, u6),
+        _mm256_permute2f128_ps::<0x20>(u3, u7),
+        _mm256_permute2f128_ps::<0x31>(u0, u4),
+        _mm256_permute2f128_ps::<0x31>(u1, u5),
+        _mm256_permute2f128_ps::<0x31>(u2, u6),
+        _mm256_permute2f128_ps::<0x31>(u3, u7),
+    ]
+}
+
+/// Stores the 8 columns of one group of 8 points at `first..first + 8` of the planes.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn store_columns<const N: usize>(columns: [std::arch::x86_64::__m256; 8], first: usize, planes: &mut [[f32; N]; ROW_LANES]) {
+    for (plane, c) in planes.iter_mut().zip(columns) {
+        let dst = &mut plane[first..first + 8];
+        #[allow(unsafe_code)]
+        // SAFETY: `dst` holds exactly the 8 f32 the store writes.
+        unsafe {
+            std::arch::x86_64::_mm256_storeu_ps(dst.as_mut_ptr(), c)
+        };
+    }
+}
+
+/// [`gather_texels`] for the first multiple of 8 codes under AVX2; returns how many it did.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn gather_texels_avx<const N: usize>(
+    texels: &[[f32; ROW_LANES]],
+    code: &[u32],
+    in_view: &mut [bool; N],
+    planes: &mut [[f32; N]; ROW_LANES],
+) -> usize {
+    use std::arch::x86_64::*;
+    let Some(last) = texels.len().checked_sub(1) else { return 0 };
+    // Whole groups only; chunks of 8 so that no index is checked per point.
+    let m = 8 * (code.len().min(N) / 8);
+    for (g, (codes, views)) in code[..m].chunks_exact(8).zip(in_view[..m].chunks_exact_mut(8)).enumerate() {
+        let first = 8 * g;
+        let mut r = [_mm256_setzero_ps(); 8];
+        for ((r, &c), view) in r.iter_mut().zip(codes).zip(views.iter_mut()) {
+            let c = c as usize;
+            *view = c <= last;
+            let row = &texels[c.min(last)];
+            #[allow(unsafe_code)]
+            // SAFETY: `row` holds exactly the 8 f32 the load reads.
+            unsafe {
+                *r = _mm256_loadu_ps(row.as_ptr())
+            };
+        }
+        store_columns(transpose8(r), first, planes);
+    }
+    m
+}
+
+/// [`gather_pairs`] for the first multiple of 8 codes under AVX2; returns how many it did.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn gather_pairs_avx<const N: usize>(
+    (near_img, top_row, bottom_row): (&[f32], &[[f32; 2]], &[[f32; 2]]),
+    code: &[u32],
+    (in_view, near): (&mut [bool; N], &mut [f32; N]),
+    planes: &mut [[f32; N]; ROW_LANES],
+) -> usize {
+    use std::arch::x86_64::*;
+    let limit = near_img.len();
+    if limit == 0 || top_row.len() <= limit || bottom_row.len() <= limit {
+        return 0;
+    }
+    // Rows cut to one pair more than the depths, and whole groups in chunks of 8, so that no
+    // index is checked per point (a code clamped to limit - 1 reads pairs up to limit).
+    let (top_row, bottom_row) = (&top_row[..limit + 1], &bottom_row[..limit + 1]);
+    let m = 8 * (code.len().min(N) / 8);
+    let groups = code[..m].chunks_exact(8).zip(in_view[..m].chunks_exact_mut(8).zip(near[..m].chunks_exact_mut(8)));
+    for (g, (codes, (views, nears))) in groups.enumerate() {
+        let first = 8 * g;
+        let mut r = [_mm256_setzero_ps(); 8];
+        for (((r, &c), view), near) in r.iter_mut().zip(codes).zip(views.iter_mut()).zip(nears.iter_mut()) {
+            let c = c as usize;
+            *view = c < limit;
+            let c = c.min(limit - 1);
+            *near = near_img[c];
+            let (top, bottom) = (&top_row[c..c + 2], &bottom_row[c..c + 2]);
+            #[allow(unsafe_code)]
+            // SAFETY: `top` and `bottom` are two [f32; 2] each: exactly the 4 contiguous f32
+            // each 128-bit load reads.
+            unsafe {
+                let (t, b) = (_mm_loadu_ps(top.as_ptr().cast::<f32>()), _mm_loadu_ps(bottom.as_ptr().cast::<f32>()));
+                *r = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(t), b);
+            }
+        }
+        store_columns(transpose8(r), first, planes);
+    }
+    m
 }
 
 #[cfg(test)]
@@ -230,18 +350,45 @@ mod tests {
     use super::*;
 
     #[test]
-    fn both_paths_transpose_rows_alike() {
-        let rows: Vec<[f32; 8]> = (0..37).map(|k| std::array::from_fn(|j| (k * 8 + j) as f32 * 0.5 - 3.0)).collect();
+    fn both_paths_gather_the_same_planes() {
+        let texels: Vec<[f32; 8]> = (0..29).map(|k| std::array::from_fn(|j| (k * 8 + j) as f32 * 0.5 - 3.0)).collect();
+        let pairs: Vec<[f32; 2]> = (0..31).map(|k| [k as f32 * 1.5, -(k as f32)]).collect();
+        let near_img: Vec<f32> = (0..23).map(|k| 1.0 + k as f32 * 0.25).collect();
+        // In view, past the end (masked: any pixel may be read), and the last codes.
+        let code: Vec<u32> = (0..37u32).map(|k| [k % 29, 28, 3, u32::MAX, 22, 23, 7][k as usize % 7]).collect();
+        let (top_row, bottom_row) = (&pairs[..24], &pairs[5..29]);
         for n in [0, 5, 8, 16, 37] {
+            let mut want_t = ([false; 40], [[f32::NAN; 40]; 8]);
+            let mut want_p = ([false; 40], [f32::NAN; 40], [[f32::NAN; 40]; 8]);
             for simd in [Simd::Baseline, Simd::Avx2] {
-                let mut planes = [[f32::NAN; 40]; 8];
-                transpose_rows(simd, &rows[..n], &mut planes);
+                let (mut in_view, mut planes) = ([false; 40], [[f32::NAN; 40]; 8]);
+                gather_texels(simd, &texels, &code[..n], &mut in_view, &mut planes);
+                let (mut in_view_p, mut near, mut planes_p) = ([false; 40], [f32::NAN; 40], [[f32::NAN; 40]; 8]);
+                gather_pairs(simd, (&near_img, top_row, bottom_row), &code[..n], (&mut in_view_p, &mut near), &mut planes_p);
                 for k in 0..n {
-                    for j in 0..8 {
-                        assert_eq!(planes[j][k].to_bits(), rows[k][j].to_bits(), "{simd:?} n={n} ({k}, {j})");
+                    let c = code[k] as usize;
+                    assert_eq!(in_view[k], c < texels.len(), "{simd:?} n={n} k={k}");
+                    assert_eq!(in_view_p[k], c < near_img.len(), "{simd:?} n={n} k={k}");
+                    if c < texels.len() {
+                        assert!((0..8).all(|j| planes[j][k].to_bits() == texels[c][j].to_bits()), "{simd:?} n={n} k={k}");
+                    }
+                    if c < near_img.len() {
+                        let row = [top_row[c], top_row[c + 1], bottom_row[c], bottom_row[c + 1]].concat();
+                        assert_eq!(near[k], near_img[c]);
+                        assert!((0..8).all(|j| planes_p[j][k].to_bits() == row[j].to_bits()), "{simd:?} n={n} k={k}");
                     }
                 }
-                assert!(planes.iter().all(|p| p[n..].iter().all(|x| x.is_nan())), "{simd:?} n={n}: wrote past the rows");
+                assert!(planes.iter().chain(&planes_p).all(|p| p[n..].iter().all(|x| x.is_nan())), "{simd:?} n={n}: past the codes");
+                // Both paths give the same planes, masked points included.
+                if simd == Simd::Baseline {
+                    want_t = (in_view, planes);
+                    want_p = (in_view_p, near, planes_p);
+                } else {
+                    let bits = |p: &[[f32; 40]; 8]| p.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert!(want_t.0 == in_view && bits(&want_t.1) == bits(&planes), "n={n}");
+                    assert!(want_p.0 == in_view_p && bits(&want_p.2) == bits(&planes_p), "n={n}");
+                    assert_eq!(want_p.1.map(f32::to_bits), near.map(f32::to_bits));
+                }
             }
         }
     }
