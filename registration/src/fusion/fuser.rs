@@ -696,7 +696,7 @@ pub(super) enum Band<'a> {
 /// Points per block of [`sample_row`]'s two phases (scratch on the stack: 11 KB, within L1).
 /// Each block pays about 400 instructions of set-up (bounds and alias checks of the vector
 /// loop); a 640-pixel row takes 4 blocks of 160 instead of 10 of 64.
-const SAMPLE_BLOCK: usize = 160;
+pub(super) const SAMPLE_BLOCK: usize = 160;
 
 /// One target camera's outputs for one RGB row: the sampled value and (UV) score, NaN where the
 /// camera did not observe the point, and the flags to set.
@@ -729,7 +729,7 @@ impl Scratch {
 
 /// What [`sample_row`] counted.
 #[derive(Debug, Clone, Copy, Default)]
-struct RowSamples {
+pub(super) struct RowSamples {
     /// Observed points (in view, visible, unmixed, finite reading).
     seen: usize,
     /// In view but hidden by a nearer surface.
@@ -801,36 +801,111 @@ fn sample_texels<const FAR: bool>(
         // in view, masked below; NOT_IN_VIEW is beyond every texel).
         simd::gather_texels(simd, texels, code, in_view, planes);
         // Phase 2: the tests and the bilinear arithmetic of `Footprint::sample`, branch-free.
-        let value = &mut value[start..start + len];
-        let fl = &mut fl[start..start + len];
-        let [p_near, p_far, p_d00, _, p_d10, _, p_top, p_bottom] = &*planes;
-        let (mut seen_n, mut occluded_n, mut mixed_n, mut high_n) = (0u32, 0u32, 0u32, 0u32);
-        for k in 0..len {
-            let (z, a, b) = (qz[k], qa[k], qb[k]);
-            let (near, far, d00, d10, d_top, d_bottom) = (p_near[k], p_far[k], p_d00[k], p_d10[k], p_top[k], p_bottom[k]);
-            let in_view = in_view[k];
-            let margin = tol.0 + tol.1 * z;
-            let visible = z <= near + margin;
-            let mixed = FAR && far > z + margin;
-            let top = d00 + a * d_top;
-            let bottom = d10 + a * d_bottom;
-            let x = top + b * (bottom - top);
-            let seen = in_view & visible & !mixed & x.is_finite();
-            value[k] = if seen { x } else { f32::NAN };
-            let high = seen & (x > thr);
-            fl[k] |= if seen { seen_flag } else { 0 } | if high { high_flag } else { 0 };
-            seen_n += seen as u32;
-            occluded_n += (in_view & !visible) as u32;
-            mixed_n += (in_view & visible & mixed) as u32;
-            high_n += high as u32;
-        }
-        counts.seen += seen_n as usize;
-        counts.occluded += occluded_n as usize;
-        counts.mixed += mixed_n as usize;
-        counts.high += high_n as usize;
+        let (value, fl) = (&mut value[start..start + len], &mut fl[start..start + len]);
+        let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: FAR };
+        let c = simd::texel_block(simd, planes, in_view, (qz, qa, qb), value, fl, step);
+        counts.seen += c.seen;
+        counts.occluded += c.occluded;
+        counts.mixed += c.mixed;
+        counts.high += c.high;
         start += len;
     }
     counts
+}
+
+/// The per-block constants of [`texel_block`] and [`pair_block`]: the occlusion tolerance
+/// (absolute metres, relative to depth), the eq. 7 threshold, the flags to set, and whether the
+/// thermal edge test is on.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct SampleStep {
+    tol: (f32, f32),
+    thr: f32,
+    seen_flag: u8,
+    high_flag: u8,
+    edge_test: bool,
+}
+
+/// The branch-free phase of [`sample_texels`] on one block (the first `value.len()` points of
+/// the planes of [`simd::gather_texels`]): visibility and edge tests, bilinear sample, flags,
+/// counts. Called through [`simd::texel_block`], whose function arguments tell the compiler
+/// that the outputs alias none of the inputs (inlined into pass B it checked that at run time
+/// for every block).
+#[inline(always)]
+pub(super) fn texel_block(
+    planes: &[[f32; SAMPLE_BLOCK]; simd::ROW_LANES],
+    in_view: &[bool; SAMPLE_BLOCK],
+    (qz, qa, qb): (&[f32], &[f32], &[f32]),
+    value: &mut [f32],
+    fl: &mut [u8],
+    step: SampleStep,
+) -> RowSamples {
+    let SampleStep { tol, thr, seen_flag, high_flag, edge_test } = step;
+    let len = value.len().min(fl.len()).min(qz.len()).min(qa.len()).min(qb.len()).min(SAMPLE_BLOCK);
+    let [p_near, p_far, p_d00, _, p_d10, _, p_top, p_bottom] = planes;
+    let (mut seen_n, mut occluded_n, mut mixed_n, mut high_n) = (0u32, 0u32, 0u32, 0u32);
+    for k in 0..len {
+        let (z, a, b) = (qz[k], qa[k], qb[k]);
+        let (near, far, d00, d10, d_top, d_bottom) = (p_near[k], p_far[k], p_d00[k], p_d10[k], p_top[k], p_bottom[k]);
+        let in_view = in_view[k];
+        let margin = tol.0 + tol.1 * z;
+        let visible = z <= near + margin;
+        let mixed = edge_test & (far > z + margin);
+        let top = d00 + a * d_top;
+        let bottom = d10 + a * d_bottom;
+        let x = top + b * (bottom - top);
+        let seen = in_view & visible & !mixed & x.is_finite();
+        value[k] = if seen { x } else { f32::NAN };
+        let high = seen & (x > thr);
+        fl[k] |= if seen { seen_flag } else { 0 } | if high { high_flag } else { 0 };
+        seen_n += seen as u32;
+        occluded_n += (in_view & !visible) as u32;
+        mixed_n += (in_view & visible & mixed) as u32;
+        high_n += high as u32;
+    }
+    RowSamples { seen: seen_n as usize, occluded: occluded_n as usize, mixed: mixed_n as usize, high: high_n as usize }
+}
+
+/// The branch-free phase of [`sample_pairs`] on one block (the planes and nearest depths of
+/// [`simd::gather_pairs`]): visibility test, bilinear samples of the image and the score,
+/// flags (the threshold on the score), counts. Called through [`simd::pair_block`] (see
+/// [`texel_block`]).
+#[inline(always)]
+pub(super) fn pair_block(
+    (planes, near): (&[[f32; SAMPLE_BLOCK]; simd::ROW_LANES], &[f32; SAMPLE_BLOCK]),
+    in_view: &[bool; SAMPLE_BLOCK],
+    (qz, qa, qb): (&[f32], &[f32], &[f32]),
+    value: &mut [f32],
+    score: &mut [f32],
+    fl: &mut [u8],
+    step: SampleStep,
+) -> RowSamples {
+    let SampleStep { tol, thr, seen_flag, high_flag, .. } = step;
+    let len = value.len().min(score.len()).min(fl.len()).min(qz.len()).min(qa.len()).min(qb.len()).min(SAMPLE_BLOCK);
+    let (mut seen_n, mut occluded_n, mut high_n) = (0u32, 0u32, 0u32);
+    for k in 0..len {
+        let (z, a, b) = (qz[k], qa[k], qb[k]);
+        let (d00, s00, d01, s01) = (planes[0][k], planes[1][k], planes[2][k], planes[3][k]);
+        let (d10, s10, d11, s11) = (planes[4][k], planes[5][k], planes[6][k], planes[7][k]);
+        let in_view = in_view[k];
+        let margin = tol.0 + tol.1 * z;
+        let visible = z <= near[k] + margin;
+        let bilinear = |p00: f32, p01: f32, p10: f32, p11: f32| {
+            let top = p00 + a * (p01 - p00);
+            let bottom = p10 + a * (p11 - p10);
+            top + b * (bottom - top)
+        };
+        let x = bilinear(d00, d01, d10, d11);
+        let sx = bilinear(s00, s01, s10, s11);
+        let seen = in_view & visible & x.is_finite();
+        value[k] = if seen { x } else { f32::NAN };
+        score[k] = if seen { sx } else { f32::NAN };
+        let high = seen & (sx > thr);
+        fl[k] |= if seen { seen_flag } else { 0 } | if high { high_flag } else { 0 };
+        seen_n += seen as u32;
+        occluded_n += (in_view & !visible) as u32;
+        high_n += high as u32;
+    }
+    RowSamples { seen: seen_n as usize, occluded: occluded_n as usize, mixed: 0, high: high_n as usize }
 }
 
 /// The UV camera's images as [`sample_pairs`] reads them: the pixel pairs, the footprints'
@@ -876,36 +951,12 @@ fn sample_pairs(
         // Phase 1: per point the footprint's nearest depth and its two pixel pairs.
         simd::gather_pairs(simd, (near_img, top_row, bottom_row), code, (in_view, near), planes);
         // Phase 2: the tests and the bilinear arithmetic of `Footprint::sample`, branch-free.
-        let value = &mut value[start..start + len];
-        let score = &mut score[start..start + len];
-        let fl = &mut fl[start..start + len];
-        let (mut seen_n, mut occluded_n, mut high_n) = (0u32, 0u32, 0u32);
-        for k in 0..len {
-            let (z, a, b) = (qz[k], qa[k], qb[k]);
-            let (d00, s00, d01, s01) = (planes[0][k], planes[1][k], planes[2][k], planes[3][k]);
-            let (d10, s10, d11, s11) = (planes[4][k], planes[5][k], planes[6][k], planes[7][k]);
-            let in_view = in_view[k];
-            let margin = tol.0 + tol.1 * z;
-            let visible = z <= near[k] + margin;
-            let bilinear = |p00: f32, p01: f32, p10: f32, p11: f32| {
-                let top = p00 + a * (p01 - p00);
-                let bottom = p10 + a * (p11 - p10);
-                top + b * (bottom - top)
-            };
-            let x = bilinear(d00, d01, d10, d11);
-            let sx = bilinear(s00, s01, s10, s11);
-            let seen = in_view & visible & x.is_finite();
-            value[k] = if seen { x } else { f32::NAN };
-            score[k] = if seen { sx } else { f32::NAN };
-            let high = seen & (sx > thr);
-            fl[k] |= if seen { seen_flag } else { 0 } | if high { high_flag } else { 0 };
-            seen_n += seen as u32;
-            occluded_n += (in_view & !visible) as u32;
-            high_n += high as u32;
-        }
-        counts.seen += seen_n as usize;
-        counts.occluded += occluded_n as usize;
-        counts.high += high_n as usize;
+        let (value, score, fl) = (&mut value[start..start + len], &mut score[start..start + len], &mut fl[start..start + len]);
+        let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: false };
+        let c = simd::pair_block(simd, (planes, near), in_view, (qz, qa, qb), value, score, fl, step);
+        counts.seen += c.seen;
+        counts.occluded += c.occluded;
+        counts.high += c.high;
         start += len;
     }
     counts

@@ -101,6 +101,31 @@ dispatch! {
 }
 
 dispatch! {
+    /// Pass B's branch-free phase on one block of thermal samples: [`super::fuser::texel_block`].
+    fn texel_block(
+        planes: &[[f32; super::fuser::SAMPLE_BLOCK]; ROW_LANES],
+        in_view: &[bool; super::fuser::SAMPLE_BLOCK],
+        q: (&[f32], &[f32], &[f32]),
+        value: &mut [f32],
+        fl: &mut [u8],
+        step: super::fuser::SampleStep,
+    ) -> super::fuser::RowSamples = super::fuser::texel_block;
+}
+
+dispatch! {
+    /// Pass B's branch-free phase on one block of UV samples: [`super::fuser::pair_block`].
+    fn pair_block(
+        planes: (&[[f32; super::fuser::SAMPLE_BLOCK]; ROW_LANES], &[f32; super::fuser::SAMPLE_BLOCK]),
+        in_view: &[bool; super::fuser::SAMPLE_BLOCK],
+        q: (&[f32], &[f32], &[f32]),
+        value: &mut [f32],
+        score: &mut [f32],
+        fl: &mut [u8],
+        step: super::fuser::SampleStep,
+    ) -> super::fuser::RowSamples = super::fuser::pair_block;
+}
+
+dispatch! {
     /// Whether every value is finite: [`super::uv_preprocess::all_finite`].
     fn all_finite(x: &[f32]) -> bool = super::uv_preprocess::all_finite;
 }
