@@ -693,7 +693,7 @@ pub(super) enum Band<'a> {
     Pairs { pairs: &'a [[f32; 2]], near: &'a [f32], stride: usize },
 }
 
-/// Points per block of [`sample_row`]'s two phases (scratch on the stack: 11 KB, within L1).
+/// Points per block of [`sample_row`]'s two phases (scratch on the stack: about 6 KB, within L1).
 /// Each block pays about 400 instructions of set-up (bounds and alias checks of the vector
 /// loop); a 640-pixel row takes 4 blocks of 160 instead of 10 of 64.
 pub(super) const SAMPLE_BLOCK: usize = 160;
