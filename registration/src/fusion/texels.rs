@@ -39,15 +39,35 @@ pub(super) fn thermal_texels(data: &[f32], near: &[f32], far: Option<&[f32]>, (w
             let v1 = (v + 1).min(h - 1);
             let (top, bottom) = (&data[v * w..(v + 1) * w], &data[v1 * w..(v1 + 1) * w]);
             let nr = &near[v * w..(v + 1) * w];
-            for (u, texel) in row[..w].iter_mut().enumerate() {
-                let u1 = (u + 1).min(w - 1);
-                let fr = far.map_or(0.0, |f| f[v * w + u]);
-                let (d00, d01, d10, d11) = (top[u], top[u1], bottom[u], bottom[u1]);
-                *texel = [nr[u], fr, d00, d01, d10, d11, d01 - d00, d11 - d10];
+            match far {
+                Some(f) => texel_row::<true>(&mut row[..w], (nr, &f[v * w..(v + 1) * w]), (top, bottom)),
+                // No far image: 0 (`nr` only stands in for the row, unread).
+                None => texel_row::<false>(&mut row[..w], (nr, nr), (top, bottom)),
             }
             row[w] = [0.0; 8];
         }
     });
+}
+
+/// One row of [`Texel`]s from the row's nearest and far depths (the far ones 0 unless `FAR`)
+/// and its top and bottom image rows: the right neighbours read one column on (the last column
+/// repeats itself), in a loop without per-column clamping or bounds checks so that it
+/// vectorises.
+#[inline(always)]
+fn texel_row<const FAR: bool>(row: &mut [Texel], (near, far): (&[f32], &[f32]), (top, bottom): (&[f32], &[f32])) {
+    let w = row.len();
+    if w == 0 || near.len() < w || far.len() < w || top.len() < w || bottom.len() < w {
+        return;
+    }
+    let texel = |u: usize, (d00, d01, d10, d11): (f32, f32, f32, f32)| {
+        [near[u], if FAR { far[u] } else { 0.0 }, d00, d01, d10, d11, d01 - d00, d11 - d10]
+    };
+    let (inner, last) = row.split_at_mut(w - 1);
+    let (top1, bottom1) = (&top[1..w], &bottom[1..w]);
+    for (u, t) in inner.iter_mut().enumerate() {
+        *t = texel(u, (top[u], top1[u], bottom[u], bottom1[u]));
+    }
+    last[0] = texel(w - 1, (top[w - 1], top[w - 1], bottom[w - 1], bottom[w - 1]));
 }
 
 /// Into `out` (resized to `(width + 1) * (height + 1)`): per pixel of the padded layout,
