@@ -584,11 +584,24 @@ fn project_and_splat(
     let w = z.len();
     let (a, b) = proj.split_at_mut(w);
     camera.project_row(z, ray_x, ray_y, ProjectedRow { code, splat, a, b, z: pz });
-    for (&i, &z) in splat.iter().zip(pz.iter()) {
+    // Four points per step (fewer loop branches); a point out of view (NOT_IN_VIEW is beyond
+    // every buffer) is skipped.
+    let splat_one = |zbuf: &mut [f32], i: u32, z: f32| {
         if let Some(d) = zbuf.get_mut(i as usize) {
             // Stored unconditionally: a select (one `minss`) instead of a data-dependent branch.
             *d = if z < *d { z } else { *d };
         }
+    };
+    let n = splat.len().min(pz.len());
+    let (idx4, z4) = (splat[..n].chunks_exact(4), pz[..n].chunks_exact(4));
+    let (idx_rest, z_rest) = (idx4.remainder(), z4.remainder());
+    for (i, z) in idx4.zip(z4) {
+        for k in 0..4 {
+            splat_one(zbuf, i[k], z[k]);
+        }
+    }
+    for (&i, &z) in idx_rest.iter().zip(z_rest) {
+        splat_one(zbuf, i, z);
     }
 }
 
