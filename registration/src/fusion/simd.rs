@@ -132,7 +132,7 @@ dispatch! {
 
 dispatch! {
     /// Horizontal box sums of UV rows: [`super::uv_preprocess::box_rows`].
-    fn box_rows(src: &[f32], dst: &mut [f32], width: usize, r: usize) = super::uv_preprocess::box_rows;
+    fn box_rows(src: &[f32], dst: &mut [f32], size: (usize, usize), all_finite: bool) = super::uv_preprocess::box_rows;
 }
 
 dispatch! {

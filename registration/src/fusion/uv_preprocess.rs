@@ -213,7 +213,10 @@ impl UvPreprocessor {
         let simd = self.simd;
         let all_finite = intensity.par_chunks(ROWS_PER_TASK * w).all(|c| simd::all_finite(simd, c));
         let rows = ROWS_PER_TASK * w;
-        self.hsum.par_chunks_mut(rows).zip(intensity.par_chunks(rows)).for_each(|(dst, src)| simd::box_rows(simd, src, dst, w, r));
+        self.hsum
+            .par_chunks_mut(rows)
+            .zip(intensity.par_chunks(rows))
+            .for_each(|(dst, src)| simd::box_rows(simd, src, dst, (w, r), all_finite));
         let (hsum, box_n) = (&self.hsum, &self.box_n);
         if all_finite {
             // Every window is full of finite pixels: its count is the clipped window's area.
@@ -515,11 +518,16 @@ pub(super) fn all_finite(x: &[f32]) -> bool {
     x.iter().fold(true, |a, v| a & v.is_finite())
 }
 
-/// The horizontal box sums ([`box_row_sums`]) of the `width`-wide rows of `src` into `dst`.
+/// The horizontal box sums ([`box_row_sums`], radius `r`) of the `width`-wide rows of `src`
+/// into `dst`; `all_finite`: every value of `src` is finite, so the per-value test is skipped.
 #[inline(always)]
-pub(super) fn box_rows(src: &[f32], dst: &mut [f32], width: usize, r: usize) {
+pub(super) fn box_rows(src: &[f32], dst: &mut [f32], (width, r): (usize, usize), all_finite: bool) {
     for (d, s) in dst.chunks_exact_mut(width).zip(src.chunks_exact(width)) {
-        box_row_sums(s, d, r);
+        if all_finite {
+            box_row_sums::<false>(s, d, r);
+        } else {
+            box_row_sums::<true>(s, d, r);
+        }
     }
 }
 
@@ -678,14 +686,60 @@ fn sharpen_row(row: &[f32], up: &[f32], down: &[f32], lw: f32, out: &mut [f32]) 
 }
 
 /// Per pixel of one row, the sum of the finite values of its horizontal window of radius `r`
-/// (clipped at the border).
+/// (clipped at the border), added in the order `x[u]`, then `x[u - d]` and `x[u + d]` for
+/// d = 1..=r. Radii 1 to 3 (the default is 2) take one pass over the row's interior with the
+/// window unrolled ([`box_row_interior`]); the others, `2r + 1` passes ([`add_shifted`]).
+/// `MASK`: whether the row may hold values that are not finite (else the test is skipped: the
+/// same sums).
 #[inline(always)]
-fn box_row_sums(src: &[f32], dst: &mut [f32], r: usize) {
-    let w = src.len();
-    for (d, &x) in dst.iter_mut().zip(src) {
-        *d = if x.is_finite() { x } else { 0.0 };
+fn box_row_sums<const MASK: bool>(src: &[f32], dst: &mut [f32], r: usize) {
+    let finite = |x: f32| if !MASK || x.is_finite() { x } else { 0.0 };
+    let w = src.len().min(dst.len());
+    let (src, dst) = (&src[..w], &mut dst[..w]);
+    if (1..=3).contains(&r) && w > 2 * r {
+        match r {
+            1 => box_row_interior::<1, MASK>(src, dst),
+            2 => box_row_interior::<2, MASK>(src, dst),
+            _ => box_row_interior::<3, MASK>(src, dst),
+        }
+        // The border pixels, their windows clipped, in the same order.
+        for u in (0..r).chain(w - r..w) {
+            let mut s = finite(src[u]);
+            for d in 1..=r {
+                if u >= d {
+                    s += finite(src[u - d]);
+                }
+                if u + d < w {
+                    s += finite(src[u + d]);
+                }
+            }
+            dst[u] = s;
+        }
+        return;
     }
-    add_shifted(src, dst, r, w, |x| if x.is_finite() { x } else { 0.0 });
+    for (d, &x) in dst.iter_mut().zip(src) {
+        *d = finite(x);
+    }
+    add_shifted(src, dst, r, w, finite);
+}
+
+/// [`box_row_sums`] of radius `R` at the pixels `R..w - R` of a row (`w > 2R`), whose windows
+/// are whole: one pass, the window's `2R + 1` reads unrolled.
+#[inline(always)]
+fn box_row_interior<const R: usize, const MASK: bool>(src: &[f32], dst: &mut [f32]) {
+    let finite = |x: f32| if !MASK || x.is_finite() { x } else { 0.0 };
+    let w = src.len().min(dst.len());
+    let n = w - 2 * R;
+    // windows[j][k] = src[k + j]: the window of pixel R + k is windows[0..=2R][k].
+    let windows: [&[f32]; 7] = std::array::from_fn(|j| if j <= 2 * R { &src[j..j + n] } else { &src[..n] });
+    for (k, o) in dst[R..R + n].iter_mut().enumerate() {
+        let mut s = finite(windows[R][k]);
+        for d in 1..=R {
+            s += finite(windows[R - d][k]);
+            s += finite(windows[R + d][k]);
+        }
+        *o = s;
+    }
 }
 
 /// Per pixel of one row, the number of finite values of its horizontal window of radius `r`.
@@ -738,6 +792,32 @@ fn filter_noise_gain(r: usize, w: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn box_row_sums_match_the_shifted_passes_bit_for_bit() {
+        // The 2r + 1 passes of add_shifted are the reference order of the additions.
+        let reference = |src: &[f32], r: usize| {
+            let finite = |x: f32| if x.is_finite() { x } else { 0.0 };
+            let mut dst: Vec<f32> = src.iter().map(|&x| finite(x)).collect();
+            add_shifted(src, &mut dst, r, src.len(), finite);
+            dst
+        };
+        for w in [1usize, 2, 5, 7, 8, 13, 64] {
+            let clean: Vec<f32> = (0..w).map(|u| ((u * 37) % 11) as f32 * 0.3 + 1e-3 * u as f32).collect();
+            let mut holed = clean.clone();
+            for u in (0..w).step_by(5) {
+                holed[u] = if u % 2 == 0 { f32::NAN } else { f32::INFINITY };
+            }
+            for r in 0..=4 {
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                let mut out = vec![0.0; w];
+                box_row_sums::<true>(&holed, &mut out, r);
+                assert_eq!(bits(&out), bits(&reference(&holed, r)), "w={w} r={r} with NaN");
+                box_row_sums::<false>(&clean, &mut out, r);
+                assert_eq!(bits(&out), bits(&reference(&clean, r)), "w={w} r={r} finite");
+            }
+        }
+    }
 
     fn image(w: usize, h: usize, f: impl Fn(usize, usize) -> f32) -> Vec<f32> {
         (0..w * h).map(|i| f(i % w, i / w)).collect()
