@@ -540,6 +540,17 @@ pub(super) fn box_columns(hsum: &[f32], box_n: &[f32], (first, height): (usize, 
     for (k, o) in out.chunks_exact_mut(w).enumerate() {
         let v = first + k;
         let (lo, hi) = (v.saturating_sub(r), (v + r).min(height - 1));
+        // A whole window of radius 1-3 (the default is 2): one pass, its rows unrolled.
+        if hi + 1 - lo == 2 * r + 1 && (hi + 1) * w <= hsum.len() {
+            let rows = &hsum[lo * w..(hi + 1) * w];
+            match r {
+                1 => box_column_window::<1>(rows, box_n, o),
+                2 => box_column_window::<2>(rows, box_n, o),
+                3 => box_column_window::<3>(rows, box_n, o),
+                _ => box_column_passes(rows, box_n, o),
+            }
+            continue;
+        }
         o.copy_from_slice(&hsum[lo * w..(lo + 1) * w]);
         for vv in lo + 1..=hi {
             for (a, &x) in o.iter_mut().zip(&hsum[vv * w..(vv + 1) * w]) {
@@ -550,6 +561,42 @@ pub(super) fn box_columns(hsum: &[f32], box_n: &[f32], (first, height): (usize, 
         for (a, &nh) in o.iter_mut().zip(box_n) {
             *a /= nh * nv;
         }
+    }
+}
+
+/// One row of [`box_columns`] whose window is the `2R + 1` rows of `rows` (each `box_n.len()`
+/// wide): their sum in row order, divided by the window's area, in one pass.
+#[inline(always)]
+fn box_column_window<const R: usize>(rows: &[f32], box_n: &[f32], out: &mut [f32]) {
+    let w = box_n.len().min(out.len());
+    if rows.len() < (2 * R + 1) * w {
+        return;
+    }
+    let row: [&[f32]; 7] = std::array::from_fn(|j| if j <= 2 * R { &rows[j * w..(j + 1) * w] } else { &rows[..w] });
+    let nv = (2 * R + 1) as f32;
+    for (u, (o, &nh)) in out[..w].iter_mut().zip(&box_n[..w]).enumerate() {
+        let mut s = row[0][u];
+        for r in &row[1..=2 * R] {
+            s += r[u];
+        }
+        *o = s / (nh * nv);
+    }
+}
+
+/// [`box_column_window`] for any radius: the rows added one pass each.
+#[inline(always)]
+fn box_column_passes(rows: &[f32], box_n: &[f32], out: &mut [f32]) {
+    let w = box_n.len();
+    let n = rows.len() / w.max(1);
+    out.copy_from_slice(&rows[..w]);
+    for vv in 1..n {
+        for (a, &x) in out.iter_mut().zip(&rows[vv * w..(vv + 1) * w]) {
+            *a += x;
+        }
+    }
+    let nv = n as f32;
+    for (a, &nh) in out.iter_mut().zip(box_n) {
+        *a /= nh * nv;
     }
 }
 
@@ -792,6 +839,32 @@ fn filter_noise_gain(r: usize, w: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn box_columns_match_the_row_passes_bit_for_bit() {
+        let (w, h) = (9usize, 11usize);
+        let hsum: Vec<f32> = (0..w * h).map(|i| ((i * 53) % 17) as f32 * 0.7 + 1e-3 * i as f32).collect();
+        let box_n: Vec<f32> = (0..w).map(|u| (3 + u % 3) as f32).collect();
+        for r in 0..=4 {
+            // The reference: the window's rows added one pass each, then the division.
+            let mut want = vec![0.0f32; w * h];
+            for (v, o) in want.chunks_exact_mut(w).enumerate() {
+                let (lo, hi) = (v.saturating_sub(r), (v + r).min(h - 1));
+                o.copy_from_slice(&hsum[lo * w..(lo + 1) * w]);
+                for vv in lo + 1..=hi {
+                    for (a, &x) in o.iter_mut().zip(&hsum[vv * w..(vv + 1) * w]) {
+                        *a += x;
+                    }
+                }
+                for (a, &nh) in o.iter_mut().zip(&box_n) {
+                    *a /= nh * (hi + 1 - lo) as f32;
+                }
+            }
+            let mut got = vec![0.0f32; w * h];
+            box_columns(&hsum, &box_n, (0, h), r, &mut got);
+            assert_eq!(got.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), want.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), "r={r}");
+        }
+    }
 
     #[test]
     fn box_row_sums_match_the_shifted_passes_bit_for_bit() {
