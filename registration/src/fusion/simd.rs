@@ -142,7 +142,7 @@ dispatch! {
 
 dispatch! {
     /// Column accumulators of one UV block row: [`super::uv_preprocess::column_sums`].
-    fn column_sums(block_rows: &[f32], width: usize, columns: &mut [f32]) = super::uv_preprocess::column_sums;
+    fn column_sums(block_rows: &[f32], size: (usize, bool), columns: &mut [f32]) = super::uv_preprocess::column_sums;
 }
 
 dispatch! {

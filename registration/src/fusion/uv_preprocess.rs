@@ -195,8 +195,11 @@ impl UvPreprocessor {
             self.score.fill(f32::NAN);
             return;
         }
-        self.denoise(intensity);
-        self.block_statistics(intensity);
+        // Whether every pixel is finite: the row kernels then skip their per-pixel tests.
+        let simd = self.simd;
+        let all_finite = intensity.par_chunks(ROWS_PER_TASK * self.width).all(|c| simd::all_finite(simd, c));
+        self.denoise(intensity, all_finite);
+        self.block_statistics(intensity, all_finite);
         self.fit_noise();
         self.pool_blocks();
         self.score_pass();
@@ -204,14 +207,14 @@ impl UvPreprocessor {
 
     /// Step 1: separable box filter of radius `denoise_radius_px`: the mean of the finite raw
     /// pixels of the (2r+1)^2 window clipped at the border; NaN where the pixel itself is NaN.
-    fn denoise(&mut self, intensity: &[f32]) {
+    /// `all_finite`: whether every pixel of `intensity` is finite.
+    fn denoise(&mut self, intensity: &[f32], all_finite: bool) {
         let (w, h, r) = (self.width, self.height, self.config.denoise_radius_px);
         if r == 0 {
             self.den.copy_from_slice(intensity);
             return;
         }
         let simd = self.simd;
-        let all_finite = intensity.par_chunks(ROWS_PER_TASK * w).all(|c| simd::all_finite(simd, c));
         let rows = ROWS_PER_TASK * w;
         self.hsum
             .par_chunks_mut(rows)
@@ -250,7 +253,7 @@ impl UvPreprocessor {
     }
 
     /// Steps 3-4 per block: samples of D for the background, mean raw level, raw pixel variance.
-    fn block_statistics(&mut self, intensity: &[f32]) {
+    fn block_statistics(&mut self, intensity: &[f32], all_finite: bool) {
         let (w, h, b, gw) = (self.width, self.height, self.config.block_px.max(1), self.grid_w);
         let step = sample_step(b);
         let (den, simd) = (&self.den, self.simd);
@@ -269,7 +272,7 @@ impl UvPreprocessor {
                 // Per column over the block row (f32, vectorised across the row): sum and count
                 // of the finite pixels, sum and count of the squared horizontal differences
                 // (pixel u to u + 1, both finite).
-                simd::column_sums(simd, &intensity[rows.start * w..rows.end * w], w, columns);
+                simd::column_sums(simd, &intensity[rows.start * w..rows.end * w], (w, all_finite), columns);
                 let (col_sum, rest) = columns.split_at(w);
                 let (col_n, rest) = rest.split_at(w);
                 let (col_sq, col_pairs) = rest.split_at(w);
@@ -602,9 +605,21 @@ fn box_column_passes(rows: &[f32], box_n: &[f32], out: &mut [f32]) {
 
 /// Column accumulators over the `width`-wide rows of `block_rows` into `columns` (four planes
 /// of `width`): sum and count of the finite pixels, sum and count of the squared horizontal
-/// differences (pixel u to u + 1, both finite). f32, vectorised across the row.
+/// differences (pixel u to u + 1, both finite). f32, vectorised across the row. `all_finite`:
+/// every value of `block_rows` is finite, so the per-value tests are skipped.
 #[inline(always)]
-pub(super) fn column_sums(block_rows: &[f32], width: usize, columns: &mut [f32]) {
+pub(super) fn column_sums(block_rows: &[f32], (width, all_finite): (usize, bool), columns: &mut [f32]) {
+    if all_finite {
+        column_sums_of::<false>(block_rows, width, columns);
+    } else {
+        column_sums_of::<true>(block_rows, width, columns);
+    }
+}
+
+/// [`column_sums`]; `MASK`: whether the rows may hold values that are not finite (else the
+/// tests are skipped: the same sums and counts).
+#[inline(always)]
+fn column_sums_of<const MASK: bool>(block_rows: &[f32], width: usize, columns: &mut [f32]) {
     let w = width;
     let (col_sum, rest) = columns.split_at_mut(w);
     let (col_n, rest) = rest.split_at_mut(w);
@@ -614,13 +629,13 @@ pub(super) fn column_sums(block_rows: &[f32], width: usize, columns: &mut [f32])
     }
     for row in block_rows.chunks_exact(w) {
         for ((s, n), &x) in col_sum.iter_mut().zip(col_n.iter_mut()).zip(row) {
-            let ok = x.is_finite();
+            let ok = !MASK || x.is_finite();
             *s += if ok { x } else { 0.0 };
             *n += if ok { 1.0 } else { 0.0 };
         }
         let pairs = col_sq.iter_mut().zip(col_pairs.iter_mut()).zip(row.iter().zip(&row[1..]));
         for ((q, n), (&x, &y)) in pairs {
-            let ok = x.is_finite() & y.is_finite();
+            let ok = !MASK || (x.is_finite() & y.is_finite());
             let d = if ok { y - x } else { 0.0 };
             *q += d * d;
             *n += if ok { 1.0 } else { 0.0 };
