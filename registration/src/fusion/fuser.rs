@@ -1,8 +1,6 @@
 //! The one-frame fuser: eqs. 1-3 (unproject, map, project), visibility, normals, sampling and
 //! eq. 7 highlighting, with every buffer allocated once in [`Fuser::new`].
 
-use std::ops::Range;
-
 use nalgebra::Isometry3;
 use rayon::prelude::*;
 /// Most bands (parallel tasks) of pass 1.
@@ -183,10 +181,6 @@ pub struct Fuser {
     z_rows: Vec<f32>,
     /// Per task of pass 2: one row of thermal and one of UV target-camera depths.
     z_rows_b: Vec<f32>,
-    /// Per task of pass 2, when it projects again (`project_in_pass_b`): one row of the
-    /// planes a and b, and one of footprint codes and one of splat indices.
-    ab_rows_b: Vec<f32>,
-    code_rows_b: Vec<u32>,
     /// Zero-size z-buffers standing in for a camera that is absent from a frame.
     idle_th: ZBuffer,
     idle_uv: ZBuffer,
@@ -221,8 +215,6 @@ impl Fuser {
             });
         }
         let lut: UndistortLut = rig.rgb.camera.undistort_lut();
-        // The projection planes: every RGB pixel, or one row per band when pass B projects again.
-        let plane_px = if config.project_in_pass_b { bands * width } else { width * height };
         Ok(Fuser {
             config: config.clone(),
             width,
@@ -235,15 +227,13 @@ impl Fuser {
             uv: rig.uv.as_ref().map(|c| Target::new(c, bands)),
             uv_pre,
             picker: ThresholdPicker::new(max_target),
-            proj_th: vec![f32::NAN; 2 * plane_px],
-            proj_uv: vec![f32::NAN; 2 * plane_px],
-            codes_th: vec![NOT_IN_VIEW; plane_px],
-            codes_uv: vec![NOT_IN_VIEW; plane_px],
+            proj_th: vec![f32::NAN; 2 * width * height],
+            proj_uv: vec![f32::NAN; 2 * width * height],
+            codes_th: vec![NOT_IN_VIEW; width * height],
+            codes_uv: vec![NOT_IN_VIEW; width * height],
             splat_rows: vec![NOT_IN_VIEW; bands * width],
             z_rows: vec![f32::NAN; bands * width],
             z_rows_b: vec![f32::NAN; height.div_ceil(PASS_B_ROWS) * 2 * width],
-            ab_rows_b: vec![f32::NAN; height.div_ceil(PASS_B_ROWS) * 2 * width],
-            code_rows_b: vec![NOT_IN_VIEW; height.div_ceil(PASS_B_ROWS) * 2 * width],
             idle_th: ZBuffer::new(0, 0, bands),
             idle_uv: ZBuffer::new(0, 0, bands),
             simd: Simd::detect(),
@@ -320,9 +310,6 @@ impl Fuser {
         let colour = &input.rgbd.color.image.data;
         let (zmin, zmax) = (cfg.min_depth_m, cfg.max_depth_m);
         let band_px = h.div_ceil(self.bands) * w;
-        // Pixels per band of the projection planes: every row, or one when pass B projects again.
-        let row_planes = cfg.project_in_pass_b;
-        let plane_px = if row_planes { w } else { band_px };
         let (proj_th, proj_uv, depth_m) = (&mut self.proj_th, &mut self.proj_uv, &mut self.depth_m);
         let (codes_th, codes_uv, splat_rows, z_rows) = (&mut self.codes_th, &mut self.codes_uv, &mut self.splat_rows, &mut self.z_rows);
         // Eq. 7 thresholds, in parallel with pass A: thermal from the kelvin image, UV from the
@@ -350,10 +337,10 @@ impl Fuser {
                     depth_m.par_chunks_mut(band_px),
                     bands_th.par_iter_mut(),
                     bands_uv.par_iter_mut(),
-                    proj_th.par_chunks_mut(2 * plane_px),
-                    proj_uv.par_chunks_mut(2 * plane_px),
-                    codes_th.par_chunks_mut(plane_px),
-                    codes_uv.par_chunks_mut(plane_px),
+                    proj_th.par_chunks_mut(2 * band_px),
+                    proj_uv.par_chunks_mut(2 * band_px),
+                    codes_th.par_chunks_mut(band_px),
+                    codes_uv.par_chunks_mut(band_px),
                     (splat_rows.par_chunks_mut(w.max(1)), z_rows.par_chunks_mut(w.max(1))),
                 )
                     .into_par_iter()
@@ -374,7 +361,6 @@ impl Fuser {
                             depth_m: zv,
                             splat,
                             z_row,
-                            row_planes,
                             thermal: th_cam.as_ref().map(|cam| (cam, pth, cth, zth.as_mut_slice())),
                             uv: uv_cam.as_ref().map(|cam| (cam, puv, cuv, zuv.as_mut_slice())),
                         };
@@ -415,7 +401,6 @@ impl Fuser {
         let thr_u = thresholds.uv.unwrap_or(f32::INFINITY);
         let position = &cloud.position;
         let (proj_th, proj_uv) = (&self.proj_th, &self.proj_uv);
-        let project_b = cfg.project_in_pass_b;
         let cam_th = self.thermal.as_ref().map(|t| t.camera);
         let cam_uv = self.uv.as_ref().map(|t| t.camera);
         let (codes_th, codes_uv) = (&self.codes_th, &self.codes_uv);
@@ -427,15 +412,11 @@ impl Fuser {
             cloud.uv.par_chunks_mut(rows),
             cloud.uv_score.par_chunks_mut(rows),
             cloud.flags.par_chunks_mut(rows),
-            (
-                self.z_rows_b.par_chunks_mut(2 * w.max(1)),
-                self.ab_rows_b.par_chunks_mut(2 * w.max(1)),
-                self.code_rows_b.par_chunks_mut(2 * w.max(1)),
-            ),
+            self.z_rows_b.par_chunks_mut(2 * w.max(1)),
         )
             .into_par_iter()
             .enumerate()
-            .map(|(t, (normal, temperature, uv, uv_score, fl, (z_rows, ab_rows, code_rows)))| {
+            .map(|(t, (normal, temperature, uv, uv_score, fl, z_rows))| {
                 let job = PassBRows {
                     first_row: t * PASS_B_ROWS,
                     rows: RowsAround { depth_m, ray_x, ray_y, position, width: w, height: h },
@@ -446,7 +427,7 @@ impl Fuser {
                     thermal: th.as_ref().zip(cam_th.as_ref()).map(|(band, cam)| (band, cam, proj_th.as_slice(), codes_th.as_slice())),
                     uv: uvb.as_ref().zip(cam_uv.as_ref()).map(|(band, cam)| (band, cam, proj_uv.as_slice(), codes_uv.as_slice())),
                     z_rows,
-                    project: project_b.then_some((simd, ab_rows, code_rows)),
+                    simd,
                     normal,
                     temperature,
                     uv_raw: uv,
@@ -552,9 +533,6 @@ pub(super) struct PassABand<'a> {
     splat: &'a mut [u32],
     /// Scratch: one row of target-camera depths.
     z_row: &'a mut [f32],
-    /// Whether the band's projection planes and codes hold one row (pass B projects again)
-    /// instead of every row of the band.
-    row_planes: bool,
     thermal: Option<BandTarget<'a>>,
     uv: Option<BandTarget<'a>>,
 }
@@ -563,20 +541,7 @@ pub(super) struct PassABand<'a> {
 #[inline(always)]
 pub(super) fn pass_a_band(band: PassABand<'_>) {
     let PassABand {
-        width: w,
-        depth_range: (zmin, zmax),
-        depth,
-        colour,
-        ray_x,
-        ray_y,
-        position,
-        rgb,
-        flags: fl,
-        depth_m,
-        splat,
-        z_row,
-        row_planes,
-        ..
+        width: w, depth_range: (zmin, zmax), depth, colour, ray_x, ray_y, position, rgb, flags: fl, depth_m, splat, z_row, ..
     } = band;
     rgb.copy_from_slice(colour);
     // Row by row, so that eqs. 2-3 read the row eq. 1 has just written while it is in L1
@@ -598,8 +563,6 @@ pub(super) fn pass_a_band(band: PassABand<'_>) {
         let z = &*z;
         for target in [thermal.as_mut(), uv.as_mut()].into_iter().flatten() {
             let (cam, proj, code, zbuf) = target;
-            // Planes of one row per band (reused row after row) when pass B projects again.
-            let r = if row_planes { 0 } else { r };
             let (proj, code) = (&mut proj[2 * w * r..2 * w * (r + 1)], &mut code[w * r..w * (r + 1)]);
             project_and_splat(cam, (z, rx, ry), (proj, code), (splat, &mut *z_row), zbuf);
         }
@@ -621,12 +584,24 @@ fn project_and_splat(
     let w = z.len();
     let (a, b) = proj.split_at_mut(w);
     camera.project_row(z, ray_x, ray_y, ProjectedRow { code, splat, a, b, z: pz });
-    for (&i, &z) in splat.iter().zip(pz.iter()) {
+    // Four points per step (fewer loop branches); a point out of view (NOT_IN_VIEW is beyond
+    // every buffer) is skipped.
+    let splat_one = |zbuf: &mut [f32], i: u32, z: f32| {
         if let Some(d) = zbuf.get_mut(i as usize) {
-            if z < *d {
-                *d = z;
-            }
+            // Stored unconditionally: a select (one `minss`) instead of a data-dependent branch.
+            *d = if z < *d { z } else { *d };
         }
+    };
+    let n = splat.len().min(pz.len());
+    let (idx4, z4) = (splat[..n].chunks_exact(4), pz[..n].chunks_exact(4));
+    let (idx_rest, z_rest) = (idx4.remainder(), z4.remainder());
+    for (i, z) in idx4.zip(z4) {
+        for k in 0..4 {
+            splat_one(zbuf, i[k], z[k]);
+        }
+    }
+    for (&i, &z) in idx_rest.iter().zip(z_rest) {
+        splat_one(zbuf, i, z);
     }
 }
 
@@ -654,19 +629,17 @@ pub(super) struct PassBRows<'a> {
     flags: &'a mut [u8],
     /// Scratch: one row of thermal and one of UV target-camera depths.
     z_rows: &'a mut [f32],
-    /// When pass B projects again (`project_in_pass_b`): the row kernels' instruction set and
-    /// scratch for one row of the planes a, b and one of codes and splat indices.
-    project: Option<(Simd, &'a mut [f32], &'a mut [u32])>,
+    /// The instruction set of the row kernels (for pass B's gathers, [`simd::gather_texels`]).
+    simd: Simd,
 }
 
 /// Pass B over a few rows: normals, visibility test, bilinear sampling, eq. 7 flags; called
 /// through [`simd::pass_b_rows`].
 #[inline(always)]
 pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
-    let PassBRows { first_row, rows: around, normal_step: step, normal_jump: jump, tol, thresholds: (thr_t, thr_u), z_rows, .. } = job;
+    let PassBRows { first_row, rows: around, normal_step: step, normal_jump: jump, tol, thresholds: (thr_t, thr_u), z_rows, simd, .. } = job;
     let w = around.width;
     let (z_th, z_uv) = z_rows.split_at_mut(w);
-    let mut project = job.project;
     let mut c = Counts::default();
     let mut scratch = Scratch::new();
     let rows = (
@@ -681,20 +654,18 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
         let (range, range_codes) = (2 * w * v..2 * w * (v + 1), w * v..w * (v + 1));
         let (depth_row, rx, ry) =
             (&around.depth_m[w * v..w * (v + 1)], &around.ray_x[w * v..w * (v + 1)], &around.ray_y[w * v..w * (v + 1)]);
-        c.with_depth += fl.iter().filter(|&&f| f & flags::VALID_DEPTH != 0).count();
+        // Summed in u8 lanes over chunks of 255 (32 lanes per AVX2 register; a usize count took
+        // 64-bit lanes, 4 per register).
+        c.with_depth += fl.chunks(255).map(|f| f.iter().fold(0u8, |n, &f| n + (f & flags::VALID_DEPTH != 0) as u8) as usize).sum::<usize>();
         normals_row(&around, v, step, jump, nrm, fl);
         // Pixels without valid depth have a NaN projection: never in view.
         match job.thermal {
             Some((band, cam, proj_th, codes_th)) => {
-                let q = project_or_read(
-                    cam,
-                    (depth_row, rx, ry),
-                    planes_of(proj_th, codes_th, project.is_none(), (range.clone(), range_codes.clone())),
-                    project.as_mut(),
-                    z_th,
-                );
+                let (qa, qb) = proj_th[range.clone()].split_at(w);
+                cam.depth_row(depth_row, rx, ry, z_th);
+                let qz = &*z_th;
                 let out = SampleOut { value: temp, score: None, flags: fl, seen_flag: flags::SEEN_THERMAL, high_flag: flags::HOT };
-                let n = sample_row(band, q, tol, thr_t, out, &mut scratch);
+                let n = sample_row(band, (&codes_th[range_codes.clone()], qa, qb, qz), tol, thr_t, out, (simd, &mut scratch));
                 c.seen_thermal += n.seen;
                 c.occluded_thermal += n.occluded;
                 c.mixed_thermal += n.mixed;
@@ -704,16 +675,12 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
         }
         match job.uv {
             Some((band, cam, proj_uv, codes_uv)) => {
-                let q = project_or_read(
-                    cam,
-                    (depth_row, rx, ry),
-                    planes_of(proj_uv, codes_uv, project.is_none(), (range, range_codes)),
-                    project.as_mut(),
-                    z_uv,
-                );
+                let (qa, qb) = proj_uv[range].split_at(w);
+                cam.depth_row(depth_row, rx, ry, z_uv);
+                let qz = &*z_uv;
                 let out =
                     SampleOut { value: uvr, score: Some(uvs_out), flags: fl, seen_flag: flags::SEEN_UV, high_flag: flags::UV_HIGHLIGHT };
-                let n = sample_row(band, q, tol, thr_u, out, &mut scratch);
+                let n = sample_row(band, (&codes_uv[range_codes], qa, qb, qz), tol, thr_u, out, (simd, &mut scratch));
                 c.seen_uv += n.seen;
                 c.occluded_uv += n.occluded + n.mixed;
                 c.uv_highlight += n.high;
@@ -725,48 +692,6 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
         }
     }
     c
-}
-
-/// Pass A's planes and codes of one RGB row when it kept every row (`full`), else nothing.
-#[inline(always)]
-fn planes_of<'r>(
-    planes: &'r [f32],
-    codes: &'r [u32],
-    full: bool,
-    (range, range_codes): (Range<usize>, Range<usize>),
-) -> (&'r [f32], &'r [u32]) {
-    if full {
-        (&planes[range], &codes[range_codes])
-    } else {
-        (&[], &[])
-    }
-}
-
-/// Pass B's footprint codes, weights a, b and depths z of one RGB row given as (depth, ray x/z,
-/// ray y/z) for one target camera: projected again into `project`'s scratch when given (see
-/// `project_in_pass_b`), else pass A's planes `(a, b)` and codes, with z recomputed into `z`.
-#[inline(always)]
-fn project_or_read<'r>(
-    camera: &TargetCamera,
-    (depth, ray_x, ray_y): (&[f32], &[f32], &[f32]),
-    (planes, codes): (&'r [f32], &'r [u32]),
-    project: Option<&'r mut (Simd, &mut [f32], &mut [u32])>,
-    z: &'r mut [f32],
-) -> (&'r [u32], &'r [f32], &'r [f32], &'r [f32]) {
-    let w = depth.len();
-    match project {
-        Some((simd, ab, code_splat)) => {
-            let (a, b) = ab.split_at_mut(w);
-            let (code, splat) = code_splat.split_at_mut(w);
-            simd::project_row(*simd, camera, (depth, ray_x, ray_y), ProjectedRow { code, splat, a, b, z });
-            (&*code, &*a, &*b, &*z)
-        }
-        None => {
-            camera.depth_row(depth, ray_x, ray_y, z);
-            let (a, b) = planes.split_at(w);
-            (codes, a, b, &*z)
-        }
-    }
 }
 
 /// A target camera's images as pass B reads them (see [`texels`]), indexed by the footprint
@@ -781,8 +706,10 @@ pub(super) enum Band<'a> {
     Pairs { pairs: &'a [[f32; 2]], near: &'a [f32], stride: usize },
 }
 
-/// Points per block of [`sample_row`]'s two phases (scratch on the stack).
-const SAMPLE_BLOCK: usize = 64;
+/// Points per block of [`sample_row`]'s two phases (scratch on the stack: about 6 KB, within L1).
+/// Each block pays about 400 instructions of set-up (bounds and alias checks of the vector
+/// loop); a 640-pixel row takes 4 blocks of 160 instead of 10 of 64.
+pub(super) const SAMPLE_BLOCK: usize = 160;
 
 /// One target camera's outputs for one RGB row: the sampled value and (UV) score, NaN where the
 /// camera did not observe the point, and the flags to set.
@@ -797,32 +724,25 @@ struct SampleOut<'a> {
     high_flag: u8,
 }
 
-/// [`sample_row`]'s planes of one block of points: whether each point is in view, and what its
-/// footprint reads: the thermal texel, or the UV footprint's nearest depth and its top and
-/// bottom pixel pairs (`[d_left, s_left, d_right, s_right]`).
+/// [`sample_row`]'s scratch for one block of points: whether each point is in view, what its
+/// footprint reads as one plane per value (the 8 values of the thermal [`Texel`], or the UV
+/// footprint's pixel pairs `[d00, s00, d01, s01, d10, s10, d11, s11]`: [`simd::gather_texels`],
+/// [`simd::gather_pairs`]), and the UV footprint's nearest depth.
 struct Scratch {
     in_view: [bool; SAMPLE_BLOCK],
-    texel: [Texel; SAMPLE_BLOCK],
+    planes: [[f32; SAMPLE_BLOCK]; simd::ROW_LANES],
     near: [f32; SAMPLE_BLOCK],
-    top: [[f32; 4]; SAMPLE_BLOCK],
-    bottom: [[f32; 4]; SAMPLE_BLOCK],
 }
 
 impl Scratch {
     fn new() -> Self {
-        Scratch {
-            in_view: [false; SAMPLE_BLOCK],
-            texel: [[0.0; 8]; SAMPLE_BLOCK],
-            near: [0.0; SAMPLE_BLOCK],
-            top: [[0.0; 4]; SAMPLE_BLOCK],
-            bottom: [[0.0; 4]; SAMPLE_BLOCK],
-        }
+        Scratch { in_view: [false; SAMPLE_BLOCK], planes: [[0.0; SAMPLE_BLOCK]; simd::ROW_LANES], near: [0.0; SAMPLE_BLOCK] }
     }
 }
 
 /// What [`sample_row`] counted.
 #[derive(Debug, Clone, Copy, Default)]
-struct RowSamples {
+pub(super) struct RowSamples {
     /// Observed points (in view, visible, unmixed, finite reading).
     seen: usize,
     /// In view but hidden by a nearer surface.
@@ -847,7 +767,7 @@ fn sample_row(
     tol: (f32, f32),
     thr: f32,
     out: SampleOut<'_>,
-    scratch: &mut Scratch,
+    (simd, scratch): (Simd, &mut Scratch),
 ) -> RowSamples {
     let SampleOut { value, score, flags: fl, seen_flag, high_flag } = out;
     let flag_bits = (seen_flag, high_flag);
@@ -857,13 +777,13 @@ fn sample_row(
                 score.fill(f32::NAN);
             }
             if edge_test {
-                sample_texels::<true>(texels, (code, qa, qb, qz), tol, thr, (value, fl, flag_bits), scratch)
+                sample_texels::<true>(texels, (code, qa, qb, qz), tol, thr, (value, fl, flag_bits), (simd, scratch))
             } else {
-                sample_texels::<false>(texels, (code, qa, qb, qz), tol, thr, (value, fl, flag_bits), scratch)
+                sample_texels::<false>(texels, (code, qa, qb, qz), tol, thr, (value, fl, flag_bits), (simd, scratch))
             }
         }
         Band::Pairs { pairs, near, stride } => {
-            sample_pairs((pairs, near, stride), (code, qa, qb, qz), tol, thr, (value, score, fl, flag_bits), scratch)
+            sample_pairs((pairs, near, stride), (code, qa, qb, qz), tol, thr, (value, score, fl, flag_bits), (simd, scratch))
         }
     }
 }
@@ -876,7 +796,7 @@ fn sample_texels<const FAR: bool>(
     tol: (f32, f32),
     thr: f32,
     (value, fl, (seen_flag, high_flag)): (&mut [f32], &mut [u8], (u8, u8)),
-    scratch: &mut Scratch,
+    (simd, scratch): (Simd, &mut Scratch),
 ) -> RowSamples {
     let n = code.len().min(qa.len()).min(qb.len()).min(qz.len()).min(value.len()).min(fl.len());
     let mut counts = RowSamples::default();
@@ -885,49 +805,120 @@ fn sample_texels<const FAR: bool>(
         return counts;
     }
     const B: usize = SAMPLE_BLOCK;
-    let Scratch { in_view, texel, .. } = scratch;
+    let Scratch { in_view, planes, .. } = scratch;
     let mut start = 0;
     while start < n {
         let len = (n - start).min(B);
         let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
-        // Phase 1: one texel per point (texel 0 for a point not in view, masked below;
-        // NOT_IN_VIEW is beyond every texel).
-        for (k, &c) in code.iter().enumerate() {
-            let c = c as usize;
-            let ok = c < texels.len();
-            in_view[k] = ok;
-            texel[k] = texels[if ok { c } else { 0 }];
-        }
+        // Phase 1: one texel per point as one plane per value (the last texel for a point not
+        // in view, masked below; NOT_IN_VIEW is beyond every texel).
+        simd::gather_texels(simd, texels, code, in_view, planes);
         // Phase 2: the tests and the bilinear arithmetic of `Footprint::sample`, branch-free.
-        let value = &mut value[start..start + len];
-        let fl = &mut fl[start..start + len];
-        let (mut seen_n, mut occluded_n, mut mixed_n, mut high_n) = (0u32, 0u32, 0u32, 0u32);
-        for k in 0..len {
-            let (z, a, b) = (qz[k], qa[k], qb[k]);
-            let [near, far, d00, d01, d10, d11, _, _] = texel[k];
-            let in_view = in_view[k];
-            let margin = tol.0 + tol.1 * z;
-            let visible = z <= near + margin;
-            let mixed = FAR && far > z + margin;
-            let top = d00 + a * (d01 - d00);
-            let bottom = d10 + a * (d11 - d10);
-            let x = top + b * (bottom - top);
-            let seen = in_view & visible & !mixed & x.is_finite();
-            value[k] = if seen { x } else { f32::NAN };
-            let high = seen & (x > thr);
-            fl[k] |= if seen { seen_flag } else { 0 } | if high { high_flag } else { 0 };
-            seen_n += seen as u32;
-            occluded_n += (in_view & !visible) as u32;
-            mixed_n += (in_view & visible & mixed) as u32;
-            high_n += high as u32;
-        }
-        counts.seen += seen_n as usize;
-        counts.occluded += occluded_n as usize;
-        counts.mixed += mixed_n as usize;
-        counts.high += high_n as usize;
+        let (value, fl) = (&mut value[start..start + len], &mut fl[start..start + len]);
+        let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: FAR };
+        let c = simd::texel_block(simd, planes, in_view, (qz, qa, qb), value, fl, step);
+        counts.seen += c.seen;
+        counts.occluded += c.occluded;
+        counts.mixed += c.mixed;
+        counts.high += c.high;
         start += len;
     }
     counts
+}
+
+/// The per-block constants of [`texel_block`] and [`pair_block`]: the occlusion tolerance
+/// (absolute metres, relative to depth), the eq. 7 threshold, the flags to set, and whether the
+/// thermal edge test is on.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct SampleStep {
+    tol: (f32, f32),
+    thr: f32,
+    seen_flag: u8,
+    high_flag: u8,
+    edge_test: bool,
+}
+
+/// The branch-free phase of [`sample_texels`] on one block (the first `value.len()` points of
+/// the planes of [`simd::gather_texels`]): visibility and edge tests, bilinear sample, flags,
+/// counts. Called through [`simd::texel_block`], whose function arguments tell the compiler
+/// that the outputs alias none of the inputs (inlined into pass B it checked that at run time
+/// for every block).
+#[inline(always)]
+pub(super) fn texel_block(
+    planes: &[[f32; SAMPLE_BLOCK]; simd::ROW_LANES],
+    in_view: &[bool; SAMPLE_BLOCK],
+    (qz, qa, qb): (&[f32], &[f32], &[f32]),
+    value: &mut [f32],
+    fl: &mut [u8],
+    step: SampleStep,
+) -> RowSamples {
+    let SampleStep { tol, thr, seen_flag, high_flag, edge_test } = step;
+    let len = value.len().min(fl.len()).min(qz.len()).min(qa.len()).min(qb.len()).min(SAMPLE_BLOCK);
+    let [p_near, p_far, p_d00, _, p_d10, _, p_top, p_bottom] = planes;
+    let (mut seen_n, mut occluded_n, mut mixed_n, mut high_n) = (0u32, 0u32, 0u32, 0u32);
+    for k in 0..len {
+        let (z, a, b) = (qz[k], qa[k], qb[k]);
+        let (near, far, d00, d10, d_top, d_bottom) = (p_near[k], p_far[k], p_d00[k], p_d10[k], p_top[k], p_bottom[k]);
+        let in_view = in_view[k];
+        let margin = tol.0 + tol.1 * z;
+        let visible = z <= near + margin;
+        let mixed = edge_test & (far > z + margin);
+        let top = d00 + a * d_top;
+        let bottom = d10 + a * d_bottom;
+        let x = top + b * (bottom - top);
+        let seen = in_view & visible & !mixed & x.is_finite();
+        value[k] = if seen { x } else { f32::NAN };
+        let high = seen & (x > thr);
+        fl[k] |= if seen { seen_flag } else { 0 } | if high { high_flag } else { 0 };
+        seen_n += seen as u32;
+        occluded_n += (in_view & !visible) as u32;
+        mixed_n += (in_view & visible & mixed) as u32;
+        high_n += high as u32;
+    }
+    RowSamples { seen: seen_n as usize, occluded: occluded_n as usize, mixed: mixed_n as usize, high: high_n as usize }
+}
+
+/// The branch-free phase of [`sample_pairs`] on one block (the planes and nearest depths of
+/// [`simd::gather_pairs`]): visibility test, bilinear samples of the image and the score,
+/// flags (the threshold on the score), counts. Called through [`simd::pair_block`] (see
+/// [`texel_block`]).
+#[inline(always)]
+pub(super) fn pair_block(
+    (planes, near): (&[[f32; SAMPLE_BLOCK]; simd::ROW_LANES], &[f32; SAMPLE_BLOCK]),
+    in_view: &[bool; SAMPLE_BLOCK],
+    (qz, qa, qb): (&[f32], &[f32], &[f32]),
+    value: &mut [f32],
+    score: &mut [f32],
+    fl: &mut [u8],
+    step: SampleStep,
+) -> RowSamples {
+    let SampleStep { tol, thr, seen_flag, high_flag, .. } = step;
+    let len = value.len().min(score.len()).min(fl.len()).min(qz.len()).min(qa.len()).min(qb.len()).min(SAMPLE_BLOCK);
+    let (mut seen_n, mut occluded_n, mut high_n) = (0u32, 0u32, 0u32);
+    for k in 0..len {
+        let (z, a, b) = (qz[k], qa[k], qb[k]);
+        let (d00, s00, d01, s01) = (planes[0][k], planes[1][k], planes[2][k], planes[3][k]);
+        let (d10, s10, d11, s11) = (planes[4][k], planes[5][k], planes[6][k], planes[7][k]);
+        let in_view = in_view[k];
+        let margin = tol.0 + tol.1 * z;
+        let visible = z <= near[k] + margin;
+        let bilinear = |p00: f32, p01: f32, p10: f32, p11: f32| {
+            let top = p00 + a * (p01 - p00);
+            let bottom = p10 + a * (p11 - p10);
+            top + b * (bottom - top)
+        };
+        let x = bilinear(d00, d01, d10, d11);
+        let sx = bilinear(s00, s01, s10, s11);
+        let seen = in_view & visible & x.is_finite();
+        value[k] = if seen { x } else { f32::NAN };
+        score[k] = if seen { sx } else { f32::NAN };
+        let high = seen & (sx > thr);
+        fl[k] |= if seen { seen_flag } else { 0 } | if high { high_flag } else { 0 };
+        seen_n += seen as u32;
+        occluded_n += (in_view & !visible) as u32;
+        high_n += high as u32;
+    }
+    RowSamples { seen: seen_n as usize, occluded: occluded_n as usize, mixed: 0, high: high_n as usize }
 }
 
 /// The UV camera's images as [`sample_pairs`] reads them: the pixel pairs, the footprints'
@@ -946,7 +937,7 @@ fn sample_pairs(
     tol: (f32, f32),
     thr: f32,
     (value, score, fl, (seen_flag, high_flag)): PairOut<'_>,
-    scratch: &mut Scratch,
+    (simd, scratch): (Simd, &mut Scratch),
 ) -> RowSamples {
     let mut counts = RowSamples::default();
     let Some(score) = score else {
@@ -963,55 +954,22 @@ fn sample_pairs(
         return counts;
     }
     const B: usize = SAMPLE_BLOCK;
-    let Scratch { in_view, near, top, bottom, .. } = scratch;
+    let Scratch { in_view, planes, near } = scratch;
+    // The footprints' top and bottom rows from code c: top_row[c..c + 2], bottom_row[c..c + 2].
+    let (near_img, top_row, bottom_row) = (&near_img[..limit], &pairs[..limit + 1], &pairs[stride..stride + limit + 1]);
     let mut start = 0;
     while start < n {
         let len = (n - start).min(B);
         let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
-        // Phase 1: per point the footprint's nearest depth and its two pixel pairs (those of
-        // code 0 for a point not in view, masked below).
-        for (k, &c) in code.iter().enumerate() {
-            let c = c as usize;
-            let ok = c < limit;
-            let c = if ok { c } else { 0 };
-            in_view[k] = ok;
-            near[k] = near_img[c];
-            let p = &pairs[c..c + stride + 2];
-            let (t, b) = ((p[0], p[1]), (p[stride], p[stride + 1]));
-            top[k] = [t.0[0], t.0[1], t.1[0], t.1[1]];
-            bottom[k] = [b.0[0], b.0[1], b.1[0], b.1[1]];
-        }
+        // Phase 1: per point the footprint's nearest depth and its two pixel pairs.
+        simd::gather_pairs(simd, (near_img, top_row, bottom_row), code, (in_view, near), planes);
         // Phase 2: the tests and the bilinear arithmetic of `Footprint::sample`, branch-free.
-        let value = &mut value[start..start + len];
-        let score = &mut score[start..start + len];
-        let fl = &mut fl[start..start + len];
-        let (mut seen_n, mut occluded_n, mut high_n) = (0u32, 0u32, 0u32);
-        for k in 0..len {
-            let (z, a, b) = (qz[k], qa[k], qb[k]);
-            let [d00, s00, d01, s01] = top[k];
-            let [d10, s10, d11, s11] = bottom[k];
-            let in_view = in_view[k];
-            let margin = tol.0 + tol.1 * z;
-            let visible = z <= near[k] + margin;
-            let bilinear = |p00: f32, p01: f32, p10: f32, p11: f32| {
-                let top = p00 + a * (p01 - p00);
-                let bottom = p10 + a * (p11 - p10);
-                top + b * (bottom - top)
-            };
-            let x = bilinear(d00, d01, d10, d11);
-            let sx = bilinear(s00, s01, s10, s11);
-            let seen = in_view & visible & x.is_finite();
-            value[k] = if seen { x } else { f32::NAN };
-            score[k] = if seen { sx } else { f32::NAN };
-            let high = seen & (sx > thr);
-            fl[k] |= if seen { seen_flag } else { 0 } | if high { high_flag } else { 0 };
-            seen_n += seen as u32;
-            occluded_n += (in_view & !visible) as u32;
-            high_n += high as u32;
-        }
-        counts.seen += seen_n as usize;
-        counts.occluded += occluded_n as usize;
-        counts.high += high_n as usize;
+        let (value, score, fl) = (&mut value[start..start + len], &mut score[start..start + len], &mut fl[start..start + len]);
+        let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: false };
+        let c = simd::pair_block(simd, (planes, near), in_view, (qz, qa, qb), value, score, fl, step);
+        counts.seen += c.seen;
+        counts.occluded += c.occluded;
+        counts.high += c.high;
         start += len;
     }
     counts

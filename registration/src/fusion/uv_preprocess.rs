@@ -195,8 +195,11 @@ impl UvPreprocessor {
             self.score.fill(f32::NAN);
             return;
         }
-        self.denoise(intensity);
-        self.block_statistics(intensity);
+        // Whether every pixel is finite: the row kernels then skip their per-pixel tests.
+        let simd = self.simd;
+        let all_finite = intensity.par_chunks(ROWS_PER_TASK * self.width).all(|c| simd::all_finite(simd, c));
+        self.denoise(intensity, all_finite);
+        self.block_statistics(intensity, all_finite);
         self.fit_noise();
         self.pool_blocks();
         self.score_pass();
@@ -204,16 +207,19 @@ impl UvPreprocessor {
 
     /// Step 1: separable box filter of radius `denoise_radius_px`: the mean of the finite raw
     /// pixels of the (2r+1)^2 window clipped at the border; NaN where the pixel itself is NaN.
-    fn denoise(&mut self, intensity: &[f32]) {
+    /// `all_finite`: whether every pixel of `intensity` is finite.
+    fn denoise(&mut self, intensity: &[f32], all_finite: bool) {
         let (w, h, r) = (self.width, self.height, self.config.denoise_radius_px);
         if r == 0 {
             self.den.copy_from_slice(intensity);
             return;
         }
         let simd = self.simd;
-        let all_finite = intensity.par_chunks(ROWS_PER_TASK * w).all(|c| simd::all_finite(simd, c));
         let rows = ROWS_PER_TASK * w;
-        self.hsum.par_chunks_mut(rows).zip(intensity.par_chunks(rows)).for_each(|(dst, src)| simd::box_rows(simd, src, dst, w, r));
+        self.hsum
+            .par_chunks_mut(rows)
+            .zip(intensity.par_chunks(rows))
+            .for_each(|(dst, src)| simd::box_rows(simd, src, dst, (w, r), all_finite));
         let (hsum, box_n) = (&self.hsum, &self.box_n);
         if all_finite {
             // Every window is full of finite pixels: its count is the clipped window's area.
@@ -247,7 +253,7 @@ impl UvPreprocessor {
     }
 
     /// Steps 3-4 per block: samples of D for the background, mean raw level, raw pixel variance.
-    fn block_statistics(&mut self, intensity: &[f32]) {
+    fn block_statistics(&mut self, intensity: &[f32], all_finite: bool) {
         let (w, h, b, gw) = (self.width, self.height, self.config.block_px.max(1), self.grid_w);
         let step = sample_step(b);
         let (den, simd) = (&self.den, self.simd);
@@ -266,7 +272,7 @@ impl UvPreprocessor {
                 // Per column over the block row (f32, vectorised across the row): sum and count
                 // of the finite pixels, sum and count of the squared horizontal differences
                 // (pixel u to u + 1, both finite).
-                simd::column_sums(simd, &intensity[rows.start * w..rows.end * w], w, columns);
+                simd::column_sums(simd, &intensity[rows.start * w..rows.end * w], (w, all_finite), columns);
                 let (col_sum, rest) = columns.split_at(w);
                 let (col_n, rest) = rest.split_at(w);
                 let (col_sq, col_pairs) = rest.split_at(w);
@@ -515,11 +521,16 @@ pub(super) fn all_finite(x: &[f32]) -> bool {
     x.iter().fold(true, |a, v| a & v.is_finite())
 }
 
-/// The horizontal box sums ([`box_row_sums`]) of the `width`-wide rows of `src` into `dst`.
+/// The horizontal box sums ([`box_row_sums`], radius `r`) of the `width`-wide rows of `src`
+/// into `dst`; `all_finite`: every value of `src` is finite, so the per-value test is skipped.
 #[inline(always)]
-pub(super) fn box_rows(src: &[f32], dst: &mut [f32], width: usize, r: usize) {
+pub(super) fn box_rows(src: &[f32], dst: &mut [f32], (width, r): (usize, usize), all_finite: bool) {
     for (d, s) in dst.chunks_exact_mut(width).zip(src.chunks_exact(width)) {
-        box_row_sums(s, d, r);
+        if all_finite {
+            box_row_sums::<false>(s, d, r);
+        } else {
+            box_row_sums::<true>(s, d, r);
+        }
     }
 }
 
@@ -532,6 +543,17 @@ pub(super) fn box_columns(hsum: &[f32], box_n: &[f32], (first, height): (usize, 
     for (k, o) in out.chunks_exact_mut(w).enumerate() {
         let v = first + k;
         let (lo, hi) = (v.saturating_sub(r), (v + r).min(height - 1));
+        // A whole window of radius 1-3 (the default is 2): one pass, its rows unrolled.
+        if hi + 1 - lo == 2 * r + 1 && (hi + 1) * w <= hsum.len() {
+            let rows = &hsum[lo * w..(hi + 1) * w];
+            match r {
+                1 => box_column_window::<1>(rows, box_n, o),
+                2 => box_column_window::<2>(rows, box_n, o),
+                3 => box_column_window::<3>(rows, box_n, o),
+                _ => box_column_passes(rows, box_n, o),
+            }
+            continue;
+        }
         o.copy_from_slice(&hsum[lo * w..(lo + 1) * w]);
         for vv in lo + 1..=hi {
             for (a, &x) in o.iter_mut().zip(&hsum[vv * w..(vv + 1) * w]) {
@@ -545,11 +567,59 @@ pub(super) fn box_columns(hsum: &[f32], box_n: &[f32], (first, height): (usize, 
     }
 }
 
+/// One row of [`box_columns`] whose window is the `2R + 1` rows of `rows` (each `box_n.len()`
+/// wide): their sum in row order, divided by the window's area, in one pass.
+#[inline(always)]
+fn box_column_window<const R: usize>(rows: &[f32], box_n: &[f32], out: &mut [f32]) {
+    let w = box_n.len().min(out.len());
+    if rows.len() < (2 * R + 1) * w {
+        return;
+    }
+    let row: [&[f32]; 7] = std::array::from_fn(|j| if j <= 2 * R { &rows[j * w..(j + 1) * w] } else { &rows[..w] });
+    let nv = (2 * R + 1) as f32;
+    for (u, (o, &nh)) in out[..w].iter_mut().zip(&box_n[..w]).enumerate() {
+        let mut s = row[0][u];
+        for r in &row[1..=2 * R] {
+            s += r[u];
+        }
+        *o = s / (nh * nv);
+    }
+}
+
+/// [`box_column_window`] for any radius: the rows added one pass each.
+#[inline(always)]
+fn box_column_passes(rows: &[f32], box_n: &[f32], out: &mut [f32]) {
+    let w = box_n.len();
+    let n = rows.len() / w.max(1);
+    out.copy_from_slice(&rows[..w]);
+    for vv in 1..n {
+        for (a, &x) in out.iter_mut().zip(&rows[vv * w..(vv + 1) * w]) {
+            *a += x;
+        }
+    }
+    let nv = n as f32;
+    for (a, &nh) in out.iter_mut().zip(box_n) {
+        *a /= nh * nv;
+    }
+}
+
 /// Column accumulators over the `width`-wide rows of `block_rows` into `columns` (four planes
 /// of `width`): sum and count of the finite pixels, sum and count of the squared horizontal
-/// differences (pixel u to u + 1, both finite). f32, vectorised across the row.
+/// differences (pixel u to u + 1, both finite). f32, vectorised across the row. `all_finite`:
+/// every value of `block_rows` is finite, so the per-value tests are skipped.
 #[inline(always)]
-pub(super) fn column_sums(block_rows: &[f32], width: usize, columns: &mut [f32]) {
+pub(super) fn column_sums(block_rows: &[f32], (width, all_finite): (usize, bool), columns: &mut [f32]) {
+    if all_finite {
+        column_sums_of::<false>(block_rows, width, columns);
+    } else {
+        column_sums_of::<true>(block_rows, width, columns);
+    }
+}
+
+/// [`column_sums`]; `MASK`: whether the rows may hold values that are not finite (else the
+/// tests are skipped: the same sums and counts).
+#[inline(always)]
+fn column_sums_of<const MASK: bool>(block_rows: &[f32], width: usize, columns: &mut [f32]) {
     let w = width;
     let (col_sum, rest) = columns.split_at_mut(w);
     let (col_n, rest) = rest.split_at_mut(w);
@@ -559,13 +629,13 @@ pub(super) fn column_sums(block_rows: &[f32], width: usize, columns: &mut [f32])
     }
     for row in block_rows.chunks_exact(w) {
         for ((s, n), &x) in col_sum.iter_mut().zip(col_n.iter_mut()).zip(row) {
-            let ok = x.is_finite();
+            let ok = !MASK || x.is_finite();
             *s += if ok { x } else { 0.0 };
             *n += if ok { 1.0 } else { 0.0 };
         }
         let pairs = col_sq.iter_mut().zip(col_pairs.iter_mut()).zip(row.iter().zip(&row[1..]));
         for ((q, n), (&x, &y)) in pairs {
-            let ok = x.is_finite() & y.is_finite();
+            let ok = !MASK || (x.is_finite() & y.is_finite());
             let d = if ok { y - x } else { 0.0 };
             *q += d * d;
             *n += if ok { 1.0 } else { 0.0 };
@@ -678,14 +748,60 @@ fn sharpen_row(row: &[f32], up: &[f32], down: &[f32], lw: f32, out: &mut [f32]) 
 }
 
 /// Per pixel of one row, the sum of the finite values of its horizontal window of radius `r`
-/// (clipped at the border).
+/// (clipped at the border), added in the order `x[u]`, then `x[u - d]` and `x[u + d]` for
+/// d = 1..=r. Radii 1 to 3 (the default is 2) take one pass over the row's interior with the
+/// window unrolled ([`box_row_interior`]); the others, `2r + 1` passes ([`add_shifted`]).
+/// `MASK`: whether the row may hold values that are not finite (else the test is skipped: the
+/// same sums).
 #[inline(always)]
-fn box_row_sums(src: &[f32], dst: &mut [f32], r: usize) {
-    let w = src.len();
-    for (d, &x) in dst.iter_mut().zip(src) {
-        *d = if x.is_finite() { x } else { 0.0 };
+fn box_row_sums<const MASK: bool>(src: &[f32], dst: &mut [f32], r: usize) {
+    let finite = |x: f32| if !MASK || x.is_finite() { x } else { 0.0 };
+    let w = src.len().min(dst.len());
+    let (src, dst) = (&src[..w], &mut dst[..w]);
+    if (1..=3).contains(&r) && w > 2 * r {
+        match r {
+            1 => box_row_interior::<1, MASK>(src, dst),
+            2 => box_row_interior::<2, MASK>(src, dst),
+            _ => box_row_interior::<3, MASK>(src, dst),
+        }
+        // The border pixels, their windows clipped, in the same order.
+        for u in (0..r).chain(w - r..w) {
+            let mut s = finite(src[u]);
+            for d in 1..=r {
+                if u >= d {
+                    s += finite(src[u - d]);
+                }
+                if u + d < w {
+                    s += finite(src[u + d]);
+                }
+            }
+            dst[u] = s;
+        }
+        return;
     }
-    add_shifted(src, dst, r, w, |x| if x.is_finite() { x } else { 0.0 });
+    for (d, &x) in dst.iter_mut().zip(src) {
+        *d = finite(x);
+    }
+    add_shifted(src, dst, r, w, finite);
+}
+
+/// [`box_row_sums`] of radius `R` at the pixels `R..w - R` of a row (`w > 2R`), whose windows
+/// are whole: one pass, the window's `2R + 1` reads unrolled.
+#[inline(always)]
+fn box_row_interior<const R: usize, const MASK: bool>(src: &[f32], dst: &mut [f32]) {
+    let finite = |x: f32| if !MASK || x.is_finite() { x } else { 0.0 };
+    let w = src.len().min(dst.len());
+    let n = w - 2 * R;
+    // windows[j][k] = src[k + j]: the window of pixel R + k is windows[0..=2R][k].
+    let windows: [&[f32]; 7] = std::array::from_fn(|j| if j <= 2 * R { &src[j..j + n] } else { &src[..n] });
+    for (k, o) in dst[R..R + n].iter_mut().enumerate() {
+        let mut s = finite(windows[R][k]);
+        for d in 1..=R {
+            s += finite(windows[R - d][k]);
+            s += finite(windows[R + d][k]);
+        }
+        *o = s;
+    }
 }
 
 /// Per pixel of one row, the number of finite values of its horizontal window of radius `r`.
@@ -738,6 +854,58 @@ fn filter_noise_gain(r: usize, w: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn box_columns_match_the_row_passes_bit_for_bit() {
+        let (w, h) = (9usize, 11usize);
+        let hsum: Vec<f32> = (0..w * h).map(|i| ((i * 53) % 17) as f32 * 0.7 + 1e-3 * i as f32).collect();
+        let box_n: Vec<f32> = (0..w).map(|u| (3 + u % 3) as f32).collect();
+        for r in 0..=4 {
+            // The reference: the window's rows added one pass each, then the division.
+            let mut want = vec![0.0f32; w * h];
+            for (v, o) in want.chunks_exact_mut(w).enumerate() {
+                let (lo, hi) = (v.saturating_sub(r), (v + r).min(h - 1));
+                o.copy_from_slice(&hsum[lo * w..(lo + 1) * w]);
+                for vv in lo + 1..=hi {
+                    for (a, &x) in o.iter_mut().zip(&hsum[vv * w..(vv + 1) * w]) {
+                        *a += x;
+                    }
+                }
+                for (a, &nh) in o.iter_mut().zip(&box_n) {
+                    *a /= nh * (hi + 1 - lo) as f32;
+                }
+            }
+            let mut got = vec![0.0f32; w * h];
+            box_columns(&hsum, &box_n, (0, h), r, &mut got);
+            assert_eq!(got.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), want.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), "r={r}");
+        }
+    }
+
+    #[test]
+    fn box_row_sums_match_the_shifted_passes_bit_for_bit() {
+        // The 2r + 1 passes of add_shifted are the reference order of the additions.
+        let reference = |src: &[f32], r: usize| {
+            let finite = |x: f32| if x.is_finite() { x } else { 0.0 };
+            let mut dst: Vec<f32> = src.iter().map(|&x| finite(x)).collect();
+            add_shifted(src, &mut dst, r, src.len(), finite);
+            dst
+        };
+        for w in [1usize, 2, 5, 7, 8, 13, 64] {
+            let clean: Vec<f32> = (0..w).map(|u| ((u * 37) % 11) as f32 * 0.3 + 1e-3 * u as f32).collect();
+            let mut holed = clean.clone();
+            for u in (0..w).step_by(5) {
+                holed[u] = if u % 2 == 0 { f32::NAN } else { f32::INFINITY };
+            }
+            for r in 0..=4 {
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                let mut out = vec![0.0; w];
+                box_row_sums::<true>(&holed, &mut out, r);
+                assert_eq!(bits(&out), bits(&reference(&holed, r)), "w={w} r={r} with NaN");
+                box_row_sums::<false>(&clean, &mut out, r);
+                assert_eq!(bits(&out), bits(&reference(&clean, r)), "w={w} r={r} finite");
+            }
+        }
+    }
 
     fn image(w: usize, h: usize, f: impl Fn(usize, usize) -> f32) -> Vec<f32> {
         (0..w * h).map(|i| f(i % w, i / w)).collect()
