@@ -10,6 +10,7 @@ pub mod blobs;
 pub mod complete;
 pub mod edge_fit;
 pub mod grid;
+pub mod model_fit;
 pub mod normalise;
 pub mod plate;
 pub mod runs;
@@ -36,6 +37,9 @@ const NEIGHBOUR_REACH: f64 = 2.5;
 
 /// An edge-fitted centre further than this (pixels) from the hole-depth centroid is not used.
 const EDGE_FIT_MAX_SHIFT_PX: f64 = 1.0;
+
+/// Farthest the blurred-ellipse model fit may move a small hole's centre, pixels.
+const MODEL_FIT_MAX_SHIFT_PX: f64 = 1.0;
 
 /// Settings of the detector.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -88,6 +92,23 @@ pub struct DetectConfig {
     /// nearer their rim (0.4 of the free gap to the nearest hole). Default 2; the calibration
     /// uses [`crate::CalibConfig::thermal_small_hole_px`] for the thermal camera.
     pub small_hole_px: f64,
+    /// Which small holes (minor semi-axis under [`blobs::LARGE_HOLE_SEMI_AXIS_PX`]) get their
+    /// centre from a blurred-ellipse model fitted to their pixels ([`model_fit`]) where the fit
+    /// converges and moves the centre by under a pixel; the hole-depth centroid is the start
+    /// and the fallback.
+    pub hole_model_fit: HoleModelFit,
+}
+
+/// Which holes [`DetectConfig::hole_model_fit`] applies to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HoleModelFit {
+    /// None: every centre is the hole-depth centroid.
+    Off,
+    /// The board's four corner holes, when small.
+    CornerHoles,
+    /// Every small hole.
+    SmallHoles,
 }
 
 impl Default for DetectConfig {
@@ -105,6 +126,7 @@ impl Default for DetectConfig {
             window_between_neighbours: true,
             upsample_small: true,
             small_hole_px: 2.0,
+            hole_model_fit: HoleModelFit::CornerHoles,
         }
     }
 }
@@ -400,7 +422,74 @@ fn refine_all(
         centres.push(centre);
         shapes.push(r.cov);
     }
+    model_fit_small_holes(img, board, dark, config.hole_model_fit, &mut centres, &shapes);
     Ok(Detection { centres, shapes, polarity })
+}
+
+/// Replaces the centres of the small holes [`DetectConfig::hole_model_fit`] selects by the
+/// blurred-ellipse model's ([`model_fit`]), the other holes' dips in the window modelled at
+/// their refined centres and shapes, where the fit is accepted.
+fn model_fit_small_holes(
+    img: &Image<f32>,
+    board: &Board,
+    dark: bool,
+    which: HoleModelFit,
+    centres: &mut [Point2<f64>],
+    shapes: &[Matrix2<f64>],
+) {
+    let [per_row, rows] = [board.pattern_size[0] as usize, board.pattern_size[1] as usize];
+    let corners = [0, per_row - 1, per_row * (rows - 1), per_row * rows - 1];
+    let refined: Vec<(Point2<f64>, Matrix2<f64>)> = centres.iter().copied().zip(shapes.iter().copied()).collect();
+    for (k, cov) in shapes.iter().enumerate() {
+        let chosen = match which {
+            HoleModelFit::Off => false,
+            HoleModelFit::CornerHoles => corners.contains(&k),
+            HoleModelFit::SmallHoles => true,
+        };
+        if !chosen || 2.0 * cov.symmetric_eigenvalues().min().max(0.0).sqrt() >= blobs::LARGE_HOLE_SEMI_AXIS_PX {
+            continue;
+        }
+        let others: Vec<(Point2<f64>, Matrix2<f64>)> = refined.iter().enumerate().filter(|&(j, _)| j != k).map(|(_, o)| *o).collect();
+        let edges = if corners.contains(&k) { plate_edges_at(board, &refined, k) } else { Vec::new() };
+        if let Some(c) = model_fit::hole_centre(img, refined[k].0, cov, &others, &edges, dark, MODEL_FIT_MAX_SHIFT_PX) {
+            centres[k] = c;
+        }
+    }
+}
+
+/// The plate's two edges nearest corner hole `k` (OpenCV order; `refined` the holes' centres and
+/// shapes, pixels): each edge's outward unit normal in the image and its distance from the hole
+/// (pixels), starting from a margin of one hole spacing beyond the outermost holes (the fit
+/// frees it). Empty when the board's axes cannot be formed there.
+fn plate_edges_at(board: &Board, refined: &[(Point2<f64>, Matrix2<f64>)], k: usize) -> Vec<(nalgebra::Vector2<f64>, f64)> {
+    let centres: Vec<Point2<f64>> = refined.iter().map(|r| r.0).collect();
+    let Some([x_dir, y_dir]) = plate::board_axes_at(board, &centres).get(k).copied().flatten() else {
+        return Vec::new();
+    };
+    let [per_row, rows] = [board.pattern_size[0] as usize, board.pattern_size[1] as usize];
+    let (i, j) = (k / per_row, k % per_row);
+    let asym = board.pattern == sensors::Pattern::AsymmetricCircles;
+    let (dx, dy) = if asym { (2.0, 2usize) } else { (1.0, 1usize) };
+    let at = |i: usize, j: usize| centres.get(i * per_row + j).copied();
+    // Spacings in pixels along each axis, from the neighbours along it.
+    let sx = at(i, if j == 0 { 1 } else { j - 1 }).map(|q| (q - centres[k]).norm() / dx);
+    let sy = at(if i == 0 { dy } else { i.saturating_sub(dy) }, j).map(|q| (q - centres[k]).norm() / dy as f64);
+    let (Some(sx), Some(sy)) = (sx, sy) else { return Vec::new() };
+    let perp = |a: nalgebra::Vector2<f64>, out: nalgebra::Vector2<f64>| {
+        let n = nalgebra::Vector2::new(-a.y, a.x);
+        if n.dot(&out) < 0.0 {
+            -n
+        } else {
+            n
+        }
+    };
+    // Along X the asymmetric grid's outermost holes are in the other rows when this row is shifted the other way.
+    let odd = i % 2 == 1;
+    let x_out = if j == 0 { -x_dir } else { x_dir };
+    let x_extra = if asym && ((j == 0 && odd) || (j + 1 == per_row && !odd)) { 1.0 } else { 0.0 };
+    let y_out = if i == 0 { -y_dir } else { y_dir };
+    let _ = rows;
+    vec![(perp(y_dir, x_out), (1.0 + x_extra) * sx), (perp(x_dir, y_out), sy)]
 }
 
 #[cfg(test)]
