@@ -14,7 +14,7 @@
 //! keep their defaults; e.g. `{"detect": {"window_between_neighbours": false, "edge_fit_max_snr": 0,
 //! "upsample_small": false, "refine_iterations": 4}, "thermal_small_hole_px": 2}`), and the camera's
 //! detector settings are derived from it as `calibrate_rig` does (the thermal camera takes
-//! `thermal_small_hole_px`). `--csv PATH` writes every hole's truth and detection
+//! `thermal_small_hole_px` and `thermal_hole_model_fit`). `--csv PATH` writes every hole's truth and detection
 //! (`stem,hole,truth_x,truth_y,det_x,det_y`, NaN for a rejected view), as
 //! `bench/calib_vs_opencv.py --centres` does.
 
@@ -69,6 +69,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut config: DetectConfig = calib_config.detect.clone();
     if spectrum == Spectrum::Thermal {
         config.small_hole_px = calib_config.thermal_small_hole_px;
+        config.hole_model_fit = calib_config.thermal_hole_model_fit;
     }
     let (mut edge_sq, mut edge_n, mut inner_sq, mut inner_n, mut found) = (0.0, 0usize, 0.0, 0usize, 0usize);
     let [per_row, rows] = board.pattern_size;

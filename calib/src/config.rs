@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::detect::DetectConfig;
+use crate::detect::{DetectConfig, HoleModelFit};
 use crate::lm::LmCriteria;
 
 /// Settings of `calibrate_rig`.
@@ -28,6 +28,11 @@ pub struct CalibConfig {
     /// thermal edge-hole centre error 0.129 -> 0.094 px with 3 instead of 2, while 3 makes the
     /// far RGB views' small holes worse (0.017 -> 0.022 px).
     pub thermal_small_hole_px: f64,
+    /// The thermal camera's [`DetectConfig::hole_model_fit`] (default `edge_holes`; the other
+    /// cameras keep `detect`'s, `off`). Measured on the six simulated sets (docs/calibration.md,
+    /// session 9, part 2): thermal corner-hole centre error 0.079-0.162 -> 0.061-0.135 px and the
+    /// other outline holes' 0.052-0.069 -> 0.048-0.062 px, every set better.
+    pub thermal_hole_model_fit: HoleModelFit,
     /// In the joint step, weigh each camera's residuals by 1/σ², σ its measured centre noise
     /// (pixels, `intrinsics::centre_noise`), instead of every pixel alike (default true).
     pub noise_weighting: bool,
@@ -50,6 +55,7 @@ impl Default for CalibConfig {
             correct_perspective_bias: true,
             lm: LmCriteria::default(),
             thermal_small_hole_px: 3.0,
+            thermal_hole_model_fit: HoleModelFit::EdgeHoles,
             noise_weighting: true,
             huber_k: 2.0,
         }

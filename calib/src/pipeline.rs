@@ -133,7 +133,9 @@ pub fn calibrate_rig(input: &CalibInput, cfg: &CalibConfig) -> Result<CalibResul
         }
         sizes.insert(s, (w, h));
         let detect = match s {
-            Spectrum::Thermal => DetectConfig { small_hole_px: cfg.thermal_small_hole_px, ..cfg.detect.clone() },
+            Spectrum::Thermal => {
+                DetectConfig { small_hole_px: cfg.thermal_small_hole_px, hole_model_fit: cfg.thermal_hole_model_fit, ..cfg.detect.clone() }
+            }
             _ => cfg.detect.clone(),
         };
         detections.insert(s, detect_all(v, board, &detect));

@@ -45,7 +45,12 @@ fn a_steep_thermal_view_whose_candidate_covers_part_of_a_hole_is_detected() {
     let images = calib::dataset::load_folder(&dir.path().join("calib/thermal"), "thermal").expect("load");
     let (stem, img) = &images[8];
     assert_eq!(stem, "008");
-    let config = DetectConfig { small_hole_px: calib::CalibConfig::default().thermal_small_hole_px, ..DetectConfig::default() };
+    let calib_config = calib::CalibConfig::default();
+    let config = DetectConfig {
+        small_hole_px: calib_config.thermal_small_hole_px,
+        hole_model_fit: calib_config.thermal_hole_model_fit,
+        ..DetectConfig::default()
+    };
     let d = detect_board(img, &board, &config).expect("view 008 detected");
     let thermal = rig.thermal.as_ref().expect("thermal camera");
     let pose = thermal.cam_from_rgb * set.views[8].rgb_from_board;

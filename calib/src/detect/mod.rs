@@ -93,9 +93,11 @@ pub struct DetectConfig {
     /// uses [`crate::CalibConfig::thermal_small_hole_px`] for the thermal camera.
     pub small_hole_px: f64,
     /// Which small holes (minor semi-axis under [`blobs::LARGE_HOLE_SEMI_AXIS_PX`]) get their
-    /// centre from a blurred-ellipse model fitted to their pixels ([`model_fit`]) where the fit
-    /// converges and moves the centre by under a pixel; the hole-depth centroid is the start
-    /// and the fallback.
+    /// centre from a blurred-ellipse model fitted to their pixels, with the neighbouring holes
+    /// and, on the board's outline, the plate's edges ([`model_fit`]), where the fit converges
+    /// and moves the centre by under a pixel; the hole-depth centroid is the start and the
+    /// fallback. Default `off`; the calibration uses [`crate::CalibConfig::thermal_hole_model_fit`]
+    /// for the thermal camera.
     pub hole_model_fit: HoleModelFit,
 }
 
@@ -107,6 +109,8 @@ pub enum HoleModelFit {
     Off,
     /// The board's four corner holes, when small.
     CornerHoles,
+    /// The holes on the board's outline (first and last row, first and last in each row), when small.
+    EdgeHoles,
     /// Every small hole.
     SmallHoles,
 }
@@ -126,7 +130,7 @@ impl Default for DetectConfig {
             window_between_neighbours: true,
             upsample_small: true,
             small_hole_px: 2.0,
-            hole_model_fit: HoleModelFit::CornerHoles,
+            hole_model_fit: HoleModelFit::Off,
         }
     }
 }
@@ -444,13 +448,14 @@ fn model_fit_small_holes(
         let chosen = match which {
             HoleModelFit::Off => false,
             HoleModelFit::CornerHoles => corners.contains(&k),
+            HoleModelFit::EdgeHoles => k % per_row == 0 || k % per_row + 1 == per_row || k < per_row || k >= per_row * (rows - 1),
             HoleModelFit::SmallHoles => true,
         };
         if !chosen || 2.0 * cov.symmetric_eigenvalues().min().max(0.0).sqrt() >= blobs::LARGE_HOLE_SEMI_AXIS_PX {
             continue;
         }
         let others: Vec<(Point2<f64>, Matrix2<f64>)> = refined.iter().enumerate().filter(|&(j, _)| j != k).map(|(_, o)| *o).collect();
-        let edges = if corners.contains(&k) { plate_edges_at(board, &refined, k) } else { Vec::new() };
+        let edges = plate_edges_at(board, &refined, k);
         if let Some(c) = model_fit::hole_centre(img, refined[k].0, cov, &others, &edges, dark, MODEL_FIT_MAX_SHIFT_PX) {
             centres[k] = c;
         }
@@ -485,11 +490,17 @@ fn plate_edges_at(board: &Board, refined: &[(Point2<f64>, Matrix2<f64>)], k: usi
     };
     // Along X the asymmetric grid's outermost holes are in the other rows when this row is shifted the other way.
     let odd = i % 2 == 1;
-    let x_out = if j == 0 { -x_dir } else { x_dir };
-    let x_extra = if asym && ((j == 0 && odd) || (j + 1 == per_row && !odd)) { 1.0 } else { 0.0 };
-    let y_out = if i == 0 { -y_dir } else { y_dir };
-    let _ = rows;
-    vec![(perp(y_dir, x_out), (1.0 + x_extra) * sx), (perp(x_dir, y_out), sy)]
+    let mut edges = Vec::new();
+    if j == 0 || j + 1 == per_row {
+        let x_out = if j == 0 { -x_dir } else { x_dir };
+        let x_extra = if asym && ((j == 0 && odd) || (j + 1 == per_row && !odd)) { 1.0 } else { 0.0 };
+        edges.push((perp(y_dir, x_out), (1.0 + x_extra) * sx));
+    }
+    if i == 0 || i + 1 == rows {
+        let y_out = if i == 0 { -y_dir } else { y_dir };
+        edges.push((perp(x_dir, y_out), sy));
+    }
+    edges
 }
 
 #[cfg(test)]
