@@ -266,22 +266,30 @@ fn erfc(x: f64) -> f64 {
 mod tests {
     use super::*;
 
-    /// A dark disc of radius `r` at `c` on a tilted plate, box-filtered over 8x8 sub-pixels and
-    /// blurred by a 3x3 binomial kernel, with deterministic noise.
-    fn small_hole(c: (f64, f64), r: f64, noise: f64) -> Image<f32> {
+    /// A disc of radius `r` at `c`, 400 below a tilted plate, on that plate (600 off the plate,
+    /// for u beyond `edge_u`), box-filtered over 8x8 sub-pixels and blurred by a 3x3 binomial
+    /// kernel, with deterministic noise.
+    fn small_hole_by_edge(c: (f64, f64), r: f64, edge_u: f64, noise: f64) -> Image<f32> {
         let (w, h) = (24usize, 24usize);
         let mut sharp = vec![0.0f64; w * h];
         for v in 0..h {
             for u in 0..w {
-                let mut n = 0;
+                let mut sum = 0.0;
                 for sv in 0..8 {
                     for su in 0..8 {
-                        let x = u as f64 - 0.5 + (su as f64 + 0.5) / 8.0 - c.0;
-                        let y = v as f64 - 0.5 + (sv as f64 + 0.5) / 8.0 - c.1;
-                        n += (x * x + y * y <= r * r) as usize;
+                        let (pu, pv) = (u as f64 - 0.5 + (su as f64 + 0.5) / 8.0, v as f64 - 0.5 + (sv as f64 + 0.5) / 8.0);
+                        let (x, y) = (pu - c.0, pv - c.1);
+                        let plate = 1000.0 + 4.0 * pu + 2.0 * pv;
+                        sum += if pu > edge_u {
+                            600.0
+                        } else if x * x + y * y <= r * r {
+                            plate - 400.0
+                        } else {
+                            plate
+                        };
                     }
                 }
-                sharp[v * w + u] = n as f64 / 64.0;
+                sharp[v * w + u] = sum / 64.0;
             }
         }
         let k = [1.0, 2.0, 1.0];
@@ -298,10 +306,26 @@ mod tests {
                 }
                 seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
                 let n = ((seed >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 2.0 * noise;
-                data[v * w + u] = (1000.0 + 4.0 * u as f64 + 2.0 * v as f64 - 400.0 * s / 16.0 + n) as f32;
+                data[v * w + u] = (s / 16.0 + n) as f32;
             }
         }
         Image { width: w as u32, height: h as u32, data }
+    }
+
+    fn small_hole(c: (f64, f64), r: f64, noise: f64) -> Image<f32> {
+        small_hole_by_edge(c, r, f64::INFINITY, noise)
+    }
+
+    #[test]
+    fn a_hole_next_to_the_plates_blurred_edge_is_centred_when_the_edge_is_modelled() {
+        let truth = (11.7, 12.2);
+        // The plate ends 4 px beyond the hole's centre, 1.5 px beyond its rim.
+        let img = small_hole_by_edge(truth, 2.5, truth.0 + 4.0, 2.0);
+        let cov = Matrix2::identity() * (2.5f64 * 2.5 / 4.0);
+        let start = Point2::new(11.5, 12.0);
+        let edge = [(Vector2::new(1.0, 0.0), 3.5)];
+        let c = hole_centre(&img, start, &cov, &[], &edge, true, 1.0).expect("fit converges");
+        assert!((c - Point2::new(truth.0, truth.1)).norm() < 0.03, "fitted {c:?}, truth {truth:?}");
     }
 
     #[test]
