@@ -1,9 +1,10 @@
-//! Hole centre from a parametric image model fitted to a small hole's pixels: a background plane
-//! in (u, v) (the plate's level and its gradient, which the plate's blurred edges and the heater
-//! produce) plus a signed amplitude times an ellipse blurred by a Gaussian, fitted by
-//! Levenberg-Marquardt (numeric Jacobian for the centre, scale and blur, analytic for the plane
-//! and amplitude). The ellipse keeps the hole's moment shape up to a free scale; its centre, the
-//! blur's sigma, the amplitude and the plane are free.
+//! Hole centre from a parametric image model fitted to a small hole's pixels: a plane in (u, v)
+//! (the plate's level and its gradient, which the plate's blurred edges and the heater produce)
+//! plus an amplitude times the hole and its neighbouring holes as blurred ellipses, all inside a
+//! blurred plate mask whose edges (where the hole is on the board's outline) have free offsets,
+//! with a free level off the plate; fitted by Levenberg-Marquardt (numeric Jacobian for the
+//! centre, scale, blur and edge offsets, analytic for the linear levels). Each ellipse keeps its
+//! hole's moment shape up to one shared scale; the neighbours stay at their given centres.
 //!
 //! The blurred ellipse is the error function of the signed distance to the ellipse's rim, the
 //! distance approximated to first order from the ellipse's Mahalanobis radius (exact on the rim).
@@ -34,12 +35,14 @@ const MIN_PIXELS: usize = 16;
 const SIGMA_RANGE: (f64, f64) = (0.1, 3.0);
 const SCALE_RANGE: (f64, f64) = (0.3, 3.0);
 
-/// The centre (pixels) of the blurred-ellipse model fitted to `img` around a hole whose refined
-/// centre is `centre` and whose weighted-pixel covariance is `cov` (px²), over the pixels within
-/// `max_reach_px` of `centre` (or, when `neighbours` are given, nearer `centre` than any
-/// neighbour and its mirror image, as in [`super::blobs::refine_centre_between`]). `dark`: the
-/// hole is below the plate. `None` when the window leaves the image, the fit does not converge,
-/// its blur, scale or amplitude are implausible, or it moves the centre by `max_shift_px` or more.
+/// The centre (pixels) of the model fitted to `img` around a hole whose refined centre is
+/// `centre` and whose weighted-pixel covariance is `cov` (px²), with the other holes `others`
+/// (centres in pixels, covariances in px²) modelled where their dips reach the window, and the
+/// plate's `edges` near the hole (outward unit normal in the image, starting distance from
+/// `centre` in pixels; at most two). The window is the hole's ellipse grown by 2.5 px, or with
+/// edges a circle reaching 2.5 px beyond the farthest edge's start. `dark`: the hole is below the
+/// plate. `None` when the window leaves the image, the fit does not converge, its blur, scale or
+/// amplitude are implausible, or it moves the centre by `max_shift_px` or more.
 pub fn hole_centre(
     img: &Image<f32>,
     centre: Point2<f64>,
