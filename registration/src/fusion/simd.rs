@@ -370,9 +370,159 @@ fn gather_pairs_avx<const N: usize>(
     m
 }
 
+/// The most keys [`sort_keys`] sorts with the AVX2 network (more go to `sort_unstable`).
+pub(super) const SORT_NETWORK_KEYS: usize = 64;
+
+/// Sorts `keys` ascending (the UV background's samples of one block, at most 64). Under AVX2
+/// Batcher's bitonic network of 64 inputs ([`sort64_avx`]); otherwise, or for more than 64
+/// keys, `sort_unstable`. Integers: both give the same list.
+#[inline]
+pub(super) fn sort_keys(simd: Simd, keys: &mut [i32]) {
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2(simd) && keys.len() <= SORT_NETWORK_KEYS {
+        if keys.len() > 1 {
+            #[allow(unsafe_code)]
+            // SAFETY: `sort64_avx` requires only that the CPU supports AVX2 (which `use_avx2`
+            // has just confirmed with `is_x86_feature_detected!("avx2")`).
+            unsafe {
+                sort64_avx(keys)
+            };
+        }
+        return;
+    }
+    keys.sort_unstable();
+}
+
+/// Where a stage of [`sort64_avx`] puts the smaller key of a pair first: everywhere, or where
+/// the given bit of the row (lane) index is clear.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+enum Direction {
+    Up,
+    Row(usize),
+    Lane(usize),
+}
+
+/// One stage of [`sort64_avx`]: compare-exchange of the rows that differ in bit `bit` of the
+/// row index, lane by lane.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn network_stage(rows: &mut [std::arch::x86_64::__m256i; 8], bit: usize, dir: Direction) {
+    use std::arch::x86_64::*;
+    for r in 0..8 {
+        if r & (1 << bit) != 0 {
+            continue;
+        }
+        let p = r | (1 << bit);
+        let (lo, hi) = (_mm256_min_epi32(rows[r], rows[p]), _mm256_max_epi32(rows[r], rows[p]));
+        let (first, second) = match dir {
+            Direction::Up => (lo, hi),
+            Direction::Row(s) if r & (1 << s) == 0 => (lo, hi),
+            Direction::Row(_) => (hi, lo),
+            // Descending in the lanes whose bit s is set: there the larger key first.
+            Direction::Lane(0) => (_mm256_blend_epi32::<0xAA>(lo, hi), _mm256_blend_epi32::<0xAA>(hi, lo)),
+            Direction::Lane(1) => (_mm256_blend_epi32::<0xCC>(lo, hi), _mm256_blend_epi32::<0xCC>(hi, lo)),
+            Direction::Lane(_) => (_mm256_blend_epi32::<0xF0>(lo, hi), _mm256_blend_epi32::<0xF0>(hi, lo)),
+        };
+        rows[r] = first;
+        rows[p] = second;
+    }
+}
+
+/// The 8x8 transpose of eight rows of 8 i32 ([`transpose8`]; shuffles only).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn transpose8_i32(r: [std::arch::x86_64::__m256i; 8]) -> [std::arch::x86_64::__m256i; 8] {
+    use std::arch::x86_64::*;
+    transpose8(r.map(|x| _mm256_castsi256_ps(x))).map(|x| _mm256_castps_si256(x))
+}
+
+/// Sorts at most 64 keys ascending by Batcher's bitonic network of 64 inputs (21 stages of 32
+/// compare-exchanges; missing inputs are `i32::MAX`, which sort last). The 64 inputs are 8
+/// rows of 8 lanes: the stages on keys whose indices differ in bits 0-2 run with those bits
+/// as the row index ("transposed"), the others on the rows transposed back, so that every
+/// stage is whole-row `min` / `max` (and, where the direction depends on a lane, a blend).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn sort64_avx(keys: &mut [i32]) {
+    use std::arch::x86_64::*;
+    let n = keys.len().min(SORT_NETWORK_KEYS);
+    let mut buf = [i32::MAX; SORT_NETWORK_KEYS];
+    buf[..n].copy_from_slice(&keys[..n]);
+    let mut t = [_mm256_setzero_si256(); 8];
+    for (r, row) in t.iter_mut().zip(buf.chunks_exact(8)) {
+        #[allow(unsafe_code)]
+        // SAFETY: `row` holds exactly the 8 i32 the load reads.
+        unsafe {
+            *r = _mm256_loadu_si256(row.as_ptr().cast())
+        };
+    }
+    // The inputs' order is arbitrary: read them as the transposed layout, where index i is at
+    // row i % 8, lane i / 8. Stage (size 2^s, distance 2^d): keys i and i + 2^d (bit d of i
+    // clear) in ascending order where bit s of i is clear, else descending (s = 6: ascending).
+    for s in 1..=3 {
+        for d in (0..s).rev() {
+            network_stage(&mut t, d, if s < 3 { Direction::Row(s) } else { Direction::Lane(0) });
+        }
+    }
+    for s in 4..=6 {
+        // Rows as loaded: index i at row i / 8, lane i % 8.
+        let mut r = transpose8_i32(t);
+        for d in (3..s).rev() {
+            network_stage(&mut r, d - 3, if s == 6 { Direction::Up } else { Direction::Row(s - 3) });
+        }
+        t = transpose8_i32(r);
+        for d in (0..3).rev() {
+            network_stage(&mut t, d, if s == 6 { Direction::Up } else { Direction::Lane(s - 3) });
+        }
+    }
+    for (row, r) in buf.chunks_exact_mut(8).zip(transpose8_i32(t)) {
+        #[allow(unsafe_code)]
+        // SAFETY: `row` holds exactly the 8 i32 the store writes.
+        unsafe {
+            _mm256_storeu_si256(row.as_mut_ptr().cast(), r)
+        };
+    }
+    keys[..n].copy_from_slice(&buf[..n]);
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A deterministic pseudo-random sequence of keys (xorshift) in `[-modulus / 2, modulus / 2)`.
+    fn random_keys(seed: u64, n: usize, modulus: i64) -> Vec<i32> {
+        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        (0..n)
+            .map(|_| {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                ((s as i64).rem_euclid(modulus) - modulus / 2) as i32
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_sort_network_sorts_like_sort_unstable_for_every_length_with_and_without_ties() {
+        for simd in [Simd::Avx2, Simd::Baseline] {
+            for n in 0..=SORT_NETWORK_KEYS + 3 {
+                for (seed, modulus) in [(1u64, 1i64 << 32), (2, 7), (3, 2), (4, 1 << 20)] {
+                    let mut got = random_keys(seed * 1000 + n as u64, n, modulus);
+                    if n % 5 == 0 && n > 0 {
+                        got[0] = i32::MAX;
+                        got[n - 1] = i32::MIN;
+                    }
+                    let mut want = got.clone();
+                    want.sort_unstable();
+                    sort_keys(simd, &mut got);
+                    assert_eq!(got, want, "{simd:?}, n = {n}, modulus = {modulus}");
+                }
+            }
+        }
+    }
 
     #[test]
     fn both_paths_gather_the_same_planes() {

@@ -297,7 +297,7 @@ impl UvPreprocessor {
                             }
                         }
                     }
-                    scratch[..k].sort_unstable();
+                    simd::sort_keys(simd, &mut scratch[..k]);
                     kept[bx] = k as u32;
                     level[bx] = if n_level > 0 { (sum / n_level as f64) as f32 } else { f32::NAN };
                     var[bx] = if n_diff > 0 { (sq / n_diff as f64 / 2.0) as f32 } else { f32::NAN };
