@@ -488,6 +488,118 @@ fn sort64_avx(keys: &mut [i32]) {
     keys[..n].copy_from_slice(&buf[..n]);
 }
 
+/// Merges up to three sorted lists of at most 64 keys each (the UV background's samples of a
+/// row of three blocks) into `out` under AVX2 by bitonic merge networks ([`merge_rows_avx`]);
+/// returns the number written, or `None` (nothing written) where AVX2 is not used, a list is
+/// longer than 64 or `out` is too short: the caller merges them itself. The same sorted list.
+#[inline]
+pub(super) fn merge3_keys(simd: Simd, lists: [&[i32]; 3], out: &mut [i32]) -> Option<usize> {
+    let n: usize = lists.iter().map(|l| l.len()).sum();
+    if !use_avx2(simd) || lists.iter().any(|l| l.len() > SORT_NETWORK_KEYS) || out.len() < n {
+        return None;
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[allow(unsafe_code)]
+        // SAFETY: `merge3_avx` requires only that the CPU supports AVX2 (which `use_avx2`
+        // has just confirmed with `is_x86_feature_detected!("avx2")`).
+        unsafe {
+            merge3_avx(lists, &mut out[..n])
+        };
+        Some(n)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    None
+}
+
+/// Loads at most 64 sorted keys as 8 rows (key i at row i / 8, lane i % 8), `i32::MAX` after
+/// them.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn load_padded(keys: &[i32], rows: &mut [std::arch::x86_64::__m256i]) {
+    let mut buf = [i32::MAX; SORT_NETWORK_KEYS];
+    let n = keys.len().min(SORT_NETWORK_KEYS);
+    buf[..n].copy_from_slice(&keys[..n]);
+    for (r, row) in rows.iter_mut().zip(buf.chunks_exact(8)) {
+        #[allow(unsafe_code)]
+        // SAFETY: `row` holds exactly the 8 i32 the load reads.
+        unsafe {
+            *r = std::arch::x86_64::_mm256_loadu_si256(row.as_ptr().cast())
+        };
+    }
+}
+
+/// Bitonic merge of `rows` (16 or 32 rows of 8 keys, key i at row i / 8, lane i % 8) whose
+/// two halves are each sorted ascending: the second half reversed (rows and lanes), then the
+/// half-cleaners of distance `4 rows` ... 1 row as whole-row `min` / `max`, then those of
+/// distance 4, 2, 1 keys on each group of 8 rows transposed. All ascending.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn merge_rows_avx<const R: usize>(rows: &mut [std::arch::x86_64::__m256i; R]) {
+    use std::arch::x86_64::*;
+    let reverse = _mm256_setr_epi32(7, 6, 5, 4, 3, 2, 1, 0);
+    let half = R / 2;
+    for r in 0..half / 2 {
+        let (a, b) = (rows[half + r], rows[R - 1 - r]);
+        rows[half + r] = _mm256_permutevar8x32_epi32(b, reverse);
+        rows[R - 1 - r] = _mm256_permutevar8x32_epi32(a, reverse);
+    }
+    let mut dist = half;
+    while dist > 0 {
+        for r in 0..R {
+            if r & dist == 0 {
+                let (a, b) = (rows[r], rows[r + dist]);
+                rows[r] = _mm256_min_epi32(a, b);
+                rows[r + dist] = _mm256_max_epi32(a, b);
+            }
+        }
+        dist /= 2;
+    }
+    for g in 0..R / 8 {
+        let mut t = [_mm256_setzero_si256(); 8];
+        t.copy_from_slice(&rows[8 * g..8 * g + 8]);
+        let mut t = transpose8_i32(t);
+        for bit in (0..3).rev() {
+            network_stage(&mut t, bit, Direction::Up);
+        }
+        rows[8 * g..8 * g + 8].copy_from_slice(&transpose8_i32(t));
+    }
+}
+
+/// [`merge3_keys`] under AVX2: `out` holds exactly the lists' total length.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn merge3_avx(lists: [&[i32]; 3], out: &mut [i32]) {
+    use std::arch::x86_64::*;
+    let mut rows = [_mm256_setzero_si256(); 32];
+    load_padded(lists[0], &mut rows[..8]);
+    load_padded(lists[1], &mut rows[8..16]);
+    let mut ab = [_mm256_setzero_si256(); 16];
+    ab.copy_from_slice(&rows[..16]);
+    merge_rows_avx(&mut ab);
+    let merged: &[__m256i] = if lists[2].is_empty() {
+        &ab
+    } else {
+        rows[..16].copy_from_slice(&ab);
+        load_padded(lists[2], &mut rows[16..24]);
+        rows[24..].fill(_mm256_set1_epi32(i32::MAX));
+        merge_rows_avx(&mut rows);
+        &rows
+    };
+    let mut buf = [0i32; 4 * SORT_NETWORK_KEYS];
+    for (chunk, r) in buf.chunks_exact_mut(8).zip(merged) {
+        #[allow(unsafe_code)]
+        // SAFETY: `chunk` holds exactly the 8 i32 the store writes.
+        unsafe {
+            _mm256_storeu_si256(chunk.as_mut_ptr().cast(), *r)
+        };
+    }
+    let n = out.len().min(buf.len());
+    out[..n].copy_from_slice(&buf[..n]);
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -503,6 +615,27 @@ mod tests {
                 ((s as i64).rem_euclid(modulus) - modulus / 2) as i32
             })
             .collect()
+    }
+
+    #[test]
+    fn the_merge_network_merges_like_sort_unstable() {
+        for (na, nb, nc) in [(0, 0, 0), (64, 64, 64), (64, 64, 0), (1, 0, 5), (37, 64, 12), (16, 16, 16), (63, 1, 64), (0, 64, 64)] {
+            for (seed, modulus) in [(1u64, 1i64 << 32), (2, 7), (3, 2)] {
+                let mut lists: Vec<Vec<i32>> =
+                    [na, nb, nc].iter().enumerate().map(|(i, &n)| random_keys(seed * 10 + i as u64, n, modulus)).collect();
+                for l in &mut lists {
+                    l.sort_unstable();
+                }
+                let mut want = lists.concat();
+                want.sort_unstable();
+                let mut got = vec![0; want.len()];
+                match merge3_keys(Simd::Avx2, [&lists[0], &lists[1], &lists[2]], &mut got) {
+                    Some(n) => assert_eq!((n, &got), (want.len(), &want), "{na} {nb} {nc}, modulus = {modulus}"),
+                    None => assert!(!Simd::Avx2.effective().eq(&Simd::Avx2)),
+                }
+                assert_eq!(merge3_keys(Simd::Baseline, [&lists[0], &lists[1], &lists[2]], &mut got), None);
+            }
+        }
     }
 
     #[test]

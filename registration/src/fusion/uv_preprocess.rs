@@ -356,7 +356,7 @@ impl UvPreprocessor {
         let (gain, min_std, mode, noise) = (self.filter_gain, self.config.min_std, self.config.normalisation, self.noise);
         // The percentile of the 3x3 blocks is exact: the blocks' sorted samples are merged per
         // row of three, and the rank is walked over the three rows' merges.
-        let (samples, kept) = (&self.samples, &self.block_k);
+        let (samples, kept, simd) = (&self.samples, &self.block_k, self.simd);
         (self.hmerged.par_chunks_mut(3 * len * gw), self.hmerged_n.par_chunks_mut(gw), self.scratch.par_chunks_mut(2 * len))
             .into_par_iter()
             .enumerate()
@@ -368,10 +368,13 @@ impl UvPreprocessor {
                 for gx in 0..gw {
                     let (lo, hi) = (gx.saturating_sub(1), (gx + 1).min(gw - 1));
                     let dst = &mut out[gx * 3 * len..(gx + 1) * 3 * len];
+                    let third: &[i32] = if hi > lo + 1 { block(hi) } else { &[] };
                     let n = if hi == lo {
                         let b = block(lo);
                         dst[..b.len()].copy_from_slice(b);
                         b.len()
+                    } else if let Some(n) = simd::merge3_keys(simd, [block(lo), block(lo + 1), third], dst) {
+                        n
                     } else {
                         let m = merge_sorted(block(lo), block(lo + 1), tmp);
                         if hi > lo + 1 {
