@@ -546,16 +546,15 @@ fn merge_rows_avx<const R: usize>(rows: &mut [std::arch::x86_64::__m256i; R]) {
         rows[half + r] = _mm256_permutevar8x32_epi32(b, reverse);
         rows[R - 1 - r] = _mm256_permutevar8x32_epi32(a, reverse);
     }
-    let mut dist = half;
-    while dist > 0 {
-        for r in 0..R {
-            if r & dist == 0 {
-                let (a, b) = (rows[r], rows[r + dist]);
-                rows[r] = _mm256_min_epi32(a, b);
-                rows[r + dist] = _mm256_max_epi32(a, b);
-            }
+    for shift in (0..R.trailing_zeros()).rev() {
+        let dist = 1 << shift;
+        for p in 0..half {
+            // The p-th pair: row r with bit `shift` clear and row r + dist.
+            let r = ((p >> shift) << (shift + 1)) | (p & (dist - 1));
+            let (a, b) = (rows[r], rows[r + dist]);
+            rows[r] = _mm256_min_epi32(a, b);
+            rows[r + dist] = _mm256_max_epi32(a, b);
         }
-        dist /= 2;
     }
     for g in 0..R / 8 {
         let mut t = [_mm256_setzero_si256(); 8];
