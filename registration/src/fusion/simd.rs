@@ -520,8 +520,14 @@ pub(super) fn merge3_keys(simd: Simd, lists: [&[i32]; 3], out: &mut [i32]) -> Op
 fn load_padded(keys: &[i32], rows: &mut [std::arch::x86_64::__m256i]) {
     let mut buf = [i32::MAX; SORT_NETWORK_KEYS];
     let n = keys.len().min(SORT_NETWORK_KEYS);
-    buf[..n].copy_from_slice(&keys[..n]);
-    for (r, row) in rows.iter_mut().zip(buf.chunks_exact(8)) {
+    // A full list is read in place (no copy).
+    let src: &[i32] = if n == SORT_NETWORK_KEYS {
+        &keys[..n]
+    } else {
+        buf[..n].copy_from_slice(&keys[..n]);
+        &buf
+    };
+    for (r, row) in rows.iter_mut().zip(src.chunks_exact(8)) {
         #[allow(unsafe_code)]
         // SAFETY: `row` holds exactly the 8 i32 the load reads.
         unsafe {
