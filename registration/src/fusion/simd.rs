@@ -370,9 +370,297 @@ fn gather_pairs_avx<const N: usize>(
     m
 }
 
+/// The most keys [`sort_keys`] sorts with the AVX2 network (more go to `sort_unstable`).
+pub(super) const SORT_NETWORK_KEYS: usize = 64;
+
+/// Sorts `keys` ascending (the UV background's samples of one block, at most 64). Under AVX2
+/// Batcher's bitonic network of 64 inputs ([`sort64_avx`]); otherwise, or for more than 64
+/// keys, `sort_unstable`. Integers: both give the same list.
+#[inline]
+pub(super) fn sort_keys(simd: Simd, keys: &mut [i32]) {
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2(simd) && keys.len() <= SORT_NETWORK_KEYS {
+        if keys.len() > 1 {
+            #[allow(unsafe_code)]
+            // SAFETY: `sort64_avx` requires only that the CPU supports AVX2 (which `use_avx2`
+            // has just confirmed with `is_x86_feature_detected!("avx2")`).
+            unsafe {
+                sort64_avx(keys)
+            };
+        }
+        return;
+    }
+    keys.sort_unstable();
+}
+
+/// Where a stage of [`sort64_avx`] puts the smaller key of a pair first: everywhere, or where
+/// the given bit of the row (lane) index is clear.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+enum Direction {
+    Up,
+    Row(usize),
+    Lane(usize),
+}
+
+/// One stage of [`sort64_avx`]: compare-exchange of the rows that differ in bit `bit` of the
+/// row index, lane by lane.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn network_stage(rows: &mut [std::arch::x86_64::__m256i; 8], bit: usize, dir: Direction) {
+    use std::arch::x86_64::*;
+    for r in 0..8 {
+        if r & (1 << bit) != 0 {
+            continue;
+        }
+        let p = r | (1 << bit);
+        let (lo, hi) = (_mm256_min_epi32(rows[r], rows[p]), _mm256_max_epi32(rows[r], rows[p]));
+        let (first, second) = match dir {
+            Direction::Up => (lo, hi),
+            Direction::Row(s) if r & (1 << s) == 0 => (lo, hi),
+            Direction::Row(_) => (hi, lo),
+            // Descending in the lanes whose bit s is set: there the larger key first.
+            Direction::Lane(0) => (_mm256_blend_epi32::<0xAA>(lo, hi), _mm256_blend_epi32::<0xAA>(hi, lo)),
+            Direction::Lane(1) => (_mm256_blend_epi32::<0xCC>(lo, hi), _mm256_blend_epi32::<0xCC>(hi, lo)),
+            Direction::Lane(_) => (_mm256_blend_epi32::<0xF0>(lo, hi), _mm256_blend_epi32::<0xF0>(hi, lo)),
+        };
+        rows[r] = first;
+        rows[p] = second;
+    }
+}
+
+/// The 8x8 transpose of eight rows of 8 i32 ([`transpose8`]; shuffles only).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn transpose8_i32(r: [std::arch::x86_64::__m256i; 8]) -> [std::arch::x86_64::__m256i; 8] {
+    use std::arch::x86_64::*;
+    transpose8(r.map(|x| _mm256_castsi256_ps(x))).map(|x| _mm256_castps_si256(x))
+}
+
+/// Sorts at most 64 keys ascending by Batcher's bitonic network of 64 inputs (21 stages of 32
+/// compare-exchanges; missing inputs are `i32::MAX`, which sort last). The 64 inputs are 8
+/// rows of 8 lanes: the stages on keys whose indices differ in bits 0-2 run with those bits
+/// as the row index ("transposed"), the others on the rows transposed back, so that every
+/// stage is whole-row `min` / `max` (and, where the direction depends on a lane, a blend).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn sort64_avx(keys: &mut [i32]) {
+    use std::arch::x86_64::*;
+    let n = keys.len().min(SORT_NETWORK_KEYS);
+    let mut buf = [i32::MAX; SORT_NETWORK_KEYS];
+    buf[..n].copy_from_slice(&keys[..n]);
+    let mut t = [_mm256_setzero_si256(); 8];
+    for (r, row) in t.iter_mut().zip(buf.chunks_exact(8)) {
+        #[allow(unsafe_code)]
+        // SAFETY: `row` holds exactly the 8 i32 the load reads.
+        unsafe {
+            *r = _mm256_loadu_si256(row.as_ptr().cast())
+        };
+    }
+    // The inputs' order is arbitrary: read them as the transposed layout, where index i is at
+    // row i % 8, lane i / 8. Stage (size 2^s, distance 2^d): keys i and i + 2^d (bit d of i
+    // clear) in ascending order where bit s of i is clear, else descending (s = 6: ascending).
+    for s in 1..=3 {
+        for d in (0..s).rev() {
+            network_stage(&mut t, d, if s < 3 { Direction::Row(s) } else { Direction::Lane(0) });
+        }
+    }
+    for s in 4..=6 {
+        // Rows as loaded: index i at row i / 8, lane i % 8.
+        let mut r = transpose8_i32(t);
+        for d in (3..s).rev() {
+            network_stage(&mut r, d - 3, if s == 6 { Direction::Up } else { Direction::Row(s - 3) });
+        }
+        t = transpose8_i32(r);
+        for d in (0..3).rev() {
+            network_stage(&mut t, d, if s == 6 { Direction::Up } else { Direction::Lane(s - 3) });
+        }
+    }
+    for (row, r) in buf.chunks_exact_mut(8).zip(transpose8_i32(t)) {
+        #[allow(unsafe_code)]
+        // SAFETY: `row` holds exactly the 8 i32 the store writes.
+        unsafe {
+            _mm256_storeu_si256(row.as_mut_ptr().cast(), r)
+        };
+    }
+    keys[..n].copy_from_slice(&buf[..n]);
+}
+
+/// Merges up to three sorted lists of at most 64 keys each (the UV background's samples of a
+/// row of three blocks) into `out` under AVX2 by bitonic merge networks ([`merge_rows_avx`]);
+/// returns the number written, or `None` (nothing written) where AVX2 is not used, a list is
+/// longer than 64 or `out` is too short: the caller merges them itself. The same sorted list.
+#[inline]
+pub(super) fn merge3_keys(simd: Simd, lists: [&[i32]; 3], out: &mut [i32]) -> Option<usize> {
+    let n: usize = lists.iter().map(|l| l.len()).sum();
+    if !use_avx2(simd) || lists.iter().any(|l| l.len() > SORT_NETWORK_KEYS) || out.len() < n {
+        return None;
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[allow(unsafe_code)]
+        // SAFETY: `merge3_avx` requires only that the CPU supports AVX2 (which `use_avx2`
+        // has just confirmed with `is_x86_feature_detected!("avx2")`).
+        unsafe {
+            merge3_avx(lists, &mut out[..n])
+        };
+        Some(n)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    None
+}
+
+/// Loads at most 64 sorted keys as 8 rows (key i at row i / 8, lane i % 8), `i32::MAX` after
+/// them.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn load_padded(keys: &[i32], rows: &mut [std::arch::x86_64::__m256i]) {
+    let mut buf = [i32::MAX; SORT_NETWORK_KEYS];
+    let n = keys.len().min(SORT_NETWORK_KEYS);
+    // A full list is read in place (no copy).
+    let src: &[i32] = if n == SORT_NETWORK_KEYS {
+        &keys[..n]
+    } else {
+        buf[..n].copy_from_slice(&keys[..n]);
+        &buf
+    };
+    for (r, row) in rows.iter_mut().zip(src.chunks_exact(8)) {
+        #[allow(unsafe_code)]
+        // SAFETY: `row` holds exactly the 8 i32 the load reads.
+        unsafe {
+            *r = std::arch::x86_64::_mm256_loadu_si256(row.as_ptr().cast())
+        };
+    }
+}
+
+/// Bitonic merge of `rows` (16 or 32 rows of 8 keys, key i at row i / 8, lane i % 8) whose
+/// two halves are each sorted ascending: the second half reversed (rows and lanes), then the
+/// half-cleaners of distance `4 rows` ... 1 row as whole-row `min` / `max`, then those of
+/// distance 4, 2, 1 keys on each group of 8 rows transposed. All ascending.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn merge_rows_avx<const R: usize>(rows: &mut [std::arch::x86_64::__m256i; R]) {
+    use std::arch::x86_64::*;
+    let reverse = _mm256_setr_epi32(7, 6, 5, 4, 3, 2, 1, 0);
+    let half = R / 2;
+    for r in 0..half / 2 {
+        let (a, b) = (rows[half + r], rows[R - 1 - r]);
+        rows[half + r] = _mm256_permutevar8x32_epi32(b, reverse);
+        rows[R - 1 - r] = _mm256_permutevar8x32_epi32(a, reverse);
+    }
+    for shift in (0..R.trailing_zeros()).rev() {
+        let dist = 1 << shift;
+        for p in 0..half {
+            // The p-th pair: row r with bit `shift` clear and row r + dist.
+            let r = ((p >> shift) << (shift + 1)) | (p & (dist - 1));
+            let (a, b) = (rows[r], rows[r + dist]);
+            rows[r] = _mm256_min_epi32(a, b);
+            rows[r + dist] = _mm256_max_epi32(a, b);
+        }
+    }
+    for g in 0..R / 8 {
+        let mut t = [_mm256_setzero_si256(); 8];
+        t.copy_from_slice(&rows[8 * g..8 * g + 8]);
+        let mut t = transpose8_i32(t);
+        for bit in (0..3).rev() {
+            network_stage(&mut t, bit, Direction::Up);
+        }
+        rows[8 * g..8 * g + 8].copy_from_slice(&transpose8_i32(t));
+    }
+}
+
+/// [`merge3_keys`] under AVX2: `out` holds exactly the lists' total length.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn merge3_avx(lists: [&[i32]; 3], out: &mut [i32]) {
+    use std::arch::x86_64::*;
+    let mut rows = [_mm256_setzero_si256(); 32];
+    load_padded(lists[0], &mut rows[..8]);
+    load_padded(lists[1], &mut rows[8..16]);
+    let mut ab = [_mm256_setzero_si256(); 16];
+    ab.copy_from_slice(&rows[..16]);
+    merge_rows_avx(&mut ab);
+    let merged: &[__m256i] = if lists[2].is_empty() {
+        &ab
+    } else {
+        rows[..16].copy_from_slice(&ab);
+        load_padded(lists[2], &mut rows[16..24]);
+        rows[24..].fill(_mm256_set1_epi32(i32::MAX));
+        merge_rows_avx(&mut rows);
+        &rows
+    };
+    let mut buf = [0i32; 4 * SORT_NETWORK_KEYS];
+    for (chunk, r) in buf.chunks_exact_mut(8).zip(merged) {
+        #[allow(unsafe_code)]
+        // SAFETY: `chunk` holds exactly the 8 i32 the store writes.
+        unsafe {
+            _mm256_storeu_si256(chunk.as_mut_ptr().cast(), *r)
+        };
+    }
+    let n = out.len().min(buf.len());
+    out[..n].copy_from_slice(&buf[..n]);
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A deterministic pseudo-random sequence of keys (xorshift) in `[-modulus / 2, modulus / 2)`.
+    fn random_keys(seed: u64, n: usize, modulus: i64) -> Vec<i32> {
+        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        (0..n)
+            .map(|_| {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                ((s as i64).rem_euclid(modulus) - modulus / 2) as i32
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_merge_network_merges_like_sort_unstable() {
+        for (na, nb, nc) in [(0, 0, 0), (64, 64, 64), (64, 64, 0), (1, 0, 5), (37, 64, 12), (16, 16, 16), (63, 1, 64), (0, 64, 64)] {
+            for (seed, modulus) in [(1u64, 1i64 << 32), (2, 7), (3, 2)] {
+                let mut lists: Vec<Vec<i32>> =
+                    [na, nb, nc].iter().enumerate().map(|(i, &n)| random_keys(seed * 10 + i as u64, n, modulus)).collect();
+                for l in &mut lists {
+                    l.sort_unstable();
+                }
+                let mut want = lists.concat();
+                want.sort_unstable();
+                let mut got = vec![0; want.len()];
+                match merge3_keys(Simd::Avx2, [&lists[0], &lists[1], &lists[2]], &mut got) {
+                    Some(n) => assert_eq!((n, &got), (want.len(), &want), "{na} {nb} {nc}, modulus = {modulus}"),
+                    None => assert!(!Simd::Avx2.effective().eq(&Simd::Avx2)),
+                }
+                assert_eq!(merge3_keys(Simd::Baseline, [&lists[0], &lists[1], &lists[2]], &mut got), None);
+            }
+        }
+    }
+
+    #[test]
+    fn the_sort_network_sorts_like_sort_unstable_for_every_length_with_and_without_ties() {
+        for simd in [Simd::Avx2, Simd::Baseline] {
+            for n in 0..=SORT_NETWORK_KEYS + 3 {
+                for (seed, modulus) in [(1u64, 1i64 << 32), (2, 7), (3, 2), (4, 1 << 20)] {
+                    let mut got = random_keys(seed * 1000 + n as u64, n, modulus);
+                    if n % 5 == 0 && n > 0 {
+                        got[0] = i32::MAX;
+                        got[n - 1] = i32::MIN;
+                    }
+                    let mut want = got.clone();
+                    want.sort_unstable();
+                    sort_keys(simd, &mut got);
+                    assert_eq!(got, want, "{simd:?}, n = {n}, modulus = {modulus}");
+                }
+            }
+        }
+    }
 
     #[test]
     fn both_paths_gather_the_same_planes() {
