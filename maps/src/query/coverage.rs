@@ -1,6 +1,7 @@
 //! Coverage: how much of the mapped surface the thermal and the UV camera observed, and the
 //! unobserved patches as regions, so an inspector knows where the scan is blind rather than clean.
 
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::block::VoxelIndex;
@@ -29,14 +30,23 @@ pub struct Coverage {
 /// Coverage of the thermal and UV cameras over the mapped surface.
 pub fn coverage(map: &VoxelMap, cfg: &QueryConfig) -> Coverage {
     let min_dot = cfg.min_normal_dot();
-    let blind: Vec<VoxelIndex> = map.select(|v| v.t_count == 0 || v.uv_count == 0);
-    // Subset 0: seen by the thermal camera; subset 1: seen by the UV camera.
-    let (surface, seen) = total_areas(map, |v| (v.t_count > 0) as u8 | ((v.uv_count > 0) as u8) << 1);
+    // The surface totals (parallel over blocks) run beside the selection and its clustering,
+    // whose labelling is one sequential pass: on a noisy map it is the longest part.
+    let ((surface, seen), clustered) = rayon::join(
+        // Subset 0: seen by the thermal camera; subset 1: seen by the UV camera.
+        || total_areas(map, |v| (v.t_count > 0) as u8 | ((v.uv_count > 0) as u8) << 1),
+        || {
+            let blind: Vec<VoxelIndex> = map.select(|v| v.t_count == 0 || v.uv_count == 0);
+            clusters(map, &blind, min_dot, 0)
+        },
+    );
     let t = seen[0].min(surface);
     let u = seen[1].min(surface);
     let pct = |a: f64| if surface > 0.0 { 100.0 * a / surface } else { 0.0 };
-    let regions = clusters(map, &blind, min_dot, 0)
-        .into_iter()
+    // Each region's geometry is independent of the others': in parallel over regions, in the
+    // clusters' order (so `finish` numbers them as before).
+    let regions = clustered
+        .into_par_iter()
         .map(|vs| {
             let (mut no_t, mut no_u) = (false, false);
             let mut r = geometry_visiting(map, RegionKind::Unobserved, vs, |v| {
