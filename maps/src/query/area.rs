@@ -174,6 +174,18 @@ pub fn surface_area(map: &VoxelMap, voxels: &[VoxelIndex]) -> (f64, Option<[f32;
     surface_area_visiting(map, voxels, |_, _| {})
 }
 
+/// A unit normal's largest component is at least 1 / sqrt(3), so no crossing counts more than
+/// sqrt(3) voxel faces; rounded up well past the f32 rounding of the weights.
+const MAX_FACES_PER_CROSSING: f64 = 1.7321;
+
+/// An upper bound of [`surface_area`] of `count` voxels of edge `voxel_size_m`, m^2: each voxel
+/// starts at most one crossing, and a crossing counts at most [`MAX_FACES_PER_CROSSING`] voxel
+/// faces of its column's patch (its share of it being at most 1).
+pub fn max_surface_area(count: usize, voxel_size_m: f32) -> f64 {
+    let s2 = voxel_size_m as f64 * voxel_size_m as f64;
+    count as f64 * s2 * MAX_FACES_PER_CROSSING
+}
+
 /// [`surface_area`], calling `visit` with each of `voxels` that is in the map (in order) on the
 /// way, so that a caller reads the voxels in the same pass.
 pub(crate) fn surface_area_visiting(
@@ -551,5 +563,55 @@ mod tests {
             let (area, _) = surface_area(&map, &half);
             assert!((area - want / 2.0).abs() < 1e-9 * want, "{zs:?}: half {area}");
         }
+    }
+
+    #[test]
+    fn no_set_of_voxels_exceeds_its_maximum_surface_area() {
+        // Sets of 1-40 voxels, scattered (each voxel its own crossing) or in a line, with the
+        // normals that weigh a crossing most (the cube diagonals) and random ones.
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let s3 = 1.0 / 3f32.sqrt();
+        let diagonals: Vec<[f32; 3]> = (0..8).map(|i| [0, 1, 2].map(|k| if i >> k & 1 == 1 { -s3 } else { s3 })).collect();
+        let mut tightest = 0f64;
+        for trial in 0..400 {
+            let count = 1 + (next() % 40) as usize;
+            let scattered = trial % 2 == 0;
+            let vs: Vec<VoxelIndex> = (0..count)
+                .map(|i| {
+                    if scattered {
+                        [0, 1, 2].map(|_| (next() % 200) as i32 - 100)
+                    } else {
+                        [i as i32, 3, -5]
+                    }
+                })
+                .collect::<std::collections::BTreeSet<_>>()
+                .into_iter()
+                .collect();
+            let ns: Vec<[f32; 3]> = vs
+                .iter()
+                .map(|_| {
+                    if trial % 4 < 2 {
+                        diagonals[(next() % 8) as usize]
+                    } else {
+                        let n = [0, 1, 2].map(|_| (next() % 2001) as f32 / 1000.0 - 1.0);
+                        let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt().max(1e-6);
+                        n.map(|c| c / len)
+                    }
+                })
+                .collect();
+            let map = map_with_normals(&vs, &ns);
+            let (area, _) = surface_area(&map, &vs);
+            let bound = max_surface_area(vs.len(), map.voxel_size());
+            assert!(area <= bound, "trial {trial}: {} voxels, area {area} > {bound}", vs.len());
+            tightest = tightest.max(area / bound);
+        }
+        // The diagonals reach the bound to within its rounding.
+        assert!(tightest > 0.9999, "largest area / bound {tightest}");
     }
 }

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::block::VoxelIndex;
 use crate::map::VoxelMap;
-use crate::query::area::total_areas;
+use crate::query::area::{max_surface_area, total_areas};
 use crate::query::region::{geometry_visiting, Region, RegionKind};
 use crate::query::{cluster::clusters, finish, QueryConfig};
 
@@ -44,9 +44,12 @@ pub fn coverage(map: &VoxelMap, cfg: &QueryConfig) -> Coverage {
     let u = seen[1].min(surface);
     let pct = |a: f64| if surface > 0.0 { 100.0 * a / surface } else { 0.0 };
     // Each region's geometry is independent of the others': in parallel over regions, in the
-    // clusters' order (so `finish` numbers them as before).
+    // clusters' order (so `finish` numbers them as before). A cluster too small to reach
+    // `min_area_m2` whatever its normals (most of a noisy map's clusters are one or two voxels)
+    // would be dropped by `finish`: its geometry is not computed.
     let regions = clustered
         .into_par_iter()
+        .filter(|vs| max_surface_area(vs.len(), map.voxel_size()) >= cfg.min_area_m2)
         .map(|vs| {
             let (mut no_t, mut no_u) = (false, false);
             let mut r = geometry_visiting(map, RegionKind::Unobserved, vs, |v| {
