@@ -138,8 +138,11 @@ fn join_touching(
     parent: &mut [u32],
 ) {
     let nb = index.keys.len();
-    let mut scratch = Vec::new();
-    let cones: Vec<Cone> = (0..nb).map(|bi| index.cone(map, bi, &mut scratch)).collect();
+    // Each block's cone depends on its own voxels only: in parallel over blocks (rayon).
+    let cones: Vec<Cone> = {
+        use rayon::prelude::*;
+        (0..nb).into_par_iter().with_min_len(64).map_init(Vec::new, |scratch, bi| index.cone(map, bi, scratch)).collect()
+    };
     // Blocks in which every pair of normals agrees: their voxels join by their parts' masks.
     let whole: Vec<bool> = cones.iter().map(|c| c.all_agree(c, min_normal_dot)).collect();
     let mut parts: Vec<Mask> = Vec::new();
