@@ -583,13 +583,7 @@ mod tests {
             let count = 1 + (next() % 40) as usize;
             let scattered = trial % 2 == 0;
             let vs: Vec<VoxelIndex> = (0..count)
-                .map(|i| {
-                    if scattered {
-                        [0, 1, 2].map(|_| (next() % 200) as i32 - 100)
-                    } else {
-                        [i as i32, 3, -5]
-                    }
-                })
+                .map(|i| if scattered { [0, 1, 2].map(|_| (next() % 200) as i32 - 100) } else { [i as i32, 3, -5] })
                 .collect::<std::collections::BTreeSet<_>>()
                 .into_iter()
                 .collect();

@@ -25,7 +25,13 @@ pub fn toilet_walk(walk_frames: usize, picks: impl IntoIterator<Item = usize>) -
 /// with seed `seed` through the simulator's scene `scene` (`toilet` or `ward`), one at a time (a
 /// long walk's clouds do not fit in memory together). Walks of any seed share the scene's world
 /// frame, so they can be integrated into one map.
-pub fn walk_each(scene: &str, seed: u64, walk_frames: usize, picks: impl IntoIterator<Item = usize>, mut f: impl FnMut(FusedCloud, Isometry3<f64>)) {
+pub fn walk_each(
+    scene: &str,
+    seed: u64,
+    walk_frames: usize,
+    picks: impl IntoIterator<Item = usize>,
+    mut f: impl FnMut(FusedCloud, Isometry3<f64>),
+) {
     let sim = Simulator::new(SimConfig { scene: scene.into(), frames: walk_frames, seed, ..SimConfig::default() }).expect("simulator");
     let mut fuser = Fuser::new(sim.rig(), &FusionConfig::default()).expect("fuser");
     for i in picks {

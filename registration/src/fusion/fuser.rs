@@ -637,7 +637,8 @@ pub(super) struct PassBRows<'a> {
 /// through [`simd::pass_b_rows`].
 #[inline(always)]
 pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
-    let PassBRows { first_row, rows: around, normal_step: step, normal_jump: jump, tol, thresholds: (thr_t, thr_u), z_rows, simd, .. } = job;
+    let PassBRows { first_row, rows: around, normal_step: step, normal_jump: jump, tol, thresholds: (thr_t, thr_u), z_rows, simd, .. } =
+        job;
     let w = around.width;
     let (z_th, z_uv) = z_rows.split_at_mut(w);
     let mut c = Counts::default();
