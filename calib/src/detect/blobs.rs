@@ -6,6 +6,7 @@
 use nalgebra::{Matrix2, Point2, Vector2};
 use sensors::Image;
 
+use super::ellipse::moment_ellipse;
 use super::runs::{regions_above, Region, RegionSums, RunScratch};
 
 /// Which way the holes contrast with the plate.
@@ -408,17 +409,12 @@ pub fn refine_centre_between(
     let mut cov = start.cov;
     let mut contrast = 0.0;
     for _ in 0..iterations.max(1) {
-        let shape = cov * 4.0;
-        let inv = shape.try_inverse()?;
-        let eig = shape.symmetric_eigenvalues();
-        let (a_max, a_min) = (eig[0].max(eig[1]).sqrt(), eig[0].min(eig[1]).sqrt());
-        if !(a_min > 0.3) {
-            return None;
-        }
+        let (inv, a_max, a_min) = moment_ellipse(&cov)?;
         let hole_out = 1.1 + 1.5 / a_min;
         let reach = if neighbours.is_empty() { (hole_out * a_max).min(max_reach_px) } else { hole_out * a_max };
         // The hole itself must be inside the image (its ellipse's extent along each image axis, plus
         // a pixel); its blur tail may be clipped.
+        let shape = cov * 4.0;
         let (edge_x, edge_y) = (shape[(0, 0)].max(0.0).sqrt() + 1.0, shape[(1, 1)].max(0.0).sqrt() + 1.0);
         if c.x - edge_x < 0.0 || c.y - edge_y < 0.0 || c.x + edge_x > (w - 1) as f64 || c.y + edge_y > (h - 1) as f64 {
             return None;

@@ -13,6 +13,8 @@
 use nalgebra::{Matrix2, Matrix5, Point2, Vector2, Vector5};
 use sensors::Image;
 
+use super::ellipse::moment_ellipse;
+
 /// Half-width of the band around the rim where gradients are used, pixels (the optics' blur
 /// spreads an edge over about two sigmas each side).
 const BAND_PX: f64 = 2.5;
@@ -37,13 +39,7 @@ pub fn ellipse_centre(
     max_shift_px: f64,
 ) -> Option<Point2<f64>> {
     let (w, h) = (img.width as i64, img.height as i64);
-    let shape = cov * 4.0;
-    let inv = shape.try_inverse()?;
-    let eig = shape.symmetric_eigenvalues();
-    let (a_max, a_min) = (eig[0].max(eig[1]).sqrt(), eig[0].min(eig[1]).sqrt());
-    if a_min.partial_cmp(&0.3) != Some(std::cmp::Ordering::Greater) {
-        return None;
-    }
+    let (inv, a_max, a_min) = moment_ellipse(cov)?;
     let rho_out = 1.0 + BAND_PX / a_min;
     let rho_in = (1.0 - BAND_PX / a_min).max(0.0);
     let reach = if neighbours.is_empty() { (rho_out * a_max).min(max_reach_px) } else { rho_out * a_max };

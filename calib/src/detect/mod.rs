@@ -9,6 +9,7 @@
 pub mod blobs;
 pub mod complete;
 pub mod edge_fit;
+pub mod ellipse;
 pub mod grid;
 pub mod model_fit;
 pub mod normalise;

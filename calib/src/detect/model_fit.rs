@@ -12,6 +12,8 @@
 use nalgebra::{Matrix2, Point2, SMatrix, SVector, Vector2};
 use sensors::Image;
 
+use super::ellipse::moment_ellipse;
+
 /// Number of model parameters: centre offset (2), shape scale, blur sigma, amplitude, plane (3),
 /// the level off the plate, and the offsets of up to two plate edges.
 const N: usize = 11;
@@ -53,13 +55,7 @@ pub fn hole_centre(
     max_shift_px: f64,
 ) -> Option<Point2<f64>> {
     let (w, h) = (img.width as i64, img.height as i64);
-    let shape = cov * 4.0;
-    let inv0 = shape.try_inverse()?;
-    let eig = shape.symmetric_eigenvalues();
-    let (a_max, a_min) = (eig[0].max(eig[1]).sqrt(), eig[0].min(eig[1]).sqrt());
-    if !(a_min > 0.3) {
-        return None;
-    }
+    let (inv0, a_max, a_min) = moment_ellipse(cov)?;
     let rho_out = 1.0 + BAND_PX / a_min;
     let edges = &edges[..edges.len().min(2)];
     let edge_reach = edges.iter().map(|e| e.1 + BAND_PX).fold(0.0, f64::max);
