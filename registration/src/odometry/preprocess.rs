@@ -11,7 +11,7 @@ use rayon::prelude::*;
 use super::config::PreprocessConfig;
 use super::direct::luma_image;
 use super::surface_fit::{fit_surface, Window};
-use super::voxel_key::{voxel_key, VoxelHashMap};
+use super::voxel_key::{voxel_key, VoxelHashMap, VoxelKey};
 use crate::cloud::{flags, FusedCloud};
 
 /// One point of a frame in the RGB camera frame, with what the residuals need.
@@ -89,30 +89,7 @@ impl Preprocessor {
         let stride = self.cfg.pixel_stride.max(1);
         let (rmin, rmax) = (self.cfg.min_range_m as f32, self.cfg.max_range_m as f32);
         let inv_fine = 1.0 / (self.map_voxel_m * self.cfg.map_voxel_factor as f32);
-        let mut fine: VoxelHashMap<usize> = VoxelHashMap::default();
-        fine.reserve(w * h / (stride * stride * 8));
-        let mut picked = Vec::new();
-        for v in (0..h).step_by(stride) {
-            // Neighbouring pixels mostly fall in the same voxel: that one is already in the map.
-            let mut last_key = None;
-            for u in (0..w).step_by(stride) {
-                let i = v * w + u;
-                let Some(p) = grid.point(i) else { continue };
-                let z = p.z;
-                if !(z >= rmin && z <= rmax) {
-                    continue;
-                }
-                let key = voxel_key(&p, inv_fine);
-                if last_key == Some(key) {
-                    continue;
-                }
-                last_key = Some(key);
-                fine.entry(key).or_insert_with(|| {
-                    picked.push(i);
-                    i
-                });
-            }
-        }
+        let picked = first_pixel_per_voxel(&grid, stride, (rmin, rmax), inv_fine);
         let window = Window {
             radius_px: self.cfg.normal_radius_px,
             step_px: self.cfg.gradient_step_px.max(1),
@@ -146,6 +123,63 @@ impl Preprocessor {
         }
         Preprocessed { map_points, register_points, coarse_points }
     }
+}
+
+/// Sampled rows per band of [`first_pixel_per_voxel`]'s parallel pass.
+const BAND_ROWS: usize = 16;
+
+/// The pixels (indices, in raster order) that are the first, in raster order over the rows and
+/// columns on `stride`, of their voxel of edge `1 / inv_voxel` metres among the points whose depth
+/// is within `range` (metres). Bands of rows find their own first pixels in parallel; one pass over
+/// the bands in order then keeps those whose voxel no earlier band holds, which is the same list
+/// as one raster scan.
+fn first_pixel_per_voxel(grid: &Grid, stride: usize, range: (f32, f32), inv_voxel: f32) -> Vec<usize> {
+    let (w, h) = (grid.w, grid.h);
+    let rows = h.div_ceil(stride);
+    let bands: Vec<Vec<(VoxelKey, usize)>> = (0..rows.div_ceil(BAND_ROWS))
+        .into_par_iter()
+        .map(|b| {
+            let mut seen: VoxelHashMap<()> = VoxelHashMap::default();
+            // One voxel per eight sampled pixels, as the whole frame reserved before.
+            seen.reserve(w * BAND_ROWS / (stride * 8));
+            let mut first = Vec::with_capacity(seen.capacity());
+            for r in b * BAND_ROWS..((b + 1) * BAND_ROWS).min(rows) {
+                let v = r * stride;
+                // Neighbouring pixels mostly fall in the same voxel: that one is already held.
+                let mut last_key = None;
+                for u in (0..w).step_by(stride) {
+                    let i = v * w + u;
+                    let Some(p) = grid.point(i) else { continue };
+                    if !(p.z >= range.0 && p.z <= range.1) {
+                        continue;
+                    }
+                    let key = voxel_key(&p, inv_voxel);
+                    if last_key == Some(key) {
+                        continue;
+                    }
+                    last_key = Some(key);
+                    if seen.insert(key, ()).is_none() {
+                        first.push((key, i));
+                    }
+                }
+            }
+            first
+        })
+        .collect();
+    merge_bands(&bands)
+}
+
+/// The bands' first pixels, in band order, whose voxel no earlier band holds.
+fn merge_bands(bands: &[Vec<(VoxelKey, usize)>]) -> Vec<usize> {
+    let mut held: VoxelHashMap<()> = VoxelHashMap::default();
+    held.reserve(bands.iter().map(Vec::len).sum());
+    let mut picked = Vec::with_capacity(held.capacity());
+    for &(key, i) in bands.iter().flatten() {
+        if held.insert(key, ()).is_none() {
+            picked.push(i);
+        }
+    }
+    picked
 }
 
 /// One point per voxel of edge `voxel_m` (the first one met), KISS-ICP's `VoxelDownsample`.
