@@ -2,6 +2,7 @@
 //! on the real 7-Scenes depth frames (depth only), a ray-cast textured room (with the Park
 //! photometric term, no camera) and the simulator's toilet walk with the RGB camera (the direct
 //! term on, as in `spectramap build`). `cargo bench -p registration --bench odometry`.
+#![allow(missing_docs)] // criterion_group! generates an undocumented pub fn
 
 #[path = "../tests/support/datasets.rs"]
 mod datasets;
@@ -10,7 +11,7 @@ mod scene;
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use registration::fusion::{FuseInput, Fuser, FusionConfig};
-use registration::odometry::{Odometry, OdometryConfig};
+use registration::odometry::{Odometry, OdometryConfig, TrackResult};
 use registration::FusedCloud;
 use sensors::sim::simulator::{SimConfig, Simulator};
 use sensors::PinholeCamera;
@@ -36,6 +37,14 @@ fn warm(cfg: OdometryConfig, clouds: &[FusedCloud]) -> Odometry {
     odo
 }
 
+/// Tracks `frame` with a clone of the warmed odometry and hands the clone back with the result,
+/// so that criterion drops it outside the timing: freeing a cloned local map is the bench's
+/// set-up, not odometry work (a tracker keeps its map from frame to frame).
+fn track_once(mut odo: Odometry, frame: &FusedCloud) -> (TrackResult, Odometry) {
+    let result = odo.track(frame);
+    (result, odo)
+}
+
 fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("odometry_640x480");
     group.sample_size(30);
@@ -48,7 +57,7 @@ fn bench(c: &mut Criterion) {
             cfg.loss.photometric_weight = 0.0;
             let odo = warm(cfg, &clouds[..WARM_UP]);
             let frame = &clouds[WARM_UP];
-            group.bench_function("7scenes_depth_only", |b| b.iter_batched(|| odo.clone(), |mut o| o.track(frame), BatchSize::LargeInput));
+            group.bench_function("7scenes_depth_only", |b| b.iter_batched(|| odo.clone(), |o| track_once(o, frame), BatchSize::LargeInput));
         }
         Err(e) => println!("skipping 7scenes: {e} (the shared data is absent)"),
     }
@@ -64,7 +73,7 @@ fn bench(c: &mut Criterion) {
         o
     };
     let frame = &clouds[WARM_UP];
-    group.bench_function("sim_room_photometric", |b| b.iter_batched(|| odo.clone(), |mut o| o.track(frame), BatchSize::LargeInput));
+    group.bench_function("sim_room_photometric", |b| b.iter_batched(|| odo.clone(), |o| track_once(o, frame), BatchSize::LargeInput));
     // The simulated toilet walk of the 300-frame build, with the RGB camera: the direct term on.
     let sim = Simulator::new(SimConfig { frames: 300, ..SimConfig::default() }).expect("default simulator");
     let mut fuser = Fuser::new(sim.rig(), &FusionConfig::default()).expect("simulator rig");
@@ -86,7 +95,7 @@ fn bench(c: &mut Criterion) {
         o
     };
     let frame = &clouds[WARM_UP];
-    group.bench_function("sim_toilet_direct", |b| b.iter_batched(|| odo.clone(), |mut o| o.track(frame), BatchSize::LargeInput));
+    group.bench_function("sim_toilet_direct", |b| b.iter_batched(|| odo.clone(), |o| track_once(o, frame), BatchSize::LargeInput));
     group.finish();
 }
 

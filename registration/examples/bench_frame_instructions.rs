@@ -1,6 +1,7 @@
 //! The criterion case `odometry_640x480/7scenes_depth_only` without criterion, for instruction
 //! counts: the first 10 7-Scenes frames tracked (depth only) to fill the local map, then the 11th
-//! frame tracked `REPEATS` times, each on a fresh clone of the warmed odometry, as the bench does.
+//! frame tracked `REPEATS` times, each on a fresh clone of the warmed odometry, as the bench does
+//! (the clone is counted; its drop is not, as the bench drops it outside the timing).
 //! The count of one bench iteration is the difference of two runs divided by the repeats:
 //!
 //!     RAYON_NUM_THREADS=1 valgrind --tool=callgrind $CARGO_TARGET_DIR/release/examples/bench_frame_instructions DIR 0
@@ -34,5 +35,7 @@ fn main() {
         let mut o = odo.clone();
         let r = o.track(&clouds[WARM_UP]);
         println!("{:?}", r.world_from_rgb);
+        // The bench drops the used clone outside its timing: left out of the count likewise.
+        std::mem::forget(o);
     }
 }
