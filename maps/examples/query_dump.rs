@@ -47,6 +47,18 @@ fn print(kind: &str, regions: &[Region]) {
     }
 }
 
+/// A point callgrind can dump at (see `main`); does nothing.
+#[inline(never)]
+fn mark() {
+    std::hint::black_box(());
+}
+
+/// Calls [`mark`] on every rayon worker and on this thread.
+fn mark_every_thread() {
+    rayon::broadcast(|_| mark());
+    mark();
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let what = std::env::args().nth(1).unwrap_or_else(|| "bench".into());
     let map: VoxelMap = match what.as_str() {
@@ -85,7 +97,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     println!("{} voxels in {} blocks", map.len(), map.block_count());
     let q = QueryConfig::default();
+    // Every thread passes `mark` just before and just after the coverage query, so that
+    // callgrind (`--separate-threads=yes --dump-after='*query_dump::mark'`) dumps each thread's
+    // share of coverage on its own: a dump triggered by a function counts only its own thread.
+    mark_every_thread();
     let cov = query::coverage(&map, &q);
+    mark_every_thread();
     println!(
         "coverage: surface {:e} m2, thermal {:e} m2 ({:e} %), uv {:e} m2 ({:e} %)",
         cov.surface_m2, cov.thermal_observed_m2, cov.thermal_percent, cov.uv_observed_m2, cov.uv_percent
