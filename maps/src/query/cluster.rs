@@ -31,38 +31,41 @@ const DOT_MARGIN: f64 = 1e-5;
 /// are known, agree, and the step between them is within a voxel of both tangent planes.
 ///
 /// Clusters come in the order of their first voxel in `selected`, and list their voxels in
-/// that order. The touching pass works per block where it can: where every normal of a block
-/// (and of a neighbouring block) lies in a cone narrow enough that every pair agrees, the
-/// block's voxels join by bit masks (its 26-connected parts, and which parts touch across the
-/// face), and only the other pairs are tested voxel by voxel.
+/// that order. The touching pass works per block, in parallel over blocks (rayon): each block's
+/// voxels are labelled from its own mask and normals (by bit masks where every normal of the
+/// block lies in a cone narrow enough that every pair agrees, else voxel by voxel), then the
+/// pairs across block faces give edges between those labels, and one union-find over the edges
+/// merges them.
 pub fn clusters(map: &VoxelMap, selected: &[VoxelIndex], min_normal_dot: f32, gap: u32) -> Vec<Vec<VoxelIndex>> {
     let n = selected.len();
     let mut index = SelIndex::new(selected);
-    // Each voxel's normal, read when first needed (a selection joined by masks alone needs none).
-    let mut normals: Option<Vec<Option<[f32; 3]>>> = None;
-    let mut parent: Vec<u32> = (0..n as u32).collect();
-    join_touching(map, &index, selected, &mut normals, min_normal_dot, &mut parent);
+    // Union-find and normals by block-order position (see `SelIndex`); every normal is read
+    // when gaps are bridged, else only those of blocks that pair voxel by voxel.
+    let (mut parent, normals) = join_touching(map, &index, min_normal_dot, gap > 0);
     if gap > 0 && n > 1 {
-        let normals = normals.get_or_insert_with(|| index.normals(map, selected));
-        bridge_gaps(&mut index, selected, normals, min_normal_dot, gap.min(MAX_GAP_VOXELS) as i32 + 1, &mut parent);
+        bridge_gaps(&mut index, selected, &normals, min_normal_dot, gap.min(MAX_GAP_VOXELS) as i32 + 1, &mut parent);
     }
-    // Each root's cluster, in order of first appearance (a root is a position in `selected`);
-    // the clusters' sizes first, so that each list is allocated once.
+    for p in 0..n as u32 {
+        let r = find(&mut parent, p);
+        parent[p as usize] = r;
+    }
+    // Each root's cluster, in order of first appearance in `selected`; the clusters' sizes
+    // first, so that each list is allocated once.
+    let pos = index.positions_of_selection();
     let mut label: Vec<u32> = vec![u32::MAX; n];
+    let mut of: Vec<u32> = Vec::with_capacity(n);
     let mut sizes: Vec<usize> = Vec::new();
     for i in 0..n {
-        let r = find(&mut parent, i as u32) as usize;
+        let r = parent[pos.as_ref().map_or(i, |p| p[i] as usize)] as usize;
         if label[r] == u32::MAX {
             label[r] = sizes.len() as u32;
             sizes.push(0);
         }
-        // `label` is read only at roots, where it holds the root's cluster: each voxel's own entry
-        // can hold its cluster from here on.
-        label[i] = label[r];
+        of.push(label[r]);
         sizes[label[r] as usize] += 1;
     }
     let mut out: Vec<Vec<VoxelIndex>> = sizes.iter().map(|s| Vec::with_capacity(*s)).collect();
-    for (v, l) in selected.iter().zip(&label) {
+    for (v, l) in selected.iter().zip(&of) {
         out[*l as usize].push(*v);
     }
     out
@@ -128,107 +131,242 @@ fn slot_offset(k: usize) -> [i32; 3] {
 /// The slot of [`SelIndex::near`] holding the block itself.
 const SELF_SLOT: usize = 13;
 
+/// The offsets within one voxel that come after zero in (z, y, x) order (each pair once).
+const HALF: [[i32; 3]; 13] = [
+    [1, 0, 0],
+    [-1, 1, 0],
+    [0, 1, 0],
+    [1, 1, 0],
+    [-1, -1, 1],
+    [0, -1, 1],
+    [1, -1, 1],
+    [-1, 0, 1],
+    [0, 0, 1],
+    [1, 0, 1],
+    [-1, 1, 1],
+    [0, 1, 1],
+    [1, 1, 1],
+];
+
+/// Whether two normals agree: both known and within the angle, or either unknown.
+#[inline]
+fn agree(a: Option<[f32; 3]>, b: Option<[f32; 3]>, min_normal_dot: f32) -> bool {
+    match (a, b) {
+        (Some(a), Some(b)) => dot(a, b) >= min_normal_dot,
+        _ => true,
+    }
+}
+
+/// `v` cut into consecutive pieces of `counts` elements (the blocks' runs in block order).
+fn split_by_counts<'a, T>(mut v: &'a mut [T], counts: impl Iterator<Item = usize>) -> Vec<&'a mut [T]> {
+    let mut out = Vec::new();
+    for c in counts {
+        let (a, b) = std::mem::take(&mut v).split_at_mut(c);
+        out.push(a);
+        v = b;
+    }
+    out
+}
+
 /// Joins every touching pair of selected voxels whose normals agree (see [`clusters`]).
-fn join_touching(
-    map: &VoxelMap,
-    index: &SelIndex,
-    selected: &[VoxelIndex],
-    normals: &mut Option<Vec<Option<[f32; 3]>>>,
-    min_normal_dot: f32,
-    parent: &mut [u32],
-) {
+/// Returns the union-find forest over block-order positions and the selected voxels' normals
+/// by block-order position: all of them with `all_normals`, else those of the blocks that pair
+/// voxel by voxel (the others are left unknown and never read).
+fn join_touching(map: &VoxelMap, index: &SelIndex, min_normal_dot: f32, all_normals: bool) -> (Vec<u32>, Vec<Option<[f32; 3]>>) {
+    use rayon::prelude::*;
     let nb = index.keys.len();
-    // Each block's cone depends on its own voxels only: in parallel over blocks (rayon).
-    let cones: Vec<Cone> = {
-        use rayon::prelude::*;
-        (0..nb).into_par_iter().with_min_len(64).map_init(Vec::new, |scratch, bi| index.cone(map, bi, scratch)).collect()
-    };
+    let n = index.sel.last().map_or(0, |s| (s.base + s.count) as usize);
+    // Each block's cone depends on its own voxels only: in parallel over blocks.
+    let cones: Vec<Cone> =
+        (0..nb).into_par_iter().with_min_len(64).map_init(Vec::new, |scratch, bi| index.cone(map, bi, scratch)).collect();
     // Blocks in which every pair of normals agrees: their voxels join by their parts' masks.
     let whole: Vec<bool> = cones.iter().map(|c| c.all_agree(c, min_normal_dot)).collect();
-    let mut parts: Vec<Mask> = Vec::new();
-    let mut part_rep: Vec<u32> = Vec::new();
-    let mut part_start: Vec<u32> = Vec::with_capacity(nb + 1);
-    for bi in 0..nb {
-        part_start.push(parts.len() as u32);
-        if !whole[bi] {
-            continue;
-        }
-        let s = &index.sel[bi];
-        let first = parts.len();
-        blockmask::components(&s.mask, &mut parts);
-        if parts.len() - first == 1 {
-            let rep = index.at(s.base);
-            for p in index.positions(bi) {
-                parent[index.at(p) as usize] = rep;
+    // Each block's neighbours, and which of their slots pair by masks (bit k: every voxel pair
+    // with slot k is joined by masks, or the slot holds nothing).
+    let near: Vec<([Option<u32>; 27], u32)> = (0..nb)
+        .into_par_iter()
+        .with_min_len(64)
+        .map(|bi| {
+            let near = index.near(bi);
+            let mut by_mask = 0u32;
+            for (k, bj) in near.iter().enumerate() {
+                let m = match *bj {
+                    None => true,
+                    Some(bj) => {
+                        let bj = bj as usize;
+                        whole[bi] && whole[bj] && (k == SELF_SLOT || cones[bi].all_agree(&cones[bj], min_normal_dot))
+                    }
+                };
+                by_mask |= (m as u32) << k;
             }
-            part_rep.push(rep);
-        } else {
-            part_rep.resize(parts.len(), u32::MAX);
-            for (r, l) in MaskIter::new(s.mask).enumerate() {
-                let (w, bit) = ((l >> 6) as usize, l & 63);
-                let Some(c) = (first..parts.len()).find(|&c| parts[c][w] >> bit & 1 == 1) else { continue };
-                let i = index.at(s.base + r as u32);
-                if part_rep[c] == u32::MAX {
-                    part_rep[c] = i;
-                } else {
-                    parent[i as usize] = part_rep[c];
-                }
+            (near, by_mask)
+        })
+        .collect();
+    const ALL_SLOTS: u32 = (1 << 27) - 1;
+    // Per block, in parallel: its normals where needed, and labels from its own voxels (each
+    // voxel's entry of `parent` its label's root, a position in the block); a block joined by
+    // masks also lists its parts with their roots.
+    let mut parent: Vec<u32> = vec![0; n];
+    let mut normals: Vec<Option<[f32; 3]>> = vec![None; n];
+    let counts = || index.sel.iter().map(|s| s.count as usize);
+    let pieces: Vec<(&mut [u32], &mut [Option<[f32; 3]>])> =
+        split_by_counts(&mut parent, counts()).into_iter().zip(split_by_counts(&mut normals, counts())).collect();
+    let parts: Vec<Vec<(Mask, u32)>> = pieces
+        .into_par_iter()
+        .enumerate()
+        .with_min_len(16)
+        .map(|(bi, (pc, nc))| {
+            let s = &index.sel[bi];
+            if all_normals || near[bi].1 != ALL_SLOTS {
+                index.block_normals(map, bi, nc);
+            }
+            if whole[bi] {
+                label_by_masks(s, pc)
+            } else {
+                label_voxel_by_voxel(s, nc, min_normal_dot, pc);
+                Vec::new()
+            }
+        })
+        .collect();
+    // The pairs across block faces (each block pair once: the later slots), in parallel over
+    // blocks, as edges between the blocks' labels; then one union pass over them.
+    let edges: Vec<(u32, u32)> = (0..nb)
+        .into_par_iter()
+        .with_min_len(16)
+        .fold(Vec::new, |mut out, bi| {
+            cross_edges(index, bi, &near, &parts, &parent, &normals, min_normal_dot, &mut out);
+            out
+        })
+        .reduce(Vec::new, |mut a, mut b| {
+            a.append(&mut b);
+            a
+        });
+    for (a, b) in edges {
+        union(&mut parent, a, b);
+    }
+    (parent, normals)
+}
+
+/// Labels of a block whose voxels all agree: its 26-connected parts, each rooted at its first
+/// voxel; `pc` gets each voxel's root (a block-order position). Returns the parts with their roots.
+fn label_by_masks(s: &BlockSel, pc: &mut [u32]) -> Vec<(Mask, u32)> {
+    let mut masks: Vec<Mask> = Vec::new();
+    blockmask::components(&s.mask, &mut masks);
+    if masks.len() == 1 {
+        pc.fill(s.base);
+        return vec![(masks[0], s.base)];
+    }
+    let mut roots = vec![u32::MAX; masks.len()];
+    for (r, l) in MaskIter::new(s.mask).enumerate() {
+        let (w, bit) = ((l >> 6) as usize, l & 63);
+        let Some(c) = masks.iter().position(|m| m[w] >> bit & 1 == 1) else { continue };
+        if roots[c] == u32::MAX {
+            roots[c] = s.base + r as u32;
+        }
+        pc[r] = roots[c];
+    }
+    masks.into_iter().zip(roots).collect()
+}
+
+/// Labels of a block from its voxel pairs inside it, each tested (`nc`: the block's normals in
+/// local order); `pc` gets each voxel's root (a block-order position).
+fn label_voxel_by_voxel(s: &BlockSel, nc: &[Option<[f32; 3]>], min_normal_dot: f32, pc: &mut [u32]) {
+    for (r, p) in pc.iter_mut().enumerate() {
+        *p = r as u32;
+    }
+    for (r, l) in MaskIter::new(s.mask).enumerate() {
+        let (x, y, z) = ((l & 7) as i32, ((l >> 3) & 7) as i32, (l >> 6) as i32);
+        for o in &HALF {
+            let (qx, qy, qz) = (x + o[0], y + o[1], z + o[2]);
+            if !(0..8).contains(&qx) || !(0..8).contains(&qy) || qz > 7 {
+                continue;
+            }
+            let Some(rq) = s.rank(qx | qy << 3 | qz << 6) else { continue };
+            if agree(nc[r], nc[rq as usize], min_normal_dot) {
+                union(pc, r as u32, rq);
             }
         }
     }
-    part_start.push(parts.len() as u32);
-    let offsets: Vec<[i32; 3]> = half_offsets(1).collect();
-    for bi in 0..nb {
-        let near = index.near(bi);
-        // Slots whose voxel pairs with this block's are all joined by masks (or hold nothing).
-        let by_mask: [bool; 27] = std::array::from_fn(|k| match near[k] {
-            None => true,
-            Some(bj) => {
-                let bj = bj as usize;
-                whole[bi] && whole[bj] && (k == SELF_SLOT || cones[bi].all_agree(&cones[bj], min_normal_dot))
-            }
-        });
-        // Parts that touch across a face, edge or corner, each block pair once (the later slots).
-        for k in SELF_SLOT + 1..27 {
-            let Some(bj) = near[k] else { continue };
-            let bj = bj as usize;
-            if !by_mask[k] {
-                continue;
-            }
-            for ca in part_start[bi]..part_start[bi + 1] {
-                let t = blockmask::touching(&parts[ca as usize], slot_offset(k));
-                if blockmask::is_empty(&blockmask::and(&t, &index.sel[bj].mask)) {
+    for r in 0..pc.len() as u32 {
+        let root = find(pc, r);
+        pc[r as usize] = root;
+    }
+    for p in pc.iter_mut() {
+        *p += s.base;
+    }
+}
+
+/// The offsets within one voxel that lead from a voxel of a block into its neighbour at slot
+/// `k` (the components where the slot's offset is nonzero equal it; the others any of -1, 0, 1).
+fn offsets_into(k: usize) -> impl Iterator<Item = [i32; 3]> {
+    let d = slot_offset(k);
+    (0..27).map(slot_offset).filter(move |o| (0..3).all(|a| d[a] == 0 || o[a] == d[a]))
+}
+
+/// Appends the edges (label root, label root) of block `bi`'s touching pairs with its
+/// neighbours in the later slots: between the parts of two blocks joined by masks, else each
+/// pair of voxels across the face tested. Consecutive repeats are left out.
+#[allow(clippy::too_many_arguments)]
+fn cross_edges(
+    index: &SelIndex,
+    bi: usize,
+    near: &[([Option<u32>; 27], u32)],
+    parts: &[Vec<(Mask, u32)>],
+    parent: &[u32],
+    normals: &[Option<[f32; 3]>],
+    min_normal_dot: f32,
+    out: &mut Vec<(u32, u32)>,
+) {
+    let (slots, by_mask) = &near[bi];
+    let si = &index.sel[bi];
+    let mut last = (u32::MAX, u32::MAX);
+    let mut push = |e: (u32, u32), out: &mut Vec<(u32, u32)>| {
+        if e != last {
+            out.push(e);
+            last = e;
+        }
+    };
+    for k in SELF_SLOT + 1..27 {
+        let Some(bj) = slots[k] else { continue };
+        let bj = bj as usize;
+        let sj = &index.sel[bj];
+        let d = slot_offset(k);
+        if by_mask >> k & 1 == 1 {
+            for (pa, ra) in &parts[bi] {
+                let t = blockmask::touching(pa, d);
+                if blockmask::is_empty(&blockmask::and(&t, &sj.mask)) {
                     continue;
                 }
-                for cb in part_start[bj]..part_start[bj + 1] {
-                    if !blockmask::is_empty(&blockmask::and(&t, &parts[cb as usize])) {
-                        union(parent, part_rep[ca as usize], part_rep[cb as usize]);
+                for (pb, rb) in &parts[bj] {
+                    if !blockmask::is_empty(&blockmask::and(&t, pb)) {
+                        push((*ra, *rb), out);
                     }
                 }
             }
-        }
-        if by_mask.iter().all(|m| *m) {
             continue;
         }
-        // The other pairs, voxel by voxel.
-        let normals = normals.get_or_insert_with(|| index.normals(map, selected));
-        let key = index.keys[bi];
-        for p in index.positions(bi) {
-            let i = index.at(p);
-            let v = selected[i as usize];
-            for o in &offsets {
-                let q = [v[0] + o[0], v[1] + o[1], v[2] + o[2]];
-                let Some(k) = near_slot(key, q) else { continue };
-                if by_mask[k] {
+        // The offsets into the other block, and this block's voxels that touch a selected voxel of it.
+        let mut offs = [[0i32; 3]; 9];
+        let mut n_offs = 0;
+        for o in offsets_into(k) {
+            offs[n_offs] = o;
+            n_offs += 1;
+        }
+        let cand = blockmask::and(&blockmask::touching(&sj.mask, [-d[0], -d[1], -d[2]]), &si.mask);
+        for l in MaskIter::new(cand) {
+            let Some(r) = si.rank(l as i32) else { continue };
+            let p = (si.base + r) as usize;
+            let (x, y, z) = ((l & 7) as i32, ((l >> 3) & 7) as i32, (l >> 6) as i32);
+            for o in &offs[..n_offs] {
+                // The neighbour in the other block's local coordinates.
+                let q = [x + o[0] - 8 * d[0], y + o[1] - 8 * d[1], z + o[2] - 8 * d[2]];
+                if q.iter().any(|c| !(0..8).contains(c)) {
                     continue;
                 }
-                let Some(j) = index.lookup_in(near[k], q) else { continue };
-                let agree = match (normals[i as usize], normals[j as usize]) {
-                    (Some(a), Some(b)) => dot(a, b) >= min_normal_dot,
-                    _ => true,
-                };
-                if agree {
-                    union(parent, i, j);
+                let Some(rq) = sj.rank(q[0] | q[1] << 3 | q[2] << 6) else { continue };
+                let pq = (sj.base + rq) as usize;
+                if agree(normals[p], normals[pq], min_normal_dot) {
+                    push((parent[p], parent[pq]), out);
                 }
             }
         }
@@ -272,6 +410,18 @@ struct BlockSel {
 }
 
 const MIXED: u32 = u32::MAX;
+
+impl BlockSel {
+    /// The rank among the block's selected voxels of local voxel `l` (0..512), if selected.
+    #[inline]
+    fn rank(&self, l: i32) -> Option<u32> {
+        let (w, bit) = ((l >> 6) as usize, l & 63);
+        if self.mask[w] >> bit & 1 == 0 {
+            return None;
+        }
+        Some(self.before[w] as u32 + (self.mask[w] & ((1u64 << bit) - 1)).count_ones())
+    }
+}
 
 /// The selection indexed by block: voxels in (block, local) order and each block's mask, so
 /// that a neighbour within one block's distance is found by mask and rank, without hashing.
@@ -373,23 +523,29 @@ impl SelIndex {
         s.base..s.base + s.count
     }
 
-    /// Each selected voxel's normal (None when unknown or not in the map), by position in the
-    /// selection: one block look-up per block.
-    fn normals(&self, map: &VoxelMap, selected: &[VoxelIndex]) -> Vec<Option<[f32; 3]>> {
-        let mut out = vec![None; selected.len()];
-        for (bi, key) in self.keys.iter().enumerate() {
-            let Some(block) = map.block(*key) else { continue };
-            // The block's voxels and the selected ones are both in local order: one merge walk.
-            let mask = self.sel[bi].mask;
-            let mut p = self.sel[bi].base;
-            for (l, x) in block.iter() {
-                if mask[(l >> 6) as usize] >> (l & 63) & 1 == 1 {
-                    out[self.at(p) as usize] = x.normal();
-                    p += 1;
-                }
+    /// The normals of block `bi`'s selected voxels in local order (None when unknown or not in
+    /// the map) into `out`.
+    fn block_normals(&self, map: &VoxelMap, bi: usize, out: &mut [Option<[f32; 3]>]) {
+        let Some(block) = map.block(self.keys[bi]) else { return };
+        let s = &self.sel[bi];
+        for (l, x) in block.iter() {
+            if let Some(r) = s.rank(l as i32) {
+                out[r as usize] = x.normal();
             }
         }
-        out
+    }
+
+    /// Each selected voxel's block-order position, by position in the selection; None when
+    /// the two orders are the same.
+    fn positions_of_selection(&self) -> Option<Vec<u32>> {
+        if self.perm.is_empty() {
+            return None;
+        }
+        let mut pos = vec![0u32; self.perm.len()];
+        for (p, i) in self.perm.iter().enumerate() {
+            pos[*i as usize] = p as u32;
+        }
+        Some(pos)
     }
 
     /// The cone of the normals of block `bi`'s selected voxels: from one normal when their stored
@@ -425,20 +581,14 @@ impl SelIndex {
         })
     }
 
-    /// The selection's position of voxel `q` in block `block` (an entry of `sel`), if selected.
+    /// The block-order position of voxel `q` in block `block` (an entry of `sel`), if selected.
     #[inline]
     fn lookup_in(&self, block: Option<u32>, q: VoxelIndex) -> Option<u32> {
         let s = &self.sel[block? as usize];
-        let l = local_index(q);
-        let (w, bit) = ((l >> 6) as usize, l & 63);
-        if s.mask[w] >> bit & 1 == 0 {
-            return None;
-        }
-        let rank = s.before[w] as u32 + (s.mask[w] & ((1u64 << bit) - 1)).count_ones();
-        Some(self.at(s.base + rank))
+        Some(s.base + s.rank(local_index(q) as i32)?)
     }
 
-    /// The selection's position of voxel `q`, if selected; `q` lies within one block of block
+    /// The block-order position of voxel `q`, if selected; `q` lies within one block of block
     /// `key`, whose neighbourhood is `near`.
     #[inline]
     fn lookup(&self, near: &[Option<u32>; 27], key: BlockIndex, q: VoxelIndex) -> Option<u32> {
@@ -462,7 +612,7 @@ fn bridge_gaps(
     for bi in 0..index.keys.len() {
         let mut root = None;
         for p in index.positions(bi) {
-            let r = find(parent, index.at(p));
+            let r = find(parent, p);
             if root.is_some_and(|x| x != r) {
                 root = Some(MIXED);
                 break;
@@ -481,9 +631,9 @@ fn bridge_gaps(
             continue;
         }
         for p in index.positions(bi) {
-            let i = index.at(p);
+            let i = p;
             let Some(ni) = normals[i as usize] else { continue };
-            let v = selected[i as usize];
+            let v = selected[index.at(p) as usize];
             for o in &offsets {
                 let Some(j) = index.lookup(&near, *key, [v[0] + o[0], v[1] + o[1], v[2] + o[2]]) else { continue };
                 if find(parent, i) == find(parent, j) {
