@@ -125,8 +125,19 @@ impl Cone {
 /// Offset `d` (each component -1, 0, 1) of slot `k` of [`SelIndex::near`].
 #[inline]
 fn slot_offset(k: usize) -> [i32; 3] {
-    [(k % 3) as i32 - 1, (k / 3 % 3) as i32 - 1, (k / 9) as i32 - 1]
+    SLOT_OFFSETS[k]
 }
+
+/// [`slot_offset`] of every slot, as a table (the divisions by 3 and 9 showed in the profile).
+const SLOT_OFFSETS: [[i32; 3]; 27] = {
+    let mut t = [[0i32; 3]; 27];
+    let mut k = 0;
+    while k < 27 {
+        t[k] = [(k % 3) as i32 - 1, (k / 3 % 3) as i32 - 1, (k / 9) as i32 - 1];
+        k += 1;
+    }
+    t
+};
 
 /// The slot of [`SelIndex::near`] holding the block itself.
 const SELF_SLOT: usize = 13;
@@ -298,10 +309,30 @@ fn label_voxel_by_voxel(s: &BlockSel, nc: &[Option<[f32; 3]>], min_normal_dot: f
 
 /// The offsets within one voxel that lead from a voxel of a block into its neighbour at slot
 /// `k` (the components where the slot's offset is nonzero equal it; the others any of -1, 0, 1).
-fn offsets_into(k: usize) -> impl Iterator<Item = [i32; 3]> {
-    let d = slot_offset(k);
-    (0..27).map(slot_offset).filter(move |o| (0..3).all(|a| d[a] == 0 || o[a] == d[a]))
+fn offsets_into(k: usize) -> &'static [[i32; 3]] {
+    let (offs, n) = &OFFSETS_INTO[k];
+    &offs[..*n]
 }
+
+/// [`offsets_into`] of every slot: up to 9 offsets each (a face), and how many.
+const OFFSETS_INTO: [([[i32; 3]; 9], usize); 27] = {
+    let mut t = [([[0i32; 3]; 9], 0usize); 27];
+    let mut k = 0;
+    while k < 27 {
+        let d = SLOT_OFFSETS[k];
+        let mut j = 0;
+        while j < 27 {
+            let o = SLOT_OFFSETS[j];
+            if (d[0] == 0 || o[0] == d[0]) && (d[1] == 0 || o[1] == d[1]) && (d[2] == 0 || o[2] == d[2]) && t[k].1 < 9 {
+                t[k].0[t[k].1] = o;
+                t[k].1 += 1;
+            }
+            j += 1;
+        }
+        k += 1;
+    }
+    t
+};
 
 /// Appends the edges (label root, label root) of block `bi`'s touching pairs with its
 /// neighbours in the later slots: between the parts of two blocks joined by masks, else each
@@ -345,19 +376,13 @@ fn cross_edges(
             }
             continue;
         }
-        // The offsets into the other block, and this block's voxels that touch a selected voxel of it.
-        let mut offs = [[0i32; 3]; 9];
-        let mut n_offs = 0;
-        for o in offsets_into(k) {
-            offs[n_offs] = o;
-            n_offs += 1;
-        }
+        // This block's voxels that touch a selected voxel of the other block.
         let cand = blockmask::and(&blockmask::touching(&sj.mask, [-d[0], -d[1], -d[2]]), &si.mask);
         for l in MaskIter::new(cand) {
             let Some(r) = si.rank(l as i32) else { continue };
             let p = (si.base + r) as usize;
             let (x, y, z) = ((l & 7) as i32, ((l >> 3) & 7) as i32, (l >> 6) as i32);
-            for o in &offs[..n_offs] {
+            for o in offsets_into(k) {
                 // The neighbour in the other block's local coordinates.
                 let q = [x + o[0] - 8 * d[0], y + o[1] - 8 * d[1], z + o[2] - 8 * d[2]];
                 if q.iter().any(|c| !(0..8).contains(c)) {
@@ -528,6 +553,18 @@ impl SelIndex {
     fn block_normals(&self, map: &VoxelMap, bi: usize, out: &mut [Option<[f32; 3]>]) {
         let Some(block) = map.block(self.keys[bi]) else { return };
         let s = &self.sel[bi];
+        if blockmask::is_empty(&blockmask::and_not(&s.mask, &block.mask)) {
+            // Every selected voxel is in the block (as in every query): one merge walk of the
+            // two local orders.
+            let mut r = 0;
+            for (l, x) in block.iter() {
+                if s.mask[(l >> 6) as usize] >> (l & 63) & 1 == 1 {
+                    out[r] = x.normal();
+                    r += 1;
+                }
+            }
+            return;
+        }
         for (l, x) in block.iter() {
             if let Some(r) = s.rank(l as i32) {
                 out[r as usize] = x.normal();
