@@ -30,26 +30,39 @@ pub struct Coverage {
 /// Coverage of the thermal and UV cameras over the mapped surface.
 pub fn coverage(map: &VoxelMap, cfg: &QueryConfig) -> Coverage {
     let min_dot = cfg.min_normal_dot();
-    // The surface totals (parallel over blocks) run beside the selection and its clustering,
-    // whose labelling is one sequential pass: on a noisy map it is the longest part.
-    let ((surface, seen), clustered) = rayon::join(
+    // The surface totals (parallel over blocks, with a sequential pass over the sorted
+    // crossings) run beside the selection, its clustering and the regions' geometry, so that
+    // either side's sequential parts overlap the other side's work.
+    let ((surface, seen), regions) = rayon::join(
         // Subset 0: seen by the thermal camera; subset 1: seen by the UV camera.
         || total_areas(map, |v| (v.t_count > 0) as u8 | ((v.uv_count > 0) as u8) << 1),
         || {
             let blind: Vec<VoxelIndex> = map.select(|v| v.t_count == 0 || v.uv_count == 0);
-            clusters(map, &blind, min_dot, 0)
+            unobserved_regions(map, clusters(map, &blind, min_dot, 0), cfg.min_area_m2)
         },
     );
     let t = seen[0].min(surface);
     let u = seen[1].min(surface);
     let pct = |a: f64| if surface > 0.0 { 100.0 * a / surface } else { 0.0 };
-    // Each region's geometry is independent of the others': in parallel over regions, in the
-    // clusters' order (so `finish` numbers them as before). A cluster too small to reach
-    // `min_area_m2` whatever its normals (most of a noisy map's clusters are one or two voxels)
-    // would be dropped by `finish`: its geometry is not computed.
-    let regions = clustered
+    Coverage {
+        surface_m2: surface,
+        thermal_observed_m2: t,
+        thermal_percent: pct(t),
+        uv_observed_m2: u,
+        uv_percent: pct(u),
+        regions: finish(regions, cfg.min_area_m2),
+    }
+}
+
+/// The unobserved regions of the blind voxels' clusters, each with its geometry and the camera
+/// that never saw it. Each region's geometry is independent of the others': in parallel over
+/// regions, in the clusters' order (so `finish` numbers them as before). A cluster too small to
+/// reach `min_area_m2` whatever its normals (most of a noisy map's clusters are one or two
+/// voxels) would be dropped by `finish`: its geometry is not computed.
+fn unobserved_regions(map: &VoxelMap, clustered: Vec<Vec<VoxelIndex>>, min_area_m2: f64) -> Vec<Region> {
+    clustered
         .into_par_iter()
-        .filter(|vs| max_surface_area(vs.len(), map.voxel_size()) >= cfg.min_area_m2)
+        .filter(|vs| max_surface_area(vs.len(), map.voxel_size()) >= min_area_m2)
         .map(|vs| {
             let (mut no_t, mut no_u) = (false, false);
             let mut r = geometry_visiting(map, RegionKind::Unobserved, vs, |v| {
@@ -67,13 +80,5 @@ pub fn coverage(map: &VoxelMap, cfg: &QueryConfig) -> Coverage {
             );
             r
         })
-        .collect();
-    Coverage {
-        surface_m2: surface,
-        thermal_observed_m2: t,
-        thermal_percent: pct(t),
-        uv_observed_m2: u,
-        uv_percent: pct(u),
-        regions: finish(regions, cfg.min_area_m2),
-    }
+        .collect()
 }
