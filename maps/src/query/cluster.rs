@@ -187,9 +187,16 @@ fn join_touching(map: &VoxelMap, index: &SelIndex, min_normal_dot: f32, all_norm
     use rayon::prelude::*;
     let nb = index.keys.len();
     let n = index.sel.last().map_or(0, |s| (s.base + s.count) as usize);
-    // Each block's cone depends on its own voxels only: in parallel over blocks.
-    let cones: Vec<Cone> =
-        (0..nb).into_par_iter().with_min_len(64).map_init(Vec::new, |scratch, bi| index.cone(map, bi, scratch)).collect();
+    // Each block's cone depends on its own voxels only: in parallel over blocks. A block whose
+    // normals differ has them decoded on the way (into `normals`, by block-order position).
+    let mut normals: Vec<Option<[f32; 3]>> = vec![None; n];
+    let counts = || index.sel.iter().map(|s| s.count as usize);
+    let (cones, decoded): (Vec<Cone>, Vec<bool>) = split_by_counts(&mut normals, counts())
+        .into_par_iter()
+        .enumerate()
+        .with_min_len(64)
+        .map(|(bi, nc)| index.cone_into(map, bi, nc))
+        .unzip();
     // Blocks in which every pair of normals agrees: their voxels join by their parts' masks.
     let whole: Vec<bool> = cones.iter().map(|c| c.all_agree(c, min_normal_dot)).collect();
     // Each block's neighbours, and which of their slots pair by masks (bit k: every voxel pair
@@ -218,8 +225,6 @@ fn join_touching(map: &VoxelMap, index: &SelIndex, min_normal_dot: f32, all_norm
     // voxel's entry of `parent` its label's root, a position in the block); a block joined by
     // masks also lists its parts with their roots.
     let mut parent: Vec<u32> = vec![0; n];
-    let mut normals: Vec<Option<[f32; 3]>> = vec![None; n];
-    let counts = || index.sel.iter().map(|s| s.count as usize);
     let pieces: Vec<(&mut [u32], &mut [Option<[f32; 3]>])> =
         split_by_counts(&mut parent, counts()).into_iter().zip(split_by_counts(&mut normals, counts())).collect();
     let parts: Vec<Vec<(Mask, u32)>> = pieces
@@ -228,7 +233,7 @@ fn join_touching(map: &VoxelMap, index: &SelIndex, min_normal_dot: f32, all_norm
         .with_min_len(16)
         .map(|(bi, (pc, nc))| {
             let s = &index.sel[bi];
-            if all_normals || near[bi].1 != ALL_SLOTS {
+            if !decoded[bi] && (all_normals || near[bi].1 != ALL_SLOTS) {
                 index.block_normals(map, bi, nc);
             }
             if whole[bi] {
@@ -586,9 +591,11 @@ impl SelIndex {
     }
 
     /// The cone of the normals of block `bi`'s selected voxels: from one normal when their stored
-    /// normals are all the same (a flat patch), else from each (`scratch` holds them).
-    fn cone(&self, map: &VoxelMap, bi: usize, scratch: &mut Vec<Option<[f32; 3]>>) -> Cone {
-        let Some(block) = map.block(self.keys[bi]) else { return Cone::Free };
+    /// normals are all the same (a flat patch), else from each, decoded into `out` (the block's
+    /// normals in local order, as [`SelIndex::block_normals`] gives them). Also whether `out`
+    /// was filled.
+    fn cone_into(&self, map: &VoxelMap, bi: usize, out: &mut [Option<[f32; 3]>]) -> (Cone, bool) {
+        let Some(block) = map.block(self.keys[bi]) else { return (Cone::Free, true) };
         let mask = self.sel[bi].mask;
         let mut first: Option<&Voxel> = None;
         let mut same = true;
@@ -599,12 +606,11 @@ impl SelIndex {
             }
         }
         match first {
-            None => Cone::Free,
-            Some(f) if same => Cone::of(std::iter::once(f.normal())),
+            None => (Cone::Free, false),
+            Some(f) if same => (Cone::of(std::iter::once(f.normal())), false),
             Some(_) => {
-                scratch.clear();
-                scratch.extend(block.iter().filter(|(l, _)| mask[(l >> 6) as usize] >> (l & 63) & 1 == 1).map(|(_, x)| x.normal()));
-                Cone::of(scratch.iter().copied())
+                self.block_normals(map, bi, out);
+                (Cone::of(out.iter().copied()), true)
             }
         }
     }
