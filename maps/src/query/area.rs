@@ -520,13 +520,15 @@ pub fn total_areas(map: &VoxelMap, subsets: impl Fn(&Voxel) -> u8 + Sync) -> (f6
             rest_all += w as f64;
         }
         prev_all = Some(key);
-        for s in 0..8 {
-            if m >> s & 1 == 1 {
-                if new_run(prev[s], key) {
-                    rest[s] += w as f64;
-                }
-                prev[s] = Some(key);
+        // Only the subsets the entry is in (most voxels are in few of the eight).
+        let mut bits = m;
+        while bits != 0 {
+            let s = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            if new_run(prev[s], key) {
+                rest[s] += w as f64;
             }
+            prev[s] = Some(key);
         }
     }
     (all + rest_all, std::array::from_fn(|s| area[s] + rest[s]))
