@@ -481,21 +481,20 @@ pub fn total_areas(map: &VoxelMap, subsets: impl Fn(&Voxel) -> u8 + Sync) -> (f6
                 }
                 return Part::Masks(w, crossings_in_block(&block.mask, k), sub.map(|m| crossings_in_block(&m, k)));
             }
-            Part::Entries(
-                block
-                    .iter()
-                    .map(|(l, x)| {
-                        let v = voxel_of(*key, l);
-                        let n = x.normal().unwrap_or([0.0, 0.0, 1.0]);
-                        let k = dominant(n);
-                        (column_key(v, k, n[k] >= 0.0), s2 / n[k].abs().max(1e-3), subsets(x))
-                    })
-                    .collect(),
-            )
+            // Allocated at its size (the mask iterator gives no length hint).
+            let mut entries = Vec::with_capacity(block.len());
+            entries.extend(block.iter().map(|(l, x)| {
+                let v = voxel_of(*key, l);
+                let n = x.normal().unwrap_or([0.0, 0.0, 1.0]);
+                let k = dominant(n);
+                (column_key(v, k, n[k] >= 0.0), s2 / n[k].abs().max(1e-3), subsets(x))
+            }));
+            Part::Entries(entries)
         })
         .collect();
     let (mut all, mut area) = (0f64, [0f64; 8]);
-    let mut entries: Vec<(u64, f32, u8)> = Vec::new();
+    let mut entries: Vec<(u64, f32, u8)> =
+        Vec::with_capacity(parts.iter().map(|p| if let Part::Entries(e) = p { e.len() } else { 0 }).sum());
     for p in &parts {
         match p {
             Part::Masks(w, n, sub) => {
