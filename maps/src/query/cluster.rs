@@ -159,6 +159,42 @@ const HALF: [[i32; 3]; 13] = [
     [1, 1, 1],
 ];
 
+/// [`HALF`] as steps of the local index (x + 8 y + 64 z).
+const HALF_STEP: [i32; 13] = {
+    let mut t = [0i32; 13];
+    let mut i = 0;
+    while i < 13 {
+        t[i] = HALF[i][0] + 8 * HALF[i][1] + 64 * HALF[i][2];
+        i += 1;
+    }
+    t
+};
+
+/// Which offsets of [`HALF`] (bit i for offset i) stay inside the block from a voxel on the
+/// faces `f`: bit 0 x = 0, bit 1 x = 7, bit 2 y = 0, bit 3 y = 7, bit 4 z = 7 (the offsets
+/// never step down in z).
+const HALF_INSIDE: [u16; 32] = {
+    let mut t = [0u16; 32];
+    let mut f = 0;
+    while f < 32 {
+        let mut i = 0;
+        while i < 13 {
+            let o = HALF[i];
+            let out = (f & 1 != 0 && o[0] < 0)
+                || (f & 2 != 0 && o[0] > 0)
+                || (f & 4 != 0 && o[1] < 0)
+                || (f & 8 != 0 && o[1] > 0)
+                || (f & 16 != 0 && o[2] > 0);
+            if !out {
+                t[f] |= 1 << i;
+            }
+            i += 1;
+        }
+        f += 1;
+    }
+    t
+};
+
 /// Whether two normals agree: both known and within the angle, or either unknown.
 #[inline]
 fn agree(a: Option<[f32; 3]>, b: Option<[f32; 3]>, min_normal_dot: f32) -> bool {
@@ -291,15 +327,24 @@ fn label_voxel_by_voxel(s: &BlockSel, nc: &[Option<[f32; 3]>], min_normal_dot: f
         *p = r as u32;
     }
     for (r, l) in MaskIter::new(s.mask).enumerate() {
-        let (x, y, z) = ((l & 7) as i32, ((l >> 3) & 7) as i32, (l >> 6) as i32);
-        for o in &HALF {
-            let (qx, qy, qz) = (x + o[0], y + o[1], z + o[2]);
-            if !(0..8).contains(&qx) || !(0..8).contains(&qy) || qz > 7 {
-                continue;
-            }
-            let Some(rq) = s.rank(qx | qy << 3 | qz << 6) else { continue };
+        // The offsets whose neighbour lies inside the block, by which faces the voxel is on.
+        let (x, y, z) = (l & 7, (l >> 3) & 7, l >> 6);
+        let faces =
+            (x == 0) as usize | ((x == 7) as usize) << 1 | ((y == 0) as usize) << 2 | ((y == 7) as usize) << 3 | ((z == 7) as usize) << 4;
+        let mut inside = HALF_INSIDE[faces];
+        // The root of r's label, kept across its neighbours (a link makes the lower root the root).
+        let mut root = find(pc, r as u32);
+        while inside != 0 {
+            let o = inside.trailing_zeros() as usize;
+            inside &= inside - 1;
+            let Some(rq) = s.rank(l as i32 + HALF_STEP[o]) else { continue };
             if agree(nc[r], nc[rq as usize], min_normal_dot) {
-                union(pc, r as u32, rq);
+                let other = find(pc, rq);
+                if other != root {
+                    let (lo, hi) = if root < other { (root, other) } else { (other, root) };
+                    pc[hi as usize] = lo;
+                    root = lo;
+                }
             }
         }
     }
