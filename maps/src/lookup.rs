@@ -16,12 +16,29 @@ pub struct VoxelLookup<'a> {
     block: Option<&'a Block>,
     /// Occupied voxels in the words before each word of the cached block's mask.
     before: [u32; 8],
+    /// Blocks looked up before the cached one, most recent first (a column walk that steps into
+    /// the next block and back, as the area's crossings do, finds it here instead of reloading).
+    recent: [Recent<'a>; RECENT],
+}
+
+/// How many earlier blocks [`VoxelLookup`] keeps besides the cached one.
+const RECENT: usize = 3;
+
+/// An earlier block of [`VoxelLookup`]: its index, the block (None if not allocated) and its
+/// rank table; `loaded` false for an empty entry.
+#[derive(Clone, Copy)]
+struct Recent<'a> {
+    key: BlockIndex,
+    loaded: bool,
+    block: Option<&'a Block>,
+    before: [u32; 8],
 }
 
 impl<'a> VoxelLookup<'a> {
     /// A cursor over `map` (no block cached yet).
     pub fn new(map: &'a VoxelMap) -> Self {
-        VoxelLookup { map, key: [0; 3], loaded: false, block: None, before: [0; 8] }
+        let empty = Recent { key: [0; 3], loaded: false, block: None, before: [0; 8] };
+        VoxelLookup { map, key: [0; 3], loaded: false, block: None, before: [0; 8], recent: [empty; RECENT] }
     }
 
     /// The voxel at `v`, if occupied (as [`VoxelMap::voxel`]).
@@ -54,6 +71,17 @@ impl<'a> VoxelLookup<'a> {
     /// Caches block `b` (kept out of line: it runs once a block).
     #[inline(never)]
     fn load(&mut self, b: BlockIndex) {
+        // The cached block moves to the front of the recent ones; `b` comes from them if there.
+        let current = Recent { key: self.key, loaded: self.loaded, block: self.block, before: self.before };
+        let hit = self.recent.iter().position(|r| r.loaded && r.key == b);
+        let last = hit.unwrap_or(RECENT - 1);
+        let found = self.recent[last];
+        self.recent.copy_within(0..last, 1);
+        self.recent[0] = current;
+        if hit.is_some() {
+            (self.key, self.loaded, self.block, self.before) = (found.key, true, found.block, found.before);
+            return;
+        }
         self.key = b;
         self.loaded = true;
         self.block = self.map.block(b);
