@@ -498,6 +498,35 @@ impl BlockSel {
     }
 }
 
+/// A map block with its rank table: a voxel by local index in one popcount.
+struct BlockRanks<'a> {
+    block: &'a crate::block::Block,
+    before: [u32; 8],
+}
+
+impl<'a> BlockRanks<'a> {
+    fn new(block: &'a crate::block::Block) -> Self {
+        let mut before = [0u32; 8];
+        let mut n = 0;
+        for (b, m) in before.iter_mut().zip(&block.mask) {
+            *b = n;
+            n += m.count_ones();
+        }
+        BlockRanks { block, before }
+    }
+
+    /// The voxel at local index `l`, if occupied.
+    #[inline]
+    fn voxel(&self, l: u16) -> Option<&'a Voxel> {
+        let (w, bit) = ((l >> 6) as usize, l & 63);
+        let m = self.block.mask[w];
+        if m >> bit & 1 == 0 {
+            return None;
+        }
+        self.block.voxels.get((self.before[w] + (m & ((1u64 << bit) - 1)).count_ones()) as usize)
+    }
+}
+
 /// The selection indexed by block: voxels in (block, local) order and each block's mask, so
 /// that a neighbour within one block's distance is found by mask and rank, without hashing.
 struct SelIndex {
@@ -602,23 +631,9 @@ impl SelIndex {
     /// the map) into `out`.
     fn block_normals(&self, map: &VoxelMap, bi: usize, out: &mut [Option<[f32; 3]>]) {
         let Some(block) = map.block(self.keys[bi]) else { return };
-        let s = &self.sel[bi];
-        if blockmask::is_empty(&blockmask::and_not(&s.mask, &block.mask)) {
-            // Every selected voxel is in the block (as in every query): one merge walk of the
-            // two local orders.
-            let mut r = 0;
-            for (l, x) in block.iter() {
-                if s.mask[(l >> 6) as usize] >> (l & 63) & 1 == 1 {
-                    out[r] = x.normal();
-                    r += 1;
-                }
-            }
-            return;
-        }
-        for (l, x) in block.iter() {
-            if let Some(r) = s.rank(l as i32) {
-                out[r as usize] = x.normal();
-            }
+        let at = BlockRanks::new(block);
+        for (r, l) in MaskIter::new(self.sel[bi].mask).enumerate() {
+            out[r] = at.voxel(l).and_then(|x| x.normal());
         }
     }
 
@@ -641,15 +656,12 @@ impl SelIndex {
     /// was filled.
     fn cone_into(&self, map: &VoxelMap, bi: usize, out: &mut [Option<[f32; 3]>]) -> (Cone, bool) {
         let Some(block) = map.block(self.keys[bi]) else { return (Cone::Free, true) };
-        let mask = self.sel[bi].mask;
-        let mut first: Option<&Voxel> = None;
-        let mut same = true;
-        for (l, x) in block.iter() {
-            if mask[(l >> 6) as usize] >> (l & 63) & 1 == 1 {
-                same &= first.is_none_or(|f| f.normal == x.normal);
-                first = first.or(Some(x));
-            }
-        }
+        // The selected voxels by rank in the block (a block holds about three times the
+        // selection's voxels), up to the first stored normal that differs from the first one's.
+        let at = BlockRanks::new(block);
+        let mut voxels = MaskIter::new(self.sel[bi].mask).filter_map(|l| at.voxel(l));
+        let first = voxels.next();
+        let same = first.is_some_and(|f| voxels.all(|x| x.normal == f.normal));
         match first {
             None => (Cone::Free, false),
             Some(f) if same => (Cone::of(std::iter::once(f.normal())), false),
