@@ -498,6 +498,14 @@ impl BlockSel {
     }
 }
 
+/// The first of `voxels`, and whether every one has its stored normal (stops at the first that
+/// differs).
+fn first_and_same<'a>(mut voxels: impl Iterator<Item = &'a Voxel>) -> (Option<&'a Voxel>, bool) {
+    let first = voxels.next();
+    let same = first.is_some_and(|f| voxels.all(|x| x.normal == f.normal));
+    (first, same)
+}
+
 /// A map block with its rank table: a voxel by local index in one popcount.
 struct BlockRanks<'a> {
     block: &'a crate::block::Block,
@@ -631,8 +639,20 @@ impl SelIndex {
     /// the map) into `out`.
     fn block_normals(&self, map: &VoxelMap, bi: usize, out: &mut [Option<[f32; 3]>]) {
         let Some(block) = map.block(self.keys[bi]) else { return };
+        let s = &self.sel[bi];
+        if s.count as usize * 2 >= block.len() && blockmask::is_empty(&blockmask::and_not(&s.mask, &block.mask)) {
+            // Most of the block selected, all of the selection in it: one merge walk.
+            let mut r = 0;
+            for (l, x) in block.iter() {
+                if s.mask[(l >> 6) as usize] >> (l & 63) & 1 == 1 {
+                    out[r] = x.normal();
+                    r += 1;
+                }
+            }
+            return;
+        }
         let at = BlockRanks::new(block);
-        for (r, l) in MaskIter::new(self.sel[bi].mask).enumerate() {
+        for (r, l) in MaskIter::new(s.mask).enumerate() {
             out[r] = at.voxel(l).and_then(|x| x.normal());
         }
     }
@@ -658,10 +678,14 @@ impl SelIndex {
         let Some(block) = map.block(self.keys[bi]) else { return (Cone::Free, true) };
         // The selected voxels by rank in the block (a block holds about three times the
         // selection's voxels), up to the first stored normal that differs from the first one's.
-        let at = BlockRanks::new(block);
-        let mut voxels = MaskIter::new(self.sel[bi].mask).filter_map(|l| at.voxel(l));
-        let first = voxels.next();
-        let same = first.is_some_and(|f| voxels.all(|x| x.normal == f.normal));
+        // A selection holding most of the block's voxels walks the block instead.
+        let sel = &self.sel[bi];
+        let (first, same) = if sel.count as usize * 2 >= block.len() {
+            first_and_same(block.iter().filter(|(l, _)| sel.mask[(*l >> 6) as usize] >> (l & 63) & 1 == 1).map(|(_, x)| x))
+        } else {
+            let at = BlockRanks::new(block);
+            first_and_same(MaskIter::new(sel.mask).filter_map(|l| at.voxel(l)))
+        };
         match first {
             None => (Cone::Free, false),
             Some(f) if same => (Cone::of(std::iter::once(f.normal())), false),
