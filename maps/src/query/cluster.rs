@@ -31,38 +31,41 @@ const DOT_MARGIN: f64 = 1e-5;
 /// are known, agree, and the step between them is within a voxel of both tangent planes.
 ///
 /// Clusters come in the order of their first voxel in `selected`, and list their voxels in
-/// that order. The touching pass works per block where it can: where every normal of a block
-/// (and of a neighbouring block) lies in a cone narrow enough that every pair agrees, the
-/// block's voxels join by bit masks (its 26-connected parts, and which parts touch across the
-/// face), and only the other pairs are tested voxel by voxel.
+/// that order. The touching pass works per block, in parallel over blocks (rayon): each block's
+/// voxels are labelled from its own mask and normals (by bit masks where every normal of the
+/// block lies in a cone narrow enough that every pair agrees, else voxel by voxel), then the
+/// pairs across block faces give edges between those labels, and one union-find over the edges
+/// merges them.
 pub fn clusters(map: &VoxelMap, selected: &[VoxelIndex], min_normal_dot: f32, gap: u32) -> Vec<Vec<VoxelIndex>> {
     let n = selected.len();
     let mut index = SelIndex::new(selected);
-    // Each voxel's normal, read when first needed (a selection joined by masks alone needs none).
-    let mut normals: Option<Vec<Option<[f32; 3]>>> = None;
-    let mut parent: Vec<u32> = (0..n as u32).collect();
-    join_touching(map, &index, selected, &mut normals, min_normal_dot, &mut parent);
+    // Union-find and normals by block-order position (see `SelIndex`); every normal is read
+    // when gaps are bridged, else only those of blocks that pair voxel by voxel.
+    let (mut parent, normals) = join_touching(map, &index, min_normal_dot, gap > 0);
     if gap > 0 && n > 1 {
-        let normals = normals.get_or_insert_with(|| index.normals(map, selected));
-        bridge_gaps(&mut index, selected, normals, min_normal_dot, gap.min(MAX_GAP_VOXELS) as i32 + 1, &mut parent);
+        bridge_gaps(&mut index, selected, &normals, min_normal_dot, gap.min(MAX_GAP_VOXELS) as i32 + 1, &mut parent);
     }
-    // Each root's cluster, in order of first appearance (a root is a position in `selected`);
-    // the clusters' sizes first, so that each list is allocated once.
+    for p in 0..n as u32 {
+        let r = find(&mut parent, p);
+        parent[p as usize] = r;
+    }
+    // Each root's cluster, in order of first appearance in `selected`; the clusters' sizes
+    // first, so that each list is allocated once.
+    let pos = index.positions_of_selection();
     let mut label: Vec<u32> = vec![u32::MAX; n];
+    let mut of: Vec<u32> = Vec::with_capacity(n);
     let mut sizes: Vec<usize> = Vec::new();
     for i in 0..n {
-        let r = find(&mut parent, i as u32) as usize;
+        let r = parent[pos.as_ref().map_or(i, |p| p[i] as usize)] as usize;
         if label[r] == u32::MAX {
             label[r] = sizes.len() as u32;
             sizes.push(0);
         }
-        // `label` is read only at roots, where it holds the root's cluster: each voxel's own entry
-        // can hold its cluster from here on.
-        label[i] = label[r];
+        of.push(label[r]);
         sizes[label[r] as usize] += 1;
     }
     let mut out: Vec<Vec<VoxelIndex>> = sizes.iter().map(|s| Vec::with_capacity(*s)).collect();
-    for (v, l) in selected.iter().zip(&label) {
+    for (v, l) in selected.iter().zip(&of) {
         out[*l as usize].push(*v);
     }
     out
@@ -122,113 +125,323 @@ impl Cone {
 /// Offset `d` (each component -1, 0, 1) of slot `k` of [`SelIndex::near`].
 #[inline]
 fn slot_offset(k: usize) -> [i32; 3] {
-    [(k % 3) as i32 - 1, (k / 3 % 3) as i32 - 1, (k / 9) as i32 - 1]
+    SLOT_OFFSETS[k]
 }
+
+/// [`slot_offset`] of every slot, as a table (the divisions by 3 and 9 showed in the profile).
+const SLOT_OFFSETS: [[i32; 3]; 27] = {
+    let mut t = [[0i32; 3]; 27];
+    let mut k = 0;
+    while k < 27 {
+        t[k] = [(k % 3) as i32 - 1, (k / 3 % 3) as i32 - 1, (k / 9) as i32 - 1];
+        k += 1;
+    }
+    t
+};
 
 /// The slot of [`SelIndex::near`] holding the block itself.
 const SELF_SLOT: usize = 13;
 
+/// The offsets within one voxel that come after zero in (z, y, x) order (each pair once).
+const HALF: [[i32; 3]; 13] = [
+    [1, 0, 0],
+    [-1, 1, 0],
+    [0, 1, 0],
+    [1, 1, 0],
+    [-1, -1, 1],
+    [0, -1, 1],
+    [1, -1, 1],
+    [-1, 0, 1],
+    [0, 0, 1],
+    [1, 0, 1],
+    [-1, 1, 1],
+    [0, 1, 1],
+    [1, 1, 1],
+];
+
+/// [`HALF`] as steps of the local index (x + 8 y + 64 z).
+const HALF_STEP: [i32; 13] = {
+    let mut t = [0i32; 13];
+    let mut i = 0;
+    while i < 13 {
+        t[i] = HALF[i][0] + 8 * HALF[i][1] + 64 * HALF[i][2];
+        i += 1;
+    }
+    t
+};
+
+/// Which offsets of [`HALF`] (bit i for offset i) stay inside the block from a voxel on the
+/// faces `f`: bit 0 x = 0, bit 1 x = 7, bit 2 y = 0, bit 3 y = 7, bit 4 z = 7 (the offsets
+/// never step down in z).
+const HALF_INSIDE: [u16; 32] = {
+    let mut t = [0u16; 32];
+    let mut f = 0;
+    while f < 32 {
+        let mut i = 0;
+        while i < 13 {
+            let o = HALF[i];
+            let out = (f & 1 != 0 && o[0] < 0)
+                || (f & 2 != 0 && o[0] > 0)
+                || (f & 4 != 0 && o[1] < 0)
+                || (f & 8 != 0 && o[1] > 0)
+                || (f & 16 != 0 && o[2] > 0);
+            if !out {
+                t[f] |= 1 << i;
+            }
+            i += 1;
+        }
+        f += 1;
+    }
+    t
+};
+
+/// Whether two normals agree: both known and within the angle, or either unknown.
+#[inline]
+fn agree(a: Option<[f32; 3]>, b: Option<[f32; 3]>, min_normal_dot: f32) -> bool {
+    match (a, b) {
+        (Some(a), Some(b)) => dot(a, b) >= min_normal_dot,
+        _ => true,
+    }
+}
+
+/// `v` cut into consecutive pieces of `counts` elements (the blocks' runs in block order).
+fn split_by_counts<'a, T>(mut v: &'a mut [T], counts: impl Iterator<Item = usize>) -> Vec<&'a mut [T]> {
+    let mut out = Vec::new();
+    for c in counts {
+        let (a, b) = std::mem::take(&mut v).split_at_mut(c);
+        out.push(a);
+        v = b;
+    }
+    out
+}
+
 /// Joins every touching pair of selected voxels whose normals agree (see [`clusters`]).
-fn join_touching(
-    map: &VoxelMap,
-    index: &SelIndex,
-    selected: &[VoxelIndex],
-    normals: &mut Option<Vec<Option<[f32; 3]>>>,
-    min_normal_dot: f32,
-    parent: &mut [u32],
-) {
+/// Returns the union-find forest over block-order positions and the selected voxels' normals
+/// by block-order position: all of them with `all_normals`, else those of the blocks that pair
+/// voxel by voxel (the others are left unknown and never read).
+fn join_touching(map: &VoxelMap, index: &SelIndex, min_normal_dot: f32, all_normals: bool) -> (Vec<u32>, Vec<Option<[f32; 3]>>) {
+    use rayon::prelude::*;
     let nb = index.keys.len();
-    // Each block's cone depends on its own voxels only: in parallel over blocks (rayon).
-    let cones: Vec<Cone> = {
-        use rayon::prelude::*;
-        (0..nb).into_par_iter().with_min_len(64).map_init(Vec::new, |scratch, bi| index.cone(map, bi, scratch)).collect()
-    };
+    let n = index.sel.last().map_or(0, |s| (s.base + s.count) as usize);
+    // Each block's cone depends on its own voxels only: in parallel over blocks. A block whose
+    // normals differ has them decoded on the way (into `normals`, by block-order position).
+    let mut normals: Vec<Option<[f32; 3]>> = vec![None; n];
+    let counts = || index.sel.iter().map(|s| s.count as usize);
+    let (cones, decoded): (Vec<Cone>, Vec<bool>) = split_by_counts(&mut normals, counts())
+        .into_par_iter()
+        .enumerate()
+        .with_min_len(64)
+        .map(|(bi, nc)| index.cone_into(map, bi, nc))
+        .unzip();
     // Blocks in which every pair of normals agrees: their voxels join by their parts' masks.
     let whole: Vec<bool> = cones.iter().map(|c| c.all_agree(c, min_normal_dot)).collect();
-    let mut parts: Vec<Mask> = Vec::new();
-    let mut part_rep: Vec<u32> = Vec::new();
-    let mut part_start: Vec<u32> = Vec::with_capacity(nb + 1);
-    for bi in 0..nb {
-        part_start.push(parts.len() as u32);
-        if !whole[bi] {
-            continue;
-        }
-        let s = &index.sel[bi];
-        let first = parts.len();
-        blockmask::components(&s.mask, &mut parts);
-        if parts.len() - first == 1 {
-            let rep = index.at(s.base);
-            for p in index.positions(bi) {
-                parent[index.at(p) as usize] = rep;
+    // Each block's neighbours, and which of their slots pair by masks (bit k: every voxel pair
+    // with slot k is joined by masks, or the slot holds nothing).
+    let near: Vec<([Option<u32>; 27], u32)> = (0..nb)
+        .into_par_iter()
+        .with_min_len(64)
+        .map(|bi| {
+            let near = index.near(bi);
+            let mut by_mask = 0u32;
+            for (k, bj) in near.iter().enumerate() {
+                let m = match *bj {
+                    None => true,
+                    Some(bj) => {
+                        let bj = bj as usize;
+                        whole[bi] && whole[bj] && (k == SELF_SLOT || cones[bi].all_agree(&cones[bj], min_normal_dot))
+                    }
+                };
+                by_mask |= (m as u32) << k;
             }
-            part_rep.push(rep);
-        } else {
-            part_rep.resize(parts.len(), u32::MAX);
-            for (r, l) in MaskIter::new(s.mask).enumerate() {
-                let (w, bit) = ((l >> 6) as usize, l & 63);
-                let Some(c) = (first..parts.len()).find(|&c| parts[c][w] >> bit & 1 == 1) else { continue };
-                let i = index.at(s.base + r as u32);
-                if part_rep[c] == u32::MAX {
-                    part_rep[c] = i;
-                } else {
-                    parent[i as usize] = part_rep[c];
+            (near, by_mask)
+        })
+        .collect();
+    const ALL_SLOTS: u32 = (1 << 27) - 1;
+    // Per block, in parallel: its normals where needed, and labels from its own voxels (each
+    // voxel's entry of `parent` its label's root, a position in the block); a block joined by
+    // masks also lists its parts with their roots.
+    let mut parent: Vec<u32> = vec![0; n];
+    let pieces: Vec<(&mut [u32], &mut [Option<[f32; 3]>])> =
+        split_by_counts(&mut parent, counts()).into_iter().zip(split_by_counts(&mut normals, counts())).collect();
+    let parts: Vec<Vec<(Mask, u32)>> = pieces
+        .into_par_iter()
+        .enumerate()
+        .with_min_len(16)
+        .map(|(bi, (pc, nc))| {
+            let s = &index.sel[bi];
+            if !decoded[bi] && (all_normals || near[bi].1 != ALL_SLOTS) {
+                index.block_normals(map, bi, nc);
+            }
+            if whole[bi] {
+                label_by_masks(s, pc)
+            } else {
+                label_voxel_by_voxel(s, nc, min_normal_dot, pc);
+                Vec::new()
+            }
+        })
+        .collect();
+    // The pairs across block faces (each block pair once: the later slots), in parallel over
+    // blocks, as edges between the blocks' labels; then one union pass over them.
+    let edges: Vec<(u32, u32)> = (0..nb)
+        .into_par_iter()
+        .with_min_len(16)
+        .fold(Vec::new, |mut out, bi| {
+            cross_edges(index, bi, &near, &parts, &parent, &normals, min_normal_dot, &mut out);
+            out
+        })
+        .reduce(Vec::new, |mut a, mut b| {
+            a.append(&mut b);
+            a
+        });
+    for (a, b) in edges {
+        union(&mut parent, a, b);
+    }
+    (parent, normals)
+}
+
+/// Labels of a block whose voxels all agree: its 26-connected parts, each rooted at its first
+/// voxel; `pc` gets each voxel's root (a block-order position). Returns the parts with their roots.
+fn label_by_masks(s: &BlockSel, pc: &mut [u32]) -> Vec<(Mask, u32)> {
+    let mut masks: Vec<Mask> = Vec::new();
+    blockmask::components(&s.mask, &mut masks);
+    if masks.len() == 1 {
+        pc.fill(s.base);
+        return vec![(masks[0], s.base)];
+    }
+    let mut roots = vec![u32::MAX; masks.len()];
+    for (r, l) in MaskIter::new(s.mask).enumerate() {
+        let (w, bit) = ((l >> 6) as usize, l & 63);
+        let Some(c) = masks.iter().position(|m| m[w] >> bit & 1 == 1) else { continue };
+        if roots[c] == u32::MAX {
+            roots[c] = s.base + r as u32;
+        }
+        pc[r] = roots[c];
+    }
+    masks.into_iter().zip(roots).collect()
+}
+
+/// Labels of a block from its voxel pairs inside it, each tested (`nc`: the block's normals in
+/// local order); `pc` gets each voxel's root (a block-order position).
+fn label_voxel_by_voxel(s: &BlockSel, nc: &[Option<[f32; 3]>], min_normal_dot: f32, pc: &mut [u32]) {
+    for (r, p) in pc.iter_mut().enumerate() {
+        *p = r as u32;
+    }
+    for (r, l) in MaskIter::new(s.mask).enumerate() {
+        // The offsets whose neighbour lies inside the block, by which faces the voxel is on.
+        let (x, y, z) = (l & 7, (l >> 3) & 7, l >> 6);
+        let faces =
+            (x == 0) as usize | ((x == 7) as usize) << 1 | ((y == 0) as usize) << 2 | ((y == 7) as usize) << 3 | ((z == 7) as usize) << 4;
+        let mut inside = HALF_INSIDE[faces];
+        // The root of r's label, kept across its neighbours (a link makes the lower root the root).
+        let mut root = find(pc, r as u32);
+        while inside != 0 {
+            let o = inside.trailing_zeros() as usize;
+            inside &= inside - 1;
+            let Some(rq) = s.rank(l as i32 + HALF_STEP[o]) else { continue };
+            if agree(nc[r], nc[rq as usize], min_normal_dot) {
+                let other = find(pc, rq);
+                if other != root {
+                    let (lo, hi) = if root < other { (root, other) } else { (other, root) };
+                    pc[hi as usize] = lo;
+                    root = lo;
                 }
             }
         }
     }
-    part_start.push(parts.len() as u32);
-    let offsets: Vec<[i32; 3]> = half_offsets(1).collect();
-    for bi in 0..nb {
-        let near = index.near(bi);
-        // Slots whose voxel pairs with this block's are all joined by masks (or hold nothing).
-        let by_mask: [bool; 27] = std::array::from_fn(|k| match near[k] {
-            None => true,
-            Some(bj) => {
-                let bj = bj as usize;
-                whole[bi] && whole[bj] && (k == SELF_SLOT || cones[bi].all_agree(&cones[bj], min_normal_dot))
+    for r in 0..pc.len() as u32 {
+        let root = find(pc, r);
+        pc[r as usize] = root;
+    }
+    for p in pc.iter_mut() {
+        *p += s.base;
+    }
+}
+
+/// The offsets within one voxel that lead from a voxel of a block into its neighbour at slot
+/// `k` (the components where the slot's offset is nonzero equal it; the others any of -1, 0, 1).
+fn offsets_into(k: usize) -> &'static [[i32; 3]] {
+    let (offs, n) = &OFFSETS_INTO[k];
+    &offs[..*n]
+}
+
+/// [`offsets_into`] of every slot: up to 9 offsets each (a face), and how many.
+const OFFSETS_INTO: [([[i32; 3]; 9], usize); 27] = {
+    let mut t = [([[0i32; 3]; 9], 0usize); 27];
+    let mut k = 0;
+    while k < 27 {
+        let d = SLOT_OFFSETS[k];
+        let mut j = 0;
+        while j < 27 {
+            let o = SLOT_OFFSETS[j];
+            if (d[0] == 0 || o[0] == d[0]) && (d[1] == 0 || o[1] == d[1]) && (d[2] == 0 || o[2] == d[2]) && t[k].1 < 9 {
+                t[k].0[t[k].1] = o;
+                t[k].1 += 1;
             }
-        });
-        // Parts that touch across a face, edge or corner, each block pair once (the later slots).
-        for k in SELF_SLOT + 1..27 {
-            let Some(bj) = near[k] else { continue };
-            let bj = bj as usize;
-            if !by_mask[k] {
-                continue;
-            }
-            for ca in part_start[bi]..part_start[bi + 1] {
-                let t = blockmask::touching(&parts[ca as usize], slot_offset(k));
-                if blockmask::is_empty(&blockmask::and(&t, &index.sel[bj].mask)) {
+            j += 1;
+        }
+        k += 1;
+    }
+    t
+};
+
+/// Appends the edges (label root, label root) of block `bi`'s touching pairs with its
+/// neighbours in the later slots: between the parts of two blocks joined by masks, else each
+/// pair of voxels across the face tested. Consecutive repeats are left out.
+#[allow(clippy::too_many_arguments)]
+fn cross_edges(
+    index: &SelIndex,
+    bi: usize,
+    near: &[([Option<u32>; 27], u32)],
+    parts: &[Vec<(Mask, u32)>],
+    parent: &[u32],
+    normals: &[Option<[f32; 3]>],
+    min_normal_dot: f32,
+    out: &mut Vec<(u32, u32)>,
+) {
+    let (slots, by_mask) = &near[bi];
+    let si = &index.sel[bi];
+    let mut last = (u32::MAX, u32::MAX);
+    let mut push = |e: (u32, u32), out: &mut Vec<(u32, u32)>| {
+        if e != last {
+            out.push(e);
+            last = e;
+        }
+    };
+    for k in SELF_SLOT + 1..27 {
+        let Some(bj) = slots[k] else { continue };
+        let bj = bj as usize;
+        let sj = &index.sel[bj];
+        let d = slot_offset(k);
+        if by_mask >> k & 1 == 1 {
+            for (pa, ra) in &parts[bi] {
+                let t = blockmask::touching(pa, d);
+                if blockmask::is_empty(&blockmask::and(&t, &sj.mask)) {
                     continue;
                 }
-                for cb in part_start[bj]..part_start[bj + 1] {
-                    if !blockmask::is_empty(&blockmask::and(&t, &parts[cb as usize])) {
-                        union(parent, part_rep[ca as usize], part_rep[cb as usize]);
+                for (pb, rb) in &parts[bj] {
+                    if !blockmask::is_empty(&blockmask::and(&t, pb)) {
+                        push((*ra, *rb), out);
                     }
                 }
             }
-        }
-        if by_mask.iter().all(|m| *m) {
             continue;
         }
-        // The other pairs, voxel by voxel.
-        let normals = normals.get_or_insert_with(|| index.normals(map, selected));
-        let key = index.keys[bi];
-        for p in index.positions(bi) {
-            let i = index.at(p);
-            let v = selected[i as usize];
-            for o in &offsets {
-                let q = [v[0] + o[0], v[1] + o[1], v[2] + o[2]];
-                let Some(k) = near_slot(key, q) else { continue };
-                if by_mask[k] {
+        // This block's voxels that touch a selected voxel of the other block.
+        let cand = blockmask::and(&blockmask::touching(&sj.mask, [-d[0], -d[1], -d[2]]), &si.mask);
+        for l in MaskIter::new(cand) {
+            let Some(r) = si.rank(l as i32) else { continue };
+            let p = (si.base + r) as usize;
+            let (x, y, z) = ((l & 7) as i32, ((l >> 3) & 7) as i32, (l >> 6) as i32);
+            for o in offsets_into(k) {
+                // The neighbour in the other block's local coordinates.
+                let q = [x + o[0] - 8 * d[0], y + o[1] - 8 * d[1], z + o[2] - 8 * d[2]];
+                if q.iter().any(|c| !(0..8).contains(c)) {
                     continue;
                 }
-                let Some(j) = index.lookup_in(near[k], q) else { continue };
-                let agree = match (normals[i as usize], normals[j as usize]) {
-                    (Some(a), Some(b)) => dot(a, b) >= min_normal_dot,
-                    _ => true,
-                };
-                if agree {
-                    union(parent, i, j);
+                let Some(rq) = sj.rank(q[0] | q[1] << 3 | q[2] << 6) else { continue };
+                let pq = (sj.base + rq) as usize;
+                if agree(normals[p], normals[pq], min_normal_dot) {
+                    push((parent[p], parent[pq]), out);
                 }
             }
         }
@@ -272,6 +485,55 @@ struct BlockSel {
 }
 
 const MIXED: u32 = u32::MAX;
+
+impl BlockSel {
+    /// The rank among the block's selected voxels of local voxel `l` (0..512), if selected.
+    #[inline]
+    fn rank(&self, l: i32) -> Option<u32> {
+        let (w, bit) = ((l >> 6) as usize, l & 63);
+        if self.mask[w] >> bit & 1 == 0 {
+            return None;
+        }
+        Some(self.before[w] as u32 + (self.mask[w] & ((1u64 << bit) - 1)).count_ones())
+    }
+}
+
+/// The first of `voxels`, and whether every one has its stored normal (stops at the first that
+/// differs).
+fn first_and_same<'a>(mut voxels: impl Iterator<Item = &'a Voxel>) -> (Option<&'a Voxel>, bool) {
+    let first = voxels.next();
+    let same = first.is_some_and(|f| voxels.all(|x| x.normal == f.normal));
+    (first, same)
+}
+
+/// A map block with its rank table: a voxel by local index in one popcount.
+struct BlockRanks<'a> {
+    block: &'a crate::block::Block,
+    before: [u32; 8],
+}
+
+impl<'a> BlockRanks<'a> {
+    fn new(block: &'a crate::block::Block) -> Self {
+        let mut before = [0u32; 8];
+        let mut n = 0;
+        for (b, m) in before.iter_mut().zip(&block.mask) {
+            *b = n;
+            n += m.count_ones();
+        }
+        BlockRanks { block, before }
+    }
+
+    /// The voxel at local index `l`, if occupied.
+    #[inline]
+    fn voxel(&self, l: u16) -> Option<&'a Voxel> {
+        let (w, bit) = ((l >> 6) as usize, l & 63);
+        let m = self.block.mask[w];
+        if m >> bit & 1 == 0 {
+            return None;
+        }
+        self.block.voxels.get((self.before[w] + (m & ((1u64 << bit) - 1)).count_ones()) as usize)
+    }
+}
 
 /// The selection indexed by block: voxels in (block, local) order and each block's mask, so
 /// that a neighbour within one block's distance is found by mask and rank, without hashing.
@@ -373,45 +635,63 @@ impl SelIndex {
         s.base..s.base + s.count
     }
 
-    /// Each selected voxel's normal (None when unknown or not in the map), by position in the
-    /// selection: one block look-up per block.
-    fn normals(&self, map: &VoxelMap, selected: &[VoxelIndex]) -> Vec<Option<[f32; 3]>> {
-        let mut out = vec![None; selected.len()];
-        for (bi, key) in self.keys.iter().enumerate() {
-            let Some(block) = map.block(*key) else { continue };
-            // The block's voxels and the selected ones are both in local order: one merge walk.
-            let mask = self.sel[bi].mask;
-            let mut p = self.sel[bi].base;
+    /// The normals of block `bi`'s selected voxels in local order (None when unknown or not in
+    /// the map) into `out`.
+    fn block_normals(&self, map: &VoxelMap, bi: usize, out: &mut [Option<[f32; 3]>]) {
+        let Some(block) = map.block(self.keys[bi]) else { return };
+        let s = &self.sel[bi];
+        if s.count as usize * 2 >= block.len() && blockmask::is_empty(&blockmask::and_not(&s.mask, &block.mask)) {
+            // Most of the block selected, all of the selection in it: one merge walk.
+            let mut r = 0;
             for (l, x) in block.iter() {
-                if mask[(l >> 6) as usize] >> (l & 63) & 1 == 1 {
-                    out[self.at(p) as usize] = x.normal();
-                    p += 1;
+                if s.mask[(l >> 6) as usize] >> (l & 63) & 1 == 1 {
+                    out[r] = x.normal();
+                    r += 1;
                 }
             }
+            return;
         }
-        out
+        let at = BlockRanks::new(block);
+        for (r, l) in MaskIter::new(s.mask).enumerate() {
+            out[r] = at.voxel(l).and_then(|x| x.normal());
+        }
+    }
+
+    /// Each selected voxel's block-order position, by position in the selection; None when
+    /// the two orders are the same.
+    fn positions_of_selection(&self) -> Option<Vec<u32>> {
+        if self.perm.is_empty() {
+            return None;
+        }
+        let mut pos = vec![0u32; self.perm.len()];
+        for (p, i) in self.perm.iter().enumerate() {
+            pos[*i as usize] = p as u32;
+        }
+        Some(pos)
     }
 
     /// The cone of the normals of block `bi`'s selected voxels: from one normal when their stored
-    /// normals are all the same (a flat patch), else from each (`scratch` holds them).
-    fn cone(&self, map: &VoxelMap, bi: usize, scratch: &mut Vec<Option<[f32; 3]>>) -> Cone {
-        let Some(block) = map.block(self.keys[bi]) else { return Cone::Free };
-        let mask = self.sel[bi].mask;
-        let mut first: Option<&Voxel> = None;
-        let mut same = true;
-        for (l, x) in block.iter() {
-            if mask[(l >> 6) as usize] >> (l & 63) & 1 == 1 {
-                same &= first.is_none_or(|f| f.normal == x.normal);
-                first = first.or(Some(x));
-            }
-        }
+    /// normals are all the same (a flat patch), else from each, decoded into `out` (the block's
+    /// normals in local order, as [`SelIndex::block_normals`] gives them). Also whether `out`
+    /// was filled.
+    fn cone_into(&self, map: &VoxelMap, bi: usize, out: &mut [Option<[f32; 3]>]) -> (Cone, bool) {
+        let Some(block) = map.block(self.keys[bi]) else { return (Cone::Free, true) };
+        // The selected voxels by rank in the block (a block holds about three times the
+        // selection's voxels), up to the first stored normal that differs from the first one's.
+        // A selection holding most of the block's voxels walks the block instead.
+        let sel = &self.sel[bi];
+        let (first, same) = if sel.count as usize * 2 >= block.len() {
+            first_and_same(block.iter().filter(|(l, _)| sel.mask[(*l >> 6) as usize] >> (l & 63) & 1 == 1).map(|(_, x)| x))
+        } else {
+            let at = BlockRanks::new(block);
+            first_and_same(MaskIter::new(sel.mask).filter_map(|l| at.voxel(l)))
+        };
         match first {
-            None => Cone::Free,
-            Some(f) if same => Cone::of(std::iter::once(f.normal())),
+            None => (Cone::Free, false),
+            Some(f) if same => (Cone::of(std::iter::once(f.normal())), false),
             Some(_) => {
-                scratch.clear();
-                scratch.extend(block.iter().filter(|(l, _)| mask[(l >> 6) as usize] >> (l & 63) & 1 == 1).map(|(_, x)| x.normal()));
-                Cone::of(scratch.iter().copied())
+                self.block_normals(map, bi, out);
+                (Cone::of(out.iter().copied()), true)
             }
         }
     }
@@ -425,20 +705,14 @@ impl SelIndex {
         })
     }
 
-    /// The selection's position of voxel `q` in block `block` (an entry of `sel`), if selected.
+    /// The block-order position of voxel `q` in block `block` (an entry of `sel`), if selected.
     #[inline]
     fn lookup_in(&self, block: Option<u32>, q: VoxelIndex) -> Option<u32> {
         let s = &self.sel[block? as usize];
-        let l = local_index(q);
-        let (w, bit) = ((l >> 6) as usize, l & 63);
-        if s.mask[w] >> bit & 1 == 0 {
-            return None;
-        }
-        let rank = s.before[w] as u32 + (s.mask[w] & ((1u64 << bit) - 1)).count_ones();
-        Some(self.at(s.base + rank))
+        Some(s.base + s.rank(local_index(q) as i32)?)
     }
 
-    /// The selection's position of voxel `q`, if selected; `q` lies within one block of block
+    /// The block-order position of voxel `q`, if selected; `q` lies within one block of block
     /// `key`, whose neighbourhood is `near`.
     #[inline]
     fn lookup(&self, near: &[Option<u32>; 27], key: BlockIndex, q: VoxelIndex) -> Option<u32> {
@@ -462,7 +736,7 @@ fn bridge_gaps(
     for bi in 0..index.keys.len() {
         let mut root = None;
         for p in index.positions(bi) {
-            let r = find(parent, index.at(p));
+            let r = find(parent, p);
             if root.is_some_and(|x| x != r) {
                 root = Some(MIXED);
                 break;
@@ -481,9 +755,9 @@ fn bridge_gaps(
             continue;
         }
         for p in index.positions(bi) {
-            let i = index.at(p);
+            let i = p;
             let Some(ni) = normals[i as usize] else { continue };
-            let v = selected[i as usize];
+            let v = selected[index.at(p) as usize];
             for o in &offsets {
                 let Some(j) = index.lookup(&near, *key, [v[0] + o[0], v[1] + o[1], v[2] + o[2]]) else { continue };
                 if find(parent, i) == find(parent, j) {
