@@ -15,6 +15,7 @@ use crate::block::{Block, BlockIndex, BLOCK_SHIFT, BLOCK_VOXELS};
 use crate::error::{MapError, Result};
 use crate::fastmath::{floor4, floor4_exact, floor_i32};
 use crate::map::VoxelMap;
+use crate::usable::{usable_flags, Glance, PointTests};
 use crate::voxel::{FrameSample, UpdateParams};
 
 /// Largest cloud (points) the integrator takes: point indices are packed into 23 bits.
@@ -48,27 +49,6 @@ struct Xf {
     max_depth: f32,
     /// Which spectral observations are too glancing to count.
     glance: Glance,
-}
-
-/// The incidence limits of [`crate::MapConfig`] as squared cosines: a point with a usable
-/// normal `n` at `p` (RGB frame) is seen at more than the limit when `(n . p)^2 < cos2 |p|^2`
-/// (no root, no division; 0 when the limit is 90 degrees, so nothing is dropped).
-#[derive(Clone, Copy)]
-struct Glance {
-    /// Squared cosine of the UV limit.
-    uv_cos2: f32,
-    /// Squared cosine of the thermal limit.
-    thermal_cos2: f32,
-}
-
-/// cos^2 of an incidence limit in degrees (exactly 0 at 90 degrees and above).
-fn cos2(deg: f32) -> f32 {
-    if deg >= 90.0 {
-        0.0
-    } else {
-        let c = (deg as f64).to_radians().cos();
-        (c * c) as f32
-    }
 }
 
 /// Grid coordinates must stay below this magnitude (voxel units) for the i32 block keys.
@@ -239,6 +219,8 @@ struct BinScratch {
     vox: Vec<[i32; 4]>,
     /// Per point: its offset from its voxel's minimum corner, voxel units.
     frac: Vec<[f32; 4]>,
+    /// Per point: its flags as the second binning loop uses them (see [`crate::usable`]).
+    usable: Vec<u8>,
     /// Per record of the chunk: its voxel (lane 3 is 0), for the voxel table's comparisons (kept
     /// here, not in the records, which are read again by the fold).
     keys: Vec<[i32; 4]>,
@@ -292,7 +274,7 @@ impl Integrator {
             gt: [(m[(0, 3)] * inv_s) as f32, (m[(1, 3)] * inv_s) as f32, (m[(2, 3)] * inv_s) as f32],
             cols: [[0.0; 4]; 4],
             max_depth: cfg.max_depth_m,
-            glance: Glance { uv_cos2: cos2(cfg.max_uv_incidence_deg), thermal_cos2: cos2(cfg.max_thermal_incidence_deg) },
+            glance: Glance::new(cfg.max_thermal_incidence_deg, cfg.max_uv_incidence_deg),
         };
         for c in 0..3 {
             xf.cols[c] = [xf.g[0][c], xf.g[1][c], xf.g[2][c], 0.0];
@@ -383,6 +365,17 @@ fn check_cloud(c: &FusedCloud) -> Result<()> {
 /// Marks a point that is not integrated in [`ChunkRuns::vox`].
 const NO_VOXEL: [i32; 4] = [i32::MIN; 4];
 
+/// What the second binning loop reads of one chunk's points (every field the same length):
+/// their usable flags (see [`crate::usable`]) instead of the cloud's flags and positions.
+struct PointSums<'a> {
+    usable: &'a [u8],
+    normal: &'a [[f32; 3]],
+    rgb: &'a [[u8; 3]],
+    temperature: &'a [f32],
+    uv: &'a [f32],
+    uv_score: &'a [f32],
+}
+
 /// The arrays of one chunk of the cloud (every field the same length).
 struct ChunkFields<'a> {
     flags: &'a [u8],
@@ -455,16 +448,28 @@ fn bin_chunk(
     }
     out.skipped = len as u32 - integrated;
 
-    // 2. Every integrated point added to its voxel's record, in place: depth noise breaks runs
+    // 2. Which of every point's observations count: the normal and incidence tests four
+    //    points at a time, so the per-point loop below needs neither the positions nor the
+    //    tests' branches.
+    scratch.usable.resize(len, 0);
+    let tests = PointTests {
+        flags: fields.flags,
+        position: fields.position,
+        normal: fields.normal,
+        temperature: fields.temperature,
+        uv_score: fields.uv_score,
+    };
+    usable_flags(&tests, xf.glance, &mut scratch.usable[..len]);
+
+    // 3. Every integrated point added to its voxel's record, in place: depth noise breaks runs
     //    into pieces of one or two points, so summing a run in registers and copying the
     //    72-byte record in and out at every voxel change cost more than it saved. The record
     //    of a new voxel is found through the voxel table (created on first sight). Every field
     //    is re-sliced to the chunk's length, so the per-point loads need no bounds checks.
-    let (Some(vox), Some(frac), Some(flags), Some(position), Some(normal), Some(rgb), Some(temperature), Some(uv), Some(uv_score)) = (
+    let (Some(vox), Some(frac), Some(usable), Some(normal), Some(rgb), Some(temperature), Some(uv), Some(uv_score)) = (
         scratch.vox.get(..len),
         scratch.frac.get(..len),
-        fields.flags.get(..len),
-        fields.position.get(..len),
+        scratch.usable.get(..len),
         fields.normal.get(..len),
         fields.rgb.get(..len),
         fields.temperature.get(..len),
@@ -473,8 +478,7 @@ fn bin_chunk(
     ) else {
         return;
     };
-    let fields = ChunkFields { flags, position, normal, rgb, temperature, uv, uv_score };
-    let glance = xf.glance;
+    let fields = PointSums { usable, normal, rgb, temperature, uv, uv_score };
     let mut state = Records {
         runs: &mut out.runs,
         blocks: &mut out.blocks,
@@ -502,7 +506,7 @@ fn bin_chunk(
             let Some(r) = state.runs.get_mut(at) else { return };
             run = r;
         }
-        add_point(run, &fields, frac, k, glance);
+        add_point(run, &fields, frac, k);
     }
 }
 
@@ -591,38 +595,23 @@ fn group_by_block(ch: &mut ChunkRuns) {
     }
 }
 
-/// Adds point `k` of the chunk to `run`; its thermal and UV observations only when it was not
-/// seen at a glancing angle (`glance`).
+/// Adds point `k` of the chunk to `run`; its normal, thermal and UV observations as its usable
+/// flags say (see [`crate::usable`]).
 #[inline(always)]
-#[allow(clippy::eq_op)] // `x - x` on purpose: 0 for a finite x, NaN for an infinite or NaN one.
-fn add_point(run: &mut Run, f: &ChunkFields, frac: &[[f32; 4]], k: usize, glance: Glance) {
-    let (Some(o), Some(&fl), Some(p), Some(n), Some(c), Some(&t), Some(&u), Some(&sc)) = (
-        frac.get(k),
-        f.flags.get(k),
-        f.position.get(k),
-        f.normal.get(k),
-        f.rgb.get(k),
-        f.temperature.get(k),
-        f.uv.get(k),
-        f.uv_score.get(k),
-    ) else {
+fn add_point(run: &mut Run, f: &PointSums, frac: &[[f32; 4]], k: usize) {
+    let (Some(o), Some(&fl), Some(n), Some(c), Some(&t), Some(&u), Some(&sc)) =
+        (frac.get(k), f.usable.get(k), f.normal.get(k), f.rgb.get(k), f.temperature.get(k), f.uv.get(k), f.uv_score.get(k))
+    else {
         return;
     };
     run.points += 1;
     run.offset_sum = [run.offset_sum[0] + o[0], run.offset_sum[1] + o[1], run.offset_sum[2] + o[2]];
     run.rgb_sum = [run.rgb_sum[0] + c[0] as u32, run.rgb_sum[1] + c[1] as u32, run.rgb_sum[2] + c[2] as u32];
-    // x - x is 0 for a finite x and NaN otherwise: one test for "all three finite".
-    let has_normal = fl & flags::HAS_NORMAL != 0 && (n[0] - n[0]) + (n[1] - n[1]) + (n[2] - n[2]) == 0.0;
-    // (n . p)^2 and |p|^2 for the incidence tests; a point without a normal is never glancing.
-    let (dot2, range2) = if has_normal {
+    if fl & flags::HAS_NORMAL != 0 {
         run.normal_points += 1;
         run.normal_sum = [run.normal_sum[0] + n[0], run.normal_sum[1] + n[1], run.normal_sum[2] + n[2]];
-        let d = n[0] * p[0] + n[1] * p[1] + n[2] * p[2];
-        (d * d, p[0] * p[0] + p[1] * p[1] + p[2] * p[2])
-    } else {
-        (0.0, 0.0)
-    };
-    if fl & flags::SEEN_THERMAL != 0 && t.is_finite() && !(dot2 < glance.thermal_cos2 * range2) {
+    }
+    if fl & flags::SEEN_THERMAL != 0 {
         run.thermal_points += 1;
         run.temperature_sum += t as f64;
         // A branch, not `+= flag as u16`: the compiler packed that and the count above into
@@ -631,7 +620,7 @@ fn add_point(run: &mut Run, f: &ChunkFields, frac: &[[f32; 4]], k: usize, glance
             run.hot_points += 1;
         }
     }
-    if fl & flags::SEEN_UV != 0 && sc.is_finite() && !(dot2 < glance.uv_cos2 * range2) {
+    if fl & flags::SEEN_UV != 0 {
         run.uv_points += 1;
         run.uv_sum += if u.is_finite() { u } else { 0.0 };
         run.uv_score_sum += sc;

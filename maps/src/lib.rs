@@ -20,6 +20,7 @@ pub mod lookup;
 pub mod map;
 pub mod query;
 pub mod render;
+mod usable;
 pub mod voxel;
 
 pub use block::{Block, BlockIndex, VoxelIndex};
