@@ -13,9 +13,8 @@ use registration::{flags, FusedCloud};
 
 use crate::block::{Block, BlockIndex, BLOCK_SHIFT, BLOCK_VOXELS};
 use crate::error::{MapError, Result};
-use crate::fastmath::{floor4, floor4_exact, floor_i32};
+use crate::locate::{locate, Glance, Grid, Located, PointTests, NO_VOXEL};
 use crate::map::VoxelMap;
-use crate::usable::{usable_flags, Glance, PointTests};
 use crate::voxel::{FrameSample, UpdateParams};
 
 /// Largest cloud (points) the integrator takes: point indices are packed into 23 bits.
@@ -43,29 +42,10 @@ struct Xf {
     g: [[f32; 3]; 3],
     /// Translation divided by the voxel size, voxel units.
     gt: [f32; 3],
-    /// The columns of `g` and then `gt` as 4-lane vectors (last lane 0), for the binning pass.
-    cols: [[f32; 4]; 4],
-    /// Points farther than this (RGB-frame z, metres) are skipped.
-    max_depth: f32,
+    /// The columns of `g` and then `gt` as 4-lane vectors, and the depth limit, for the binning pass.
+    grid: Grid,
     /// Which spectral observations are too glancing to count.
     glance: Glance,
-}
-
-/// Grid coordinates must stay below this magnitude (voxel units) for the i32 block keys.
-const LIMIT: f32 = (1u32 << 28) as f32;
-
-impl Xf {
-    /// Voxel-grid coordinates of an RGB-frame point (any point; lane 3 is 0), lane by lane so
-    /// it compiles to a few SIMD multiply-adds.
-    #[inline(always)]
-    fn grid4(&self, p: [f32; 3]) -> [f32; 4] {
-        let c = &self.cols;
-        let mut g = [0f32; 4];
-        for l in 0..4 {
-            g[l] = c[0][l] * p[0] + c[1][l] * p[1] + c[2][l] * p[2] + c[3][l];
-        }
-        g
-    }
 }
 
 /// `r * n` for a 3x3 row-major rotation.
@@ -219,7 +199,7 @@ struct BinScratch {
     vox: Vec<[i32; 4]>,
     /// Per point: its offset from its voxel's minimum corner, voxel units.
     frac: Vec<[f32; 4]>,
-    /// Per point: its flags as the second binning loop uses them (see [`crate::usable`]).
+    /// Per point: its flags as the second binning loop uses them (see [`crate::locate`]).
     usable: Vec<u8>,
     /// Per record of the chunk: its voxel (lane 3 is 0), for the voxel table's comparisons (kept
     /// here, not in the records, which are read again by the fold).
@@ -272,14 +252,13 @@ impl Integrator {
                 [(m[(2, 0)] * inv_s) as f32, (m[(2, 1)] * inv_s) as f32, (m[(2, 2)] * inv_s) as f32],
             ],
             gt: [(m[(0, 3)] * inv_s) as f32, (m[(1, 3)] * inv_s) as f32, (m[(2, 3)] * inv_s) as f32],
-            cols: [[0.0; 4]; 4],
-            max_depth: cfg.max_depth_m,
+            grid: Grid { cols: [[0.0; 4]; 4], max_depth: cfg.max_depth_m },
             glance: Glance::new(cfg.max_thermal_incidence_deg, cfg.max_uv_incidence_deg),
         };
         for c in 0..3 {
-            xf.cols[c] = [xf.g[0][c], xf.g[1][c], xf.g[2][c], 0.0];
+            xf.grid.cols[c] = [xf.g[0][c], xf.g[1][c], xf.g[2][c], 0.0];
         }
-        xf.cols[3] = [xf.gt[0], xf.gt[1], xf.gt[2], 0.0];
+        xf.grid.cols[3] = [xf.gt[0], xf.gt[1], xf.gt[2], 0.0];
         let params = UpdateParams { recency_time_constant_s: cfg.recency_time_constant_s, vote_fraction: cfg.vote_fraction };
         let n = cloud.len();
 
@@ -362,24 +341,10 @@ fn check_cloud(c: &FusedCloud) -> Result<()> {
     Ok(())
 }
 
-/// Marks a point that is not integrated in [`ChunkRuns::vox`].
-const NO_VOXEL: [i32; 4] = [i32::MIN; 4];
-
 /// What the second binning loop reads of one chunk's points (every field the same length):
-/// their usable flags (see [`crate::usable`]) instead of the cloud's flags and positions.
+/// their usable flags (see [`crate::locate`]) instead of the cloud's flags and positions.
 struct PointSums<'a> {
     usable: &'a [u8],
-    normal: &'a [[f32; 3]],
-    rgb: &'a [[u8; 3]],
-    temperature: &'a [f32],
-    uv: &'a [f32],
-    uv_score: &'a [f32],
-}
-
-/// The arrays of one chunk of the cloud (every field the same length).
-struct ChunkFields<'a> {
-    flags: &'a [u8],
-    position: &'a [[f32; 3]],
     normal: &'a [[f32; 3]],
     rgb: &'a [[u8; 3]],
     temperature: &'a [f32],
@@ -390,7 +355,8 @@ struct ChunkFields<'a> {
 /// Bins the points `range` of `cloud` into `out`: one record per voxel the points fell into,
 /// each with its block (an entry of `out.blocks` with the slot from `lookup`; MISSING for blocks
 /// `lookup` does not know). Two tight loops rather than one (the fused loop kept too many sums
-/// live and spilled them): the voxel of every point, then each point added to its voxel's record.
+/// live and spilled them): the voxel and usable flags of every point ([`locate`]), then each
+/// point added to its voxel's record.
 #[inline(never)]
 fn bin_chunk(
     cloud: &FusedCloud,
@@ -419,49 +385,20 @@ fn bin_chunk(
         out.skipped = (b - a) as u32;
         return;
     };
-    let fields = ChunkFields { flags, position, normal, rgb, temperature, uv, uv_score };
     let len = flags.len();
     scratch.vox.resize(len, NO_VOXEL);
     scratch.frac.resize(len, [0.0; 4]);
-    let (vox, frac) = (&mut scratch.vox[..len], &mut scratch.frac[..len]);
+    scratch.usable.resize(len, 0);
 
-    // 1. The voxel of every point and its offset inside it.
-    let mut integrated = 0u32;
-    for ((v, o), (&f, &p)) in vox.iter_mut().zip(frac.iter_mut()).zip(flags.iter().zip(position)) {
-        // Depth in (0, max_depth] and |g| in range, evaluated without branches (`&`, not `&&`):
-        // a NaN or infinite coordinate makes g NaN or infinite, which fails the range tests.
-        let g = xf.grid4(p);
-        let in_depth = (f & flags::VALID_DEPTH != 0) & (p[2] > 0.0) & (p[2] <= xf.max_depth);
-        if in_depth & floor4_exact(g) {
-            // The offset as g minus the floor converted back (exact: |c| < 2^21): floor4's own
-            // remainders were assembled through a dozen shuffles.
-            let (c, _) = floor4(g);
-            *o = [g[0] - c[0] as f32, g[1] - c[1] as f32, g[2] - c[2] as f32, g[3] - c[3] as f32];
-            *v = c;
-            integrated += 1;
-        } else if in_depth & (g[0].abs() < LIMIT) & (g[1].abs() < LIMIT) & (g[2].abs() < LIMIT) {
-            far_voxel(g[0], g[1], g[2], v, o);
-            integrated += 1;
-        } else {
-            *v = NO_VOXEL;
-        }
-    }
+    // 1. The voxel of every point, its offset inside it, and which of its observations count
+    //    (the normal and incidence tests), four points at a time: the per-point loop below
+    //    needs neither the positions nor the tests' branches.
+    let tests = PointTests { flags, position, normal, temperature, uv_score };
+    let mut located = Located { vox: &mut scratch.vox[..len], frac: &mut scratch.frac[..len], usable: &mut scratch.usable[..len] };
+    let integrated = locate(&tests, &xf.grid, xf.glance, &mut located);
     out.skipped = len as u32 - integrated;
 
-    // 2. Which of every point's observations count: the normal and incidence tests four
-    //    points at a time, so the per-point loop below needs neither the positions nor the
-    //    tests' branches.
-    scratch.usable.resize(len, 0);
-    let tests = PointTests {
-        flags: fields.flags,
-        position: fields.position,
-        normal: fields.normal,
-        temperature: fields.temperature,
-        uv_score: fields.uv_score,
-    };
-    usable_flags(&tests, xf.glance, &mut scratch.usable[..len]);
-
-    // 3. Every integrated point added to its voxel's record, in place: depth noise breaks runs
+    // 2. Every integrated point added to its voxel's record, in place: depth noise breaks runs
     //    into pieces of one or two points, so summing a run in registers and copying the
     //    72-byte record in and out at every voxel change cost more than it saved. The record
     //    of a new voxel is found through the voxel table (created on first sight). Every field
@@ -470,11 +407,11 @@ fn bin_chunk(
         scratch.vox.get(..len),
         scratch.frac.get(..len),
         scratch.usable.get(..len),
-        fields.normal.get(..len),
-        fields.rgb.get(..len),
-        fields.temperature.get(..len),
-        fields.uv.get(..len),
-        fields.uv_score.get(..len),
+        normal.get(..len),
+        rgb.get(..len),
+        temperature.get(..len),
+        uv.get(..len),
+        uv_score.get(..len),
     ) else {
         return;
     };
@@ -508,18 +445,6 @@ fn bin_chunk(
         }
         add_point(run, &fields, frac, k);
     }
-}
-
-/// The voxel `v` of grid point (x, y, z) beyond the fast path's 2^21 voxels (each |.| below
-/// [`LIMIT`]), and its offset `o` inside it. Out of line and with the point's coordinates as
-/// scalars: inlined, its tail was merged with the fast path's, which then built its offset lane
-/// by lane.
-#[cold]
-#[inline(never)]
-fn far_voxel(x: f32, y: f32, z: f32, v: &mut [i32; 4], o: &mut [f32; 4]) {
-    let c = [floor_i32(x), floor_i32(y), floor_i32(z), 0];
-    *o = [x - c[0] as f32, y - c[1] as f32, z - c[2] as f32, 0.0];
-    *v = c;
 }
 
 /// A chunk's records and blocks while it is being binned.
@@ -596,7 +521,7 @@ fn group_by_block(ch: &mut ChunkRuns) {
 }
 
 /// Adds point `k` of the chunk to `run`; its normal, thermal and UV observations as its usable
-/// flags say (see [`crate::usable`]).
+/// flags say (see [`crate::locate`]).
 #[inline(always)]
 fn add_point(run: &mut Run, f: &PointSums, frac: &[[f32; 4]], k: usize) {
     let (Some(o), Some(&fl), Some(n), Some(c), Some(&t), Some(&u), Some(&sc)) =

@@ -16,11 +16,11 @@ mod fastmath;
 pub mod file;
 pub mod hash;
 pub mod integrate;
+mod locate;
 pub mod lookup;
 pub mod map;
 pub mod query;
 pub mod render;
-mod usable;
 pub mod voxel;
 
 pub use block::{Block, BlockIndex, VoxelIndex};
