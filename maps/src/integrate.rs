@@ -424,26 +424,25 @@ fn bin_chunk(
         block_table: &mut scratch.block_table,
         last_block: None,
     };
-    // `cur` starts as a value no point has (NO_VOXEL's last lane differs), so the common case
-    // (same voxel as the previous point) is one comparison.
-    const NO_RUN: [i32; 4] = [i32::MIN, i32::MIN, i32::MIN, 1];
-    let mut cur = NO_RUN;
-    // The current voxel's record (`spare` only until the first integrated point).
-    let mut spare = Run::default();
-    let mut run = &mut spare;
-    for k in 0..len {
-        let Some(&v) = vox.get(k) else { break };
-        if v != cur {
-            if v == NO_VOXEL {
-                continue;
-            }
-            let at = state.record(v, &lookup);
-            cur = v;
-            // `record` returns an index into `runs`: the else is never taken.
-            let Some(r) = state.runs.get_mut(at) else { return };
-            run = r;
+    // Each voxel change finds the record, then the inner loop adds the points that follow in
+    // the same voxel (the common case: one comparison a point).
+    let mut k = 0;
+    while let Some(&v) = vox.get(k) {
+        if v == NO_VOXEL {
+            k += 1;
+            continue;
         }
-        add_point(run, &fields, frac, k);
+        let at = state.record(v, &lookup);
+        // `record` returns an index into `runs`: the else is never taken.
+        let Some(run) = state.runs.get_mut(at) else { return };
+        loop {
+            add_point(run, &fields, frac, k);
+            k += 1;
+            match vox.get(k) {
+                Some(w) if *w == v => {}
+                _ => break,
+            }
+        }
     }
 }
 
