@@ -79,8 +79,9 @@ struct Run {
     local: u16,
     /// Points in the record (a chunk has at most 16,384).
     points: u16,
-    /// Sum of the points' offsets from the voxel's minimum corner, voxel units.
-    offset_sum: [f32; 3],
+    /// Sum of the points' offsets from the voxel's minimum corner, voxel units (lane 3 sums
+    /// the offsets' lane 3, which is 0: four lanes, so a point's offset is one vector add).
+    offset_sum: [f32; 4],
     /// Sum of the usable unit normals, RGB camera frame.
     normal_sum: [f32; 3],
     /// Points with a usable normal.
@@ -529,7 +530,7 @@ fn add_point(run: &mut Run, f: &PointSums, frac: &[[f32; 4]], k: usize) {
         return;
     };
     run.points += 1;
-    run.offset_sum = [run.offset_sum[0] + o[0], run.offset_sum[1] + o[1], run.offset_sum[2] + o[2]];
+    run.offset_sum = [run.offset_sum[0] + o[0], run.offset_sum[1] + o[1], run.offset_sum[2] + o[2], run.offset_sum[3] + o[3]];
     run.rgb_sum = [run.rgb_sum[0] + c[0] as u32, run.rgb_sum[1] + c[1] as u32, run.rgb_sum[2] + c[2] as u32];
     if fl & flags::HAS_NORMAL != 0 {
         run.normal_points += 1;
@@ -635,7 +636,7 @@ fn integrate_block(
 fn first_sample(r: &Run) -> FrameSample {
     FrameSample {
         points: r.points as u32,
-        offset_sum: r.offset_sum.map(|x| 0.0 + x),
+        offset_sum: [r.offset_sum[0], r.offset_sum[1], r.offset_sum[2]].map(|x| 0.0 + x),
         normal_points: r.normal_points as u32,
         normal_sum: r.normal_sum.map(|x| 0.0 + x),
         rgb_sum: r.rgb_sum.map(|x| 0.0 + x as f32),
@@ -681,7 +682,7 @@ mod tests {
             Run { uv_score_max: f32::NEG_INFINITY, ..Run::default() },
             Run {
                 points: 3,
-                offset_sum: [-0.0, 0.25, 2.5],
+                offset_sum: [-0.0, 0.25, 2.5, 0.0],
                 normal_sum: [-0.0, -0.5, 1.0e-30],
                 normal_points: 2,
                 thermal_points: 1,
