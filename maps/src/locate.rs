@@ -452,7 +452,7 @@ mod tests {
             z
         };
         let pick = |bits: u64| -> f32 {
-            if bits % 8 == 0 {
+            if bits.is_multiple_of(8) {
                 specials[(bits / 8 % specials.len() as u64) as usize]
             } else {
                 (bits % 20_001) as f32 / 10_000.0 - 1.0
@@ -462,7 +462,7 @@ mod tests {
         for k in 0..20_000u32 {
             let r = next();
             // VALID_DEPTH most of the time, so most points reach the incidence tests.
-            pts.flags.push((r & 0x3F) as u8 | (r >> 8 & 1 != 0) as u8 * flags::VALID_DEPTH);
+            pts.flags.push((r & 0x3F) as u8 | ((r >> 8 & 1 != 0) as u8 * flags::VALID_DEPTH));
             let r2 = next();
             let p = [pick(r2 & 0xFFFF), pick(r2 >> 16 & 0xFFFF), 0.2 + pick(r2 >> 32 & 0xFFFF) * 3.0];
             pts.position.push(p);
