@@ -13,7 +13,7 @@ use registration::{flags, FusedCloud};
 
 use crate::block::{Block, BlockIndex, BLOCK_SHIFT, BLOCK_VOXELS};
 use crate::error::{MapError, Result};
-use crate::fastmath::{floor4, floor4_exact, floor_i32};
+use crate::locate::{locate, Glance, Grid, Located, PointTests, NO_VOXEL};
 use crate::map::VoxelMap;
 use crate::voxel::{FrameSample, UpdateParams};
 
@@ -42,50 +42,10 @@ struct Xf {
     g: [[f32; 3]; 3],
     /// Translation divided by the voxel size, voxel units.
     gt: [f32; 3],
-    /// The columns of `g` and then `gt` as 4-lane vectors (last lane 0), for the binning pass.
-    cols: [[f32; 4]; 4],
-    /// Points farther than this (RGB-frame z, metres) are skipped.
-    max_depth: f32,
+    /// The columns of `g` and then `gt` as 4-lane vectors, and the depth limit, for the binning pass.
+    grid: Grid,
     /// Which spectral observations are too glancing to count.
     glance: Glance,
-}
-
-/// The incidence limits of [`crate::MapConfig`] as squared cosines: a point with a usable
-/// normal `n` at `p` (RGB frame) is seen at more than the limit when `(n . p)^2 < cos2 |p|^2`
-/// (no root, no division; 0 when the limit is 90 degrees, so nothing is dropped).
-#[derive(Clone, Copy)]
-struct Glance {
-    /// Squared cosine of the UV limit.
-    uv_cos2: f32,
-    /// Squared cosine of the thermal limit.
-    thermal_cos2: f32,
-}
-
-/// cos^2 of an incidence limit in degrees (exactly 0 at 90 degrees and above).
-fn cos2(deg: f32) -> f32 {
-    if deg >= 90.0 {
-        0.0
-    } else {
-        let c = (deg as f64).to_radians().cos();
-        (c * c) as f32
-    }
-}
-
-/// Grid coordinates must stay below this magnitude (voxel units) for the i32 block keys.
-const LIMIT: f32 = (1u32 << 28) as f32;
-
-impl Xf {
-    /// Voxel-grid coordinates of an RGB-frame point (any point; lane 3 is 0), lane by lane so
-    /// it compiles to a few SIMD multiply-adds.
-    #[inline(always)]
-    fn grid4(&self, p: [f32; 3]) -> [f32; 4] {
-        let c = &self.cols;
-        let mut g = [0f32; 4];
-        for l in 0..4 {
-            g[l] = c[0][l] * p[0] + c[1][l] * p[1] + c[2][l] * p[2] + c[3][l];
-        }
-        g
-    }
 }
 
 /// `r * n` for a 3x3 row-major rotation.
@@ -119,8 +79,9 @@ struct Run {
     local: u16,
     /// Points in the record (a chunk has at most 16,384).
     points: u16,
-    /// Sum of the points' offsets from the voxel's minimum corner, voxel units.
-    offset_sum: [f32; 3],
+    /// Sum of the points' offsets from the voxel's minimum corner, voxel units (lane 3 sums
+    /// the offsets' lane 3, which is 0: four lanes, so a point's offset is one vector add).
+    offset_sum: [f32; 4],
     /// Sum of the usable unit normals, RGB camera frame.
     normal_sum: [f32; 3],
     /// Points with a usable normal.
@@ -239,6 +200,8 @@ struct BinScratch {
     vox: Vec<[i32; 4]>,
     /// Per point: its offset from its voxel's minimum corner, voxel units.
     frac: Vec<[f32; 4]>,
+    /// Per point: its flags as the second binning loop uses them (see [`crate::locate`]).
+    usable: Vec<u8>,
     /// Per record of the chunk: its voxel (lane 3 is 0), for the voxel table's comparisons (kept
     /// here, not in the records, which are read again by the fold).
     keys: Vec<[i32; 4]>,
@@ -290,14 +253,13 @@ impl Integrator {
                 [(m[(2, 0)] * inv_s) as f32, (m[(2, 1)] * inv_s) as f32, (m[(2, 2)] * inv_s) as f32],
             ],
             gt: [(m[(0, 3)] * inv_s) as f32, (m[(1, 3)] * inv_s) as f32, (m[(2, 3)] * inv_s) as f32],
-            cols: [[0.0; 4]; 4],
-            max_depth: cfg.max_depth_m,
-            glance: Glance { uv_cos2: cos2(cfg.max_uv_incidence_deg), thermal_cos2: cos2(cfg.max_thermal_incidence_deg) },
+            grid: Grid { cols: [[0.0; 4]; 4], max_depth: cfg.max_depth_m },
+            glance: Glance::new(cfg.max_thermal_incidence_deg, cfg.max_uv_incidence_deg),
         };
         for c in 0..3 {
-            xf.cols[c] = [xf.g[0][c], xf.g[1][c], xf.g[2][c], 0.0];
+            xf.grid.cols[c] = [xf.g[0][c], xf.g[1][c], xf.g[2][c], 0.0];
         }
-        xf.cols[3] = [xf.gt[0], xf.gt[1], xf.gt[2], 0.0];
+        xf.grid.cols[3] = [xf.gt[0], xf.gt[1], xf.gt[2], 0.0];
         let params = UpdateParams { recency_time_constant_s: cfg.recency_time_constant_s, vote_fraction: cfg.vote_fraction };
         let n = cloud.len();
 
@@ -380,13 +342,10 @@ fn check_cloud(c: &FusedCloud) -> Result<()> {
     Ok(())
 }
 
-/// Marks a point that is not integrated in [`ChunkRuns::vox`].
-const NO_VOXEL: [i32; 4] = [i32::MIN; 4];
-
-/// The arrays of one chunk of the cloud (every field the same length).
-struct ChunkFields<'a> {
-    flags: &'a [u8],
-    position: &'a [[f32; 3]],
+/// What the second binning loop reads of one chunk's points (every field the same length):
+/// their usable flags (see [`crate::locate`]) instead of the cloud's flags and positions.
+struct PointSums<'a> {
+    usable: &'a [u8],
     normal: &'a [[f32; 3]],
     rgb: &'a [[u8; 3]],
     temperature: &'a [f32],
@@ -397,7 +356,8 @@ struct ChunkFields<'a> {
 /// Bins the points `range` of `cloud` into `out`: one record per voxel the points fell into,
 /// each with its block (an entry of `out.blocks` with the slot from `lookup`; MISSING for blocks
 /// `lookup` does not know). Two tight loops rather than one (the fused loop kept too many sums
-/// live and spilled them): the voxel of every point, then each point added to its voxel's record.
+/// live and spilled them): the voxel and usable flags of every point ([`locate`]), then each
+/// point added to its voxel's record.
 #[inline(never)]
 fn bin_chunk(
     cloud: &FusedCloud,
@@ -426,33 +386,17 @@ fn bin_chunk(
         out.skipped = (b - a) as u32;
         return;
     };
-    let fields = ChunkFields { flags, position, normal, rgb, temperature, uv, uv_score };
     let len = flags.len();
     scratch.vox.resize(len, NO_VOXEL);
     scratch.frac.resize(len, [0.0; 4]);
-    let (vox, frac) = (&mut scratch.vox[..len], &mut scratch.frac[..len]);
+    scratch.usable.resize(len, 0);
 
-    // 1. The voxel of every point and its offset inside it.
-    let mut integrated = 0u32;
-    for ((v, o), (&f, &p)) in vox.iter_mut().zip(frac.iter_mut()).zip(flags.iter().zip(position)) {
-        // Depth in (0, max_depth] and |g| in range, evaluated without branches (`&`, not `&&`):
-        // a NaN or infinite coordinate makes g NaN or infinite, which fails the range tests.
-        let g = xf.grid4(p);
-        let in_depth = (f & flags::VALID_DEPTH != 0) & (p[2] > 0.0) & (p[2] <= xf.max_depth);
-        if in_depth & floor4_exact(g) {
-            // The offset as g minus the floor converted back (exact: |c| < 2^21): floor4's own
-            // remainders were assembled through a dozen shuffles.
-            let (c, _) = floor4(g);
-            *o = [g[0] - c[0] as f32, g[1] - c[1] as f32, g[2] - c[2] as f32, g[3] - c[3] as f32];
-            *v = c;
-            integrated += 1;
-        } else if in_depth & (g[0].abs() < LIMIT) & (g[1].abs() < LIMIT) & (g[2].abs() < LIMIT) {
-            far_voxel(g[0], g[1], g[2], v, o);
-            integrated += 1;
-        } else {
-            *v = NO_VOXEL;
-        }
-    }
+    // 1. The voxel of every point, its offset inside it, and which of its observations count
+    //    (the normal and incidence tests), four points at a time: the per-point loop below
+    //    needs neither the positions nor the tests' branches.
+    let tests = PointTests { flags, position, normal, temperature, uv_score };
+    let mut located = Located { vox: &mut scratch.vox[..len], frac: &mut scratch.frac[..len], usable: &mut scratch.usable[..len] };
+    let integrated = locate(&tests, &xf.grid, xf.glance, &mut located);
     out.skipped = len as u32 - integrated;
 
     // 2. Every integrated point added to its voxel's record, in place: depth noise breaks runs
@@ -460,21 +404,19 @@ fn bin_chunk(
     //    72-byte record in and out at every voxel change cost more than it saved. The record
     //    of a new voxel is found through the voxel table (created on first sight). Every field
     //    is re-sliced to the chunk's length, so the per-point loads need no bounds checks.
-    let (Some(vox), Some(frac), Some(flags), Some(position), Some(normal), Some(rgb), Some(temperature), Some(uv), Some(uv_score)) = (
+    let (Some(vox), Some(frac), Some(usable), Some(normal), Some(rgb), Some(temperature), Some(uv), Some(uv_score)) = (
         scratch.vox.get(..len),
         scratch.frac.get(..len),
-        fields.flags.get(..len),
-        fields.position.get(..len),
-        fields.normal.get(..len),
-        fields.rgb.get(..len),
-        fields.temperature.get(..len),
-        fields.uv.get(..len),
-        fields.uv_score.get(..len),
+        scratch.usable.get(..len),
+        normal.get(..len),
+        rgb.get(..len),
+        temperature.get(..len),
+        uv.get(..len),
+        uv_score.get(..len),
     ) else {
         return;
     };
-    let fields = ChunkFields { flags, position, normal, rgb, temperature, uv, uv_score };
-    let glance = xf.glance;
+    let fields = PointSums { usable, normal, rgb, temperature, uv, uv_score };
     let mut state = Records {
         runs: &mut out.runs,
         blocks: &mut out.blocks,
@@ -483,39 +425,26 @@ fn bin_chunk(
         block_table: &mut scratch.block_table,
         last_block: None,
     };
-    // `cur` starts as a value no point has (NO_VOXEL's last lane differs), so the common case
-    // (same voxel as the previous point) is one comparison.
-    const NO_RUN: [i32; 4] = [i32::MIN, i32::MIN, i32::MIN, 1];
-    let mut cur = NO_RUN;
-    // The current voxel's record (`spare` only until the first integrated point).
-    let mut spare = Run::default();
-    let mut run = &mut spare;
-    for k in 0..len {
-        let Some(&v) = vox.get(k) else { break };
-        if v != cur {
-            if v == NO_VOXEL {
-                continue;
-            }
-            let at = state.record(v, &lookup);
-            cur = v;
-            // `record` returns an index into `runs`: the else is never taken.
-            let Some(r) = state.runs.get_mut(at) else { return };
-            run = r;
+    // Each voxel change finds the record, then the inner loop adds the points that follow in
+    // the same voxel (the common case: one comparison a point).
+    let mut k = 0;
+    while let Some(&v) = vox.get(k) {
+        if v == NO_VOXEL {
+            k += 1;
+            continue;
         }
-        add_point(run, &fields, frac, k, glance);
+        let at = state.record(v, &lookup);
+        // `record` returns an index into `runs`: the else is never taken.
+        let Some(run) = state.runs.get_mut(at) else { return };
+        loop {
+            add_point(run, &fields, frac, k);
+            k += 1;
+            match vox.get(k) {
+                Some(w) if *w == v => {}
+                _ => break,
+            }
+        }
     }
-}
-
-/// The voxel `v` of grid point (x, y, z) beyond the fast path's 2^21 voxels (each |.| below
-/// [`LIMIT`]), and its offset `o` inside it. Out of line and with the point's coordinates as
-/// scalars: inlined, its tail was merged with the fast path's, which then built its offset lane
-/// by lane.
-#[cold]
-#[inline(never)]
-fn far_voxel(x: f32, y: f32, z: f32, v: &mut [i32; 4], o: &mut [f32; 4]) {
-    let c = [floor_i32(x), floor_i32(y), floor_i32(z), 0];
-    *o = [x - c[0] as f32, y - c[1] as f32, z - c[2] as f32, 0.0];
-    *v = c;
 }
 
 /// A chunk's records and blocks while it is being binned.
@@ -591,38 +520,23 @@ fn group_by_block(ch: &mut ChunkRuns) {
     }
 }
 
-/// Adds point `k` of the chunk to `run`; its thermal and UV observations only when it was not
-/// seen at a glancing angle (`glance`).
+/// Adds point `k` of the chunk to `run`; its normal, thermal and UV observations as its usable
+/// flags say (see [`crate::locate`]).
 #[inline(always)]
-#[allow(clippy::eq_op)] // `x - x` on purpose: 0 for a finite x, NaN for an infinite or NaN one.
-fn add_point(run: &mut Run, f: &ChunkFields, frac: &[[f32; 4]], k: usize, glance: Glance) {
-    let (Some(o), Some(&fl), Some(p), Some(n), Some(c), Some(&t), Some(&u), Some(&sc)) = (
-        frac.get(k),
-        f.flags.get(k),
-        f.position.get(k),
-        f.normal.get(k),
-        f.rgb.get(k),
-        f.temperature.get(k),
-        f.uv.get(k),
-        f.uv_score.get(k),
-    ) else {
+fn add_point(run: &mut Run, f: &PointSums, frac: &[[f32; 4]], k: usize) {
+    let (Some(o), Some(&fl), Some(n), Some(c), Some(&t), Some(&u), Some(&sc)) =
+        (frac.get(k), f.usable.get(k), f.normal.get(k), f.rgb.get(k), f.temperature.get(k), f.uv.get(k), f.uv_score.get(k))
+    else {
         return;
     };
     run.points += 1;
-    run.offset_sum = [run.offset_sum[0] + o[0], run.offset_sum[1] + o[1], run.offset_sum[2] + o[2]];
+    run.offset_sum = [run.offset_sum[0] + o[0], run.offset_sum[1] + o[1], run.offset_sum[2] + o[2], run.offset_sum[3] + o[3]];
     run.rgb_sum = [run.rgb_sum[0] + c[0] as u32, run.rgb_sum[1] + c[1] as u32, run.rgb_sum[2] + c[2] as u32];
-    // x - x is 0 for a finite x and NaN otherwise: one test for "all three finite".
-    let has_normal = fl & flags::HAS_NORMAL != 0 && (n[0] - n[0]) + (n[1] - n[1]) + (n[2] - n[2]) == 0.0;
-    // (n . p)^2 and |p|^2 for the incidence tests; a point without a normal is never glancing.
-    let (dot2, range2) = if has_normal {
+    if fl & flags::HAS_NORMAL != 0 {
         run.normal_points += 1;
         run.normal_sum = [run.normal_sum[0] + n[0], run.normal_sum[1] + n[1], run.normal_sum[2] + n[2]];
-        let d = n[0] * p[0] + n[1] * p[1] + n[2] * p[2];
-        (d * d, p[0] * p[0] + p[1] * p[1] + p[2] * p[2])
-    } else {
-        (0.0, 0.0)
-    };
-    if fl & flags::SEEN_THERMAL != 0 && t.is_finite() && !(dot2 < glance.thermal_cos2 * range2) {
+    }
+    if fl & flags::SEEN_THERMAL != 0 {
         run.thermal_points += 1;
         run.temperature_sum += t as f64;
         // A branch, not `+= flag as u16`: the compiler packed that and the count above into
@@ -631,7 +545,7 @@ fn add_point(run: &mut Run, f: &ChunkFields, frac: &[[f32; 4]], k: usize, glance
             run.hot_points += 1;
         }
     }
-    if fl & flags::SEEN_UV != 0 && sc.is_finite() && !(dot2 < glance.uv_cos2 * range2) {
+    if fl & flags::SEEN_UV != 0 {
         run.uv_points += 1;
         run.uv_sum += if u.is_finite() { u } else { 0.0 };
         run.uv_score_sum += sc;
@@ -722,7 +636,7 @@ fn integrate_block(
 fn first_sample(r: &Run) -> FrameSample {
     FrameSample {
         points: r.points as u32,
-        offset_sum: r.offset_sum.map(|x| 0.0 + x),
+        offset_sum: [r.offset_sum[0], r.offset_sum[1], r.offset_sum[2]].map(|x| 0.0 + x),
         normal_points: r.normal_points as u32,
         normal_sum: r.normal_sum.map(|x| 0.0 + x),
         rgb_sum: r.rgb_sum.map(|x| 0.0 + x as f32),
@@ -768,7 +682,7 @@ mod tests {
             Run { uv_score_max: f32::NEG_INFINITY, ..Run::default() },
             Run {
                 points: 3,
-                offset_sum: [-0.0, 0.25, 2.5],
+                offset_sum: [-0.0, 0.25, 2.5, 0.0],
                 normal_sum: [-0.0, -0.5, 1.0e-30],
                 normal_points: 2,
                 thermal_points: 1,
