@@ -1,6 +1,8 @@
-//! Fusing a frame gives the same cloud bit for bit whatever the number of threads (pass 1's
-//! bands, the UV preprocessing's row tasks and pass 2's row tasks are fixed by the image, not
-//! by the scheduling), with and without motion compensation and with a missing camera.
+//! Fusing a frame gives the same cloud bit for bit whatever the number of threads (pass 1 splats
+//! the minimum depth per pixel, which does not depend on which thread's buffer took a point; the
+//! UV preprocessing's row tasks and pass 2's row tasks are fixed by the image, not by the
+//! scheduling), with and without motion compensation and with a missing camera, also when a
+//! fuser made under one pool runs under a pool of more threads (its splat buffers then shared).
 
 #[path = "support/cloud_bits.rs"]
 mod cloud_bits;
@@ -50,4 +52,24 @@ fn the_cloud_does_not_depend_on_the_thread_count() {
             assert!(a.0 == b.0, "cloud of input {k} differs on {threads} threads");
         }
     }
+}
+
+#[test]
+fn a_fuser_made_under_two_threads_gives_the_same_cloud_under_five() {
+    let rig = scene::rig();
+    let sc = scene::Scene::default();
+    let rgbd = scene::rgbd(&rig, &sc, Stamp(0));
+    let t = scene::thermal(&rig, &sc, &rig.thermal.as_ref().expect("thermal").cam_from_rgb, Stamp(10_000_000));
+    let u = scene::uv(&rig, &sc, &rig.uv.as_ref().expect("uv").cam_from_rgb, Stamp(-5_000_000));
+    let input = FuseInput { rgbd: &rgbd, thermal: Some(&t), uv: Some(&u) };
+    let pool = |n: usize| rayon::ThreadPoolBuilder::new().num_threads(n).build().expect("thread pool");
+    let (one, five) = (pool(1), pool(5));
+    let mut fuser = pool(2).install(|| Fuser::new(&rig, &FusionConfig::default()).expect("fuser"));
+    let mut cloud = FusedCloud::default();
+    let stats_five = five.install(|| fuser.fuse(input, None, &mut cloud).expect("fuse"));
+    let bits_five = bits(&cloud);
+    let stats_one = one.install(|| fuser.fuse(input, None, &mut cloud).expect("fuse"));
+    assert!(stats_one.seen_thermal > 100_000 && stats_one.seen_uv > 100_000, "{stats_one:?}");
+    assert_eq!(stats_one, stats_five);
+    assert!(bits(&cloud) == bits_five, "the cloud differs between 5 threads and 1");
 }

@@ -3,8 +3,11 @@
 
 use nalgebra::Isometry3;
 use rayon::prelude::*;
-/// Most bands (parallel tasks) of pass 1.
+use std::sync::Mutex;
+/// Most splat buffers of pass 1 (one per rayon thread).
 const MAX_BANDS: usize = 16;
+/// RGB rows per parallel task of pass 1.
+const PASS_A_ROWS: usize = 16;
 /// RGB rows per parallel task of pass 2.
 const PASS_B_ROWS: usize = 8;
 
@@ -156,7 +159,7 @@ pub struct Fuser {
     config: FusionConfig,
     width: usize,
     height: usize,
-    /// Horizontal bands of the RGB image pass 1 runs in parallel (one z-buffer each).
+    /// Splat buffers per target camera: one per rayon thread of pass 1 (at most [`MAX_BANDS`]).
     bands: usize,
     /// The RGB undistortion LUT as two planes: x/z and y/z of each pixel's ray.
     ray_x: Vec<f32>,
@@ -175,9 +178,9 @@ pub struct Fuser {
     proj_uv: Vec<f32>,
     codes_th: Vec<u32>,
     codes_uv: Vec<u32>,
-    /// Per band of pass 1: one row of splat indices (used right after they are computed).
+    /// Per splat slot of pass 1 (rayon thread): one row of splat indices (used right after they are computed).
     splat_rows: Vec<u32>,
-    /// Per band of pass 1: one row of target-camera depths (used right after they are computed).
+    /// Per splat slot of pass 1 (rayon thread): one row of target-camera depths (used right after they are computed).
     z_rows: Vec<f32>,
     /// Per task of pass 2: one row of thermal and one of UV target-camera depths.
     z_rows_b: Vec<f32>,
@@ -284,7 +287,7 @@ impl Fuser {
 
         // Pass A (eqs. 1-3), in parallel with the UV preprocessing and the thresholds: unproject each valid depth
         // pixel, project it into the thermal and UV cameras, and splat its depth there; one
-        // z-buffer per band of rows, merged afterwards.
+        // z-buffer per rayon thread, merged afterwards.
         let cfg = &self.config;
         let simd = self.simd;
         let use_th = thermal_in.is_some() && self.thermal.is_some();
@@ -309,7 +312,7 @@ impl Fuser {
         let depth = &input.rgbd.depth.image.data;
         let colour = &input.rgbd.color.image.data;
         let (zmin, zmax) = (cfg.min_depth_m, cfg.max_depth_m);
-        let band_px = h.div_ceil(self.bands) * w;
+        let bands = self.bands;
         let (proj_th, proj_uv, depth_m) = (&mut self.proj_th, &mut self.proj_uv, &mut self.depth_m);
         let (codes_th, codes_uv, splat_rows, z_rows) = (&mut self.codes_th, &mut self.codes_uv, &mut self.splat_rows, &mut self.z_rows);
         // Eq. 7 thresholds, in parallel with pass A: thermal from the kelvin image, UV from the
@@ -330,24 +333,38 @@ impl Fuser {
                 (thermal, uv)
             },
             || {
+                // Splat buffers and scratch rows per rayon thread (see `SplatSlot`), so that pass A
+                // runs in tasks of a few rows that either thread takes as it comes free (beside
+                // the UV preprocessing) with only `bands` z-buffers to clear and merge.
+                let mut slots = (bands_th.iter_mut(), bands_uv.iter_mut(), splat_rows.chunks_mut(w.max(1)), z_rows.chunks_mut(w.max(1)));
+                let slots: [Option<Mutex<SplatSlot<'_>>>; MAX_BANDS] = std::array::from_fn(|_| {
+                    let (th, uv, splat, z_row) = (slots.0.next()?, slots.1.next()?, slots.2.next()?, slots.3.next()?);
+                    Some(Mutex::new(SplatSlot { thermal: th, uv, splat, z_row }))
+                });
+                let slots = &slots[..bands];
+                let task_px = PASS_A_ROWS * w;
                 (
-                    cloud.position.par_chunks_mut(band_px),
-                    cloud.rgb.par_chunks_mut(band_px),
-                    cloud.flags.par_chunks_mut(band_px),
-                    depth_m.par_chunks_mut(band_px),
-                    bands_th.par_iter_mut(),
-                    bands_uv.par_iter_mut(),
-                    proj_th.par_chunks_mut(2 * band_px),
-                    proj_uv.par_chunks_mut(2 * band_px),
-                    codes_th.par_chunks_mut(band_px),
-                    codes_uv.par_chunks_mut(band_px),
-                    (splat_rows.par_chunks_mut(w.max(1)), z_rows.par_chunks_mut(w.max(1))),
+                    cloud.position.par_chunks_mut(task_px),
+                    cloud.rgb.par_chunks_mut(task_px),
+                    cloud.flags.par_chunks_mut(task_px),
+                    depth_m.par_chunks_mut(task_px),
+                    proj_th.par_chunks_mut(2 * task_px),
+                    proj_uv.par_chunks_mut(2 * task_px),
+                    codes_th.par_chunks_mut(task_px),
+                    codes_uv.par_chunks_mut(task_px),
                 )
                     .into_par_iter()
                     .enumerate()
-                    .for_each(|(b, (pos, rgb, fl, zv, zth, zuv, pth, puv, cth, cuv, (splat, z_row)))| {
-                        let first = b * band_px;
+                    .for_each(|(t, (pos, rgb, fl, zv, pth, puv, cth, cuv))| {
+                        let first = t * task_px;
                         let n = pos.len();
+                        // This thread's slot: no other task holds it while this one runs (a task
+                        // of pass A waits for nothing), so the lock is uncontended; under a pool
+                        // of more threads than slots it is shared and the lock serialises it.
+                        let slot = rayon::current_thread_index().unwrap_or(0) % slots.len();
+                        let Some(slot) = &slots[slot] else { return };
+                        let mut slot = slot.lock().unwrap_or_else(|e| e.into_inner());
+                        let SplatSlot { thermal: zth, uv: zuv, splat, z_row } = &mut *slot;
                         let band = PassABand {
                             width: w,
                             depth_range: (zmin, zmax),
@@ -514,7 +531,18 @@ impl Fuser {
 /// (`3 * width` values per row) and footprint codes (`width` per row), and the band's z-buffer.
 type BandTarget<'a> = (&'a TargetCamera, &'a mut [f32], &'a mut [u32], &'a mut [f32]);
 
-/// One band of RGB rows as pass A reads and writes it (all slices cover the band's pixels).
+/// One rayon thread's share of pass 1's scratch: its splat buffer of each target camera and one
+/// row each of splat indices and depths. The splat takes the minimum depth per pixel, which does
+/// not depend on which buffer a point went to nor in what order, so the merged z-buffer (and the
+/// cloud) is the same whatever thread ran which rows.
+struct SplatSlot<'a> {
+    thermal: &'a mut Vec<f32>,
+    uv: &'a mut Vec<f32>,
+    splat: &'a mut [u32],
+    z_row: &'a mut [f32],
+}
+
+/// A few RGB rows as pass A reads and writes it (all slices cover the band's pixels).
 pub(super) struct PassABand<'a> {
     width: usize,
     /// Valid depth range, metres.
@@ -537,7 +565,7 @@ pub(super) struct PassABand<'a> {
     uv: Option<BandTarget<'a>>,
 }
 
-/// Pass A over one band (eqs. 1-3 and the splat); called through [`simd::pass_a_band`].
+/// Pass A over a few RGB rows (eqs. 1-3 and the splat); called through [`simd::pass_a_band`].
 #[inline(always)]
 pub(super) fn pass_a_band(band: PassABand<'_>) {
     let PassABand {

@@ -91,7 +91,7 @@ macro_rules! dispatch {
 }
 
 dispatch! {
-    /// Pass A over one band of RGB rows: [`super::fuser::pass_a_band`].
+    /// Pass A over a few RGB rows: [`super::fuser::pass_a_band`].
     fn pass_a_band(band: super::fuser::PassABand<'_>) = super::fuser::pass_a_band;
 }
 

@@ -2,7 +2,7 @@
 //! camera's resolution (pass 1 splats the nearest depth, pass 2 tests each point against the
 //! four pixels it is sampled from), with a tolerance that grows with depth.
 //!
-//! Pass 1 runs in parallel over horizontal bands of the RGB image, each splatting into its own
+//! Pass 1 runs in parallel over rows of the RGB image, each rayon thread splatting into its own
 //! buffer (no atomics); [`ZBuffer::merge`] then takes the per-pixel minimum into band 0.
 
 use rayon::prelude::*;
