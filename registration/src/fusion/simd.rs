@@ -309,25 +309,63 @@ fn gather_texels_avx<const N: usize>(
 ) -> usize {
     use std::arch::x86_64::*;
     let Some(last) = texels.len().checked_sub(1) else { return 0 };
+    let Ok(last32) = u32::try_from(last) else { return 0 };
     // Whole groups only; chunks of 8 so that no index is checked per point.
     let m = 8 * (code.len().min(N) / 8);
     for (g, (codes, views)) in code[..m].chunks_exact(8).zip(in_view[..m].chunks_exact_mut(8)).enumerate() {
         let first = 8 * g;
+        let clamped = clamp_codes(codes, last32, views);
         let mut r = [_mm256_setzero_ps(); 8];
-        for ((r, &c), view) in r.iter_mut().zip(codes).zip(views.iter_mut()) {
-            let c = c as usize;
-            *view = c <= last;
-            let row = &texels[c.min(last)];
+        for (r, &c) in r.iter_mut().zip(&clamped) {
             #[allow(unsafe_code)]
-            // SAFETY: `row` holds exactly the 8 f32 the load reads.
+            // SAFETY: c <= last = texels.len() - 1 (`clamp_codes`), and a texel holds exactly
+            // the 8 f32 the load reads.
             unsafe {
-                *r = _mm256_loadu_ps(row.as_ptr())
+                *r = _mm256_loadu_ps(texels.get_unchecked(c as usize).as_ptr())
             };
         }
         store_columns(transpose8(r), first, planes);
     }
     m
 }
+
+/// Per 8 footprint codes: each clamped to `last` (as `min(code, last)`) and, into `views`,
+/// whether it was in range (`code <= last`); one vector compare for the 8 instead of a compare,
+/// a flag store and a conditional move per code.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn clamp_codes(codes: &[u32], last: u32, views: &mut [bool]) -> [u32; 8] {
+    use std::arch::x86_64::*;
+    let mut out = [0u32; 8];
+    let (Ok(codes), Ok(views)) = (<&[u32; 8]>::try_from(codes), <&mut [bool; 8]>::try_from(views)) else { return [last; 8] };
+    #[allow(unsafe_code)]
+    // SAFETY: `codes` and `out` are 8 u32 each: exactly what the unaligned 256-bit load and
+    // store access.
+    unsafe {
+        let c = _mm256_loadu_si256(codes.as_ptr().cast());
+        let clamped = _mm256_min_epu32(c, _mm256_set1_epi32(last as i32));
+        _mm256_storeu_si256(out.as_mut_ptr().cast(), clamped);
+        let in_range = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(clamped, c)));
+        *views = LANE_FLAGS[in_range as usize & 0xff];
+    }
+    out
+}
+
+/// Per 8-bit lane mask, the 8 lanes as flags (lane k is bit k).
+const LANE_FLAGS: [[bool; 8]; 256] = {
+    let mut t = [[false; 8]; 256];
+    let mut m = 0;
+    while m < 256 {
+        let mut k = 0;
+        while k < 8 {
+            t[m][k] = (m >> k) & 1 == 1;
+            k += 1;
+        }
+        m += 1;
+    }
+    t
+};
 
 /// [`gather_pairs`] for the first multiple of 8 codes under AVX2; returns how many it did.
 #[cfg(target_arch = "x86_64")]
@@ -346,22 +384,23 @@ fn gather_pairs_avx<const N: usize>(
     // Rows cut to one pair more than the depths, and whole groups in chunks of 8, so that no
     // index is checked per point (a code clamped to limit - 1 reads pairs up to limit).
     let (top_row, bottom_row) = (&top_row[..limit + 1], &bottom_row[..limit + 1]);
+    let Ok(last32) = u32::try_from(limit - 1) else { return 0 };
     let m = 8 * (code.len().min(N) / 8);
     let groups = code[..m].chunks_exact(8).zip(in_view[..m].chunks_exact_mut(8).zip(near[..m].chunks_exact_mut(8)));
     for (g, (codes, (views, nears))) in groups.enumerate() {
         let first = 8 * g;
+        let clamped = clamp_codes(codes, last32, views);
         let mut r = [_mm256_setzero_ps(); 8];
-        for (((r, &c), view), near) in r.iter_mut().zip(codes).zip(views.iter_mut()).zip(nears.iter_mut()) {
+        for ((r, &c), near) in r.iter_mut().zip(&clamped).zip(nears.iter_mut()) {
             let c = c as usize;
-            *view = c < limit;
-            let c = c.min(limit - 1);
-            *near = near_img[c];
-            let (top, bottom) = (&top_row[c..c + 2], &bottom_row[c..c + 2]);
             #[allow(unsafe_code)]
-            // SAFETY: `top` and `bottom` are two [f32; 2] each: exactly the 4 contiguous f32
-            // each 128-bit load reads.
+            // SAFETY: c <= limit - 1 (`clamp_codes`): near_img has `limit` values and both rows
+            // `limit + 1` pairs, so c and the pairs c, c + 1 (exactly the 4 contiguous f32 each
+            // 128-bit load reads) are in bounds.
             unsafe {
-                let (t, b) = (_mm_loadu_ps(top.as_ptr().cast::<f32>()), _mm_loadu_ps(bottom.as_ptr().cast::<f32>()));
+                *near = *near_img.get_unchecked(c);
+                let (top, bottom) = (top_row.as_ptr().add(c).cast::<f32>(), bottom_row.as_ptr().add(c).cast::<f32>());
+                let (t, b) = (_mm_loadu_ps(top), _mm_loadu_ps(bottom));
                 *r = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(t), b);
             }
         }
