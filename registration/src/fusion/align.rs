@@ -165,6 +165,15 @@ impl TargetCamera {
     /// [`Footprint::at`]; the target image's padded size must be below [`MAX_TARGET_PIXELS`].
     #[inline(always)]
     pub fn project_row(&self, depth_m: &[f32], ray_x: &[f32], ray_y: &[f32], out: ProjectedRow<'_>) {
+        self.project_row_floored::<false>(depth_m, ray_x, ray_y, out)
+    }
+
+    /// [`Self::project_row`], its floors by the float adder (`ROUND` false: [`floor_small`]) or
+    /// by the rounding instruction (`ROUND` true: [`floor_rounded`], for kernels compiled with
+    /// SSE4.1, where it is one instruction instead of five); the same results bit for bit.
+    #[inline(always)]
+    pub(super) fn project_row_floored<const ROUND: bool>(&self, depth_m: &[f32], ray_x: &[f32], ray_y: &[f32], out: ProjectedRow<'_>) {
+        let floor_small = if ROUND { floor_rounded } else { floor_small };
         let n = depth_m.len().min(ray_x.len()).min(ray_y.len()).min(out.code.len()).min(out.splat.len());
         let n = n.min(out.a.len()).min(out.b.len()).min(out.z.len());
         let (rx, ry, zs) = (&ray_x[..n], &ray_y[..n], &depth_m[..n]);
@@ -221,6 +230,14 @@ fn floor_small(x: f32) -> f32 {
     } else {
         r
     }
+}
+
+/// [`floor_small`] by `f32::floor` (one `roundps` where SSE4.1 is enabled, a library call
+/// otherwise) plus +0.0, so that -0.0 floors to +0.0 as there: the same bits for 0 <= x < 2^23
+/// (and -0.0), meaningless outside.
+#[inline(always)]
+fn floor_rounded(x: f32) -> f32 {
+    x.floor() + 0.0
 }
 
 /// An integer-valued 0 <= x < 2^23 as u32, through the mantissa bits of x + 2^23.
@@ -390,6 +407,7 @@ mod tests {
     fn floor_small_is_floor() {
         for x in [0.0f32, -0.0, 0.25, 0.5, 0.75, 1.0, 2.5, 3.5, 3.0, 2.9999998, 639.5, 639.99994, 4096.5, 8_388_607.0] {
             let f = floor_small(x);
+            assert_eq!(f.to_bits(), floor_rounded(x).to_bits(), "{x}");
             // The f32 is that of the integer (so -0.0 floors to +0.0, as `x as u32 as f32` does).
             assert_eq!(f.to_bits(), (x.floor() as u32 as f32).to_bits(), "{x}");
             assert_eq!(small_to_u32(f), x.floor() as u32, "{x}");

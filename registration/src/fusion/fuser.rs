@@ -566,8 +566,10 @@ pub(super) struct PassABand<'a> {
 }
 
 /// Pass A over a few RGB rows (eqs. 1-3 and the splat); called through [`simd::pass_a_band`].
+/// `ROUND`: floors by the rounding instruction (`TargetCamera::project_row_floored`), for the
+/// AVX2 kernel; the same results bit for bit.
 #[inline(always)]
-pub(super) fn pass_a_band(band: PassABand<'_>) {
+pub(super) fn pass_a_band<const ROUND: bool>(band: PassABand<'_>) {
     let PassABand {
         width: w, depth_range: (zmin, zmax), depth, colour, ray_x, ray_y, position, rgb, flags: fl, depth_m, splat, z_row, ..
     } = band;
@@ -592,7 +594,7 @@ pub(super) fn pass_a_band(band: PassABand<'_>) {
         for target in [thermal.as_mut(), uv.as_mut()].into_iter().flatten() {
             let (cam, proj, code, zbuf) = target;
             let (proj, code) = (&mut proj[2 * w * r..2 * w * (r + 1)], &mut code[w * r..w * (r + 1)]);
-            project_and_splat(cam, (z, rx, ry), (proj, code), (splat, &mut *z_row), zbuf);
+            project_and_splat::<ROUND>(cam, (z, rx, ry), (proj, code), (splat, &mut *z_row), zbuf);
         }
     }
 }
@@ -602,7 +604,7 @@ pub(super) fn pass_a_band(band: PassABand<'_>) {
 /// codes in `code` (`width`) for pass B, then splats the depths into the band's z-buffer
 /// (`splat`, `pz`: scratch for one row of pixel indices and depths).
 #[inline(always)]
-fn project_and_splat(
+fn project_and_splat<const ROUND: bool>(
     camera: &TargetCamera,
     (z, ray_x, ray_y): (&[f32], &[f32], &[f32]),
     (proj, code): (&mut [f32], &mut [u32]),
@@ -611,7 +613,7 @@ fn project_and_splat(
 ) {
     let w = z.len();
     let (a, b) = proj.split_at_mut(w);
-    camera.project_row(z, ray_x, ray_y, ProjectedRow { code, splat, a, b, z: pz });
+    camera.project_row_floored::<ROUND>(z, ray_x, ray_y, ProjectedRow { code, splat, a, b, z: pz });
     // Four points per step (fewer loop branches); a point out of view (NOT_IN_VIEW is beyond
     // every buffer) is skipped.
     let splat_one = |zbuf: &mut [f32], i: u32, z: f32| {

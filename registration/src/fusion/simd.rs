@@ -90,9 +90,27 @@ macro_rules! dispatch {
     };
 }
 
-dispatch! {
-    /// Pass A over a few RGB rows: [`super::fuser::pass_a_band`].
-    fn pass_a_band(band: super::fuser::PassABand<'_>) = super::fuser::pass_a_band;
+/// Pass A over a few RGB rows: [`super::fuser::pass_a_band`], under AVX2 with its floors by
+/// `roundps` (the baseline has no SSE4.1: the float adder's floors there).
+#[inline]
+pub(super) fn pass_a_band(simd: Simd, band: super::fuser::PassABand<'_>) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2")]
+        fn avx2(band: super::fuser::PassABand<'_>) {
+            super::fuser::pass_a_band::<true>(band)
+        }
+        if use_avx2(simd) {
+            #[allow(unsafe_code)]
+            // SAFETY: `avx2` requires only that the CPU supports AVX2, which `use_avx2` has
+            // just confirmed with `is_x86_feature_detected!("avx2")`.
+            unsafe {
+                avx2(band)
+            };
+            return;
+        }
+    }
+    super::fuser::pass_a_band::<false>(band)
 }
 
 dispatch! {
