@@ -601,7 +601,7 @@ pub(super) fn pass_a_band<const ROUND: bool>(band: PassABand<'_>) {
 
 /// Eqs. 2-3 for one RGB row given as (depth, ray x/z, ray y/z): projects each point into a
 /// target camera, storing the planes a, b in `proj` (`2 * width` values) and the footprint
-/// codes in `code` (`width`) for pass B, then splats the depths into the band's z-buffer
+/// codes in `code` (`width`) for pass B, then splats the depths into a splat buffer `zbuf`
 /// (`splat`, `pz`: scratch for one row of pixel indices and depths).
 #[inline(always)]
 fn project_and_splat<const ROUND: bool>(
@@ -614,16 +614,25 @@ fn project_and_splat<const ROUND: bool>(
     let w = z.len();
     let (a, b) = proj.split_at_mut(w);
     camera.project_row_floored::<ROUND>(z, ray_x, ray_y, ProjectedRow { code, splat, a, b, z: pz });
-    // Four points per step (fewer loop branches); a point out of view (NOT_IN_VIEW is beyond
-    // every buffer) is skipped.
-    let splat_one = |zbuf: &mut [f32], i: u32, z: f32| {
-        if let Some(d) = zbuf.get_mut(i as usize) {
-            // Stored unconditionally: a select (one `minss`) instead of a data-dependent branch.
-            *d = if z < *d { z } else { *d };
-        }
-    };
+    // A point out of view (NOT_IN_VIEW is beyond every pixel) goes to the buffer's sink, its last
+    // value (`ZBuffer::bands_mut`): the indices clamped to it in one vectorised pass, so that the
+    // splat itself has no test per point.
+    let Some(sink) = zbuf.len().checked_sub(1) else { return };
+    let Ok(sink) = u32::try_from(sink) else { return };
     let n = splat.len().min(pz.len());
-    let (idx4, z4) = (splat[..n].chunks_exact(4), pz[..n].chunks_exact(4));
+    let (splat, pz) = (&mut splat[..n], &pz[..n]);
+    for i in splat.iter_mut() {
+        *i = (*i).min(sink);
+    }
+    // Four points per step (fewer loop branches); stored unconditionally: a select (one `minss`)
+    // instead of a data-dependent branch.
+    let splat_one = |zbuf: &mut [f32], i: u32, z: f32| {
+        #[allow(unsafe_code)]
+        // SAFETY: i <= sink = zbuf.len() - 1: every index was clamped to the sink just above.
+        let d = unsafe { zbuf.get_unchecked_mut(i as usize) };
+        *d = if z < *d { z } else { *d };
+    };
+    let (idx4, z4) = (splat.chunks_exact(4), pz.chunks_exact(4));
     let (idx_rest, z_rest) = (idx4.remainder(), z4.remainder());
     for (i, z) in idx4.zip(z4) {
         for k in 0..4 {

@@ -25,7 +25,7 @@ pub struct ZBuffer {
 impl ZBuffer {
     /// A cleared z-buffer of `width` x `height` pixels with `bands` splat buffers (>= 1).
     pub fn new(width: usize, height: usize, bands: usize) -> Self {
-        ZBuffer { width, height, bands: (0..bands.max(1)).map(|_| vec![f32::INFINITY; width * height]).collect() }
+        ZBuffer { width, height, bands: (0..bands.max(1)).map(|_| vec![f32::INFINITY; width * height + 1]).collect() }
     }
 
     /// Image width in pixels.
@@ -40,7 +40,9 @@ impl ZBuffer {
         }
     }
 
-    /// The splat buffers, one per band of pass 1.
+    /// The splat buffers, one per band of pass 1: `width * height` pixels row-major and one
+    /// more value after them, a sink that takes the splats of points out of view (so that the
+    /// splat needs no test per point) and is never read.
     pub fn bands_mut(&mut self) -> &mut [Vec<f32>] {
         &mut self.bands
     }
@@ -76,7 +78,7 @@ impl ZBuffer {
 
     /// The merged nearest depths, row-major (infinity where none), after [`Self::merge`].
     pub fn depths(&self) -> &[f32] {
-        &self.bands[0]
+        &self.bands[0][..self.width * self.height]
     }
 
     /// Into `out` (resized to the image): per pixel, the largest nearest-depth recorded within
@@ -104,7 +106,7 @@ impl ZBuffer {
         if w == 0 || h == 0 {
             return;
         }
-        let depths = &self.bands[0];
+        let depths = self.depths();
         // Horizontal pass into `row`, then vertical into `out`.
         row.par_chunks_mut(CHUNK_ROWS * w)
             .zip(depths.par_chunks(CHUNK_ROWS * w))
@@ -127,7 +129,7 @@ impl ZBuffer {
         if w == 0 || h == 0 {
             return;
         }
-        let depths = &self.bands[0];
+        let depths = self.depths();
         out.par_chunks_mut(CHUNK_ROWS * stride)
             .enumerate()
             .for_each(|(t, dst)| simd::min_quads(simd, depths, (w, stride, t * CHUNK_ROWS), dst));
@@ -224,14 +226,15 @@ pub(super) fn max_columns(rows: &[f32], (width, first): (usize, usize), (before,
 
 /// The splat rule, point by point (the fuser computes the same nearest pixel for a whole row in
 /// `align::TargetCamera::project_row`): records a point at sub-pixel (u, v) with depth `z` > 0
-/// in its nearest pixel of one band's buffer (`width` pixels wide, `band.len() / width` rows; an empty buffer ignores every
-/// point). NaN positions are ignored.
+/// in its nearest pixel of one band's buffer of [`ZBuffer::bands_mut`] (`width` pixels wide,
+/// `(band.len() - 1) / width` rows before the sink; an empty buffer ignores every point). NaN
+/// positions are ignored.
 #[inline(always)]
 pub fn splat(band: &mut [f32], width: usize, u: f32, v: f32, z: f32) {
-    if width == 0 {
+    if width == 0 || band.is_empty() {
         return;
     }
-    let height = band.len() / width;
+    let height = (band.len() - 1) / width;
     if !(u > -0.5 && v > -0.5 && u < width as f32 && v < height as f32) {
         return;
     }
