@@ -193,7 +193,10 @@ impl TargetCamera {
             z[k] = zc;
             // Nearest pixel for the splat: floor(u + 0.5), u + 0.5 > 0.
             let (iu, iv) = (floor_small(u + 0.5), floor_small(v + 0.5));
-            let near = valid & (u > -0.5) & (v > -0.5) & (u < self.wf) & (v < self.hf) & (iu < self.wf) & (iv < self.hf);
+            // (u < width follows from iu < width: floor(u + 0.5) < width, an integer, holds only
+            // where the rounded u + 0.5, not below u, is below it, and `floor_small` past 2^23
+            // stays above 2^23 - 2, beyond every width below MAX_TARGET_PIXELS; the same for v.)
+            let near = valid & (u > -0.5) & (v > -0.5) & (iu < self.wf) & (iv < self.hf);
             splat[k] = if near { small_to_u32(iv * self.wf + iu) } else { NOT_IN_VIEW };
         }
     }
