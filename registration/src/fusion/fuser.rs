@@ -325,7 +325,7 @@ impl Fuser {
                     (Some(pre), Some(u), Some(pairs)) => {
                         pre.process(&u.intensity.data);
                         let size = (u.intensity.width as usize, u.intensity.height as usize);
-                        texels::uv_pairs(&u.intensity.data, pre.score(), size, pairs);
+                        texels::uv_pairs(simd, &u.intensity.data, pre.score(), size, pairs);
                         picker.uv(highlight, pre.score())
                     }
                     _ => None,
@@ -393,7 +393,7 @@ impl Fuser {
                 t.zbuf.farthest_near_footprint(simd, edge_radius, &mut t.far, &mut t.far_rows);
             }
             let far = (edge_radius > 0).then_some(t.far.as_slice());
-            texels::thermal_texels(&f.kelvin.data, &t.near, far, (t.camera.width, t.camera.height), &mut t.tex);
+            texels::thermal_texels(simd, &f.kelvin.data, &t.near, far, (t.camera.width, t.camera.height), &mut t.tex);
         }
         if let Some(t) = self.uv.as_mut().filter(|_| use_uv) {
             t.zbuf.merge();

@@ -144,6 +144,21 @@ dispatch! {
 }
 
 dispatch! {
+    /// One row of thermal texels with far depths: [`super::texels::texel_row`].
+    fn texel_row_far(row: &mut [super::texels::Texel], depths: (&[f32], &[f32]), image: (&[f32], &[f32])) = super::texels::texel_row::<true>;
+}
+
+dispatch! {
+    /// One row of thermal texels without far depths: [`super::texels::texel_row`].
+    fn texel_row_near(row: &mut [super::texels::Texel], depths: (&[f32], &[f32]), image: (&[f32], &[f32])) = super::texels::texel_row::<false>;
+}
+
+dispatch! {
+    /// One row of UV pixel pairs: [`super::texels::pair_row`].
+    fn pair_row(row: &mut [[f32; 2]], images: (&[f32], &[f32])) = super::texels::pair_row;
+}
+
+dispatch! {
     /// Whether every value is finite: [`super::uv_preprocess::all_finite`].
     fn all_finite(x: &[f32]) -> bool = super::uv_preprocess::all_finite;
 }

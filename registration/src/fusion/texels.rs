@@ -9,6 +9,8 @@
 
 use rayon::prelude::*;
 
+use super::simd::{self, Simd};
+
 /// Rows per parallel task.
 const CHUNK_ROWS: usize = 16;
 
@@ -24,8 +26,15 @@ pub(super) type Texel = [f32; 8];
 /// Into `out` (resized to `(width + 1) * height`): the [`Texel`] of every footprint top-left of
 /// a `width` x `height` image `data`, with `near` and `far` (per top-left, unpadded, as
 /// `visibility::ZBuffer::nearest_in_footprint` and `farthest_near_footprint` make them; `far`
-/// None: 0). The padding column is zero (no code points there).
-pub(super) fn thermal_texels(data: &[f32], near: &[f32], far: Option<&[f32]>, (width, height): (usize, usize), out: &mut Vec<Texel>) {
+/// None: 0). The padding column is zero (no code points there). The rows run on `simd`.
+pub(super) fn thermal_texels(
+    simd: Simd,
+    data: &[f32],
+    near: &[f32],
+    far: Option<&[f32]>,
+    (width, height): (usize, usize),
+    out: &mut Vec<Texel>,
+) {
     let (w, h) = (width, height);
     let stride = w + 1;
     out.resize(stride * h, [0.0; 8]);
@@ -40,9 +49,9 @@ pub(super) fn thermal_texels(data: &[f32], near: &[f32], far: Option<&[f32]>, (w
             let (top, bottom) = (&data[v * w..(v + 1) * w], &data[v1 * w..(v1 + 1) * w]);
             let nr = &near[v * w..(v + 1) * w];
             match far {
-                Some(f) => texel_row::<true>(&mut row[..w], (nr, &f[v * w..(v + 1) * w]), (top, bottom)),
+                Some(f) => simd::texel_row_far(simd, &mut row[..w], (nr, &f[v * w..(v + 1) * w]), (top, bottom)),
                 // No far image: 0 (`nr` only stands in for the row, unread).
-                None => texel_row::<false>(&mut row[..w], (nr, nr), (top, bottom)),
+                None => simd::texel_row_near(simd, &mut row[..w], (nr, nr), (top, bottom)),
             }
             row[w] = [0.0; 8];
         }
@@ -54,7 +63,7 @@ pub(super) fn thermal_texels(data: &[f32], near: &[f32], far: Option<&[f32]>, (w
 /// repeats itself), in a loop without per-column clamping or bounds checks so that it
 /// vectorises.
 #[inline(always)]
-fn texel_row<const FAR: bool>(row: &mut [Texel], (near, far): (&[f32], &[f32]), (top, bottom): (&[f32], &[f32])) {
+pub(super) fn texel_row<const FAR: bool>(row: &mut [Texel], (near, far): (&[f32], &[f32]), (top, bottom): (&[f32], &[f32])) {
     let w = row.len();
     if w == 0 || near.len() < w || far.len() < w || top.len() < w || bottom.len() < w {
         return;
@@ -73,8 +82,8 @@ fn texel_row<const FAR: bool>(row: &mut [Texel], (near, far): (&[f32], &[f32]), 
 /// Into `out` (resized to `(width + 1) * (height + 1)`): per pixel of the padded layout,
 /// `[data, score]` of a `width` x `height` image and its score image, the last column and row
 /// repeated into the padding. A footprint with top-left code `c` reads `out[c..c + 2]` (top
-/// row) and `out[c + width + 1..c + width + 3]` (bottom row).
-pub(super) fn uv_pairs(data: &[f32], score: &[f32], (width, height): (usize, usize), out: &mut Vec<[f32; 2]>) {
+/// row) and `out[c + width + 1..c + width + 3]` (bottom row). The rows run on `simd`.
+pub(super) fn uv_pairs(simd: Simd, data: &[f32], score: &[f32], (width, height): (usize, usize), out: &mut Vec<[f32; 2]>) {
     let (w, h) = (width, height);
     let stride = w + 1;
     out.resize(stride * (h + 1), [f32::NAN; 2]);
@@ -86,12 +95,18 @@ pub(super) fn uv_pairs(data: &[f32], score: &[f32], (width, height): (usize, usi
         for (k, row) in rows.chunks_exact_mut(stride).enumerate() {
             let v = (t * CHUNK_ROWS + k).min(h - 1);
             let (d, s) = (&data[v * w..(v + 1) * w], &score[v * w..(v + 1) * w]);
-            for ((o, &x), &y) in row[..w].iter_mut().zip(d).zip(s) {
-                *o = [x, y];
-            }
+            simd::pair_row(simd, &mut row[..w], (d, s));
             row[w] = [d[w - 1], s[w - 1]];
         }
     });
+}
+
+/// One row of [`uv_pairs`]: `[data, score]` per pixel.
+#[inline(always)]
+pub(super) fn pair_row(row: &mut [[f32; 2]], (data, score): (&[f32], &[f32])) {
+    for ((o, &x), &y) in row.iter_mut().zip(data).zip(score) {
+        *o = [x, y];
+    }
 }
 
 #[cfg(test)]
@@ -106,24 +121,26 @@ mod tests {
         let score: Vec<f32> = (0..w * h).map(|i| ((i * 11) % 13) as f32 - 6.0).collect();
         let near: Vec<f32> = (0..w * h).map(|i| 1.0 + i as f32 * 0.01).collect();
         let far: Vec<f32> = (0..w * h).map(|i| 2.0 + i as f32 * 0.01).collect();
-        let (mut tex, mut pairs) = (Vec::new(), Vec::new());
-        thermal_texels(&data, &near, Some(&far), (w, h), &mut tex);
-        uv_pairs(&data, &score, (w, h), &mut pairs);
-        let s = w + 1;
-        for v in 0..h {
-            for u in 0..w {
-                let c = v * s + u;
-                let fp = Footprint::from_code(c as u32, w, h, 0.0, 0.0).expect("inside");
-                let [i00, i01, i10, i11] = fp.idx;
-                let (d00, d01, d10, d11) = (data[i00], data[i01], data[i10], data[i11]);
-                assert_eq!(tex[c], [near[i00], far[i00], d00, d01, d10, d11, d01 - d00, d11 - d10], "({u}, {v})");
-                let (top, bottom) = ([pairs[c], pairs[c + 1]], [pairs[c + s], pairs[c + s + 1]]);
-                assert_eq!(top, [[data[i00], score[i00]], [data[i01], score[i01]]], "({u}, {v})");
-                assert_eq!(bottom, [[data[i10], score[i10]], [data[i11], score[i11]]], "({u}, {v})");
+        for simd in [Simd::Baseline, Simd::Avx2] {
+            let (mut tex, mut pairs) = (Vec::new(), Vec::new());
+            thermal_texels(simd, &data, &near, Some(&far), (w, h), &mut tex);
+            uv_pairs(simd, &data, &score, (w, h), &mut pairs);
+            let s = w + 1;
+            for v in 0..h {
+                for u in 0..w {
+                    let c = v * s + u;
+                    let fp = Footprint::from_code(c as u32, w, h, 0.0, 0.0).expect("inside");
+                    let [i00, i01, i10, i11] = fp.idx;
+                    let (d00, d01, d10, d11) = (data[i00], data[i01], data[i10], data[i11]);
+                    assert_eq!(tex[c], [near[i00], far[i00], d00, d01, d10, d11, d01 - d00, d11 - d10], "({u}, {v})");
+                    let (top, bottom) = ([pairs[c], pairs[c + 1]], [pairs[c + s], pairs[c + s + 1]]);
+                    assert_eq!(top, [[data[i00], score[i00]], [data[i01], score[i01]]], "({u}, {v})");
+                    assert_eq!(bottom, [[data[i10], score[i10]], [data[i11], score[i11]]], "({u}, {v})");
+                }
             }
+            // No far image: 0 (no point is farther than it).
+            thermal_texels(simd, &data, &near, None, (w, h), &mut tex);
+            assert!(tex.iter().all(|t| t[1] == 0.0));
         }
-        // No far image: 0 (no point is farther than it).
-        thermal_texels(&data, &near, None, (w, h), &mut tex);
-        assert!(tex.iter().all(|t| t[1] == 0.0));
     }
 }
