@@ -906,14 +906,16 @@ pub(super) fn texel_block(
         let top = d00 + a * d_top;
         let bottom = d10 + a * d_bottom;
         let x = top + b * (bottom - top);
-        let seen = in_view & visible & !mixed & x.is_finite();
-        value[k] = if seen { x } else { f32::NAN };
-        let high = seen & (x > thr);
-        fl[k] |= if seen { seen_flag } else { 0 } | if high { high_flag } else { 0 };
-        seen_n += seen as u32;
-        occluded_n += (in_view & !visible) as u32;
-        mixed_n += (in_view & visible & mixed) as u32;
-        high_n += high as u32;
+        // 0/1 in 32-bit lanes, as in `pair_block`.
+        let (in_view, visible, mixed) = (in_view as u32, visible as u32, mixed as u32);
+        let seen = in_view & visible & (mixed ^ 1) & x.is_finite() as u32;
+        value[k] = if seen != 0 { x } else { f32::NAN };
+        let high = seen & (x > thr) as u32;
+        fl[k] |= (seen * seen_flag as u32 | high * high_flag as u32) as u8;
+        seen_n += seen;
+        occluded_n += in_view & (visible ^ 1);
+        mixed_n += in_view & visible & mixed;
+        high_n += high;
     }
     RowSamples { seen: seen_n as usize, occluded: occluded_n as usize, mixed: mixed_n as usize, high: high_n as usize }
 }
@@ -949,14 +951,17 @@ pub(super) fn pair_block(
         };
         let x = bilinear(d00, d01, d10, d11);
         let sx = bilinear(s00, s01, s10, s11);
-        let seen = in_view & visible & x.is_finite();
-        value[k] = if seen { x } else { f32::NAN };
-        score[k] = if seen { sx } else { f32::NAN };
-        let high = seen & (sx > thr);
-        fl[k] |= if seen { seen_flag } else { 0 } | if high { high_flag } else { 0 };
-        seen_n += seen as u32;
-        occluded_n += (in_view & !visible) as u32;
-        high_n += high as u32;
+        // The tests as 0/1 in 32-bit lanes, the width of the float compares (as bools the
+        // vectoriser packed and widened each mask between 32-, 16- and 8-bit lanes).
+        let (in_view, visible) = (in_view as u32, visible as u32);
+        let seen = in_view & visible & x.is_finite() as u32;
+        value[k] = if seen != 0 { x } else { f32::NAN };
+        score[k] = if seen != 0 { sx } else { f32::NAN };
+        let high = seen & (sx > thr) as u32;
+        fl[k] |= (seen * seen_flag as u32 | high * high_flag as u32) as u8;
+        seen_n += seen;
+        occluded_n += in_view & (visible ^ 1);
+        high_n += high;
     }
     RowSamples { seen: seen_n as usize, occluded: occluded_n as usize, mixed: 0, high: high_n as usize }
 }
