@@ -70,15 +70,20 @@ pub struct RowsAround<'a> {
 
 /// The normals of row `v` of an organised cloud into `out` (NaN where [`normal_at`] gives
 /// none), adding [`flags::HAS_NORMAL`] to `flags` where there is one; bit for bit
-/// [`normal_at`]. Over the interior, a branch-free pass takes plain central differences where
-/// all four neighbours lie on the pixel's surface; the other pixels take [`normal_at`].
+/// [`normal_at`]. Over the interior (and the rows within `step` of the top or bottom, with the
+/// one-sided vertical difference), a branch-free pass takes plain central differences where all
+/// four neighbours lie on the pixel's surface; the other pixels take [`normal_at`].
 #[inline(always)]
 pub fn normals_row(cloud: &RowsAround<'_>, v: usize, step: usize, max_jump_rel: f32, out: &mut [[f32; 3]], flags: &mut [u8]) {
     let (w, h, s, position) = (cloud.width, cloud.height, step, cloud.position);
     let general = |u: usize| normal_at(position, w, h, u, v, s, max_jump_rel).unwrap_or([f32::NAN; 3]);
-    if v >= s && v + s < h && w > 2 * s {
+    // Within `step` of the top (bottom) row, the neighbour above (below) is missing and
+    // `normal_at` takes the one-sided difference from the pixel itself: the same as the
+    // central difference with that neighbour replaced by the pixel's own row.
+    if (v >= s || v + s < h) && w > 2 * s {
         let n = w - 2 * s;
-        let (c, l, r, up, dn) = ((v, s), (v, 0), (v, 2 * s), (v - s, s), (v + s, s));
+        let (up_row, dn_row) = (if v >= s { v - s } else { v }, if v + s < h { v + s } else { v });
+        let (c, l, r, up, dn) = ((v, s), (v, 0), (v, 2 * s), (up_row, s), (dn_row, s));
         fn plane(p: &[f32], w: usize, n: usize, (row, shift): (usize, usize)) -> &[f32] {
             &p[row * w + shift..row * w + shift + n]
         }
