@@ -139,7 +139,7 @@ pub fn normals_row(cloud: &RowsAround<'_>, v: usize, step: usize, max_jump_rel: 
             start = end;
         }
         for u in (0..s).chain(w - s..w) {
-            out[u] = general(u);
+            out[u] = border_normal(cloud, (u, v), s, max_jump_rel).unwrap_or_else(|| general(u));
             flags[u] |= if out[u][0].is_nan() { 0 } else { flags::HAS_NORMAL };
         }
     } else {
@@ -148,6 +148,30 @@ pub fn normals_row(cloud: &RowsAround<'_>, v: usize, step: usize, max_jump_rel: 
             *f |= if o[0].is_nan() { 0 } else { flags::HAS_NORMAL };
         }
     }
+}
+
+/// [`normal_at`] for a pixel near the image border whose neighbours inside the image all lie on
+/// its surface: a neighbour beyond the border replaced by the pixel itself (`normal_at`'s
+/// one-sided difference), the same arithmetic; `None` where that does not hold (then
+/// [`normal_at`] decides). About a third of `normal_at`'s instructions.
+#[inline(always)]
+fn border_normal(cloud: &RowsAround<'_>, (u, v): (usize, usize), s: usize, max_jump_rel: f32) -> Option<[f32; 3]> {
+    let (w, h, position) = (cloud.width, cloud.height, cloud.position);
+    let p = *position.get(v * w + u)?;
+    let at = |uu: usize, vv: usize| position.get(vv * w + uu).copied();
+    let left = if u >= s { at(u - s, v)? } else { p };
+    let right = if u + s < w { at(u + s, v)? } else { p };
+    let up = if v >= s { at(u, v - s)? } else { p };
+    let down = if v + s < h { at(u, v + s)? } else { p };
+    let max_jump = max_jump_rel * p[2];
+    // False for a NaN depth (of the pixel too).
+    let on = |q: [f32; 3]| (q[2] - p[2]).abs() <= max_jump;
+    if !(on(left) & on(right) & on(up) & on(down)) {
+        return None;
+    }
+    let dx = [right[0] - left[0], right[1] - left[1], right[2] - left[2]];
+    let dy = [down[0] - up[0], down[1] - up[1], down[2] - up[2]];
+    facing_unit_normal(p, dx, dy)
 }
 
 /// The unit normal `dx x dy` at point `p`, turned to face the camera; `None` if degenerate.
