@@ -153,7 +153,7 @@ pub fn normals_row(cloud: &RowsAround<'_>, v: usize, step: usize, max_jump_rel: 
 /// [`normal_at`] for a pixel near the image border whose neighbours inside the image all lie on
 /// its surface: a neighbour beyond the border replaced by the pixel itself (`normal_at`'s
 /// one-sided difference), the same arithmetic; `None` where that does not hold (then
-/// [`normal_at`] decides). About a third of `normal_at`'s instructions.
+/// [`normal_at`] decides).
 #[inline(always)]
 fn border_normal(cloud: &RowsAround<'_>, (u, v): (usize, usize), s: usize, max_jump_rel: f32) -> Option<[f32; 3]> {
     let (w, h, position) = (cloud.width, cloud.height, cloud.position);
