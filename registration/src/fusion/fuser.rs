@@ -3,8 +3,11 @@
 
 use nalgebra::Isometry3;
 use rayon::prelude::*;
-/// Most bands (parallel tasks) of pass 1.
+use std::sync::Mutex;
+/// Most splat buffers of pass 1 (one per rayon thread).
 const MAX_BANDS: usize = 16;
+/// RGB rows per parallel task of pass 1.
+const PASS_A_ROWS: usize = 16;
 /// RGB rows per parallel task of pass 2.
 const PASS_B_ROWS: usize = 8;
 
@@ -156,7 +159,7 @@ pub struct Fuser {
     config: FusionConfig,
     width: usize,
     height: usize,
-    /// Horizontal bands of the RGB image pass 1 runs in parallel (one z-buffer each).
+    /// Splat buffers per target camera: one per rayon thread of pass 1 (at most [`MAX_BANDS`]).
     bands: usize,
     /// The RGB undistortion LUT as two planes: x/z and y/z of each pixel's ray.
     ray_x: Vec<f32>,
@@ -175,9 +178,9 @@ pub struct Fuser {
     proj_uv: Vec<f32>,
     codes_th: Vec<u32>,
     codes_uv: Vec<u32>,
-    /// Per band of pass 1: one row of splat indices (used right after they are computed).
+    /// Per splat slot of pass 1 (rayon thread): one row of splat indices (used right after they are computed).
     splat_rows: Vec<u32>,
-    /// Per band of pass 1: one row of target-camera depths (used right after they are computed).
+    /// Per splat slot of pass 1 (rayon thread): one row of target-camera depths (used right after they are computed).
     z_rows: Vec<f32>,
     /// Per task of pass 2: one row of thermal and one of UV target-camera depths.
     z_rows_b: Vec<f32>,
@@ -284,7 +287,7 @@ impl Fuser {
 
         // Pass A (eqs. 1-3), in parallel with the UV preprocessing and the thresholds: unproject each valid depth
         // pixel, project it into the thermal and UV cameras, and splat its depth there; one
-        // z-buffer per band of rows, merged afterwards.
+        // z-buffer per rayon thread, merged afterwards.
         let cfg = &self.config;
         let simd = self.simd;
         let use_th = thermal_in.is_some() && self.thermal.is_some();
@@ -309,7 +312,7 @@ impl Fuser {
         let depth = &input.rgbd.depth.image.data;
         let colour = &input.rgbd.color.image.data;
         let (zmin, zmax) = (cfg.min_depth_m, cfg.max_depth_m);
-        let band_px = h.div_ceil(self.bands) * w;
+        let bands = self.bands;
         let (proj_th, proj_uv, depth_m) = (&mut self.proj_th, &mut self.proj_uv, &mut self.depth_m);
         let (codes_th, codes_uv, splat_rows, z_rows) = (&mut self.codes_th, &mut self.codes_uv, &mut self.splat_rows, &mut self.z_rows);
         // Eq. 7 thresholds, in parallel with pass A: thermal from the kelvin image, UV from the
@@ -322,7 +325,7 @@ impl Fuser {
                     (Some(pre), Some(u), Some(pairs)) => {
                         pre.process(&u.intensity.data);
                         let size = (u.intensity.width as usize, u.intensity.height as usize);
-                        texels::uv_pairs(&u.intensity.data, pre.score(), size, pairs);
+                        texels::uv_pairs(simd, &u.intensity.data, pre.score(), size, pairs);
                         picker.uv(highlight, pre.score())
                     }
                     _ => None,
@@ -330,24 +333,38 @@ impl Fuser {
                 (thermal, uv)
             },
             || {
+                // Splat buffers and scratch rows per rayon thread (see `SplatSlot`), so that pass A
+                // runs in tasks of a few rows that either thread takes as it comes free (beside
+                // the UV preprocessing) with only `bands` z-buffers to clear and merge.
+                let mut slots = (bands_th.iter_mut(), bands_uv.iter_mut(), splat_rows.chunks_mut(w.max(1)), z_rows.chunks_mut(w.max(1)));
+                let slots: [Option<Mutex<SplatSlot<'_>>>; MAX_BANDS] = std::array::from_fn(|_| {
+                    let (th, uv, splat, z_row) = (slots.0.next()?, slots.1.next()?, slots.2.next()?, slots.3.next()?);
+                    Some(Mutex::new(SplatSlot { thermal: th, uv, splat, z_row }))
+                });
+                let slots = &slots[..bands];
+                let task_px = PASS_A_ROWS * w;
                 (
-                    cloud.position.par_chunks_mut(band_px),
-                    cloud.rgb.par_chunks_mut(band_px),
-                    cloud.flags.par_chunks_mut(band_px),
-                    depth_m.par_chunks_mut(band_px),
-                    bands_th.par_iter_mut(),
-                    bands_uv.par_iter_mut(),
-                    proj_th.par_chunks_mut(2 * band_px),
-                    proj_uv.par_chunks_mut(2 * band_px),
-                    codes_th.par_chunks_mut(band_px),
-                    codes_uv.par_chunks_mut(band_px),
-                    (splat_rows.par_chunks_mut(w.max(1)), z_rows.par_chunks_mut(w.max(1))),
+                    cloud.position.par_chunks_mut(task_px),
+                    cloud.rgb.par_chunks_mut(task_px),
+                    cloud.flags.par_chunks_mut(task_px),
+                    depth_m.par_chunks_mut(task_px),
+                    proj_th.par_chunks_mut(2 * task_px),
+                    proj_uv.par_chunks_mut(2 * task_px),
+                    codes_th.par_chunks_mut(task_px),
+                    codes_uv.par_chunks_mut(task_px),
                 )
                     .into_par_iter()
                     .enumerate()
-                    .for_each(|(b, (pos, rgb, fl, zv, zth, zuv, pth, puv, cth, cuv, (splat, z_row)))| {
-                        let first = b * band_px;
+                    .for_each(|(t, (pos, rgb, fl, zv, pth, puv, cth, cuv))| {
+                        let first = t * task_px;
                         let n = pos.len();
+                        // This thread's slot: no other task holds it while this one runs (a task
+                        // of pass A waits for nothing), so the lock is uncontended; under a pool
+                        // of more threads than slots it is shared and the lock serialises it.
+                        let slot = rayon::current_thread_index().unwrap_or(0) % slots.len();
+                        let Some(slot) = &slots[slot] else { return };
+                        let mut slot = slot.lock().unwrap_or_else(|e| e.into_inner());
+                        let SplatSlot { thermal: zth, uv: zuv, splat, z_row } = &mut *slot;
                         let band = PassABand {
                             width: w,
                             depth_range: (zmin, zmax),
@@ -376,7 +393,7 @@ impl Fuser {
                 t.zbuf.farthest_near_footprint(simd, edge_radius, &mut t.far, &mut t.far_rows);
             }
             let far = (edge_radius > 0).then_some(t.far.as_slice());
-            texels::thermal_texels(&f.kelvin.data, &t.near, far, (t.camera.width, t.camera.height), &mut t.tex);
+            texels::thermal_texels(simd, &f.kelvin.data, &t.near, far, (t.camera.width, t.camera.height), &mut t.tex);
         }
         if let Some(t) = self.uv.as_mut().filter(|_| use_uv) {
             t.zbuf.merge();
@@ -514,7 +531,18 @@ impl Fuser {
 /// (`3 * width` values per row) and footprint codes (`width` per row), and the band's z-buffer.
 type BandTarget<'a> = (&'a TargetCamera, &'a mut [f32], &'a mut [u32], &'a mut [f32]);
 
-/// One band of RGB rows as pass A reads and writes it (all slices cover the band's pixels).
+/// One rayon thread's share of pass 1's scratch: its splat buffer of each target camera and one
+/// row each of splat indices and depths. The splat takes the minimum depth per pixel, which does
+/// not depend on which buffer a point went to nor in what order, so the merged z-buffer (and the
+/// cloud) is the same whatever thread ran which rows.
+struct SplatSlot<'a> {
+    thermal: &'a mut Vec<f32>,
+    uv: &'a mut Vec<f32>,
+    splat: &'a mut [u32],
+    z_row: &'a mut [f32],
+}
+
+/// A few RGB rows as pass A reads and writes it (all slices cover the band's pixels).
 pub(super) struct PassABand<'a> {
     width: usize,
     /// Valid depth range, metres.
@@ -537,9 +565,11 @@ pub(super) struct PassABand<'a> {
     uv: Option<BandTarget<'a>>,
 }
 
-/// Pass A over one band (eqs. 1-3 and the splat); called through [`simd::pass_a_band`].
+/// Pass A over a few RGB rows (eqs. 1-3 and the splat); called through [`simd::pass_a_band`].
+/// `ROUND`: floors by the rounding instruction (`TargetCamera::project_row_floored`), for the
+/// AVX2 kernel; the same results bit for bit.
 #[inline(always)]
-pub(super) fn pass_a_band(band: PassABand<'_>) {
+pub(super) fn pass_a_band<const ROUND: bool>(band: PassABand<'_>) {
     let PassABand {
         width: w, depth_range: (zmin, zmax), depth, colour, ray_x, ray_y, position, rgb, flags: fl, depth_m, splat, z_row, ..
     } = band;
@@ -564,17 +594,17 @@ pub(super) fn pass_a_band(band: PassABand<'_>) {
         for target in [thermal.as_mut(), uv.as_mut()].into_iter().flatten() {
             let (cam, proj, code, zbuf) = target;
             let (proj, code) = (&mut proj[2 * w * r..2 * w * (r + 1)], &mut code[w * r..w * (r + 1)]);
-            project_and_splat(cam, (z, rx, ry), (proj, code), (splat, &mut *z_row), zbuf);
+            project_and_splat::<ROUND>(cam, (z, rx, ry), (proj, code), (splat, &mut *z_row), zbuf);
         }
     }
 }
 
 /// Eqs. 2-3 for one RGB row given as (depth, ray x/z, ray y/z): projects each point into a
 /// target camera, storing the planes a, b in `proj` (`2 * width` values) and the footprint
-/// codes in `code` (`width`) for pass B, then splats the depths into the band's z-buffer
+/// codes in `code` (`width`) for pass B, then splats the depths into a splat buffer `zbuf`
 /// (`splat`, `pz`: scratch for one row of pixel indices and depths).
 #[inline(always)]
-fn project_and_splat(
+fn project_and_splat<const ROUND: bool>(
     camera: &TargetCamera,
     (z, ray_x, ray_y): (&[f32], &[f32], &[f32]),
     (proj, code): (&mut [f32], &mut [u32]),
@@ -583,17 +613,26 @@ fn project_and_splat(
 ) {
     let w = z.len();
     let (a, b) = proj.split_at_mut(w);
-    camera.project_row(z, ray_x, ray_y, ProjectedRow { code, splat, a, b, z: pz });
-    // Four points per step (fewer loop branches); a point out of view (NOT_IN_VIEW is beyond
-    // every buffer) is skipped.
-    let splat_one = |zbuf: &mut [f32], i: u32, z: f32| {
-        if let Some(d) = zbuf.get_mut(i as usize) {
-            // Stored unconditionally: a select (one `minss`) instead of a data-dependent branch.
-            *d = if z < *d { z } else { *d };
-        }
-    };
+    camera.project_row_floored::<ROUND>(z, ray_x, ray_y, ProjectedRow { code, splat, a, b, z: pz });
+    // A point out of view (NOT_IN_VIEW is beyond every pixel) goes to the buffer's sink, its last
+    // value (`ZBuffer::bands_mut`): the indices clamped to it in one vectorised pass, so that the
+    // splat itself has no test per point.
+    let Some(sink) = zbuf.len().checked_sub(1) else { return };
+    let Ok(sink) = u32::try_from(sink) else { return };
     let n = splat.len().min(pz.len());
-    let (idx4, z4) = (splat[..n].chunks_exact(4), pz[..n].chunks_exact(4));
+    let (splat, pz) = (&mut splat[..n], &pz[..n]);
+    for i in splat.iter_mut() {
+        *i = (*i).min(sink);
+    }
+    // Four points per step (fewer loop branches); stored unconditionally: a select (one `minss`)
+    // instead of a data-dependent branch.
+    let splat_one = |zbuf: &mut [f32], i: u32, z: f32| {
+        #[allow(unsafe_code)]
+        // SAFETY: i <= sink = zbuf.len() - 1: every index was clamped to the sink just above.
+        let d = unsafe { zbuf.get_unchecked_mut(i as usize) };
+        *d = if z < *d { z } else { *d };
+    };
+    let (idx4, z4) = (splat.chunks_exact(4), pz.chunks_exact(4));
     let (idx_rest, z_rest) = (idx4.remainder(), z4.remainder());
     for (i, z) in idx4.zip(z4) {
         for k in 0..4 {
@@ -867,14 +906,16 @@ pub(super) fn texel_block(
         let top = d00 + a * d_top;
         let bottom = d10 + a * d_bottom;
         let x = top + b * (bottom - top);
-        let seen = in_view & visible & !mixed & x.is_finite();
-        value[k] = if seen { x } else { f32::NAN };
-        let high = seen & (x > thr);
-        fl[k] |= if seen { seen_flag } else { 0 } | if high { high_flag } else { 0 };
-        seen_n += seen as u32;
-        occluded_n += (in_view & !visible) as u32;
-        mixed_n += (in_view & visible & mixed) as u32;
-        high_n += high as u32;
+        // 0/1 in 32-bit lanes, as in `pair_block`.
+        let (in_view, visible, mixed) = (in_view as u32, visible as u32, mixed as u32);
+        let seen = in_view & visible & (mixed ^ 1) & x.is_finite() as u32;
+        value[k] = if seen != 0 { x } else { f32::NAN };
+        let high = seen & (x > thr) as u32;
+        fl[k] |= (seen * seen_flag as u32 | high * high_flag as u32) as u8;
+        seen_n += seen;
+        occluded_n += in_view & (visible ^ 1);
+        mixed_n += in_view & visible & mixed;
+        high_n += high;
     }
     RowSamples { seen: seen_n as usize, occluded: occluded_n as usize, mixed: mixed_n as usize, high: high_n as usize }
 }
@@ -910,14 +951,17 @@ pub(super) fn pair_block(
         };
         let x = bilinear(d00, d01, d10, d11);
         let sx = bilinear(s00, s01, s10, s11);
-        let seen = in_view & visible & x.is_finite();
-        value[k] = if seen { x } else { f32::NAN };
-        score[k] = if seen { sx } else { f32::NAN };
-        let high = seen & (sx > thr);
-        fl[k] |= if seen { seen_flag } else { 0 } | if high { high_flag } else { 0 };
-        seen_n += seen as u32;
-        occluded_n += (in_view & !visible) as u32;
-        high_n += high as u32;
+        // The tests as 0/1 in 32-bit lanes, the width of the float compares (as bools the
+        // vectoriser packed and widened each mask between 32-, 16- and 8-bit lanes).
+        let (in_view, visible) = (in_view as u32, visible as u32);
+        let seen = in_view & visible & x.is_finite() as u32;
+        value[k] = if seen != 0 { x } else { f32::NAN };
+        score[k] = if seen != 0 { sx } else { f32::NAN };
+        let high = seen & (sx > thr) as u32;
+        fl[k] |= (seen * seen_flag as u32 | high * high_flag as u32) as u8;
+        seen_n += seen;
+        occluded_n += in_view & (visible ^ 1);
+        high_n += high;
     }
     RowSamples { seen: seen_n as usize, occluded: occluded_n as usize, mixed: 0, high: high_n as usize }
 }
