@@ -1,7 +1,7 @@
 //! Evaluates the odometry on a real RGB-D sequence: ATE and RPE against its ground truth and
 //! the time per frame.
 //!
-//! `cargo run --release -p registration --example eval_odometry -- <7scenes|tum|folder> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse] [--gradient-step PX] [--kernel-fraction F] [--config odometry.toml]`
+//! `cargo run --release -p registration --example eval_odometry -- <7scenes|tum|folder> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse] [--gradient-step PX] [--kernel-fraction F] [--depth-scale S] [--focal F] [--depth-radial K] [--config odometry.toml]`
 
 #[path = "../tests/support/datasets.rs"]
 mod datasets;
@@ -16,7 +16,7 @@ use sensors::Trajectory;
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 3 {
-        eprintln!("usage: eval_odometry <7scenes|tum|folder> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse] [--gradient-step PX] [--kernel-fraction F] [--config odometry.toml]");
+        eprintln!("usage: eval_odometry <7scenes|tum|folder> <dir> [--frames N] [--out est.tum] [--geometric] [--verbose] [--no-coarse] [--gradient-step PX] [--kernel-fraction F] [--depth-scale S] [--focal F] [--depth-radial K] [--config odometry.toml]");
         return ExitCode::from(2);
     }
     let mut frames = usize::MAX;
@@ -26,6 +26,9 @@ fn main() -> ExitCode {
     let mut no_coarse = false;
     let mut gradient_step: Option<usize> = None;
     let mut kernel_fraction: Option<f64> = None;
+    let mut depth_scale: Option<f32> = None;
+    let mut focal_px: Option<f64> = None;
+    let mut depth_radial_k = 0.0f32;
     let mut cfg = OdometryConfig::default();
     let mut it = args[3..].iter();
     while let Some(a) = it.next() {
@@ -37,6 +40,11 @@ fn main() -> ExitCode {
             "--no-coarse" => no_coarse = true,
             "--gradient-step" => gradient_step = it.next().and_then(|s| s.parse().ok()),
             "--kernel-fraction" => kernel_fraction = it.next().and_then(|s| s.parse().ok()),
+            // Diagnostics of the data model: every depth times S; both focal lengths set to F px.
+            "--depth-scale" => depth_scale = it.next().and_then(|s| s.parse().ok()),
+            "--focal" => focal_px = it.next().and_then(|s| s.parse().ok()),
+            // Every depth times 1 + K·r², r the distance from the principal point over the focal length.
+            "--depth-radial" => depth_radial_k = it.next().and_then(|s| s.parse().ok()).unwrap_or(0.0),
             // An `OdometryConfig` in TOML (the `[odometry]` table's fields) replacing the defaults.
             "--config" => match it.next().map(|p| read_config(p)) {
                 Some(Ok(c)) => cfg = c,
@@ -62,13 +70,21 @@ fn main() -> ExitCode {
         "folder" => datasets::folder(&dir, frames),
         other => Err(format!("unknown dataset kind {other} (7scenes, tum or folder)")),
     };
-    let seq = match seq {
+    let mut seq = match seq {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(1);
         }
     };
+    if let Some(s) = depth_scale {
+        seq.depth_per_m /= s;
+    }
+    seq.depth_radial_k = depth_radial_k;
+    if let Some(f) = focal_px {
+        let c = &seq.camera;
+        seq.camera = sensors::PinholeCamera::ideal(c.width, c.height, f, f, c.cx, c.cy);
+    }
     let depth_only = seq.frames.iter().all(|f| f.1.is_none());
     if depth_only || geometric {
         cfg.loss.photometric_weight = 0.0;

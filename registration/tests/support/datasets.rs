@@ -30,6 +30,9 @@ pub struct Sequence {
     /// Normals as the fuser computes them (step px, largest relative depth jump) instead of
     /// `rgbd`'s wider central differences: for frames exported from the fusion.
     pub fusion_normals: Option<(usize, f32)>,
+    /// A radial depth correction for diagnostics: each depth times `1 + k·r²`, r the pixel's
+    /// distance from the principal point over the focal length (0: none).
+    pub depth_radial_k: f32,
 }
 
 /// The 7-Scenes redkitchen subset (depth only: its colour is not registered to depth).
@@ -59,7 +62,15 @@ pub fn seven_scenes(dir: &Path, max_frames: usize) -> Result<Sequence, String> {
     if frames.is_empty() {
         return Err(format!("{}: no frame-000000.depth.png", dir.display()));
     }
-    Ok(Sequence { name: "7scenes_tsdf_demo".into(), camera, frames, depth_per_m: 1000.0, ground_truth: gt, fusion_normals: None })
+    Ok(Sequence {
+        name: "7scenes_tsdf_demo".into(),
+        camera,
+        frames,
+        depth_per_m: 1000.0,
+        ground_truth: gt,
+        fusion_normals: None,
+        depth_radial_k: 0.0,
+    })
 }
 
 /// The TUM fr3/cabinet keyframes of cube_slam (colour registered to depth; 0.67 s apart).
@@ -69,7 +80,15 @@ pub fn tum_cubeslam(dir: &Path, max_frames: usize) -> Result<Sequence, String> {
     let gt = Trajectory::load(&gt_path).map_err(|e| e.to_string())?;
     let (frames, truth) =
         frames_along(&gt, max_frames, |i| (dir.join(format!("depth/{i:04}_depth_raw.png")), dir.join(format!("rgb/{i:04}_rgb_raw.jpg"))))?;
-    Ok(Sequence { name: "tum_fr3_cabinet_cubeslam".into(), camera, frames, depth_per_m: 5000.0, ground_truth: truth, fusion_normals: None })
+    Ok(Sequence {
+        name: "tum_fr3_cabinet_cubeslam".into(),
+        camera,
+        frames,
+        depth_per_m: 5000.0,
+        ground_truth: truth,
+        fusion_normals: None,
+        depth_radial_k: 0.0,
+    })
 }
 
 /// A frame folder (`frame_folder`'s layout, e.g. a simulated walk written by
@@ -85,7 +104,7 @@ pub fn folder(dir: &Path, max_frames: usize) -> Result<Sequence, String> {
     let name = dir.file_name().map_or_else(|| "folder".to_string(), |n| n.to_string_lossy().into_owned());
     let fusion = registration::fusion::FusionConfig::default();
     let fusion_normals = Some((fusion.normal_step_px, fusion.normal_max_jump_rel));
-    Ok(Sequence { name, camera, frames, depth_per_m: frame_folder::DEPTH_PER_M, ground_truth: truth, fusion_normals })
+    Ok(Sequence { name, camera, frames, depth_per_m: frame_folder::DEPTH_PER_M, ground_truth: truth, fusion_normals, depth_radial_k: 0.0 })
 }
 
 /// The frames of the first `max_frames` poses of `gt`, frame `i`'s depth and colour at `paths(i)`,
@@ -116,7 +135,15 @@ impl Sequence {
         if d.width() != self.camera.width || d.height() != self.camera.height {
             return Err(format!("{}: {}x{} is not the camera's size", dpath.display(), d.width(), d.height()));
         }
-        let depth: Vec<f32> = d.as_raw().iter().map(|&v| v as f32 / self.depth_per_m).collect();
+        let mut depth: Vec<f32> = d.as_raw().iter().map(|&v| v as f32 / self.depth_per_m).collect();
+        if self.depth_radial_k != 0.0 {
+            let c = &self.camera;
+            for (i, z) in depth.iter_mut().enumerate() {
+                let (u, v) = ((i % c.width as usize) as f64, (i / c.width as usize) as f64);
+                let r2 = ((u - c.cx) / c.fx).powi(2) + ((v - c.cy) / c.fy).powi(2);
+                *z *= 1.0 + self.depth_radial_k * r2 as f32;
+            }
+        }
         let rgb: Option<Vec<[u8; 3]>> = match cpath {
             Some(c) => {
                 let img = image::open(c).map_err(|e| format!("{}: {e}", c.display()))?.into_rgb8();
