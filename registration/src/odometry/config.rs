@@ -105,11 +105,22 @@ pub struct LocalMapConfig {
     pub max_age_frames: u64,
     /// Most voxels kept; the oldest go first beyond it (default 200000).
     pub max_voxels: usize,
+    /// A new point within the spacing of a map point moves that point along its normal toward
+    /// the mean of its observations, up to this many (later ones weigh 1/this); 0 or 1 keeps map
+    /// points as first seen, as KISS-ICP does (default 0).
+    pub max_point_observations: u32,
 }
 
 impl Default for LocalMapConfig {
     fn default() -> Self {
-        LocalMapConfig { voxel_size_m: 0.04, max_points_per_voxel: 8, max_distance_m: 5.0, max_age_frames: 300, max_voxels: 200_000 }
+        LocalMapConfig {
+            voxel_size_m: 0.04,
+            max_points_per_voxel: 8,
+            max_distance_m: 5.0,
+            max_age_frames: 300,
+            max_voxels: 200_000,
+            max_point_observations: 0,
+        }
     }
 }
 

@@ -55,8 +55,33 @@ struct Voxel {
     positions: Vec<Vector3<f32>>,
     /// The points, in the same order as `positions`.
     points: Vec<MapPoint>,
+    /// How many frame points each point averages, in the same order as `points` (empty when the
+    /// map keeps points as first seen, `max_point_observations` <= 1).
+    observations: Vec<u32>,
     /// Index of the integrated frame that last touched the voxel.
     last_frame: u64,
+}
+
+/// Least cosine between a map point's normal and a new observation's for the two to be
+/// averaged (about 45 degrees): beyond, the new point is on another surface or the other side.
+const MIN_AVERAGE_NORMAL_COS: f32 = 0.7;
+
+/// Moves map point `m`, seen `n` times, along its normal toward the running mean of its
+/// observations and `new` (up to `max_obs`, after which new points weigh 1/`max_obs`), and
+/// averages its normal the same way: depth noise and quantisation average out, as in a TSDF,
+/// without blurring the points along the surface.
+fn average_into(m: &mut MapPoint, n: &mut u32, new: &MapPoint, max_obs: u32) {
+    if m.normal.dot(&new.normal) < MIN_AVERAGE_NORMAL_COS {
+        return;
+    }
+    *n = (*n + 1).min(max_obs);
+    let w = 1.0 / *n as f32;
+    let off = m.normal.dot(&(new.position - m.position));
+    m.position += m.normal * (off * w);
+    let normal = m.normal * (1.0 - w) + new.normal * w;
+    if let Some(u) = normal.try_normalize(1e-6) {
+        m.normal = u;
+    }
 }
 
 /// The voxel hash of recent points.
@@ -116,6 +141,7 @@ impl LocalMap {
         let pose = world_from_rgb.cast::<f32>();
         let rot = pose.rotation;
         let max_pts = self.cfg.max_points_per_voxel;
+        let max_obs = self.cfg.max_point_observations;
         for p in points.iter().filter(|p| p.has_normal()) {
             let position = pose * nalgebra::Point3::from(p.position);
             let mp = MapPoint {
@@ -130,12 +156,37 @@ impl LocalMap {
             let voxel = self.voxels.entry(voxel_key(&mp.position, self.inv_voxel)).or_insert_with(|| Voxel {
                 positions: Vec::with_capacity(max_pts.min(8)),
                 points: Vec::with_capacity(max_pts.min(8)),
+                observations: if max_obs > 1 { Vec::with_capacity(max_pts.min(8)) } else { Vec::new() },
                 last_frame: frame,
             });
             voxel.last_frame = frame;
-            if voxel.points.len() < max_pts && voxel.positions.iter().all(|q| (q - mp.position).norm_squared() >= self.min_spacing2) {
-                voxel.positions.push(mp.position);
-                voxel.points.push(mp);
+            if max_obs <= 1 {
+                // Points as first seen (KISS-ICP): a new point only where none is within the spacing.
+                if voxel.points.len() < max_pts && voxel.positions.iter().all(|q| (q - mp.position).norm_squared() >= self.min_spacing2) {
+                    voxel.positions.push(mp.position);
+                    voxel.points.push(mp);
+                }
+                continue;
+            }
+            // The voxel's point within the spacing nearest to the new one, if any, averages it.
+            let mut near: Option<(usize, f32)> = None;
+            for (i, q) in voxel.positions.iter().enumerate() {
+                let d2 = (q - mp.position).norm_squared();
+                if d2 < self.min_spacing2 && near.is_none_or(|(_, b)| d2 < b) {
+                    near = Some((i, d2));
+                }
+            }
+            match near {
+                None if voxel.points.len() < max_pts => {
+                    voxel.positions.push(mp.position);
+                    voxel.points.push(mp);
+                    voxel.observations.push(1);
+                }
+                Some((i, _)) => {
+                    average_into(&mut voxel.points[i], &mut voxel.observations[i], &mp, max_obs);
+                    voxel.positions[i] = voxel.points[i].position;
+                }
+                None => {}
             }
         }
         self.prune(&world_from_rgb.translation.vector.cast::<f32>());
@@ -311,6 +362,31 @@ mod tests {
                 assert_eq!(all.map(|(p, d)| (p.position, d)), within.map(|(p, d)| (p.position, d)), "q {q:?} r {radius} d {max_dist}");
             }
         }
+    }
+
+    #[test]
+    fn averaged_points_move_along_their_normal_to_the_mean_of_their_observations() {
+        let at = |x: f32, z: f32| pt(x, 0.0, z);
+        let kept = |max_point_observations| {
+            let cfg = LocalMapConfig { voxel_size_m: 0.1, max_distance_m: 10.0, max_point_observations, ..Default::default() };
+            let mut map = LocalMap::new(cfg);
+            // One surface point seen at depth 0.50, then at 0.51 and 0.52, 1 mm to the side.
+            for (x, z) in [(0.05, 0.50), (0.051, 0.51), (0.049, 0.52)] {
+                map.integrate(&[at(x, z)], &Isometry3::identity());
+            }
+            map.points().map(|p| p.position).collect::<Vec<_>>()
+        };
+        // As first seen: the later observations are within the spacing and dropped.
+        let first = kept(0);
+        assert_eq!(first.len(), 1);
+        assert!((first[0].z - 0.50).abs() < 1e-6);
+        // Averaged: the depth is the mean (normal along z), the position along the surface stays.
+        let mean = kept(16);
+        assert_eq!(mean.len(), 1);
+        assert!((mean[0].z - 0.51).abs() < 1e-5 && (mean[0].x - 0.05).abs() < 1e-6, "{:?}", mean[0]);
+        // Capped at 2 observations: each new one weighs a half (0.50 -> 0.505 -> 0.5125).
+        let capped = kept(2);
+        assert!((capped[0].z - 0.5125).abs() < 1e-5, "{:?}", capped[0]);
     }
 
     #[test]
