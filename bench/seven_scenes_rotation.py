@@ -15,6 +15,7 @@ reference of the reference itself with its steps over a:b replaced by the estima
 estimate's motion over that stretch costs a trajectory that is perfect elsewhere. Then the SE(3)
 and Sim(3) (scale-free) ATE of the whole estimate and the Sim(3) scale.
 
+`--steps a:b` prints each frame's yaw step (reference / estimate) with their running difference.
 `--rgb a:b ...` adds the rotation angle between the colour images a and b from SIFT matches and
 a RANSAC essential matrix (OpenCV), for colour focal lengths 517, 525 and 535 px (7-Scenes gives
 no colour calibration); the angle is independent of the depth, of the depth camera's intrinsics
@@ -111,6 +112,7 @@ def main():
     ap.add_argument("estimate", help="TUM trajectory written by eval_odometry --out")
     ap.add_argument("spans", nargs="*", type=span, help="stretches a:b")
     ap.add_argument("--gaps", nargs="*", type=int, default=[3, 6], help="frame gaps of the Open3D chains (default 3 6)")
+    ap.add_argument("--steps", type=span, help="frames a:b: each frame's yaw step, reference and estimate, and their summed difference")
     ap.add_argument("--rgb", nargs="*", type=span, default=[], help="frame pairs a:b for the colour images' rotation angle")
     a = ap.parse_args()
     est = load_tum(a.estimate)
@@ -131,6 +133,17 @@ def main():
     se3, _ = ate_cm(est, gt)
     sim3, scale = ate_cm(est, gt, scale=True)
     print(f"whole estimate: ATE {se3:.2f} cm (SE(3)); Sim(3) ATE {sim3:.2f} cm at scale {scale:.4f}")
+    if a.steps:
+        s, e = a.steps
+        total, row = 0.0, []
+        for i in range(s + 1, e + 1):
+            g = rotvec_deg((inv(gt[i - 1]) @ gt[i])[:3, :3])[1]
+            x = rotvec_deg((inv(est[i - 1]) @ est[i])[:3, :3])[1]
+            total += x - g
+            row.append(f"{i}: {g:.2f}/{x:.2f} ({total:+.2f})")
+        print("yaw per frame, reference/estimate (summed difference), deg:")
+        for k in range(0, len(row), 6):
+            print("  " + "  ".join(row[k:k + 6]))
     for s, e in a.rgb:
         out, matches = rgb_angles(a.dir, s, e)
         angles = " / ".join(f"{x:.2f}" for x, _ in out)
