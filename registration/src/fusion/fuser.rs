@@ -911,7 +911,7 @@ pub(super) fn texel_block(
         let seen = in_view & visible & (mixed ^ 1) & x.is_finite() as u32;
         value[k] = if seen != 0 { x } else { f32::NAN };
         let high = seen & (x > thr) as u32;
-        fl[k] |= (seen * seen_flag as u32 | high * high_flag as u32) as u8;
+        fl[k] |= ((seen * seen_flag as u32) | (high * high_flag as u32)) as u8;
         seen_n += seen;
         occluded_n += in_view & (visible ^ 1);
         mixed_n += in_view & visible & mixed;
@@ -958,7 +958,7 @@ pub(super) fn pair_block(
         value[k] = if seen != 0 { x } else { f32::NAN };
         score[k] = if seen != 0 { sx } else { f32::NAN };
         let high = seen & (sx > thr) as u32;
-        fl[k] |= (seen * seen_flag as u32 | high * high_flag as u32) as u8;
+        fl[k] |= ((seen * seen_flag as u32) | (high * high_flag as u32)) as u8;
         seen_n += seen;
         occluded_n += in_view & (visible ^ 1);
         high_n += high;
