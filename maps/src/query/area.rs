@@ -174,6 +174,11 @@ pub fn surface_area(map: &VoxelMap, voxels: &[VoxelIndex]) -> (f64, Option<[f32;
     surface_area_visiting(map, voxels, |_, _| {})
 }
 
+/// Sets of at least this many voxels are read from the map in parallel (see [`surface_area_visiting`]).
+const PARALLEL_READ_VOXELS: usize = 32_768;
+/// Voxels a parallel read takes at a time.
+const READ_CHUNK_VOXELS: usize = 8_192;
+
 /// A unit normal's largest component is at least 1 / sqrt(3), so no crossing counts more than
 /// sqrt(3) voxel faces; rounded up well past the f32 rounding of the weights.
 const MAX_FACES_PER_CROSSING: f64 = 1.7321;
@@ -197,13 +202,40 @@ pub(crate) fn surface_area_visiting(
     let mut lookup = VoxelLookup::new(map);
     let mut normals: Vec<Option<[f32; 3]>> = Vec::with_capacity(voxels.len());
     let mut hits: Vec<u16> = Vec::with_capacity(voxels.len());
-    for v in voxels {
-        let x = lookup.get(*v);
-        if let Some(x) = x {
-            visit(*v, x);
+    if voxels.len() >= PARALLEL_READ_VOXELS {
+        // A large set (one region can hold most of a map) is read in parallel over chunks, each
+        // with its own cursor; `visit` then sees the voxels in order, as below.
+        use rayon::prelude::*;
+        let chunks: Vec<(Vec<Option<&Voxel>>, Vec<Option<[f32; 3]>>, Vec<u16>)> = voxels
+            .par_chunks(READ_CHUNK_VOXELS)
+            .map(|c| {
+                let mut lookup = VoxelLookup::new(map);
+                let found: Vec<Option<&Voxel>> = c.iter().map(|v| lookup.get(*v)).collect();
+                let normals = found.iter().map(|x| x.and_then(|x| x.normal())).collect();
+                let hits = found.iter().map(|x| x.map_or(0, |x| x.hits())).collect();
+                (found, normals, hits)
+            })
+            .collect();
+        let mut at = voxels.iter();
+        for (found, n, h) in &chunks {
+            // `found` first, so that the zip ends without taking a voxel of the next chunk.
+            for (x, v) in found.iter().zip(at.by_ref()) {
+                if let Some(x) = x {
+                    visit(*v, x);
+                }
+            }
+            normals.extend_from_slice(n);
+            hits.extend_from_slice(h);
         }
-        normals.push(x.and_then(|x| x.normal()));
-        hits.push(x.map_or(0, |x| x.hits()));
+    } else {
+        for v in voxels {
+            let x = lookup.get(*v);
+            if let Some(x) = x {
+                visit(*v, x);
+            }
+            normals.push(x.and_then(|x| x.normal()));
+            hits.push(x.map_or(0, |x| x.hits()));
+        }
     }
     let mut m = [0f32; 3];
     let mut with_normal = 0usize;
