@@ -9,6 +9,7 @@ use std::ops::Range;
 
 use nalgebra::Isometry3;
 use rayon::prelude::*;
+use registration::fusion::Simd;
 use registration::{flags, FusedCloud};
 
 use crate::block::{Block, BlockIndex, BLOCK_SHIFT, BLOCK_VOXELS};
@@ -213,18 +214,33 @@ thread_local! {
 }
 
 /// Folds fused clouds into a [`VoxelMap`].
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Integrator {
     /// Per chunk of [`CHUNK`] points: its records, kept between frames.
     chunks: Vec<ChunkRuns>,
     /// Every (block slot, chunk, chunk block) of the frame as `slot << 32 | chunk << 13 | block`, sorted.
     segments: Vec<u64>,
+    /// The instruction set the binning and the fold run on (the map is the same either way).
+    simd: Simd,
+}
+
+impl Default for Integrator {
+    fn default() -> Self {
+        Integrator { chunks: Vec::new(), segments: Vec::new(), simd: Simd::detect() }
+    }
 }
 
 impl Integrator {
-    /// A new integrator (it keeps scratch buffers between frames).
+    /// A new integrator (it keeps scratch buffers between frames), on the best instruction set
+    /// of the CPU unless `SPECTRAMAP_SIMD=baseline` (as the fuser: [`Simd::detect`]).
     pub fn new() -> Self {
         Integrator::default()
+    }
+
+    /// Runs the binning and the fold on `simd` (AVX2 only where the CPU has it); the map is the
+    /// same bit for bit either way. For comparisons and tests.
+    pub fn set_simd(&mut self, simd: Simd) {
+        self.simd = simd;
     }
 
     /// Integrates `cloud` (RGB camera frame) at pose `world_from_rgb`; voxel times are the cloud's
@@ -269,9 +285,10 @@ impl Integrator {
         let chunks = n.div_ceil(CHUNK);
         self.chunks.resize_with(chunks, ChunkRuns::default);
         let index = &map.index;
+        let avx2 = self.simd.effective() == Simd::Avx2;
         self.chunks[..chunks].par_iter_mut().enumerate().for_each(|(c, out)| {
             let range = c * CHUNK..((c + 1) * CHUNK).min(n);
-            BIN_SCRATCH.with(|s| bin_chunk(cloud, &xf, range, |key| index.get(&key).copied(), out, &mut s.borrow_mut()));
+            BIN_SCRATCH.with(|s| bin_chunk_on(avx2, cloud, &xf, range, &|key| index.get(&key).copied(), out, &mut s.borrow_mut()));
             group_by_block(out);
         });
 
@@ -313,7 +330,9 @@ impl Integrator {
         let r = &xf.r;
         let voxels = jobs
             .into_par_iter()
-            .map(|(block, key, segs)| SCRATCH.with(|s| integrate_block(block, key, segs, all, r, &params, t_s, &mut s.borrow_mut())))
+            .map(|(block, key, segs)| {
+                SCRATCH.with(|s| integrate_block_on(avx2, block, key, segs, all, r, &params, t_s, &mut s.borrow_mut()))
+            })
             .sum();
         map.meta.frames_integrated += 1;
         Ok(IntegrationStats { points_integrated: n - skipped, points_skipped: skipped, voxels_updated: voxels, blocks_touched })
@@ -353,17 +372,53 @@ struct PointSums<'a> {
     uv_score: &'a [f32],
 }
 
+/// [`bin_chunk`] compiled for AVX2 where `avx2` is set (the caller has checked the CPU), as
+/// built otherwise: the same operations (no FMA), VEX-encoded.
+fn bin_chunk_on(
+    avx2: bool,
+    cloud: &FusedCloud,
+    xf: &Xf,
+    range: Range<usize>,
+    lookup: &dyn Fn(BlockIndex) -> Option<u32>,
+    out: &mut ChunkRuns,
+    scratch: &mut BinScratch,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        #[target_feature(enable = "avx2")]
+        fn avx2(
+            cloud: &FusedCloud,
+            xf: &Xf,
+            range: Range<usize>,
+            lookup: &dyn Fn(BlockIndex) -> Option<u32>,
+            out: &mut ChunkRuns,
+            scratch: &mut BinScratch,
+        ) {
+            bin_chunk(true, cloud, xf, range, lookup, out, scratch)
+        }
+        #[allow(unsafe_code)]
+        // SAFETY: `avx2` is set only where `is_x86_feature_detected!("avx2")` holds.
+        unsafe {
+            avx2(cloud, xf, range, lookup, out, scratch)
+        };
+        return;
+    }
+    bin_chunk(false, cloud, xf, range, lookup, out, scratch)
+}
+
 /// Bins the points `range` of `cloud` into `out`: one record per voxel the points fell into,
 /// each with its block (an entry of `out.blocks` with the slot from `lookup`; MISSING for blocks
 /// `lookup` does not know). Two tight loops rather than one (the fused loop kept too many sums
 /// live and spilled them): the voxel and usable flags of every point ([`locate`]), then each
-/// point added to its voxel's record.
-#[inline(never)]
+/// point added to its voxel's record. `avx2`: locate with the AVX2 kernels. Always inlined, into
+/// [`bin_chunk_on`]'s two versions.
+#[inline(always)]
 fn bin_chunk(
+    avx2: bool,
     cloud: &FusedCloud,
     xf: &Xf,
     range: Range<usize>,
-    lookup: impl Fn(BlockIndex) -> Option<u32>,
+    lookup: &dyn Fn(BlockIndex) -> Option<u32>,
     out: &mut ChunkRuns,
     scratch: &mut BinScratch,
 ) {
@@ -396,7 +451,7 @@ fn bin_chunk(
     //    needs neither the positions nor the tests' branches.
     let tests = PointTests { flags, position, normal, temperature, uv_score };
     let mut located = Located { vox: &mut scratch.vox[..len], frac: &mut scratch.frac[..len], usable: &mut scratch.usable[..len] };
-    let integrated = locate(&tests, &xf.grid, xf.glance, &mut located);
+    let integrated = locate(&tests, &xf.grid, xf.glance, &mut located, avx2);
     out.skipped = len as u32 - integrated;
 
     // 2. Every integrated point added to its voxel's record, in place: depth noise breaks runs
@@ -565,10 +620,46 @@ thread_local! {
     static SCRATCH: std::cell::RefCell<Box<[FrameSample; BLOCK_VOXELS]>> = std::cell::RefCell::new(Box::new([FrameSample::default(); BLOCK_VOXELS]));
 }
 
-/// Folds one block's records (its segments: chunk and chunk block, in chunk order) into its
-/// voxels; returns the voxels updated.
+/// [`integrate_block`] compiled for AVX2 where `avx2` is set (as [`bin_chunk_on`]).
 #[allow(clippy::too_many_arguments)]
-#[inline(never)]
+fn integrate_block_on(
+    avx2: bool,
+    block: &mut Block,
+    key: BlockIndex,
+    segments: &[u64],
+    chunks: &[ChunkRuns],
+    world_from_rgb: &[[f32; 3]; 3],
+    params: &UpdateParams,
+    t_s: f32,
+    scratch: &mut [FrameSample; BLOCK_VOXELS],
+) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        #[target_feature(enable = "avx2")]
+        #[allow(clippy::too_many_arguments)]
+        fn avx2(
+            block: &mut Block,
+            key: BlockIndex,
+            segments: &[u64],
+            chunks: &[ChunkRuns],
+            world_from_rgb: &[[f32; 3]; 3],
+            params: &UpdateParams,
+            t_s: f32,
+            scratch: &mut [FrameSample; BLOCK_VOXELS],
+        ) -> usize {
+            integrate_block(block, key, segments, chunks, world_from_rgb, params, t_s, scratch)
+        }
+        #[allow(unsafe_code)]
+        // SAFETY: `avx2` is set only where `is_x86_feature_detected!("avx2")` holds.
+        return unsafe { avx2(block, key, segments, chunks, world_from_rgb, params, t_s, scratch) };
+    }
+    integrate_block(block, key, segments, chunks, world_from_rgb, params, t_s, scratch)
+}
+
+/// Folds one block's records (its segments: chunk and chunk block, in chunk order) into its
+/// voxels; returns the voxels updated. Always inlined, into [`integrate_block_on`]'s two versions.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn integrate_block(
     block: &mut Block,
     key: BlockIndex,

@@ -101,7 +101,8 @@ pub(crate) struct Located<'a> {
 /// thermal limit, SEEN_UV and UV_HIGHLIGHT cleared unless its UV score is finite and it was
 /// seen within the UV limit (a point without a usable normal is never glancing). Returns the
 /// number of points integrated.
-pub(crate) fn locate(f: &PointTests, grid: &Grid, glance: Glance, out: &mut Located) -> u32 {
+/// `avx2`: run the AVX2 kernels (the caller has checked that the CPU has AVX2).
+pub(crate) fn locate(f: &PointTests, grid: &Grid, glance: Glance, out: &mut Located, avx2: bool) -> u32 {
     let len = [
         out.vox.len(),
         out.frac.len(),
@@ -115,12 +116,22 @@ pub(crate) fn locate(f: &PointTests, grid: &Grid, glance: Glance, out: &mut Loca
     .into_iter()
     .min()
     .unwrap_or(0);
-    // SAFETY: SSE2 is part of the x86-64 baseline, so every x86-64 CPU has it.
     #[cfg(target_arch = "x86_64")]
     #[allow(unsafe_code)]
-    let (done, mut integrated) = unsafe { sse2::locate(f, grid, glance, out, len) };
+    // SAFETY: SSE2 is part of the x86-64 baseline, so every x86-64 CPU has it; `avx2` is set
+    // only where `is_x86_feature_detected!("avx2")` holds.
+    let (done, mut integrated) = unsafe {
+        if avx2 {
+            avx2::locate(f, grid, glance, out, len)
+        } else {
+            sse2::locate(f, grid, glance, out, len)
+        }
+    };
     #[cfg(not(target_arch = "x86_64"))]
-    let (done, mut integrated) = (0, 0);
+    let (done, mut integrated) = {
+        let _ = avx2;
+        (0, 0)
+    };
     for k in done..len {
         integrated += locate_point(grid, f.flags[k], f.position[k], &mut out.vox[k], &mut out.frac[k]) as u32;
         out.usable[k] = usable_point(f.flags[k], f.position[k], f.normal[k], f.temperature[k], f.uv_score[k], glance);
@@ -193,236 +204,253 @@ fn usable_point(fl: u8, p: [f32; 3], n: [f32; 3], t: f32, sc: f32, glance: Glanc
     fl & !drop
 }
 
-/// The four-point version (SSE2 is part of x86-64, so no runtime test is needed). Every lane
-/// does what [`locate_point`] and [`usable_point`] do, in the same order of f32 operations.
+/// The four-point version, defined twice: for SSE2 (part of x86-64, so no runtime test is
+/// needed) and for AVX2 (the same intrinsics, VEX-encoded: three-operand forms need fewer
+/// register copies; no FMA, so every result is the same). Every lane does what
+/// [`locate_point`] and [`usable_point`] do, in the same order of f32 operations.
 #[cfg(target_arch = "x86_64")]
-mod sse2 {
-    use std::arch::x86_64::*;
+macro_rules! four_point_kernels {
+    ($feature:literal) => {
+        use std::arch::x86_64::*;
 
-    use super::{flags, locate_point, Glance, Grid, Located, PointTests, NO_VOXEL};
+        use super::{flags, locate_point, Glance, Grid, Located, PointTests, NO_VOXEL};
 
-    /// 1.5 * 2^23 and 2^21, as in [`crate::fastmath`].
-    const ROUND_MAGIC: f32 = 12_582_912.0;
-    /// See [`ROUND_MAGIC`].
-    const FAST_LIMIT: f32 = (1u32 << 21) as f32;
+        /// 1.5 * 2^23 and 2^21, as in [`crate::fastmath`].
+        const ROUND_MAGIC: f32 = 12_582_912.0;
+        /// See [`ROUND_MAGIC`].
+        const FAST_LIMIT: f32 = (1u32 << 21) as f32;
 
-    /// Four points' `[f32; 3]` as x, y and z lanes.
-    #[target_feature(enable = "sse2")]
-    #[inline]
-    fn lanes(v: &[[f32; 3]; 4]) -> [__m128; 3] {
-        // a = x0 y0 z0 x1, b = y1 z1 x2 y2, c = z2 x3 y3 z3
-        let a = _mm_setr_ps(v[0][0], v[0][1], v[0][2], v[1][0]);
-        let b = _mm_setr_ps(v[1][1], v[1][2], v[2][0], v[2][1]);
-        let c = _mm_setr_ps(v[2][2], v[3][0], v[3][1], v[3][2]);
-        let t1 = _mm_shuffle_ps::<0b10_01_11_10>(b, c); // x2 y2 x3 y3
-        let t2 = _mm_shuffle_ps::<0b01_00_10_01>(a, b); // y0 z0 y1 z1
-        let x = _mm_shuffle_ps::<0b10_00_11_00>(a, t1);
-        let y = _mm_shuffle_ps::<0b11_01_10_00>(t2, t1);
-        let z = _mm_shuffle_ps::<0b11_00_11_01>(t2, c);
-        [x, y, z]
-    }
+        /// Four points' `[f32; 3]` as x, y and z lanes.
+        #[target_feature(enable = $feature)]
+        #[inline]
+        fn lanes(v: &[[f32; 3]; 4]) -> [__m128; 3] {
+            // a = x0 y0 z0 x1, b = y1 z1 x2 y2, c = z2 x3 y3 z3
+            let a = _mm_setr_ps(v[0][0], v[0][1], v[0][2], v[1][0]);
+            let b = _mm_setr_ps(v[1][1], v[1][2], v[2][0], v[2][1]);
+            let c = _mm_setr_ps(v[2][2], v[3][0], v[3][1], v[3][2]);
+            let t1 = _mm_shuffle_ps::<0b10_01_11_10>(b, c); // x2 y2 x3 y3
+            let t2 = _mm_shuffle_ps::<0b01_00_10_01>(a, b); // y0 z0 y1 z1
+            let x = _mm_shuffle_ps::<0b10_00_11_00>(a, t1);
+            let y = _mm_shuffle_ps::<0b11_01_10_00>(t2, t1);
+            let z = _mm_shuffle_ps::<0b11_00_11_01>(t2, c);
+            [x, y, z]
+        }
 
-    /// x, y, z and w lanes back to four points' 4-lane values (a 4x4 transpose).
-    #[target_feature(enable = "sse2")]
-    #[inline]
-    fn points(x: __m128, y: __m128, z: __m128, w: __m128) -> [[f32; 4]; 4] {
-        let t0 = _mm_unpacklo_ps(x, y); // x0 y0 x1 y1
-        let t1 = _mm_unpacklo_ps(z, w); // z0 w0 z1 w1
-        let t2 = _mm_unpackhi_ps(x, y); // x2 y2 x3 y3
-        let t3 = _mm_unpackhi_ps(z, w); // z2 w2 z3 w3
-        [_mm_movelh_ps(t0, t1), _mm_movehl_ps(t1, t0), _mm_movelh_ps(t2, t3), _mm_movehl_ps(t3, t2)].map(|v| unpack(v))
-    }
+        /// x, y, z and w lanes back to four points' 4-lane values (a 4x4 transpose).
+        #[target_feature(enable = $feature)]
+        #[inline]
+        fn points(x: __m128, y: __m128, z: __m128, w: __m128) -> [[f32; 4]; 4] {
+            let t0 = _mm_unpacklo_ps(x, y); // x0 y0 x1 y1
+            let t1 = _mm_unpacklo_ps(z, w); // z0 w0 z1 w1
+            let t2 = _mm_unpackhi_ps(x, y); // x2 y2 x3 y3
+            let t3 = _mm_unpackhi_ps(z, w); // z2 w2 z3 w3
+            [_mm_movelh_ps(t0, t1), _mm_movehl_ps(t1, t0), _mm_movelh_ps(t2, t3), _mm_movehl_ps(t3, t2)].map(|v| unpack(v))
+        }
 
-    /// The four lanes of `v`.
-    #[target_feature(enable = "sse2")]
-    #[inline]
-    fn unpack(v: __m128) -> [f32; 4] {
-        [
-            _mm_cvtss_f32(v),
-            _mm_cvtss_f32(_mm_shuffle_ps::<0b01_01_01_01>(v, v)),
-            _mm_cvtss_f32(_mm_shuffle_ps::<0b10_10_10_10>(v, v)),
-            _mm_cvtss_f32(_mm_shuffle_ps::<0b11_11_11_11>(v, v)),
-        ]
-    }
+        /// The four lanes of `v`.
+        #[target_feature(enable = $feature)]
+        #[inline]
+        fn unpack(v: __m128) -> [f32; 4] {
+            [
+                _mm_cvtss_f32(v),
+                _mm_cvtss_f32(_mm_shuffle_ps::<0b01_01_01_01>(v, v)),
+                _mm_cvtss_f32(_mm_shuffle_ps::<0b10_10_10_10>(v, v)),
+                _mm_cvtss_f32(_mm_shuffle_ps::<0b11_11_11_11>(v, v)),
+            ]
+        }
 
-    /// Four f32 values as one vector.
-    #[target_feature(enable = "sse2")]
-    #[inline]
-    fn load(v: &[f32; 4]) -> __m128 {
-        _mm_setr_ps(v[0], v[1], v[2], v[3])
-    }
+        /// Four f32 values as one vector.
+        #[target_feature(enable = $feature)]
+        #[inline]
+        fn load(v: &[f32; 4]) -> __m128 {
+            _mm_setr_ps(v[0], v[1], v[2], v[3])
+        }
 
-    /// |x| as lanes.
-    #[target_feature(enable = "sse2")]
-    #[inline]
-    fn abs(x: __m128) -> __m128 {
-        _mm_and_ps(x, _mm_castsi128_ps(_mm_set1_epi32(0x7FFF_FFFF)))
-    }
+        /// |x| as lanes.
+        #[target_feature(enable = $feature)]
+        #[inline]
+        fn abs(x: __m128) -> __m128 {
+            _mm_and_ps(x, _mm_castsi128_ps(_mm_set1_epi32(0x7FFF_FFFF)))
+        }
 
-    /// Lanes where |x| < infinity (finite; false for NaN).
-    #[target_feature(enable = "sse2")]
-    #[inline]
-    fn finite(x: __m128) -> __m128 {
-        _mm_cmplt_ps(abs(x), _mm_set1_ps(f32::INFINITY))
-    }
+        /// Lanes where |x| < infinity (finite; false for NaN).
+        #[target_feature(enable = $feature)]
+        #[inline]
+        fn finite(x: __m128) -> __m128 {
+            _mm_cmplt_ps(abs(x), _mm_set1_ps(f32::INFINITY))
+        }
 
-    /// Lanes of `x` where `m` is set, of `y` elsewhere.
-    #[target_feature(enable = "sse2")]
-    #[inline]
-    fn select(m: __m128, x: __m128, y: __m128) -> __m128 {
-        _mm_or_ps(_mm_and_ps(m, x), _mm_andnot_ps(m, y))
-    }
+        /// Lanes of `x` where `m` is set, of `y` elsewhere.
+        #[target_feature(enable = $feature)]
+        #[inline]
+        fn select(m: __m128, x: __m128, y: __m128) -> __m128 {
+            _mm_or_ps(_mm_and_ps(m, x), _mm_andnot_ps(m, y))
+        }
 
-    /// One grid axis of four points: `c[0][l] p_x + c[1][l] p_y + c[2][l] p_z + c[3][l]`,
-    /// summed left to right as `Grid::grid4` does.
-    #[target_feature(enable = "sse2")]
-    #[inline]
-    fn axis(c: &[[f32; 4]; 4], l: usize, p: &[__m128; 3]) -> __m128 {
-        let k = |i: usize| _mm_set1_ps(c[i][l]);
-        _mm_add_ps(_mm_add_ps(_mm_add_ps(_mm_mul_ps(k(0), p[0]), _mm_mul_ps(k(1), p[1])), _mm_mul_ps(k(2), p[2])), k(3))
-    }
+        /// One grid axis of four points: `c[0][l] p_x + c[1][l] p_y + c[2][l] p_z + c[3][l]`,
+        /// summed left to right as `Grid::grid4` does.
+        #[target_feature(enable = $feature)]
+        #[inline]
+        fn axis(c: &[[f32; 4]; 4], l: usize, p: &[__m128; 3]) -> __m128 {
+            let k = |i: usize| _mm_set1_ps(c[i][l]);
+            _mm_add_ps(_mm_add_ps(_mm_add_ps(_mm_mul_ps(k(0), p[0]), _mm_mul_ps(k(1), p[1])), _mm_mul_ps(k(2), p[2])), k(3))
+        }
 
-    /// The floor of every lane (exact below 2^21, as `fastmath::floor4`) and the remainder.
-    #[target_feature(enable = "sse2")]
-    #[inline]
-    fn floor(g: __m128) -> (__m128i, __m128) {
-        let magic = _mm_set1_ps(ROUND_MAGIC);
-        let r = _mm_sub_ps(_mm_add_ps(g, magic), magic);
-        let down = _mm_and_ps(_mm_cmpgt_ps(r, g), _mm_set1_ps(1.0));
-        let fl = _mm_sub_ps(r, down);
-        let i = _mm_sub_epi32(_mm_castps_si128(_mm_add_ps(fl, magic)), _mm_set1_epi32(ROUND_MAGIC.to_bits() as i32));
-        (i, _mm_sub_ps(g, fl))
-    }
+        /// The floor of every lane (exact below 2^21, as `fastmath::floor4`) and the remainder.
+        #[target_feature(enable = $feature)]
+        #[inline]
+        fn floor(g: __m128) -> (__m128i, __m128) {
+            let magic = _mm_set1_ps(ROUND_MAGIC);
+            let r = _mm_sub_ps(_mm_add_ps(g, magic), magic);
+            let down = _mm_and_ps(_mm_cmpgt_ps(r, g), _mm_set1_ps(1.0));
+            let fl = _mm_sub_ps(r, down);
+            let i = _mm_sub_epi32(_mm_castps_si128(_mm_add_ps(fl, magic)), _mm_set1_epi32(ROUND_MAGIC.to_bits() as i32));
+            (i, _mm_sub_ps(g, fl))
+        }
 
-    /// Locates the leading multiple of four points; returns how many were done and how many
-    /// of those are integrated. Two loops, the voxels and then the usable flags: in one, the
-    /// constants and pointers of both did not fit the 16 registers and were spilled.
-    #[target_feature(enable = "sse2")]
-    pub(super) fn locate(f: &PointTests, grid: &Grid, glance: Glance, out: &mut Located, len: usize) -> (usize, u32) {
-        let integrated = voxels(&f.flags[..len], &f.position[..len], grid, &mut out.vox[..len], &mut out.frac[..len]);
-        usable(f, glance, &mut out.usable[..len]);
-        (len / 4 * 4, integrated)
-    }
+        /// Locates the leading multiple of four points; returns how many were done and how many
+        /// of those are integrated. Two loops, the voxels and then the usable flags: in one, the
+        /// constants and pointers of both did not fit the 16 registers and were spilled.
+        #[target_feature(enable = $feature)]
+        #[inline]
+        pub(super) fn locate(f: &PointTests, grid: &Grid, glance: Glance, out: &mut Located, len: usize) -> (usize, u32) {
+            let integrated = voxels(&f.flags[..len], &f.position[..len], grid, &mut out.vox[..len], &mut out.frac[..len]);
+            usable(f, glance, &mut out.usable[..len]);
+            (len / 4 * 4, integrated)
+        }
 
-    /// The flags as four 32-bit lanes.
-    #[target_feature(enable = "sse2")]
-    #[inline]
-    fn flag_lanes(fl: &[u8; 4]) -> __m128i {
-        let z = _mm_setzero_si128();
-        _mm_unpacklo_epi16(_mm_unpacklo_epi8(_mm_cvtsi32_si128(i32::from_le_bytes(*fl)), z), z)
-    }
+        /// The flags as four 32-bit lanes.
+        #[target_feature(enable = $feature)]
+        #[inline]
+        fn flag_lanes(fl: &[u8; 4]) -> __m128i {
+            let z = _mm_setzero_si128();
+            _mm_unpacklo_epi16(_mm_unpacklo_epi8(_mm_cvtsi32_si128(i32::from_le_bytes(*fl)), z), z)
+        }
 
-    /// The voxels and offsets of the leading multiple of four points; returns how many of
-    /// them are integrated.
-    #[target_feature(enable = "sse2")]
-    fn voxels(flags4: &[u8], position: &[[f32; 3]], grid: &Grid, vox: &mut [[i32; 4]], frac: &mut [[f32; 4]]) -> u32 {
-        let zero = _mm_setzero_ps();
-        let fast_limit = _mm_set1_ps(FAST_LIMIT);
-        let max_depth = _mm_set1_ps(grid.max_depth);
-        let no_voxel = _mm_castsi128_ps(_mm_set1_epi32(NO_VOXEL[0]));
-        let valid_depth = _mm_set1_epi32(flags::VALID_DEPTH as i32);
-        // Integrated points per lane (subtracting a lane's all-ones mask adds one).
-        let mut fast_count = _mm_setzero_si128();
-        let mut slow_count = 0u32;
-        let out = vox.as_chunks_mut::<4>().0.iter_mut().zip(frac.as_chunks_mut::<4>().0.iter_mut());
-        for ((fl, p), (vox, frac)) in flags4.as_chunks::<4>().0.iter().zip(position.as_chunks::<4>().0).zip(out) {
-            let fw = flag_lanes(fl);
-            let pl = lanes(p);
-            let pz = pl[2];
-            let gx = axis(&grid.cols, 0, &pl);
-            let gy = axis(&grid.cols, 1, &pl);
-            let gz = axis(&grid.cols, 2, &pl);
-            let has_depth = _mm_castsi128_ps(_mm_cmpeq_epi32(_mm_and_si128(fw, valid_depth), valid_depth));
-            let in_depth = _mm_and_ps(has_depth, _mm_and_ps(_mm_cmpgt_ps(pz, zero), _mm_cmple_ps(pz, max_depth)));
-            let in_range = _mm_and_ps(
-                _mm_and_ps(_mm_cmplt_ps(abs(gx), fast_limit), _mm_cmplt_ps(abs(gy), fast_limit)),
-                _mm_cmplt_ps(abs(gz), fast_limit),
-            );
-            let fast = _mm_and_ps(in_depth, in_range);
-            let (ix, ox) = floor(gx);
-            let (iy, oy) = floor(gy);
-            let (iz, oz) = floor(gz);
-            let w = _mm_andnot_ps(fast, no_voxel);
-            let v = points(
-                select(fast, _mm_castsi128_ps(ix), no_voxel),
-                select(fast, _mm_castsi128_ps(iy), no_voxel),
-                select(fast, _mm_castsi128_ps(iz), no_voxel),
-                w,
-            );
-            for (d, s) in vox.iter_mut().zip(v) {
-                *d = s.map(|x| x.to_bits() as i32);
-            }
-            // Lane 3 of the offset as the voxel's lane 3, which is 0 where the point is
-            // integrated: a constant 0 made the compiler store the offsets lane by lane.
-            *frac = points(ox, oy, oz, w);
-            fast_count = _mm_sub_epi32(fast_count, _mm_castps_si128(fast));
-            // Points with depth beyond the fast path's range (or NaN): one at a time.
-            let slow = _mm_movemask_ps(_mm_andnot_ps(fast, in_depth));
-            if slow != 0 {
-                for l in 0..4 {
-                    if slow >> l & 1 != 0 {
-                        slow_count += locate_point(grid, fl[l], p[l], &mut vox[l], &mut frac[l]) as u32;
+        /// The voxels and offsets of the leading multiple of four points; returns how many of
+        /// them are integrated.
+        #[target_feature(enable = $feature)]
+        fn voxels(flags4: &[u8], position: &[[f32; 3]], grid: &Grid, vox: &mut [[i32; 4]], frac: &mut [[f32; 4]]) -> u32 {
+            let zero = _mm_setzero_ps();
+            let fast_limit = _mm_set1_ps(FAST_LIMIT);
+            let max_depth = _mm_set1_ps(grid.max_depth);
+            let no_voxel = _mm_castsi128_ps(_mm_set1_epi32(NO_VOXEL[0]));
+            let valid_depth = _mm_set1_epi32(flags::VALID_DEPTH as i32);
+            // Integrated points per lane (subtracting a lane's all-ones mask adds one).
+            let mut fast_count = _mm_setzero_si128();
+            let mut slow_count = 0u32;
+            let out = vox.as_chunks_mut::<4>().0.iter_mut().zip(frac.as_chunks_mut::<4>().0.iter_mut());
+            for ((fl, p), (vox, frac)) in flags4.as_chunks::<4>().0.iter().zip(position.as_chunks::<4>().0).zip(out) {
+                let fw = flag_lanes(fl);
+                let pl = lanes(p);
+                let pz = pl[2];
+                let gx = axis(&grid.cols, 0, &pl);
+                let gy = axis(&grid.cols, 1, &pl);
+                let gz = axis(&grid.cols, 2, &pl);
+                let has_depth = _mm_castsi128_ps(_mm_cmpeq_epi32(_mm_and_si128(fw, valid_depth), valid_depth));
+                let in_depth = _mm_and_ps(has_depth, _mm_and_ps(_mm_cmpgt_ps(pz, zero), _mm_cmple_ps(pz, max_depth)));
+                let in_range = _mm_and_ps(
+                    _mm_and_ps(_mm_cmplt_ps(abs(gx), fast_limit), _mm_cmplt_ps(abs(gy), fast_limit)),
+                    _mm_cmplt_ps(abs(gz), fast_limit),
+                );
+                let fast = _mm_and_ps(in_depth, in_range);
+                let (ix, ox) = floor(gx);
+                let (iy, oy) = floor(gy);
+                let (iz, oz) = floor(gz);
+                let w = _mm_andnot_ps(fast, no_voxel);
+                let v = points(
+                    select(fast, _mm_castsi128_ps(ix), no_voxel),
+                    select(fast, _mm_castsi128_ps(iy), no_voxel),
+                    select(fast, _mm_castsi128_ps(iz), no_voxel),
+                    w,
+                );
+                for (d, s) in vox.iter_mut().zip(v) {
+                    *d = s.map(|x| x.to_bits() as i32);
+                }
+                // Lane 3 of the offset as the voxel's lane 3, which is 0 where the point is
+                // integrated: a constant 0 made the compiler store the offsets lane by lane.
+                *frac = points(ox, oy, oz, w);
+                fast_count = _mm_sub_epi32(fast_count, _mm_castps_si128(fast));
+                // Points with depth beyond the fast path's range (or NaN): one at a time.
+                let slow = _mm_movemask_ps(_mm_andnot_ps(fast, in_depth));
+                if slow != 0 {
+                    for l in 0..4 {
+                        if slow >> l & 1 != 0 {
+                            slow_count += locate_point(grid, fl[l], p[l], &mut vox[l], &mut frac[l]) as u32;
+                        }
                     }
                 }
             }
+            slow_count + horizontal_count(fast_count)
         }
-        slow_count + horizontal_count(fast_count)
-    }
 
-    /// The usable flags of the leading multiple of four points.
-    #[target_feature(enable = "sse2")]
-    fn usable(f: &PointTests, glance: Glance, out: &mut [u8]) {
-        let len = out.len();
-        let tc = _mm_set1_ps(glance.thermal_cos2);
-        let uc = _mm_set1_ps(glance.uv_cos2);
-        let zero = _mm_setzero_ps();
-        let keep_normal = _mm_set1_epi32(flags::HAS_NORMAL as i32);
-        let keep_thermal = _mm_set1_epi32((flags::SEEN_THERMAL | flags::HOT) as i32);
-        let keep_uv = _mm_set1_epi32((flags::SEEN_UV | flags::UV_HIGHLIGHT) as i32);
-        let keep_rest =
-            _mm_set1_epi32(!(flags::HAS_NORMAL | flags::SEEN_THERMAL | flags::HOT | flags::SEEN_UV | flags::UV_HIGHLIGHT) as i32);
-        let fields = f.flags[..len]
-            .as_chunks::<4>()
-            .0
-            .iter()
-            .zip(f.position[..len].as_chunks::<4>().0)
-            .zip(f.normal[..len].as_chunks::<4>().0)
-            .zip(f.temperature[..len].as_chunks::<4>().0)
-            .zip(f.uv_score[..len].as_chunks::<4>().0);
-        for (((((fl, p), n), t), sc), usable) in fields.zip(out.as_chunks_mut::<4>().0.iter_mut()) {
-            let fw = flag_lanes(fl);
-            let [px, py, pz] = lanes(p);
-            let [nx, ny, nz] = lanes(n);
-            let finite_n = _mm_cmpeq_ps(_mm_add_ps(_mm_add_ps(_mm_sub_ps(nx, nx), _mm_sub_ps(ny, ny)), _mm_sub_ps(nz, nz)), zero);
-            let flagged = _mm_cmpeq_epi32(_mm_and_si128(fw, keep_normal), keep_normal);
-            let has_normal = _mm_and_ps(finite_n, _mm_castsi128_ps(flagged));
-            let d = _mm_add_ps(_mm_add_ps(_mm_mul_ps(nx, px), _mm_mul_ps(ny, py)), _mm_mul_ps(nz, pz));
-            let range = _mm_add_ps(_mm_add_ps(_mm_mul_ps(px, px), _mm_mul_ps(py, py)), _mm_mul_ps(pz, pz));
-            let dot2 = _mm_and_ps(_mm_mul_ps(d, d), has_normal);
-            let range2 = _mm_and_ps(range, has_normal);
-            let thermal = _mm_andnot_ps(_mm_cmplt_ps(dot2, _mm_mul_ps(tc, range2)), finite(load(t)));
-            let uv = _mm_andnot_ps(_mm_cmplt_ps(dot2, _mm_mul_ps(uc, range2)), finite(load(sc)));
-            let keep = _mm_or_si128(
-                _mm_or_si128(
-                    _mm_and_si128(_mm_castps_si128(has_normal), keep_normal),
-                    _mm_and_si128(_mm_castps_si128(thermal), keep_thermal),
-                ),
-                _mm_or_si128(_mm_and_si128(_mm_castps_si128(uv), keep_uv), keep_rest),
-            );
-            // Lanes to bytes (each below 256: the saturating packs keep them).
-            let bytes = _mm_cvtsi128_si32(_mm_packus_epi16(_mm_packs_epi32(keep, keep), _mm_setzero_si128())) as u32;
-            *usable = (u32::from_le_bytes(*fl) & bytes).to_le_bytes();
+        /// The usable flags of the leading multiple of four points.
+        #[target_feature(enable = $feature)]
+        fn usable(f: &PointTests, glance: Glance, out: &mut [u8]) {
+            let len = out.len();
+            let tc = _mm_set1_ps(glance.thermal_cos2);
+            let uc = _mm_set1_ps(glance.uv_cos2);
+            let zero = _mm_setzero_ps();
+            let keep_normal = _mm_set1_epi32(flags::HAS_NORMAL as i32);
+            let keep_thermal = _mm_set1_epi32((flags::SEEN_THERMAL | flags::HOT) as i32);
+            let keep_uv = _mm_set1_epi32((flags::SEEN_UV | flags::UV_HIGHLIGHT) as i32);
+            let keep_rest =
+                _mm_set1_epi32(!(flags::HAS_NORMAL | flags::SEEN_THERMAL | flags::HOT | flags::SEEN_UV | flags::UV_HIGHLIGHT) as i32);
+            let fields = f.flags[..len]
+                .as_chunks::<4>()
+                .0
+                .iter()
+                .zip(f.position[..len].as_chunks::<4>().0)
+                .zip(f.normal[..len].as_chunks::<4>().0)
+                .zip(f.temperature[..len].as_chunks::<4>().0)
+                .zip(f.uv_score[..len].as_chunks::<4>().0);
+            for (((((fl, p), n), t), sc), usable) in fields.zip(out.as_chunks_mut::<4>().0.iter_mut()) {
+                let fw = flag_lanes(fl);
+                let [px, py, pz] = lanes(p);
+                let [nx, ny, nz] = lanes(n);
+                let finite_n = _mm_cmpeq_ps(_mm_add_ps(_mm_add_ps(_mm_sub_ps(nx, nx), _mm_sub_ps(ny, ny)), _mm_sub_ps(nz, nz)), zero);
+                let flagged = _mm_cmpeq_epi32(_mm_and_si128(fw, keep_normal), keep_normal);
+                let has_normal = _mm_and_ps(finite_n, _mm_castsi128_ps(flagged));
+                let d = _mm_add_ps(_mm_add_ps(_mm_mul_ps(nx, px), _mm_mul_ps(ny, py)), _mm_mul_ps(nz, pz));
+                let range = _mm_add_ps(_mm_add_ps(_mm_mul_ps(px, px), _mm_mul_ps(py, py)), _mm_mul_ps(pz, pz));
+                let dot2 = _mm_and_ps(_mm_mul_ps(d, d), has_normal);
+                let range2 = _mm_and_ps(range, has_normal);
+                let thermal = _mm_andnot_ps(_mm_cmplt_ps(dot2, _mm_mul_ps(tc, range2)), finite(load(t)));
+                let uv = _mm_andnot_ps(_mm_cmplt_ps(dot2, _mm_mul_ps(uc, range2)), finite(load(sc)));
+                let keep = _mm_or_si128(
+                    _mm_or_si128(
+                        _mm_and_si128(_mm_castps_si128(has_normal), keep_normal),
+                        _mm_and_si128(_mm_castps_si128(thermal), keep_thermal),
+                    ),
+                    _mm_or_si128(_mm_and_si128(_mm_castps_si128(uv), keep_uv), keep_rest),
+                );
+                // Lanes to bytes (each below 256: the saturating packs keep them).
+                let bytes = _mm_cvtsi128_si32(_mm_packus_epi16(_mm_packs_epi32(keep, keep), _mm_setzero_si128())) as u32;
+                *usable = (u32::from_le_bytes(*fl) & bytes).to_le_bytes();
+            }
         }
-    }
 
-    /// The sum of four u32 lanes.
-    #[target_feature(enable = "sse2")]
-    #[inline]
-    fn horizontal_count(c: __m128i) -> u32 {
-        let s = _mm_add_epi32(c, _mm_shuffle_epi32::<0b01_00_11_10>(c));
-        let s = _mm_add_epi32(s, _mm_shuffle_epi32::<0b10_11_00_01>(s));
-        _mm_cvtsi128_si32(s) as u32
-    }
+        /// The sum of four u32 lanes.
+        #[target_feature(enable = $feature)]
+        #[inline]
+        fn horizontal_count(c: __m128i) -> u32 {
+            let s = _mm_add_epi32(c, _mm_shuffle_epi32::<0b01_00_11_10>(c));
+            let s = _mm_add_epi32(s, _mm_shuffle_epi32::<0b10_11_00_01>(s));
+            _mm_cvtsi128_si32(s) as u32
+        }
+    };
+}
+
+/// [`four_point_kernels`] for SSE2.
+#[cfg(target_arch = "x86_64")]
+mod sse2 {
+    four_point_kernels!("sse2");
+}
+
+/// [`four_point_kernels`] for AVX2.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    four_point_kernels!("avx2");
 }
 
 #[cfg(test)]
@@ -506,21 +534,29 @@ mod tests {
             temperature: &pts.temperature,
             uv_score: &pts.uv_score,
         };
+        // Both kernels where the CPU has AVX2, SSE2 alone elsewhere.
+        #[cfg(target_arch = "x86_64")]
+        let kernels = if std::arch::is_x86_feature_detected!("avx2") { vec![false, true] } else { vec![false] };
+        #[cfg(not(target_arch = "x86_64"))]
+        let kernels = vec![false];
         // At 1e-6 m voxels a coordinate of a few metres is beyond the fast path's 2^21 voxels;
         // at 2e-9 m many are beyond the grid's 2^28.
-        for (voxel, (t_deg, u_deg)) in [(0.01, (70.0, 90.0)), (0.005, (45.0, 80.0)), (1e-6, (90.0, 10.0)), (2e-9, (0.0, 0.0))] {
+        for (avx2, (voxel, (t_deg, u_deg))) in kernels
+            .iter()
+            .flat_map(|&a| [(0.01, (70.0, 90.0)), (0.005, (45.0, 80.0)), (1e-6, (90.0, 10.0)), (2e-9, (0.0, 0.0))].map(|c| (a, c)))
+        {
             let (grid, glance) = (grid(voxel, 3.5), Glance::new(t_deg, u_deg));
             let mut vox = vec![[7; 4]; len];
             let mut frac = vec![[7.0; 4]; len];
             let mut usable = vec![0xFF; len];
-            let n = locate(&f, &grid, glance, &mut Located { vox: &mut vox, frac: &mut frac, usable: &mut usable });
+            let n = locate(&f, &grid, glance, &mut Located { vox: &mut vox, frac: &mut frac, usable: &mut usable }, avx2);
             let (mut want_n, mut far) = (0, 0);
             for k in 0..len {
                 let (mut v, mut o) = ([0; 4], [0.0; 4]);
                 let integrated = locate_point(&grid, pts.flags[k], pts.position[k], &mut v, &mut o);
                 want_n += integrated as u32;
                 far += (integrated && !floor4_exact(grid.grid4(pts.position[k]))) as u32;
-                let at = format!("point {k} (flags {:#x}, at {:?}) at {voxel} m", pts.flags[k], pts.position[k]);
+                let at = format!("point {k} (flags {:#x}, at {:?}) at {voxel} m, avx2 {avx2}", pts.flags[k], pts.position[k]);
                 assert_eq!(vox[k], v, "{at}");
                 if integrated {
                     assert_eq!(frac[k].map(f32::to_bits), o.map(f32::to_bits), "{at}");

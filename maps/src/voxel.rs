@@ -310,7 +310,9 @@ impl Voxel {
     }
 
     /// Folds one frame's sample (taken at `t_s` seconds since the map's start) into the voxel.
-    /// `seed` identifies the voxel (for the colour dither).
+    /// `seed` identifies the voxel (for the colour dither). Always inlined, so that it is
+    /// compiled for the instruction set of the integrator's fold (AVX2 where the CPU has it).
+    #[inline(always)]
     pub fn update(&mut self, s: &FrameSample, t_s: f32, p: &UpdateParams, seed: u64) {
         if s.points == 0 {
             return;

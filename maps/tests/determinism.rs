@@ -33,3 +33,32 @@ fn integration_is_bit_identical_for_any_thread_count() {
         }
     }
 }
+
+/// The floor views integrated with the binning and the fold on `simd`.
+fn build_on(simd: registration::fusion::Simd) -> Vec<([i32; 3], maps::Voxel)> {
+    let scene = common::Scene::floor();
+    let mut map = VoxelMap::new(MapConfig::default()).expect("config");
+    let mut integ = Integrator::new();
+    integ.set_simd(simd);
+    for (k, p) in common::ring_poses(6, 0.8).iter().enumerate() {
+        let cloud = common::render(&scene, p, 200, 150, 165.0, Stamp::from_secs(k as f64 * 0.2), true);
+        integ.integrate(&mut map, &cloud, p).expect("integrate");
+    }
+    map.voxels().map(|(v, x)| (v, *x)).collect()
+}
+
+#[test]
+fn integration_is_bit_identical_on_avx2_and_baseline() {
+    use registration::fusion::Simd;
+    if Simd::Avx2.effective() != Simd::Avx2 {
+        eprintln!("this CPU has no AVX2: only the baseline path runs");
+    }
+    let base = build_on(Simd::Baseline);
+    let avx2 = build_on(Simd::Avx2);
+    assert!(base.len() > 1000, "the test scene should fill many voxels, got {}", base.len());
+    assert_eq!(base.len(), avx2.len(), "voxel count differs");
+    for (a, b) in base.iter().zip(&avx2) {
+        assert_eq!(a.0, b.0, "voxel order differs");
+        assert_eq!(format!("{:?}", a.1), format!("{:?}", b.1), "voxel {:?} differs", a.0);
+    }
+}
