@@ -345,6 +345,7 @@ impl Voxel {
         }
     }
 
+    #[inline(always)]
     fn update_geometry(&mut self, s: &FrameSample, seed: u64) {
         let new_hits = sat_add(self.hits, s.points);
         let n = s.points as f32;
