@@ -525,9 +525,10 @@ impl Records<'_> {
         at as usize
     }
 
-    /// Appends an empty record for voxel `v`, finding or adding its block (kept out of line: a
-    /// record collects several points).
-    #[inline(never)]
+    /// Appends an empty record for voxel `v`, finding or adding its block. Inlined, so that it
+    /// is compiled for the binning's instruction set (out of line it cost 0.1 M less on the
+    /// baseline path in session 9, and 1.0 M more on the AVX2 one here).
+    #[inline(always)]
     fn new_record(&mut self, v: [i32; 4], lookup: &impl Fn(BlockIndex) -> Option<u32>) {
         let key = [v[0] >> BLOCK_SHIFT, v[1] >> BLOCK_SHIFT, v[2] >> BLOCK_SHIFT];
         let block = match self.last_block {
