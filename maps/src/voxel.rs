@@ -310,7 +310,9 @@ impl Voxel {
     }
 
     /// Folds one frame's sample (taken at `t_s` seconds since the map's start) into the voxel.
-    /// `seed` identifies the voxel (for the colour dither).
+    /// `seed` identifies the voxel (for the colour dither). Always inlined, so that it is
+    /// compiled for the instruction set of the integrator's fold (AVX2 where the CPU has it).
+    #[inline(always)]
     pub fn update(&mut self, s: &FrameSample, t_s: f32, p: &UpdateParams, seed: u64) {
         if s.points == 0 {
             return;
@@ -343,6 +345,7 @@ impl Voxel {
         }
     }
 
+    #[inline(always)]
     fn update_geometry(&mut self, s: &FrameSample, seed: u64) {
         let new_hits = sat_add(self.hits, s.points);
         let n = s.points as f32;
