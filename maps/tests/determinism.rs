@@ -7,16 +7,18 @@ use sensors::Stamp;
 
 fn build_with_threads(threads: usize) -> Vec<([i32; 3], maps::Voxel)> {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool");
-    pool.install(|| {
-        let scene = common::Scene::floor();
-        let mut map = VoxelMap::new(MapConfig::default()).expect("config");
-        let mut integ = Integrator::new();
-        for (k, p) in common::ring_poses(6, 0.8).iter().enumerate() {
-            let cloud = common::render(&scene, p, 200, 150, 165.0, Stamp::from_secs(k as f64 * 0.2), true);
-            integ.integrate(&mut map, &cloud, p).expect("integrate");
-        }
-        map.voxels().map(|(v, x)| (v, *x)).collect()
-    })
+    pool.install(|| floor_views(Integrator::new()))
+}
+
+/// The floor's six ring views integrated by `integ` into a fresh map: its voxels in map order.
+fn floor_views(mut integ: Integrator) -> Vec<([i32; 3], maps::Voxel)> {
+    let scene = common::Scene::floor();
+    let mut map = VoxelMap::new(MapConfig::default()).expect("config");
+    for (k, p) in common::ring_poses(6, 0.8).iter().enumerate() {
+        let cloud = common::render(&scene, p, 200, 150, 165.0, Stamp::from_secs(k as f64 * 0.2), true);
+        integ.integrate(&mut map, &cloud, p).expect("integrate");
+    }
+    map.voxels().map(|(v, x)| (v, *x)).collect()
 }
 
 #[test]
@@ -36,15 +38,9 @@ fn integration_is_bit_identical_for_any_thread_count() {
 
 /// The floor views integrated with the binning and the fold on `simd`.
 fn build_on(simd: registration::fusion::Simd) -> Vec<([i32; 3], maps::Voxel)> {
-    let scene = common::Scene::floor();
-    let mut map = VoxelMap::new(MapConfig::default()).expect("config");
     let mut integ = Integrator::new();
     integ.set_simd(simd);
-    for (k, p) in common::ring_poses(6, 0.8).iter().enumerate() {
-        let cloud = common::render(&scene, p, 200, 150, 165.0, Stamp::from_secs(k as f64 * 0.2), true);
-        integ.integrate(&mut map, &cloud, p).expect("integrate");
-    }
-    map.voxels().map(|(v, x)| (v, *x)).collect()
+    floor_views(integ)
 }
 
 #[test]

@@ -11,14 +11,11 @@ mod scene;
 use criterion::{criterion_group, criterion_main, Criterion};
 use registration::fusion::{FuseInput, Fuser, FusionConfig};
 use registration::FusedCloud;
-use sensors::Stamp;
 
 fn fuse_frame(c: &mut Criterion) {
     let rig = scene::rig();
     let sc = scene::Scene::default();
-    let rgbd = scene::rgbd(&rig, &sc, Stamp(0));
-    let t = scene::thermal(&rig, &sc, &rig.thermal.as_ref().expect("thermal").cam_from_rgb, Stamp(10_000_000));
-    let u = scene::uv(&rig, &sc, &rig.uv.as_ref().expect("uv").cam_from_rgb, Stamp(-5_000_000));
+    let (rgbd, t, u) = scene::skewed_frames(&rig, &sc);
     let mut fuser = Fuser::new(&rig, &FusionConfig::default()).expect("fuser");
     let mut cloud = FusedCloud::default();
     let input = FuseInput { rgbd: &rgbd, thermal: Some(&t), uv: Some(&u) };

@@ -7,7 +7,6 @@ mod scene;
 
 use registration::fusion::{FuseInput, Fuser, FusionConfig};
 use registration::FusedCloud;
-use sensors::Stamp;
 
 /// Process CPU time (user + system) in seconds, from /proc/self/stat (Linux; clock ticks of 10 ms).
 fn cpu_seconds() -> f64 {
@@ -42,9 +41,7 @@ fn main() {
     let n: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(100);
     let rig = scene::rig();
     let sc = scene::Scene::default();
-    let rgbd = scene::rgbd(&rig, &sc, Stamp(0));
-    let t = scene::thermal(&rig, &sc, &rig.thermal.as_ref().expect("thermal").cam_from_rgb, Stamp(10_000_000));
-    let u = scene::uv(&rig, &sc, &rig.uv.as_ref().expect("uv").cam_from_rgb, Stamp(-5_000_000));
+    let (rgbd, t, u) = scene::skewed_frames(&rig, &sc);
     let mut fuser = Fuser::new(&rig, &FusionConfig::default()).expect("fuser");
     let mut cloud = FusedCloud::default();
     let input = FuseInput { rgbd: &rgbd, thermal: Some(&t), uv: Some(&u) };

@@ -9,7 +9,6 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use registration::fusion::{FuseInput, Fuser, FusionConfig};
 use registration::FusedCloud;
-use sensors::Stamp;
 
 struct Counting;
 
@@ -37,9 +36,7 @@ static GLOBAL: Counting = Counting;
 fn steady_state_fusion_makes_no_allocation() {
     let rig = scene::rig();
     let sc = scene::Scene::default();
-    let rgbd = scene::rgbd(&rig, &sc, Stamp(0));
-    let t = scene::thermal(&rig, &sc, &rig.thermal.as_ref().expect("thermal").cam_from_rgb, Stamp(10_000_000));
-    let u = scene::uv(&rig, &sc, &rig.uv.as_ref().expect("uv").cam_from_rgb, Stamp(-5_000_000));
+    let (rgbd, t, u) = scene::skewed_frames(&rig, &sc);
     let mut fuser = Fuser::new(&rig, &FusionConfig::default()).expect("fuser");
     let mut cloud = FusedCloud::default();
     let full = FuseInput { rgbd: &rgbd, thermal: Some(&t), uv: Some(&u) };

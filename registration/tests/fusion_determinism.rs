@@ -12,15 +12,12 @@ use cloud_bits::bits;
 use nalgebra::{Isometry3, Vector3};
 use registration::fusion::{FuseInput, Fuser, FusionConfig, FusionStats, MotionCompensation};
 use registration::FusedCloud;
-use sensors::Stamp;
 
 #[test]
 fn the_cloud_does_not_depend_on_the_thread_count() {
     let rig = scene::rig();
     let sc = scene::Scene::default();
-    let rgbd = scene::rgbd(&rig, &sc, Stamp(0));
-    let t = scene::thermal(&rig, &sc, &rig.thermal.as_ref().expect("thermal").cam_from_rgb, Stamp(10_000_000));
-    let u = scene::uv(&rig, &sc, &rig.uv.as_ref().expect("uv").cam_from_rgb, Stamp(-5_000_000));
+    let (rgbd, t, u) = scene::skewed_frames(&rig, &sc);
     let moved = Isometry3::new(Vector3::new(0.01, -0.005, 0.002), Vector3::new(0.0, 0.004, -0.002));
     let motion = MotionCompensation { rgb_at_thermal_from_rgb: Some(moved), rgb_at_uv_from_rgb: Some(moved.inverse()) };
     let inputs = [
@@ -58,9 +55,7 @@ fn the_cloud_does_not_depend_on_the_thread_count() {
 fn a_fuser_made_under_two_threads_gives_the_same_cloud_under_five() {
     let rig = scene::rig();
     let sc = scene::Scene::default();
-    let rgbd = scene::rgbd(&rig, &sc, Stamp(0));
-    let t = scene::thermal(&rig, &sc, &rig.thermal.as_ref().expect("thermal").cam_from_rgb, Stamp(10_000_000));
-    let u = scene::uv(&rig, &sc, &rig.uv.as_ref().expect("uv").cam_from_rgb, Stamp(-5_000_000));
+    let (rgbd, t, u) = scene::skewed_frames(&rig, &sc);
     let input = FuseInput { rgbd: &rgbd, thermal: Some(&t), uv: Some(&u) };
     let pool = |n: usize| rayon::ThreadPoolBuilder::new().num_threads(n).build().expect("thread pool");
     let (one, five) = (pool(1), pool(5));

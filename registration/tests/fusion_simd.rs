@@ -13,7 +13,7 @@ use nalgebra::{Isometry3, Vector3};
 use registration::fusion::{FuseInput, Fuser, FusionConfig, FusionStats, MotionCompensation, Simd};
 use registration::FusedCloud;
 use sensors::sim::{SimConfig, Simulator};
-use sensors::{Rig, Spectrum, Stamp};
+use sensors::{Rig, Spectrum};
 
 /// Fuses every input on `simd` with one fuser (buffers reused from frame to frame, as in use).
 fn fuse_all(rig: &Rig, simd: Simd, inputs: &[(FuseInput<'_>, Option<&MotionCompensation>)]) -> Vec<(Vec<u32>, FusionStats)> {
@@ -50,9 +50,7 @@ fn avx2_and_baseline_fuse_the_analytic_scene_identically() {
     note_path();
     let rig = scene::rig();
     let sc = scene::Scene::default();
-    let rgbd = scene::rgbd(&rig, &sc, Stamp(0));
-    let t = scene::thermal(&rig, &sc, &rig.thermal.as_ref().expect("thermal").cam_from_rgb, Stamp(10_000_000));
-    let u = scene::uv(&rig, &sc, &rig.uv.as_ref().expect("uv").cam_from_rgb, Stamp(-5_000_000));
+    let (rgbd, t, u) = scene::skewed_frames(&rig, &sc);
     let moved = Isometry3::new(Vector3::new(0.01, -0.005, 0.002), Vector3::new(0.0, 0.004, -0.002));
     let motion = MotionCompensation { rgb_at_thermal_from_rgb: Some(moved), rgb_at_uv_from_rgb: Some(moved.inverse()) };
     let inputs = [

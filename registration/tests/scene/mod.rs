@@ -97,6 +97,15 @@ pub fn rig() -> Rig {
     rig
 }
 
+/// The default scene's three frames as the fusion tests and benchmark take them: RGB-D at 0 s,
+/// thermal 10 ms later and UV 5 ms earlier, each rendered from its camera of `rig`.
+pub fn skewed_frames(rig: &Rig, scene: &Scene) -> (RgbdFrame, ThermalFrame, UvFrame) {
+    let rgbd = self::rgbd(rig, scene, Stamp(0));
+    let t = thermal(rig, scene, &rig.thermal.as_ref().expect("thermal").cam_from_rgb, Stamp(10_000_000));
+    let u = uv(rig, scene, &rig.uv.as_ref().expect("uv").cam_from_rgb, Stamp(-5_000_000));
+    (rgbd, t, u)
+}
+
 /// The RGB-D frame of the scene: exact depth of each RGB pixel's ray, colour by surface.
 pub fn rgbd(rig: &Rig, scene: &Scene, stamp: Stamp) -> RgbdFrame {
     let cam = &rig.rgb.camera;
