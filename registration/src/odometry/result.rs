@@ -119,7 +119,7 @@ pub struct TrackResult {
     pub icp: Option<IcpResult>,
     /// How the frame was judged.
     pub quality: FrameQuality,
-    /// Whether the frame's points were added to the local map.
+    /// Whether the frame's points are added to the local map (before the next frame is registered).
     pub integrated: bool,
     /// Tracking state after this frame.
     pub state: TrackingState,

@@ -1,5 +1,7 @@
 //! The odometry driver: preprocess → predict → threshold → coarse-to-fine registration →
 //! quality gate → integrate, as in KISS-ICP's `RegisterFrame`, plus tracking-loss handling.
+//! The integration of an accepted frame runs at the start of the next frame, beside its
+//! preprocessing, so that the map update (one core per map) overlaps parallel work.
 
 use std::time::Instant;
 
@@ -41,6 +43,26 @@ pub struct Odometry {
     camera: Option<PinholeCamera>,
     /// The last integrated frame's image pyramid and pose (the direct term's reference).
     reference: Option<DirectReference>,
+    /// The last accepted frame, not yet added to the local maps: it is integrated at the start of
+    /// the next [`Odometry::track`], beside that frame's preprocessing (which does not read the
+    /// maps), so that the one-core map update overlaps parallel work. Every registration still
+    /// sees every accepted frame before it.
+    pending: Option<PendingFrame>,
+}
+
+/// An accepted frame's points and pose, waiting to be added to the local maps.
+#[derive(Debug, Clone)]
+struct PendingFrame {
+    frame: Preprocessed,
+    world_from_rgb: Isometry3<f64>,
+}
+
+impl PendingFrame {
+    /// Adds the frame to the fine map and its registration points to the coarse map, side by side.
+    fn integrate(self, map: &mut LocalMap, coarse_map: &mut LocalMap) {
+        let (frame, pose) = (&self.frame, &self.world_from_rgb);
+        rayon::join(|| map.integrate(&frame.map_points, pose), || coarse_map.integrate(&frame.register_points, pose));
+    }
 }
 
 impl Odometry {
@@ -67,6 +89,7 @@ impl Odometry {
             losses: Vec::new(),
             camera: None,
             reference: None,
+            pending: None,
             cfg,
         })
     }
@@ -78,8 +101,12 @@ impl Odometry {
         self
     }
 
-    /// The local map.
-    pub fn map(&self) -> &LocalMap {
+    /// The local map, with every accepted frame integrated (the last one is added now if it was
+    /// still pending).
+    pub fn map(&mut self) -> &LocalMap {
+        if let Some(p) = self.pending.take() {
+            p.integrate(&mut self.map, &mut self.coarse_map);
+        }
         &self.map
     }
 
@@ -103,16 +130,31 @@ impl Odometry {
         // The grey image, when the preprocessing or the direct term reads it.
         let luma = if self.preprocessor.reads_luma() || self.direct_enabled() { luma_image(cloud) } else { Vec::new() };
         let (w, h) = (cloud.width as usize, cloud.height as usize);
+        // The last accepted frame joins the local maps meanwhile (it only has to be there before
+        // the registration below).
         let direct = &self.cfg.direct;
-        let (frame, (pyramid, direct_points)) = rayon::join(
-            || self.preprocessor.preprocess_with_luma(cloud, &luma),
+        let direct_enabled = self.direct_enabled();
+        let preprocessor = &self.preprocessor;
+        let pending = self.pending.take();
+        let (map, coarse_map) = (&mut self.map, &mut self.coarse_map);
+        let ((frame, (pyramid, direct_points)), ()) = rayon::join(
             || {
-                let pyramid = self.direct_enabled().then(|| ImagePyramid::from_luma(w, h, &luma, direct.levels)).flatten();
-                let points = match &pyramid {
-                    Some(p) => select_points(cloud, p, &Selection::new(direct)),
-                    None => Vec::new(),
-                };
-                (pyramid, points)
+                rayon::join(
+                    || preprocessor.preprocess_with_luma(cloud, &luma),
+                    || {
+                        let pyramid = direct_enabled.then(|| ImagePyramid::from_luma(w, h, &luma, direct.levels)).flatten();
+                        let points = match &pyramid {
+                            Some(p) => select_points(cloud, p, &Selection::new(direct)),
+                            None => Vec::new(),
+                        };
+                        (pyramid, points)
+                    },
+                )
+            },
+            || {
+                if let Some(p) = pending {
+                    p.integrate(map, coarse_map);
+                }
             },
         );
         // 2. Predict the pose with the constant-velocity model.
@@ -140,7 +182,7 @@ impl Odometry {
             }
             // First frame with depth (or first after the map was lost): start the map here.
             let pose = if self.trusted.is_empty() { self.start } else { predicted };
-            self.accept(stamp, pose, &frame, FrameQuality::First, &mut result);
+            self.accept(stamp, pose, frame, FrameQuality::First, &mut result);
             self.set_reference(pyramid, pose);
         } else {
             // 3. Threshold from the recent motion; wide when re-acquiring after a loss.
@@ -163,7 +205,7 @@ impl Odometry {
                     self.threshold.update(&(predicted.inverse() * pose));
                 }
                 // 5. Integrate the frame into the local map.
-                self.accept(stamp, pose, &frame, quality, &mut result);
+                self.accept(stamp, pose, frame, quality, &mut result);
                 self.set_reference(pyramid, pose);
             } else {
                 result.quality = quality;
@@ -189,11 +231,11 @@ impl Odometry {
         self.reference = pyramid.map(|pyramid| DirectReference { pyramid, world_from_rgb });
     }
 
-    fn accept(&mut self, stamp: Stamp, mut pose: Isometry3<f64>, frame: &Preprocessed, quality: FrameQuality, result: &mut TrackResult) {
+    /// Takes the frame at `pose` as tracked: it joins the local maps before the next registration.
+    fn accept(&mut self, stamp: Stamp, mut pose: Isometry3<f64>, frame: Preprocessed, quality: FrameQuality, result: &mut TrackResult) {
         // Thousands of compositions must not let the rotation drift off the unit sphere.
         pose.rotation.renormalize();
-        let (map, coarse_map) = (&mut self.map, &mut self.coarse_map);
-        rayon::join(|| map.integrate(&frame.map_points, &pose), || coarse_map.integrate(&frame.register_points, &pose));
+        self.pending = Some(PendingFrame { frame, world_from_rgb: pose });
         if self.trusted.len() == 2 {
             self.trusted.remove(0);
         }
