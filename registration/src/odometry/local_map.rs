@@ -48,7 +48,7 @@ fn scan_voxel<'a>(v: &'a Voxel, q: &Vector3<f32>, max_d2: f32, best: &mut Option
     }
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 struct Voxel {
     /// The points' positions alone, contiguous (12 bytes each): what the nearest-neighbour scan
     /// reads, a cache line or two per voxel instead of the whole points.
@@ -60,6 +60,25 @@ struct Voxel {
     observations: Vec<u32>,
     /// Index of the integrated frame that last touched the voxel.
     last_frame: u64,
+}
+
+/// A copy with the same spare room: a voxel's lists are made with room for the voxel's points
+/// (`Vec::clone` would keep only their length), so a cloned map takes new points as the original
+/// does, without growing a list per point.
+impl Clone for Voxel {
+    fn clone(&self) -> Self {
+        fn with_room<T: Clone>(v: &Vec<T>) -> Vec<T> {
+            let mut c = Vec::with_capacity(v.capacity());
+            c.extend_from_slice(v);
+            c
+        }
+        Voxel {
+            positions: with_room(&self.positions),
+            points: with_room(&self.points),
+            observations: with_room(&self.observations),
+            last_frame: self.last_frame,
+        }
+    }
 }
 
 /// Least cosine between a map point's normal and a new observation's for the two to be
