@@ -9,6 +9,7 @@ use rayon::prelude::*;
 use super::direct::DirectTerm;
 use super::kernel::RobustKernel;
 use super::local_map::LocalMap;
+use super::neighbourhood::Neighbourhood;
 use super::normal_equations::{add_weighted, to_vector, SymMatrix6};
 use super::preprocess::FramePoint;
 use super::residuals::Residual;
@@ -97,7 +98,7 @@ impl From<Accum> for Linearization {
     }
 }
 
-impl GaussNewton<'_> {
+impl<'a> GaussNewton<'a> {
     /// Registers `points` (RGB frame) starting at `initial`, matching within `threshold_m`
     /// metres over `radius_voxels` map voxels around each point, for at most `max_iterations`.
     pub fn align(
@@ -111,9 +112,11 @@ impl GaussNewton<'_> {
         let mut pose = initial;
         let mut last = Linearization { h: Matrix6::zeros(), b: Vector6::zeros(), hg: Matrix6::zeros(), n: 0, sse: 0.0 };
         let mut iterations = 0;
+        // Each point's map voxels, kept over the iterations (read at radius 1, the odometry's stages).
+        let mut hoods = vec![Neighbourhood::default(); points.len()];
         for _ in 0..max_iterations {
             iterations += 1;
-            last = self.linearize(points, &pose, threshold_m, radius_voxels);
+            last = self.linearize(points, &mut hoods, &pose, threshold_m, radius_voxels);
             let (mut h, mut b) = (last.h, last.b);
             if let Some((term, level)) = &self.direct {
                 let d = term.linearize(&pose, *level);
@@ -149,19 +152,33 @@ impl GaussNewton<'_> {
         }
     }
 
-    fn linearize(&self, points: &[FramePoint], pose: &Isometry3<f64>, threshold_m: f64, radius_voxels: i32) -> Linearization {
+    /// The normal equations at `pose`; `hoods`, one per point, keeps each point's map voxels
+    /// between calls (at radius 1).
+    fn linearize(
+        &self,
+        points: &[FramePoint],
+        hoods: &mut [Neighbourhood<'a>],
+        pose: &Isometry3<f64>,
+        threshold_m: f64,
+        radius_voxels: i32,
+    ) -> Linearization {
         // Rotation matrices, built once: 9 multiplies per point instead of a quaternion rotation.
         let (rot, trans) = (pose.rotation.to_rotation_matrix(), pose.translation.vector);
         let (rot32, trans32) = (rot.cast::<f32>(), trans.cast::<f32>());
         let thr = threshold_m as f32;
         let kernels: Vec<_> = self.residuals.iter().map(|r| (r.kernel(), r.weight2(), r.is_geometric())).collect();
+        let map: &'a LocalMap = self.map;
+        let cached = radius_voxels == 1;
         points
             .par_chunks(CHUNK)
-            .map(|chunk| {
+            .zip(hoods.par_chunks_mut(CHUNK))
+            .map(|(chunk, hood_chunk)| {
                 let mut acc = Accum::default();
-                for p in chunk {
+                for (p, hood) in chunk.iter().zip(hood_chunk.iter_mut()) {
                     let q32 = rot32 * p.position + trans32;
-                    let Some((target, _)) = self.map.nearest_within(&q32, radius_voxels, thr) else { continue };
+                    let found =
+                        if cached { map.nearest_within_cached(&q32, thr, hood) } else { map.nearest_within(&q32, radius_voxels, thr) };
+                    let Some((target, _)) = found else { continue };
                     let q = rot * p.position.cast::<f64>() + trans;
                     acc.n += 1;
                     for (res, (kernel, w2, geometric)) in self.residuals.iter().zip(&kernels) {

@@ -31,7 +31,7 @@ pub struct MapPoint {
 /// How much nearer than computed a neighbour voxel's box is taken to be, voxel edges (4 µm of a
 /// 4 cm voxel): far above the rounding of the single-precision distances, so that a skipped
 /// voxel can never hold a point nearer than the best one found.
-const BOX_MARGIN_VOXELS: f32 = 1e-4;
+pub(super) const BOX_MARGIN_VOXELS: f32 = 1e-4;
 
 /// Largest search radius, voxels, that [`LocalMap::nearest_within`] prunes voxel by voxel
 /// (beyond it, it scans every voxel as [`LocalMap::nearest`] does).
@@ -39,7 +39,7 @@ const MAX_FAST_RADIUS: i32 = 3;
 
 /// Keeps in `best` the point of `v` nearest to `q` if it is nearer than `best` and within `max_d2`.
 #[inline]
-fn scan_voxel<'a>(v: &'a Voxel, q: &Vector3<f32>, max_d2: f32, best: &mut Option<(&'a MapPoint, f32)>) {
+pub(super) fn scan_voxel<'a>(v: &'a Voxel, q: &Vector3<f32>, max_d2: f32, best: &mut Option<(&'a MapPoint, f32)>) {
     for (i, p) in v.positions.iter().enumerate() {
         let d2 = (p - q).norm_squared();
         if d2 <= max_d2 && best.is_none_or(|(_, b)| d2 < b) {
@@ -48,8 +48,9 @@ fn scan_voxel<'a>(v: &'a Voxel, q: &Vector3<f32>, max_d2: f32, best: &mut Option
     }
 }
 
+/// One voxel of the local map: its points, nearest-neighbour data first.
 #[derive(Debug)]
-struct Voxel {
+pub(super) struct Voxel {
     /// The points' positions alone, contiguous (12 bytes each): what the nearest-neighbour scan
     /// reads, a cache line or two per voxel instead of the whole points.
     positions: Vec<Vector3<f32>>,
@@ -325,6 +326,17 @@ impl LocalMap {
             }
         }
         best
+    }
+
+    /// One over the voxel edge, 1/metres.
+    pub(super) fn inv_voxel(&self) -> f32 {
+        self.inv_voxel
+    }
+
+    /// The voxel at `key`, if it holds points.
+    #[inline]
+    pub(super) fn voxel(&self, key: &VoxelKey) -> Option<&Voxel> {
+        self.voxels.get(key)
     }
 
     /// Every point of the map (for display and export).

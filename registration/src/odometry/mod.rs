@@ -39,6 +39,7 @@ pub mod error;
 pub mod gauss_newton;
 pub mod kernel;
 pub mod local_map;
+pub mod neighbourhood;
 pub mod normal_equations;
 pub mod preprocess;
 pub mod residuals;
