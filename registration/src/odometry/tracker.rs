@@ -123,6 +123,14 @@ impl Odometry {
     /// Tracks one fused frame: its pose in the world, the registration's quality, and whether it
     /// was added to the local map.
     pub fn track(&mut self, cloud: &FusedCloud) -> TrackResult {
+        // One hand-over to the thread pool a frame: called from outside it, each of the frame's
+        // two dozen parallel sections (preprocessing, every Gauss-Newton iteration) would be
+        // queued to the pool while this thread sleeps until it is done; run on a worker, they
+        // are split on the spot and the worker takes part.
+        rayon::scope(|_| self.track_on_worker(cloud))
+    }
+
+    fn track_on_worker(&mut self, cloud: &FusedCloud) -> TrackResult {
         let t0 = Instant::now();
         let stamp = cloud.stamp;
         // 1. Downsample: fine points for the map, coarser ones to register.
