@@ -18,7 +18,7 @@ cy = 240 (what `eval_odometry 7scenes` uses). Both start at the first reference 
 Printed per method: ATE RMSE (rigid Umeyama over positions, no scale, as `eval_odometry`),
 RPE between consecutive frames (translation and rotation RMS), and the rotation vector (degrees,
 camera frame of the stretch's first frame; y is yaw) over frames 60-120 and 140-200 for the
-reference, the method and, with `--estimate`, a spectramap trajectory. `--out-prefix P` writes
+reference, the method and, with `--estimate`, a spectramap trajectory (`--stretches` for others). `--out-prefix P` writes
 P_kinfu.tum / P_f2f.tum (TUM lines, stamps = frame index / 30 s); `--reuse P` reads them
 instead of running the methods again. `--splice a:b ...` (with `--estimate`) prints the ATE of the
 estimate with its steps over each a:b (and over all of them together) replaced by the method's:
@@ -40,7 +40,6 @@ from seven_scenes_rotation import fmt, rotvec_deg  # noqa: E402
 
 FX, CX, CY, W, H = 585.0, 320.0, 240.0, 640, 480
 DEPTH_SCALE = 1000.0
-STRETCHES = [(60, 120), (140, 200)]
 
 
 def intrinsic():
@@ -137,9 +136,9 @@ def splice(base, other, spans):
     return out
 
 
-def stretches(poses):
+def stretches(poses, spans=((60, 120), (140, 200))):
     inv = np.linalg.inv
-    return "; ".join(f"{a}-{b} {fmt(rotvec_deg((inv(poses[a]) @ poses[b])[:3, :3]))}" for a, b in STRETCHES if b < len(poses))
+    return "; ".join(f"{a}-{b} {fmt(rotvec_deg((inv(poses[a]) @ poses[b])[:3, :3]))}" for a, b in spans if b < len(poses))
 
 
 def main():
@@ -153,16 +152,17 @@ def main():
     ap.add_argument("--method", choices=["kinfu", "f2f", "both"], default="both")
     ap.add_argument("--out-prefix", help="write PREFIX_kinfu.tum / PREFIX_f2f.tum")
     ap.add_argument("--estimate", help="a spectramap TUM trajectory to print beside")
+    ap.add_argument("--stretches", nargs="*", type=span, default=[(60, 120), (140, 200)], help="stretches a:b whose rotation is printed (default 60:120 140:200)")
     ap.add_argument("--reuse", help="read PREFIX_kinfu.tum / PREFIX_f2f.tum instead of running")
     ap.add_argument("--splice", nargs="*", type=span, default=[], help="stretches a:b of the estimate to replace by the method's steps")
     a = ap.parse_args()
     n = a.frames
     gt = [load_pose_txt(os.path.join(a.dir, f"frame-{i:06d}.pose.txt")) for i in range(n)]
-    print(f"reference: {stretches(gt)}")
+    print(f"reference: {stretches(gt, a.stretches)}")
     if a.estimate:
         est = load_tum(a.estimate)[:n]
         ate, rt, rr = evaluate(est, gt[:len(est)])
-        print(f"spectramap ({a.estimate}): ATE {100 * ate:.2f} cm, RPE {1e3 * rt:.2f} mm / {rr:.3f} deg; {stretches(est)}")
+        print(f"spectramap ({a.estimate}): ATE {100 * ate:.2f} cm, RPE {1e3 * rt:.2f} mm / {rr:.3f} deg; {stretches(est, a.stretches)}")
     runs = []
     if a.method in ("kinfu", "both"):
         runs.append(("kinfu", lambda: run_kinfu(a.dir, n, gt[0], a.voxel, a.depth_max, a.trunc, a.block_count)))
@@ -174,7 +174,7 @@ def main():
         else:
             poses, times = run()
         ate, rt, rr = evaluate(poses, gt)
-        print(f"{name}: ATE {100 * ate:.2f} cm, RPE {1e3 * rt:.2f} mm / {rr:.3f} deg, median {1e3 * np.median(times):.0f} ms/frame; {stretches(poses)}")
+        print(f"{name}: ATE {100 * ate:.2f} cm, RPE {1e3 * rt:.2f} mm / {rr:.3f} deg, median {1e3 * np.median(times):.0f} ms/frame; {stretches(poses, a.stretches)}")
         if a.out_prefix and not a.reuse:
             write_tum(f"{a.out_prefix}_{name}.tum", poses)
         if a.estimate and a.splice:
