@@ -20,7 +20,7 @@ RPE between consecutive frames (translation and rotation RMS), and the rotation 
 camera frame of the stretch's first frame; y is yaw) over frames 60-120 and 140-200 for the
 reference, the method and, with `--estimate`, a spectramap trajectory (`--stretches` for others). `--out-prefix P` writes
 P_kinfu.tum / P_f2f.tum (TUM lines, stamps = frame index / 30 s); `--reuse P` reads them
-instead of running the methods again. `--splice a:b ...` (with `--estimate`) prints the ATE of the
+instead of running the methods again, `--trajectory PATH` scores a given one instead. `--splice a:b ...` (with `--estimate`) prints the ATE of the
 estimate with its steps over each a:b (and over all of them together) replaced by the method's:
 what the method's motion over those frames would do to the estimate's score.
 """
@@ -154,6 +154,7 @@ def main():
     ap.add_argument("--estimate", help="a spectramap TUM trajectory to print beside")
     ap.add_argument("--stretches", nargs="*", type=span, default=[(60, 120), (140, 200)], help="stretches a:b whose rotation is printed (default 60:120 140:200)")
     ap.add_argument("--reuse", help="read PREFIX_kinfu.tum / PREFIX_f2f.tum instead of running")
+    ap.add_argument("--trajectory", help="score this TUM trajectory (e.g. a pose graph's) instead of running a method")
     ap.add_argument("--splice", nargs="*", type=span, default=[], help="stretches a:b of the estimate to replace by the method's steps")
     a = ap.parse_args()
     n = a.frames
@@ -164,18 +165,20 @@ def main():
         ate, rt, rr = evaluate(est, gt[:len(est)])
         print(f"spectramap ({a.estimate}): ATE {100 * ate:.2f} cm, RPE {1e3 * rt:.2f} mm / {rr:.3f} deg; {stretches(est, a.stretches)}")
     runs = []
-    if a.method in ("kinfu", "both"):
+    if a.trajectory:
+        runs.append((os.path.basename(a.trajectory), lambda: (load_tum(a.trajectory)[:n], [float("nan")])))
+    elif a.method in ("kinfu", "both"):
         runs.append(("kinfu", lambda: run_kinfu(a.dir, n, gt[0], a.voxel, a.depth_max, a.trunc, a.block_count)))
-    if a.method in ("f2f", "both"):
+    if not a.trajectory and a.method in ("f2f", "both"):
         runs.append(("f2f", lambda: run_f2f(a.dir, n, gt[0], a.depth_max)))
     for name, run in runs:
-        if a.reuse:
+        if a.reuse and not a.trajectory:
             poses, times = load_tum(f"{a.reuse}_{name}.tum")[:n], [float("nan")]
         else:
             poses, times = run()
         ate, rt, rr = evaluate(poses, gt)
         print(f"{name}: ATE {100 * ate:.2f} cm, RPE {1e3 * rt:.2f} mm / {rr:.3f} deg, median {1e3 * np.median(times):.0f} ms/frame; {stretches(poses, a.stretches)}")
-        if a.out_prefix and not a.reuse:
+        if a.out_prefix and not a.reuse and not a.trajectory:
             write_tum(f"{a.out_prefix}_{name}.tum", poses)
         if a.estimate and a.splice:
             for spans in [[x] for x in a.splice] + ([a.splice] if len(a.splice) > 1 else []):
