@@ -11,7 +11,7 @@ const PASS_A_ROWS: usize = 16;
 /// RGB rows per parallel task of pass 2.
 const PASS_B_ROWS: usize = 8;
 
-use sensors::{DepthFrame, RgbdFrame, Rig, SyncedFrame, ThermalFrame, UndistortLut, UvFrame};
+use sensors::{RgbdFrame, Rig, SyncedFrame, ThermalFrame, UndistortLut, UvFrame};
 
 use super::align::{ProjectedRow, TargetCamera, MAX_TARGET_PIXELS, NOT_IN_VIEW};
 use super::config::FusionConfig;
@@ -311,7 +311,7 @@ impl Fuser {
         let (ray_x, ray_y) = (&self.ray_x, &self.ray_y);
         let depth = &input.rgbd.depth.image.data;
         let colour = &input.rgbd.color.image.data;
-        let (zmin, zmax) = (cfg.min_depth_m, cfg.max_depth_m);
+        let depth_range = valid_depth_bounds(cfg.min_depth_m, cfg.max_depth_m);
         let bands = self.bands;
         let (proj_th, proj_uv, depth_m) = (&mut self.proj_th, &mut self.proj_uv, &mut self.depth_m);
         let (codes_th, codes_uv, splat_rows, z_rows) = (&mut self.codes_th, &mut self.codes_uv, &mut self.splat_rows, &mut self.z_rows);
@@ -367,7 +367,7 @@ impl Fuser {
                         let SplatSlot { thermal: zth, uv: zuv, splat, z_row } = &mut *slot;
                         let band = PassABand {
                             width: w,
-                            depth_range: (zmin, zmax),
+                            depth_range,
                             depth: &depth[first..first + n],
                             colour: &colour[first..first + n],
                             ray_x: &ray_x[first..first + n],
@@ -527,6 +527,14 @@ impl Fuser {
     }
 }
 
+/// The closed range `[lo, hi]` of the depths pass A keeps, metres: `z >= lo && z <= hi` holds
+/// exactly where `sensors::DepthFrame::is_valid(z) && z >= min_m && z <= max_m` does, for `min_m >= 0`
+/// (`FusionConfig::validate`). `z > 0` is `z >= ` the smallest positive f32, and finiteness
+/// (below +inf, not NaN) is `z <= f32::MAX`; NaN fails both compares.
+fn valid_depth_bounds(min_m: f32, max_m: f32) -> (f32, f32) {
+    (min_m.max(f32::from_bits(1)), max_m.min(f32::MAX))
+}
+
 /// A target camera's share of one band of pass A: the camera, the band's projection planes
 /// (`3 * width` values per row) and footprint codes (`width` per row), and the band's z-buffer.
 type BandTarget<'a> = (&'a TargetCamera, &'a mut [f32], &'a mut [u32], &'a mut [f32]);
@@ -545,7 +553,7 @@ struct SplatSlot<'a> {
 /// A few RGB rows as pass A reads and writes it (all slices cover the band's pixels).
 pub(super) struct PassABand<'a> {
     width: usize,
-    /// Valid depth range, metres.
+    /// Valid depth range, metres, closed: [`valid_depth_bounds`].
     depth_range: (f32, f32),
     /// Raw depth, metres.
     depth: &'a [f32],
@@ -583,7 +591,8 @@ pub(super) fn pass_a_band<const ROUND: bool>(band: PassABand<'_>) {
         // Eq. 1: unproject each valid depth pixel (NaN otherwise).
         let pixels = pos.iter_mut().zip(fl.iter_mut()).zip(z.iter_mut()).zip(raw).zip(rx.iter().zip(ry));
         for ((((p, f), zo), &z), (&x, &y)) in pixels {
-            let ok = DepthFrame::is_valid(z) && z >= zmin && z <= zmax;
+            // `sensors::DepthFrame::is_valid(z) && z >= min_depth_m && z <= max_depth_m` as two compares.
+            let ok = (z >= zmin) & (z <= zmax);
             let z = if ok { z } else { f32::NAN };
             *zo = z;
             *p = [x * z, y * z, z];
@@ -1018,4 +1027,22 @@ fn sample_pairs(
         start += len;
     }
     counts
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_depth_bounds_keep_exactly_the_valid_depths_in_range() {
+        let tiny = f32::from_bits(1);
+        let zs = [f32::NAN, -f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -1.0, -0.0, 0.0, tiny, 1e-30, 0.0999999, 0.1, 0.5, 10.0, 10.000001, f32::MAX];
+        for (min_m, max_m) in [(0.1f32, 10.0f32), (0.0, 10.0), (0.0, f32::INFINITY), (0.1, f32::INFINITY), (0.0, f32::MAX), (tiny, 1e-30)] {
+            let (lo, hi) = valid_depth_bounds(min_m, max_m);
+            for z in zs {
+                let want = sensors::DepthFrame::is_valid(z) && z >= min_m && z <= max_m;
+                assert_eq!((z >= lo) & (z <= hi), want, "z = {z:e}, range [{min_m:e}, {max_m:e}]");
+            }
+        }
+    }
 }
