@@ -191,8 +191,11 @@ impl TargetCamera {
             a[k] = u - u0;
             b[k] = v - v0;
             z[k] = zc;
-            // Nearest pixel for the splat: floor(u + 0.5), u + 0.5 > 0.
-            let (iu, iv) = (floor_small(u + 0.5), floor_small(v + 0.5));
+            // Nearest pixel for the splat: floor(u + 0.5), u + 0.5 > 0. Under `ROUND` the plain
+            // floor (without `floor_rounded`'s + 0.0): the index is used only where u > -0.5,
+            // v > -0.5, where u + 0.5 and v + 0.5 are above zero (exact sums) and floor to +0.0
+            // or more; elsewhere a -0.0 compares as +0.0 in the tests below.
+            let (iu, iv) = if ROUND { ((u + 0.5).floor(), (v + 0.5).floor()) } else { (floor_small(u + 0.5), floor_small(v + 0.5)) };
             // (u < width follows from iu < width: floor(u + 0.5) < width, an integer, holds only
             // where the rounded u + 0.5, not below u, is below it, and `floor_small` past 2^23
             // stays above 2^23 - 2, beyond every width below MAX_TARGET_PIXELS; the same for v.)
