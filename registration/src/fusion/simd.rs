@@ -180,7 +180,7 @@ dispatch! {
 
 dispatch! {
     /// Sharpened, normalised UV score rows: [`super::uv_preprocess::score_rows`].
-    fn score_rows(job: super::uv_preprocess::ScoreRows<'_>, out: &mut [f32]) = super::uv_preprocess::score_rows;
+    fn score_rows(job: super::uv_preprocess::ScoreRows<'_>, out: &mut [f32], row_grid: &mut [f32]) = super::uv_preprocess::score_rows;
 }
 
 dispatch! {

@@ -81,9 +81,9 @@ pub struct UvPreprocessor {
     /// Per block centre: pooled background (counts) and noise std of the score's denominator.
     grid_bg: Vec<f32>,
     grid_sigma: Vec<f32>,
-    /// Per image row: the grid rows interpolated vertically to it (`grid_w` values each).
-    row_bg: Vec<f32>,
-    row_sigma: Vec<f32>,
+    /// Per task of the score pass: scratch for one image row's background and sigma grid rows
+    /// interpolated vertically to it (`2 * grid_w` values).
+    row_grid: Vec<f32>,
     /// Per image row: lower grid index and weight of the upper one, in [0, 1].
     row_w: Vec<(usize, f32)>,
     /// Per image column: weight of the upper grid column, in [0, 1] (the lower one: `col_runs`).
@@ -156,8 +156,7 @@ impl UvPreprocessor {
             scratch: vec![0; 2 * scratch_len * grid_h],
             grid_bg: vec![f32::NAN; cells],
             grid_sigma: vec![f32::NAN; cells],
-            row_bg: vec![f32::NAN; grid_w * height],
-            row_sigma: vec![f32::NAN; grid_w * height],
+            row_grid: vec![f32::NAN; 2 * grid_w * height.div_ceil(ROWS_PER_TASK)],
             col_a: col_w.iter().map(|&(_, a)| a).collect(),
             row_w: weights(height, grid_h),
             col_runs,
@@ -428,19 +427,6 @@ impl UvPreprocessor {
         let lw = self.config.laplacian_weight;
         let min_std = self.config.min_std;
         let mode = self.config.normalisation;
-        // The block grid interpolated vertically to each image row (bilinear = vertical, then
-        // horizontal between the knots of the row).
-        let (gb, gs, row_w) = (&self.grid_bg, &self.grid_sigma, &self.row_w);
-        (self.row_bg.par_chunks_mut(gw), self.row_sigma.par_chunks_mut(gw)).into_par_iter().enumerate().for_each(|(v, (rb, rs))| {
-            let (g0, b) = row_w[v];
-            let g1 = (g0 + 1).min(gh - 1);
-            for (out, g) in [(rb, gb), (rs, gs)] {
-                for (x, o) in out.iter_mut().enumerate() {
-                    let (top, bottom) = (g[g0 * gw + x], g[g1 * gw + x]);
-                    *o = top + b * (bottom - top);
-                }
-            }
-        });
         let job = ScoreRows {
             first_row: 0,
             den: &self.den,
@@ -451,14 +437,13 @@ impl UvPreprocessor {
             mode,
             col_a: &self.col_a,
             col_runs: &self.col_runs,
-            row_bg: &self.row_bg,
-            row_sigma: &self.row_sigma,
+            grid: (&self.grid_bg, &self.grid_sigma, gh),
+            row_w: &self.row_w,
         };
         let simd = self.simd;
-        self.score
-            .par_chunks_mut(ROWS_PER_TASK * w)
-            .enumerate()
-            .for_each(|(t, out)| simd::score_rows(simd, ScoreRows { first_row: t * ROWS_PER_TASK, ..job }, out));
+        (self.score.par_chunks_mut(ROWS_PER_TASK * w), self.row_grid.par_chunks_mut(2 * gw)).into_par_iter().enumerate().for_each(
+            |(t, (out, row_grid))| simd::score_rows(simd, ScoreRows { first_row: t * ROWS_PER_TASK, ..job }, out, row_grid),
+        );
     }
 }
 
@@ -477,15 +462,21 @@ pub(super) struct ScoreRows<'a> {
     /// Per column: the weight of the upper grid knot.
     col_a: &'a [f32],
     col_runs: &'a [(usize, usize, usize)],
-    row_bg: &'a [f32],
-    row_sigma: &'a [f32],
+    /// The background and sigma grids (`grid_w` x grid height, the third value) at the block
+    /// centres.
+    grid: (&'a [f32], &'a [f32], usize),
+    /// Per image row: the lower grid row and the weight of the upper one.
+    row_w: &'a [(usize, f32)],
 }
 
 /// Steps 2 and 5 for the rows of `out` (image rows from `job.first_row`): sharpen, then
-/// normalise against the interpolated background.
+/// normalise against the background and sigma grids interpolated bilinearly (vertically per row
+/// into `row_grid`, `2 * grid_w` values of scratch, then horizontally between the row's knots).
 #[inline(always)]
-pub(super) fn score_rows(job: ScoreRows<'_>, out: &mut [f32]) {
-    let ScoreRows { first_row, den, width: w, grid_w: gw, laplacian_weight: lw, min_std, mode, col_a, col_runs, row_bg, row_sigma } = job;
+pub(super) fn score_rows(job: ScoreRows<'_>, out: &mut [f32], row_grid: &mut [f32]) {
+    let ScoreRows { first_row, den, width: w, grid_w: gw, laplacian_weight: lw, min_std, mode, col_a, col_runs, grid, row_w } = job;
+    let (grid_bg, grid_sigma, gh) = grid;
+    let (rb, rs) = row_grid[..2 * gw].split_at_mut(gw);
     let h = den.len() / w;
     for (k, out) in out.chunks_exact_mut(w).enumerate() {
         let v = first_row + k;
@@ -497,7 +488,16 @@ pub(super) fn score_rows(job: ScoreRows<'_>, out: &mut [f32]) {
         if mode == UvNormalisation::None {
             continue;
         }
-        let (rb, rs) = (&row_bg[v * gw..(v + 1) * gw], &row_sigma[v * gw..(v + 1) * gw]);
+        // The grid rows around row v, interpolated vertically to it.
+        let (g0, b) = row_w[v];
+        let g1 = (g0 + 1).min(gh - 1);
+        for (o, g) in [(&mut *rb, grid_bg), (&mut *rs, grid_sigma)] {
+            let (top, bottom) = (&g[g0 * gw..(g0 + 1) * gw], &g[g1 * gw..(g1 + 1) * gw]);
+            for ((o, &top), &bottom) in o.iter_mut().zip(top).zip(bottom) {
+                *o = top + b * (bottom - top);
+            }
+        }
+        let (rb, rs) = (&*rb, &*rs);
         for &(u0, u1, f0) in col_runs {
             let f1 = (f0 + 1).min(gw - 1);
             let (b0, db, s0, ds) = (rb[f0], rb[f1] - rb[f0], rs[f0], rs[f1] - rs[f0]);
