@@ -380,6 +380,7 @@ impl Fuser {
                             z_row,
                             thermal: th_cam.as_ref().map(|cam| (cam, pth, cth, zth.as_mut_slice())),
                             uv: uv_cam.as_ref().map(|cam| (cam, puv, cuv, zuv.as_mut_slice())),
+                            simd,
                         };
                         simd::pass_a_band(simd, band);
                     });
@@ -531,7 +532,7 @@ impl Fuser {
 /// exactly where `sensors::DepthFrame::is_valid(z) && z >= min_m && z <= max_m` does, for `min_m >= 0`
 /// (`FusionConfig::validate`). `z > 0` is `z >= ` the smallest positive f32, and finiteness
 /// (below +inf, not NaN) is `z <= f32::MAX`; NaN fails both compares.
-fn valid_depth_bounds(min_m: f32, max_m: f32) -> (f32, f32) {
+pub(super) fn valid_depth_bounds(min_m: f32, max_m: f32) -> (f32, f32) {
     (min_m.max(f32::from_bits(1)), max_m.min(f32::MAX))
 }
 
@@ -571,6 +572,8 @@ pub(super) struct PassABand<'a> {
     z_row: &'a mut [f32],
     thermal: Option<BandTarget<'a>>,
     uv: Option<BandTarget<'a>>,
+    /// The instruction set of the unprojection ([`simd::unproject_row`]).
+    simd: Simd,
 }
 
 /// Pass A over a few RGB rows (eqs. 1-3 and the splat); called through [`simd::pass_a_band`].
@@ -579,7 +582,7 @@ pub(super) struct PassABand<'a> {
 #[inline(always)]
 pub(super) fn pass_a_band<const ROUND: bool>(band: PassABand<'_>) {
     let PassABand {
-        width: w, depth_range: (zmin, zmax), depth, colour, ray_x, ray_y, position, rgb, flags: fl, depth_m, splat, z_row, ..
+        width: w, depth_range, depth, colour, ray_x, ray_y, position, rgb, flags: fl, depth_m, splat, z_row, simd, ..
     } = band;
     rgb.copy_from_slice(colour);
     // Row by row, so that eqs. 2-3 read the row eq. 1 has just written while it is in L1
@@ -588,16 +591,10 @@ pub(super) fn pass_a_band<const ROUND: bool>(band: PassABand<'_>) {
     let rows = depth_m.chunks_exact_mut(w).zip(ray_x.chunks_exact(w).zip(ray_y.chunks_exact(w)));
     let rows = rows.zip(position.chunks_exact_mut(w).zip(fl.chunks_exact_mut(w)).zip(depth.chunks_exact(w)));
     for (r, ((z, (rx, ry)), ((pos, fl), raw))) in rows.enumerate() {
-        // Eq. 1: unproject each valid depth pixel (NaN otherwise).
-        let pixels = pos.iter_mut().zip(fl.iter_mut()).zip(z.iter_mut()).zip(raw).zip(rx.iter().zip(ry));
-        for ((((p, f), zo), &z), (&x, &y)) in pixels {
-            // `sensors::DepthFrame::is_valid(z) && z >= min_depth_m && z <= max_depth_m` as two compares.
-            let ok = (z >= zmin) & (z <= zmax);
-            let z = if ok { z } else { f32::NAN };
-            *zo = z;
-            *p = [x * z, y * z, z];
-            *f = if ok { flags::VALID_DEPTH } else { 0 };
-        }
+        // Eq. 1: unproject each valid depth pixel (NaN otherwise); under AVX2 eight at a time
+        // (`simd::unproject_row`), the rest here.
+        let done = simd::unproject_row(simd, raw, (rx, ry), depth_range, (&mut *z, &mut *pos, &mut *fl));
+        unproject_pixels(&raw[done..], (&rx[done..], &ry[done..]), depth_range, (&mut z[done..], &mut pos[done..], &mut fl[done..]));
         // Eqs. 2-3 and the splat, per camera.
         let z = &*z;
         for target in [thermal.as_mut(), uv.as_mut()].into_iter().flatten() {
@@ -605,6 +602,29 @@ pub(super) fn pass_a_band<const ROUND: bool>(band: PassABand<'_>) {
             let (proj, code) = (&mut proj[2 * w * r..2 * w * (r + 1)], &mut code[w * r..w * (r + 1)]);
             project_and_splat::<ROUND>(cam, (z, rx, ry), (proj, code), (splat, &mut *z_row), zbuf);
         }
+    }
+}
+
+/// Eq. 1 for RGB pixels given as raw depth (metres) and rays (x/z, y/z): per pixel the depth
+/// used (NaN unless within the closed range `[lo, hi]`, [`valid_depth_bounds`]), the point
+/// `[x * z, y * z, z]` (NaN without valid depth) and the flags ([`flags::VALID_DEPTH`] or none).
+/// [`simd::unproject_row`] computes the same bits eight pixels at a time.
+#[inline(always)]
+pub(super) fn unproject_pixels(
+    depth: &[f32],
+    (ray_x, ray_y): (&[f32], &[f32]),
+    (lo, hi): (f32, f32),
+    (depth_m, position, fl): (&mut [f32], &mut [[f32; 3]], &mut [u8]),
+) {
+    let pixels = position.iter_mut().zip(fl.iter_mut()).zip(depth_m.iter_mut()).zip(depth).zip(ray_x.iter().zip(ray_y));
+    for ((((p, f), zo), &z), (&x, &y)) in pixels {
+        // `sensors::DepthFrame::is_valid(z) && z >= min_depth_m && z <= max_depth_m` as two compares.
+        let ok = (z >= lo) & (z <= hi);
+        let z = if ok { z } else { f32::NAN };
+        *zo = z;
+        // NaN where the depth is not valid (as the vector kernel, whatever the ray).
+        *p = if ok { [x * z, y * z, z] } else { [f32::NAN; 3] };
+        *f = if ok { flags::VALID_DEPTH } else { 0 };
     }
 }
 

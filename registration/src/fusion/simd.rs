@@ -198,6 +198,87 @@ dispatch! {
     fn max_columns(rows: &[f32], at: (usize, usize), window: (usize, usize), out: &mut [f32]) = super::visibility::max_columns;
 }
 
+/// Eq. 1 for the first multiple of 8 pixels of one RGB row under AVX2 (where [`use_avx2`]
+/// allows it): bit for bit [`super::fuser::unproject_pixels`] on them (the depth used, the points
+/// stored by one 3-way interleave of 9 shuffles, [`interleave3`], and the flags from the lane mask
+/// table); returns how many pixels it did (0 on the baseline), the caller does the rest.
+#[inline]
+pub(super) fn unproject_row(
+    simd: Simd,
+    depth: &[f32],
+    rays: (&[f32], &[f32]),
+    bounds: (f32, f32),
+    out: (&mut [f32], &mut [[f32; 3]], &mut [u8]),
+) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2(simd) {
+        #[allow(unsafe_code)]
+        // SAFETY: `unproject_row_avx` requires only that the CPU supports AVX2 (which
+        // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
+        return unsafe { unproject_row_avx(depth, rays, bounds, out) };
+    }
+    0
+}
+
+/// [`unproject_row`] under AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn unproject_row_avx(
+    depth: &[f32],
+    (ray_x, ray_y): (&[f32], &[f32]),
+    (lo, hi): (f32, f32),
+    (depth_m, position, fl): (&mut [f32], &mut [[f32; 3]], &mut [u8]),
+) -> usize {
+    use std::arch::x86_64::*;
+    let n = depth.len().min(ray_x.len()).min(ray_y.len()).min(depth_m.len()).min(position.len()).min(fl.len());
+    let m = 8 * (n / 8);
+    let (lo, hi, nan) = (_mm256_set1_ps(lo), _mm256_set1_ps(hi), _mm256_set1_ps(f32::NAN));
+    let groups = depth[..m].chunks_exact(8).zip(ray_x[..m].chunks_exact(8).zip(ray_y[..m].chunks_exact(8)));
+    let outs = depth_m[..m].chunks_exact_mut(8).zip(position[..m].chunks_exact_mut(8).zip(fl[..m].chunks_exact_mut(8)));
+    for ((z, (x, y)), (zo, (p, f))) in groups.zip(outs) {
+        let Ok(p) = <&mut [[f32; 3]; 8]>::try_from(p) else { continue };
+        #[allow(unsafe_code)]
+        // SAFETY: every chunk holds exactly 8 values (`chunks_exact(8)`): 8 f32 for each load and
+        // the depth store.
+        let (z, ok, px, py) = unsafe {
+            let z = _mm256_loadu_ps(z.as_ptr());
+            let ok = _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(z, lo), _mm256_cmp_ps::<_CMP_LE_OQ>(z, hi));
+            let (px, py) = (_mm256_mul_ps(_mm256_loadu_ps(x.as_ptr()), z), _mm256_mul_ps(_mm256_loadu_ps(y.as_ptr()), z));
+            let z = _mm256_blendv_ps(nan, z, ok);
+            _mm256_storeu_ps(zo.as_mut_ptr(), z);
+            (z, ok, px, py)
+        };
+        interleave3([_mm256_blendv_ps(nan, px, ok), _mm256_blendv_ps(nan, py, ok), z], p);
+        // Byte k of LANE_BYTES[mask] is 0 or 1: times the flag, without carries.
+        let valid = LANE_BYTES[_mm256_movemask_ps(ok) as usize & 0xff] * crate::cloud::flags::VALID_DEPTH as u64;
+        f.copy_from_slice(&valid.to_le_bytes());
+    }
+    m
+}
+
+/// Stores 8 points given as their x, y and z lanes into `dst` interleaved (`[x0, y0, z0], [x1,
+/// ...]`) by 9 shuffles: in-lane shuffles into the six 4-value runs, then 128-bit permutes.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn interleave3([x, y, z]: [std::arch::x86_64::__m256; 3], dst: &mut [[f32; 3]; 8]) {
+    use std::arch::x86_64::*;
+    let xy = _mm256_shuffle_ps::<0b10_00_10_00>(x, y); // x0 x2 y0 y2 | x4 x6 y4 y6
+    let yz = _mm256_shuffle_ps::<0b11_01_11_01>(y, z); // y1 y3 z1 z3 | y5 y7 z5 z7
+    let zx = _mm256_shuffle_ps::<0b11_01_10_00>(z, x); // z0 z2 x1 x3 | z4 z6 x5 x7
+    let r03 = _mm256_shuffle_ps::<0b10_00_10_00>(xy, zx); // x0 y0 z0 x1 | x4 y4 z4 x5
+    let r14 = _mm256_shuffle_ps::<0b11_01_10_00>(yz, xy); // y1 z1 x2 y2 | y5 z5 x6 y6
+    let r25 = _mm256_shuffle_ps::<0b11_01_11_01>(zx, yz); // z2 x3 y3 z3 | z6 x7 y7 z7
+    let dst: *mut f32 = dst.as_mut_ptr().cast();
+    #[allow(unsafe_code)]
+    // SAFETY: `dst` points to 8 points, 24 contiguous f32: three 8-f32 stores at 0, 8 and 16.
+    unsafe {
+        _mm256_storeu_ps(dst, _mm256_permute2f128_ps::<0x20>(r03, r14));
+        _mm256_storeu_ps(dst.add(8), _mm256_permute2f128_ps::<0x30>(r25, r03));
+        _mm256_storeu_ps(dst.add(16), _mm256_permute2f128_ps::<0x31>(r14, r25));
+    }
+}
+
 /// Values per footprint of pass B's gathers ([`gather_texels`], [`gather_pairs`]).
 pub(super) const ROW_LANES: usize = 8;
 
@@ -393,6 +474,22 @@ const LANE_FLAGS: [[bool; 8]; 256] = {
         let mut k = 0;
         while k < 8 {
             t[m][k] = (m >> k) & 1 == 1;
+            k += 1;
+        }
+        m += 1;
+    }
+    t
+};
+
+/// Per 8-bit lane mask, the 8 lanes as bytes 0 or 1 (lane k is bit k of the mask, byte k of the
+/// little-endian u64).
+const LANE_BYTES: [u64; 256] = {
+    let mut t = [0u64; 256];
+    let mut m = 0;
+    while m < 256 {
+        let mut k = 0;
+        while k < 8 {
+            t[m] |= (((m >> k) & 1) as u64) << (8 * k);
             k += 1;
         }
         m += 1;
@@ -732,6 +829,39 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_vector_unprojection_gives_the_scalar_bits() {
+        let n = 45;
+        let depth: Vec<f32> = (0..n)
+            .map(|k| match k % 9 {
+                0 => f32::NAN,
+                1 => f32::INFINITY,
+                2 => -0.5,
+                3 => 0.0,
+                4 => 0.1,
+                5 => 12.0,
+                _ => 0.3 + 0.17 * k as f32,
+            })
+            .collect();
+        let ray_x: Vec<f32> = (0..n).map(|k| if k == 13 { f32::NAN } else { -0.6 + 0.03 * k as f32 }).collect();
+        let ray_y: Vec<f32> = (0..n).map(|k| 0.4 - 0.02 * k as f32).collect();
+        let bounds = super::super::fuser::valid_depth_bounds(0.1, 10.0);
+        for len in [0, 7, 8, 16, 45] {
+            let mut want = (vec![0.0f32; len], vec![[0.0f32; 3]; len], vec![7u8; len]);
+            super::super::fuser::unproject_pixels(&depth[..len], (&ray_x[..len], &ray_y[..len]), bounds, (&mut want.0, &mut want.1, &mut want.2));
+            let mut got = (vec![0.0f32; len], vec![[0.0f32; 3]; len], vec![7u8; len]);
+            let done = unproject_row(Simd::Avx2, &depth[..len], (&ray_x[..len], &ray_y[..len]), bounds, (&mut got.0, &mut got.1, &mut got.2));
+            assert!(done % 8 == 0 && done <= len);
+            let (z, p, f) = (&mut got.0[done..], &mut got.1[done..], &mut got.2[done..]);
+            super::super::fuser::unproject_pixels(&depth[done..len], (&ray_x[done..len], &ray_y[done..len]), bounds, (z, p, f));
+            let bits = |z: &[f32], p: &[[f32; 3]]| (z.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), p.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>());
+            assert_eq!(bits(&got.0, &got.1), bits(&want.0, &want.1), "len {len}");
+            assert_eq!(got.2, want.2, "len {len}");
+            assert_eq!(unproject_row(Simd::Baseline, &depth[..len], (&ray_x[..len], &ray_y[..len]), bounds, (&mut got.0, &mut got.1, &mut got.2)), 0);
+        }
+        assert_eq!(depth.iter().filter(|&&z| z >= bounds.0 && z <= bounds.1).count(), 5 * 3 + 5, "valid depths in the test row");
     }
 
     #[test]
