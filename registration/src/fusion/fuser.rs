@@ -726,7 +726,7 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
         // Summed in u8 lanes over chunks of 255 (32 lanes per AVX2 register; a usize count took
         // 64-bit lanes, 4 per register).
         c.with_depth += fl.chunks(255).map(|f| f.iter().fold(0u8, |n, &f| n + (f & flags::VALID_DEPTH != 0) as u8) as usize).sum::<usize>();
-        normals_row(&around, v, step, jump, nrm, fl);
+        normals_row(&around, v, (step, jump), simd, nrm, fl);
         // Pixels without valid depth have a NaN projection: never in view.
         match job.thermal {
             Some((band, cam, proj_th, codes_th)) => {

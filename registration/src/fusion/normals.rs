@@ -1,6 +1,7 @@
 //! Surface normals from the organised cloud of the depth image: the cross product of central
 //! differences along the image rows and columns, skipping neighbours across depth edges.
 
+use super::simd::{self, Simd};
 use crate::cloud::flags;
 
 /// Pixels per block of [`normals_row`]'s interior pass. Each block pays about 350 instructions
@@ -72,9 +73,17 @@ pub struct RowsAround<'a> {
 /// none), adding [`flags::HAS_NORMAL`] to `flags` where there is one; bit for bit
 /// [`normal_at`]. Over the interior (and the rows within `step` of the top or bottom, with the
 /// one-sided vertical difference), a branch-free pass takes plain central differences where all
-/// four neighbours lie on the pixel's surface; the other pixels take [`normal_at`].
+/// four neighbours lie on the pixel's surface; the other pixels take [`normal_at`]. `simd`: the
+/// instruction set of that pass ([`simd::normals_block`]; the same bits on every one).
 #[inline(always)]
-pub fn normals_row(cloud: &RowsAround<'_>, v: usize, step: usize, max_jump_rel: f32, out: &mut [[f32; 3]], flags: &mut [u8]) {
+pub fn normals_row<'a>(
+    cloud: &RowsAround<'a>,
+    v: usize,
+    (step, max_jump_rel): (usize, f32),
+    simd: Simd,
+    out: &mut [[f32; 3]],
+    flags: &mut [u8],
+) {
     let (w, h, s, position) = (cloud.width, cloud.height, step, cloud.position);
     let general = |u: usize| normal_at(position, w, h, u, v, s, max_jump_rel).unwrap_or([f32::NAN; 3]);
     // Within `step` of the top (bottom) row, the neighbour above (below) is missing and
@@ -96,37 +105,28 @@ pub fn normals_row(cloud: &RowsAround<'_>, v: usize, step: usize, max_jump_rel: 
         let inner_flags = &mut flags[s..w - s];
         // In blocks: the branch-free pass, then the general path only for a block's pixels
         // that have a depth but no interior normal (counted by the branch-free pass).
+        // The rows of each plane around row v, from column 0 (for the vector pass).
+        let row = |p: &'a [f32], r: usize| &p[r * w..(r + 1) * w];
+        let rows = [[row(z, up_row), row(z, v), row(z, dn_row)], [row(x, up_row), row(x, v), row(x, dn_row)], [row(y, up_row), row(y, v), row(y, dn_row)]];
         let mut start = 0;
         while start < n {
             let end = (start + NORMAL_BLOCK).min(n);
             let mut fallback = 0u32;
             let m = end - start;
-            fn sub(p: &[f32], start: usize, m: usize) -> &[f32] {
-                &p[start..start + m]
-            }
-            let sub = |p| sub(p, start, m);
-            let (zc, zl, zr, zu, zd) = (sub(zc), sub(zl), sub(zr), sub(zu), sub(zd));
-            let (xc, xl, xr, xu, xd) = (sub(xc), sub(xl), sub(xr), sub(xu), sub(xd));
-            let (yc, yl, yr, yu, yd) = (sub(yc), sub(yl), sub(yr), sub(yu), sub(yd));
             let (block, block_flags) = (&mut inner[start..start + m], &mut inner_flags[start..start + m]);
-            for k in 0..m {
-                let zp = zc[k];
-                let p = [xc[k] * zp, yc[k] * zp, zp];
-                let point = |x: &[f32], y: &[f32], z: &[f32]| [x[k] * z[k], y[k] * z[k], z[k]];
-                let (left, right, up, down) = (point(xl, yl, zl), point(xr, yr, zr), point(xu, yu, zu), point(xd, yd, zd));
-                let max_jump = max_jump_rel * zp;
-                // False for a NaN depth on either side, so such pixels take the general path.
-                let on = |q: [f32; 3]| (q[2] - zp).abs() <= max_jump;
-                let ok = on(right) & on(left) & on(down) & on(up);
-                let dx = [right[0] - left[0], right[1] - left[1], right[2] - left[2]];
-                let dy = [down[0] - up[0], down[1] - up[1], down[2] - up[2]];
-                let nrm = match facing_unit_normal(p, dx, dy) {
-                    Some(n) if ok => n,
-                    _ => [f32::NAN; 3],
+            // Under AVX2 eight pixels at a time, the rest here (the same bits).
+            let done = simd::normals_block(simd, (&rows, s), start, max_jump_rel, block, block_flags, &mut fallback);
+            if done < m {
+                fn sub(p: &[f32], start: usize, m: usize) -> &[f32] {
+                    &p[start..start + m]
+                }
+                let sub = |p| sub(p, start + done, m - done);
+                let planes = InteriorPlanes {
+                    z: [sub(zc), sub(zl), sub(zr), sub(zu), sub(zd)],
+                    x: [sub(xc), sub(xl), sub(xr), sub(xu), sub(xd)],
+                    y: [sub(yc), sub(yl), sub(yr), sub(yu), sub(yd)],
                 };
-                block[k] = nrm;
-                block_flags[k] |= if nrm[0].is_nan() { 0 } else { flags::HAS_NORMAL };
-                fallback += (nrm[0].is_nan() & zp.is_finite()) as u32;
+                fallback += interior_normals(&planes, max_jump_rel, &mut block[done..], &mut block_flags[done..]);
             }
             if fallback > 0 {
                 for k in start..end {
@@ -148,6 +148,52 @@ pub fn normals_row(cloud: &RowsAround<'_>, v: usize, step: usize, max_jump_rel: 
             *f |= if o[0].is_nan() { 0 } else { flags::HAS_NORMAL };
         }
     }
+}
+
+/// The planes of one block of [`normals_row`]'s branch-free pass: depth and the two ray
+/// components at the pixels and at their neighbours, each `[centre, left, right, up, down]`
+/// (the same length).
+pub(crate) struct InteriorPlanes<'a> {
+    /// Depth, metres (NaN without valid depth).
+    pub(crate) z: [&'a [f32]; 5],
+    /// x/z of the rays.
+    pub(crate) x: [&'a [f32]; 5],
+    /// y/z of the rays.
+    pub(crate) y: [&'a [f32]; 5],
+}
+
+/// The branch-free pass of [`normals_row`] over one block: per pixel the normal from plain
+/// central differences where all four neighbours lie on its surface (NaN otherwise, and
+/// [`flags::HAS_NORMAL`] added where there is one); returns the number of pixels with a depth
+/// but no normal here (they take [`normal_at`]). [`simd::normals_block`] computes the same bits
+/// eight pixels at a time.
+#[inline(always)]
+pub(crate) fn interior_normals(planes: &InteriorPlanes<'_>, max_jump_rel: f32, block: &mut [[f32; 3]], block_flags: &mut [u8]) -> u32 {
+    let [zc, zl, zr, zu, zd] = planes.z;
+    let [xc, xl, xr, xu, xd] = planes.x;
+    let [yc, yl, yr, yu, yd] = planes.y;
+    let m = block.len().min(block_flags.len()).min(zc.len());
+    let mut fallback = 0;
+    for k in 0..m {
+        let zp = zc[k];
+        let p = [xc[k] * zp, yc[k] * zp, zp];
+        let point = |x: &[f32], y: &[f32], z: &[f32]| [x[k] * z[k], y[k] * z[k], z[k]];
+        let (left, right, up, down) = (point(xl, yl, zl), point(xr, yr, zr), point(xu, yu, zu), point(xd, yd, zd));
+        let max_jump = max_jump_rel * zp;
+        // False for a NaN depth on either side, so such pixels take the general path.
+        let on = |q: [f32; 3]| (q[2] - zp).abs() <= max_jump;
+        let ok = on(right) & on(left) & on(down) & on(up);
+        let dx = [right[0] - left[0], right[1] - left[1], right[2] - left[2]];
+        let dy = [down[0] - up[0], down[1] - up[1], down[2] - up[2]];
+        let nrm = match facing_unit_normal(p, dx, dy) {
+            Some(n) if ok => n,
+            _ => [f32::NAN; 3],
+        };
+        block[k] = nrm;
+        block_flags[k] |= if nrm[0].is_nan() { 0 } else { flags::HAS_NORMAL };
+        fallback += (nrm[0].is_nan() & zp.is_finite()) as u32;
+    }
+    fallback
 }
 
 /// [`normal_at`] for a pixel near the image border whose neighbours inside the image all lie on
@@ -176,7 +222,7 @@ fn border_normal(cloud: &RowsAround<'_>, (u, v): (usize, usize), s: usize, max_j
 
 /// The unit normal `dx x dy` at point `p`, turned to face the camera; `None` if degenerate.
 #[inline(always)]
-fn facing_unit_normal(p: [f32; 3], dx: [f32; 3], dy: [f32; 3]) -> Option<[f32; 3]> {
+pub(crate) fn facing_unit_normal(p: [f32; 3], dx: [f32; 3], dy: [f32; 3]) -> Option<[f32; 3]> {
     let mut n = [dx[1] * dy[2] - dx[2] * dy[1], dx[2] * dy[0] - dx[0] * dy[2], dx[0] * dy[1] - dx[1] * dy[0]];
     let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
     if !(len > 0.0) {
@@ -224,9 +270,9 @@ mod tests {
             // The points exactly as pass 1 makes them from depth and rays.
             let points: Vec<[f32; 3]> = (0..w * h).map(|i| [ray_x[i] * depth[i], ray_y[i] * depth[i], depth[i]]).collect();
             let cloud = RowsAround { depth_m: &depth, ray_x: &ray_x, ray_y: &ray_y, position: &points, width: w, height: h };
-            for v in 0..h {
+            for (v, simd) in (0..h).flat_map(|v| [(v, Simd::Baseline), (v, Simd::Avx2)]) {
                 let (mut row, mut fl) = (vec![[0.0f32; 3]; w], vec![0u8; w]);
-                normals_row(&cloud, v, 2, 0.05, &mut row, &mut fl);
+                normals_row(&cloud, v, (2, 0.05), simd, &mut row, &mut fl);
                 for u in 0..w {
                     let want = normal_at(&points, w, h, u, v, 2, 0.05);
                     assert_eq!(want.is_some(), fl[u] & flags::HAS_NORMAL != 0, "({u}, {v})");
@@ -248,13 +294,14 @@ mod tests {
             let ray_y: Vec<f32> = (0..w * h).map(|i| ((i / w) as f32 - 3.0) * 0.004).collect();
             let points: Vec<[f32; 3]> = (0..w * h).map(|i| [ray_x[i] * depth[i], ray_y[i] * depth[i], depth[i]]).collect();
             let cloud = RowsAround { depth_m: &depth, ray_x: &ray_x, ray_y: &ray_y, position: &points, width: w, height: h };
-            for v in 0..h {
+            // Steps 1-3 take the AVX2 kernel's constant offsets, 4 the portable pass.
+            for (v, simd, step) in (0..h).flat_map(|v| [1, 2, 3, 4].into_iter().flat_map(move |s| [(v, Simd::Baseline, s), (v, Simd::Avx2, s)])) {
                 let (mut row, mut fl) = (vec![[0.0f32; 3]; w], vec![0u8; w]);
-                normals_row(&cloud, v, 1, 0.05, &mut row, &mut fl);
+                normals_row(&cloud, v, (step, 0.05), simd, &mut row, &mut fl);
                 for u in 0..w {
-                    let want = normal_at(&points, w, h, u, v, 1, 0.05);
-                    assert_eq!(want.is_some(), fl[u] & flags::HAS_NORMAL != 0, "({u}, {v})");
-                    assert_eq!(row[u].map(f32::to_bits), want.unwrap_or([f32::NAN; 3]).map(f32::to_bits), "({u}, {v})");
+                    let want = normal_at(&points, w, h, u, v, step, 0.05);
+                    assert_eq!(want.is_some(), fl[u] & flags::HAS_NORMAL != 0, "({u}, {v}) {simd:?} step {step}");
+                    assert_eq!(row[u].map(f32::to_bits), want.unwrap_or([f32::NAN; 3]).map(f32::to_bits), "({u}, {v}) {simd:?} step {step}");
                 }
             }
         }

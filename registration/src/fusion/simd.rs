@@ -256,6 +256,135 @@ fn unproject_row_avx(
     m
 }
 
+/// The rows of the normals' three planes (depth, ray x/z, ray y/z) around an image row, each
+/// `[up, centre, down]` from column 0, and the pixel step of the differences.
+pub(super) type NormalRows<'a, 'b> = (&'b [[&'a [f32]; 3]; 3], usize);
+
+/// The branch-free pass of the normals over one block under AVX2 (where [`use_avx2`] allows it,
+/// for steps 1 to 3): bit for bit [`super::normals::interior_normals`] on the first multiple of 8
+/// pixels of `block` (interior pixel k at column `start + k + step`; the same operations in the
+/// same order, `-1 / len` as the negated `1 / len`, which rounds the same), adding their fallback
+/// count to `fallback`; returns how many pixels it did (0 otherwise).
+#[inline]
+pub(super) fn normals_block(
+    simd: Simd,
+    (rows, step): NormalRows<'_, '_>,
+    start: usize,
+    max_jump_rel: f32,
+    block: &mut [[f32; 3]],
+    block_flags: &mut [u8],
+    fallback: &mut u32,
+) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2(simd) {
+        #[allow(unsafe_code)]
+        // SAFETY: `normals_block_avx` requires only that the CPU supports AVX2 (which
+        // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
+        return unsafe {
+            match step {
+                1 => normals_block_avx::<1>(rows, start, max_jump_rel, (block, block_flags), fallback),
+                2 => normals_block_avx::<2>(rows, start, max_jump_rel, (block, block_flags), fallback),
+                3 => normals_block_avx::<3>(rows, start, max_jump_rel, (block, block_flags), fallback),
+                _ => 0,
+            }
+        };
+    }
+    0
+}
+
+/// [`normals_block`] under AVX2 for the step `S` (a constant, so that the neighbours are fixed
+/// offsets from 9 row pointers).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn normals_block_avx<const S: usize>(
+    rows: &[[&[f32]; 3]; 3],
+    start: usize,
+    max_jump_rel: f32,
+    (block, block_flags): (&mut [[f32; 3]], &mut [u8]),
+    fallback: &mut u32,
+) -> usize {
+    use std::arch::x86_64::*;
+    let m = 8 * (block.len().min(block_flags.len()) / 8);
+    // Every row must hold the columns start .. start + m + 2S that the loads read.
+    let end = start + m + 2 * S;
+    let [[zu, zc, zd], [xu, xc, xd], [yu, yc, yd]] = *rows;
+    if zu.len() < end || zc.len() < end || zd.len() < end || xu.len() < end || xc.len() < end {
+        return 0;
+    }
+    if xd.len() < end || yu.len() < end || yc.len() < end || yd.len() < end {
+        return 0;
+    }
+    let (jump_rel, nan, zero) = (_mm256_set1_ps(max_jump_rel), _mm256_set1_ps(f32::NAN), _mm256_setzero_ps());
+    let (abs_mask, sign, one, inf) = (_mm256_set1_ps(f32::from_bits(0x7fff_ffff)), _mm256_set1_ps(-0.0), _mm256_set1_ps(1.0), _mm256_set1_ps(f32::INFINITY));
+    let mut count = _mm256_setzero_si256();
+    // No closures below: a closure does not inherit `target_feature`, and its intrinsics would be
+    // calls.
+    for (g, (nrm, fl)) in block[..m].chunks_exact_mut(8).zip(block_flags[..m].chunks_exact_mut(8)).enumerate() {
+        let Ok(nrm) = <&mut [[f32; 3]; 8]>::try_from(nrm) else { continue };
+        let Ok(fl) = <&mut [u8; 8]>::try_from(fl) else { continue };
+        let at = start + 8 * g;
+        macro_rules! load {
+            ($p:expr, $off:expr) => {{
+                #[allow(unsafe_code)]
+                // SAFETY: at + $off + 8 <= start + m + 2S <= the row's length (checked above).
+                let v = unsafe { _mm256_loadu_ps($p.as_ptr().add(at + $off)) };
+                v
+            }};
+        }
+        // [x * z, y * z, z] of the pixel at a row and column offset.
+        macro_rules! point {
+            ($x:expr, $y:expr, $z:expr, $off:expr) => {{
+                let z = load!($z, $off);
+                [_mm256_mul_ps(load!($x, $off), z), _mm256_mul_ps(load!($y, $off), z), z]
+            }};
+        }
+        let p = point!(xc, yc, zc, S);
+        let zp = p[2];
+        let (left, right, up, down) = (point!(xc, yc, zc, 0), point!(xc, yc, zc, 2 * S), point!(xu, yu, zu, S), point!(xd, yd, zd, S));
+        let max_jump = _mm256_mul_ps(jump_rel, zp);
+        macro_rules! on {
+            ($q:expr) => {
+                _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_and_ps(_mm256_sub_ps($q[2], zp), abs_mask), max_jump)
+            };
+        }
+        let ok = _mm256_and_ps(_mm256_and_ps(_mm256_and_ps(on!(right), on!(left)), on!(down)), on!(up));
+        let dx = [_mm256_sub_ps(right[0], left[0]), _mm256_sub_ps(right[1], left[1]), _mm256_sub_ps(right[2], left[2])];
+        let dy = [_mm256_sub_ps(down[0], up[0]), _mm256_sub_ps(down[1], up[1]), _mm256_sub_ps(down[2], up[2])];
+        macro_rules! cross {
+            ($a:expr, $b:expr) => {
+                _mm256_sub_ps(_mm256_mul_ps(dx[$a], dy[$b]), _mm256_mul_ps(dx[$b], dy[$a]))
+            };
+        }
+        let nv = [cross!(1, 2), cross!(2, 0), cross!(0, 1)];
+        let sq = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(nv[0], nv[0]), _mm256_mul_ps(nv[1], nv[1])), _mm256_mul_ps(nv[2], nv[2]));
+        let len = _mm256_sqrt_ps(sq);
+        let dot = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(nv[0], p[0]), _mm256_mul_ps(nv[1], p[1])), _mm256_mul_ps(nv[2], p[2]));
+        let inv = _mm256_div_ps(one, len);
+        let s = _mm256_blendv_ps(inv, _mm256_xor_ps(inv, sign), _mm256_cmp_ps::<_CMP_GT_OQ>(dot, zero));
+        let valid = _mm256_and_ps(ok, _mm256_cmp_ps::<_CMP_GT_OQ>(len, zero));
+        let out = [
+            _mm256_blendv_ps(nan, _mm256_mul_ps(nv[0], s), valid),
+            _mm256_blendv_ps(nan, _mm256_mul_ps(nv[1], s), valid),
+            _mm256_blendv_ps(nan, _mm256_mul_ps(nv[2], s), valid),
+        ];
+        interleave3(out, nrm);
+        let missing = _mm256_cmp_ps::<_CMP_UNORD_Q>(out[0], out[0]);
+        let has = !_mm256_movemask_ps(missing) as usize & 0xff;
+        *fl = (u64::from_le_bytes(*fl) | LANE_BYTES[has] * crate::cloud::flags::HAS_NORMAL as u64).to_le_bytes();
+        // The fallback pixels (no normal, finite depth) counted per lane: minus the all-ones masks.
+        let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_and_ps(zp, abs_mask), inf);
+        count = _mm256_sub_epi32(count, _mm256_castps_si256(_mm256_and_ps(missing, finite)));
+    }
+    let mut lanes = [0u32; 8];
+    #[allow(unsafe_code)]
+    // SAFETY: `lanes` holds exactly the 8 u32 the store writes.
+    unsafe {
+        _mm256_storeu_si256(lanes.as_mut_ptr().cast(), count)
+    };
+    *fallback += lanes.iter().sum::<u32>();
+    m
+}
+
 /// Stores 8 points given as their x, y and z lanes into `dst` interleaved (`[x0, y0, z0], [x1,
 /// ...]`) by 9 shuffles: in-lane shuffles into the six 4-value runs, then 128-bit permutes.
 #[cfg(target_arch = "x86_64")]
