@@ -813,13 +813,13 @@ impl Scratch {
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct RowSamples {
     /// Observed points (in view, visible, unmixed, finite reading).
-    seen: usize,
+    pub(super) seen: usize,
     /// In view but hidden by a nearer surface.
-    occluded: usize,
+    pub(super) occluded: usize,
     /// Visible, but at a depth edge (the reading mixes a farther surface in).
-    mixed: usize,
+    pub(super) mixed: usize,
     /// Observed and above the threshold.
-    high: usize,
+    pub(super) high: usize,
 }
 
 /// One RGB row's samples of a target camera at pass A's projections (footprint codes, weights
@@ -875,7 +875,14 @@ fn sample_texels<const FAR: bool>(
     }
     const B: usize = SAMPLE_BLOCK;
     let Scratch { in_view, planes, .. } = scratch;
-    let mut start = 0;
+    // Under AVX2 the whole row eight points at a time, the texels transposed and tested in
+    // registers (`simd::texel_samples`); the rest in blocks through the stack planes.
+    let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: FAR };
+    let (mut start, c) = simd::texel_samples(simd, texels, (&code[..n], &qa[..n], &qb[..n], &qz[..n]), (&mut value[..n], &mut fl[..n]), step);
+    counts.seen += c.seen;
+    counts.occluded += c.occluded;
+    counts.mixed += c.mixed;
+    counts.high += c.high;
     while start < n {
         let len = (n - start).min(B);
         let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
@@ -900,11 +907,11 @@ fn sample_texels<const FAR: bool>(
 /// thermal edge test is on.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct SampleStep {
-    tol: (f32, f32),
-    thr: f32,
-    seen_flag: u8,
-    high_flag: u8,
-    edge_test: bool,
+    pub(super) tol: (f32, f32),
+    pub(super) thr: f32,
+    pub(super) seen_flag: u8,
+    pub(super) high_flag: u8,
+    pub(super) edge_test: bool,
 }
 
 /// The branch-free phase of [`sample_texels`] on one block (the first `value.len()` points of

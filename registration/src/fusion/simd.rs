@@ -572,6 +572,112 @@ fn gather_texels_avx<const N: usize>(
     m
 }
 
+/// Pass B's thermal samples of one RGB row under AVX2 (where [`use_avx2`] allows it): per group
+/// of 8 points the texels loaded and transposed as in [`gather_texels`], then the tests and the
+/// bilinear arithmetic of [`super::fuser::texel_block`] in registers (the same operations in the
+/// same order: the same values, flags and counts bit for bit), without the stack planes; returns
+/// how many points it did (a multiple of 8; 0 on the baseline or without texels) and their counts.
+#[inline]
+pub(super) fn texel_samples(
+    simd: Simd,
+    texels: &[[f32; ROW_LANES]],
+    q: (&[u32], &[f32], &[f32], &[f32]),
+    out: (&mut [f32], &mut [u8]),
+    step: super::fuser::SampleStep,
+) -> (usize, super::fuser::RowSamples) {
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2(simd) {
+        #[allow(unsafe_code)]
+        // SAFETY: `texel_samples_avx` requires only that the CPU supports AVX2 (which
+        // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
+        return unsafe { texel_samples_avx(texels, q, out, step) };
+    }
+    (0, super::fuser::RowSamples::default())
+}
+
+/// [`texel_samples`] under AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn texel_samples_avx(
+    texels: &[[f32; ROW_LANES]],
+    (code, qa, qb, qz): (&[u32], &[f32], &[f32], &[f32]),
+    (value, fl): (&mut [f32], &mut [u8]),
+    step: super::fuser::SampleStep,
+) -> (usize, super::fuser::RowSamples) {
+    use std::arch::x86_64::*;
+    let mut counts = super::fuser::RowSamples::default();
+    let Some(last) = texels.len().checked_sub(1) else { return (0, counts) };
+    let Ok(last32) = u32::try_from(last) else { return (0, counts) };
+    let n = code.len().min(qa.len()).min(qb.len()).min(qz.len()).min(value.len()).min(fl.len());
+    let m = 8 * (n / 8);
+    let super::fuser::SampleStep { tol, thr, seen_flag, high_flag, edge_test } = step;
+    let (tol0, tol1, thr_v) = (_mm256_set1_ps(tol.0), _mm256_set1_ps(tol.1), _mm256_set1_ps(thr));
+    let edge = _mm256_castsi256_ps(_mm256_set1_epi32(if edge_test { -1 } else { 0 }));
+    let (nan, abs_mask, inf) = (_mm256_set1_ps(f32::NAN), _mm256_set1_ps(f32::from_bits(0x7fff_ffff)), _mm256_set1_ps(f32::INFINITY));
+    let last_v = _mm256_set1_epi32(last32 as i32);
+    let (mut n_seen, mut n_occluded, mut n_mixed, mut n_high) = (_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256());
+    let groups = code[..m].chunks_exact(8).zip(qa[..m].chunks_exact(8).zip(qb[..m].chunks_exact(8)).zip(qz[..m].chunks_exact(8)));
+    for ((codes, ((a, b), z)), (value, fl)) in groups.zip(value[..m].chunks_exact_mut(8).zip(fl[..m].chunks_exact_mut(8))) {
+        let Ok(fl) = <&mut [u8; 8]>::try_from(fl) else { continue };
+        #[allow(unsafe_code)]
+        // SAFETY: every chunk holds exactly 8 values (`chunks_exact(8)`): 8 u32 or f32 for each
+        // load and the value store; each code is clamped to last = texels.len() - 1 before its
+        // texel (exactly the 8 f32 the load reads) is loaded.
+        let (r, in_view, a, b, z) = unsafe {
+            let c = _mm256_loadu_si256(codes.as_ptr().cast());
+            let clamped = _mm256_min_epu32(c, last_v);
+            let in_view = _mm256_castsi256_ps(_mm256_cmpeq_epi32(clamped, c));
+            let mut idx = [0u32; 8];
+            _mm256_storeu_si256(idx.as_mut_ptr().cast(), clamped);
+            let mut r = [_mm256_setzero_ps(); 8];
+            for (r, &i) in r.iter_mut().zip(&idx) {
+                *r = _mm256_loadu_ps(texels.get_unchecked(i as usize).as_ptr());
+            }
+            (r, in_view, _mm256_loadu_ps(a.as_ptr()), _mm256_loadu_ps(b.as_ptr()), _mm256_loadu_ps(z.as_ptr()))
+        };
+        // [near, far, d00, d01, d10, d11, d01 - d00, d11 - d10], one plane per value.
+        let [near, far, d00, _, d10, _, d_top, d_bottom] = transpose8(r);
+        let margin = _mm256_add_ps(tol0, _mm256_mul_ps(tol1, z));
+        let visible = _mm256_cmp_ps::<_CMP_LE_OQ>(z, _mm256_add_ps(near, margin));
+        let mixed = _mm256_and_ps(edge, _mm256_cmp_ps::<_CMP_GT_OQ>(far, _mm256_add_ps(z, margin)));
+        let top = _mm256_add_ps(d00, _mm256_mul_ps(a, d_top));
+        let bottom = _mm256_add_ps(d10, _mm256_mul_ps(a, d_bottom));
+        let x = _mm256_add_ps(top, _mm256_mul_ps(b, _mm256_sub_ps(bottom, top)));
+        let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_and_ps(x, abs_mask), inf);
+        let seen = _mm256_andnot_ps(mixed, _mm256_and_ps(_mm256_and_ps(in_view, visible), finite));
+        #[allow(unsafe_code)]
+        // SAFETY: `value` holds exactly the 8 f32 the store writes.
+        unsafe {
+            _mm256_storeu_ps(value.as_mut_ptr(), _mm256_blendv_ps(nan, x, seen))
+        };
+        let high = _mm256_and_ps(seen, _mm256_cmp_ps::<_CMP_GT_OQ>(x, thr_v));
+        let (ms, mh) = (_mm256_movemask_ps(seen) as usize & 0xff, _mm256_movemask_ps(high) as usize & 0xff);
+        let bits = LANE_BYTES[ms] * seen_flag as u64 | LANE_BYTES[mh] * high_flag as u64;
+        *fl = (u64::from_le_bytes(*fl) | bits).to_le_bytes();
+        // Counted per lane: minus the all-ones masks.
+        let occluded = _mm256_andnot_ps(visible, in_view);
+        let mixed_seen = _mm256_and_ps(_mm256_and_ps(in_view, visible), mixed);
+        n_seen = _mm256_sub_epi32(n_seen, _mm256_castps_si256(seen));
+        n_occluded = _mm256_sub_epi32(n_occluded, _mm256_castps_si256(occluded));
+        n_mixed = _mm256_sub_epi32(n_mixed, _mm256_castps_si256(mixed_seen));
+        n_high = _mm256_sub_epi32(n_high, _mm256_castps_si256(high));
+    }
+    let total = |v: __m256i| -> usize {
+        let mut lanes = [0u32; 8];
+        #[allow(unsafe_code)]
+        // SAFETY: `lanes` holds exactly the 8 u32 the store writes.
+        unsafe {
+            _mm256_storeu_si256(lanes.as_mut_ptr().cast(), v)
+        };
+        lanes.iter().map(|&x| x as usize).sum()
+    };
+    counts.seen = total(n_seen);
+    counts.occluded = total(n_occluded);
+    counts.mixed = total(n_mixed);
+    counts.high = total(n_high);
+    (m, counts)
+}
+
 /// Per 8 footprint codes: each clamped to `last` (as `min(code, last)`) and, into `views`,
 /// whether it was in range (`code <= last`); one vector compare for the 8 instead of a compare,
 /// a flag store and a conditional move per code.
