@@ -1038,7 +1038,14 @@ fn sample_pairs(
     let Scratch { in_view, planes, near } = scratch;
     // The footprints' top and bottom rows from code c: top_row[c..c + 2], bottom_row[c..c + 2].
     let (near_img, top_row, bottom_row) = (&near_img[..limit], &pairs[..limit + 1], &pairs[stride..stride + limit + 1]);
-    let mut start = 0;
+    // Under AVX2 the whole row eight points at a time in registers (`simd::pair_samples`), the
+    // rest in blocks through the stack planes.
+    let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: false };
+    let images = (near_img, top_row, bottom_row);
+    let (mut start, c) = simd::pair_samples(simd, images, (&code[..n], &qa[..n], &qb[..n], &qz[..n]), (&mut value[..n], &mut score[..n], &mut fl[..n]), step);
+    counts.seen += c.seen;
+    counts.occluded += c.occluded;
+    counts.high += c.high;
     while start < n {
         let len = (n - start).min(B);
         let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);

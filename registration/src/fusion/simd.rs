@@ -662,20 +662,135 @@ fn texel_samples_avx(
         n_mixed = _mm256_sub_epi32(n_mixed, _mm256_castps_si256(mixed_seen));
         n_high = _mm256_sub_epi32(n_high, _mm256_castps_si256(high));
     }
-    let total = |v: __m256i| -> usize {
-        let mut lanes = [0u32; 8];
-        #[allow(unsafe_code)]
-        // SAFETY: `lanes` holds exactly the 8 u32 the store writes.
-        unsafe {
-            _mm256_storeu_si256(lanes.as_mut_ptr().cast(), v)
-        };
-        lanes.iter().map(|&x| x as usize).sum()
-    };
-    counts.seen = total(n_seen);
-    counts.occluded = total(n_occluded);
-    counts.mixed = total(n_mixed);
-    counts.high = total(n_high);
+    counts.seen = lane_total(n_seen);
+    counts.occluded = lane_total(n_occluded);
+    counts.mixed = lane_total(n_mixed);
+    counts.high = lane_total(n_high);
     (m, counts)
+}
+
+/// Pass B's UV samples of one RGB row under AVX2 (where [`use_avx2`] allows it): per group of
+/// 8 points the nearest depths and pixel pairs loaded and transposed as in [`gather_pairs`],
+/// then the tests and the bilinear arithmetic of [`super::fuser::pair_block`] in registers (the
+/// same operations in the same order: the same values, scores, flags and counts bit for bit);
+/// returns how many points it did (a multiple of 8; 0 on the baseline) and their counts. The
+/// images as for [`gather_pairs`].
+#[inline]
+pub(super) fn pair_samples(
+    simd: Simd,
+    images: (&[f32], &[[f32; 2]], &[[f32; 2]]),
+    q: (&[u32], &[f32], &[f32], &[f32]),
+    out: (&mut [f32], &mut [f32], &mut [u8]),
+    step: super::fuser::SampleStep,
+) -> (usize, super::fuser::RowSamples) {
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2(simd) {
+        #[allow(unsafe_code)]
+        // SAFETY: `pair_samples_avx` requires only that the CPU supports AVX2 (which
+        // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
+        return unsafe { pair_samples_avx(images, q, out, step) };
+    }
+    (0, super::fuser::RowSamples::default())
+}
+
+/// [`pair_samples`] under AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn pair_samples_avx(
+    (near_img, top_row, bottom_row): (&[f32], &[[f32; 2]], &[[f32; 2]]),
+    (code, qa, qb, qz): (&[u32], &[f32], &[f32], &[f32]),
+    (value, score, fl): (&mut [f32], &mut [f32], &mut [u8]),
+    step: super::fuser::SampleStep,
+) -> (usize, super::fuser::RowSamples) {
+    use std::arch::x86_64::*;
+    let mut counts = super::fuser::RowSamples::default();
+    let limit = near_img.len();
+    if limit == 0 || top_row.len() <= limit || bottom_row.len() <= limit {
+        return (0, counts);
+    }
+    // A code clamped to limit - 1 reads pairs up to limit (see `gather_pairs_avx`).
+    let (top_row, bottom_row) = (&top_row[..limit + 1], &bottom_row[..limit + 1]);
+    let Ok(last32) = u32::try_from(limit - 1) else { return (0, counts) };
+    let n = code.len().min(qa.len()).min(qb.len()).min(qz.len()).min(value.len()).min(score.len()).min(fl.len());
+    let m = 8 * (n / 8);
+    let super::fuser::SampleStep { tol, thr, seen_flag, high_flag, .. } = step;
+    let (tol0, tol1, thr_v) = (_mm256_set1_ps(tol.0), _mm256_set1_ps(tol.1), _mm256_set1_ps(thr));
+    let (nan, abs_mask, inf) = (_mm256_set1_ps(f32::NAN), _mm256_set1_ps(f32::from_bits(0x7fff_ffff)), _mm256_set1_ps(f32::INFINITY));
+    let last_v = _mm256_set1_epi32(last32 as i32);
+    let (mut n_seen, mut n_occluded, mut n_high) = (_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256());
+    let groups = code[..m].chunks_exact(8).zip(qa[..m].chunks_exact(8).zip(qb[..m].chunks_exact(8)).zip(qz[..m].chunks_exact(8)));
+    let outs = value[..m].chunks_exact_mut(8).zip(score[..m].chunks_exact_mut(8).zip(fl[..m].chunks_exact_mut(8)));
+    for ((codes, ((a, b), z)), (value, (score, fl))) in groups.zip(outs) {
+        let Ok(fl) = <&mut [u8; 8]>::try_from(fl) else { continue };
+        #[allow(unsafe_code)]
+        // SAFETY: every chunk holds exactly 8 values (`chunks_exact(8)`): 8 u32 or f32 for each
+        // load; each code is clamped to limit - 1 first: near_img has `limit` values and both
+        // rows `limit + 1` pairs, so the depth and the pairs c, c + 1 (the 4 contiguous f32 of
+        // each 128-bit load) are in bounds.
+        let (r, near, in_view, a, b, z) = unsafe {
+            let c = _mm256_loadu_si256(codes.as_ptr().cast());
+            let clamped = _mm256_min_epu32(c, last_v);
+            let in_view = _mm256_castsi256_ps(_mm256_cmpeq_epi32(clamped, c));
+            let mut idx = [0u32; 8];
+            _mm256_storeu_si256(idx.as_mut_ptr().cast(), clamped);
+            let mut r = [_mm256_setzero_ps(); 8];
+            let mut near = [0.0f32; 8];
+            for ((r, &i), near) in r.iter_mut().zip(&idx).zip(near.iter_mut()) {
+                let i = i as usize;
+                *near = *near_img.get_unchecked(i);
+                let (t, b) = (_mm_loadu_ps(top_row.as_ptr().add(i).cast()), _mm_loadu_ps(bottom_row.as_ptr().add(i).cast()));
+                *r = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(t), b);
+            }
+            (r, _mm256_loadu_ps(near.as_ptr()), in_view, _mm256_loadu_ps(a.as_ptr()), _mm256_loadu_ps(b.as_ptr()), _mm256_loadu_ps(z.as_ptr()))
+        };
+        // [d00, s00, d01, s01, d10, s10, d11, s11], one plane per value.
+        let [d00, s00, d01, s01, d10, s10, d11, s11] = transpose8(r);
+        let margin = _mm256_add_ps(tol0, _mm256_mul_ps(tol1, z));
+        let visible = _mm256_cmp_ps::<_CMP_LE_OQ>(z, _mm256_add_ps(near, margin));
+        macro_rules! bilinear {
+            ($p00:expr, $p01:expr, $p10:expr, $p11:expr) => {{
+                let top = _mm256_add_ps($p00, _mm256_mul_ps(a, _mm256_sub_ps($p01, $p00)));
+                let bottom = _mm256_add_ps($p10, _mm256_mul_ps(a, _mm256_sub_ps($p11, $p10)));
+                _mm256_add_ps(top, _mm256_mul_ps(b, _mm256_sub_ps(bottom, top)))
+            }};
+        }
+        let x = bilinear!(d00, d01, d10, d11);
+        let sx = bilinear!(s00, s01, s10, s11);
+        let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_and_ps(x, abs_mask), inf);
+        let seen = _mm256_and_ps(_mm256_and_ps(in_view, visible), finite);
+        #[allow(unsafe_code)]
+        // SAFETY: `value` and `score` hold exactly the 8 f32 each store writes.
+        unsafe {
+            _mm256_storeu_ps(value.as_mut_ptr(), _mm256_blendv_ps(nan, x, seen));
+            _mm256_storeu_ps(score.as_mut_ptr(), _mm256_blendv_ps(nan, sx, seen));
+        }
+        let high = _mm256_and_ps(seen, _mm256_cmp_ps::<_CMP_GT_OQ>(sx, thr_v));
+        let (ms, mh) = (_mm256_movemask_ps(seen) as usize & 0xff, _mm256_movemask_ps(high) as usize & 0xff);
+        let bits = LANE_BYTES[ms] * seen_flag as u64 | LANE_BYTES[mh] * high_flag as u64;
+        *fl = (u64::from_le_bytes(*fl) | bits).to_le_bytes();
+        // Counted per lane: minus the all-ones masks.
+        n_seen = _mm256_sub_epi32(n_seen, _mm256_castps_si256(seen));
+        n_occluded = _mm256_sub_epi32(n_occluded, _mm256_castps_si256(_mm256_andnot_ps(visible, in_view)));
+        n_high = _mm256_sub_epi32(n_high, _mm256_castps_si256(high));
+    }
+    counts.seen = lane_total(n_seen);
+    counts.occluded = lane_total(n_occluded);
+    counts.high = lane_total(n_high);
+    (m, counts)
+}
+
+/// The sum of the 8 u32 lanes of `v`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn lane_total(v: std::arch::x86_64::__m256i) -> usize {
+    let mut lanes = [0u32; 8];
+    #[allow(unsafe_code)]
+    // SAFETY: `lanes` holds exactly the 8 u32 the store writes.
+    unsafe {
+        std::arch::x86_64::_mm256_storeu_si256(lanes.as_mut_ptr().cast(), v)
+    };
+    lanes.iter().map(|&x| x as usize).sum()
 }
 
 /// Per 8 footprint codes: each clamped to `last` (as `min(code, last)`) and, into `views`,
