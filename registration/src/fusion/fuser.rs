@@ -1067,6 +1067,60 @@ fn sample_pairs(
 mod tests {
     use super::*;
 
+    /// A deterministic pseudo-random f32 in [0, 1) (xorshift).
+    fn rnd(s: &mut u64) -> f32 {
+        *s ^= *s << 13;
+        *s ^= *s >> 7;
+        *s ^= *s << 17;
+        (*s >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    #[test]
+    fn the_row_sample_kernels_give_the_block_path_bits() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let n = 203; // 25 groups of 8 and a tail of 3
+        let (texels_n, pairs_n, stride) = (300usize, 420usize, 21usize);
+        let texels: Vec<Texel> = (0..texels_n)
+            .map(|k| {
+                let t: [f32; 4] = std::array::from_fn(|_| 290.0 + 20.0 * rnd(&mut seed));
+                let t = if k % 17 == 0 { [f32::NAN, t[1], t[2], t[3]] } else { t };
+                [1.0 + rnd(&mut seed), 1.0 + rnd(&mut seed), t[0], t[1], t[2], t[3], t[1] - t[0], t[3] - t[2]]
+            })
+            .collect();
+        let pairs: Vec<[f32; 2]> = (0..pairs_n).map(|k| [if k % 23 == 0 { f32::NAN } else { 10.0 * rnd(&mut seed) }, 4.0 * rnd(&mut seed) - 1.0]).collect();
+        let near: Vec<f32> = (0..pairs_n - stride - 1).map(|_| 1.0 + rnd(&mut seed)).collect();
+        let code: Vec<u32> = (0..n).map(|k| if k % 11 == 0 { NOT_IN_VIEW } else { (rnd(&mut seed) * 380.0) as u32 }).collect();
+        let (qa, qb): (Vec<f32>, Vec<f32>) = (0..n).map(|_| (rnd(&mut seed), rnd(&mut seed))).unzip();
+        let qz: Vec<f32> = (0..n).map(|_| 1.0 + rnd(&mut seed)).collect();
+        let q = (&code[..], &qa[..], &qb[..], &qz[..]);
+        let (tol, thr) = ((0.02, 0.01), 300.0);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let mut want: [Option<(Vec<u32>, Vec<u32>, Vec<u8>, [usize; 4])>; 2] = [None, None];
+        for simd in [Simd::Baseline, Simd::Avx2] {
+            for far in [false, true] {
+                let (mut value, mut fl, mut scratch) = (vec![0.0f32; n], vec![0x40u8; n], Scratch::new());
+                let c = if far {
+                    sample_texels::<true>(&texels, q, tol, thr, (&mut value, &mut fl, (1, 2)), (simd, &mut scratch))
+                } else {
+                    sample_texels::<false>(&texels, q, tol, thr, (&mut value, &mut fl, (1, 2)), (simd, &mut scratch))
+                };
+                let (mut uv, mut score, mut ufl) = (vec![0.0f32; n], vec![0.0f32; n], vec![0x40u8; n]);
+                let u = sample_pairs((&pairs, &near, stride), q, tol, 0.5, (&mut uv, Some(&mut score), &mut ufl, (4, 8)), (simd, &mut scratch));
+                let mut fl_all = fl.clone();
+                fl_all.extend(&ufl);
+                let got = ([bits(&value), bits(&uv)].concat(), bits(&score), fl_all, [c.seen + 1000 * u.seen, c.occluded + 1000 * u.occluded, c.mixed, c.high + 1000 * u.high]);
+                assert!(c.seen > 10 && c.occluded > 10 && u.seen > 10 && u.occluded > 10, "{simd:?}: the row exercises the tests");
+                if far {
+                    assert!(c.mixed > 0);
+                }
+                match &want[far as usize] {
+                    Some(w) => assert_eq!(w, &got, "{simd:?}, far depths {far}"),
+                    None => want[far as usize] = Some(got),
+                }
+            }
+        }
+    }
+
     #[test]
     fn the_depth_bounds_keep_exactly_the_valid_depths_in_range() {
         let tiny = f32::from_bits(1);
