@@ -710,7 +710,9 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
     let w = around.width;
     let (z_th, z_uv) = z_rows.split_at_mut(w);
     let mut c = Counts::default();
-    let mut scratch = Scratch::new();
+    // The block path's stack planes, made (and zeroed) only if a row needs them (on the
+    // baseline, or for a row's tail under AVX2).
+    let mut scratch: Option<Scratch> = None;
     let rows = (
         job.normal.chunks_exact_mut(w),
         job.temperature.chunks_exact_mut(w),
@@ -836,7 +838,7 @@ fn sample_row(
     tol: (f32, f32),
     thr: f32,
     out: SampleOut<'_>,
-    (simd, scratch): (Simd, &mut Scratch),
+    (simd, scratch): (Simd, &mut Option<Scratch>),
 ) -> RowSamples {
     let SampleOut { value, score, flags: fl, seen_flag, high_flag } = out;
     let flag_bits = (seen_flag, high_flag);
@@ -865,7 +867,7 @@ fn sample_texels<const FAR: bool>(
     tol: (f32, f32),
     thr: f32,
     (value, fl, (seen_flag, high_flag)): (&mut [f32], &mut [u8], (u8, u8)),
-    (simd, scratch): (Simd, &mut Scratch),
+    (simd, scratch): (Simd, &mut Option<Scratch>),
 ) -> RowSamples {
     let n = code.len().min(qa.len()).min(qb.len()).min(qz.len()).min(value.len()).min(fl.len());
     let mut counts = RowSamples::default();
@@ -874,7 +876,6 @@ fn sample_texels<const FAR: bool>(
         return counts;
     }
     const B: usize = SAMPLE_BLOCK;
-    let Scratch { in_view, planes, .. } = scratch;
     // Under AVX2 the whole row eight points at a time, the texels transposed and tested in
     // registers (`simd::texel_samples`); the rest in blocks through the stack planes.
     let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: FAR };
@@ -883,6 +884,10 @@ fn sample_texels<const FAR: bool>(
     counts.occluded += c.occluded;
     counts.mixed += c.mixed;
     counts.high += c.high;
+    if start >= n {
+        return counts;
+    }
+    let Scratch { in_view, planes, .. } = scratch.get_or_insert_with(Scratch::new);
     while start < n {
         let len = (n - start).min(B);
         let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
@@ -1018,7 +1023,7 @@ fn sample_pairs(
     tol: (f32, f32),
     thr: f32,
     (value, score, fl, (seen_flag, high_flag)): PairOut<'_>,
-    (simd, scratch): (Simd, &mut Scratch),
+    (simd, scratch): (Simd, &mut Option<Scratch>),
 ) -> RowSamples {
     let mut counts = RowSamples::default();
     let Some(score) = score else {
@@ -1035,7 +1040,6 @@ fn sample_pairs(
         return counts;
     }
     const B: usize = SAMPLE_BLOCK;
-    let Scratch { in_view, planes, near } = scratch;
     // The footprints' top and bottom rows from code c: top_row[c..c + 2], bottom_row[c..c + 2].
     let (near_img, top_row, bottom_row) = (&near_img[..limit], &pairs[..limit + 1], &pairs[stride..stride + limit + 1]);
     // Under AVX2 the whole row eight points at a time in registers (`simd::pair_samples`), the
@@ -1046,6 +1050,10 @@ fn sample_pairs(
     counts.seen += c.seen;
     counts.occluded += c.occluded;
     counts.high += c.high;
+    if start >= n {
+        return counts;
+    }
+    let Scratch { in_view, planes, near } = scratch.get_or_insert_with(Scratch::new);
     while start < n {
         let len = (n - start).min(B);
         let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
@@ -1098,7 +1106,7 @@ mod tests {
         let mut want: [Option<(Vec<u32>, Vec<u32>, Vec<u8>, [usize; 4])>; 2] = [None, None];
         for simd in [Simd::Baseline, Simd::Avx2] {
             for far in [false, true] {
-                let (mut value, mut fl, mut scratch) = (vec![0.0f32; n], vec![0x40u8; n], Scratch::new());
+                let (mut value, mut fl, mut scratch) = (vec![0.0f32; n], vec![0x40u8; n], None);
                 let c = if far {
                     sample_texels::<true>(&texels, q, tol, thr, (&mut value, &mut fl, (1, 2)), (simd, &mut scratch))
                 } else {
