@@ -216,6 +216,12 @@ impl TargetCamera {
         }
     }
 
+    /// The third rotation row and translation of cam_from_rgb (metres): [`Self::depth_row`]'s
+    /// `r[0] * x * d + r[1] * y * d + r[2] * d + t`, for kernels that compute it in registers.
+    pub(super) fn depth_coefficients(&self) -> ([f32; 3], f32) {
+        (self.r[2], self.t[2])
+    }
+
     /// Whether a sub-pixel position can be sampled bilinearly (inside the outermost pixel centres).
     #[inline]
     pub fn contains(&self, u: f32, v: f32) -> bool {

@@ -733,8 +733,7 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
         match job.thermal {
             Some((band, cam, proj_th, codes_th)) => {
                 let (qa, qb) = proj_th[range.clone()].split_at(w);
-                cam.depth_row(depth_row, rx, ry, z_th);
-                let qz = &*z_th;
+                let qz = DepthRow { camera: cam, points: (depth_row, rx, ry), z: &mut *z_th };
                 let out = SampleOut { value: temp, score: None, flags: fl, seen_flag: flags::SEEN_THERMAL, high_flag: flags::HOT };
                 let n = sample_row(band, (&codes_th[range_codes.clone()], qa, qb, qz), tol, thr_t, out, (simd, &mut scratch));
                 c.seen_thermal += n.seen;
@@ -747,8 +746,7 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
         match job.uv {
             Some((band, cam, proj_uv, codes_uv)) => {
                 let (qa, qb) = proj_uv[range].split_at(w);
-                cam.depth_row(depth_row, rx, ry, z_uv);
-                let qz = &*z_uv;
+                let qz = DepthRow { camera: cam, points: (depth_row, rx, ry), z: &mut *z_uv };
                 let out =
                     SampleOut { value: uvr, score: Some(uvs_out), flags: fl, seen_flag: flags::SEEN_UV, high_flag: flags::UV_HIGHLIGHT };
                 let n = sample_row(band, (&codes_uv[range_codes], qa, qb, qz), tol, thr_u, out, (simd, &mut scratch));
@@ -824,6 +822,32 @@ pub(super) struct RowSamples {
     pub(super) high: usize,
 }
 
+/// The target-camera depths of one RGB row, computed where they are used: the camera, the row's
+/// depths and rays (as [`TargetCamera::depth_row`] reads them) and scratch for the depths the
+/// block path reads (the AVX2 kernels compute them in registers).
+pub(super) struct DepthRow<'a> {
+    camera: &'a TargetCamera,
+    points: (&'a [f32], &'a [f32], &'a [f32]),
+    z: &'a mut [f32],
+}
+
+impl DepthRow<'_> {
+    /// The depths of the points `from..` of the row, into the scratch and returned.
+    fn depths_from(&mut self, from: usize) -> &[f32] {
+        let (d, x, y) = self.points;
+        let n = self.z.len().min(d.len());
+        let from = from.min(n);
+        self.camera.depth_row(&d[from..n], &x[from..], &y[from..], &mut self.z[from..n]);
+        &self.z[..n]
+    }
+
+    /// What [`simd::texel_samples`] and [`simd::pair_samples`] read: the row's depths and rays
+    /// and the camera's depth coefficients.
+    fn parts(&self) -> ((&[f32], &[f32], &[f32]), ([f32; 3], f32)) {
+        (self.points, self.camera.depth_coefficients())
+    }
+}
+
 /// One RGB row's samples of a target camera at pass A's projections (footprint codes, weights
 /// a, b and depths z): hidden when a point nearer by more than `tol.0 + tol.1 * z` metres was
 /// splatted into any of the four pixels read, mixed when one of them sees only a surface
@@ -834,7 +858,7 @@ pub(super) struct RowSamples {
 #[inline(always)]
 fn sample_row(
     band: &Band<'_>,
-    (code, qa, qb, qz): (&[u32], &[f32], &[f32], &[f32]),
+    (code, qa, qb, qz): (&[u32], &[f32], &[f32], DepthRow<'_>),
     tol: (f32, f32),
     thr: f32,
     out: SampleOut<'_>,
@@ -863,13 +887,13 @@ fn sample_row(
 #[inline(always)]
 fn sample_texels<const FAR: bool>(
     texels: &[Texel],
-    (code, qa, qb, qz): (&[u32], &[f32], &[f32], &[f32]),
+    (code, qa, qb, mut qz): (&[u32], &[f32], &[f32], DepthRow<'_>),
     tol: (f32, f32),
     thr: f32,
     (value, fl, (seen_flag, high_flag)): (&mut [f32], &mut [u8], (u8, u8)),
     (simd, scratch): (Simd, &mut Option<Scratch>),
 ) -> RowSamples {
-    let n = code.len().min(qa.len()).min(qb.len()).min(qz.len()).min(value.len()).min(fl.len());
+    let n = code.len().min(qa.len()).min(qb.len()).min(qz.z.len()).min(value.len()).min(fl.len());
     let mut counts = RowSamples::default();
     if texels.is_empty() {
         value.fill(f32::NAN);
@@ -879,7 +903,8 @@ fn sample_texels<const FAR: bool>(
     // Under AVX2 the whole row eight points at a time, the texels transposed and tested in
     // registers (`simd::texel_samples`); the rest in blocks through the stack planes.
     let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: FAR };
-    let (mut start, c) = simd::texel_samples(simd, texels, (&code[..n], &qa[..n], &qb[..n], &qz[..n]), (&mut value[..n], &mut fl[..n]), step);
+    let (points, depth) = qz.parts();
+    let (mut start, c) = simd::texel_samples(simd, texels, (&code[..n], &qa[..n], &qb[..n]), (points, depth), (&mut value[..n], &mut fl[..n]), step);
     counts.seen += c.seen;
     counts.occluded += c.occluded;
     counts.mixed += c.mixed;
@@ -888,6 +913,7 @@ fn sample_texels<const FAR: bool>(
         return counts;
     }
     let Scratch { in_view, planes, .. } = scratch.get_or_insert_with(Scratch::new);
+    let qz = qz.depths_from(start);
     while start < n {
         let len = (n - start).min(B);
         let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
@@ -1019,7 +1045,7 @@ type PairOut<'a> = (&'a mut [f32], Option<&'a mut [f32]>, &'a mut [u8], (u8, u8)
 #[inline(always)]
 fn sample_pairs(
     (pairs, near_img, stride): PairImages<'_>,
-    (code, qa, qb, qz): (&[u32], &[f32], &[f32], &[f32]),
+    (code, qa, qb, mut qz): (&[u32], &[f32], &[f32], DepthRow<'_>),
     tol: (f32, f32),
     thr: f32,
     (value, score, fl, (seen_flag, high_flag)): PairOut<'_>,
@@ -1030,7 +1056,7 @@ fn sample_pairs(
         value.fill(f32::NAN);
         return counts;
     };
-    let n = code.len().min(qa.len()).min(qb.len()).min(qz.len()).min(value.len()).min(fl.len()).min(score.len());
+    let n = code.len().min(qa.len()).min(qb.len()).min(qz.z.len()).min(value.len()).min(fl.len()).min(score.len());
     // A code c reads pairs[c..c + 2] and pairs[c + stride..c + stride + 2]: valid below `limit`
     // (NOT_IN_VIEW is beyond it).
     let limit = pairs.len().saturating_sub(stride + 1).min(near_img.len());
@@ -1046,7 +1072,9 @@ fn sample_pairs(
     // rest in blocks through the stack planes.
     let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: false };
     let images = (near_img, top_row, bottom_row);
-    let (mut start, c) = simd::pair_samples(simd, images, (&code[..n], &qa[..n], &qb[..n], &qz[..n]), (&mut value[..n], &mut score[..n], &mut fl[..n]), step);
+    let (points, depth) = qz.parts();
+    let (mut start, c) =
+        simd::pair_samples(simd, images, (&code[..n], &qa[..n], &qb[..n]), (points, depth), (&mut value[..n], &mut score[..n], &mut fl[..n]), step);
     counts.seen += c.seen;
     counts.occluded += c.occluded;
     counts.high += c.high;
@@ -1054,6 +1082,7 @@ fn sample_pairs(
         return counts;
     }
     let Scratch { in_view, planes, near } = scratch.get_or_insert_with(Scratch::new);
+    let qz = qz.depths_from(start);
     while start < n {
         let len = (n - start).min(B);
         let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
@@ -1099,8 +1128,17 @@ mod tests {
         let near: Vec<f32> = (0..pairs_n - stride - 1).map(|_| 1.0 + rnd(&mut seed)).collect();
         let code: Vec<u32> = (0..n).map(|k| if k % 11 == 0 { NOT_IN_VIEW } else { (rnd(&mut seed) * 380.0) as u32 }).collect();
         let (qa, qb): (Vec<f32>, Vec<f32>) = (0..n).map(|_| (rnd(&mut seed), rnd(&mut seed))).unzip();
-        let qz: Vec<f32> = (0..n).map(|_| 1.0 + rnd(&mut seed)).collect();
-        let q = (&code[..], &qa[..], &qb[..], &qz[..]);
+        // Points at depths 1-2 m seen by a camera slightly moved and turned from the RGB one.
+        let depth: Vec<f32> = (0..n).map(|_| 1.0 + rnd(&mut seed)).collect();
+        let (rx, ry): (Vec<f32>, Vec<f32>) = (0..n).map(|_| (0.6 * rnd(&mut seed) - 0.3, 0.4 * rnd(&mut seed) - 0.2)).unzip();
+        let pose = nalgebra::Isometry3::new(nalgebra::Vector3::new(0.04, -0.01, 0.02), nalgebra::Vector3::new(0.01, -0.03, 0.005));
+        let camera = TargetCamera::new(&sensors::PinholeCamera::ideal(160, 120, 147.0, 147.2, 80.4, 59.1), &pose);
+        let mut z_row = vec![f32::NAN; n];
+        macro_rules! qz {
+            () => {
+                DepthRow { camera: &camera, points: (&depth, &rx, &ry), z: &mut z_row }
+            };
+        }
         let (tol, thr) = ((0.02, 0.01), 300.0);
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         let mut want: [Option<(Vec<u32>, Vec<u32>, Vec<u8>, [usize; 4])>; 2] = [None, None];
@@ -1108,12 +1146,13 @@ mod tests {
             for far in [false, true] {
                 let (mut value, mut fl, mut scratch) = (vec![0.0f32; n], vec![0x40u8; n], None);
                 let c = if far {
-                    sample_texels::<true>(&texels, q, tol, thr, (&mut value, &mut fl, (1, 2)), (simd, &mut scratch))
+                    sample_texels::<true>(&texels, (&code, &qa, &qb, qz!()), tol, thr, (&mut value, &mut fl, (1, 2)), (simd, &mut scratch))
                 } else {
-                    sample_texels::<false>(&texels, q, tol, thr, (&mut value, &mut fl, (1, 2)), (simd, &mut scratch))
+                    sample_texels::<false>(&texels, (&code, &qa, &qb, qz!()), tol, thr, (&mut value, &mut fl, (1, 2)), (simd, &mut scratch))
                 };
                 let (mut uv, mut score, mut ufl) = (vec![0.0f32; n], vec![0.0f32; n], vec![0x40u8; n]);
-                let u = sample_pairs((&pairs, &near, stride), q, tol, 0.5, (&mut uv, Some(&mut score), &mut ufl, (4, 8)), (simd, &mut scratch));
+                let u =
+                    sample_pairs((&pairs, &near, stride), (&code, &qa, &qb, qz!()), tol, 0.5, (&mut uv, Some(&mut score), &mut ufl, (4, 8)), (simd, &mut scratch));
                 let mut fl_all = fl.clone();
                 fl_all.extend(&ufl);
                 let got = ([bits(&value), bits(&uv)].concat(), bits(&score), fl_all, [c.seen + 1000 * u.seen, c.occluded + 1000 * u.occluded, c.mixed, c.high + 1000 * u.high]);

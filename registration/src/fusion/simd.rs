@@ -581,7 +581,8 @@ fn gather_texels_avx<const N: usize>(
 pub(super) fn texel_samples(
     simd: Simd,
     texels: &[[f32; ROW_LANES]],
-    q: (&[u32], &[f32], &[f32], &[f32]),
+    q: (&[u32], &[f32], &[f32]),
+    depth: RowDepth<'_>,
     out: (&mut [f32], &mut [u8]),
     step: super::fuser::SampleStep,
 ) -> (usize, super::fuser::RowSamples) {
@@ -590,7 +591,7 @@ pub(super) fn texel_samples(
         #[allow(unsafe_code)]
         // SAFETY: `texel_samples_avx` requires only that the CPU supports AVX2 (which
         // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
-        return unsafe { texel_samples_avx(texels, q, out, step) };
+        return unsafe { texel_samples_avx(texels, q, depth, out, step) };
     }
     (0, super::fuser::RowSamples::default())
 }
@@ -600,7 +601,8 @@ pub(super) fn texel_samples(
 #[target_feature(enable = "avx2")]
 fn texel_samples_avx(
     texels: &[[f32; ROW_LANES]],
-    (code, qa, qb, qz): (&[u32], &[f32], &[f32], &[f32]),
+    (code, qa, qb): (&[u32], &[f32], &[f32]),
+    ((qd, qx, qy), (rot, t)): RowDepth<'_>,
     (value, fl): (&mut [f32], &mut [u8]),
     step: super::fuser::SampleStep,
 ) -> (usize, super::fuser::RowSamples) {
@@ -608,15 +610,17 @@ fn texel_samples_avx(
     let mut counts = super::fuser::RowSamples::default();
     let Some(last) = texels.len().checked_sub(1) else { return (0, counts) };
     let Ok(last32) = u32::try_from(last) else { return (0, counts) };
-    let n = code.len().min(qa.len()).min(qb.len()).min(qz.len()).min(value.len()).min(fl.len());
+    let n = code.len().min(qa.len()).min(qb.len()).min(qd.len()).min(qx.len()).min(qy.len()).min(value.len()).min(fl.len());
     let m = 8 * (n / 8);
+    let depth_of = DepthCoefficients::new(rot, t);
     let super::fuser::SampleStep { tol, thr, seen_flag, high_flag, edge_test } = step;
     let (tol0, tol1, thr_v) = (_mm256_set1_ps(tol.0), _mm256_set1_ps(tol.1), _mm256_set1_ps(thr));
     let edge = _mm256_castsi256_ps(_mm256_set1_epi32(if edge_test { -1 } else { 0 }));
     let (nan, abs_mask, inf) = (_mm256_set1_ps(f32::NAN), _mm256_set1_ps(f32::from_bits(0x7fff_ffff)), _mm256_set1_ps(f32::INFINITY));
     let last_v = _mm256_set1_epi32(last32 as i32);
     let (mut n_seen, mut n_occluded, mut n_mixed, mut n_high) = (_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256());
-    let groups = code[..m].chunks_exact(8).zip(qa[..m].chunks_exact(8).zip(qb[..m].chunks_exact(8)).zip(qz[..m].chunks_exact(8)));
+    let points = qd[..m].chunks_exact(8).zip(qx[..m].chunks_exact(8).zip(qy[..m].chunks_exact(8)));
+    let groups = code[..m].chunks_exact(8).zip(qa[..m].chunks_exact(8).zip(qb[..m].chunks_exact(8)).zip(points));
     for ((codes, ((a, b), z)), (value, fl)) in groups.zip(value[..m].chunks_exact_mut(8).zip(fl[..m].chunks_exact_mut(8))) {
         let Ok(fl) = <&mut [u8; 8]>::try_from(fl) else { continue };
         #[allow(unsafe_code)]
@@ -633,7 +637,7 @@ fn texel_samples_avx(
             for (r, &i) in r.iter_mut().zip(&idx) {
                 *r = _mm256_loadu_ps(texels.get_unchecked(i as usize).as_ptr());
             }
-            (r, in_view, _mm256_loadu_ps(a.as_ptr()), _mm256_loadu_ps(b.as_ptr()), _mm256_loadu_ps(z.as_ptr()))
+            (r, in_view, _mm256_loadu_ps(a.as_ptr()), _mm256_loadu_ps(b.as_ptr()), depth_of.of(z))
         };
         // [near, far, d00, d01, d10, d11, d01 - d00, d11 - d10], one plane per value.
         let [near, far, d00, _, d10, _, d_top, d_bottom] = transpose8(r);
@@ -679,7 +683,8 @@ fn texel_samples_avx(
 pub(super) fn pair_samples(
     simd: Simd,
     images: (&[f32], &[[f32; 2]], &[[f32; 2]]),
-    q: (&[u32], &[f32], &[f32], &[f32]),
+    q: (&[u32], &[f32], &[f32]),
+    depth: RowDepth<'_>,
     out: (&mut [f32], &mut [f32], &mut [u8]),
     step: super::fuser::SampleStep,
 ) -> (usize, super::fuser::RowSamples) {
@@ -688,7 +693,7 @@ pub(super) fn pair_samples(
         #[allow(unsafe_code)]
         // SAFETY: `pair_samples_avx` requires only that the CPU supports AVX2 (which
         // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
-        return unsafe { pair_samples_avx(images, q, out, step) };
+        return unsafe { pair_samples_avx(images, q, depth, out, step) };
     }
     (0, super::fuser::RowSamples::default())
 }
@@ -698,7 +703,8 @@ pub(super) fn pair_samples(
 #[target_feature(enable = "avx2")]
 fn pair_samples_avx(
     (near_img, top_row, bottom_row): (&[f32], &[[f32; 2]], &[[f32; 2]]),
-    (code, qa, qb, qz): (&[u32], &[f32], &[f32], &[f32]),
+    (code, qa, qb): (&[u32], &[f32], &[f32]),
+    ((qd, qx, qy), (rot, t)): RowDepth<'_>,
     (value, score, fl): (&mut [f32], &mut [f32], &mut [u8]),
     step: super::fuser::SampleStep,
 ) -> (usize, super::fuser::RowSamples) {
@@ -711,14 +717,17 @@ fn pair_samples_avx(
     // A code clamped to limit - 1 reads pairs up to limit (see `gather_pairs_avx`).
     let (top_row, bottom_row) = (&top_row[..limit + 1], &bottom_row[..limit + 1]);
     let Ok(last32) = u32::try_from(limit - 1) else { return (0, counts) };
-    let n = code.len().min(qa.len()).min(qb.len()).min(qz.len()).min(value.len()).min(score.len()).min(fl.len());
+    let n = code.len().min(qa.len()).min(qb.len()).min(qd.len()).min(qx.len()).min(qy.len());
+    let n = n.min(value.len()).min(score.len()).min(fl.len());
     let m = 8 * (n / 8);
+    let depth_of = DepthCoefficients::new(rot, t);
     let super::fuser::SampleStep { tol, thr, seen_flag, high_flag, .. } = step;
     let (tol0, tol1, thr_v) = (_mm256_set1_ps(tol.0), _mm256_set1_ps(tol.1), _mm256_set1_ps(thr));
     let (nan, abs_mask, inf) = (_mm256_set1_ps(f32::NAN), _mm256_set1_ps(f32::from_bits(0x7fff_ffff)), _mm256_set1_ps(f32::INFINITY));
     let last_v = _mm256_set1_epi32(last32 as i32);
     let (mut n_seen, mut n_occluded, mut n_high) = (_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256());
-    let groups = code[..m].chunks_exact(8).zip(qa[..m].chunks_exact(8).zip(qb[..m].chunks_exact(8)).zip(qz[..m].chunks_exact(8)));
+    let points = qd[..m].chunks_exact(8).zip(qx[..m].chunks_exact(8).zip(qy[..m].chunks_exact(8)));
+    let groups = code[..m].chunks_exact(8).zip(qa[..m].chunks_exact(8).zip(qb[..m].chunks_exact(8)).zip(points));
     let outs = value[..m].chunks_exact_mut(8).zip(score[..m].chunks_exact_mut(8).zip(fl[..m].chunks_exact_mut(8)));
     for ((codes, ((a, b), z)), (value, (score, fl))) in groups.zip(outs) {
         let Ok(fl) = <&mut [u8; 8]>::try_from(fl) else { continue };
@@ -741,7 +750,7 @@ fn pair_samples_avx(
                 let (t, b) = (_mm_loadu_ps(top_row.as_ptr().add(i).cast()), _mm_loadu_ps(bottom_row.as_ptr().add(i).cast()));
                 *r = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(t), b);
             }
-            (r, _mm256_loadu_ps(near.as_ptr()), in_view, _mm256_loadu_ps(a.as_ptr()), _mm256_loadu_ps(b.as_ptr()), _mm256_loadu_ps(z.as_ptr()))
+            (r, _mm256_loadu_ps(near.as_ptr()), in_view, _mm256_loadu_ps(a.as_ptr()), _mm256_loadu_ps(b.as_ptr()), depth_of.of(z))
         };
         // [d00, s00, d01, s01, d10, s10, d11, s11], one plane per value.
         let [d00, s00, d01, s01, d10, s10, d11, s11] = transpose8(r);
@@ -777,6 +786,45 @@ fn pair_samples_avx(
     counts.occluded = lane_total(n_occluded);
     counts.high = lane_total(n_high);
     (m, counts)
+}
+
+/// One RGB row's points as the sample kernels read them, to compute their depths along a target
+/// camera's axis: the depths and the two ray components (`TargetCamera::depth_row`'s inputs), and
+/// that camera's third rotation row and translation.
+pub(super) type RowDepth<'a> = ((&'a [f32], &'a [f32], &'a [f32]), ([f32; 3], f32));
+
+/// [`RowDepth`]'s coefficients in registers.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct DepthCoefficients {
+    r: [std::arch::x86_64::__m256; 3],
+    t: std::arch::x86_64::__m256,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl DepthCoefficients {
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn new(r: [f32; 3], t: f32) -> Self {
+        use std::arch::x86_64::*;
+        DepthCoefficients { r: [_mm256_set1_ps(r[0]), _mm256_set1_ps(r[1]), _mm256_set1_ps(r[2])], t: _mm256_set1_ps(t) }
+    }
+
+    /// The depths of 8 points given as (depth, ray x/z, ray y/z), 8 values each:
+    /// `r[0] * (x * d) + r[1] * (y * d) + r[2] * d + t` in that order, as `depth_row`.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn of(&self, (d, (x, y)): (&[f32], (&[f32], &[f32]))) -> std::arch::x86_64::__m256 {
+        use std::arch::x86_64::*;
+        let (Ok(d), Ok(x), Ok(y)) = (<&[f32; 8]>::try_from(d), <&[f32; 8]>::try_from(x), <&[f32; 8]>::try_from(y)) else {
+            return _mm256_set1_ps(f32::NAN);
+        };
+        #[allow(unsafe_code)]
+        // SAFETY: each array holds exactly the 8 f32 its load reads.
+        let (d, x, y) = unsafe { (_mm256_loadu_ps(d.as_ptr()), _mm256_loadu_ps(x.as_ptr()), _mm256_loadu_ps(y.as_ptr())) };
+        let sum = _mm256_add_ps(_mm256_mul_ps(self.r[0], _mm256_mul_ps(x, d)), _mm256_mul_ps(self.r[1], _mm256_mul_ps(y, d)));
+        _mm256_add_ps(_mm256_add_ps(sum, _mm256_mul_ps(self.r[2], d)), self.t)
+    }
 }
 
 /// The sum of the 8 u32 lanes of `v`.
