@@ -843,7 +843,7 @@ impl DepthRow<'_> {
 
     /// What [`simd::texel_samples`] and [`simd::pair_samples`] read: the row's depths and rays
     /// and the camera's depth coefficients.
-    fn parts(&self) -> ((&[f32], &[f32], &[f32]), ([f32; 3], f32)) {
+    fn parts(&self) -> simd::RowDepth<'_> {
         (self.points, self.camera.depth_coefficients())
     }
 }
@@ -1141,7 +1141,9 @@ mod tests {
         }
         let (tol, thr) = ((0.02, 0.01), 300.0);
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        let mut want: [Option<(Vec<u32>, Vec<u32>, Vec<u8>, [usize; 4])>; 2] = [None, None];
+        // Value and score bits, flags, counts of the first simd, per far-depth setting.
+        type Row = (Vec<u32>, Vec<u32>, Vec<u8>, [usize; 4]);
+        let mut want: [Option<Row>; 2] = [None, None];
         for simd in [Simd::Baseline, Simd::Avx2] {
             for far in [false, true] {
                 let (mut value, mut fl, mut scratch) = (vec![0.0f32; n], vec![0x40u8; n], None);

@@ -370,7 +370,7 @@ fn normals_block_avx<const S: usize>(
         interleave3(out, nrm);
         let missing = _mm256_cmp_ps::<_CMP_UNORD_Q>(out[0], out[0]);
         let has = !_mm256_movemask_ps(missing) as usize & 0xff;
-        *fl = (u64::from_le_bytes(*fl) | LANE_BYTES[has] * crate::cloud::flags::HAS_NORMAL as u64).to_le_bytes();
+        *fl = (u64::from_le_bytes(*fl) | (LANE_BYTES[has] * crate::cloud::flags::HAS_NORMAL as u64)).to_le_bytes();
         // The fallback pixels (no normal, finite depth) counted per lane: minus the all-ones masks.
         let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_and_ps(zp, abs_mask), inf);
         count = _mm256_sub_epi32(count, _mm256_castps_si256(_mm256_and_ps(missing, finite)));
@@ -656,7 +656,7 @@ fn texel_samples_avx(
         };
         let high = _mm256_and_ps(seen, _mm256_cmp_ps::<_CMP_GT_OQ>(x, thr_v));
         let (ms, mh) = (_mm256_movemask_ps(seen) as usize & 0xff, _mm256_movemask_ps(high) as usize & 0xff);
-        let bits = LANE_BYTES[ms] * seen_flag as u64 | LANE_BYTES[mh] * high_flag as u64;
+        let bits = (LANE_BYTES[ms] * seen_flag as u64) | (LANE_BYTES[mh] * high_flag as u64);
         *fl = (u64::from_le_bytes(*fl) | bits).to_le_bytes();
         // Counted per lane: minus the all-ones masks.
         let occluded = _mm256_andnot_ps(visible, in_view);
@@ -775,7 +775,7 @@ fn pair_samples_avx(
         }
         let high = _mm256_and_ps(seen, _mm256_cmp_ps::<_CMP_GT_OQ>(sx, thr_v));
         let (ms, mh) = (_mm256_movemask_ps(seen) as usize & 0xff, _mm256_movemask_ps(high) as usize & 0xff);
-        let bits = LANE_BYTES[ms] * seen_flag as u64 | LANE_BYTES[mh] * high_flag as u64;
+        let bits = (LANE_BYTES[ms] * seen_flag as u64) | (LANE_BYTES[mh] * high_flag as u64);
         *fl = (u64::from_le_bytes(*fl) | bits).to_le_bytes();
         // Counted per lane: minus the all-ones masks.
         n_seen = _mm256_sub_epi32(n_seen, _mm256_castps_si256(seen));
@@ -1251,7 +1251,7 @@ mod tests {
             super::super::fuser::unproject_pixels(&depth[..len], (&ray_x[..len], &ray_y[..len]), bounds, (&mut want.0, &mut want.1, &mut want.2));
             let mut got = (vec![0.0f32; len], vec![[0.0f32; 3]; len], vec![7u8; len]);
             let done = unproject_row(Simd::Avx2, &depth[..len], (&ray_x[..len], &ray_y[..len]), bounds, (&mut got.0, &mut got.1, &mut got.2));
-            assert!(done % 8 == 0 && done <= len);
+            assert!(done.is_multiple_of(8) && done <= len);
             let (z, p, f) = (&mut got.0[done..], &mut got.1[done..], &mut got.2[done..]);
             super::super::fuser::unproject_pixels(&depth[done..len], (&ray_x[done..len], &ray_y[done..len]), bounds, (z, p, f));
             let bits = |z: &[f32], p: &[[f32; 3]]| (z.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), p.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>());
