@@ -609,7 +609,11 @@ fn texel_samples_avx(
     use std::arch::x86_64::*;
     let mut counts = super::fuser::RowSamples::default();
     let Some(last) = texels.len().checked_sub(1) else { return (0, counts) };
+    // Byte offsets of the texels in u32 below (32 bytes each): more than 2^27 go to the block path.
     let Ok(last32) = u32::try_from(last) else { return (0, counts) };
+    if last32 >= 1 << 27 {
+        return (0, counts);
+    }
     let n = code.len().min(qa.len()).min(qb.len()).min(qd.len()).min(qx.len()).min(qy.len()).min(value.len()).min(fl.len());
     let m = 8 * (n / 8);
     let depth_of = DepthCoefficients::new(rot, t);
@@ -626,16 +630,19 @@ fn texel_samples_avx(
         #[allow(unsafe_code)]
         // SAFETY: every chunk holds exactly 8 values (`chunks_exact(8)`): 8 u32 or f32 for each
         // load and the value store; each code is clamped to last = texels.len() - 1 before its
-        // texel (exactly the 8 f32 the load reads) is loaded.
+        // texel (exactly the 8 f32 the load reads) is loaded, at byte offset 32 * code (below
+        // 2^32: last < 2^27, checked above).
         let (r, in_view, a, b, z) = unsafe {
             let c = _mm256_loadu_si256(codes.as_ptr().cast());
             let clamped = _mm256_min_epu32(c, last_v);
             let in_view = _mm256_castsi256_ps(_mm256_cmpeq_epi32(clamped, c));
-            let mut idx = [0u32; 8];
-            _mm256_storeu_si256(idx.as_mut_ptr().cast(), clamped);
+            // Byte offsets (a texel is 32 bytes): one vector shift instead of one per point.
+            let mut offsets = [0u32; 8];
+            _mm256_storeu_si256(offsets.as_mut_ptr().cast(), _mm256_slli_epi32::<5>(clamped));
+            let base = texels.as_ptr().cast::<u8>();
             let mut r = [_mm256_setzero_ps(); 8];
-            for (r, &i) in r.iter_mut().zip(&idx) {
-                *r = _mm256_loadu_ps(texels.get_unchecked(i as usize).as_ptr());
+            for (r, &o) in r.iter_mut().zip(&offsets) {
+                *r = _mm256_loadu_ps(base.add(o as usize).cast());
             }
             (r, in_view, _mm256_loadu_ps(a.as_ptr()), _mm256_loadu_ps(b.as_ptr()), depth_of.of(z))
         };
