@@ -11,7 +11,7 @@ const PASS_A_ROWS: usize = 16;
 /// RGB rows per parallel task of pass 2.
 const PASS_B_ROWS: usize = 8;
 
-use sensors::{DepthFrame, RgbdFrame, Rig, SyncedFrame, ThermalFrame, UndistortLut, UvFrame};
+use sensors::{RgbdFrame, Rig, SyncedFrame, ThermalFrame, UndistortLut, UvFrame};
 
 use super::align::{ProjectedRow, TargetCamera, MAX_TARGET_PIXELS, NOT_IN_VIEW};
 use super::config::FusionConfig;
@@ -311,7 +311,7 @@ impl Fuser {
         let (ray_x, ray_y) = (&self.ray_x, &self.ray_y);
         let depth = &input.rgbd.depth.image.data;
         let colour = &input.rgbd.color.image.data;
-        let (zmin, zmax) = (cfg.min_depth_m, cfg.max_depth_m);
+        let depth_range = valid_depth_bounds(cfg.min_depth_m, cfg.max_depth_m);
         let bands = self.bands;
         let (proj_th, proj_uv, depth_m) = (&mut self.proj_th, &mut self.proj_uv, &mut self.depth_m);
         let (codes_th, codes_uv, splat_rows, z_rows) = (&mut self.codes_th, &mut self.codes_uv, &mut self.splat_rows, &mut self.z_rows);
@@ -367,7 +367,7 @@ impl Fuser {
                         let SplatSlot { thermal: zth, uv: zuv, splat, z_row } = &mut *slot;
                         let band = PassABand {
                             width: w,
-                            depth_range: (zmin, zmax),
+                            depth_range,
                             depth: &depth[first..first + n],
                             colour: &colour[first..first + n],
                             ray_x: &ray_x[first..first + n],
@@ -380,6 +380,7 @@ impl Fuser {
                             z_row,
                             thermal: th_cam.as_ref().map(|cam| (cam, pth, cth, zth.as_mut_slice())),
                             uv: uv_cam.as_ref().map(|cam| (cam, puv, cuv, zuv.as_mut_slice())),
+                            simd,
                         };
                         simd::pass_a_band(simd, band);
                     });
@@ -527,6 +528,14 @@ impl Fuser {
     }
 }
 
+/// The closed range `[lo, hi]` of the depths pass A keeps, metres: `z >= lo && z <= hi` holds
+/// exactly where `sensors::DepthFrame::is_valid(z) && z >= min_m && z <= max_m` does, for `min_m >= 0`
+/// (`FusionConfig::validate`). `z > 0` is `z >= ` the smallest positive f32, and finiteness
+/// (below +inf, not NaN) is `z <= f32::MAX`; NaN fails both compares.
+pub(super) fn valid_depth_bounds(min_m: f32, max_m: f32) -> (f32, f32) {
+    (min_m.max(f32::from_bits(1)), max_m.min(f32::MAX))
+}
+
 /// A target camera's share of one band of pass A: the camera, the band's projection planes
 /// (`3 * width` values per row) and footprint codes (`width` per row), and the band's z-buffer.
 type BandTarget<'a> = (&'a TargetCamera, &'a mut [f32], &'a mut [u32], &'a mut [f32]);
@@ -545,7 +554,7 @@ struct SplatSlot<'a> {
 /// A few RGB rows as pass A reads and writes it (all slices cover the band's pixels).
 pub(super) struct PassABand<'a> {
     width: usize,
-    /// Valid depth range, metres.
+    /// Valid depth range, metres, closed: [`valid_depth_bounds`].
     depth_range: (f32, f32),
     /// Raw depth, metres.
     depth: &'a [f32],
@@ -563,6 +572,8 @@ pub(super) struct PassABand<'a> {
     z_row: &'a mut [f32],
     thermal: Option<BandTarget<'a>>,
     uv: Option<BandTarget<'a>>,
+    /// The instruction set of the unprojection ([`simd::unproject_row`]).
+    simd: Simd,
 }
 
 /// Pass A over a few RGB rows (eqs. 1-3 and the splat); called through [`simd::pass_a_band`].
@@ -571,7 +582,7 @@ pub(super) struct PassABand<'a> {
 #[inline(always)]
 pub(super) fn pass_a_band<const ROUND: bool>(band: PassABand<'_>) {
     let PassABand {
-        width: w, depth_range: (zmin, zmax), depth, colour, ray_x, ray_y, position, rgb, flags: fl, depth_m, splat, z_row, ..
+        width: w, depth_range, depth, colour, ray_x, ray_y, position, rgb, flags: fl, depth_m, splat, z_row, simd, ..
     } = band;
     rgb.copy_from_slice(colour);
     // Row by row, so that eqs. 2-3 read the row eq. 1 has just written while it is in L1
@@ -580,15 +591,10 @@ pub(super) fn pass_a_band<const ROUND: bool>(band: PassABand<'_>) {
     let rows = depth_m.chunks_exact_mut(w).zip(ray_x.chunks_exact(w).zip(ray_y.chunks_exact(w)));
     let rows = rows.zip(position.chunks_exact_mut(w).zip(fl.chunks_exact_mut(w)).zip(depth.chunks_exact(w)));
     for (r, ((z, (rx, ry)), ((pos, fl), raw))) in rows.enumerate() {
-        // Eq. 1: unproject each valid depth pixel (NaN otherwise).
-        let pixels = pos.iter_mut().zip(fl.iter_mut()).zip(z.iter_mut()).zip(raw).zip(rx.iter().zip(ry));
-        for ((((p, f), zo), &z), (&x, &y)) in pixels {
-            let ok = DepthFrame::is_valid(z) && z >= zmin && z <= zmax;
-            let z = if ok { z } else { f32::NAN };
-            *zo = z;
-            *p = [x * z, y * z, z];
-            *f = if ok { flags::VALID_DEPTH } else { 0 };
-        }
+        // Eq. 1: unproject each valid depth pixel (NaN otherwise); under AVX2 eight at a time
+        // (`simd::unproject_row`), the rest here.
+        let done = simd::unproject_row(simd, raw, (rx, ry), depth_range, (&mut *z, &mut *pos, &mut *fl));
+        unproject_pixels(&raw[done..], (&rx[done..], &ry[done..]), depth_range, (&mut z[done..], &mut pos[done..], &mut fl[done..]));
         // Eqs. 2-3 and the splat, per camera.
         let z = &*z;
         for target in [thermal.as_mut(), uv.as_mut()].into_iter().flatten() {
@@ -596,6 +602,29 @@ pub(super) fn pass_a_band<const ROUND: bool>(band: PassABand<'_>) {
             let (proj, code) = (&mut proj[2 * w * r..2 * w * (r + 1)], &mut code[w * r..w * (r + 1)]);
             project_and_splat::<ROUND>(cam, (z, rx, ry), (proj, code), (splat, &mut *z_row), zbuf);
         }
+    }
+}
+
+/// Eq. 1 for RGB pixels given as raw depth (metres) and rays (x/z, y/z): per pixel the depth
+/// used (NaN unless within the closed range `[lo, hi]`, [`valid_depth_bounds`]), the point
+/// `[x * z, y * z, z]` (NaN without valid depth) and the flags ([`flags::VALID_DEPTH`] or none).
+/// [`simd::unproject_row`] computes the same bits eight pixels at a time.
+#[inline(always)]
+pub(super) fn unproject_pixels(
+    depth: &[f32],
+    (ray_x, ray_y): (&[f32], &[f32]),
+    (lo, hi): (f32, f32),
+    (depth_m, position, fl): (&mut [f32], &mut [[f32; 3]], &mut [u8]),
+) {
+    let pixels = position.iter_mut().zip(fl.iter_mut()).zip(depth_m.iter_mut()).zip(depth).zip(ray_x.iter().zip(ray_y));
+    for ((((p, f), zo), &z), (&x, &y)) in pixels {
+        // `sensors::DepthFrame::is_valid(z) && z >= min_depth_m && z <= max_depth_m` as two compares.
+        let ok = (z >= lo) & (z <= hi);
+        let z = if ok { z } else { f32::NAN };
+        *zo = z;
+        // NaN where the depth is not valid (as the vector kernel, whatever the ray).
+        *p = if ok { [x * z, y * z, z] } else { [f32::NAN; 3] };
+        *f = if ok { flags::VALID_DEPTH } else { 0 };
     }
 }
 
@@ -681,7 +710,9 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
     let w = around.width;
     let (z_th, z_uv) = z_rows.split_at_mut(w);
     let mut c = Counts::default();
-    let mut scratch = Scratch::new();
+    // The block path's stack planes, made (and zeroed) only if a row needs them (on the
+    // baseline, or for a row's tail under AVX2).
+    let mut scratch: Option<Scratch> = None;
     let rows = (
         job.normal.chunks_exact_mut(w),
         job.temperature.chunks_exact_mut(w),
@@ -697,13 +728,12 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
         // Summed in u8 lanes over chunks of 255 (32 lanes per AVX2 register; a usize count took
         // 64-bit lanes, 4 per register).
         c.with_depth += fl.chunks(255).map(|f| f.iter().fold(0u8, |n, &f| n + (f & flags::VALID_DEPTH != 0) as u8) as usize).sum::<usize>();
-        normals_row(&around, v, step, jump, nrm, fl);
+        normals_row(&around, v, (step, jump), simd, nrm, fl);
         // Pixels without valid depth have a NaN projection: never in view.
         match job.thermal {
             Some((band, cam, proj_th, codes_th)) => {
                 let (qa, qb) = proj_th[range.clone()].split_at(w);
-                cam.depth_row(depth_row, rx, ry, z_th);
-                let qz = &*z_th;
+                let qz = DepthRow { camera: cam, points: (depth_row, rx, ry), z: &mut *z_th };
                 let out = SampleOut { value: temp, score: None, flags: fl, seen_flag: flags::SEEN_THERMAL, high_flag: flags::HOT };
                 let n = sample_row(band, (&codes_th[range_codes.clone()], qa, qb, qz), tol, thr_t, out, (simd, &mut scratch));
                 c.seen_thermal += n.seen;
@@ -716,8 +746,7 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
         match job.uv {
             Some((band, cam, proj_uv, codes_uv)) => {
                 let (qa, qb) = proj_uv[range].split_at(w);
-                cam.depth_row(depth_row, rx, ry, z_uv);
-                let qz = &*z_uv;
+                let qz = DepthRow { camera: cam, points: (depth_row, rx, ry), z: &mut *z_uv };
                 let out =
                     SampleOut { value: uvr, score: Some(uvs_out), flags: fl, seen_flag: flags::SEEN_UV, high_flag: flags::UV_HIGHLIGHT };
                 let n = sample_row(band, (&codes_uv[range_codes], qa, qb, qz), tol, thr_u, out, (simd, &mut scratch));
@@ -784,13 +813,39 @@ impl Scratch {
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct RowSamples {
     /// Observed points (in view, visible, unmixed, finite reading).
-    seen: usize,
+    pub(super) seen: usize,
     /// In view but hidden by a nearer surface.
-    occluded: usize,
+    pub(super) occluded: usize,
     /// Visible, but at a depth edge (the reading mixes a farther surface in).
-    mixed: usize,
+    pub(super) mixed: usize,
     /// Observed and above the threshold.
-    high: usize,
+    pub(super) high: usize,
+}
+
+/// The target-camera depths of one RGB row, computed where they are used: the camera, the row's
+/// depths and rays (as [`TargetCamera::depth_row`] reads them) and scratch for the depths the
+/// block path reads (the AVX2 kernels compute them in registers).
+pub(super) struct DepthRow<'a> {
+    camera: &'a TargetCamera,
+    points: (&'a [f32], &'a [f32], &'a [f32]),
+    z: &'a mut [f32],
+}
+
+impl DepthRow<'_> {
+    /// The depths of the points `from..` of the row, into the scratch and returned.
+    fn depths_from(&mut self, from: usize) -> &[f32] {
+        let (d, x, y) = self.points;
+        let n = self.z.len().min(d.len());
+        let from = from.min(n);
+        self.camera.depth_row(&d[from..n], &x[from..], &y[from..], &mut self.z[from..n]);
+        &self.z[..n]
+    }
+
+    /// What [`simd::texel_samples`] and [`simd::pair_samples`] read: the row's depths and rays
+    /// and the camera's depth coefficients.
+    fn parts(&self) -> simd::RowDepth<'_> {
+        (self.points, self.camera.depth_coefficients())
+    }
 }
 
 /// One RGB row's samples of a target camera at pass A's projections (footprint codes, weights
@@ -803,11 +858,11 @@ pub(super) struct RowSamples {
 #[inline(always)]
 fn sample_row(
     band: &Band<'_>,
-    (code, qa, qb, qz): (&[u32], &[f32], &[f32], &[f32]),
+    (code, qa, qb, qz): (&[u32], &[f32], &[f32], DepthRow<'_>),
     tol: (f32, f32),
     thr: f32,
     out: SampleOut<'_>,
-    (simd, scratch): (Simd, &mut Scratch),
+    (simd, scratch): (Simd, &mut Option<Scratch>),
 ) -> RowSamples {
     let SampleOut { value, score, flags: fl, seen_flag, high_flag } = out;
     let flag_bits = (seen_flag, high_flag);
@@ -832,21 +887,33 @@ fn sample_row(
 #[inline(always)]
 fn sample_texels<const FAR: bool>(
     texels: &[Texel],
-    (code, qa, qb, qz): (&[u32], &[f32], &[f32], &[f32]),
+    (code, qa, qb, mut qz): (&[u32], &[f32], &[f32], DepthRow<'_>),
     tol: (f32, f32),
     thr: f32,
     (value, fl, (seen_flag, high_flag)): (&mut [f32], &mut [u8], (u8, u8)),
-    (simd, scratch): (Simd, &mut Scratch),
+    (simd, scratch): (Simd, &mut Option<Scratch>),
 ) -> RowSamples {
-    let n = code.len().min(qa.len()).min(qb.len()).min(qz.len()).min(value.len()).min(fl.len());
+    let n = code.len().min(qa.len()).min(qb.len()).min(qz.z.len()).min(value.len()).min(fl.len());
     let mut counts = RowSamples::default();
     if texels.is_empty() {
         value.fill(f32::NAN);
         return counts;
     }
     const B: usize = SAMPLE_BLOCK;
-    let Scratch { in_view, planes, .. } = scratch;
-    let mut start = 0;
+    // Under AVX2 the whole row eight points at a time, the texels transposed and tested in
+    // registers (`simd::texel_samples`); the rest in blocks through the stack planes.
+    let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: FAR };
+    let (points, depth) = qz.parts();
+    let (mut start, c) = simd::texel_samples(simd, texels, (&code[..n], &qa[..n], &qb[..n]), (points, depth), (&mut value[..n], &mut fl[..n]), step);
+    counts.seen += c.seen;
+    counts.occluded += c.occluded;
+    counts.mixed += c.mixed;
+    counts.high += c.high;
+    if start >= n {
+        return counts;
+    }
+    let Scratch { in_view, planes, .. } = scratch.get_or_insert_with(Scratch::new);
+    let qz = qz.depths_from(start);
     while start < n {
         let len = (n - start).min(B);
         let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
@@ -871,11 +938,11 @@ fn sample_texels<const FAR: bool>(
 /// thermal edge test is on.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct SampleStep {
-    tol: (f32, f32),
-    thr: f32,
-    seen_flag: u8,
-    high_flag: u8,
-    edge_test: bool,
+    pub(super) tol: (f32, f32),
+    pub(super) thr: f32,
+    pub(super) seen_flag: u8,
+    pub(super) high_flag: u8,
+    pub(super) edge_test: bool,
 }
 
 /// The branch-free phase of [`sample_texels`] on one block (the first `value.len()` points of
@@ -978,18 +1045,18 @@ type PairOut<'a> = (&'a mut [f32], Option<&'a mut [f32]>, &'a mut [u8], (u8, u8)
 #[inline(always)]
 fn sample_pairs(
     (pairs, near_img, stride): PairImages<'_>,
-    (code, qa, qb, qz): (&[u32], &[f32], &[f32], &[f32]),
+    (code, qa, qb, mut qz): (&[u32], &[f32], &[f32], DepthRow<'_>),
     tol: (f32, f32),
     thr: f32,
     (value, score, fl, (seen_flag, high_flag)): PairOut<'_>,
-    (simd, scratch): (Simd, &mut Scratch),
+    (simd, scratch): (Simd, &mut Option<Scratch>),
 ) -> RowSamples {
     let mut counts = RowSamples::default();
     let Some(score) = score else {
         value.fill(f32::NAN);
         return counts;
     };
-    let n = code.len().min(qa.len()).min(qb.len()).min(qz.len()).min(value.len()).min(fl.len()).min(score.len());
+    let n = code.len().min(qa.len()).min(qb.len()).min(qz.z.len()).min(value.len()).min(fl.len()).min(score.len());
     // A code c reads pairs[c..c + 2] and pairs[c + stride..c + stride + 2]: valid below `limit`
     // (NOT_IN_VIEW is beyond it).
     let limit = pairs.len().saturating_sub(stride + 1).min(near_img.len());
@@ -999,10 +1066,23 @@ fn sample_pairs(
         return counts;
     }
     const B: usize = SAMPLE_BLOCK;
-    let Scratch { in_view, planes, near } = scratch;
     // The footprints' top and bottom rows from code c: top_row[c..c + 2], bottom_row[c..c + 2].
     let (near_img, top_row, bottom_row) = (&near_img[..limit], &pairs[..limit + 1], &pairs[stride..stride + limit + 1]);
-    let mut start = 0;
+    // Under AVX2 the whole row eight points at a time in registers (`simd::pair_samples`), the
+    // rest in blocks through the stack planes.
+    let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: false };
+    let images = (near_img, top_row, bottom_row);
+    let (points, depth) = qz.parts();
+    let (mut start, c) =
+        simd::pair_samples(simd, images, (&code[..n], &qa[..n], &qb[..n]), (points, depth), (&mut value[..n], &mut score[..n], &mut fl[..n]), step);
+    counts.seen += c.seen;
+    counts.occluded += c.occluded;
+    counts.high += c.high;
+    if start >= n {
+        return counts;
+    }
+    let Scratch { in_view, planes, near } = scratch.get_or_insert_with(Scratch::new);
+    let qz = qz.depths_from(start);
     while start < n {
         let len = (n - start).min(B);
         let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
@@ -1018,4 +1098,88 @@ fn sample_pairs(
         start += len;
     }
     counts
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic pseudo-random f32 in [0, 1) (xorshift).
+    fn rnd(s: &mut u64) -> f32 {
+        *s ^= *s << 13;
+        *s ^= *s >> 7;
+        *s ^= *s << 17;
+        (*s >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    #[test]
+    fn the_row_sample_kernels_give_the_block_path_bits() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let n = 203; // 25 groups of 8 and a tail of 3
+        let (texels_n, pairs_n, stride) = (300usize, 420usize, 21usize);
+        let texels: Vec<Texel> = (0..texels_n)
+            .map(|k| {
+                let t: [f32; 4] = std::array::from_fn(|_| 290.0 + 20.0 * rnd(&mut seed));
+                let t = if k % 17 == 0 { [f32::NAN, t[1], t[2], t[3]] } else { t };
+                [1.0 + rnd(&mut seed), 1.0 + rnd(&mut seed), t[0], t[1], t[2], t[3], t[1] - t[0], t[3] - t[2]]
+            })
+            .collect();
+        let pairs: Vec<[f32; 2]> = (0..pairs_n).map(|k| [if k % 23 == 0 { f32::NAN } else { 10.0 * rnd(&mut seed) }, 4.0 * rnd(&mut seed) - 1.0]).collect();
+        let near: Vec<f32> = (0..pairs_n - stride - 1).map(|_| 1.0 + rnd(&mut seed)).collect();
+        let code: Vec<u32> = (0..n).map(|k| if k % 11 == 0 { NOT_IN_VIEW } else { (rnd(&mut seed) * 380.0) as u32 }).collect();
+        let (qa, qb): (Vec<f32>, Vec<f32>) = (0..n).map(|_| (rnd(&mut seed), rnd(&mut seed))).unzip();
+        // Points at depths 1-2 m seen by a camera slightly moved and turned from the RGB one.
+        let depth: Vec<f32> = (0..n).map(|_| 1.0 + rnd(&mut seed)).collect();
+        let (rx, ry): (Vec<f32>, Vec<f32>) = (0..n).map(|_| (0.6 * rnd(&mut seed) - 0.3, 0.4 * rnd(&mut seed) - 0.2)).unzip();
+        let pose = nalgebra::Isometry3::new(nalgebra::Vector3::new(0.04, -0.01, 0.02), nalgebra::Vector3::new(0.01, -0.03, 0.005));
+        let camera = TargetCamera::new(&sensors::PinholeCamera::ideal(160, 120, 147.0, 147.2, 80.4, 59.1), &pose);
+        let mut z_row = vec![f32::NAN; n];
+        macro_rules! qz {
+            () => {
+                DepthRow { camera: &camera, points: (&depth, &rx, &ry), z: &mut z_row }
+            };
+        }
+        let (tol, thr) = ((0.02, 0.01), 300.0);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        // Value and score bits, flags, counts of the first simd, per far-depth setting.
+        type Row = (Vec<u32>, Vec<u32>, Vec<u8>, [usize; 4]);
+        let mut want: [Option<Row>; 2] = [None, None];
+        for simd in [Simd::Baseline, Simd::Avx2] {
+            for far in [false, true] {
+                let (mut value, mut fl, mut scratch) = (vec![0.0f32; n], vec![0x40u8; n], None);
+                let c = if far {
+                    sample_texels::<true>(&texels, (&code, &qa, &qb, qz!()), tol, thr, (&mut value, &mut fl, (1, 2)), (simd, &mut scratch))
+                } else {
+                    sample_texels::<false>(&texels, (&code, &qa, &qb, qz!()), tol, thr, (&mut value, &mut fl, (1, 2)), (simd, &mut scratch))
+                };
+                let (mut uv, mut score, mut ufl) = (vec![0.0f32; n], vec![0.0f32; n], vec![0x40u8; n]);
+                let u =
+                    sample_pairs((&pairs, &near, stride), (&code, &qa, &qb, qz!()), tol, 0.5, (&mut uv, Some(&mut score), &mut ufl, (4, 8)), (simd, &mut scratch));
+                let mut fl_all = fl.clone();
+                fl_all.extend(&ufl);
+                let got = ([bits(&value), bits(&uv)].concat(), bits(&score), fl_all, [c.seen + 1000 * u.seen, c.occluded + 1000 * u.occluded, c.mixed, c.high + 1000 * u.high]);
+                assert!(c.seen > 10 && c.occluded > 10 && u.seen > 10 && u.occluded > 10, "{simd:?}: the row exercises the tests");
+                if far {
+                    assert!(c.mixed > 0);
+                }
+                match &want[far as usize] {
+                    Some(w) => assert_eq!(w, &got, "{simd:?}, far depths {far}"),
+                    None => want[far as usize] = Some(got),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_depth_bounds_keep_exactly_the_valid_depths_in_range() {
+        let tiny = f32::from_bits(1);
+        let zs = [f32::NAN, -f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -1.0, -0.0, 0.0, tiny, 1e-30, 0.0999999, 0.1, 0.5, 10.0, 10.000001, f32::MAX];
+        for (min_m, max_m) in [(0.1f32, 10.0f32), (0.0, 10.0), (0.0, f32::INFINITY), (0.1, f32::INFINITY), (0.0, f32::MAX), (tiny, 1e-30)] {
+            let (lo, hi) = valid_depth_bounds(min_m, max_m);
+            for z in zs {
+                let want = sensors::DepthFrame::is_valid(z) && z >= min_m && z <= max_m;
+                assert_eq!((z >= lo) & (z <= hi), want, "z = {z:e}, range [{min_m:e}, {max_m:e}]");
+            }
+        }
+    }
 }

@@ -180,7 +180,7 @@ dispatch! {
 
 dispatch! {
     /// Sharpened, normalised UV score rows: [`super::uv_preprocess::score_rows`].
-    fn score_rows(job: super::uv_preprocess::ScoreRows<'_>, out: &mut [f32]) = super::uv_preprocess::score_rows;
+    fn score_rows(job: super::uv_preprocess::ScoreRows<'_>, out: &mut [f32], row_grid: &mut [f32]) = super::uv_preprocess::score_rows;
 }
 
 dispatch! {
@@ -196,6 +196,216 @@ dispatch! {
 dispatch! {
     /// Vertical farthest-depth filter: [`super::visibility::max_columns`].
     fn max_columns(rows: &[f32], at: (usize, usize), window: (usize, usize), out: &mut [f32]) = super::visibility::max_columns;
+}
+
+/// Eq. 1 for the first multiple of 8 pixels of one RGB row under AVX2 (where [`use_avx2`]
+/// allows it): bit for bit [`super::fuser::unproject_pixels`] on them (the depth used, the points
+/// stored by one 3-way interleave of 9 shuffles, [`interleave3`], and the flags from the lane mask
+/// table); returns how many pixels it did (0 on the baseline), the caller does the rest.
+#[inline]
+pub(super) fn unproject_row(
+    simd: Simd,
+    depth: &[f32],
+    rays: (&[f32], &[f32]),
+    bounds: (f32, f32),
+    out: (&mut [f32], &mut [[f32; 3]], &mut [u8]),
+) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2(simd) {
+        #[allow(unsafe_code)]
+        // SAFETY: `unproject_row_avx` requires only that the CPU supports AVX2 (which
+        // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
+        return unsafe { unproject_row_avx(depth, rays, bounds, out) };
+    }
+    0
+}
+
+/// [`unproject_row`] under AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn unproject_row_avx(
+    depth: &[f32],
+    (ray_x, ray_y): (&[f32], &[f32]),
+    (lo, hi): (f32, f32),
+    (depth_m, position, fl): (&mut [f32], &mut [[f32; 3]], &mut [u8]),
+) -> usize {
+    use std::arch::x86_64::*;
+    let n = depth.len().min(ray_x.len()).min(ray_y.len()).min(depth_m.len()).min(position.len()).min(fl.len());
+    let m = 8 * (n / 8);
+    let (lo, hi, nan) = (_mm256_set1_ps(lo), _mm256_set1_ps(hi), _mm256_set1_ps(f32::NAN));
+    let groups = depth[..m].chunks_exact(8).zip(ray_x[..m].chunks_exact(8).zip(ray_y[..m].chunks_exact(8)));
+    let outs = depth_m[..m].chunks_exact_mut(8).zip(position[..m].chunks_exact_mut(8).zip(fl[..m].chunks_exact_mut(8)));
+    for ((z, (x, y)), (zo, (p, f))) in groups.zip(outs) {
+        let Ok(p) = <&mut [[f32; 3]; 8]>::try_from(p) else { continue };
+        #[allow(unsafe_code)]
+        // SAFETY: every chunk holds exactly 8 values (`chunks_exact(8)`): 8 f32 for each load and
+        // the depth store.
+        let (z, ok, px, py) = unsafe {
+            let z = _mm256_loadu_ps(z.as_ptr());
+            let ok = _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(z, lo), _mm256_cmp_ps::<_CMP_LE_OQ>(z, hi));
+            let (px, py) = (_mm256_mul_ps(_mm256_loadu_ps(x.as_ptr()), z), _mm256_mul_ps(_mm256_loadu_ps(y.as_ptr()), z));
+            let z = _mm256_blendv_ps(nan, z, ok);
+            _mm256_storeu_ps(zo.as_mut_ptr(), z);
+            (z, ok, px, py)
+        };
+        interleave3([_mm256_blendv_ps(nan, px, ok), _mm256_blendv_ps(nan, py, ok), z], p);
+        // Byte k of LANE_BYTES[mask] is 0 or 1: times the flag, without carries.
+        let valid = LANE_BYTES[_mm256_movemask_ps(ok) as usize & 0xff] * crate::cloud::flags::VALID_DEPTH as u64;
+        f.copy_from_slice(&valid.to_le_bytes());
+    }
+    m
+}
+
+/// The rows of the normals' three planes (depth, ray x/z, ray y/z) around an image row, each
+/// `[up, centre, down]` from column 0, and the pixel step of the differences.
+pub(super) type NormalRows<'a, 'b> = (&'b [[&'a [f32]; 3]; 3], usize);
+
+/// The branch-free pass of the normals over one block under AVX2 (where [`use_avx2`] allows it,
+/// for steps 1 to 3): bit for bit [`super::normals::interior_normals`] on the first multiple of 8
+/// pixels of `block` (interior pixel k at column `start + k + step`; the same operations in the
+/// same order, `-1 / len` as the negated `1 / len`, which rounds the same), adding their fallback
+/// count to `fallback`; returns how many pixels it did (0 otherwise).
+#[inline]
+pub(super) fn normals_block(
+    simd: Simd,
+    (rows, step): NormalRows<'_, '_>,
+    start: usize,
+    max_jump_rel: f32,
+    block: &mut [[f32; 3]],
+    block_flags: &mut [u8],
+    fallback: &mut u32,
+) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2(simd) {
+        #[allow(unsafe_code)]
+        // SAFETY: `normals_block_avx` requires only that the CPU supports AVX2 (which
+        // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
+        return unsafe {
+            match step {
+                1 => normals_block_avx::<1>(rows, start, max_jump_rel, (block, block_flags), fallback),
+                2 => normals_block_avx::<2>(rows, start, max_jump_rel, (block, block_flags), fallback),
+                3 => normals_block_avx::<3>(rows, start, max_jump_rel, (block, block_flags), fallback),
+                _ => 0,
+            }
+        };
+    }
+    0
+}
+
+/// [`normals_block`] under AVX2 for the step `S` (a constant, so that the neighbours are fixed
+/// offsets from 9 row pointers).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn normals_block_avx<const S: usize>(
+    rows: &[[&[f32]; 3]; 3],
+    start: usize,
+    max_jump_rel: f32,
+    (block, block_flags): (&mut [[f32; 3]], &mut [u8]),
+    fallback: &mut u32,
+) -> usize {
+    use std::arch::x86_64::*;
+    let m = 8 * (block.len().min(block_flags.len()) / 8);
+    // Every row must hold the columns start .. start + m + 2S that the loads read.
+    let end = start + m + 2 * S;
+    let [[zu, zc, zd], [xu, xc, xd], [yu, yc, yd]] = *rows;
+    if zu.len() < end || zc.len() < end || zd.len() < end || xu.len() < end || xc.len() < end {
+        return 0;
+    }
+    if xd.len() < end || yu.len() < end || yc.len() < end || yd.len() < end {
+        return 0;
+    }
+    let (jump_rel, nan, zero) = (_mm256_set1_ps(max_jump_rel), _mm256_set1_ps(f32::NAN), _mm256_setzero_ps());
+    let (abs_mask, sign, one, inf) = (_mm256_set1_ps(f32::from_bits(0x7fff_ffff)), _mm256_set1_ps(-0.0), _mm256_set1_ps(1.0), _mm256_set1_ps(f32::INFINITY));
+    let mut count = _mm256_setzero_si256();
+    // No closures below: a closure does not inherit `target_feature`, and its intrinsics would be
+    // calls.
+    for (g, (nrm, fl)) in block[..m].chunks_exact_mut(8).zip(block_flags[..m].chunks_exact_mut(8)).enumerate() {
+        let Ok(nrm) = <&mut [[f32; 3]; 8]>::try_from(nrm) else { continue };
+        let Ok(fl) = <&mut [u8; 8]>::try_from(fl) else { continue };
+        let at = start + 8 * g;
+        macro_rules! load {
+            ($p:expr, $off:expr) => {{
+                #[allow(unsafe_code)]
+                // SAFETY: at + $off + 8 <= start + m + 2S <= the row's length (checked above).
+                let v = unsafe { _mm256_loadu_ps($p.as_ptr().add(at + $off)) };
+                v
+            }};
+        }
+        // [x * z, y * z, z] of the pixel at a row and column offset.
+        macro_rules! point {
+            ($x:expr, $y:expr, $z:expr, $off:expr) => {{
+                let z = load!($z, $off);
+                [_mm256_mul_ps(load!($x, $off), z), _mm256_mul_ps(load!($y, $off), z), z]
+            }};
+        }
+        let p = point!(xc, yc, zc, S);
+        let zp = p[2];
+        let (left, right, up, down) = (point!(xc, yc, zc, 0), point!(xc, yc, zc, 2 * S), point!(xu, yu, zu, S), point!(xd, yd, zd, S));
+        let max_jump = _mm256_mul_ps(jump_rel, zp);
+        macro_rules! on {
+            ($q:expr) => {
+                _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_and_ps(_mm256_sub_ps($q[2], zp), abs_mask), max_jump)
+            };
+        }
+        let ok = _mm256_and_ps(_mm256_and_ps(_mm256_and_ps(on!(right), on!(left)), on!(down)), on!(up));
+        let dx = [_mm256_sub_ps(right[0], left[0]), _mm256_sub_ps(right[1], left[1]), _mm256_sub_ps(right[2], left[2])];
+        let dy = [_mm256_sub_ps(down[0], up[0]), _mm256_sub_ps(down[1], up[1]), _mm256_sub_ps(down[2], up[2])];
+        macro_rules! cross {
+            ($a:expr, $b:expr) => {
+                _mm256_sub_ps(_mm256_mul_ps(dx[$a], dy[$b]), _mm256_mul_ps(dx[$b], dy[$a]))
+            };
+        }
+        let nv = [cross!(1, 2), cross!(2, 0), cross!(0, 1)];
+        let sq = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(nv[0], nv[0]), _mm256_mul_ps(nv[1], nv[1])), _mm256_mul_ps(nv[2], nv[2]));
+        let len = _mm256_sqrt_ps(sq);
+        let dot = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(nv[0], p[0]), _mm256_mul_ps(nv[1], p[1])), _mm256_mul_ps(nv[2], p[2]));
+        let inv = _mm256_div_ps(one, len);
+        let s = _mm256_blendv_ps(inv, _mm256_xor_ps(inv, sign), _mm256_cmp_ps::<_CMP_GT_OQ>(dot, zero));
+        let valid = _mm256_and_ps(ok, _mm256_cmp_ps::<_CMP_GT_OQ>(len, zero));
+        let out = [
+            _mm256_blendv_ps(nan, _mm256_mul_ps(nv[0], s), valid),
+            _mm256_blendv_ps(nan, _mm256_mul_ps(nv[1], s), valid),
+            _mm256_blendv_ps(nan, _mm256_mul_ps(nv[2], s), valid),
+        ];
+        interleave3(out, nrm);
+        let missing = _mm256_cmp_ps::<_CMP_UNORD_Q>(out[0], out[0]);
+        let has = !_mm256_movemask_ps(missing) as usize & 0xff;
+        *fl = (u64::from_le_bytes(*fl) | (LANE_BYTES[has] * crate::cloud::flags::HAS_NORMAL as u64)).to_le_bytes();
+        // The fallback pixels (no normal, finite depth) counted per lane: minus the all-ones masks.
+        let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_and_ps(zp, abs_mask), inf);
+        count = _mm256_sub_epi32(count, _mm256_castps_si256(_mm256_and_ps(missing, finite)));
+    }
+    let mut lanes = [0u32; 8];
+    #[allow(unsafe_code)]
+    // SAFETY: `lanes` holds exactly the 8 u32 the store writes.
+    unsafe {
+        _mm256_storeu_si256(lanes.as_mut_ptr().cast(), count)
+    };
+    *fallback += lanes.iter().sum::<u32>();
+    m
+}
+
+/// Stores 8 points given as their x, y and z lanes into `dst` interleaved (`[x0, y0, z0], [x1,
+/// ...]`) by 9 shuffles: in-lane shuffles into the six 4-value runs, then 128-bit permutes.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn interleave3([x, y, z]: [std::arch::x86_64::__m256; 3], dst: &mut [[f32; 3]; 8]) {
+    use std::arch::x86_64::*;
+    let xy = _mm256_shuffle_ps::<0b10_00_10_00>(x, y); // x0 x2 y0 y2 | x4 x6 y4 y6
+    let yz = _mm256_shuffle_ps::<0b11_01_11_01>(y, z); // y1 y3 z1 z3 | y5 y7 z5 z7
+    let zx = _mm256_shuffle_ps::<0b11_01_10_00>(z, x); // z0 z2 x1 x3 | z4 z6 x5 x7
+    let r03 = _mm256_shuffle_ps::<0b10_00_10_00>(xy, zx); // x0 y0 z0 x1 | x4 y4 z4 x5
+    let r14 = _mm256_shuffle_ps::<0b11_01_10_00>(yz, xy); // y1 z1 x2 y2 | y5 z5 x6 y6
+    let r25 = _mm256_shuffle_ps::<0b11_01_11_01>(zx, yz); // z2 x3 y3 z3 | z6 x7 y7 z7
+    let dst: *mut f32 = dst.as_mut_ptr().cast();
+    #[allow(unsafe_code)]
+    // SAFETY: `dst` points to 8 points, 24 contiguous f32: three 8-f32 stores at 0, 8 and 16.
+    unsafe {
+        _mm256_storeu_ps(dst, _mm256_permute2f128_ps::<0x20>(r03, r14));
+        _mm256_storeu_ps(dst.add(8), _mm256_permute2f128_ps::<0x30>(r25, r03));
+        _mm256_storeu_ps(dst.add(16), _mm256_permute2f128_ps::<0x31>(r14, r25));
+    }
 }
 
 /// Values per footprint of pass B's gathers ([`gather_texels`], [`gather_pairs`]).
@@ -362,6 +572,282 @@ fn gather_texels_avx<const N: usize>(
     m
 }
 
+/// Pass B's thermal samples of one RGB row under AVX2 (where [`use_avx2`] allows it): per group
+/// of 8 points the texels loaded and transposed as in [`gather_texels`], then the tests and the
+/// bilinear arithmetic of [`super::fuser::texel_block`] in registers (the same operations in the
+/// same order: the same values, flags and counts bit for bit), without the stack planes; returns
+/// how many points it did (a multiple of 8; 0 on the baseline or without texels) and their counts.
+#[inline]
+pub(super) fn texel_samples(
+    simd: Simd,
+    texels: &[[f32; ROW_LANES]],
+    q: (&[u32], &[f32], &[f32]),
+    depth: RowDepth<'_>,
+    out: (&mut [f32], &mut [u8]),
+    step: super::fuser::SampleStep,
+) -> (usize, super::fuser::RowSamples) {
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2(simd) {
+        #[allow(unsafe_code)]
+        // SAFETY: `texel_samples_avx` requires only that the CPU supports AVX2 (which
+        // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
+        return unsafe { texel_samples_avx(texels, q, depth, out, step) };
+    }
+    (0, super::fuser::RowSamples::default())
+}
+
+/// [`texel_samples`] under AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn texel_samples_avx(
+    texels: &[[f32; ROW_LANES]],
+    (code, qa, qb): (&[u32], &[f32], &[f32]),
+    ((qd, qx, qy), (rot, t)): RowDepth<'_>,
+    (value, fl): (&mut [f32], &mut [u8]),
+    step: super::fuser::SampleStep,
+) -> (usize, super::fuser::RowSamples) {
+    use std::arch::x86_64::*;
+    let mut counts = super::fuser::RowSamples::default();
+    let Some(last) = texels.len().checked_sub(1) else { return (0, counts) };
+    // Byte offsets of the texels in u32 below (32 bytes each): more than 2^27 go to the block path.
+    let Ok(last32) = u32::try_from(last) else { return (0, counts) };
+    if last32 >= 1 << 27 {
+        return (0, counts);
+    }
+    let n = code.len().min(qa.len()).min(qb.len()).min(qd.len()).min(qx.len()).min(qy.len()).min(value.len()).min(fl.len());
+    let m = 8 * (n / 8);
+    let depth_of = DepthCoefficients::new(rot, t);
+    let super::fuser::SampleStep { tol, thr, seen_flag, high_flag, edge_test } = step;
+    let (tol0, tol1, thr_v) = (_mm256_set1_ps(tol.0), _mm256_set1_ps(tol.1), _mm256_set1_ps(thr));
+    let edge = _mm256_castsi256_ps(_mm256_set1_epi32(if edge_test { -1 } else { 0 }));
+    let (nan, abs_mask, inf) = (_mm256_set1_ps(f32::NAN), _mm256_set1_ps(f32::from_bits(0x7fff_ffff)), _mm256_set1_ps(f32::INFINITY));
+    let last_v = _mm256_set1_epi32(last32 as i32);
+    let (mut n_seen, mut n_occluded, mut n_mixed, mut n_high) = (_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256());
+    let points = qd[..m].chunks_exact(8).zip(qx[..m].chunks_exact(8).zip(qy[..m].chunks_exact(8)));
+    let groups = code[..m].chunks_exact(8).zip(qa[..m].chunks_exact(8).zip(qb[..m].chunks_exact(8)).zip(points));
+    for ((codes, ((a, b), z)), (value, fl)) in groups.zip(value[..m].chunks_exact_mut(8).zip(fl[..m].chunks_exact_mut(8))) {
+        let Ok(fl) = <&mut [u8; 8]>::try_from(fl) else { continue };
+        #[allow(unsafe_code)]
+        // SAFETY: every chunk holds exactly 8 values (`chunks_exact(8)`): 8 u32 or f32 for each
+        // load and the value store; each code is clamped to last = texels.len() - 1 before its
+        // texel (exactly the 8 f32 the load reads) is loaded, at byte offset 32 * code (below
+        // 2^32: last < 2^27, checked above).
+        let (r, in_view, a, b, z) = unsafe {
+            let c = _mm256_loadu_si256(codes.as_ptr().cast());
+            let clamped = _mm256_min_epu32(c, last_v);
+            let in_view = _mm256_castsi256_ps(_mm256_cmpeq_epi32(clamped, c));
+            // Byte offsets (a texel is 32 bytes): one vector shift instead of one per point.
+            let mut offsets = [0u32; 8];
+            _mm256_storeu_si256(offsets.as_mut_ptr().cast(), _mm256_slli_epi32::<5>(clamped));
+            let base = texels.as_ptr().cast::<u8>();
+            let mut r = [_mm256_setzero_ps(); 8];
+            for (r, &o) in r.iter_mut().zip(&offsets) {
+                *r = _mm256_loadu_ps(base.add(o as usize).cast());
+            }
+            (r, in_view, _mm256_loadu_ps(a.as_ptr()), _mm256_loadu_ps(b.as_ptr()), depth_of.of(z))
+        };
+        // [near, far, d00, d01, d10, d11, d01 - d00, d11 - d10], one plane per value.
+        let [near, far, d00, _, d10, _, d_top, d_bottom] = transpose8(r);
+        let margin = _mm256_add_ps(tol0, _mm256_mul_ps(tol1, z));
+        let visible = _mm256_cmp_ps::<_CMP_LE_OQ>(z, _mm256_add_ps(near, margin));
+        let mixed = _mm256_and_ps(edge, _mm256_cmp_ps::<_CMP_GT_OQ>(far, _mm256_add_ps(z, margin)));
+        let top = _mm256_add_ps(d00, _mm256_mul_ps(a, d_top));
+        let bottom = _mm256_add_ps(d10, _mm256_mul_ps(a, d_bottom));
+        let x = _mm256_add_ps(top, _mm256_mul_ps(b, _mm256_sub_ps(bottom, top)));
+        let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_and_ps(x, abs_mask), inf);
+        let seen = _mm256_andnot_ps(mixed, _mm256_and_ps(_mm256_and_ps(in_view, visible), finite));
+        #[allow(unsafe_code)]
+        // SAFETY: `value` holds exactly the 8 f32 the store writes.
+        unsafe {
+            _mm256_storeu_ps(value.as_mut_ptr(), _mm256_blendv_ps(nan, x, seen))
+        };
+        let high = _mm256_and_ps(seen, _mm256_cmp_ps::<_CMP_GT_OQ>(x, thr_v));
+        let (ms, mh) = (_mm256_movemask_ps(seen) as usize & 0xff, _mm256_movemask_ps(high) as usize & 0xff);
+        let bits = (LANE_BYTES[ms] * seen_flag as u64) | (LANE_BYTES[mh] * high_flag as u64);
+        *fl = (u64::from_le_bytes(*fl) | bits).to_le_bytes();
+        // Counted per lane: minus the all-ones masks.
+        let occluded = _mm256_andnot_ps(visible, in_view);
+        let mixed_seen = _mm256_and_ps(_mm256_and_ps(in_view, visible), mixed);
+        n_seen = _mm256_sub_epi32(n_seen, _mm256_castps_si256(seen));
+        n_occluded = _mm256_sub_epi32(n_occluded, _mm256_castps_si256(occluded));
+        n_mixed = _mm256_sub_epi32(n_mixed, _mm256_castps_si256(mixed_seen));
+        n_high = _mm256_sub_epi32(n_high, _mm256_castps_si256(high));
+    }
+    counts.seen = lane_total(n_seen);
+    counts.occluded = lane_total(n_occluded);
+    counts.mixed = lane_total(n_mixed);
+    counts.high = lane_total(n_high);
+    (m, counts)
+}
+
+/// Pass B's UV samples of one RGB row under AVX2 (where [`use_avx2`] allows it): per group of
+/// 8 points the nearest depths and pixel pairs loaded and transposed as in [`gather_pairs`],
+/// then the tests and the bilinear arithmetic of [`super::fuser::pair_block`] in registers (the
+/// same operations in the same order: the same values, scores, flags and counts bit for bit);
+/// returns how many points it did (a multiple of 8; 0 on the baseline) and their counts. The
+/// images as for [`gather_pairs`].
+#[inline]
+pub(super) fn pair_samples(
+    simd: Simd,
+    images: (&[f32], &[[f32; 2]], &[[f32; 2]]),
+    q: (&[u32], &[f32], &[f32]),
+    depth: RowDepth<'_>,
+    out: (&mut [f32], &mut [f32], &mut [u8]),
+    step: super::fuser::SampleStep,
+) -> (usize, super::fuser::RowSamples) {
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2(simd) {
+        #[allow(unsafe_code)]
+        // SAFETY: `pair_samples_avx` requires only that the CPU supports AVX2 (which
+        // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
+        return unsafe { pair_samples_avx(images, q, depth, out, step) };
+    }
+    (0, super::fuser::RowSamples::default())
+}
+
+/// [`pair_samples`] under AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn pair_samples_avx(
+    (near_img, top_row, bottom_row): (&[f32], &[[f32; 2]], &[[f32; 2]]),
+    (code, qa, qb): (&[u32], &[f32], &[f32]),
+    ((qd, qx, qy), (rot, t)): RowDepth<'_>,
+    (value, score, fl): (&mut [f32], &mut [f32], &mut [u8]),
+    step: super::fuser::SampleStep,
+) -> (usize, super::fuser::RowSamples) {
+    use std::arch::x86_64::*;
+    let mut counts = super::fuser::RowSamples::default();
+    let limit = near_img.len();
+    if limit == 0 || top_row.len() <= limit || bottom_row.len() <= limit {
+        return (0, counts);
+    }
+    // A code clamped to limit - 1 reads pairs up to limit (see `gather_pairs_avx`).
+    let (top_row, bottom_row) = (&top_row[..limit + 1], &bottom_row[..limit + 1]);
+    let Ok(last32) = u32::try_from(limit - 1) else { return (0, counts) };
+    let n = code.len().min(qa.len()).min(qb.len()).min(qd.len()).min(qx.len()).min(qy.len());
+    let n = n.min(value.len()).min(score.len()).min(fl.len());
+    let m = 8 * (n / 8);
+    let depth_of = DepthCoefficients::new(rot, t);
+    let super::fuser::SampleStep { tol, thr, seen_flag, high_flag, .. } = step;
+    let (tol0, tol1, thr_v) = (_mm256_set1_ps(tol.0), _mm256_set1_ps(tol.1), _mm256_set1_ps(thr));
+    let (nan, abs_mask, inf) = (_mm256_set1_ps(f32::NAN), _mm256_set1_ps(f32::from_bits(0x7fff_ffff)), _mm256_set1_ps(f32::INFINITY));
+    let last_v = _mm256_set1_epi32(last32 as i32);
+    let (mut n_seen, mut n_occluded, mut n_high) = (_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256());
+    let points = qd[..m].chunks_exact(8).zip(qx[..m].chunks_exact(8).zip(qy[..m].chunks_exact(8)));
+    let groups = code[..m].chunks_exact(8).zip(qa[..m].chunks_exact(8).zip(qb[..m].chunks_exact(8)).zip(points));
+    let outs = value[..m].chunks_exact_mut(8).zip(score[..m].chunks_exact_mut(8).zip(fl[..m].chunks_exact_mut(8)));
+    for ((codes, ((a, b), z)), (value, (score, fl))) in groups.zip(outs) {
+        let Ok(fl) = <&mut [u8; 8]>::try_from(fl) else { continue };
+        #[allow(unsafe_code)]
+        // SAFETY: every chunk holds exactly 8 values (`chunks_exact(8)`): 8 u32 or f32 for each
+        // load; each code is clamped to limit - 1 first: near_img has `limit` values and both
+        // rows `limit + 1` pairs, so the depth and the pairs c, c + 1 (the 4 contiguous f32 of
+        // each 128-bit load) are in bounds.
+        let (r, near, in_view, a, b, z) = unsafe {
+            let c = _mm256_loadu_si256(codes.as_ptr().cast());
+            let clamped = _mm256_min_epu32(c, last_v);
+            let in_view = _mm256_castsi256_ps(_mm256_cmpeq_epi32(clamped, c));
+            let mut idx = [0u32; 8];
+            _mm256_storeu_si256(idx.as_mut_ptr().cast(), clamped);
+            let mut r = [_mm256_setzero_ps(); 8];
+            let mut near = [0.0f32; 8];
+            for ((r, &i), near) in r.iter_mut().zip(&idx).zip(near.iter_mut()) {
+                let i = i as usize;
+                *near = *near_img.get_unchecked(i);
+                let (t, b) = (_mm_loadu_ps(top_row.as_ptr().add(i).cast()), _mm_loadu_ps(bottom_row.as_ptr().add(i).cast()));
+                *r = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(t), b);
+            }
+            (r, _mm256_loadu_ps(near.as_ptr()), in_view, _mm256_loadu_ps(a.as_ptr()), _mm256_loadu_ps(b.as_ptr()), depth_of.of(z))
+        };
+        // [d00, s00, d01, s01, d10, s10, d11, s11], one plane per value.
+        let [d00, s00, d01, s01, d10, s10, d11, s11] = transpose8(r);
+        let margin = _mm256_add_ps(tol0, _mm256_mul_ps(tol1, z));
+        let visible = _mm256_cmp_ps::<_CMP_LE_OQ>(z, _mm256_add_ps(near, margin));
+        macro_rules! bilinear {
+            ($p00:expr, $p01:expr, $p10:expr, $p11:expr) => {{
+                let top = _mm256_add_ps($p00, _mm256_mul_ps(a, _mm256_sub_ps($p01, $p00)));
+                let bottom = _mm256_add_ps($p10, _mm256_mul_ps(a, _mm256_sub_ps($p11, $p10)));
+                _mm256_add_ps(top, _mm256_mul_ps(b, _mm256_sub_ps(bottom, top)))
+            }};
+        }
+        let x = bilinear!(d00, d01, d10, d11);
+        let sx = bilinear!(s00, s01, s10, s11);
+        let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_and_ps(x, abs_mask), inf);
+        let seen = _mm256_and_ps(_mm256_and_ps(in_view, visible), finite);
+        #[allow(unsafe_code)]
+        // SAFETY: `value` and `score` hold exactly the 8 f32 each store writes.
+        unsafe {
+            _mm256_storeu_ps(value.as_mut_ptr(), _mm256_blendv_ps(nan, x, seen));
+            _mm256_storeu_ps(score.as_mut_ptr(), _mm256_blendv_ps(nan, sx, seen));
+        }
+        let high = _mm256_and_ps(seen, _mm256_cmp_ps::<_CMP_GT_OQ>(sx, thr_v));
+        let (ms, mh) = (_mm256_movemask_ps(seen) as usize & 0xff, _mm256_movemask_ps(high) as usize & 0xff);
+        let bits = (LANE_BYTES[ms] * seen_flag as u64) | (LANE_BYTES[mh] * high_flag as u64);
+        *fl = (u64::from_le_bytes(*fl) | bits).to_le_bytes();
+        // Counted per lane: minus the all-ones masks.
+        n_seen = _mm256_sub_epi32(n_seen, _mm256_castps_si256(seen));
+        n_occluded = _mm256_sub_epi32(n_occluded, _mm256_castps_si256(_mm256_andnot_ps(visible, in_view)));
+        n_high = _mm256_sub_epi32(n_high, _mm256_castps_si256(high));
+    }
+    counts.seen = lane_total(n_seen);
+    counts.occluded = lane_total(n_occluded);
+    counts.high = lane_total(n_high);
+    (m, counts)
+}
+
+/// One RGB row's points as the sample kernels read them, to compute their depths along a target
+/// camera's axis: the depths and the two ray components (`TargetCamera::depth_row`'s inputs), and
+/// that camera's third rotation row and translation.
+pub(super) type RowDepth<'a> = ((&'a [f32], &'a [f32], &'a [f32]), ([f32; 3], f32));
+
+/// [`RowDepth`]'s coefficients in registers.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct DepthCoefficients {
+    r: [std::arch::x86_64::__m256; 3],
+    t: std::arch::x86_64::__m256,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl DepthCoefficients {
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn new(r: [f32; 3], t: f32) -> Self {
+        use std::arch::x86_64::*;
+        DepthCoefficients { r: [_mm256_set1_ps(r[0]), _mm256_set1_ps(r[1]), _mm256_set1_ps(r[2])], t: _mm256_set1_ps(t) }
+    }
+
+    /// The depths of 8 points given as (depth, ray x/z, ray y/z), 8 values each:
+    /// `r[0] * (x * d) + r[1] * (y * d) + r[2] * d + t` in that order, as `depth_row`.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn of(&self, (d, (x, y)): (&[f32], (&[f32], &[f32]))) -> std::arch::x86_64::__m256 {
+        use std::arch::x86_64::*;
+        let (Ok(d), Ok(x), Ok(y)) = (<&[f32; 8]>::try_from(d), <&[f32; 8]>::try_from(x), <&[f32; 8]>::try_from(y)) else {
+            return _mm256_set1_ps(f32::NAN);
+        };
+        #[allow(unsafe_code)]
+        // SAFETY: each array holds exactly the 8 f32 its load reads.
+        let (d, x, y) = unsafe { (_mm256_loadu_ps(d.as_ptr()), _mm256_loadu_ps(x.as_ptr()), _mm256_loadu_ps(y.as_ptr())) };
+        let sum = _mm256_add_ps(_mm256_mul_ps(self.r[0], _mm256_mul_ps(x, d)), _mm256_mul_ps(self.r[1], _mm256_mul_ps(y, d)));
+        _mm256_add_ps(_mm256_add_ps(sum, _mm256_mul_ps(self.r[2], d)), self.t)
+    }
+}
+
+/// The sum of the 8 u32 lanes of `v`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn lane_total(v: std::arch::x86_64::__m256i) -> usize {
+    let mut lanes = [0u32; 8];
+    #[allow(unsafe_code)]
+    // SAFETY: `lanes` holds exactly the 8 u32 the store writes.
+    unsafe {
+        std::arch::x86_64::_mm256_storeu_si256(lanes.as_mut_ptr().cast(), v)
+    };
+    lanes.iter().map(|&x| x as usize).sum()
+}
+
 /// Per 8 footprint codes: each clamped to `last` (as `min(code, last)`) and, into `views`,
 /// whether it was in range (`code <= last`); one vector compare for the 8 instead of a compare,
 /// a flag store and a conditional move per code.
@@ -393,6 +879,22 @@ const LANE_FLAGS: [[bool; 8]; 256] = {
         let mut k = 0;
         while k < 8 {
             t[m][k] = (m >> k) & 1 == 1;
+            k += 1;
+        }
+        m += 1;
+    }
+    t
+};
+
+/// Per 8-bit lane mask, the 8 lanes as bytes 0 or 1 (lane k is bit k of the mask, byte k of the
+/// little-endian u64).
+const LANE_BYTES: [u64; 256] = {
+    let mut t = [0u64; 256];
+    let mut m = 0;
+    while m < 256 {
+        let mut k = 0;
+        while k < 8 {
+            t[m] |= (((m >> k) & 1) as u64) << (8 * k);
             k += 1;
         }
         m += 1;
@@ -732,6 +1234,39 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_vector_unprojection_gives_the_scalar_bits() {
+        let n = 45;
+        let depth: Vec<f32> = (0..n)
+            .map(|k| match k % 9 {
+                0 => f32::NAN,
+                1 => f32::INFINITY,
+                2 => -0.5,
+                3 => 0.0,
+                4 => 0.1,
+                5 => 12.0,
+                _ => 0.3 + 0.17 * k as f32,
+            })
+            .collect();
+        let ray_x: Vec<f32> = (0..n).map(|k| if k == 13 { f32::NAN } else { -0.6 + 0.03 * k as f32 }).collect();
+        let ray_y: Vec<f32> = (0..n).map(|k| 0.4 - 0.02 * k as f32).collect();
+        let bounds = super::super::fuser::valid_depth_bounds(0.1, 10.0);
+        for len in [0, 7, 8, 16, 45] {
+            let mut want = (vec![0.0f32; len], vec![[0.0f32; 3]; len], vec![7u8; len]);
+            super::super::fuser::unproject_pixels(&depth[..len], (&ray_x[..len], &ray_y[..len]), bounds, (&mut want.0, &mut want.1, &mut want.2));
+            let mut got = (vec![0.0f32; len], vec![[0.0f32; 3]; len], vec![7u8; len]);
+            let done = unproject_row(Simd::Avx2, &depth[..len], (&ray_x[..len], &ray_y[..len]), bounds, (&mut got.0, &mut got.1, &mut got.2));
+            assert!(done.is_multiple_of(8) && done <= len);
+            let (z, p, f) = (&mut got.0[done..], &mut got.1[done..], &mut got.2[done..]);
+            super::super::fuser::unproject_pixels(&depth[done..len], (&ray_x[done..len], &ray_y[done..len]), bounds, (z, p, f));
+            let bits = |z: &[f32], p: &[[f32; 3]]| (z.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), p.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>());
+            assert_eq!(bits(&got.0, &got.1), bits(&want.0, &want.1), "len {len}");
+            assert_eq!(got.2, want.2, "len {len}");
+            assert_eq!(unproject_row(Simd::Baseline, &depth[..len], (&ray_x[..len], &ray_y[..len]), bounds, (&mut got.0, &mut got.1, &mut got.2)), 0);
+        }
+        assert_eq!(depth.iter().filter(|&&z| z >= bounds.0 && z <= bounds.1).count(), 5 * 3 + 5, "valid depths in the test row");
     }
 
     #[test]
