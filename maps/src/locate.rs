@@ -236,27 +236,26 @@ macro_rules! four_point_kernels {
             [x, y, z]
         }
 
-        /// x, y, z and w lanes back to four points' 4-lane values (a 4x4 transpose).
+        /// x, y, z and w lanes back to four points' 4-lane values (a 4x4 transpose), stored
+        /// with one 16-byte store each: built as arrays lane by lane, the compiler assembled
+        /// them through a dozen 256-bit blends and inserts.
         #[target_feature(enable = $feature)]
         #[inline]
-        fn points(x: __m128, y: __m128, z: __m128, w: __m128) -> [[f32; 4]; 4] {
+        fn store_points<T: Copy>(x: __m128, y: __m128, z: __m128, w: __m128, out: &mut [[T; 4]; 4]) {
+            const { assert!(std::mem::size_of::<T>() == 4) };
             let t0 = _mm_unpacklo_ps(x, y); // x0 y0 x1 y1
             let t1 = _mm_unpacklo_ps(z, w); // z0 w0 z1 w1
             let t2 = _mm_unpackhi_ps(x, y); // x2 y2 x3 y3
             let t3 = _mm_unpackhi_ps(z, w); // z2 w2 z3 w3
-            [_mm_movelh_ps(t0, t1), _mm_movehl_ps(t1, t0), _mm_movelh_ps(t2, t3), _mm_movehl_ps(t3, t2)].map(|v| unpack(v))
-        }
-
-        /// The four lanes of `v`.
-        #[target_feature(enable = $feature)]
-        #[inline]
-        fn unpack(v: __m128) -> [f32; 4] {
-            [
-                _mm_cvtss_f32(v),
-                _mm_cvtss_f32(_mm_shuffle_ps::<0b01_01_01_01>(v, v)),
-                _mm_cvtss_f32(_mm_shuffle_ps::<0b10_10_10_10>(v, v)),
-                _mm_cvtss_f32(_mm_shuffle_ps::<0b11_11_11_11>(v, v)),
-            ]
+            let rows = [_mm_movelh_ps(t0, t1), _mm_movehl_ps(t1, t0), _mm_movelh_ps(t2, t3), _mm_movehl_ps(t3, t2)];
+            for (d, r) in out.iter_mut().zip(rows) {
+                #[allow(unsafe_code)]
+                // SAFETY: `d` is four 4-byte values (16 bytes, checked above); an unaligned
+                // store writes exactly them.
+                unsafe {
+                    _mm_storeu_ps(d.as_mut_ptr().cast(), r)
+                };
+            }
         }
 
         /// Four f32 values as one vector.
@@ -358,18 +357,16 @@ macro_rules! four_point_kernels {
                 let (iy, oy) = floor(gy);
                 let (iz, oz) = floor(gz);
                 let w = _mm_andnot_ps(fast, no_voxel);
-                let v = points(
+                store_points(
                     select(fast, _mm_castsi128_ps(ix), no_voxel),
                     select(fast, _mm_castsi128_ps(iy), no_voxel),
                     select(fast, _mm_castsi128_ps(iz), no_voxel),
                     w,
+                    vox,
                 );
-                for (d, s) in vox.iter_mut().zip(v) {
-                    *d = s.map(|x| x.to_bits() as i32);
-                }
                 // Lane 3 of the offset as the voxel's lane 3, which is 0 where the point is
-                // integrated: a constant 0 made the compiler store the offsets lane by lane.
-                *frac = points(ox, oy, oz, w);
+                // integrated (unspecified otherwise, as for the one-point version).
+                store_points(ox, oy, oz, w, frac);
                 fast_count = _mm_sub_epi32(fast_count, _mm_castps_si128(fast));
                 // Points with depth beyond the fast path's range (or NaN): one at a time.
                 let slow = _mm_movemask_ps(_mm_andnot_ps(fast, in_depth));
