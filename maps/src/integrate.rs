@@ -14,6 +14,7 @@ use registration::{flags, FusedCloud};
 
 use crate::block::{Block, BlockIndex, BLOCK_SHIFT, BLOCK_VOXELS};
 use crate::error::{MapError, Result};
+use crate::half8::{F16c, Half8, SoftHalf};
 use crate::locate::{locate, Glance, Grid, Located, PointTests, NO_VOXEL};
 use crate::map::VoxelMap;
 use crate::voxel::{FrameSample, UpdateParams};
@@ -327,11 +328,13 @@ impl Integrator {
         }
         let blocks_touched = jobs.len();
         let all = &self.chunks[..chunks];
+        // The fold on AVX2 needs F16C too (every AVX2 CPU has it); otherwise it runs as built.
+        let f16c = if avx2 { F16c::detect() } else { None };
         let r = &xf.r;
         let voxels = jobs
             .into_par_iter()
             .map(|(block, key, segs)| {
-                SCRATCH.with(|s| integrate_block_on(avx2, block, key, segs, all, r, &params, t_s, &mut s.borrow_mut()))
+                SCRATCH.with(|s| integrate_block_on(f16c, block, key, segs, all, r, &params, t_s, &mut s.borrow_mut()))
             })
             .sum();
         map.meta.frames_integrated += 1;
@@ -621,10 +624,12 @@ thread_local! {
     static SCRATCH: std::cell::RefCell<Box<[FrameSample; BLOCK_VOXELS]>> = std::cell::RefCell::new(Box::new([FrameSample::default(); BLOCK_VOXELS]));
 }
 
-/// [`integrate_block`] compiled for AVX2 where `avx2` is set (as [`bin_chunk_on`]).
+/// [`integrate_block`] compiled for AVX2 and F16C where `f16c` is some (the caller has found
+/// both on the CPU), with the f16 conversions in one F16C instruction each; otherwise as built,
+/// with the `half` crate's conversions (the same bits).
 #[allow(clippy::too_many_arguments)]
 fn integrate_block_on(
-    avx2: bool,
+    f16c: Option<F16c>,
     block: &mut Block,
     key: BlockIndex,
     segments: &[u64],
@@ -635,10 +640,11 @@ fn integrate_block_on(
     scratch: &mut [FrameSample; BLOCK_VOXELS],
 ) -> usize {
     #[cfg(target_arch = "x86_64")]
-    if avx2 {
-        #[target_feature(enable = "avx2")]
+    if let Some(f16c) = f16c {
+        #[target_feature(enable = "avx2,f16c")]
         #[allow(clippy::too_many_arguments)]
         fn avx2(
+            f16c: F16c,
             block: &mut Block,
             key: BlockIndex,
             segments: &[u64],
@@ -648,20 +654,23 @@ fn integrate_block_on(
             t_s: f32,
             scratch: &mut [FrameSample; BLOCK_VOXELS],
         ) -> usize {
-            integrate_block(block, key, segments, chunks, world_from_rgb, params, t_s, scratch)
+            integrate_block(f16c, block, key, segments, chunks, world_from_rgb, params, t_s, scratch)
         }
         #[allow(unsafe_code)]
-        // SAFETY: `avx2` is set only where `is_x86_feature_detected!("avx2")` holds.
-        return unsafe { avx2(block, key, segments, chunks, world_from_rgb, params, t_s, scratch) };
+        // SAFETY: `f16c` is some only where the CPU has AVX2 (`Simd::effective`) and F16C (`F16c::detect`).
+        return unsafe { avx2(f16c, block, key, segments, chunks, world_from_rgb, params, t_s, scratch) };
     }
-    integrate_block(block, key, segments, chunks, world_from_rgb, params, t_s, scratch)
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = f16c;
+    integrate_block(SoftHalf, block, key, segments, chunks, world_from_rgb, params, t_s, scratch)
 }
 
 /// Folds one block's records (its segments: chunk and chunk block, in chunk order) into its
 /// voxels; returns the voxels updated. Always inlined, into [`integrate_block_on`]'s two versions.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn integrate_block(
+fn integrate_block<H: Half8>(
+    conv: H,
     block: &mut Block,
     key: BlockIndex,
     segments: &[u64],
@@ -715,7 +724,7 @@ fn integrate_block(
             // Normals were summed in the RGB frame: one rotation per voxel.
             s.normal_sum = rotate(world_from_rgb, s.normal_sum);
             let seed = (key[0] as u32 as u64) ^ ((key[1] as u32 as u64) << 21) ^ ((key[2] as u32 as u64) << 42) ^ ((local as u64) << 52);
-            v.update(s, t_s, params, seed);
+            v.update_with(s, t_s, params, seed, conv);
             voxels += 1;
         }
     }

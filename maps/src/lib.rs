@@ -14,6 +14,7 @@ pub mod error;
 pub mod export;
 mod fastmath;
 pub mod file;
+pub mod half8;
 pub mod hash;
 pub mod integrate;
 mod locate;

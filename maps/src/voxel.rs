@@ -17,9 +17,9 @@
 //! stamps as f32 seconds since the map's start. Means of the temperature stay f32 (0.01 K at 300 K).
 
 use half::f16;
-use half::slice::HalfFloatSliceExt;
 
 use crate::fastmath::round_i32;
+use crate::half8::{Half8, SoftHalf};
 
 /// Kelvin per unit of the stored min/max temperature (centikelvin).
 const CK: f32 = 0.01;
@@ -310,10 +310,16 @@ impl Voxel {
     }
 
     /// Folds one frame's sample (taken at `t_s` seconds since the map's start) into the voxel.
-    /// `seed` identifies the voxel (for the colour dither). Always inlined, so that it is
-    /// compiled for the instruction set of the integrator's fold (AVX2 where the CPU has it).
-    #[inline(always)]
+    /// `seed` identifies the voxel (for the colour dither).
     pub fn update(&mut self, s: &FrameSample, t_s: f32, p: &UpdateParams, seed: u64) {
+        self.update_with(s, t_s, p, seed, SoftHalf);
+    }
+
+    /// [`Voxel::update`] with the f16 fields converted by `conv` (the same bits with any
+    /// [`Half8`]). Always inlined, so that it is compiled for the instruction set of the
+    /// integrator's fold (AVX2 and F16C where the CPU has them).
+    #[inline(always)]
+    pub fn update_with<H: Half8>(&mut self, s: &FrameSample, t_s: f32, p: &UpdateParams, seed: u64, conv: H) {
         if s.points == 0 {
             return;
         }
@@ -326,14 +332,13 @@ impl Voxel {
         // feature test and one vector instruction each way, instead of one per value); a field
         // is written back only when its statistic was updated, so its bits are never touched
         // otherwise.
-        let mut h = [self.t_recent_delta, self.t_var, self.uv_mean, self.uv_score_mean, self.uv_score_max, f16::ZERO, f16::ZERO, f16::ZERO];
-        let mut f = [0f32; 8];
-        h.convert_to_f32_slice(&mut f);
+        let h = [self.t_recent_delta, self.t_var, self.uv_mean, self.uv_score_mean, self.uv_score_max, f16::ZERO, f16::ZERO, f16::ZERO];
+        let mut f = conv.to_f32(&h);
         if thermal {
             self.update_thermal(s, t_s, p, &mut f);
         }
         let raised = uv && self.update_uv(s, t_s, p, &mut f);
-        h.convert_from_f32_slice(&f);
+        let h = conv.to_f16(&f);
         if thermal {
             [self.t_recent_delta, self.t_var] = [h[F_RECENT], h[F_VAR]];
         }
