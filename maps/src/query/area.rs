@@ -33,7 +33,7 @@
 //! [`total_area`] and [`total_areas`] (coverage: the whole mapped surface and what each camera
 //! saw of it) count whole crossings.
 
-use crate::block::{block_of, local_index, voxel_of, Block, BlockIndex, VoxelIndex, BLOCK_SHIFT};
+use crate::block::{block_of, local_index, Block, BlockIndex, MaskIter, VoxelIndex, BLOCK_SHIFT};
 use crate::hash::KeyMap;
 use crate::lookup::VoxelLookup;
 use crate::map::VoxelMap;
@@ -257,22 +257,77 @@ pub(crate) fn surface_area_visiting(
     // by their crossings below.
     let (whole, rest) = if planar { whole_columns(&mut lookup, voxels, dominant(fallback)) } else { (0, None) };
     // (column key, patch weight, the voxel's position in `voxels`).
-    let entries: Vec<(u64, f32, u32)> = voxels
-        .iter()
-        .zip(&normals)
-        .enumerate()
-        .filter(|(i, _)| rest.as_ref().is_none_or(|r| r[*i]))
-        .map(|(i, (v, n))| {
-            let n = if planar { fallback } else { n.unwrap_or(fallback) };
-            let k = dominant(n);
-            let key = if planar { column_key(*v, k, true) } else { column_key(*v, k, n[k] >= 0.0) };
-            (key, s2 / n[k].abs().max(1e-3), i as u32)
-        })
-        .collect();
+    // (column key, patch weight, the voxel's position in `voxels`); a large set's in parallel
+    // (collected in order).
+    let entry = |(i, (v, n)): (usize, (&VoxelIndex, &Option<[f32; 3]>))| {
+        let n = if planar { fallback } else { n.unwrap_or(fallback) };
+        let k = dominant(n);
+        let key = if planar { column_key(*v, k, true) } else { column_key(*v, k, n[k] >= 0.0) };
+        (key, s2 / n[k].abs().max(1e-3), i as u32)
+    };
+    let keep = |(i, _): &(usize, _)| rest.as_ref().is_none_or(|r| r[*i]);
+    let entries: Vec<(u64, f32, u32)> = if voxels.len() >= PARALLEL_READ_VOXELS {
+        use rayon::prelude::*;
+        voxels.par_iter().zip(&normals).enumerate().filter(keep).map(entry).collect()
+    } else {
+        voxels.iter().zip(&normals).enumerate().filter(keep).map(entry).collect()
+    };
     let entries = sort_by_column(&entries, |e| e.0);
-    let low = (1u64 << 21) - 1;
     let k = dominant(fallback);
     let mut area = whole as f64 * (s2 / fallback[k].abs().max(1e-3)) as f64;
+    let set = SetVoxels { voxels, normals: &normals, hits: &hits, planar, fallback };
+    if entries.len() >= PARALLEL_READ_VOXELS {
+        // Each crossing's term is independent of the others': computed in parallel over pieces
+        // of the entries cut between columns (each piece its own cursor), then added to the
+        // area in order, as below, so the sum is the same bit for bit.
+        use rayon::prelude::*;
+        let mut cuts = vec![0];
+        let mut at = READ_CHUNK_VOXELS;
+        while at < entries.len() {
+            while at < entries.len() && entries[at].0 >> 21 == entries[at - 1].0 >> 21 {
+                at += 1;
+            }
+            cuts.push(at);
+            at += READ_CHUNK_VOXELS;
+        }
+        cuts.push(entries.len());
+        cuts.dedup();
+        let terms: Vec<Vec<f64>> = cuts
+            .par_windows(2)
+            .map(|w| {
+                let mut terms = Vec::new();
+                crossing_terms(&mut VoxelLookup::new(map), &set, &entries[w[0]..w[1]], &mut terms);
+                terms
+            })
+            .collect();
+        for t in terms.iter().flatten() {
+            area += t;
+        }
+    } else {
+        let mut terms = Vec::new();
+        crossing_terms(&mut lookup, &set, &entries, &mut terms);
+        for t in &terms {
+            area += t;
+        }
+    }
+    (area, mean)
+}
+
+/// What [`crossing_terms`] reads of a set of voxels: the voxels, their normals and hits (by
+/// position in `voxels`), whether the set is planar, and its fallback normal.
+struct SetVoxels<'a> {
+    voxels: &'a [VoxelIndex],
+    normals: &'a [Option<[f32; 3]>],
+    hits: &'a [u16],
+    planar: bool,
+    fallback: [f32; 3],
+}
+
+/// Appends to `out` each crossing's term of [`surface_area_visiting`]'s area (its patch weight
+/// times the share of the column's patch the set holds, m^2), in order, for `entries` (column
+/// key, weight, position in the set) sorted by [`sort_by_column`] and holding whole columns.
+fn crossing_terms(lookup: &mut VoxelLookup, set: &SetVoxels, entries: &[(u64, f32, u32)], out: &mut Vec<f64>) {
+    let low = (1u64 << 21) - 1;
     let mut start = 0;
     let mut positions: Vec<i32> = Vec::new();
     while start < entries.len() {
@@ -287,15 +342,14 @@ pub(crate) fn surface_area_visiting(
         let run = &entries[start..end];
         let k = (run[0].0 >> 62) as usize;
         let first = run[0].2 as usize;
-        let normal = if planar { fallback } else { normals[first].unwrap_or(fallback) };
+        let normal = if set.planar { set.fallback } else { set.normals[first].unwrap_or(set.fallback) };
         positions.clear();
-        positions.extend(run.iter().map(|e| voxels[e.2 as usize][k]));
-        let held: u64 = run.iter().map(|e| hits[e.2 as usize] as u64).sum();
-        let total = held + surface_hits_beside(&mut lookup, voxels[first], k, &positions, normal);
-        area += run[0].1 as f64 * if total == 0 { 1.0 } else { held as f64 / total as f64 };
+        positions.extend(run.iter().map(|e| set.voxels[e.2 as usize][k]));
+        let held: u64 = run.iter().map(|e| set.hits[e.2 as usize] as u64).sum();
+        let total = held + surface_hits_beside(lookup, set.voxels[first], k, &positions, normal);
+        out.push(run[0].1 as f64 * if total == 0 { 1.0 } else { held as f64 / total as f64 });
         start = end;
     }
-    (area, mean)
 }
 
 /// The crossings along axis `k` of the columns of a set of `voxels` in which the set holds
@@ -448,10 +502,11 @@ fn crossings_in_block(m: &Mask, k: usize) -> u64 {
 }
 
 /// Area in m^2 of the whole surface covered by `voxels` when they need not form one region
-/// (coverage): each voxel uses its own normal (the planar shortcut does not apply). Computed as
-/// [`total_areas`] computes each of its figures (the voxels of uniform blocks by bit masks, the
-/// rest by their crossings), so that the two agree bit for bit; voxels not in the map (the
-/// normal of an unknown voxel is taken along z) all go by their crossings.
+/// (coverage): each voxel uses its own normal (the planar shortcut does not apply). The voxels
+/// of uniform blocks count by bit masks, the rest by their crossings in a walk over the sorted
+/// column entries, summed in that order; [`total_areas`] counts the same crossings with the same
+/// weights by block and sums them exactly (see [`Units`]), so the two agree bit for bit. Voxels
+/// not in the map (the normal of an unknown voxel is taken along z) all go by their crossings.
 pub fn total_area(map: &VoxelMap, voxels: impl Iterator<Item = VoxelIndex>) -> f64 {
     let s2 = map.voxel_size() * map.voxel_size();
     let voxels: Vec<VoxelIndex> = voxels.collect();
@@ -482,87 +537,217 @@ pub fn total_area(map: &VoxelMap, voxels: impl Iterator<Item = VoxelIndex>) -> f
     area + crossings_area(entries)
 }
 
-/// Areas in m^2 (as [`total_area`] computes them) of the whole surface covered by the map's
-/// voxels and of up to eight subsets of it at once: bit `s` of `subsets(voxel)` puts a voxel in
-/// subset `s`. Blocks whose voxels share one normal and keep off the faces across their column
-/// axis count their crossings by bit masks (in parallel, summed in block order); the other
-/// voxels' column entries are built in parallel, ordered by `sort_by_column`, and one pass counts
-/// the crossings of the whole set and of each subset (a subset's crossings are those of its own
-/// entries in the same order, so each figure equals [`total_area`] over that subset, bit for bit).
-pub fn total_areas(map: &VoxelMap, subsets: impl Fn(&Voxel) -> u8 + Sync) -> (f64, [f64; 8]) {
-    use rayon::prelude::*;
-    let s2 = map.voxel_size() * map.voxel_size();
-    /// A block's part: counted by masks (weight, crossings of all, of each subset), or entries.
-    enum Part {
-        Masks(f32, u64, [u64; 8]),
-        Entries(Vec<(u64, f32, u8)>),
+/// Patch weights (m^2) as whole numbers of one unit, 2^-8 of the last place of the voxel face s2
+/// (f32), so that they sum exactly in integers, hence in any order. A weight is s2 / |n_k|, n_k
+/// the largest component of a unit normal (at most 1, up to its rounding), so it is at least
+/// s2 / 2 and a whole number of half last places of s2: a whole number of units, below 2^43
+/// (|n_k| >= 1e-3). The sequential f64 sum of the same weights is exact too while it stays under
+/// 2^53 half last places (over 1e8 crossings), so both give the same f64, bit for bit.
+#[derive(Debug, Clone, Copy)]
+struct Units {
+    /// Units per m^2 (a power of two).
+    per_m2: f64,
+    /// m^2 per unit.
+    m2: f64,
+}
+
+impl Units {
+    /// The units of the weights of voxel face `s2` (m^2).
+    fn new(s2: f32) -> Units {
+        // The last place of an f32 is 2^(exponent - 23) (subnormals: 2^-149).
+        let exponent = ((s2.to_bits() >> 23) & 0xff) as i32;
+        let e = exponent.max(1) - 127 - 23 - 8;
+        Units { per_m2: 2f64.powi(-e), m2: 2f64.powi(e) }
     }
-    let parts: Vec<Part> = map
-        .keys
-        .par_iter()
-        .zip(map.blocks.par_iter())
-        .with_min_len(64)
-        .map(|(key, block)| {
-            if let Some((k, w)) = uniform_block(block, s2) {
-                let mut sub = [[0u64; 8]; 8];
-                for (l, x) in block.iter() {
-                    let m = subsets(x);
-                    for (s, mask) in sub.iter_mut().enumerate() {
-                        mask[(l >> 6) as usize] |= ((m >> s & 1) as u64) << (l & 63);
-                    }
-                }
-                return Part::Masks(w, crossings_in_block(&block.mask, k), sub.map(|m| crossings_in_block(&m, k)));
+
+    /// Weight `w` (m^2) in units (exact for any weight of at least s2 / 256).
+    #[inline]
+    fn of(&self, w: f32) -> u64 {
+        // Through i64: a weight is far below 2^63 units, and the signed conversion is one
+        // instruction on x86-64 (the unsigned one is not).
+        (w as f64 * self.per_m2) as i64 as u64
+    }
+
+    /// `n` units in m^2 (one rounding, none below 2^53 units).
+    fn area(&self, n: u128) -> f64 {
+        n as f64 * self.m2
+    }
+}
+
+/// Column classes of a voxel: its normal's dominant axis `k` and the sign of that component, as
+/// `2 k + (n_k >= 0)` (the class of [`column_key`]).
+const CLASSES: usize = 6;
+
+/// What [`total_areas`] keeps of one map block after counting its crossings inside it.
+struct BlockCrossings {
+    /// Weight units of the crossings that start in the block whatever the block before it
+    /// holds: of all voxels, and of each subset.
+    all: u64,
+    sub: [u64; 8],
+    /// The block's voxels by column class (empty for a block counted by masks, whose voxels keep
+    /// off its faces across their axis and so never continue a crossing of the next block).
+    class: [Mask; CLASSES],
+    /// The block's voxels in each subset (as `class`).
+    subsets: [Mask; 8],
+    /// Voxels at positions 0 and 1 along their class's axis that start a crossing of some set
+    /// inside the block: (local index, class, the sets: bit 8 all voxels, bit `s` subset `s`,
+    /// weight units). Each starts those crossings unless the block before it along the axis
+    /// holds a voxel of its class one or two before it (in that set).
+    candidates: Vec<(u16, u8, u16, u64)>,
+}
+
+/// The voxels at positions 0 and 1 along axis `k` of a block.
+#[inline]
+fn low_layers(k: usize) -> Mask {
+    match k {
+        0 => [0x0303_0303_0303_0303; 8],
+        1 => [0xffff; 8],
+        _ => [u64::MAX, u64::MAX, 0, 0, 0, 0, 0, 0],
+    }
+}
+
+/// The voxels of `m` with no voxel of `m` one or two before them along axis `k` in the block.
+#[inline]
+fn starts_in_block(m: &Mask, k: usize) -> Mask {
+    let (up1, up2) = (blockmask::shift_up(m, k, 1), blockmask::shift_up(m, k, 2));
+    std::array::from_fn(|z| m[z] & !up1[z] & !up2[z])
+}
+
+/// The crossings of one map block's voxels inside it, in weight units (see [`Units`]): a voxel
+/// starts a crossing of a set when no voxel of the set with the same column class lies one or
+/// two voxels before it along the class's axis (by bit masks); those at positions 0 and 1 are
+/// left to [`total_areas`] to check against the block before. `weight`: scratch, by local index.
+fn block_crossings(block: &Block, s2: f32, units: &Units, subsets: &impl Fn(&Voxel) -> u8, weight: &mut [u64; 512]) -> BlockCrossings {
+    let mut out = BlockCrossings { all: 0, sub: [0; 8], class: [[0; 8]; CLASSES], subsets: [[0; 8]; 8], candidates: Vec::new() };
+    if let Some((k, w)) = uniform_block(block, s2) {
+        let mut sub = [[0u64; 8]; 8];
+        for (l, x) in block.iter() {
+            let m = subsets(x);
+            for (s, mask) in sub.iter_mut().enumerate() {
+                mask[(l >> 6) as usize] |= ((m >> s & 1) as u64) << (l & 63);
             }
-            // Allocated at its size (the mask iterator gives no length hint).
-            let mut entries = Vec::with_capacity(block.len());
-            entries.extend(block.iter().map(|(l, x)| {
-                let v = voxel_of(*key, l);
-                let n = x.normal().unwrap_or([0.0, 0.0, 1.0]);
-                let k = dominant(n);
-                (column_key(v, k, n[k] >= 0.0), s2 / n[k].abs().max(1e-3), subsets(x))
-            }));
-            Part::Entries(entries)
-        })
-        .collect();
-    let (mut all, mut area) = (0f64, [0f64; 8]);
-    let mut entries: Vec<(u64, f32, u8)> =
-        Vec::with_capacity(parts.iter().map(|p| if let Part::Entries(e) = p { e.len() } else { 0 }).sum());
-    for p in &parts {
-        match p {
-            Part::Masks(w, n, sub) => {
-                all += *w as f64 * *n as f64;
-                for s in 0..8 {
-                    area[s] += *w as f64 * sub[s] as f64;
-                }
-            }
-            Part::Entries(e) => entries.extend_from_slice(e),
+        }
+        let q = units.of(w);
+        out.all = q * crossings_in_block(&block.mask, k);
+        out.sub = sub.map(|m| q * crossings_in_block(&m, k));
+        return out;
+    }
+    // Each voxel's class (as [`column_key`] gives it), weight and subsets.
+    let mut used = 0u8;
+    for (l, x) in block.iter() {
+        let n = x.normal().unwrap_or([0.0, 0.0, 1.0]);
+        let k = dominant(n);
+        let (word, bit) = ((l >> 6) as usize, 1u64 << (l & 63));
+        out.class[2 * k + (n[k] >= 0.0) as usize][word] |= bit;
+        weight[l as usize] = units.of(s2 / n[k].abs().max(1e-3));
+        let mut m = subsets(x);
+        used |= m;
+        while m != 0 {
+            out.subsets[m.trailing_zeros() as usize][word] |= bit;
+            m &= m - 1;
         }
     }
-    let entries = sort_by_column(&entries, |e| e.0);
-    let low = (1u64 << 21) - 1;
-    let new_run = |prev: Option<u64>, key: u64| match prev {
-        Some(p) => (p >> 21) != (key >> 21) || (key & low) - (p & low) > RUN_GAP as u64,
-        None => true,
-    };
-    let (mut rest_all, mut prev_all) = (0f64, None);
-    let (mut rest, mut prev) = ([0f64; 8], [None; 8]);
-    for (key, w, m) in entries {
-        if new_run(prev_all, key) {
-            rest_all += w as f64;
+    let sum = |m: &Mask| MaskIter::new(*m).map(|l| weight[l as usize]).sum::<u64>();
+    for (c, cm) in out.class.iter().enumerate() {
+        if blockmask::is_empty(cm) {
+            continue;
         }
-        prev_all = Some(key);
-        // Only the subsets the entry is in (most voxels are in few of the eight).
-        let mut bits = m;
+        let k = c / 2;
+        let low = low_layers(k);
+        // This class's starts in the block: of all voxels (entry 8) and of each subset used;
+        // those in the low layers become candidates, the others count now.
+        let mut starts = [[0u64; 8]; 9];
+        starts[8] = starts_in_block(cm, k);
+        let mut bits = used;
         while bits != 0 {
             let s = bits.trailing_zeros() as usize;
             bits &= bits - 1;
-            if new_run(prev[s], key) {
-                rest[s] += w as f64;
+            starts[s] = starts_in_block(&blockmask::and(cm, &out.subsets[s]), k);
+        }
+        let mut candidates = [0u64; 8];
+        for (s, m) in starts.iter().enumerate() {
+            if s < 8 && used >> s & 1 == 0 {
+                continue;
             }
-            prev[s] = Some(key);
+            candidates = blockmask::or(&candidates, &blockmask::and(m, &low));
+            let sure = sum(&blockmask::and_not(m, &low));
+            if s == 8 {
+                out.all += sure;
+            } else {
+                out.sub[s] += sure;
+            }
+        }
+        for l in MaskIter::new(candidates) {
+            let (word, bit) = ((l >> 6) as usize, 1u64 << (l & 63));
+            let sets = (0..9).fold(0u16, |a, s| a | ((starts[s][word] & bit != 0) as u16) << s);
+            out.candidates.push((l, c as u8, sets, weight[l as usize]));
         }
     }
-    (all + rest_all, std::array::from_fn(|s| area[s] + rest[s]))
+    out
+}
+
+/// Areas in m^2 (as [`total_area`] computes them) of the whole surface covered by the map's
+/// voxels and of up to eight subsets of it at once: bit `s` of `subsets(voxel)` puts a voxel in
+/// subset `s`. Each block's crossings are counted by bit masks ([`block_crossings`]), in
+/// parallel over blocks; then, in parallel too, the candidates at each block's low faces
+/// against the block before. Weights add up as whole numbers of units ([`Units`]), exactly and
+/// so in any order: each figure equals [`total_area`] over that subset, bit for bit, with no
+/// sort and no sequential pass over the voxels.
+pub fn total_areas(map: &VoxelMap, subsets: impl Fn(&Voxel) -> u8 + Sync) -> (f64, [f64; 8]) {
+    use rayon::prelude::*;
+    let s2 = map.voxel_size() * map.voxel_size();
+    let units = Units::new(s2);
+    let counted: Vec<BlockCrossings> = map
+        .blocks
+        .par_iter()
+        .with_min_len(64)
+        .map_init(|| Box::new([0u64; 512]), |weight, block| block_crossings(block, s2, &units, &subsets, weight))
+        .collect();
+    let add = |a: (u128, [u128; 8]), b: (u128, [u128; 8])| (a.0 + b.0, std::array::from_fn(|s| a.1[s] + b.1[s]));
+    let (all, sub) = map
+        .keys
+        .par_iter()
+        .zip(counted.par_iter())
+        .with_min_len(64)
+        .map(|(key, b)| {
+            let mut all = b.all as u128;
+            let mut sub = b.sub.map(|x| x as u128);
+            // The blocks before this one along each axis (looked up once each).
+            let mut before: [Option<Option<&BlockCrossings>>; 3] = [None; 3];
+            for &(l, c, sets, w) in &b.candidates {
+                let k = c as usize / 2;
+                let prev = *before[k].get_or_insert_with(|| {
+                    let mut p = *key;
+                    p[k] -= 1;
+                    map.index.get(&p).map(|slot| &counted[*slot as usize])
+                });
+                // Its voxels one or two before `l` (positions 7 and 6 there), in each set.
+                let mut kill = 0u16;
+                if let Some(prev) = prev {
+                    let shift = 3 * k as u32;
+                    let p = (l >> shift) & 7;
+                    for &q in if p == 0 { &[7u16, 6][..] } else { &[7u16][..] } {
+                        let lq = l - (p << shift) + (q << shift);
+                        let (word, bit) = ((lq >> 6) as usize, 1u64 << (lq & 63));
+                        if prev.class[c as usize][word] & bit == 0 {
+                            continue;
+                        }
+                        kill |= 1 << 8;
+                        for s in 0..8 {
+                            kill |= ((prev.subsets[s][word] & bit != 0) as u16) << s;
+                        }
+                    }
+                }
+                let live = sets & !kill;
+                all += (live >> 8 & 1) as u128 * w as u128;
+                for (s, x) in sub.iter_mut().enumerate() {
+                    *x += (live >> s & 1) as u128 * w as u128;
+                }
+            }
+            (all, sub)
+        })
+        .reduce(|| (0, [0; 8]), add);
+    (units.area(all), sub.map(|n| units.area(n)))
 }
 
 #[cfg(test)]
@@ -595,6 +780,52 @@ mod tests {
             let half: Vec<VoxelIndex> = vs.iter().copied().filter(|v| v[0] < 4).collect();
             let (area, _) = surface_area(&map, &half);
             assert!((area - want / 2.0).abs() < 1e-9 * want, "{zs:?}: half {area}");
+        }
+    }
+
+    #[test]
+    fn the_block_counted_totals_equal_the_sorted_column_walk() {
+        // A slab 3-6 voxels thick over 4 x 4 x 3 blocks, so that columns along every axis cross
+        // block faces, with random normals (a few unknown) and one block of a single normal;
+        // three subsets by the stored normals.
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let (mut vs, mut ns) = (Vec::new(), Vec::new());
+        for z in -8..16 {
+            for y in -16..16 {
+                for x in -16..16 {
+                    let surface = (x + 2 * y) / 5 - z;
+                    if !(0..=(3 + (x & 3))).contains(&surface) || next() % 4 == 0 {
+                        continue;
+                    }
+                    let n = if (x >> 3, y >> 3, z >> 3) == (0, 0, 0) {
+                        [0.0, 0.6, -0.8]
+                    } else if next() % 17 == 0 {
+                        [0.0; 3]
+                    } else {
+                        let n = [0, 1, 2].map(|_| (next() % 2001) as f32 / 1000.0 - 1.0);
+                        let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt().max(1e-6);
+                        n.map(|c| c / len)
+                    };
+                    vs.push([x, y, z]);
+                    ns.push(n);
+                }
+            }
+        }
+        let map = map_with_normals(&vs, &ns);
+        let subsets = |x: &Voxel| (x.normal[0] > 0) as u8 | ((x.normal[1] % 3 == 0) as u8) << 1 | ((x.normal[2] & 4 != 0) as u8) << 5;
+        let (all, sub) = total_areas(&map, subsets);
+        assert!(all > 0.0);
+        assert_eq!(all, total_area(&map, vs.iter().copied()));
+        for s in 0..8 {
+            let of: Vec<VoxelIndex> = vs.iter().copied().filter(|v| map.voxel(*v).is_some_and(|x| subsets(x) >> s & 1 == 1)).collect();
+            assert_eq!(sub[s], total_area(&map, of.iter().copied()), "subset {s}");
+            assert_eq!(of.is_empty(), sub[s] == 0.0, "subset {s}");
         }
     }
 
