@@ -37,11 +37,116 @@ const DOT_MARGIN: f64 = 1e-5;
 /// pairs across block faces give edges between those labels, and one union-find over the edges
 /// merges them.
 pub fn clusters(map: &VoxelMap, selected: &[VoxelIndex], min_normal_dot: f32, gap: u32) -> Vec<Vec<VoxelIndex>> {
+    clusters_on(has_popcnt(), map, selected, min_normal_dot, gap)
+}
+
+/// Whether this CPU has the POPCNT instruction (the default build targets baseline x86-64,
+/// whose `count_ones` is a software popcount of about 15 instructions).
+fn has_popcnt() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return std::arch::is_x86_feature_detected!("popcnt");
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}
+
+/// Defines `$name`, which runs `$body` (an always-inlined function of `$args`) compiled with
+/// POPCNT where its first argument `popcnt` is set (the caller has checked the CPU), as built
+/// otherwise: the per-block passes rank voxels by popcount.
+macro_rules! popcnt_dispatch {
+    ($(#[$doc:meta])* fn $name:ident($($arg:ident: $ty:ty),*) $(-> $ret:ty)? = $body:ident) => {
+        $(#[$doc])*
+        #[allow(clippy::too_many_arguments)]
+        fn $name(popcnt: bool, $($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            if popcnt {
+                #[target_feature(enable = "popcnt")]
+                #[allow(clippy::too_many_arguments)]
+                fn with_popcnt($($arg: $ty),*) $(-> $ret)? {
+                    $body($($arg),*)
+                }
+                #[allow(unsafe_code)]
+                // SAFETY: `popcnt` is set only where `is_x86_feature_detected!("popcnt")` holds.
+                return unsafe { with_popcnt($($arg),*) };
+            }
+            let _ = popcnt;
+            $body($($arg),*)
+        }
+    };
+}
+
+popcnt_dispatch! {
+    /// [`SelIndex::cone_into`], with POPCNT where `popcnt` is set.
+    fn cone_into_on(index: &SelIndex, map: &VoxelMap, bi: usize, out: &mut [Option<[f32; 3]>]) -> (Cone, bool) = cone_into
+}
+
+popcnt_dispatch! {
+    /// [`label_block`], with POPCNT where `popcnt` is set.
+    fn label_block_on(
+        index: &SelIndex,
+        map: &VoxelMap,
+        bi: usize,
+        pc: &mut [u32],
+        nc: &mut [Option<[f32; 3]>],
+        normals_needed: bool,
+        whole: bool,
+        min_normal_dot: f32
+    ) -> Vec<(Mask, u32)> = label_block
+}
+
+popcnt_dispatch! {
+    /// [`cross_edges`], with POPCNT where `popcnt` is set.
+    fn cross_edges_on(
+        index: &SelIndex,
+        bi: usize,
+        near: &[([Option<u32>; 27], u32)],
+        parts: &[Vec<(Mask, u32)>],
+        parent: &[u32],
+        normals: &[Option<[f32; 3]>],
+        min_normal_dot: f32,
+        out: &mut Vec<(u32, u32)>
+    ) = cross_edges
+}
+
+/// [`SelIndex::cone_into`] as a function (for [`cone_into_on`]).
+#[inline(always)]
+fn cone_into(index: &SelIndex, map: &VoxelMap, bi: usize, out: &mut [Option<[f32; 3]>]) -> (Cone, bool) {
+    index.cone_into(map, bi, out)
+}
+
+/// Labels block `bi` from its own voxels (`pc`: its entries of the union-find forest), by its
+/// parts' masks when all its normals agree (`whole`; returns the parts with their roots), else
+/// each pair tested; first decodes its normals into `nc` when `normals_needed`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn label_block(
+    index: &SelIndex,
+    map: &VoxelMap,
+    bi: usize,
+    pc: &mut [u32],
+    nc: &mut [Option<[f32; 3]>],
+    normals_needed: bool,
+    whole: bool,
+    min_normal_dot: f32,
+) -> Vec<(Mask, u32)> {
+    let s = &index.sel[bi];
+    if normals_needed {
+        index.block_normals(map, bi, nc);
+    }
+    if whole {
+        label_by_masks(s, pc)
+    } else {
+        label_voxel_by_voxel(s, nc, min_normal_dot, pc);
+        Vec::new()
+    }
+}
+
+/// [`clusters`], the per-block passes compiled with POPCNT where `popcnt` is set (see [`on`]).
+fn clusters_on(popcnt: bool, map: &VoxelMap, selected: &[VoxelIndex], min_normal_dot: f32, gap: u32) -> Vec<Vec<VoxelIndex>> {
     let n = selected.len();
     let mut index = SelIndex::new(selected);
     // Union-find and normals by block-order position (see `SelIndex`); every normal is read
     // when gaps are bridged, else only those of blocks that pair voxel by voxel.
-    let (mut parent, normals) = join_touching(map, &index, min_normal_dot, gap > 0);
+    let (mut parent, normals) = join_touching(popcnt, map, &index, min_normal_dot, gap > 0);
     if gap > 0 && n > 1 {
         bridge_gaps(&mut index, selected, &normals, min_normal_dot, gap.min(MAX_GAP_VOXELS) as i32 + 1, &mut parent);
     }
@@ -219,7 +324,13 @@ fn split_by_counts<'a, T>(mut v: &'a mut [T], counts: impl Iterator<Item = usize
 /// Returns the union-find forest over block-order positions and the selected voxels' normals
 /// by block-order position: all of them with `all_normals`, else those of the blocks that pair
 /// voxel by voxel (the others are left unknown and never read).
-fn join_touching(map: &VoxelMap, index: &SelIndex, min_normal_dot: f32, all_normals: bool) -> (Vec<u32>, Vec<Option<[f32; 3]>>) {
+fn join_touching(
+    popcnt: bool,
+    map: &VoxelMap,
+    index: &SelIndex,
+    min_normal_dot: f32,
+    all_normals: bool,
+) -> (Vec<u32>, Vec<Option<[f32; 3]>>) {
     use rayon::prelude::*;
     let nb = index.keys.len();
     let n = index.sel.last().map_or(0, |s| (s.base + s.count) as usize);
@@ -231,7 +342,7 @@ fn join_touching(map: &VoxelMap, index: &SelIndex, min_normal_dot: f32, all_norm
         .into_par_iter()
         .enumerate()
         .with_min_len(64)
-        .map(|(bi, nc)| index.cone_into(map, bi, nc))
+        .map(|(bi, nc)| cone_into_on(popcnt, index, map, bi, nc))
         .unzip();
     // Blocks in which every pair of normals agrees: their voxels join by their parts' masks.
     let whole: Vec<bool> = cones.iter().map(|c| c.all_agree(c, min_normal_dot)).collect();
@@ -268,16 +379,8 @@ fn join_touching(map: &VoxelMap, index: &SelIndex, min_normal_dot: f32, all_norm
         .enumerate()
         .with_min_len(16)
         .map(|(bi, (pc, nc))| {
-            let s = &index.sel[bi];
-            if !decoded[bi] && (all_normals || near[bi].1 != ALL_SLOTS) {
-                index.block_normals(map, bi, nc);
-            }
-            if whole[bi] {
-                label_by_masks(s, pc)
-            } else {
-                label_voxel_by_voxel(s, nc, min_normal_dot, pc);
-                Vec::new()
-            }
+            let normals_needed = !decoded[bi] && (all_normals || near[bi].1 != ALL_SLOTS);
+            label_block_on(popcnt, index, map, bi, pc, nc, normals_needed, whole[bi], min_normal_dot)
         })
         .collect();
     // The pairs across block faces (each block pair once: the later slots), in parallel over
@@ -286,7 +389,7 @@ fn join_touching(map: &VoxelMap, index: &SelIndex, min_normal_dot: f32, all_norm
         .into_par_iter()
         .with_min_len(16)
         .fold(Vec::new, |mut out, bi| {
-            cross_edges(index, bi, &near, &parts, &parent, &normals, min_normal_dot, &mut out);
+            cross_edges_on(popcnt, index, bi, &near, &parts, &parent, &normals, min_normal_dot, &mut out);
             out
         })
         .reduce(Vec::new, |mut a, mut b| {
@@ -301,6 +404,7 @@ fn join_touching(map: &VoxelMap, index: &SelIndex, min_normal_dot: f32, all_norm
 
 /// Labels of a block whose voxels all agree: its 26-connected parts, each rooted at its first
 /// voxel; `pc` gets each voxel's root (a block-order position). Returns the parts with their roots.
+#[inline(always)]
 fn label_by_masks(s: &BlockSel, pc: &mut [u32]) -> Vec<(Mask, u32)> {
     let mut masks: Vec<Mask> = Vec::new();
     blockmask::components(&s.mask, &mut masks);
@@ -322,6 +426,7 @@ fn label_by_masks(s: &BlockSel, pc: &mut [u32]) -> Vec<(Mask, u32)> {
 
 /// Labels of a block from its voxel pairs inside it, each tested (`nc`: the block's normals in
 /// local order); `pc` gets each voxel's root (a block-order position).
+#[inline(always)]
 fn label_voxel_by_voxel(s: &BlockSel, nc: &[Option<[f32; 3]>], min_normal_dot: f32, pc: &mut [u32]) {
     for (r, p) in pc.iter_mut().enumerate() {
         *p = r as u32;
@@ -388,6 +493,7 @@ const OFFSETS_INTO: [([[i32; 3]; 9], usize); 27] = {
 /// neighbours in the later slots: between the parts of two blocks joined by masks, else each
 /// pair of voxels across the face tested. Consecutive repeats are left out.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn cross_edges(
     index: &SelIndex,
     bi: usize,
@@ -488,7 +594,7 @@ const MIXED: u32 = u32::MAX;
 
 impl BlockSel {
     /// The rank among the block's selected voxels of local voxel `l` (0..512), if selected.
-    #[inline]
+    #[inline(always)]
     fn rank(&self, l: i32) -> Option<u32> {
         let (w, bit) = ((l >> 6) as usize, l & 63);
         if self.mask[w] >> bit & 1 == 0 {
@@ -513,6 +619,7 @@ struct BlockRanks<'a> {
 }
 
 impl<'a> BlockRanks<'a> {
+    #[inline(always)]
     fn new(block: &'a crate::block::Block) -> Self {
         let mut before = [0u32; 8];
         let mut n = 0;
@@ -524,7 +631,7 @@ impl<'a> BlockRanks<'a> {
     }
 
     /// The voxel at local index `l`, if occupied.
-    #[inline]
+    #[inline(always)]
     fn voxel(&self, l: u16) -> Option<&'a Voxel> {
         let (w, bit) = ((l >> 6) as usize, l & 63);
         let m = self.block.mask[w];
@@ -637,6 +744,7 @@ impl SelIndex {
 
     /// The normals of block `bi`'s selected voxels in local order (None when unknown or not in
     /// the map) into `out`.
+    #[inline(always)]
     fn block_normals(&self, map: &VoxelMap, bi: usize, out: &mut [Option<[f32; 3]>]) {
         let Some(block) = map.block(self.keys[bi]) else { return };
         let s = &self.sel[bi];
@@ -674,6 +782,7 @@ impl SelIndex {
     /// normals are all the same (a flat patch), else from each, decoded into `out` (the block's
     /// normals in local order, as [`SelIndex::block_normals`] gives them). Also whether `out`
     /// was filled.
+    #[inline(always)]
     fn cone_into(&self, map: &VoxelMap, bi: usize, out: &mut [Option<[f32; 3]>]) -> (Cone, bool) {
         let Some(block) = map.block(self.keys[bi]) else { return (Cone::Free, true) };
         // The selected voxels by rank in the block (a block holds about three times the
@@ -898,6 +1007,11 @@ mod tests {
                 let want = clusters_pairwise(&map, sel, dot);
                 assert!(want.len() > 1, "{deg}: {} clusters", want.len());
                 assert_eq!(clusters(&map, sel, dot, 0), want, "{deg} degrees");
+                // The baseline build and the POPCNT one label alike.
+                assert_eq!(clusters_on(false, &map, sel, dot, 0), want, "{deg} degrees, baseline");
+                if has_popcnt() {
+                    assert_eq!(clusters_on(true, &map, sel, dot, 0), want, "{deg} degrees, popcnt");
+                }
             }
         }
     }
