@@ -617,7 +617,7 @@ fn starts_in_block(m: &Mask, k: usize) -> Mask {
 /// starts a crossing of a set when no voxel of the set with the same column class lies one or
 /// two voxels before it along the class's axis (by bit masks); those at positions 0 and 1 are
 /// left to [`total_areas`] to check against the block before. `weight`: scratch, by local index.
-fn block_crossings(block: &Block, s2: f32, units: &Units, subsets: &impl Fn(&Voxel) -> u8, weight: &mut [u64; 512]) -> BlockCrossings {
+fn block_crossings(block: &Block, s2: f32, units: &Units, subsets: &impl Fn(&Voxel) -> u8, weight: &mut [f32; 512]) -> BlockCrossings {
     let mut out = BlockCrossings { all: 0, sub: [0; 8], class: [[0; 8]; CLASSES], subsets: [[0; 8]; 8], candidates: Vec::new() };
     if let Some((k, w)) = uniform_block(block, s2) {
         let mut sub = [[0u64; 8]; 8];
@@ -632,22 +632,37 @@ fn block_crossings(block: &Block, s2: f32, units: &Units, subsets: &impl Fn(&Vox
         out.sub = sub.map(|m| q * crossings_in_block(&m, k));
         return out;
     }
-    // Each voxel's class (as [`column_key`] gives it), weight and subsets.
+    // Each voxel's class (as [`column_key`] gives it: the axis of [`dominant`] and the sign of
+    // that component), weight and subsets, a mask word at a time.
     let mut used = 0u8;
-    for (l, x) in block.iter() {
-        let n = x.normal().unwrap_or([0.0, 0.0, 1.0]);
-        let k = dominant(n);
-        let (word, bit) = ((l >> 6) as usize, 1u64 << (l & 63));
-        out.class[2 * k + (n[k] >= 0.0) as usize][word] |= bit;
-        weight[l as usize] = units.of(s2 / n[k].abs().max(1e-3));
-        let mut m = subsets(x);
-        used |= m;
-        while m != 0 {
-            out.subsets[m.trailing_zeros() as usize][word] |= bit;
-            m &= m - 1;
+    let mut voxels = block.voxels.iter();
+    for (word, &mask) in block.mask.iter().enumerate() {
+        let mut bits = mask;
+        while bits != 0 {
+            let b = bits.trailing_zeros();
+            bits &= bits - 1;
+            let Some(x) = voxels.next() else { break };
+            let n = x.normal().unwrap_or([0.0, 0.0, 1.0]);
+            let a = n.map(f32::abs);
+            let (k, nk) = if a[0] >= a[1] && a[0] >= a[2] {
+                (0, n[0])
+            } else if a[1] >= a[2] {
+                (1, n[1])
+            } else {
+                (2, n[2])
+            };
+            let bit = 1u64 << b;
+            out.class[2 * k + (nk >= 0.0) as usize][word] |= bit;
+            weight[word << 6 | b as usize] = s2 / nk.abs().max(1e-3);
+            let mut m = subsets(x);
+            used |= m;
+            while m != 0 {
+                out.subsets[m.trailing_zeros() as usize][word] |= bit;
+                m &= m - 1;
+            }
         }
     }
-    let sum = |m: &Mask| MaskIter::new(*m).map(|l| weight[l as usize]).sum::<u64>();
+    let sum = |m: &Mask| MaskIter::new(*m).map(|l| units.of(weight[l as usize])).sum::<u64>();
     for (c, cm) in out.class.iter().enumerate() {
         if blockmask::is_empty(cm) {
             continue;
@@ -679,8 +694,14 @@ fn block_crossings(block: &Block, s2: f32, units: &Units, subsets: &impl Fn(&Vox
         }
         for l in MaskIter::new(candidates) {
             let (word, bit) = ((l >> 6) as usize, 1u64 << (l & 63));
-            let sets = (0..9).fold(0u16, |a, s| a | ((starts[s][word] & bit != 0) as u16) << s);
-            out.candidates.push((l, c as u8, sets, weight[l as usize]));
+            let mut sets = ((starts[8][word] & bit != 0) as u16) << 8;
+            let mut bits = used;
+            while bits != 0 {
+                let s = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                sets |= ((starts[s][word] & bit != 0) as u16) << s;
+            }
+            out.candidates.push((l, c as u8, sets, units.of(weight[l as usize])));
         }
     }
     out
@@ -701,7 +722,7 @@ pub fn total_areas(map: &VoxelMap, subsets: impl Fn(&Voxel) -> u8 + Sync) -> (f6
         .blocks
         .par_iter()
         .with_min_len(64)
-        .map_init(|| Box::new([0u64; 512]), |weight, block| block_crossings(block, s2, &units, &subsets, weight))
+        .map_init(|| Box::new([0f32; 512]), |weight, block| block_crossings(block, s2, &units, &subsets, weight))
         .collect();
     let add = |a: (u128, [u128; 8]), b: (u128, [u128; 8])| (a.0 + b.0, std::array::from_fn(|s| a.1[s] + b.1[s]));
     let (all, sub) = map
@@ -733,15 +754,21 @@ pub fn total_areas(map: &VoxelMap, subsets: impl Fn(&Voxel) -> u8 + Sync) -> (f6
                             continue;
                         }
                         kill |= 1 << 8;
-                        for s in 0..8 {
+                        let mut bits = sets as u8;
+                        while bits != 0 {
+                            let s = bits.trailing_zeros() as usize;
+                            bits &= bits - 1;
                             kill |= ((prev.subsets[s][word] & bit != 0) as u16) << s;
                         }
                     }
                 }
                 let live = sets & !kill;
                 all += (live >> 8 & 1) as u128 * w as u128;
-                for (s, x) in sub.iter_mut().enumerate() {
-                    *x += (live >> s & 1) as u128 * w as u128;
+                let mut bits = live as u8;
+                while bits != 0 {
+                    let s = bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    sub[s] += w as u128;
                 }
             }
             (all, sub)
