@@ -300,6 +300,26 @@ const HALF_INSIDE: [u16; 32] = {
     t
 };
 
+/// Which neighbours of local voxel `l` at the offsets of [`HALF`] (bit i for offset i) are set
+/// in `mask`, for the offsets that stay inside the block (the others' bits are meaningless: the
+/// caller masks them with [`HALF_INSIDE`]). The first four offsets lie in the voxel's slice
+/// (bits b + 1, b + 7, b + 8, b + 9 of its word, b = l mod 64), the other nine in the next
+/// slice (bits b - 9 ..= b + 9 there, in rows of three).
+#[inline(always)]
+fn half_neighbours(mask: &Mask, l: u16) -> u16 {
+    let (z, b) = ((l >> 6) as usize, (l & 63) as u32);
+    let w0 = mask[z] >> b;
+    let same = (w0 >> 1 & 1) | (w0 >> 6 & 0b1110);
+    let next = match mask.get(z + 1) {
+        // The next slice's word with bit b - 9 moved to bit 0.
+        Some(&w1) if b >= 9 => w1 >> (b - 9),
+        Some(&w1) => w1 << (9 - b),
+        None => 0,
+    };
+    let up = (next & 7) | (next >> 5 & 0b11_1000) | (next >> 10 & 0b1_1100_0000);
+    (same | up << 4) as u16
+}
+
 /// Whether two normals agree: both known and within the angle, or either unknown.
 #[inline]
 fn agree(a: Option<[f32; 3]>, b: Option<[f32; 3]>, min_normal_dot: f32) -> bool {
@@ -436,7 +456,9 @@ fn label_voxel_by_voxel(s: &BlockSel, nc: &[Option<[f32; 3]>], min_normal_dot: f
         let (x, y, z) = (l & 7, (l >> 3) & 7, l >> 6);
         let faces =
             (x == 0) as usize | ((x == 7) as usize) << 1 | ((y == 0) as usize) << 2 | ((y == 7) as usize) << 3 | ((z == 7) as usize) << 4;
-        let mut inside = HALF_INSIDE[faces];
+        // Of those, the ones selected, read from the mask words of the voxel's slice and the
+        // next (bit i for offset i of HALF), rather than probed one by one.
+        let mut inside = HALF_INSIDE[faces] & half_neighbours(&s.mask, l);
         // The root of r's label, kept across its neighbours (a link makes the lower root the root).
         let mut root = find(pc, r as u32);
         while inside != 0 {
