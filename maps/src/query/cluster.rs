@@ -37,7 +37,19 @@ const DOT_MARGIN: f64 = 1e-5;
 /// pairs across block faces give edges between those labels, and one union-find over the edges
 /// merges them.
 pub fn clusters(map: &VoxelMap, selected: &[VoxelIndex], min_normal_dot: f32, gap: u32) -> Vec<Vec<VoxelIndex>> {
-    clusters_on(has_popcnt(), map, selected, min_normal_dot, gap)
+    clusters_on(has_popcnt(), map, selected, min_normal_dot, gap, 1)
+}
+
+/// [`clusters`], listing only the clusters of at least `min_voxels` voxels (in the same order):
+/// a query that drops small regions need not gather the voxels of the many tiny ones.
+pub(crate) fn clusters_of_at_least(
+    map: &VoxelMap,
+    selected: &[VoxelIndex],
+    min_normal_dot: f32,
+    gap: u32,
+    min_voxels: usize,
+) -> Vec<Vec<VoxelIndex>> {
+    clusters_on(has_popcnt(), map, selected, min_normal_dot, gap, min_voxels)
 }
 
 /// Whether this CPU has the POPCNT instruction (the default build targets baseline x86-64,
@@ -140,8 +152,16 @@ fn label_block(
     }
 }
 
-/// [`clusters`], the per-block passes compiled with POPCNT where `popcnt` is set (see [`on`]).
-fn clusters_on(popcnt: bool, map: &VoxelMap, selected: &[VoxelIndex], min_normal_dot: f32, gap: u32) -> Vec<Vec<VoxelIndex>> {
+/// [`clusters_of_at_least`], the per-block passes compiled with POPCNT where `popcnt` is set
+/// (see [`popcnt_dispatch`]).
+fn clusters_on(
+    popcnt: bool,
+    map: &VoxelMap,
+    selected: &[VoxelIndex],
+    min_normal_dot: f32,
+    gap: u32,
+    min_voxels: usize,
+) -> Vec<Vec<VoxelIndex>> {
     let n = selected.len();
     let mut index = SelIndex::new(selected);
     // Union-find and normals by block-order position (see `SelIndex`); every normal is read
@@ -150,9 +170,10 @@ fn clusters_on(popcnt: bool, map: &VoxelMap, selected: &[VoxelIndex], min_normal
     if gap > 0 && n > 1 {
         bridge_gaps(&mut index, selected, &normals, min_normal_dot, gap.min(MAX_GAP_VOXELS) as i32 + 1, &mut parent);
     }
-    for p in 0..n as u32 {
-        let r = find(&mut parent, p);
-        parent[p as usize] = r;
+    // Each position's root. Every link points a higher root at a lower one (and path halving
+    // keeps that), so parent[p] <= p: in increasing order, parent[parent[p]] is p's root.
+    for p in 0..n {
+        parent[p] = parent[parent[p] as usize];
     }
     // Each root's cluster, in order of first appearance in `selected`; the clusters' sizes
     // first, so that each list is allocated once.
@@ -169,9 +190,21 @@ fn clusters_on(popcnt: bool, map: &VoxelMap, selected: &[VoxelIndex], min_normal
         of.push(label[r]);
         sizes[label[r] as usize] += 1;
     }
-    let mut out: Vec<Vec<VoxelIndex>> = sizes.iter().map(|s| Vec::with_capacity(*s)).collect();
+    // The clusters listed (those of at least `min_voxels`), by label.
+    let mut listed: Vec<u32> = Vec::with_capacity(sizes.len());
+    let mut out: Vec<Vec<VoxelIndex>> = Vec::new();
+    for s in &sizes {
+        if *s >= min_voxels {
+            listed.push(out.len() as u32);
+            out.push(Vec::with_capacity(*s));
+        } else {
+            listed.push(u32::MAX);
+        }
+    }
     for (v, l) in selected.iter().zip(&of) {
-        out[*l as usize].push(*v);
+        if let Some(c) = out.get_mut(listed[*l as usize] as usize) {
+            c.push(*v);
+        }
     }
     out
 }

@@ -8,7 +8,7 @@ use crate::block::VoxelIndex;
 use crate::map::VoxelMap;
 use crate::query::area::{max_surface_area, total_areas};
 use crate::query::region::{geometry_visiting, Region, RegionKind};
-use crate::query::{cluster::clusters, finish, QueryConfig};
+use crate::query::{cluster::clusters_of_at_least, finish, QueryConfig};
 
 /// The coverage answer.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -38,7 +38,12 @@ pub fn coverage(map: &VoxelMap, cfg: &QueryConfig) -> Coverage {
         || total_areas(map, |v| (v.t_count > 0) as u8 | ((v.uv_count > 0) as u8) << 1),
         || {
             let blind: Vec<VoxelIndex> = map.select(|v| v.t_count == 0 || v.uv_count == 0);
-            unobserved_regions(map, clusters(map, &blind, min_dot, 0), cfg.min_area_m2)
+            // A cluster too small to reach the minimum area whatever its normals is not listed.
+            let mut min_voxels = 1;
+            while min_voxels < blind.len() && max_surface_area(min_voxels, map.voxel_size()) < cfg.min_area_m2 {
+                min_voxels += 1;
+            }
+            unobserved_regions(map, clusters_of_at_least(map, &blind, min_dot, 0, min_voxels), cfg.min_area_m2)
         },
     );
     let t = seen[0].min(surface);
