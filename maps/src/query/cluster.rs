@@ -1063,10 +1063,14 @@ mod tests {
                 assert!(want.len() > 1, "{deg}: {} clusters", want.len());
                 assert_eq!(clusters(&map, sel, dot, 0), want, "{deg} degrees");
                 // The baseline build and the POPCNT one label alike.
-                assert_eq!(clusters_on(false, &map, sel, dot, 0), want, "{deg} degrees, baseline");
+                assert_eq!(clusters_on(false, &map, sel, dot, 0, 1), want, "{deg} degrees, baseline");
                 if has_popcnt() {
-                    assert_eq!(clusters_on(true, &map, sel, dot, 0), want, "{deg} degrees, popcnt");
+                    assert_eq!(clusters_on(true, &map, sel, dot, 0, 1), want, "{deg} degrees, popcnt");
                 }
+                // Listing only the larger clusters keeps them and their order.
+                let large: Vec<Vec<VoxelIndex>> = want.iter().filter(|c| c.len() >= 3).cloned().collect();
+                assert!(!large.is_empty() && large.len() < want.len(), "{deg}: {} of {}", large.len(), want.len());
+                assert_eq!(clusters_of_at_least(&map, sel, dot, 0, 3), large, "{deg} degrees, at least 3");
             }
         }
     }
