@@ -587,7 +587,7 @@ struct BlockCrossings {
     /// The block's voxels by column class (empty for a block counted by masks, whose voxels keep
     /// off its faces across their axis and so never continue a crossing of the next block).
     class: [Mask; CLASSES],
-    /// The block's voxels in each subset (as `class`).
+    /// The block's voxels in each subset.
     subsets: [Mask; 8],
     /// Voxels at positions 0 and 1 along their class's axis that start a crossing of some set
     /// inside the block: (local index, class, the sets: bit 8 all voxels, bit `s` subset `s`,
@@ -630,6 +630,8 @@ fn block_crossings(block: &Block, s2: f32, units: &Units, subsets: &impl Fn(&Vox
         let q = units.of(w);
         out.all = q * crossings_in_block(&block.mask, k);
         out.sub = sub.map(|m| q * crossings_in_block(&m, k));
+        // (Its class masks stay empty: see `class`.)
+        out.subsets = sub;
         return out;
     }
     // Each voxel's class (as [`column_key`] gives it: the axis of [`dominant`] and the sign of
@@ -715,66 +717,94 @@ fn block_crossings(block: &Block, s2: f32, units: &Units, subsets: &impl Fn(&Vox
 /// so in any order: each figure equals [`total_area`] over that subset, bit for bit, with no
 /// sort and no sequential pass over the voxels.
 pub fn total_areas(map: &VoxelMap, subsets: impl Fn(&Voxel) -> u8 + Sync) -> (f64, [f64; 8]) {
-    use rayon::prelude::*;
-    let s2 = map.voxel_size() * map.voxel_size();
-    let units = Units::new(s2);
-    let counted: Vec<BlockCrossings> = map
-        .blocks
-        .par_iter()
-        .with_min_len(64)
-        .map_init(|| Box::new([0f32; 512]), |weight, block| block_crossings(block, s2, &units, &subsets, weight))
-        .collect();
-    let add = |a: (u128, [u128; 8]), b: (u128, [u128; 8])| (a.0 + b.0, std::array::from_fn(|s| a.1[s] + b.1[s]));
-    let (all, sub) = map
-        .keys
-        .par_iter()
-        .zip(counted.par_iter())
-        .with_min_len(64)
-        .map(|(key, b)| {
-            let mut all = b.all as u128;
-            let mut sub = b.sub.map(|x| x as u128);
-            // The blocks before this one along each axis (looked up once each).
-            let mut before: [Option<Option<&BlockCrossings>>; 3] = [None; 3];
-            for &(l, c, sets, w) in &b.candidates {
-                let k = c as usize / 2;
-                let prev = *before[k].get_or_insert_with(|| {
-                    let mut p = *key;
-                    p[k] -= 1;
-                    map.index.get(&p).map(|slot| &counted[*slot as usize])
-                });
-                // Its voxels one or two before `l` (positions 7 and 6 there), in each set.
-                let mut kill = 0u16;
-                if let Some(prev) = prev {
-                    let shift = 3 * k as u32;
-                    let p = (l >> shift) & 7;
-                    for &q in if p == 0 { &[7u16, 6][..] } else { &[7u16][..] } {
-                        let lq = l - (p << shift) + (q << shift);
-                        let (word, bit) = ((lq >> 6) as usize, 1u64 << (lq & 63));
-                        if prev.class[c as usize][word] & bit == 0 {
-                            continue;
-                        }
-                        kill |= 1 << 8;
-                        let mut bits = sets as u8;
-                        while bits != 0 {
-                            let s = bits.trailing_zeros() as usize;
-                            bits &= bits - 1;
-                            kill |= ((prev.subsets[s][word] & bit != 0) as u16) << s;
+    BlockTotals::count(map, subsets).areas(map)
+}
+
+/// [`total_areas`] in its two passes, so that a caller can read each block's subsets (the
+/// pass over the voxels) before the areas are summed.
+pub(crate) struct BlockTotals {
+    units: Units,
+    /// By block slot of the map.
+    counted: Vec<BlockCrossings>,
+}
+
+impl BlockTotals {
+    /// The pass over every block's voxels (in parallel over blocks).
+    pub(crate) fn count(map: &VoxelMap, subsets: impl Fn(&Voxel) -> u8 + Sync) -> BlockTotals {
+        use rayon::prelude::*;
+        let s2 = map.voxel_size() * map.voxel_size();
+        let units = Units::new(s2);
+        let counted = map
+            .blocks
+            .par_iter()
+            .with_min_len(64)
+            .map_init(|| Box::new([0f32; 512]), |weight, block| block_crossings(block, s2, &units, &subsets, weight))
+            .collect();
+        BlockTotals { units, counted }
+    }
+
+    /// The voxels of the block at `slot` (of the map counted) in subset `s` (0..8).
+    pub(crate) fn subset(&self, slot: usize, s: usize) -> &Mask {
+        &self.counted[slot].subsets[s]
+    }
+
+    /// The areas of [`total_areas`] (the candidates at the blocks' low faces checked, in
+    /// parallel over blocks, and the sums) of `map`, the map counted.
+    pub(crate) fn areas(&self, map: &VoxelMap) -> (f64, [f64; 8]) {
+        use rayon::prelude::*;
+        let (units, counted) = (&self.units, &self.counted);
+        let add = |a: (u128, [u128; 8]), b: (u128, [u128; 8])| (a.0 + b.0, std::array::from_fn(|s| a.1[s] + b.1[s]));
+        let (all, sub) = map
+            .keys
+            .par_iter()
+            .zip(counted.par_iter())
+            .with_min_len(64)
+            .map(|(key, b)| {
+                let mut all = b.all as u128;
+                let mut sub = b.sub.map(|x| x as u128);
+                // The blocks before this one along each axis (looked up once each).
+                let mut before: [Option<Option<&BlockCrossings>>; 3] = [None; 3];
+                for &(l, c, sets, w) in &b.candidates {
+                    let k = c as usize / 2;
+                    let prev = *before[k].get_or_insert_with(|| {
+                        let mut p = *key;
+                        p[k] -= 1;
+                        map.index.get(&p).map(|slot| &counted[*slot as usize])
+                    });
+                    // Its voxels one or two before `l` (positions 7 and 6 there), in each set.
+                    let mut kill = 0u16;
+                    if let Some(prev) = prev {
+                        let shift = 3 * k as u32;
+                        let p = (l >> shift) & 7;
+                        for &q in if p == 0 { &[7u16, 6][..] } else { &[7u16][..] } {
+                            let lq = l - (p << shift) + (q << shift);
+                            let (word, bit) = ((lq >> 6) as usize, 1u64 << (lq & 63));
+                            if prev.class[c as usize][word] & bit == 0 {
+                                continue;
+                            }
+                            kill |= 1 << 8;
+                            let mut bits = sets as u8;
+                            while bits != 0 {
+                                let s = bits.trailing_zeros() as usize;
+                                bits &= bits - 1;
+                                kill |= ((prev.subsets[s][word] & bit != 0) as u16) << s;
+                            }
                         }
                     }
+                    let live = sets & !kill;
+                    all += (live >> 8 & 1) as u128 * w as u128;
+                    let mut bits = live as u8;
+                    while bits != 0 {
+                        let s = bits.trailing_zeros() as usize;
+                        bits &= bits - 1;
+                        sub[s] += w as u128;
+                    }
                 }
-                let live = sets & !kill;
-                all += (live >> 8 & 1) as u128 * w as u128;
-                let mut bits = live as u8;
-                while bits != 0 {
-                    let s = bits.trailing_zeros() as usize;
-                    bits &= bits - 1;
-                    sub[s] += w as u128;
-                }
-            }
-            (all, sub)
-        })
-        .reduce(|| (0, [0; 8]), add);
-    (units.area(all), sub.map(|n| units.area(n)))
+                (all, sub)
+            })
+            .reduce(|| (0, [0; 8]), add);
+        (units.area(all), sub.map(|n| units.area(n)))
+    }
 }
 
 #[cfg(test)]

@@ -4,9 +4,10 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::block::VoxelIndex;
+use crate::block::{voxel_of, MaskIter, VoxelIndex};
 use crate::map::VoxelMap;
-use crate::query::area::{max_surface_area, total_areas};
+use crate::query::area::{max_surface_area, BlockTotals};
+use crate::query::blockmask;
 use crate::query::region::{geometry_visiting, Region, RegionKind};
 use crate::query::{cluster::clusters_of_at_least, finish, QueryConfig};
 
@@ -30,14 +31,16 @@ pub struct Coverage {
 /// Coverage of the thermal and UV cameras over the mapped surface.
 pub fn coverage(map: &VoxelMap, cfg: &QueryConfig) -> Coverage {
     let min_dot = cfg.min_normal_dot();
-    // The surface totals (parallel over blocks, with a sequential pass over the sorted
-    // crossings) run beside the selection, its clustering and the regions' geometry, so that
-    // either side's sequential parts overlap the other side's work.
+    // One pass over the voxels (parallel over blocks) counts the surface totals' crossings and
+    // marks what each camera saw (subset 0: seen by the thermal camera, subset 1: by the UV
+    // camera); the blind voxels are read from those marks. Then the totals' sums run beside the
+    // clustering and the regions' geometry, so that either side's sequential parts overlap the
+    // other side's work.
+    let totals = BlockTotals::count(map, |v| (v.t_count > 0) as u8 | ((v.uv_count > 0) as u8) << 1);
     let ((surface, seen), regions) = rayon::join(
-        // Subset 0: seen by the thermal camera; subset 1: seen by the UV camera.
-        || total_areas(map, |v| (v.t_count > 0) as u8 | ((v.uv_count > 0) as u8) << 1),
+        || totals.areas(map),
         || {
-            let blind: Vec<VoxelIndex> = map.select(|v| v.t_count == 0 || v.uv_count == 0);
+            let blind = blind_voxels(map, &totals);
             // A cluster too small to reach the minimum area whatever its normals is not listed.
             let mut min_voxels = 1;
             while min_voxels < blind.len() && max_surface_area(min_voxels, map.voxel_size()) < cfg.min_area_m2 {
@@ -57,6 +60,25 @@ pub fn coverage(map: &VoxelMap, cfg: &QueryConfig) -> Coverage {
         uv_percent: pct(u),
         regions: finish(regions, cfg.min_area_m2),
     }
+}
+
+/// The voxels some camera never saw (t_count or uv_count 0), in block order as
+/// [`VoxelMap::select`] gives them, from the marks of `totals` (in parallel over blocks).
+fn blind_voxels(map: &VoxelMap, totals: &BlockTotals) -> Vec<VoxelIndex> {
+    map.keys
+        .par_iter()
+        .zip(map.blocks.par_iter())
+        .enumerate()
+        .with_min_len(64)
+        .fold(Vec::new, |mut out, (slot, (key, block))| {
+            let seen_by_both = blockmask::and(totals.subset(slot, 0), totals.subset(slot, 1));
+            out.extend(MaskIter::new(blockmask::and_not(&block.mask, &seen_by_both)).map(|l| voxel_of(*key, l)));
+            out
+        })
+        .reduce(Vec::new, |mut a, mut b| {
+            a.append(&mut b);
+            a
+        })
 }
 
 /// The unobserved regions of the blind voxels' clusters, each with its geometry and the camera
