@@ -100,7 +100,8 @@ fn sort_by_column<T: Copy + Send + Sync>(entries: &[T], key: impl Fn(&T) -> u64 
             _ => runs.push((b, i, i + 1)),
         }
     }
-    runs.sort_by_key(|r| r.0);
+    // By block, ties in their order (each run starts at its own index): the stable order.
+    runs.sort_unstable_by_key(|r| (r.0, r.1));
     let mut out: Vec<T> = Vec::with_capacity(entries.len());
     // Where each block column starts in `out` (class, i / 8 and j / 8 equal).
     let mut groups: Vec<usize> = Vec::new();
