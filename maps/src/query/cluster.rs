@@ -37,19 +37,24 @@ const DOT_MARGIN: f64 = 1e-5;
 /// pairs across block faces give edges between those labels, and one union-find over the edges
 /// merges them.
 pub fn clusters(map: &VoxelMap, selected: &[VoxelIndex], min_normal_dot: f32, gap: u32) -> Vec<Vec<VoxelIndex>> {
-    clusters_on(has_popcnt(), map, selected, min_normal_dot, gap, 1)
+    clusters_on(has_popcnt(), map, selected, SelIndex::new(selected), min_normal_dot, gap, 1)
 }
 
-/// [`clusters`], listing only the clusters of at least `min_voxels` voxels (in the same order):
-/// a query that drops small regions need not gather the voxels of the many tiny ones.
-pub(crate) fn clusters_of_at_least(
+/// [`clusters`] of a selection in block order (as [`VoxelMap::select`] gives it) given also as
+/// its blocks' masks (`blocks`: each block with selected voxels, in the same order), so that
+/// the selection need not be indexed voxel by voxel, listing only the clusters of at least
+/// `min_voxels` voxels (in the same order): a query that drops small regions need not gather
+/// the voxels of the many tiny ones.
+pub(crate) fn clusters_of_blocks(
     map: &VoxelMap,
     selected: &[VoxelIndex],
+    blocks: &[(BlockIndex, Mask)],
     min_normal_dot: f32,
     gap: u32,
     min_voxels: usize,
 ) -> Vec<Vec<VoxelIndex>> {
-    clusters_on(has_popcnt(), map, selected, min_normal_dot, gap, min_voxels)
+    let index = SelIndex::of_blocks(blocks);
+    clusters_on(has_popcnt(), map, selected, index, min_normal_dot, gap, min_voxels)
 }
 
 /// Whether this CPU has the POPCNT instruction (the default build targets baseline x86-64,
@@ -152,18 +157,18 @@ fn label_block(
     }
 }
 
-/// [`clusters_of_at_least`], the per-block passes compiled with POPCNT where `popcnt` is set
-/// (see [`popcnt_dispatch`]).
+/// [`clusters_of_blocks`] with `index` the selection's index, the per-block passes compiled
+/// with POPCNT where `popcnt` is set (see [`popcnt_dispatch`]).
 fn clusters_on(
     popcnt: bool,
     map: &VoxelMap,
     selected: &[VoxelIndex],
+    mut index: SelIndex,
     min_normal_dot: f32,
     gap: u32,
     min_voxels: usize,
 ) -> Vec<Vec<VoxelIndex>> {
     let n = selected.len();
-    let mut index = SelIndex::new(selected);
     // Union-find and normals by block-order position (see `SelIndex`); every normal is read
     // when gaps are bridged, else only those of blocks that pair voxel by voxel.
     let (mut parent, normals) = join_touching(popcnt, map, &index, min_normal_dot, gap > 0);
@@ -713,14 +718,35 @@ struct SelIndex {
 impl SelIndex {
     fn new(selected: &[VoxelIndex]) -> Self {
         let mut index = Self::grouped(selected).unwrap_or_else(|| Self::sorted(selected));
-        for s in index.sel.iter_mut() {
+        index.rank_tables();
+        index
+    }
+
+    /// The index of a selection in block order from its blocks' masks (see [`clusters_of_blocks`]).
+    fn of_blocks(blocks: &[(BlockIndex, Mask)]) -> Self {
+        let mut index = SelIndex { perm: Vec::new(), blocks: KeyMap::default(), keys: Vec::with_capacity(blocks.len()), sel: Vec::with_capacity(blocks.len()) };
+        index.blocks.reserve(blocks.len());
+        let mut base = 0u32;
+        for (b, mask) in blocks {
+            let count: u32 = mask.iter().map(|w| w.count_ones()).sum();
+            index.blocks.insert(*b, index.sel.len() as u32);
+            index.keys.push(*b);
+            index.sel.push(BlockSel { mask: *mask, base, count, before: [0; 8], root: MIXED });
+            base += count;
+        }
+        index.rank_tables();
+        index
+    }
+
+    /// Each block's voxels before each word of its mask.
+    fn rank_tables(&mut self) {
+        for s in self.sel.iter_mut() {
             let mut n = 0u16;
             for (b, m) in s.before.iter_mut().zip(&s.mask) {
                 *b = n;
                 n += m.count_ones() as u16;
             }
         }
-        index
     }
 
     /// The index of a selection in any order: its voxels sorted into block order.
@@ -1063,14 +1089,19 @@ mod tests {
                 assert!(want.len() > 1, "{deg}: {} clusters", want.len());
                 assert_eq!(clusters(&map, sel, dot, 0), want, "{deg} degrees");
                 // The baseline build and the POPCNT one label alike.
-                assert_eq!(clusters_on(false, &map, sel, dot, 0, 1), want, "{deg} degrees, baseline");
+                assert_eq!(clusters_on(false, &map, sel, SelIndex::new(sel), dot, 0, 1), want, "{deg} degrees, baseline");
                 if has_popcnt() {
-                    assert_eq!(clusters_on(true, &map, sel, dot, 0, 1), want, "{deg} degrees, popcnt");
+                    assert_eq!(clusters_on(true, &map, sel, SelIndex::new(sel), dot, 0, 1), want, "{deg} degrees, popcnt");
                 }
                 // Listing only the larger clusters keeps them and their order.
                 let large: Vec<Vec<VoxelIndex>> = want.iter().filter(|c| c.len() >= 3).cloned().collect();
                 assert!(!large.is_empty() && large.len() < want.len(), "{deg}: {} of {}", large.len(), want.len());
-                assert_eq!(clusters_of_at_least(&map, sel, dot, 0, 3), large, "{deg} degrees, at least 3");
+                assert_eq!(clusters_on(has_popcnt(), &map, sel, SelIndex::new(sel), dot, 0, 3), large, "{deg} degrees, at least 3");
+                if std::ptr::eq(sel, &in_order) {
+                    // The same from the selection's block masks.
+                    let blocks: Vec<(BlockIndex, Mask)> = map.blocks().map(|(b, x)| (b, *x.mask())).filter(|(_, m)| !blockmask::is_empty(m)).collect();
+                    assert_eq!(clusters_of_blocks(&map, sel, &blocks, dot, 0, 3), large, "{deg} degrees, from masks");
+                }
             }
         }
     }

@@ -4,12 +4,12 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::block::{voxel_of, MaskIter, VoxelIndex};
+use crate::block::{voxel_of, BlockIndex, MaskIter, VoxelIndex};
 use crate::map::VoxelMap;
 use crate::query::area::{max_surface_area, BlockTotals};
-use crate::query::blockmask;
+use crate::query::blockmask::{self, Mask};
 use crate::query::region::{geometry_visiting, Region, RegionKind};
-use crate::query::{cluster::clusters_of_at_least, finish, QueryConfig};
+use crate::query::{cluster::clusters_of_blocks, finish, QueryConfig};
 
 /// The coverage answer.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -40,13 +40,14 @@ pub fn coverage(map: &VoxelMap, cfg: &QueryConfig) -> Coverage {
     let ((surface, seen), regions) = rayon::join(
         || totals.areas(map),
         || {
-            let blind = blind_voxels(map, &totals);
+            let (blind, blind_blocks) = blind_voxels(map, &totals);
             // A cluster too small to reach the minimum area whatever its normals is not listed.
             let mut min_voxels = 1;
             while min_voxels < blind.len() && max_surface_area(min_voxels, map.voxel_size()) < cfg.min_area_m2 {
                 min_voxels += 1;
             }
-            unobserved_regions(map, clusters_of_at_least(map, &blind, min_dot, 0, min_voxels), cfg.min_area_m2)
+            let clustered = clusters_of_blocks(map, &blind, &blind_blocks, min_dot, 0, min_voxels);
+            unobserved_regions(map, clustered, cfg.min_area_m2)
         },
     );
     let t = seen[0].min(surface);
@@ -63,21 +64,28 @@ pub fn coverage(map: &VoxelMap, cfg: &QueryConfig) -> Coverage {
 }
 
 /// The voxels some camera never saw (t_count or uv_count 0), in block order as
-/// [`VoxelMap::select`] gives them, from the marks of `totals` (in parallel over blocks).
-fn blind_voxels(map: &VoxelMap, totals: &BlockTotals) -> Vec<VoxelIndex> {
+/// [`VoxelMap::select`] gives them, and the same as the masks of the blocks that hold any,
+/// from the marks of `totals` (in parallel over blocks).
+fn blind_voxels(map: &VoxelMap, totals: &BlockTotals) -> (Vec<VoxelIndex>, Vec<(BlockIndex, Mask)>) {
+    type Blind = (Vec<VoxelIndex>, Vec<(BlockIndex, Mask)>);
     map.keys
         .par_iter()
         .zip(map.blocks.par_iter())
         .enumerate()
         .with_min_len(64)
-        .fold(Vec::new, |mut out, (slot, (key, block))| {
+        .fold(Blind::default, |(mut voxels, mut blocks), (slot, (key, block))| {
             let seen_by_both = blockmask::and(totals.subset(slot, 0), totals.subset(slot, 1));
-            out.extend(MaskIter::new(blockmask::and_not(&block.mask, &seen_by_both)).map(|l| voxel_of(*key, l)));
-            out
+            let blind = blockmask::and_not(&block.mask, &seen_by_both);
+            if !blockmask::is_empty(&blind) {
+                voxels.extend(MaskIter::new(blind).map(|l| voxel_of(*key, l)));
+                blocks.push((*key, blind));
+            }
+            (voxels, blocks)
         })
-        .reduce(Vec::new, |mut a, mut b| {
+        .reduce(Blind::default, |(mut a, mut ab), (mut b, mut bb)| {
             a.append(&mut b);
-            a
+            ab.append(&mut bb);
+            (a, ab)
         })
 }
 
