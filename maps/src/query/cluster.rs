@@ -37,17 +37,148 @@ const DOT_MARGIN: f64 = 1e-5;
 /// pairs across block faces give edges between those labels, and one union-find over the edges
 /// merges them.
 pub fn clusters(map: &VoxelMap, selected: &[VoxelIndex], min_normal_dot: f32, gap: u32) -> Vec<Vec<VoxelIndex>> {
+    clusters_on(has_popcnt(), map, selected, SelIndex::new(selected), min_normal_dot, gap, 1)
+}
+
+/// [`clusters`] of a selection in block order (as [`VoxelMap::select`] gives it) given also as
+/// its blocks' masks (`blocks`: each block with selected voxels, in the same order), so that
+/// the selection need not be indexed voxel by voxel, listing only the clusters of at least
+/// `min_voxels` voxels (in the same order): a query that drops small regions need not gather
+/// the voxels of the many tiny ones.
+pub(crate) fn clusters_of_blocks(
+    map: &VoxelMap,
+    selected: &[VoxelIndex],
+    blocks: &[(BlockIndex, Mask)],
+    min_normal_dot: f32,
+    gap: u32,
+    min_voxels: usize,
+) -> Vec<Vec<VoxelIndex>> {
+    let index = SelIndex::of_blocks(blocks);
+    clusters_on(has_popcnt(), map, selected, index, min_normal_dot, gap, min_voxels)
+}
+
+/// Whether this CPU has the POPCNT instruction (the default build targets baseline x86-64,
+/// whose `count_ones` is a software popcount of about 15 instructions).
+fn has_popcnt() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return std::arch::is_x86_feature_detected!("popcnt");
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}
+
+/// Defines `$name`, which runs `$body` (an always-inlined function of `$args`) compiled with
+/// POPCNT where its first argument `popcnt` is set (the caller has checked the CPU), as built
+/// otherwise: the per-block passes rank voxels by popcount.
+macro_rules! popcnt_dispatch {
+    ($(#[$doc:meta])* fn $name:ident($($arg:ident: $ty:ty),*) $(-> $ret:ty)? = $body:ident) => {
+        $(#[$doc])*
+        #[allow(clippy::too_many_arguments)]
+        fn $name(popcnt: bool, $($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            if popcnt {
+                #[target_feature(enable = "popcnt")]
+                #[allow(clippy::too_many_arguments)]
+                fn with_popcnt($($arg: $ty),*) $(-> $ret)? {
+                    $body($($arg),*)
+                }
+                #[allow(unsafe_code)]
+                // SAFETY: `popcnt` is set only where `is_x86_feature_detected!("popcnt")` holds.
+                return unsafe { with_popcnt($($arg),*) };
+            }
+            let _ = popcnt;
+            $body($($arg),*)
+        }
+    };
+}
+
+popcnt_dispatch! {
+    /// [`SelIndex::cone_into`], with POPCNT where `popcnt` is set.
+    fn cone_into_on(index: &SelIndex, map: &VoxelMap, bi: usize, out: &mut [Option<[f32; 3]>]) -> (Cone, bool) = cone_into
+}
+
+popcnt_dispatch! {
+    /// [`label_block`], with POPCNT where `popcnt` is set.
+    fn label_block_on(
+        index: &SelIndex,
+        map: &VoxelMap,
+        bi: usize,
+        pc: &mut [u32],
+        nc: &mut [Option<[f32; 3]>],
+        normals_needed: bool,
+        whole: bool,
+        min_normal_dot: f32
+    ) -> Vec<(Mask, u32)> = label_block
+}
+
+popcnt_dispatch! {
+    /// [`cross_edges`], with POPCNT where `popcnt` is set.
+    fn cross_edges_on(
+        index: &SelIndex,
+        bi: usize,
+        near: &[([Option<u32>; 27], u32)],
+        parts: &[Vec<(Mask, u32)>],
+        parent: &[u32],
+        normals: &[Option<[f32; 3]>],
+        min_normal_dot: f32,
+        out: &mut Vec<(u32, u32)>
+    ) = cross_edges
+}
+
+/// [`SelIndex::cone_into`] as a function (for [`cone_into_on`]).
+#[inline(always)]
+fn cone_into(index: &SelIndex, map: &VoxelMap, bi: usize, out: &mut [Option<[f32; 3]>]) -> (Cone, bool) {
+    index.cone_into(map, bi, out)
+}
+
+/// Labels block `bi` from its own voxels (`pc`: its entries of the union-find forest), by its
+/// parts' masks when all its normals agree (`whole`; returns the parts with their roots), else
+/// each pair tested; first decodes its normals into `nc` when `normals_needed`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn label_block(
+    index: &SelIndex,
+    map: &VoxelMap,
+    bi: usize,
+    pc: &mut [u32],
+    nc: &mut [Option<[f32; 3]>],
+    normals_needed: bool,
+    whole: bool,
+    min_normal_dot: f32,
+) -> Vec<(Mask, u32)> {
+    let s = &index.sel[bi];
+    if normals_needed {
+        index.block_normals(map, bi, nc);
+    }
+    if whole {
+        label_by_masks(s, pc)
+    } else {
+        label_voxel_by_voxel(s, nc, min_normal_dot, pc);
+        Vec::new()
+    }
+}
+
+/// [`clusters_of_blocks`] with `index` the selection's index, the per-block passes compiled
+/// with POPCNT where `popcnt` is set (see [`popcnt_dispatch`]).
+fn clusters_on(
+    popcnt: bool,
+    map: &VoxelMap,
+    selected: &[VoxelIndex],
+    mut index: SelIndex,
+    min_normal_dot: f32,
+    gap: u32,
+    min_voxels: usize,
+) -> Vec<Vec<VoxelIndex>> {
     let n = selected.len();
-    let mut index = SelIndex::new(selected);
     // Union-find and normals by block-order position (see `SelIndex`); every normal is read
     // when gaps are bridged, else only those of blocks that pair voxel by voxel.
-    let (mut parent, normals) = join_touching(map, &index, min_normal_dot, gap > 0);
+    let (mut parent, normals) = join_touching(popcnt, map, &index, min_normal_dot, gap > 0);
     if gap > 0 && n > 1 {
         bridge_gaps(&mut index, selected, &normals, min_normal_dot, gap.min(MAX_GAP_VOXELS) as i32 + 1, &mut parent);
     }
-    for p in 0..n as u32 {
-        let r = find(&mut parent, p);
-        parent[p as usize] = r;
+    // Each position's root. Every link points a higher root at a lower one (and path halving
+    // keeps that), so parent[p] <= p: in increasing order, parent[parent[p]] is p's root.
+    for p in 0..n {
+        parent[p] = parent[parent[p] as usize];
     }
     // Each root's cluster, in order of first appearance in `selected`; the clusters' sizes
     // first, so that each list is allocated once.
@@ -64,9 +195,21 @@ pub fn clusters(map: &VoxelMap, selected: &[VoxelIndex], min_normal_dot: f32, ga
         of.push(label[r]);
         sizes[label[r] as usize] += 1;
     }
-    let mut out: Vec<Vec<VoxelIndex>> = sizes.iter().map(|s| Vec::with_capacity(*s)).collect();
+    // The clusters listed (those of at least `min_voxels`), by label.
+    let mut listed: Vec<u32> = Vec::with_capacity(sizes.len());
+    let mut out: Vec<Vec<VoxelIndex>> = Vec::new();
+    for s in &sizes {
+        if *s >= min_voxels {
+            listed.push(out.len() as u32);
+            out.push(Vec::with_capacity(*s));
+        } else {
+            listed.push(u32::MAX);
+        }
+    }
     for (v, l) in selected.iter().zip(&of) {
-        out[*l as usize].push(*v);
+        if let Some(c) = out.get_mut(listed[*l as usize] as usize) {
+            c.push(*v);
+        }
     }
     out
 }
@@ -195,6 +338,26 @@ const HALF_INSIDE: [u16; 32] = {
     t
 };
 
+/// Which neighbours of local voxel `l` at the offsets of [`HALF`] (bit i for offset i) are set
+/// in `mask`, for the offsets that stay inside the block (the others' bits are meaningless: the
+/// caller masks them with [`HALF_INSIDE`]). The first four offsets lie in the voxel's slice
+/// (bits b + 1, b + 7, b + 8, b + 9 of its word, b = l mod 64), the other nine in the next
+/// slice (bits b - 9 ..= b + 9 there, in rows of three).
+#[inline(always)]
+fn half_neighbours(mask: &Mask, l: u16) -> u16 {
+    let (z, b) = ((l >> 6) as usize, (l & 63) as u32);
+    let w0 = mask[z] >> b;
+    let same = (w0 >> 1 & 1) | (w0 >> 6 & 0b1110);
+    let next = match mask.get(z + 1) {
+        // The next slice's word with bit b - 9 moved to bit 0.
+        Some(&w1) if b >= 9 => w1 >> (b - 9),
+        Some(&w1) => w1 << (9 - b),
+        None => 0,
+    };
+    let up = (next & 7) | (next >> 5 & 0b11_1000) | (next >> 10 & 0b1_1100_0000);
+    (same | up << 4) as u16
+}
+
 /// Whether two normals agree: both known and within the angle, or either unknown.
 #[inline]
 fn agree(a: Option<[f32; 3]>, b: Option<[f32; 3]>, min_normal_dot: f32) -> bool {
@@ -219,7 +382,13 @@ fn split_by_counts<'a, T>(mut v: &'a mut [T], counts: impl Iterator<Item = usize
 /// Returns the union-find forest over block-order positions and the selected voxels' normals
 /// by block-order position: all of them with `all_normals`, else those of the blocks that pair
 /// voxel by voxel (the others are left unknown and never read).
-fn join_touching(map: &VoxelMap, index: &SelIndex, min_normal_dot: f32, all_normals: bool) -> (Vec<u32>, Vec<Option<[f32; 3]>>) {
+fn join_touching(
+    popcnt: bool,
+    map: &VoxelMap,
+    index: &SelIndex,
+    min_normal_dot: f32,
+    all_normals: bool,
+) -> (Vec<u32>, Vec<Option<[f32; 3]>>) {
     use rayon::prelude::*;
     let nb = index.keys.len();
     let n = index.sel.last().map_or(0, |s| (s.base + s.count) as usize);
@@ -231,7 +400,7 @@ fn join_touching(map: &VoxelMap, index: &SelIndex, min_normal_dot: f32, all_norm
         .into_par_iter()
         .enumerate()
         .with_min_len(64)
-        .map(|(bi, nc)| index.cone_into(map, bi, nc))
+        .map(|(bi, nc)| cone_into_on(popcnt, index, map, bi, nc))
         .unzip();
     // Blocks in which every pair of normals agrees: their voxels join by their parts' masks.
     let whole: Vec<bool> = cones.iter().map(|c| c.all_agree(c, min_normal_dot)).collect();
@@ -268,16 +437,8 @@ fn join_touching(map: &VoxelMap, index: &SelIndex, min_normal_dot: f32, all_norm
         .enumerate()
         .with_min_len(16)
         .map(|(bi, (pc, nc))| {
-            let s = &index.sel[bi];
-            if !decoded[bi] && (all_normals || near[bi].1 != ALL_SLOTS) {
-                index.block_normals(map, bi, nc);
-            }
-            if whole[bi] {
-                label_by_masks(s, pc)
-            } else {
-                label_voxel_by_voxel(s, nc, min_normal_dot, pc);
-                Vec::new()
-            }
+            let normals_needed = !decoded[bi] && (all_normals || near[bi].1 != ALL_SLOTS);
+            label_block_on(popcnt, index, map, bi, pc, nc, normals_needed, whole[bi], min_normal_dot)
         })
         .collect();
     // The pairs across block faces (each block pair once: the later slots), in parallel over
@@ -286,7 +447,7 @@ fn join_touching(map: &VoxelMap, index: &SelIndex, min_normal_dot: f32, all_norm
         .into_par_iter()
         .with_min_len(16)
         .fold(Vec::new, |mut out, bi| {
-            cross_edges(index, bi, &near, &parts, &parent, &normals, min_normal_dot, &mut out);
+            cross_edges_on(popcnt, index, bi, &near, &parts, &parent, &normals, min_normal_dot, &mut out);
             out
         })
         .reduce(Vec::new, |mut a, mut b| {
@@ -301,6 +462,7 @@ fn join_touching(map: &VoxelMap, index: &SelIndex, min_normal_dot: f32, all_norm
 
 /// Labels of a block whose voxels all agree: its 26-connected parts, each rooted at its first
 /// voxel; `pc` gets each voxel's root (a block-order position). Returns the parts with their roots.
+#[inline(always)]
 fn label_by_masks(s: &BlockSel, pc: &mut [u32]) -> Vec<(Mask, u32)> {
     let mut masks: Vec<Mask> = Vec::new();
     blockmask::components(&s.mask, &mut masks);
@@ -322,6 +484,7 @@ fn label_by_masks(s: &BlockSel, pc: &mut [u32]) -> Vec<(Mask, u32)> {
 
 /// Labels of a block from its voxel pairs inside it, each tested (`nc`: the block's normals in
 /// local order); `pc` gets each voxel's root (a block-order position).
+#[inline(always)]
 fn label_voxel_by_voxel(s: &BlockSel, nc: &[Option<[f32; 3]>], min_normal_dot: f32, pc: &mut [u32]) {
     for (r, p) in pc.iter_mut().enumerate() {
         *p = r as u32;
@@ -331,7 +494,9 @@ fn label_voxel_by_voxel(s: &BlockSel, nc: &[Option<[f32; 3]>], min_normal_dot: f
         let (x, y, z) = (l & 7, (l >> 3) & 7, l >> 6);
         let faces =
             (x == 0) as usize | ((x == 7) as usize) << 1 | ((y == 0) as usize) << 2 | ((y == 7) as usize) << 3 | ((z == 7) as usize) << 4;
-        let mut inside = HALF_INSIDE[faces];
+        // Of those, the ones selected, read from the mask words of the voxel's slice and the
+        // next (bit i for offset i of HALF), rather than probed one by one.
+        let mut inside = HALF_INSIDE[faces] & half_neighbours(&s.mask, l);
         // The root of r's label, kept across its neighbours (a link makes the lower root the root).
         let mut root = find(pc, r as u32);
         while inside != 0 {
@@ -388,6 +553,7 @@ const OFFSETS_INTO: [([[i32; 3]; 9], usize); 27] = {
 /// neighbours in the later slots: between the parts of two blocks joined by masks, else each
 /// pair of voxels across the face tested. Consecutive repeats are left out.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn cross_edges(
     index: &SelIndex,
     bi: usize,
@@ -488,7 +654,7 @@ const MIXED: u32 = u32::MAX;
 
 impl BlockSel {
     /// The rank among the block's selected voxels of local voxel `l` (0..512), if selected.
-    #[inline]
+    #[inline(always)]
     fn rank(&self, l: i32) -> Option<u32> {
         let (w, bit) = ((l >> 6) as usize, l & 63);
         if self.mask[w] >> bit & 1 == 0 {
@@ -513,6 +679,7 @@ struct BlockRanks<'a> {
 }
 
 impl<'a> BlockRanks<'a> {
+    #[inline(always)]
     fn new(block: &'a crate::block::Block) -> Self {
         let mut before = [0u32; 8];
         let mut n = 0;
@@ -524,7 +691,7 @@ impl<'a> BlockRanks<'a> {
     }
 
     /// The voxel at local index `l`, if occupied.
-    #[inline]
+    #[inline(always)]
     fn voxel(&self, l: u16) -> Option<&'a Voxel> {
         let (w, bit) = ((l >> 6) as usize, l & 63);
         let m = self.block.mask[w];
@@ -551,14 +718,35 @@ struct SelIndex {
 impl SelIndex {
     fn new(selected: &[VoxelIndex]) -> Self {
         let mut index = Self::grouped(selected).unwrap_or_else(|| Self::sorted(selected));
-        for s in index.sel.iter_mut() {
+        index.rank_tables();
+        index
+    }
+
+    /// The index of a selection in block order from its blocks' masks (see [`clusters_of_blocks`]).
+    fn of_blocks(blocks: &[(BlockIndex, Mask)]) -> Self {
+        let mut index = SelIndex { perm: Vec::new(), blocks: KeyMap::default(), keys: Vec::with_capacity(blocks.len()), sel: Vec::with_capacity(blocks.len()) };
+        index.blocks.reserve(blocks.len());
+        let mut base = 0u32;
+        for (b, mask) in blocks {
+            let count: u32 = mask.iter().map(|w| w.count_ones()).sum();
+            index.blocks.insert(*b, index.sel.len() as u32);
+            index.keys.push(*b);
+            index.sel.push(BlockSel { mask: *mask, base, count, before: [0; 8], root: MIXED });
+            base += count;
+        }
+        index.rank_tables();
+        index
+    }
+
+    /// Each block's voxels before each word of its mask.
+    fn rank_tables(&mut self) {
+        for s in self.sel.iter_mut() {
             let mut n = 0u16;
             for (b, m) in s.before.iter_mut().zip(&s.mask) {
                 *b = n;
                 n += m.count_ones() as u16;
             }
         }
-        index
     }
 
     /// The index of a selection in any order: its voxels sorted into block order.
@@ -637,6 +825,7 @@ impl SelIndex {
 
     /// The normals of block `bi`'s selected voxels in local order (None when unknown or not in
     /// the map) into `out`.
+    #[inline(always)]
     fn block_normals(&self, map: &VoxelMap, bi: usize, out: &mut [Option<[f32; 3]>]) {
         let Some(block) = map.block(self.keys[bi]) else { return };
         let s = &self.sel[bi];
@@ -674,6 +863,7 @@ impl SelIndex {
     /// normals are all the same (a flat patch), else from each, decoded into `out` (the block's
     /// normals in local order, as [`SelIndex::block_normals`] gives them). Also whether `out`
     /// was filled.
+    #[inline(always)]
     fn cone_into(&self, map: &VoxelMap, bi: usize, out: &mut [Option<[f32; 3]>]) -> (Cone, bool) {
         let Some(block) = map.block(self.keys[bi]) else { return (Cone::Free, true) };
         // The selected voxels by rank in the block (a block holds about three times the
@@ -898,6 +1088,20 @@ mod tests {
                 let want = clusters_pairwise(&map, sel, dot);
                 assert!(want.len() > 1, "{deg}: {} clusters", want.len());
                 assert_eq!(clusters(&map, sel, dot, 0), want, "{deg} degrees");
+                // The baseline build and the POPCNT one label alike.
+                assert_eq!(clusters_on(false, &map, sel, SelIndex::new(sel), dot, 0, 1), want, "{deg} degrees, baseline");
+                if has_popcnt() {
+                    assert_eq!(clusters_on(true, &map, sel, SelIndex::new(sel), dot, 0, 1), want, "{deg} degrees, popcnt");
+                }
+                // Listing only the larger clusters keeps them and their order.
+                let large: Vec<Vec<VoxelIndex>> = want.iter().filter(|c| c.len() >= 3).cloned().collect();
+                assert!(!large.is_empty() && large.len() < want.len(), "{deg}: {} of {}", large.len(), want.len());
+                assert_eq!(clusters_on(has_popcnt(), &map, sel, SelIndex::new(sel), dot, 0, 3), large, "{deg} degrees, at least 3");
+                if std::ptr::eq(sel, &in_order) {
+                    // The same from the selection's block masks.
+                    let blocks: Vec<(BlockIndex, Mask)> = map.blocks().map(|(b, x)| (b, *x.mask())).filter(|(_, m)| !blockmask::is_empty(m)).collect();
+                    assert_eq!(clusters_of_blocks(&map, sel, &blocks, dot, 0, 3), large, "{deg} degrees, from masks");
+                }
             }
         }
     }

@@ -4,11 +4,12 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::block::VoxelIndex;
+use crate::block::{voxel_of, BlockIndex, MaskIter, VoxelIndex};
 use crate::map::VoxelMap;
-use crate::query::area::{max_surface_area, total_areas};
+use crate::query::area::{max_surface_area, BlockTotals};
+use crate::query::blockmask::{self, Mask};
 use crate::query::region::{geometry_visiting, Region, RegionKind};
-use crate::query::{cluster::clusters, finish, QueryConfig};
+use crate::query::{cluster::clusters_of_blocks, finish, QueryConfig};
 
 /// The coverage answer.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -30,15 +31,23 @@ pub struct Coverage {
 /// Coverage of the thermal and UV cameras over the mapped surface.
 pub fn coverage(map: &VoxelMap, cfg: &QueryConfig) -> Coverage {
     let min_dot = cfg.min_normal_dot();
-    // The surface totals (parallel over blocks, with a sequential pass over the sorted
-    // crossings) run beside the selection, its clustering and the regions' geometry, so that
-    // either side's sequential parts overlap the other side's work.
+    // One pass over the voxels (parallel over blocks) counts the surface totals' crossings and
+    // marks what each camera saw (subset 0: seen by the thermal camera, subset 1: by the UV
+    // camera); the blind voxels are read from those marks. Then the totals' sums run beside the
+    // clustering and the regions' geometry, so that either side's sequential parts overlap the
+    // other side's work.
+    let totals = BlockTotals::count(map, |v| (v.t_count > 0) as u8 | ((v.uv_count > 0) as u8) << 1);
     let ((surface, seen), regions) = rayon::join(
-        // Subset 0: seen by the thermal camera; subset 1: seen by the UV camera.
-        || total_areas(map, |v| (v.t_count > 0) as u8 | ((v.uv_count > 0) as u8) << 1),
+        || totals.areas(map),
         || {
-            let blind: Vec<VoxelIndex> = map.select(|v| v.t_count == 0 || v.uv_count == 0);
-            unobserved_regions(map, clusters(map, &blind, min_dot, 0), cfg.min_area_m2)
+            let (blind, blind_blocks) = blind_voxels(map, &totals);
+            // A cluster too small to reach the minimum area whatever its normals is not listed.
+            let mut min_voxels = 1;
+            while min_voxels < blind.len() && max_surface_area(min_voxels, map.voxel_size()) < cfg.min_area_m2 {
+                min_voxels += 1;
+            }
+            let clustered = clusters_of_blocks(map, &blind, &blind_blocks, min_dot, 0, min_voxels);
+            unobserved_regions(map, clustered, cfg.min_area_m2)
         },
     );
     let t = seen[0].min(surface);
@@ -52,6 +61,32 @@ pub fn coverage(map: &VoxelMap, cfg: &QueryConfig) -> Coverage {
         uv_percent: pct(u),
         regions: finish(regions, cfg.min_area_m2),
     }
+}
+
+/// The voxels some camera never saw (t_count or uv_count 0), in block order as
+/// [`VoxelMap::select`] gives them, and the same as the masks of the blocks that hold any,
+/// from the marks of `totals` (in parallel over blocks).
+fn blind_voxels(map: &VoxelMap, totals: &BlockTotals) -> (Vec<VoxelIndex>, Vec<(BlockIndex, Mask)>) {
+    type Blind = (Vec<VoxelIndex>, Vec<(BlockIndex, Mask)>);
+    map.keys
+        .par_iter()
+        .zip(map.blocks.par_iter())
+        .enumerate()
+        .with_min_len(64)
+        .fold(Blind::default, |(mut voxels, mut blocks), (slot, (key, block))| {
+            let seen_by_both = blockmask::and(totals.subset(slot, 0), totals.subset(slot, 1));
+            let blind = blockmask::and_not(&block.mask, &seen_by_both);
+            if !blockmask::is_empty(&blind) {
+                voxels.extend(MaskIter::new(blind).map(|l| voxel_of(*key, l)));
+                blocks.push((*key, blind));
+            }
+            (voxels, blocks)
+        })
+        .reduce(Blind::default, |(mut a, mut ab), (mut b, mut bb)| {
+            a.append(&mut b);
+            ab.append(&mut bb);
+            (a, ab)
+        })
 }
 
 /// The unobserved regions of the blind voxels' clusters, each with its geometry and the camera
