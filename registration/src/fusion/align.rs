@@ -165,14 +165,23 @@ impl TargetCamera {
     /// [`Footprint::at`]; the target image's padded size must be below [`MAX_TARGET_PIXELS`].
     #[inline(always)]
     pub fn project_row(&self, depth_m: &[f32], ray_x: &[f32], ray_y: &[f32], out: ProjectedRow<'_>) {
-        self.project_row_floored::<false>(depth_m, ray_x, ray_y, out)
+        self.project_row_floored::<false>(depth_m, ray_x, ray_y, out, NOT_IN_VIEW)
     }
 
     /// [`Self::project_row`], its floors by the float adder (`ROUND` false: [`floor_small`]) or
     /// by the rounding instruction (`ROUND` true: [`floor_rounded`], for kernels compiled with
     /// SSE4.1, where it is one instruction instead of five); the same results bit for bit.
+    /// `outside`: the splat index of a point outside the image ([`NOT_IN_VIEW`] for
+    /// [`Self::project_row`]; the splat buffer's sink for pass A, which then needs no clamp).
     #[inline(always)]
-    pub(super) fn project_row_floored<const ROUND: bool>(&self, depth_m: &[f32], ray_x: &[f32], ray_y: &[f32], out: ProjectedRow<'_>) {
+    pub(super) fn project_row_floored<const ROUND: bool>(
+        &self,
+        depth_m: &[f32],
+        ray_x: &[f32],
+        ray_y: &[f32],
+        out: ProjectedRow<'_>,
+        outside: u32,
+    ) {
         let floor_small = if ROUND { floor_rounded } else { floor_small };
         let n = depth_m.len().min(ray_x.len()).min(ray_y.len()).min(out.code.len()).min(out.splat.len());
         let n = n.min(out.a.len()).min(out.b.len()).min(out.z.len());
@@ -200,7 +209,7 @@ impl TargetCamera {
             // where the rounded u + 0.5, not below u, is below it, and `floor_small` past 2^23
             // stays above 2^23 - 2, beyond every width below MAX_TARGET_PIXELS; the same for v.)
             let near = valid & (u > -0.5) & (v > -0.5) & (iu < self.wf) & (iv < self.hf);
-            splat[k] = if near { small_to_u32(iv * self.wf + iu) } else { NOT_IN_VIEW };
+            splat[k] = if near { small_to_u32(iv * self.wf + iu) } else { outside };
         }
     }
 

@@ -642,22 +642,27 @@ fn project_and_splat<const ROUND: bool>(
 ) {
     let w = z.len();
     let (a, b) = proj.split_at_mut(w);
-    camera.project_row_floored::<ROUND>(z, ray_x, ray_y, ProjectedRow { code, splat, a, b, z: pz });
-    // A point out of view (NOT_IN_VIEW is beyond every pixel) goes to the buffer's sink, its last
-    // value (`ZBuffer::bands_mut`): the indices clamped to it in one vectorised pass, so that the
+    // A point out of view goes to the buffer's sink, its last value (`ZBuffer::bands_mut`), beyond
+    // every pixel's index: `project_row_floored` writes the sink's index for it, so that the
     // splat itself has no test per point.
-    let Some(sink) = zbuf.len().checked_sub(1) else { return };
-    let Ok(sink) = u32::try_from(sink) else { return };
+    let sink = zbuf.len().checked_sub(1).and_then(|s| u32::try_from(s).ok());
+    camera.project_row_floored::<ROUND>(z, ray_x, ray_y, ProjectedRow { code, splat, a, b, z: pz }, sink.unwrap_or(NOT_IN_VIEW));
+    let Some(sink) = sink else { return };
     let n = splat.len().min(pz.len());
-    let (splat, pz) = (&mut splat[..n], &pz[..n]);
-    for i in splat.iter_mut() {
-        *i = (*i).min(sink);
+    // A pixel's index is below width * height; a buffer too short for that (not made by
+    // `ZBuffer::new` for this camera) has its indices clamped to the sink here.
+    if (sink as usize) < camera.width * camera.height {
+        for i in splat[..n].iter_mut() {
+            *i = (*i).min(sink);
+        }
     }
+    let (splat, pz) = (&splat[..n], &pz[..n]);
     // Four points per step (fewer loop branches); stored unconditionally: a select (one `minss`)
     // instead of a data-dependent branch.
     let splat_one = |zbuf: &mut [f32], i: u32, z: f32| {
         #[allow(unsafe_code)]
-        // SAFETY: i <= sink = zbuf.len() - 1: every index was clamped to the sink just above.
+        // SAFETY: i <= sink = zbuf.len() - 1: a pixel's index is below width * height <= sink
+        // (else clamped just above), and a point outside the image has the sink's index.
         let d = unsafe { zbuf.get_unchecked_mut(i as usize) };
         *d = if z < *d { z } else { *d };
     };
