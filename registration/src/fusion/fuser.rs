@@ -266,6 +266,13 @@ impl Fuser {
     /// Fuses one frame into `cloud` (resized to the RGB image if needed, otherwise overwritten in
     /// place). `motion` moves points across the thermal/UV skew when poses are known.
     pub fn fuse(&mut self, input: FuseInput<'_>, motion: Option<&MotionCompensation>, cloud: &mut FusedCloud) -> Result<FusionStats> {
+        // One hand-over to the thread pool a frame: the passes' parallel sections are then entered
+        // from a worker, which costs less than entering from outside the pool at each of them.
+        rayon::scope(|_| self.fuse_on_worker(input, motion, cloud))
+    }
+
+    /// [`Self::fuse`]'s body, run on a rayon worker.
+    fn fuse_on_worker(&mut self, input: FuseInput<'_>, motion: Option<&MotionCompensation>, cloud: &mut FusedCloud) -> Result<FusionStats> {
         self.check_sizes(&input)?;
         let (w, h) = (self.width, self.height);
         if cloud.len() != w * h || cloud.width as usize != w || cloud.normal.len() != w * h {
