@@ -724,7 +724,12 @@ impl SelIndex {
 
     /// The index of a selection in block order from its blocks' masks (see [`clusters_of_blocks`]).
     fn of_blocks(blocks: &[(BlockIndex, Mask)]) -> Self {
-        let mut index = SelIndex { perm: Vec::new(), blocks: KeyMap::default(), keys: Vec::with_capacity(blocks.len()), sel: Vec::with_capacity(blocks.len()) };
+        let mut index = SelIndex {
+            perm: Vec::new(),
+            blocks: KeyMap::default(),
+            keys: Vec::with_capacity(blocks.len()),
+            sel: Vec::with_capacity(blocks.len()),
+        };
         index.blocks.reserve(blocks.len());
         let mut base = 0u32;
         for (b, mask) in blocks {
@@ -1099,7 +1104,8 @@ mod tests {
                 assert_eq!(clusters_on(has_popcnt(), &map, sel, SelIndex::new(sel), dot, 0, 3), large, "{deg} degrees, at least 3");
                 if std::ptr::eq(sel, &in_order) {
                     // The same from the selection's block masks.
-                    let blocks: Vec<(BlockIndex, Mask)> = map.blocks().map(|(b, x)| (b, *x.mask())).filter(|(_, m)| !blockmask::is_empty(m)).collect();
+                    let blocks: Vec<(BlockIndex, Mask)> =
+                        map.blocks().map(|(b, x)| (b, *x.mask())).filter(|(_, m)| !blockmask::is_empty(m)).collect();
                     assert_eq!(clusters_of_blocks(&map, sel, &blocks, dot, 0, 3), large, "{deg} degrees, from masks");
                 }
             }

@@ -345,20 +345,24 @@ impl LocalMap {
     }
 }
 
+/// A frame point at (x, y, z) metres facing the camera, grey, with no temperature: for tests.
+#[cfg(test)]
+pub(super) fn test_point(x: f32, y: f32, z: f32) -> FramePoint {
+    FramePoint {
+        position: Vector3::new(x, y, z),
+        normal: Vector3::new(0.0, 0.0, -1.0),
+        intensity: 0.5,
+        gradient: Vector3::zeros(),
+        temperature: f32::NAN,
+        temperature_gradient: Vector3::zeros(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn pt(x: f32, y: f32, z: f32) -> FramePoint {
-        FramePoint {
-            position: Vector3::new(x, y, z),
-            normal: Vector3::new(0.0, 0.0, -1.0),
-            intensity: 0.5,
-            gradient: Vector3::zeros(),
-            temperature: f32::NAN,
-            temperature_gradient: Vector3::zeros(),
-        }
-    }
+    use super::test_point as pt;
 
     #[test]
     fn nearest_finds_the_closest_point_and_far_voxels_are_dropped() {

@@ -125,7 +125,7 @@ mod tests {
 
     use super::*;
     use crate::odometry::config::LocalMapConfig;
-    use crate::odometry::preprocess::FramePoint;
+    use crate::odometry::local_map::test_point;
 
     #[test]
     fn cached_search_finds_what_the_direct_search_finds() {
@@ -143,14 +143,7 @@ mod tests {
                 continue;
             }
             let z = 1.5 + 0.1 * (x * 4.0).sin() + 0.05 * rnd();
-            pts.push(FramePoint {
-                position: Vector3::new(x, y, z),
-                normal: Vector3::new(0.0, 0.0, -1.0),
-                intensity: 0.5,
-                gradient: Vector3::zeros(),
-                temperature: f32::NAN,
-                temperature_gradient: Vector3::zeros(),
-            });
+            pts.push(test_point(x, y, z));
         }
         map.integrate(&pts, &Isometry3::identity());
         let mut hood = Neighbourhood::default();
