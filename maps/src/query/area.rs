@@ -40,6 +40,9 @@ use crate::map::VoxelMap;
 use crate::query::blockmask::{self, Mask};
 use crate::voxel::Voxel;
 
+/// One chunk of a parallel read: each voxel as found in the map, its normal, its hits.
+type ReadChunk<'m> = (Vec<Option<&'m Voxel>>, Vec<Option<[f32; 3]>>, Vec<u16>);
+
 /// A set whose mean unit normal is at least this long is treated as one plane.
 pub const PLANAR_AGREEMENT: f32 = 0.7;
 /// Voxels of one column at most this far apart along it belong to one crossing of the surface.
@@ -207,7 +210,7 @@ pub(crate) fn surface_area_visiting(
         // A large set (one region can hold most of a map) is read in parallel over chunks, each
         // with its own cursor; `visit` then sees the voxels in order, as below.
         use rayon::prelude::*;
-        let chunks: Vec<(Vec<Option<&Voxel>>, Vec<Option<[f32; 3]>>, Vec<u16>)> = voxels
+        let chunks: Vec<ReadChunk<'_>> = voxels
             .par_chunks(READ_CHUNK_VOXELS)
             .map(|c| {
                 let mut lookup = VoxelLookup::new(map);

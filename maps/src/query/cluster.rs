@@ -12,6 +12,9 @@ use crate::map::VoxelMap;
 use crate::query::blockmask::{self, Mask};
 use crate::voxel::Voxel;
 
+/// One block's share of the clustering's scratch: its union-find entries and its decoded normals.
+type BlockScratch<'s> = (&'s mut [u32], &'s mut [Option<[f32; 3]>]);
+
 /// Largest bridged gap, voxels: the gap search then stays within the neighbouring blocks.
 pub const MAX_GAP_VOXELS: u32 = (BLOCK_EDGE - 1) as u32;
 
@@ -430,7 +433,7 @@ fn join_touching(
     // voxel's entry of `parent` its label's root, a position in the block); a block joined by
     // masks also lists its parts with their roots.
     let mut parent: Vec<u32> = vec![0; n];
-    let pieces: Vec<(&mut [u32], &mut [Option<[f32; 3]>])> =
+    let pieces: Vec<BlockScratch<'_>> =
         split_by_counts(&mut parent, counts()).into_iter().zip(split_by_counts(&mut normals, counts())).collect();
     let parts: Vec<Vec<(Mask, u32)>> = pieces
         .into_par_iter()

@@ -36,7 +36,7 @@ const fn axis_codes(stride: u32) -> [u32; 8] {
 }
 
 /// The map voxels around one voxel, each looked up the first time a search needs it.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 pub struct Neighbourhood<'a> {
     /// The centre voxel's key; `None` until first used.
     key: Option<VoxelKey>,
@@ -44,12 +44,6 @@ pub struct Neighbourhood<'a> {
     probed: u32,
     /// The voxels looked up, by offset code (`None`: empty, or not looked up yet).
     voxels: [Option<&'a Voxel>; 27],
-}
-
-impl Default for Neighbourhood<'_> {
-    fn default() -> Self {
-        Neighbourhood { key: None, probed: 0, voxels: [None; 27] }
-    }
 }
 
 impl<'a> Neighbourhood<'a> {
