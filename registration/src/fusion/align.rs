@@ -182,35 +182,86 @@ impl TargetCamera {
         out: ProjectedRow<'_>,
         outside: u32,
     ) {
-        let floor_small = if ROUND { floor_rounded } else { floor_small };
         let n = depth_m.len().min(ray_x.len()).min(ray_y.len()).min(out.code.len()).min(out.splat.len());
         let n = n.min(out.a.len()).min(out.b.len()).min(out.z.len());
         let (rx, ry, zs) = (&ray_x[..n], &ray_y[..n], &depth_m[..n]);
         let (code, splat, a, b, z) = (&mut out.code[..n], &mut out.splat[..n], &mut out.a[..n], &mut out.b[..n], &mut out.z[..n]);
         for k in 0..n {
-            let d = zs[k];
-            let ([u, v, zc], valid) = self.project_unmasked([rx[k] * d, ry[k] * d, d]);
-            // Bilinear footprint (inside the outermost pixel centres; NaN fails every test).
-            let inside = valid & (u >= 0.0) & (v >= 0.0) & (u <= self.umax) & (v <= self.vmax);
-            // All in f32 (SSE2 has no packed 32-bit multiply or unsigned compare); the pixel
-            // indices are integers below 2^23, exact in f32, and only used where in range.
-            let (u0, v0) = (floor_small(u), floor_small(v));
-            // The padded layout's index v0 * (width + 1) + u0 (integers below 2^23: exact).
-            code[k] = if inside { small_to_u32(v0 * self.wf + (v0 + u0)) } else { NOT_IN_VIEW };
-            a[k] = u - u0;
-            b[k] = v - v0;
-            z[k] = zc;
-            // Nearest pixel for the splat: floor(u + 0.5), u + 0.5 > 0. Under `ROUND` the plain
-            // floor (without `floor_rounded`'s + 0.0): the index is used only where u > -0.5,
-            // v > -0.5, where u + 0.5 and v + 0.5 are above zero (exact sums) and floor to +0.0
-            // or more; elsewhere a -0.0 compares as +0.0 in the tests below.
-            let (iu, iv) = if ROUND { ((u + 0.5).floor(), (v + 0.5).floor()) } else { (floor_small(u + 0.5), floor_small(v + 0.5)) };
-            // (u < width follows from iu < width: floor(u + 0.5) < width, an integer, holds only
-            // where the rounded u + 0.5, not below u, is below it, and `floor_small` past 2^23
-            // stays above 2^23 - 2, beyond every width below MAX_TARGET_PIXELS; the same for v.)
-            let near = valid & (u > -0.5) & (v > -0.5) & (iu < self.wf) & (iv < self.hf);
-            splat[k] = if near { small_to_u32(iv * self.wf + iu) } else { outside };
+            let (u, v, zc, s) = self.project_point::<ROUND>(zs[k], rx[k], ry[k], outside);
+            (code[k], a[k], b[k]) = self.footprint_of::<ROUND>(u, v);
+            (z[k], splat[k]) = (zc, s);
         }
+    }
+
+    /// [`Self::project_row_floored`] without the footprints: per point the sub-pixel position
+    /// (u NaN where the projection is not valid, so that [`Self::footprint_row`] finds it out of
+    /// view), the splat index and the depth. Pass A stores u and v (8 bytes a point) instead of
+    /// the code and weights (12 bytes), and pass B decodes them by [`Self::footprint_row`] into
+    /// the same bits.
+    #[inline(always)]
+    pub(super) fn project_row_uv<const ROUND: bool>(
+        &self,
+        (depth_m, ray_x, ray_y): (&[f32], &[f32], &[f32]),
+        (u, v, splat, z): (&mut [f32], &mut [f32], &mut [u32], &mut [f32]),
+        outside: u32,
+    ) {
+        let n = depth_m.len().min(ray_x.len()).min(ray_y.len()).min(u.len()).min(v.len()).min(splat.len()).min(z.len());
+        let (rx, ry, zs) = (&ray_x[..n], &ray_y[..n], &depth_m[..n]);
+        let (u, v, splat, z) = (&mut u[..n], &mut v[..n], &mut splat[..n], &mut z[..n]);
+        for k in 0..n {
+            (u[k], v[k], z[k], splat[k]) = self.project_point::<ROUND>(zs[k], rx[k], ry[k], outside);
+        }
+    }
+
+    /// The footprint codes and weights a, b of a row of sub-pixel positions from
+    /// [`Self::project_row_uv`]: bit for bit [`Self::project_row_floored`]'s (the weights
+    /// meaningless where the code is [`NOT_IN_VIEW`]).
+    #[inline(always)]
+    pub(super) fn footprint_row<const ROUND: bool>(&self, (u, v): (&[f32], &[f32]), (code, a, b): (&mut [u32], &mut [f32], &mut [f32])) {
+        let n = u.len().min(v.len()).min(code.len()).min(a.len()).min(b.len());
+        let (u, v, code, a, b) = (&u[..n], &v[..n], &mut code[..n], &mut a[..n], &mut b[..n]);
+        for k in 0..n {
+            (code[k], a[k], b[k]) = self.footprint_of::<ROUND>(u[k], v[k]);
+        }
+    }
+
+    /// The constants of [`Self::footprint_row`]: the width, and the outermost pixel centres
+    /// (width - 1, height - 1), as f32 (for `simd::footprint_row`).
+    pub(super) fn footprint_constants(&self) -> (f32, f32, f32) {
+        (self.wf, self.umax, self.vmax)
+    }
+
+    /// One point of [`Self::project_row_floored`]: (u, v, z, splat index), u NaN where the
+    /// projection is not valid.
+    #[inline(always)]
+    fn project_point<const ROUND: bool>(&self, d: f32, rx: f32, ry: f32, outside: u32) -> (f32, f32, f32, u32) {
+        let floor_small = if ROUND { floor_rounded } else { floor_small };
+        let ([u, v, zc], valid) = self.project_unmasked([rx * d, ry * d, d]);
+        // Nearest pixel for the splat: floor(u + 0.5), u + 0.5 > 0. Under `ROUND` the plain
+        // floor (without `floor_rounded`'s + 0.0): the index is used only where u > -0.5,
+        // v > -0.5, where u + 0.5 and v + 0.5 are above zero (exact sums) and floor to +0.0
+        // or more; elsewhere a -0.0 compares as +0.0 in the tests below.
+        let (iu, iv) = if ROUND { ((u + 0.5).floor(), (v + 0.5).floor()) } else { (floor_small(u + 0.5), floor_small(v + 0.5)) };
+        // (u < width follows from iu < width: floor(u + 0.5) < width, an integer, holds only
+        // where the rounded u + 0.5, not below u, is below it, and `floor_small` past 2^23
+        // stays above 2^23 - 2, beyond every width below MAX_TARGET_PIXELS; the same for v.)
+        let near = valid & (u > -0.5) & (v > -0.5) & (iu < self.wf) & (iv < self.hf);
+        let splat = if near { small_to_u32(iv * self.wf + iu) } else { outside };
+        (if valid { u } else { f32::NAN }, v, zc, splat)
+    }
+
+    /// The footprint code and weights a, b at (u, v) (u NaN: not valid).
+    #[inline(always)]
+    fn footprint_of<const ROUND: bool>(&self, u: f32, v: f32) -> (u32, f32, f32) {
+        let floor_small = if ROUND { floor_rounded } else { floor_small };
+        // Bilinear footprint (inside the outermost pixel centres; NaN fails every test).
+        let inside = (u >= 0.0) & (v >= 0.0) & (u <= self.umax) & (v <= self.vmax);
+        // All in f32 (SSE2 has no packed 32-bit multiply or unsigned compare); the pixel
+        // indices are integers below 2^23, exact in f32, and only used where in range.
+        let (u0, v0) = (floor_small(u), floor_small(v));
+        // The padded layout's index v0 * (width + 1) + u0 (integers below 2^23: exact).
+        let code = if inside { small_to_u32(v0 * self.wf + (v0 + u0)) } else { NOT_IN_VIEW };
+        (code, u - u0, v - v0)
     }
 
     /// The depth along the camera's optical axis (metres) of each point of a row given as
@@ -422,6 +473,42 @@ mod tests {
         let fp = Footprint::at(5, 4, 4.0, 3.0).expect("corner centre");
         assert_eq!(fp.idx, [19, 19, 19, 19]);
         assert!(Footprint::at(5, 4, 4.01, 1.0).is_none() && Footprint::at(5, 4, -0.01, 1.0).is_none());
+    }
+
+    #[test]
+    fn pass_a_positions_decode_to_the_projected_footprints() {
+        let cam = PinholeCamera::ideal(160, 120, 147.0, 147.2, 80.4, 59.1).with_distortion([-0.31, 0.12, 0.0015, 0.002, -0.02]);
+        let pose = Isometry3::new(Vector3::new(-0.04, 0.01, 0.003), Vector3::new(0.01, -0.02, 0.005));
+        let t = TargetCamera::new(&cam, &pose);
+        let n = 403;
+        let (rays_x, rays_y): (Vec<f32>, Vec<f32>) = (0..n).map(|k| (-0.9 + 0.0045 * k as f32, 0.7 - 0.0035 * k as f32)).unzip();
+        let depth: Vec<f32> = (0..n)
+            .map(|k| {
+                if k % 37 == 0 {
+                    f32::NAN
+                } else if k % 41 == 0 {
+                    -1.0
+                } else {
+                    0.3 + 0.01 * k as f32
+                }
+            })
+            .collect();
+        let (mut code, mut splat, mut a, mut b, mut z) = (vec![0u32; n], vec![0u32; n], vec![0.0f32; n], vec![0.0f32; n], vec![0.0f32; n]);
+        t.project_row(&depth, &rays_x, &rays_y, ProjectedRow { code: &mut code, splat: &mut splat, a: &mut a, b: &mut b, z: &mut z });
+        let bits = |x: &[f32]| x.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for simd in [super::super::simd::Simd::Baseline, super::super::simd::Simd::Avx2] {
+            let (mut u, mut v, mut splat2, mut z2) = (vec![0.0f32; n], vec![0.0f32; n], vec![0u32; n], vec![0.0f32; n]);
+            t.project_row_uv::<false>((&depth, &rays_x, &rays_y), (&mut u, &mut v, &mut splat2, &mut z2), NOT_IN_VIEW);
+            assert_eq!((&splat2, bits(&z2)), (&splat, bits(&z)));
+            let (mut code2, mut a2, mut b2) = (vec![0u32; n], vec![0.0f32; n], vec![0.0f32; n]);
+            let done = super::super::simd::footprint_row(simd, t.footprint_constants(), (&u, &v), (&mut code2, &mut a2, &mut b2));
+            t.footprint_row::<false>((&u[done..], &v[done..]), (&mut code2[done..], &mut a2[done..], &mut b2[done..]));
+            assert_eq!(code2, code, "{simd:?}");
+            for k in (0..n).filter(|&k| code[k] != NOT_IN_VIEW) {
+                assert_eq!((a2[k].to_bits(), b2[k].to_bits()), (a[k].to_bits(), b[k].to_bits()), "{simd:?} {k}");
+            }
+        }
+        assert!(code.iter().filter(|&&c| c != NOT_IN_VIEW).count() > 100 && code.contains(&NOT_IN_VIEW));
     }
 
     #[test]

@@ -13,7 +13,7 @@ const PASS_B_ROWS: usize = 8;
 
 use sensors::{RgbdFrame, Rig, SyncedFrame, ThermalFrame, UndistortLut, UvFrame};
 
-use super::align::{ProjectedRow, TargetCamera, MAX_TARGET_PIXELS, NOT_IN_VIEW};
+use super::align::{TargetCamera, MAX_TARGET_PIXELS, NOT_IN_VIEW};
 use super::config::FusionConfig;
 use super::error::{FusionError, Result};
 use super::highlight::{ThresholdPicker, Thresholds};
@@ -171,19 +171,23 @@ pub struct Fuser {
     uv_pre: Option<UvPreprocessor>,
     picker: ThresholdPicker,
     /// Pass 1's projection of each RGB pixel into the thermal / UV camera, read by pass 2
-    /// instead of projecting again (see `align::ProjectedRow`): per RGB row, the planes a and b
-    /// (`2 * width` values) and the footprint codes (`width`). Pass 2 recomputes the depth z
-    /// (`TargetCamera::depth_row`: 7 operations, cheaper than a plane read from memory).
+    /// instead of projecting again: per RGB row, the planes u (NaN where not valid) and v
+    /// (`2 * width` values, `TargetCamera::project_row_uv`). Pass 2 decodes them into the
+    /// footprint codes and weights (`TargetCamera::footprint_row`, a few operations a point,
+    /// cheaper than a third plane written and read back from memory) and recomputes the depth z
+    /// (`TargetCamera::depth_row`: 7 operations).
     proj_th: Vec<f32>,
     proj_uv: Vec<f32>,
-    codes_th: Vec<u32>,
-    codes_uv: Vec<u32>,
     /// Per splat slot of pass 1 (rayon thread): one row of splat indices (used right after they are computed).
     splat_rows: Vec<u32>,
     /// Per splat slot of pass 1 (rayon thread): one row of target-camera depths (used right after they are computed).
     z_rows: Vec<f32>,
     /// Per task of pass 2: one row of thermal and one of UV target-camera depths.
     z_rows_b: Vec<f32>,
+    /// Per task of pass 2: one row of footprint weights a and one of b (the camera being sampled).
+    weights_b: Vec<f32>,
+    /// Per task of pass 2: one row of footprint codes (the camera being sampled).
+    codes_b: Vec<u32>,
     /// Zero-size z-buffers standing in for a camera that is absent from a frame.
     idle_th: ZBuffer,
     idle_uv: ZBuffer,
@@ -232,11 +236,11 @@ impl Fuser {
             picker: ThresholdPicker::new(max_target),
             proj_th: vec![f32::NAN; 2 * width * height],
             proj_uv: vec![f32::NAN; 2 * width * height],
-            codes_th: vec![NOT_IN_VIEW; width * height],
-            codes_uv: vec![NOT_IN_VIEW; width * height],
             splat_rows: vec![NOT_IN_VIEW; bands * width],
             z_rows: vec![f32::NAN; bands * width],
             z_rows_b: vec![f32::NAN; height.div_ceil(PASS_B_ROWS) * 2 * width],
+            weights_b: vec![f32::NAN; height.div_ceil(PASS_B_ROWS) * 2 * width],
+            codes_b: vec![NOT_IN_VIEW; height.div_ceil(PASS_B_ROWS) * width],
             idle_th: ZBuffer::new(0, 0, bands),
             idle_uv: ZBuffer::new(0, 0, bands),
             simd: Simd::detect(),
@@ -321,7 +325,7 @@ impl Fuser {
         let depth_range = valid_depth_bounds(cfg.min_depth_m, cfg.max_depth_m);
         let bands = self.bands;
         let (proj_th, proj_uv, depth_m) = (&mut self.proj_th, &mut self.proj_uv, &mut self.depth_m);
-        let (codes_th, codes_uv, splat_rows, z_rows) = (&mut self.codes_th, &mut self.codes_uv, &mut self.splat_rows, &mut self.z_rows);
+        let (splat_rows, z_rows) = (&mut self.splat_rows, &mut self.z_rows);
         // Eq. 7 thresholds, in parallel with pass A: thermal from the kelvin image, UV from the
         // score of the UV preprocessing.
         let (picker, highlight) = (&mut self.picker, &cfg.highlight);
@@ -357,12 +361,10 @@ impl Fuser {
                     depth_m.par_chunks_mut(task_px),
                     proj_th.par_chunks_mut(2 * task_px),
                     proj_uv.par_chunks_mut(2 * task_px),
-                    codes_th.par_chunks_mut(task_px),
-                    codes_uv.par_chunks_mut(task_px),
                 )
                     .into_par_iter()
                     .enumerate()
-                    .for_each(|(t, (pos, rgb, fl, zv, pth, puv, cth, cuv))| {
+                    .for_each(|(t, (pos, rgb, fl, zv, pth, puv))| {
                         let first = t * task_px;
                         let n = pos.len();
                         // This thread's slot: no other task holds it while this one runs (a task
@@ -385,8 +387,8 @@ impl Fuser {
                             depth_m: zv,
                             splat,
                             z_row,
-                            thermal: th_cam.as_ref().map(|cam| (cam, pth, cth, zth.as_mut_slice())),
-                            uv: uv_cam.as_ref().map(|cam| (cam, puv, cuv, zuv.as_mut_slice())),
+                            thermal: th_cam.as_ref().map(|cam| (cam, pth, zth.as_mut_slice())),
+                            uv: uv_cam.as_ref().map(|cam| (cam, puv, zuv.as_mut_slice())),
                             simd,
                         };
                         simd::pass_a_band(simd, band);
@@ -428,7 +430,6 @@ impl Fuser {
         let (proj_th, proj_uv) = (&self.proj_th, &self.proj_uv);
         let cam_th = self.thermal.as_ref().map(|t| t.camera);
         let cam_uv = self.uv.as_ref().map(|t| t.camera);
-        let (codes_th, codes_uv) = (&self.codes_th, &self.codes_uv);
         let (depth_m, ray_x, ray_y) = (&self.depth_m, &self.ray_x, &self.ray_y);
         let rows = PASS_B_ROWS * w;
         let counts = (
@@ -438,10 +439,12 @@ impl Fuser {
             cloud.uv_score.par_chunks_mut(rows),
             cloud.flags.par_chunks_mut(rows),
             self.z_rows_b.par_chunks_mut(2 * w.max(1)),
+            self.weights_b.par_chunks_mut(2 * w.max(1)),
+            self.codes_b.par_chunks_mut(w.max(1)),
         )
             .into_par_iter()
             .enumerate()
-            .map(|(t, (normal, temperature, uv, uv_score, fl, z_rows))| {
+            .map(|(t, (normal, temperature, uv, uv_score, fl, z_rows, weights, codes))| {
                 let job = PassBRows {
                     first_row: t * PASS_B_ROWS,
                     rows: RowsAround { depth_m, ray_x, ray_y, position, width: w, height: h },
@@ -449,9 +452,10 @@ impl Fuser {
                     normal_jump: jump,
                     tol,
                     thresholds: (thr_t, thr_u),
-                    thermal: th.as_ref().zip(cam_th.as_ref()).map(|(band, cam)| (band, cam, proj_th.as_slice(), codes_th.as_slice())),
-                    uv: uvb.as_ref().zip(cam_uv.as_ref()).map(|(band, cam)| (band, cam, proj_uv.as_slice(), codes_uv.as_slice())),
+                    thermal: th.as_ref().zip(cam_th.as_ref()).map(|(band, cam)| (band, cam, proj_th.as_slice())),
+                    uv: uvb.as_ref().zip(cam_uv.as_ref()).map(|(band, cam)| (band, cam, proj_uv.as_slice())),
                     z_rows,
+                    footprints: (codes, weights),
                     simd,
                     normal,
                     temperature,
@@ -544,8 +548,8 @@ pub(super) fn valid_depth_bounds(min_m: f32, max_m: f32) -> (f32, f32) {
 }
 
 /// A target camera's share of one band of pass A: the camera, the band's projection planes
-/// (`3 * width` values per row) and footprint codes (`width` per row), and the band's z-buffer.
-type BandTarget<'a> = (&'a TargetCamera, &'a mut [f32], &'a mut [u32], &'a mut [f32]);
+/// (u and v: `2 * width` values per row), and the band's z-buffer.
+type BandTarget<'a> = (&'a TargetCamera, &'a mut [f32], &'a mut [f32]);
 
 /// One rayon thread's share of pass 1's scratch: its splat buffer of each target camera and one
 /// row each of splat indices and depths. The splat takes the minimum depth per pixel, which does
@@ -588,9 +592,7 @@ pub(super) struct PassABand<'a> {
 /// AVX2 kernel; the same results bit for bit.
 #[inline(always)]
 pub(super) fn pass_a_band<const ROUND: bool>(band: PassABand<'_>) {
-    let PassABand {
-        width: w, depth_range, depth, colour, ray_x, ray_y, position, rgb, flags: fl, depth_m, splat, z_row, simd, ..
-    } = band;
+    let PassABand { width: w, depth_range, depth, colour, ray_x, ray_y, position, rgb, flags: fl, depth_m, splat, z_row, simd, .. } = band;
     rgb.copy_from_slice(colour);
     // Row by row, so that eqs. 2-3 read the row eq. 1 has just written while it is in L1
     // (a band's depth and rays do not fit in the caches: a second pass read them again from memory).
@@ -605,9 +607,9 @@ pub(super) fn pass_a_band<const ROUND: bool>(band: PassABand<'_>) {
         // Eqs. 2-3 and the splat, per camera.
         let z = &*z;
         for target in [thermal.as_mut(), uv.as_mut()].into_iter().flatten() {
-            let (cam, proj, code, zbuf) = target;
-            let (proj, code) = (&mut proj[2 * w * r..2 * w * (r + 1)], &mut code[w * r..w * (r + 1)]);
-            project_and_splat::<ROUND>(cam, (z, rx, ry), (proj, code), (splat, &mut *z_row), zbuf);
+            let (cam, proj, zbuf) = target;
+            let proj = &mut proj[2 * w * r..2 * w * (r + 1)];
+            project_and_splat::<ROUND>(cam, (z, rx, ry), proj, (splat, &mut *z_row), zbuf);
         }
     }
 }
@@ -636,24 +638,24 @@ pub(super) fn unproject_pixels(
 }
 
 /// Eqs. 2-3 for one RGB row given as (depth, ray x/z, ray y/z): projects each point into a
-/// target camera, storing the planes a, b in `proj` (`2 * width` values) and the footprint
-/// codes in `code` (`width`) for pass B, then splats the depths into a splat buffer `zbuf`
-/// (`splat`, `pz`: scratch for one row of pixel indices and depths).
+/// target camera, storing the planes u, v in `proj` (`2 * width` values) for pass B, then
+/// splats the depths into a splat buffer `zbuf` (`splat`, `pz`: scratch for one row of pixel
+/// indices and depths).
 #[inline(always)]
 fn project_and_splat<const ROUND: bool>(
     camera: &TargetCamera,
     (z, ray_x, ray_y): (&[f32], &[f32], &[f32]),
-    (proj, code): (&mut [f32], &mut [u32]),
+    proj: &mut [f32],
     (splat, pz): (&mut [u32], &mut [f32]),
     zbuf: &mut [f32],
 ) {
     let w = z.len();
-    let (a, b) = proj.split_at_mut(w);
+    let (u, v) = proj.split_at_mut(w);
     // A point out of view goes to the buffer's sink, its last value (`ZBuffer::bands_mut`), beyond
-    // every pixel's index: `project_row_floored` writes the sink's index for it, so that the
+    // every pixel's index: `project_row_uv` writes the sink's index for it, so that the
     // splat itself has no test per point.
     let sink = zbuf.len().checked_sub(1).and_then(|s| u32::try_from(s).ok());
-    camera.project_row_floored::<ROUND>(z, ray_x, ray_y, ProjectedRow { code, splat, a, b, z: pz }, sink.unwrap_or(NOT_IN_VIEW));
+    camera.project_row_uv::<ROUND>((z, ray_x, ray_y), (u, v, &mut *splat, &mut *pz), sink.unwrap_or(NOT_IN_VIEW));
     let Some(sink) = sink else { return };
     let n = splat.len().min(pz.len());
     // A pixel's index is below width * height; a buffer too short for that (not made by
@@ -685,9 +687,9 @@ fn project_and_splat<const ROUND: bool>(
     }
 }
 
-/// A target camera as pass B reads it: its images and z-buffer, the camera (for the depths),
-/// and pass A's projection planes and footprint codes of every RGB pixel.
-type RowsTarget<'a> = (&'a Band<'a>, &'a TargetCamera, &'a [f32], &'a [u32]);
+/// A target camera as pass B reads it: its images and z-buffer, the camera (for the depths and
+/// footprints), and pass A's projection planes (u, v) of every RGB pixel.
+type RowsTarget<'a> = (&'a Band<'a>, &'a TargetCamera, &'a [f32]);
 
 /// Up to [`PASS_B_ROWS`] RGB rows of pass B: the inputs and the rows of the cloud written.
 pub(super) struct PassBRows<'a> {
@@ -709,18 +711,32 @@ pub(super) struct PassBRows<'a> {
     flags: &'a mut [u8],
     /// Scratch: one row of thermal and one of UV target-camera depths.
     z_rows: &'a mut [f32],
+    /// Scratch: one row of footprint codes, and one each of the weights a and b.
+    footprints: (&'a mut [u32], &'a mut [f32]),
     /// The instruction set of the row kernels (for pass B's gathers, [`simd::gather_texels`]).
     simd: Simd,
 }
 
 /// Pass B over a few rows: normals, visibility test, bilinear sampling, eq. 7 flags; called
-/// through [`simd::pass_b_rows`].
+/// through [`simd::pass_b_rows`]. `ROUND`: the footprints' floors by the rounding instruction
+/// (`TargetCamera::footprint_row`), for the AVX2 kernel; the same results bit for bit.
 #[inline(always)]
-pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
-    let PassBRows { first_row, rows: around, normal_step: step, normal_jump: jump, tol, thresholds: (thr_t, thr_u), z_rows, simd, .. } =
-        job;
+pub(super) fn pass_b_rows<const ROUND: bool>(job: PassBRows<'_>) -> Counts {
+    let PassBRows {
+        first_row,
+        rows: around,
+        normal_step: step,
+        normal_jump: jump,
+        tol,
+        thresholds: (thr_t, thr_u),
+        z_rows,
+        footprints,
+        simd,
+        ..
+    } = job;
     let w = around.width;
     let (z_th, z_uv) = z_rows.split_at_mut(w);
+    let (codes, (qa, qb)) = (&mut footprints.0[..w], footprints.1.split_at_mut(w));
     let mut c = Counts::default();
     // The block path's stack planes, made (and zeroed) only if a row needs them (on the
     // baseline, or for a row's tail under AVX2).
@@ -734,7 +750,7 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
     );
     for (k, ((((nrm, temp), uvr), uvs_out), fl)) in rows.0.zip(rows.1).zip(rows.2).zip(rows.3).zip(rows.4).enumerate() {
         let v = first_row + k;
-        let (range, range_codes) = (2 * w * v..2 * w * (v + 1), w * v..w * (v + 1));
+        let range = 2 * w * v..2 * w * (v + 1);
         let (depth_row, rx, ry) =
             (&around.depth_m[w * v..w * (v + 1)], &around.ray_x[w * v..w * (v + 1)], &around.ray_y[w * v..w * (v + 1)]);
         // Summed in u8 lanes over chunks of 255 (32 lanes per AVX2 register; a usize count took
@@ -743,11 +759,11 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
         normals_row(&around, v, (step, jump), simd, nrm, fl);
         // Pixels without valid depth have a NaN projection: never in view.
         match job.thermal {
-            Some((band, cam, proj_th, codes_th)) => {
-                let (qa, qb) = proj_th[range.clone()].split_at(w);
+            Some((band, cam, proj_th)) => {
+                footprints_of::<ROUND>(cam, proj_th[range.clone()].split_at(w), (&mut *codes, &mut *qa, &mut *qb), simd);
                 let qz = DepthRow { camera: cam, points: (depth_row, rx, ry), z: &mut *z_th };
                 let out = SampleOut { value: temp, score: None, flags: fl, seen_flag: flags::SEEN_THERMAL, high_flag: flags::HOT };
-                let n = sample_row(band, (&codes_th[range_codes.clone()], qa, qb, qz), tol, thr_t, out, (simd, &mut scratch));
+                let n = sample_row(band, (codes, qa, qb, qz), tol, thr_t, out, (simd, &mut scratch));
                 c.seen_thermal += n.seen;
                 c.occluded_thermal += n.occluded;
                 c.mixed_thermal += n.mixed;
@@ -756,12 +772,12 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
             None => temp.fill(f32::NAN),
         }
         match job.uv {
-            Some((band, cam, proj_uv, codes_uv)) => {
-                let (qa, qb) = proj_uv[range].split_at(w);
+            Some((band, cam, proj_uv)) => {
+                footprints_of::<ROUND>(cam, proj_uv[range].split_at(w), (&mut *codes, &mut *qa, &mut *qb), simd);
                 let qz = DepthRow { camera: cam, points: (depth_row, rx, ry), z: &mut *z_uv };
                 let out =
                     SampleOut { value: uvr, score: Some(uvs_out), flags: fl, seen_flag: flags::SEEN_UV, high_flag: flags::UV_HIGHLIGHT };
-                let n = sample_row(band, (&codes_uv[range_codes], qa, qb, qz), tol, thr_u, out, (simd, &mut scratch));
+                let n = sample_row(band, (codes, qa, qb, qz), tol, thr_u, out, (simd, &mut scratch));
                 c.seen_uv += n.seen;
                 c.occluded_uv += n.occluded + n.mixed;
                 c.uv_highlight += n.high;
@@ -773,6 +789,21 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
         }
     }
     c
+}
+
+/// One RGB row's footprint codes and weights from pass A's (u, v) (`TargetCamera::footprint_row`):
+/// under AVX2 eight points at a time (`simd::footprint_row`), the rest here.
+#[inline(always)]
+fn footprints_of<const ROUND: bool>(
+    cam: &TargetCamera,
+    (u, v): (&[f32], &[f32]),
+    (code, a, b): (&mut [u32], &mut [f32], &mut [f32]),
+    simd: Simd,
+) {
+    let done = simd::footprint_row(simd, cam.footprint_constants(), (u, v), (&mut *code, &mut *a, &mut *b));
+    let (u, v) = (u.get(done..).unwrap_or(&[]), v.get(done..).unwrap_or(&[]));
+    let out = (code.get_mut(done..).unwrap_or(&mut []), a.get_mut(done..).unwrap_or(&mut []), b.get_mut(done..).unwrap_or(&mut []));
+    cam.footprint_row::<ROUND>((u, v), out);
 }
 
 /// A target camera's images as pass B reads them (see [`texels`]), indexed by the footprint
@@ -916,7 +947,8 @@ fn sample_texels<const FAR: bool>(
     // registers (`simd::texel_samples`); the rest in blocks through the stack planes.
     let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: FAR };
     let (points, depth) = qz.parts();
-    let (mut start, c) = simd::texel_samples(simd, texels, (&code[..n], &qa[..n], &qb[..n]), (points, depth), (&mut value[..n], &mut fl[..n]), step);
+    let (mut start, c) =
+        simd::texel_samples(simd, texels, (&code[..n], &qa[..n], &qb[..n]), (points, depth), (&mut value[..n], &mut fl[..n]), step);
     counts.seen += c.seen;
     counts.occluded += c.occluded;
     counts.mixed += c.mixed;
@@ -1085,8 +1117,14 @@ fn sample_pairs(
     let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: false };
     let images = (near_img, top_row, bottom_row);
     let (points, depth) = qz.parts();
-    let (mut start, c) =
-        simd::pair_samples(simd, images, (&code[..n], &qa[..n], &qb[..n]), (points, depth), (&mut value[..n], &mut score[..n], &mut fl[..n]), step);
+    let (mut start, c) = simd::pair_samples(
+        simd,
+        images,
+        (&code[..n], &qa[..n], &qb[..n]),
+        (points, depth),
+        (&mut value[..n], &mut score[..n], &mut fl[..n]),
+        step,
+    );
     counts.seen += c.seen;
     counts.occluded += c.occluded;
     counts.high += c.high;
@@ -1136,7 +1174,8 @@ mod tests {
                 [1.0 + rnd(&mut seed), 1.0 + rnd(&mut seed), t[0], t[1], t[2], t[3], t[1] - t[0], t[3] - t[2]]
             })
             .collect();
-        let pairs: Vec<[f32; 2]> = (0..pairs_n).map(|k| [if k % 23 == 0 { f32::NAN } else { 10.0 * rnd(&mut seed) }, 4.0 * rnd(&mut seed) - 1.0]).collect();
+        let pairs: Vec<[f32; 2]> =
+            (0..pairs_n).map(|k| [if k % 23 == 0 { f32::NAN } else { 10.0 * rnd(&mut seed) }, 4.0 * rnd(&mut seed) - 1.0]).collect();
         let near: Vec<f32> = (0..pairs_n - stride - 1).map(|_| 1.0 + rnd(&mut seed)).collect();
         let code: Vec<u32> = (0..n).map(|k| if k % 11 == 0 { NOT_IN_VIEW } else { (rnd(&mut seed) * 380.0) as u32 }).collect();
         let (qa, qb): (Vec<f32>, Vec<f32>) = (0..n).map(|_| (rnd(&mut seed), rnd(&mut seed))).unzip();
@@ -1165,11 +1204,22 @@ mod tests {
                     sample_texels::<false>(&texels, (&code, &qa, &qb, qz!()), tol, thr, (&mut value, &mut fl, (1, 2)), (simd, &mut scratch))
                 };
                 let (mut uv, mut score, mut ufl) = (vec![0.0f32; n], vec![0.0f32; n], vec![0x40u8; n]);
-                let u =
-                    sample_pairs((&pairs, &near, stride), (&code, &qa, &qb, qz!()), tol, 0.5, (&mut uv, Some(&mut score), &mut ufl, (4, 8)), (simd, &mut scratch));
+                let u = sample_pairs(
+                    (&pairs, &near, stride),
+                    (&code, &qa, &qb, qz!()),
+                    tol,
+                    0.5,
+                    (&mut uv, Some(&mut score), &mut ufl, (4, 8)),
+                    (simd, &mut scratch),
+                );
                 let mut fl_all = fl.clone();
                 fl_all.extend(&ufl);
-                let got = ([bits(&value), bits(&uv)].concat(), bits(&score), fl_all, [c.seen + 1000 * u.seen, c.occluded + 1000 * u.occluded, c.mixed, c.high + 1000 * u.high]);
+                let got = (
+                    [bits(&value), bits(&uv)].concat(),
+                    bits(&score),
+                    fl_all,
+                    [c.seen + 1000 * u.seen, c.occluded + 1000 * u.occluded, c.mixed, c.high + 1000 * u.high],
+                );
                 assert!(c.seen > 10 && c.occluded > 10 && u.seen > 10 && u.occluded > 10, "{simd:?}: the row exercises the tests");
                 if far {
                     assert!(c.mixed > 0);
@@ -1185,7 +1235,23 @@ mod tests {
     #[test]
     fn the_depth_bounds_keep_exactly_the_valid_depths_in_range() {
         let tiny = f32::from_bits(1);
-        let zs = [f32::NAN, -f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -1.0, -0.0, 0.0, tiny, 1e-30, 0.0999999, 0.1, 0.5, 10.0, 10.000001, f32::MAX];
+        let zs = [
+            f32::NAN,
+            -f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            -1.0,
+            -0.0,
+            0.0,
+            tiny,
+            1e-30,
+            0.0999999,
+            0.1,
+            0.5,
+            10.0,
+            10.000001,
+            f32::MAX,
+        ];
         for (min_m, max_m) in [(0.1f32, 10.0f32), (0.0, 10.0), (0.0, f32::INFINITY), (0.1, f32::INFINITY), (0.0, f32::MAX), (tiny, 1e-30)] {
             let (lo, hi) = valid_depth_bounds(min_m, max_m);
             for z in zs {

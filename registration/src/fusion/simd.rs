@@ -113,9 +113,24 @@ pub(super) fn pass_a_band(simd: Simd, band: super::fuser::PassABand<'_>) {
     super::fuser::pass_a_band::<false>(band)
 }
 
-dispatch! {
-    /// Pass B over a few RGB rows: [`super::fuser::pass_b_rows`].
-    fn pass_b_rows(job: super::fuser::PassBRows<'_>) -> super::fuser::Counts = super::fuser::pass_b_rows;
+/// Pass B over a few RGB rows: [`super::fuser::pass_b_rows`], under AVX2 with its footprints'
+/// floors by `roundps` (the float adder's floors on the baseline).
+#[inline]
+pub(super) fn pass_b_rows(simd: Simd, job: super::fuser::PassBRows<'_>) -> super::fuser::Counts {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2")]
+        fn avx2(job: super::fuser::PassBRows<'_>) -> super::fuser::Counts {
+            super::fuser::pass_b_rows::<true>(job)
+        }
+        if use_avx2(simd) {
+            #[allow(unsafe_code)]
+            // SAFETY: `avx2` requires only that the CPU supports AVX2, which `use_avx2` has
+            // just confirmed with `is_x86_feature_detected!("avx2")`.
+            return unsafe { avx2(job) };
+        }
+    }
+    super::fuser::pass_b_rows::<false>(job)
 }
 
 dispatch! {
@@ -196,6 +211,65 @@ dispatch! {
 dispatch! {
     /// Vertical farthest-depth filter: [`super::visibility::max_columns`].
     fn max_columns(rows: &[f32], at: (usize, usize), window: (usize, usize), out: &mut [f32]) = super::visibility::max_columns;
+}
+
+/// Pass B's footprints of one RGB row under AVX2 (where [`use_avx2`] allows it): per point
+/// the footprint code and weights a, b from pass A's sub-pixel position (u, v), bit for bit
+/// `TargetCamera::footprint_row` (its floors by `roundps`, its tests and index arithmetic in
+/// its order); `camera`: the camera's (width, width - 1, height - 1) as f32
+/// (`TargetCamera::footprint_constants`). Returns how many points it did (a multiple of 8; 0 on
+/// the baseline), the caller does the rest.
+#[inline]
+pub(super) fn footprint_row(simd: Simd, camera: (f32, f32, f32), uv: (&[f32], &[f32]), out: (&mut [u32], &mut [f32], &mut [f32])) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2(simd) {
+        #[allow(unsafe_code)]
+        // SAFETY: `footprint_row_avx` requires only that the CPU supports AVX2 (which
+        // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
+        return unsafe { footprint_row_avx(camera, uv, out) };
+    }
+    0
+}
+
+/// [`footprint_row`] under AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn footprint_row_avx(
+    (wf, umax, vmax): (f32, f32, f32),
+    (u, v): (&[f32], &[f32]),
+    (code, a, b): (&mut [u32], &mut [f32], &mut [f32]),
+) -> usize {
+    use std::arch::x86_64::*;
+    let n = u.len().min(v.len()).min(code.len()).min(a.len()).min(b.len());
+    let m = 8 * (n / 8);
+    let (wf, umax, vmax, zero) = (_mm256_set1_ps(wf), _mm256_set1_ps(umax), _mm256_set1_ps(vmax), _mm256_setzero_ps());
+    // `small_to_u32`: the mantissa bits of x + 2^23 minus those of 2^23.
+    let (magic, magic_bits) = (_mm256_set1_ps(8_388_608.0), _mm256_set1_epi32(8_388_608.0f32.to_bits() as i32));
+    let not_in_view = _mm256_set1_epi32(super::align::NOT_IN_VIEW as i32);
+    let groups = u[..m].chunks_exact(8).zip(v[..m].chunks_exact(8));
+    let outs = code[..m].chunks_exact_mut(8).zip(a[..m].chunks_exact_mut(8).zip(b[..m].chunks_exact_mut(8)));
+    for ((u, v), (code, (a, b))) in groups.zip(outs) {
+        #[allow(unsafe_code)]
+        // SAFETY: every chunk holds exactly 8 values (`chunks_exact(8)`): 8 f32 for each load,
+        // 8 u32 or f32 for each store.
+        unsafe {
+            let (u, v) = (_mm256_loadu_ps(u.as_ptr()), _mm256_loadu_ps(v.as_ptr()));
+            // Ordered compares: NaN fails each, as the scalar `>=` and `<=`.
+            let inside = _mm256_and_ps(
+                _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(u, zero), _mm256_cmp_ps::<_CMP_GE_OQ>(v, zero)),
+                _mm256_and_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(u, umax), _mm256_cmp_ps::<_CMP_LE_OQ>(v, vmax)),
+            );
+            // `floor_rounded`: floor, then + 0.0.
+            let (u0, v0) = (_mm256_add_ps(_mm256_floor_ps(u), zero), _mm256_add_ps(_mm256_floor_ps(v), zero));
+            let idx = _mm256_add_ps(_mm256_mul_ps(v0, wf), _mm256_add_ps(v0, u0));
+            let bits = _mm256_sub_epi32(_mm256_castps_si256(_mm256_add_ps(idx, magic)), magic_bits);
+            let c = _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(not_in_view), _mm256_castsi256_ps(bits), inside));
+            _mm256_storeu_si256(code.as_mut_ptr().cast(), c);
+            _mm256_storeu_ps(a.as_mut_ptr(), _mm256_sub_ps(u, u0));
+            _mm256_storeu_ps(b.as_mut_ptr(), _mm256_sub_ps(v, v0));
+        }
+    }
+    m
 }
 
 /// Eq. 1 for the first multiple of 8 pixels of one RGB row under AVX2 (where [`use_avx2`]
@@ -315,7 +389,8 @@ fn normals_block_avx<const S: usize>(
         return 0;
     }
     let (jump_rel, nan, zero) = (_mm256_set1_ps(max_jump_rel), _mm256_set1_ps(f32::NAN), _mm256_setzero_ps());
-    let (abs_mask, sign, one, inf) = (_mm256_set1_ps(f32::from_bits(0x7fff_ffff)), _mm256_set1_ps(-0.0), _mm256_set1_ps(1.0), _mm256_set1_ps(f32::INFINITY));
+    let (abs_mask, sign, one, inf) =
+        (_mm256_set1_ps(f32::from_bits(0x7fff_ffff)), _mm256_set1_ps(-0.0), _mm256_set1_ps(1.0), _mm256_set1_ps(f32::INFINITY));
     let mut count = _mm256_setzero_si256();
     // No closures below: a closure does not inherit `target_feature`, and its intrinsics would be
     // calls.
@@ -622,7 +697,8 @@ fn texel_samples_avx(
     let edge = _mm256_castsi256_ps(_mm256_set1_epi32(if edge_test { -1 } else { 0 }));
     let (nan, abs_mask, inf) = (_mm256_set1_ps(f32::NAN), _mm256_set1_ps(f32::from_bits(0x7fff_ffff)), _mm256_set1_ps(f32::INFINITY));
     let last_v = _mm256_set1_epi32(last32 as i32);
-    let (mut n_seen, mut n_occluded, mut n_mixed, mut n_high) = (_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256());
+    let (mut n_seen, mut n_occluded, mut n_mixed, mut n_high) =
+        (_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256());
     let points = qd[..m].chunks_exact(8).zip(qx[..m].chunks_exact(8).zip(qy[..m].chunks_exact(8)));
     let groups = code[..m].chunks_exact(8).zip(qa[..m].chunks_exact(8).zip(qb[..m].chunks_exact(8)).zip(points));
     for ((codes, ((a, b), z)), (value, fl)) in groups.zip(value[..m].chunks_exact_mut(8).zip(fl[..m].chunks_exact_mut(8))) {
@@ -1255,16 +1331,27 @@ mod tests {
         let bounds = super::super::fuser::valid_depth_bounds(0.1, 10.0);
         for len in [0, 7, 8, 16, 45] {
             let mut want = (vec![0.0f32; len], vec![[0.0f32; 3]; len], vec![7u8; len]);
-            super::super::fuser::unproject_pixels(&depth[..len], (&ray_x[..len], &ray_y[..len]), bounds, (&mut want.0, &mut want.1, &mut want.2));
+            super::super::fuser::unproject_pixels(
+                &depth[..len],
+                (&ray_x[..len], &ray_y[..len]),
+                bounds,
+                (&mut want.0, &mut want.1, &mut want.2),
+            );
             let mut got = (vec![0.0f32; len], vec![[0.0f32; 3]; len], vec![7u8; len]);
-            let done = unproject_row(Simd::Avx2, &depth[..len], (&ray_x[..len], &ray_y[..len]), bounds, (&mut got.0, &mut got.1, &mut got.2));
+            let done =
+                unproject_row(Simd::Avx2, &depth[..len], (&ray_x[..len], &ray_y[..len]), bounds, (&mut got.0, &mut got.1, &mut got.2));
             assert!(done.is_multiple_of(8) && done <= len);
             let (z, p, f) = (&mut got.0[done..], &mut got.1[done..], &mut got.2[done..]);
             super::super::fuser::unproject_pixels(&depth[done..len], (&ray_x[done..len], &ray_y[done..len]), bounds, (z, p, f));
-            let bits = |z: &[f32], p: &[[f32; 3]]| (z.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), p.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>());
+            let bits = |z: &[f32], p: &[[f32; 3]]| {
+                (z.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), p.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>())
+            };
             assert_eq!(bits(&got.0, &got.1), bits(&want.0, &want.1), "len {len}");
             assert_eq!(got.2, want.2, "len {len}");
-            assert_eq!(unproject_row(Simd::Baseline, &depth[..len], (&ray_x[..len], &ray_y[..len]), bounds, (&mut got.0, &mut got.1, &mut got.2)), 0);
+            assert_eq!(
+                unproject_row(Simd::Baseline, &depth[..len], (&ray_x[..len], &ray_y[..len]), bounds, (&mut got.0, &mut got.1, &mut got.2)),
+                0
+            );
         }
         assert_eq!(depth.iter().filter(|&&z| z >= bounds.0 && z <= bounds.1).count(), 5 * 3 + 5, "valid depths in the test row");
     }
