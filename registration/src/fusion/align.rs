@@ -213,20 +213,8 @@ impl TargetCamera {
         }
     }
 
-    /// The footprint codes and weights a, b of a row of sub-pixel positions from
-    /// [`Self::project_row_uv`]: bit for bit [`Self::project_row_floored`]'s (the weights
-    /// meaningless where the code is [`NOT_IN_VIEW`]).
-    #[inline(always)]
-    pub(super) fn footprint_row<const ROUND: bool>(&self, (u, v): (&[f32], &[f32]), (code, a, b): (&mut [u32], &mut [f32], &mut [f32])) {
-        let n = u.len().min(v.len()).min(code.len()).min(a.len()).min(b.len());
-        let (u, v, code, a, b) = (&u[..n], &v[..n], &mut code[..n], &mut a[..n], &mut b[..n]);
-        for k in 0..n {
-            (code[k], a[k], b[k]) = self.footprint_of::<ROUND>(u[k], v[k]);
-        }
-    }
-
-    /// The constants of [`Self::footprint_row`]: the width, and the outermost pixel centres
-    /// (width - 1, height - 1), as f32 (for `simd::footprint_row`).
+    /// The constants of [`footprint_row`]: the width, and the outermost pixel centres
+    /// (width - 1, height - 1), as f32.
     pub(super) fn footprint_constants(&self) -> (f32, f32, f32) {
         (self.wf, self.umax, self.vmax)
     }
@@ -253,15 +241,7 @@ impl TargetCamera {
     /// The footprint code and weights a, b at (u, v) (u NaN: not valid).
     #[inline(always)]
     fn footprint_of<const ROUND: bool>(&self, u: f32, v: f32) -> (u32, f32, f32) {
-        let floor_small = if ROUND { floor_rounded } else { floor_small };
-        // Bilinear footprint (inside the outermost pixel centres; NaN fails every test).
-        let inside = (u >= 0.0) & (v >= 0.0) & (u <= self.umax) & (v <= self.vmax);
-        // All in f32 (SSE2 has no packed 32-bit multiply or unsigned compare); the pixel
-        // indices are integers below 2^23, exact in f32, and only used where in range.
-        let (u0, v0) = (floor_small(u), floor_small(v));
-        // The padded layout's index v0 * (width + 1) + u0 (integers below 2^23: exact).
-        let code = if inside { small_to_u32(v0 * self.wf + (v0 + u0)) } else { NOT_IN_VIEW };
-        (code, u - u0, v - v0)
+        footprint_at::<ROUND>(self.footprint_constants(), u, v)
     }
 
     /// The depth along the camera's optical axis (metres) of each point of a row given as
@@ -287,6 +267,35 @@ impl TargetCamera {
     pub fn contains(&self, u: f32, v: f32) -> bool {
         u >= 0.0 && v >= 0.0 && u <= (self.width - 1) as f32 && v <= (self.height - 1) as f32
     }
+}
+
+/// The footprint codes and weights a, b of a row of sub-pixel positions from
+/// [`TargetCamera::project_row_uv`] in a camera with [`TargetCamera::footprint_constants`]
+/// `camera`: bit for bit [`TargetCamera::project_row_floored`]'s (the weights meaningless where
+/// the code is [`NOT_IN_VIEW`]). `simd::texel_samples` and `simd::pair_samples` decode the same
+/// bits in registers.
+#[inline(always)]
+pub(super) fn footprint_row(camera: (f32, f32, f32), (u, v): (&[f32], &[f32]), (code, a, b): (&mut [u32], &mut [f32], &mut [f32])) {
+    let n = u.len().min(v.len()).min(code.len()).min(a.len()).min(b.len());
+    let (u, v, code, a, b) = (&u[..n], &v[..n], &mut code[..n], &mut a[..n], &mut b[..n]);
+    for k in 0..n {
+        (code[k], a[k], b[k]) = footprint_at::<false>(camera, u[k], v[k]);
+    }
+}
+
+/// The footprint code and weights a, b at (u, v) (u NaN: not valid) in a camera with
+/// [`TargetCamera::footprint_constants`] (wf, umax, vmax).
+#[inline(always)]
+fn footprint_at<const ROUND: bool>((wf, umax, vmax): (f32, f32, f32), u: f32, v: f32) -> (u32, f32, f32) {
+    let floor_small = if ROUND { floor_rounded } else { floor_small };
+    // Bilinear footprint (inside the outermost pixel centres; NaN fails every test).
+    let inside = (u >= 0.0) & (v >= 0.0) & (u <= umax) & (v <= vmax);
+    // All in f32 (SSE2 has no packed 32-bit multiply or unsigned compare); the pixel
+    // indices are integers below 2^23, exact in f32, and only used where in range.
+    let (u0, v0) = (floor_small(u), floor_small(v));
+    // The padded layout's index v0 * (width + 1) + u0 (integers below 2^23: exact).
+    let code = if inside { small_to_u32(v0 * wf + (v0 + u0)) } else { NOT_IN_VIEW };
+    (code, u - u0, v - v0)
 }
 
 /// 2^23: adding it to 0 <= x < 2^23 rounds x to an integer held in the mantissa.
@@ -496,16 +505,20 @@ mod tests {
         let (mut code, mut splat, mut a, mut b, mut z) = (vec![0u32; n], vec![0u32; n], vec![0.0f32; n], vec![0.0f32; n], vec![0.0f32; n]);
         t.project_row(&depth, &rays_x, &rays_y, ProjectedRow { code: &mut code, splat: &mut splat, a: &mut a, b: &mut b, z: &mut z });
         let bits = |x: &[f32]| x.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        for simd in [super::super::simd::Simd::Baseline, super::super::simd::Simd::Avx2] {
+        for round in [false, true] {
             let (mut u, mut v, mut splat2, mut z2) = (vec![0.0f32; n], vec![0.0f32; n], vec![0u32; n], vec![0.0f32; n]);
-            t.project_row_uv::<false>((&depth, &rays_x, &rays_y), (&mut u, &mut v, &mut splat2, &mut z2), NOT_IN_VIEW);
+            let out = (&mut u[..], &mut v[..], &mut splat2[..], &mut z2[..]);
+            if round {
+                t.project_row_uv::<true>((&depth, &rays_x, &rays_y), out, NOT_IN_VIEW);
+            } else {
+                t.project_row_uv::<false>((&depth, &rays_x, &rays_y), out, NOT_IN_VIEW);
+            }
             assert_eq!((&splat2, bits(&z2)), (&splat, bits(&z)));
             let (mut code2, mut a2, mut b2) = (vec![0u32; n], vec![0.0f32; n], vec![0.0f32; n]);
-            let done = super::super::simd::footprint_row(simd, t.footprint_constants(), (&u, &v), (&mut code2, &mut a2, &mut b2));
-            t.footprint_row::<false>((&u[done..], &v[done..]), (&mut code2[done..], &mut a2[done..], &mut b2[done..]));
-            assert_eq!(code2, code, "{simd:?}");
+            footprint_row(t.footprint_constants(), (&u, &v), (&mut code2, &mut a2, &mut b2));
+            assert_eq!(code2, code, "round {round}");
             for k in (0..n).filter(|&k| code[k] != NOT_IN_VIEW) {
-                assert_eq!((a2[k].to_bits(), b2[k].to_bits()), (a[k].to_bits(), b[k].to_bits()), "{simd:?} {k}");
+                assert_eq!((a2[k].to_bits(), b2[k].to_bits()), (a[k].to_bits(), b[k].to_bits()), "round {round}, {k}");
             }
         }
         assert!(code.iter().filter(|&&c| c != NOT_IN_VIEW).count() > 100 && code.contains(&NOT_IN_VIEW));

@@ -13,7 +13,7 @@ const PASS_B_ROWS: usize = 8;
 
 use sensors::{RgbdFrame, Rig, SyncedFrame, ThermalFrame, UndistortLut, UvFrame};
 
-use super::align::{TargetCamera, MAX_TARGET_PIXELS, NOT_IN_VIEW};
+use super::align::{footprint_row, TargetCamera, MAX_TARGET_PIXELS, NOT_IN_VIEW};
 use super::config::FusionConfig;
 use super::error::{FusionError, Result};
 use super::highlight::{ThresholdPicker, Thresholds};
@@ -173,7 +173,7 @@ pub struct Fuser {
     /// Pass 1's projection of each RGB pixel into the thermal / UV camera, read by pass 2
     /// instead of projecting again: per RGB row, the planes u (NaN where not valid) and v
     /// (`2 * width` values, `TargetCamera::project_row_uv`). Pass 2 decodes them into the
-    /// footprint codes and weights (`TargetCamera::footprint_row`, a few operations a point,
+    /// footprint codes and weights (`align::footprint_row`, a few operations a point,
     /// cheaper than a third plane written and read back from memory) and recomputes the depth z
     /// (`TargetCamera::depth_row`: 7 operations).
     proj_th: Vec<f32>,
@@ -184,9 +184,10 @@ pub struct Fuser {
     z_rows: Vec<f32>,
     /// Per task of pass 2: one row of thermal and one of UV target-camera depths.
     z_rows_b: Vec<f32>,
-    /// Per task of pass 2: one row of footprint weights a and one of b (the camera being sampled).
+    /// Per task of pass 2: one row of footprint weights a and one of b (the camera being
+    /// sampled; for the points the row kernels leave to the block path).
     weights_b: Vec<f32>,
-    /// Per task of pass 2: one row of footprint codes (the camera being sampled).
+    /// Per task of pass 2: one row of footprint codes (as `weights_b`).
     codes_b: Vec<u32>,
     /// Zero-size z-buffers standing in for a camera that is absent from a frame.
     idle_th: ZBuffer,
@@ -718,10 +719,9 @@ pub(super) struct PassBRows<'a> {
 }
 
 /// Pass B over a few rows: normals, visibility test, bilinear sampling, eq. 7 flags; called
-/// through [`simd::pass_b_rows`]. `ROUND`: the footprints' floors by the rounding instruction
-/// (`TargetCamera::footprint_row`), for the AVX2 kernel; the same results bit for bit.
+/// through [`simd::pass_b_rows`].
 #[inline(always)]
-pub(super) fn pass_b_rows<const ROUND: bool>(job: PassBRows<'_>) -> Counts {
+pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
     let PassBRows {
         first_row,
         rows: around,
@@ -760,10 +760,15 @@ pub(super) fn pass_b_rows<const ROUND: bool>(job: PassBRows<'_>) -> Counts {
         // Pixels without valid depth have a NaN projection: never in view.
         match job.thermal {
             Some((band, cam, proj_th)) => {
-                footprints_of::<ROUND>(cam, proj_th[range.clone()].split_at(w), (&mut *codes, &mut *qa, &mut *qb), simd);
+                let q = Footprints {
+                    at: (proj_th[range.clone()].split_at(w), cam.footprint_constants()),
+                    code: &mut *codes,
+                    a: &mut *qa,
+                    b: &mut *qb,
+                };
                 let qz = DepthRow { camera: cam, points: (depth_row, rx, ry), z: &mut *z_th };
                 let out = SampleOut { value: temp, score: None, flags: fl, seen_flag: flags::SEEN_THERMAL, high_flag: flags::HOT };
-                let n = sample_row(band, (codes, qa, qb, qz), tol, thr_t, out, (simd, &mut scratch));
+                let n = sample_row(band, (q, qz), tol, thr_t, out, (simd, &mut scratch));
                 c.seen_thermal += n.seen;
                 c.occluded_thermal += n.occluded;
                 c.mixed_thermal += n.mixed;
@@ -773,11 +778,12 @@ pub(super) fn pass_b_rows<const ROUND: bool>(job: PassBRows<'_>) -> Counts {
         }
         match job.uv {
             Some((band, cam, proj_uv)) => {
-                footprints_of::<ROUND>(cam, proj_uv[range].split_at(w), (&mut *codes, &mut *qa, &mut *qb), simd);
+                let q =
+                    Footprints { at: (proj_uv[range].split_at(w), cam.footprint_constants()), code: &mut *codes, a: &mut *qa, b: &mut *qb };
                 let qz = DepthRow { camera: cam, points: (depth_row, rx, ry), z: &mut *z_uv };
                 let out =
                     SampleOut { value: uvr, score: Some(uvs_out), flags: fl, seen_flag: flags::SEEN_UV, high_flag: flags::UV_HIGHLIGHT };
-                let n = sample_row(band, (codes, qa, qb, qz), tol, thr_u, out, (simd, &mut scratch));
+                let n = sample_row(band, (q, qz), tol, thr_u, out, (simd, &mut scratch));
                 c.seen_uv += n.seen;
                 c.occluded_uv += n.occluded + n.mixed;
                 c.uv_highlight += n.high;
@@ -791,19 +797,31 @@ pub(super) fn pass_b_rows<const ROUND: bool>(job: PassBRows<'_>) -> Counts {
     c
 }
 
-/// One RGB row's footprint codes and weights from pass A's (u, v) (`TargetCamera::footprint_row`):
-/// under AVX2 eight points at a time (`simd::footprint_row`), the rest here.
-#[inline(always)]
-fn footprints_of<const ROUND: bool>(
-    cam: &TargetCamera,
-    (u, v): (&[f32], &[f32]),
-    (code, a, b): (&mut [u32], &mut [f32], &mut [f32]),
-    simd: Simd,
-) {
-    let done = simd::footprint_row(simd, cam.footprint_constants(), (u, v), (&mut *code, &mut *a, &mut *b));
-    let (u, v) = (u.get(done..).unwrap_or(&[]), v.get(done..).unwrap_or(&[]));
-    let out = (code.get_mut(done..).unwrap_or(&mut []), a.get_mut(done..).unwrap_or(&mut []), b.get_mut(done..).unwrap_or(&mut []));
-    cam.footprint_row::<ROUND>((u, v), out);
+/// One RGB row's footprints in a target camera: pass A's positions and the camera's constants
+/// (the row kernels decode them in registers), and scratch rows into which the rest of the row
+/// is decoded for the block path (`align::footprint_row`).
+pub(super) struct Footprints<'a> {
+    at: simd::Positions<'a>,
+    code: &'a mut [u32],
+    a: &'a mut [f32],
+    b: &'a mut [f32],
+}
+
+impl Footprints<'_> {
+    /// The points a row has (those with a position and room in the scratch rows).
+    fn len(&self) -> usize {
+        let ((u, v), _) = self.at;
+        u.len().min(v.len()).min(self.code.len()).min(self.a.len()).min(self.b.len())
+    }
+
+    /// The codes and weights of the points from `start` (to [`Self::len`]), decoded.
+    fn decoded_from(&mut self, start: usize) -> (&[u32], &[f32], &[f32]) {
+        let (((u, v), camera), n) = (self.at, self.len());
+        let start = start.min(n);
+        let (code, a, b) = (&mut self.code[start..n], &mut self.a[start..n], &mut self.b[start..n]);
+        footprint_row(camera, (&u[start..n], &v[start..n]), (&mut *code, &mut *a, &mut *b));
+        (code, a, b)
+    }
 }
 
 /// A target camera's images as pass B reads them (see [`texels`]), indexed by the footprint
@@ -901,7 +919,7 @@ impl DepthRow<'_> {
 #[inline(always)]
 fn sample_row(
     band: &Band<'_>,
-    (code, qa, qb, qz): (&[u32], &[f32], &[f32], DepthRow<'_>),
+    (q, qz): (Footprints<'_>, DepthRow<'_>),
     tol: (f32, f32),
     thr: f32,
     out: SampleOut<'_>,
@@ -915,13 +933,13 @@ fn sample_row(
                 score.fill(f32::NAN);
             }
             if edge_test {
-                sample_texels::<true>(texels, (code, qa, qb, qz), tol, thr, (value, fl, flag_bits), (simd, scratch))
+                sample_texels::<true>(texels, (q, qz), tol, thr, (value, fl, flag_bits), (simd, scratch))
             } else {
-                sample_texels::<false>(texels, (code, qa, qb, qz), tol, thr, (value, fl, flag_bits), (simd, scratch))
+                sample_texels::<false>(texels, (q, qz), tol, thr, (value, fl, flag_bits), (simd, scratch))
             }
         }
         Band::Pairs { pairs, near, stride } => {
-            sample_pairs((pairs, near, stride), (code, qa, qb, qz), tol, thr, (value, score, fl, flag_bits), (simd, scratch))
+            sample_pairs((pairs, near, stride), (q, qz), tol, thr, (value, score, fl, flag_bits), (simd, scratch))
         }
     }
 }
@@ -930,13 +948,13 @@ fn sample_row(
 #[inline(always)]
 fn sample_texels<const FAR: bool>(
     texels: &[Texel],
-    (code, qa, qb, mut qz): (&[u32], &[f32], &[f32], DepthRow<'_>),
+    (mut q, mut qz): (Footprints<'_>, DepthRow<'_>),
     tol: (f32, f32),
     thr: f32,
     (value, fl, (seen_flag, high_flag)): (&mut [f32], &mut [u8], (u8, u8)),
     (simd, scratch): (Simd, &mut Option<Scratch>),
 ) -> RowSamples {
-    let n = code.len().min(qa.len()).min(qb.len()).min(qz.z.len()).min(value.len()).min(fl.len());
+    let n = q.len().min(qz.z.len()).min(value.len()).min(fl.len());
     let mut counts = RowSamples::default();
     if texels.is_empty() {
         value.fill(f32::NAN);
@@ -947,8 +965,9 @@ fn sample_texels<const FAR: bool>(
     // registers (`simd::texel_samples`); the rest in blocks through the stack planes.
     let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: FAR };
     let (points, depth) = qz.parts();
+    let ((u, v), camera) = q.at;
     let (mut start, c) =
-        simd::texel_samples(simd, texels, (&code[..n], &qa[..n], &qb[..n]), (points, depth), (&mut value[..n], &mut fl[..n]), step);
+        simd::texel_samples(simd, texels, ((&u[..n], &v[..n]), camera), (points, depth), (&mut value[..n], &mut fl[..n]), step);
     counts.seen += c.seen;
     counts.occluded += c.occluded;
     counts.mixed += c.mixed;
@@ -957,10 +976,12 @@ fn sample_texels<const FAR: bool>(
         return counts;
     }
     let Scratch { in_view, planes, .. } = scratch.get_or_insert_with(Scratch::new);
-    let qz = qz.depths_from(start);
+    let (from, qz) = (start, qz.depths_from(start));
+    let (code, qa, qb) = q.decoded_from(from);
     while start < n {
         let len = (n - start).min(B);
-        let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
+        let (i, j) = (start - from, start - from + len);
+        let (code, qa, qb, qz) = (&code[i..j], &qa[i..j], &qb[i..j], &qz[start..start + len]);
         // Phase 1: one texel per point as one plane per value (the last texel for a point not
         // in view, masked below; NOT_IN_VIEW is beyond every texel).
         simd::gather_texels(simd, texels, code, in_view, planes);
@@ -1089,7 +1110,7 @@ type PairOut<'a> = (&'a mut [f32], Option<&'a mut [f32]>, &'a mut [u8], (u8, u8)
 #[inline(always)]
 fn sample_pairs(
     (pairs, near_img, stride): PairImages<'_>,
-    (code, qa, qb, mut qz): (&[u32], &[f32], &[f32], DepthRow<'_>),
+    (mut q, mut qz): (Footprints<'_>, DepthRow<'_>),
     tol: (f32, f32),
     thr: f32,
     (value, score, fl, (seen_flag, high_flag)): PairOut<'_>,
@@ -1100,7 +1121,7 @@ fn sample_pairs(
         value.fill(f32::NAN);
         return counts;
     };
-    let n = code.len().min(qa.len()).min(qb.len()).min(qz.z.len()).min(value.len()).min(fl.len()).min(score.len());
+    let n = q.len().min(qz.z.len()).min(value.len()).min(fl.len()).min(score.len());
     // A code c reads pairs[c..c + 2] and pairs[c + stride..c + stride + 2]: valid below `limit`
     // (NOT_IN_VIEW is beyond it).
     let limit = pairs.len().saturating_sub(stride + 1).min(near_img.len());
@@ -1117,10 +1138,11 @@ fn sample_pairs(
     let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: false };
     let images = (near_img, top_row, bottom_row);
     let (points, depth) = qz.parts();
+    let ((u, v), camera) = q.at;
     let (mut start, c) = simd::pair_samples(
         simd,
         images,
-        (&code[..n], &qa[..n], &qb[..n]),
+        ((&u[..n], &v[..n]), camera),
         (points, depth),
         (&mut value[..n], &mut score[..n], &mut fl[..n]),
         step,
@@ -1132,10 +1154,12 @@ fn sample_pairs(
         return counts;
     }
     let Scratch { in_view, planes, near } = scratch.get_or_insert_with(Scratch::new);
-    let qz = qz.depths_from(start);
+    let (from, qz) = (start, qz.depths_from(start));
+    let (code, qa, qb) = q.decoded_from(from);
     while start < n {
         let len = (n - start).min(B);
-        let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
+        let (i, j) = (start - from, start - from + len);
+        let (code, qa, qb, qz) = (&code[i..j], &qa[i..j], &qb[i..j], &qz[start..start + len]);
         // Phase 1: per point the footprint's nearest depth and its two pixel pairs.
         simd::gather_pairs(simd, (near_img, top_row, bottom_row), code, (in_view, near), planes);
         // Phase 2: the tests and the bilinear arithmetic of `Footprint::sample`, branch-free.
@@ -1177,8 +1201,26 @@ mod tests {
         let pairs: Vec<[f32; 2]> =
             (0..pairs_n).map(|k| [if k % 23 == 0 { f32::NAN } else { 10.0 * rnd(&mut seed) }, 4.0 * rnd(&mut seed) - 1.0]).collect();
         let near: Vec<f32> = (0..pairs_n - stride - 1).map(|_| 1.0 + rnd(&mut seed)).collect();
-        let code: Vec<u32> = (0..n).map(|k| if k % 11 == 0 { NOT_IN_VIEW } else { (rnd(&mut seed) * 380.0) as u32 }).collect();
-        let (qa, qb): (Vec<f32>, Vec<f32>) = (0..n).map(|_| (rnd(&mut seed), rnd(&mut seed))).unzip();
+        // Positions in a 20 x 18 camera (codes v0 * 21 + u0 up to 375, some beyond the texels):
+        // NaN (not valid), outside the pixel centres, inside.
+        let camera_at = (20.0f32, 19.0f32, 17.0f32);
+        let (u, v): (Vec<f32>, Vec<f32>) = (0..n)
+            .map(|k| {
+                let (u, v) = ((rnd(&mut seed) * 19.0).floor() + rnd(&mut seed), (rnd(&mut seed) * 17.0).floor() + rnd(&mut seed));
+                match k {
+                    _ if k % 11 == 0 => (f32::NAN, v),
+                    _ if k % 13 == 0 => (u, -0.25),
+                    _ if k % 19 == 0 => (19.5, v),
+                    _ => (u, v),
+                }
+            })
+            .unzip();
+        let (mut code, mut qa, mut qb) = (vec![0u32; n], vec![0.0f32; n], vec![0.0f32; n]);
+        macro_rules! q {
+            () => {
+                Footprints { at: ((&u, &v), camera_at), code: &mut code, a: &mut qa, b: &mut qb }
+            };
+        }
         // Points at depths 1-2 m seen by a camera slightly moved and turned from the RGB one.
         let depth: Vec<f32> = (0..n).map(|_| 1.0 + rnd(&mut seed)).collect();
         let (rx, ry): (Vec<f32>, Vec<f32>) = (0..n).map(|_| (0.6 * rnd(&mut seed) - 0.3, 0.4 * rnd(&mut seed) - 0.2)).unzip();
@@ -1199,14 +1241,14 @@ mod tests {
             for far in [false, true] {
                 let (mut value, mut fl, mut scratch) = (vec![0.0f32; n], vec![0x40u8; n], None);
                 let c = if far {
-                    sample_texels::<true>(&texels, (&code, &qa, &qb, qz!()), tol, thr, (&mut value, &mut fl, (1, 2)), (simd, &mut scratch))
+                    sample_texels::<true>(&texels, (q!(), qz!()), tol, thr, (&mut value, &mut fl, (1, 2)), (simd, &mut scratch))
                 } else {
-                    sample_texels::<false>(&texels, (&code, &qa, &qb, qz!()), tol, thr, (&mut value, &mut fl, (1, 2)), (simd, &mut scratch))
+                    sample_texels::<false>(&texels, (q!(), qz!()), tol, thr, (&mut value, &mut fl, (1, 2)), (simd, &mut scratch))
                 };
                 let (mut uv, mut score, mut ufl) = (vec![0.0f32; n], vec![0.0f32; n], vec![0x40u8; n]);
                 let u = sample_pairs(
                     (&pairs, &near, stride),
-                    (&code, &qa, &qb, qz!()),
+                    (q!(), qz!()),
                     tol,
                     0.5,
                     (&mut uv, Some(&mut score), &mut ufl, (4, 8)),

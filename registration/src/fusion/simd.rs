@@ -113,24 +113,9 @@ pub(super) fn pass_a_band(simd: Simd, band: super::fuser::PassABand<'_>) {
     super::fuser::pass_a_band::<false>(band)
 }
 
-/// Pass B over a few RGB rows: [`super::fuser::pass_b_rows`], under AVX2 with its footprints'
-/// floors by `roundps` (the float adder's floors on the baseline).
-#[inline]
-pub(super) fn pass_b_rows(simd: Simd, job: super::fuser::PassBRows<'_>) -> super::fuser::Counts {
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx2")]
-        fn avx2(job: super::fuser::PassBRows<'_>) -> super::fuser::Counts {
-            super::fuser::pass_b_rows::<true>(job)
-        }
-        if use_avx2(simd) {
-            #[allow(unsafe_code)]
-            // SAFETY: `avx2` requires only that the CPU supports AVX2, which `use_avx2` has
-            // just confirmed with `is_x86_feature_detected!("avx2")`.
-            return unsafe { avx2(job) };
-        }
-    }
-    super::fuser::pass_b_rows::<false>(job)
+dispatch! {
+    /// Pass B over a few RGB rows: [`super::fuser::pass_b_rows`].
+    fn pass_b_rows(job: super::fuser::PassBRows<'_>) -> super::fuser::Counts = super::fuser::pass_b_rows;
 }
 
 dispatch! {
@@ -213,63 +198,56 @@ dispatch! {
     fn max_columns(rows: &[f32], at: (usize, usize), window: (usize, usize), out: &mut [f32]) = super::visibility::max_columns;
 }
 
-/// Pass B's footprints of one RGB row under AVX2 (where [`use_avx2`] allows it): per point
-/// the footprint code and weights a, b from pass A's sub-pixel position (u, v), bit for bit
-/// `TargetCamera::footprint_row` (its floors by `roundps`, its tests and index arithmetic in
-/// its order); `camera`: the camera's (width, width - 1, height - 1) as f32
-/// (`TargetCamera::footprint_constants`). Returns how many points it did (a multiple of 8; 0 on
-/// the baseline), the caller does the rest.
-#[inline]
-pub(super) fn footprint_row(simd: Simd, camera: (f32, f32, f32), uv: (&[f32], &[f32]), out: (&mut [u32], &mut [f32], &mut [f32])) -> usize {
-    #[cfg(target_arch = "x86_64")]
-    if use_avx2(simd) {
-        #[allow(unsafe_code)]
-        // SAFETY: `footprint_row_avx` requires only that the CPU supports AVX2 (which
-        // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
-        return unsafe { footprint_row_avx(camera, uv, out) };
-    }
-    0
+/// One RGB row's sub-pixel positions in a target camera as pass A stored them (u, NaN where not
+/// valid, and v) and that camera's (width, width - 1, height - 1) as f32
+/// (`TargetCamera::footprint_constants`), from which the sample kernels decode the footprints.
+pub(super) type Positions<'a> = ((&'a [f32], &'a [f32]), (f32, f32, f32));
+
+/// [`Positions`]' camera constants in registers: decodes 8 positions into footprint codes and
+/// weights a, b bit for bit as `TargetCamera::footprint_row` (its floors by `roundps`, its
+/// tests and index arithmetic in its order).
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct FootprintCoefficients {
+    wf: std::arch::x86_64::__m256,
+    umax: std::arch::x86_64::__m256,
+    vmax: std::arch::x86_64::__m256,
 }
 
-/// [`footprint_row`] under AVX2.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn footprint_row_avx(
-    (wf, umax, vmax): (f32, f32, f32),
-    (u, v): (&[f32], &[f32]),
-    (code, a, b): (&mut [u32], &mut [f32], &mut [f32]),
-) -> usize {
-    use std::arch::x86_64::*;
-    let n = u.len().min(v.len()).min(code.len()).min(a.len()).min(b.len());
-    let m = 8 * (n / 8);
-    let (wf, umax, vmax, zero) = (_mm256_set1_ps(wf), _mm256_set1_ps(umax), _mm256_set1_ps(vmax), _mm256_setzero_ps());
-    // `small_to_u32`: the mantissa bits of x + 2^23 minus those of 2^23.
-    let (magic, magic_bits) = (_mm256_set1_ps(8_388_608.0), _mm256_set1_epi32(8_388_608.0f32.to_bits() as i32));
-    let not_in_view = _mm256_set1_epi32(super::align::NOT_IN_VIEW as i32);
-    let groups = u[..m].chunks_exact(8).zip(v[..m].chunks_exact(8));
-    let outs = code[..m].chunks_exact_mut(8).zip(a[..m].chunks_exact_mut(8).zip(b[..m].chunks_exact_mut(8)));
-    for ((u, v), (code, (a, b))) in groups.zip(outs) {
-        #[allow(unsafe_code)]
-        // SAFETY: every chunk holds exactly 8 values (`chunks_exact(8)`): 8 f32 for each load,
-        // 8 u32 or f32 for each store.
-        unsafe {
-            let (u, v) = (_mm256_loadu_ps(u.as_ptr()), _mm256_loadu_ps(v.as_ptr()));
-            // Ordered compares: NaN fails each, as the scalar `>=` and `<=`.
-            let inside = _mm256_and_ps(
-                _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(u, zero), _mm256_cmp_ps::<_CMP_GE_OQ>(v, zero)),
-                _mm256_and_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(u, umax), _mm256_cmp_ps::<_CMP_LE_OQ>(v, vmax)),
-            );
-            // `floor_rounded`: floor, then + 0.0.
-            let (u0, v0) = (_mm256_add_ps(_mm256_floor_ps(u), zero), _mm256_add_ps(_mm256_floor_ps(v), zero));
-            let idx = _mm256_add_ps(_mm256_mul_ps(v0, wf), _mm256_add_ps(v0, u0));
-            let bits = _mm256_sub_epi32(_mm256_castps_si256(_mm256_add_ps(idx, magic)), magic_bits);
-            let c = _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(not_in_view), _mm256_castsi256_ps(bits), inside));
-            _mm256_storeu_si256(code.as_mut_ptr().cast(), c);
-            _mm256_storeu_ps(a.as_mut_ptr(), _mm256_sub_ps(u, u0));
-            _mm256_storeu_ps(b.as_mut_ptr(), _mm256_sub_ps(v, v0));
-        }
+impl FootprintCoefficients {
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn new((wf, umax, vmax): (f32, f32, f32)) -> Self {
+        use std::arch::x86_64::*;
+        FootprintCoefficients { wf: _mm256_set1_ps(wf), umax: _mm256_set1_ps(umax), vmax: _mm256_set1_ps(vmax) }
     }
-    m
+
+    /// The codes (NOT_IN_VIEW where not sampleable) and weights of 8 positions, 8 values each.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn of(&self, u: &[f32; 8], v: &[f32; 8]) -> (std::arch::x86_64::__m256i, std::arch::x86_64::__m256, std::arch::x86_64::__m256) {
+        use std::arch::x86_64::*;
+        #[allow(unsafe_code)]
+        // SAFETY: each array holds exactly the 8 f32 its load reads.
+        let (u, v) = unsafe { (_mm256_loadu_ps(u.as_ptr()), _mm256_loadu_ps(v.as_ptr())) };
+        let zero = _mm256_setzero_ps();
+        // Ordered compares: NaN fails each, as the scalar `>=` and `<=`.
+        let inside = _mm256_and_ps(
+            _mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(u, zero), _mm256_cmp_ps::<_CMP_GE_OQ>(v, zero)),
+            _mm256_and_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(u, self.umax), _mm256_cmp_ps::<_CMP_LE_OQ>(v, self.vmax)),
+        );
+        // `floor_rounded`: floor, then + 0.0.
+        let (u0, v0) = (_mm256_add_ps(_mm256_floor_ps(u), zero), _mm256_add_ps(_mm256_floor_ps(v), zero));
+        let idx = _mm256_add_ps(_mm256_mul_ps(v0, self.wf), _mm256_add_ps(v0, u0));
+        // `small_to_u32`: the bits of idx + 2^23 minus those of 2^23.
+        let magic = 8_388_608.0f32;
+        let bits =
+            _mm256_sub_epi32(_mm256_castps_si256(_mm256_add_ps(idx, _mm256_set1_ps(magic))), _mm256_set1_epi32(magic.to_bits() as i32));
+        let not_in_view = _mm256_castsi256_ps(_mm256_set1_epi32(super::align::NOT_IN_VIEW as i32));
+        let code = _mm256_castps_si256(_mm256_blendv_ps(not_in_view, _mm256_castsi256_ps(bits), inside));
+        (code, _mm256_sub_ps(u, u0), _mm256_sub_ps(v, v0))
+    }
 }
 
 /// Eq. 1 for the first multiple of 8 pixels of one RGB row under AVX2 (where [`use_avx2`]
@@ -656,7 +634,7 @@ fn gather_texels_avx<const N: usize>(
 pub(super) fn texel_samples(
     simd: Simd,
     texels: &[[f32; ROW_LANES]],
-    q: (&[u32], &[f32], &[f32]),
+    q: Positions<'_>,
     depth: RowDepth<'_>,
     out: (&mut [f32], &mut [u8]),
     step: super::fuser::SampleStep,
@@ -676,7 +654,7 @@ pub(super) fn texel_samples(
 #[target_feature(enable = "avx2")]
 fn texel_samples_avx(
     texels: &[[f32; ROW_LANES]],
-    (code, qa, qb): (&[u32], &[f32], &[f32]),
+    ((qu, qv), camera): Positions<'_>,
     ((qd, qx, qy), (rot, t)): RowDepth<'_>,
     (value, fl): (&mut [f32], &mut [u8]),
     step: super::fuser::SampleStep,
@@ -689,9 +667,9 @@ fn texel_samples_avx(
     if last32 >= 1 << 27 {
         return (0, counts);
     }
-    let n = code.len().min(qa.len()).min(qb.len()).min(qd.len()).min(qx.len()).min(qy.len()).min(value.len()).min(fl.len());
+    let n = qu.len().min(qv.len()).min(qd.len()).min(qx.len()).min(qy.len()).min(value.len()).min(fl.len());
     let m = 8 * (n / 8);
-    let depth_of = DepthCoefficients::new(rot, t);
+    let (depth_of, footprint_of) = (DepthCoefficients::new(rot, t), FootprintCoefficients::new(camera));
     let super::fuser::SampleStep { tol, thr, seen_flag, high_flag, edge_test } = step;
     let (tol0, tol1, thr_v) = (_mm256_set1_ps(tol.0), _mm256_set1_ps(tol.1), _mm256_set1_ps(thr));
     let edge = _mm256_castsi256_ps(_mm256_set1_epi32(if edge_test { -1 } else { 0 }));
@@ -700,16 +678,16 @@ fn texel_samples_avx(
     let (mut n_seen, mut n_occluded, mut n_mixed, mut n_high) =
         (_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256());
     let points = qd[..m].chunks_exact(8).zip(qx[..m].chunks_exact(8).zip(qy[..m].chunks_exact(8)));
-    let groups = code[..m].chunks_exact(8).zip(qa[..m].chunks_exact(8).zip(qb[..m].chunks_exact(8)).zip(points));
-    for ((codes, ((a, b), z)), (value, fl)) in groups.zip(value[..m].chunks_exact_mut(8).zip(fl[..m].chunks_exact_mut(8))) {
-        let Ok(fl) = <&mut [u8; 8]>::try_from(fl) else { continue };
+    let groups = qu[..m].chunks_exact(8).zip(qv[..m].chunks_exact(8)).zip(points);
+    for (((u, v), z), (value, fl)) in groups.zip(value[..m].chunks_exact_mut(8).zip(fl[..m].chunks_exact_mut(8))) {
+        let (Ok(fl), Ok(u), Ok(v)) = (<&mut [u8; 8]>::try_from(fl), <&[f32; 8]>::try_from(u), <&[f32; 8]>::try_from(v)) else { continue };
+        let (c, a, b) = footprint_of.of(u, v);
         #[allow(unsafe_code)]
-        // SAFETY: every chunk holds exactly 8 values (`chunks_exact(8)`): 8 u32 or f32 for each
-        // load and the value store; each code is clamped to last = texels.len() - 1 before its
+        // SAFETY: every chunk holds exactly 8 values (`chunks_exact(8)`): 8 f32 for the value
+        // store; each code is clamped to last = texels.len() - 1 before its
         // texel (exactly the 8 f32 the load reads) is loaded, at byte offset 32 * code (below
         // 2^32: last < 2^27, checked above).
-        let (r, in_view, a, b, z) = unsafe {
-            let c = _mm256_loadu_si256(codes.as_ptr().cast());
+        let (r, in_view, z) = unsafe {
             let clamped = _mm256_min_epu32(c, last_v);
             let in_view = _mm256_castsi256_ps(_mm256_cmpeq_epi32(clamped, c));
             // Byte offsets (a texel is 32 bytes): one vector shift instead of one per point.
@@ -720,7 +698,7 @@ fn texel_samples_avx(
             for (r, &o) in r.iter_mut().zip(&offsets) {
                 *r = _mm256_loadu_ps(base.add(o as usize).cast());
             }
-            (r, in_view, _mm256_loadu_ps(a.as_ptr()), _mm256_loadu_ps(b.as_ptr()), depth_of.of(z))
+            (r, in_view, depth_of.of(z))
         };
         // [near, far, d00, d01, d10, d11, d01 - d00, d11 - d10], one plane per value.
         let [near, far, d00, _, d10, _, d_top, d_bottom] = transpose8(r);
@@ -766,7 +744,7 @@ fn texel_samples_avx(
 pub(super) fn pair_samples(
     simd: Simd,
     images: (&[f32], &[[f32; 2]], &[[f32; 2]]),
-    q: (&[u32], &[f32], &[f32]),
+    q: Positions<'_>,
     depth: RowDepth<'_>,
     out: (&mut [f32], &mut [f32], &mut [u8]),
     step: super::fuser::SampleStep,
@@ -786,7 +764,7 @@ pub(super) fn pair_samples(
 #[target_feature(enable = "avx2")]
 fn pair_samples_avx(
     (near_img, top_row, bottom_row): (&[f32], &[[f32; 2]], &[[f32; 2]]),
-    (code, qa, qb): (&[u32], &[f32], &[f32]),
+    ((qu, qv), camera): Positions<'_>,
     ((qd, qx, qy), (rot, t)): RowDepth<'_>,
     (value, score, fl): (&mut [f32], &mut [f32], &mut [u8]),
     step: super::fuser::SampleStep,
@@ -800,27 +778,26 @@ fn pair_samples_avx(
     // A code clamped to limit - 1 reads pairs up to limit (see `gather_pairs_avx`).
     let (top_row, bottom_row) = (&top_row[..limit + 1], &bottom_row[..limit + 1]);
     let Ok(last32) = u32::try_from(limit - 1) else { return (0, counts) };
-    let n = code.len().min(qa.len()).min(qb.len()).min(qd.len()).min(qx.len()).min(qy.len());
+    let n = qu.len().min(qv.len()).min(qd.len()).min(qx.len()).min(qy.len());
     let n = n.min(value.len()).min(score.len()).min(fl.len());
     let m = 8 * (n / 8);
-    let depth_of = DepthCoefficients::new(rot, t);
+    let (depth_of, footprint_of) = (DepthCoefficients::new(rot, t), FootprintCoefficients::new(camera));
     let super::fuser::SampleStep { tol, thr, seen_flag, high_flag, .. } = step;
     let (tol0, tol1, thr_v) = (_mm256_set1_ps(tol.0), _mm256_set1_ps(tol.1), _mm256_set1_ps(thr));
     let (nan, abs_mask, inf) = (_mm256_set1_ps(f32::NAN), _mm256_set1_ps(f32::from_bits(0x7fff_ffff)), _mm256_set1_ps(f32::INFINITY));
     let last_v = _mm256_set1_epi32(last32 as i32);
     let (mut n_seen, mut n_occluded, mut n_high) = (_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256());
     let points = qd[..m].chunks_exact(8).zip(qx[..m].chunks_exact(8).zip(qy[..m].chunks_exact(8)));
-    let groups = code[..m].chunks_exact(8).zip(qa[..m].chunks_exact(8).zip(qb[..m].chunks_exact(8)).zip(points));
+    let groups = qu[..m].chunks_exact(8).zip(qv[..m].chunks_exact(8)).zip(points);
     let outs = value[..m].chunks_exact_mut(8).zip(score[..m].chunks_exact_mut(8).zip(fl[..m].chunks_exact_mut(8)));
-    for ((codes, ((a, b), z)), (value, (score, fl))) in groups.zip(outs) {
-        let Ok(fl) = <&mut [u8; 8]>::try_from(fl) else { continue };
+    for (((u, v), z), (value, (score, fl))) in groups.zip(outs) {
+        let (Ok(fl), Ok(u), Ok(v)) = (<&mut [u8; 8]>::try_from(fl), <&[f32; 8]>::try_from(u), <&[f32; 8]>::try_from(v)) else { continue };
+        let (c, a, b) = footprint_of.of(u, v);
         #[allow(unsafe_code)]
-        // SAFETY: every chunk holds exactly 8 values (`chunks_exact(8)`): 8 u32 or f32 for each
-        // load; each code is clamped to limit - 1 first: near_img has `limit` values and both
+        // SAFETY: each code is clamped to limit - 1 first: near_img has `limit` values and both
         // rows `limit + 1` pairs, so the depth and the pairs c, c + 1 (the 4 contiguous f32 of
         // each 128-bit load) are in bounds.
-        let (r, near, in_view, a, b, z) = unsafe {
-            let c = _mm256_loadu_si256(codes.as_ptr().cast());
+        let (r, near, in_view, z) = unsafe {
             let clamped = _mm256_min_epu32(c, last_v);
             let in_view = _mm256_castsi256_ps(_mm256_cmpeq_epi32(clamped, c));
             let mut idx = [0u32; 8];
@@ -833,7 +810,7 @@ fn pair_samples_avx(
                 let (t, b) = (_mm_loadu_ps(top_row.as_ptr().add(i).cast()), _mm_loadu_ps(bottom_row.as_ptr().add(i).cast()));
                 *r = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(t), b);
             }
-            (r, _mm256_loadu_ps(near.as_ptr()), in_view, _mm256_loadu_ps(a.as_ptr()), _mm256_loadu_ps(b.as_ptr()), depth_of.of(z))
+            (r, _mm256_loadu_ps(near.as_ptr()), in_view, depth_of.of(z))
         };
         // [d00, s00, d01, s01, d10, s10, d11, s11], one plane per value.
         let [d00, s00, d01, s01, d10, s10, d11, s11] = transpose8(r);
