@@ -170,7 +170,7 @@ dispatch! {
 
 dispatch! {
     /// Vertical box sums of UV rows: [`super::uv_preprocess::box_columns`].
-    fn box_columns(hsum: &[f32], box_n: &[f32], rows: (usize, usize), r: usize, out: &mut [f32]) = super::uv_preprocess::box_columns;
+    fn box_columns(hsum: &[f32], box_n: &[f32], rows: (usize, usize, usize), r: usize, out: &mut [f32]) = super::uv_preprocess::box_columns;
 }
 
 dispatch! {

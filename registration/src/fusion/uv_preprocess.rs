@@ -16,6 +16,7 @@
 //! (NaN pixels masked, not skipped) so that the compiler vectorises them.
 
 use rayon::prelude::*;
+use std::sync::Mutex;
 
 use super::config::{UvNormalisation, UvPreprocessConfig};
 use super::simd::{self, Simd};
@@ -25,6 +26,25 @@ const NOISE_FIT_OUTLIER_RATIO: f64 = 2.0;
 
 /// Rows of the UV image per parallel task.
 const ROWS_PER_TASK: usize = 16;
+
+/// Per rayon thread one buffer of [`UvPreprocessor`]'s band box sums, each behind an
+/// (uncontended) lock; a clone has fresh buffers of the same sizes.
+#[derive(Debug)]
+struct BandScratch(Vec<Mutex<Vec<f32>>>);
+
+impl BandScratch {
+    /// `threads` (at least one) buffers of `len` values.
+    fn new(threads: usize, len: usize) -> Self {
+        BandScratch((0..threads.max(1)).map(|_| Mutex::new(vec![0.0; len])).collect())
+    }
+}
+
+impl Clone for BandScratch {
+    fn clone(&self) -> Self {
+        let len = |m: &Mutex<Vec<f32>>| m.lock().map(|v| v.len()).unwrap_or_else(|e| e.into_inner().len());
+        BandScratch(self.0.iter().map(|m| Mutex::new(vec![0.0; len(m)])).collect())
+    }
+}
 
 /// The frame's UV noise model: variance (counts^2) = `gain` * level (counts) + `read_var`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -56,6 +76,10 @@ pub struct UvPreprocessor {
     /// (only for images with NaN pixels) their number.
     hsum: Vec<f32>,
     hcnt: Vec<f32>,
+    /// Per rayon thread, for images without NaN: one task's horizontal box sums (its rows and
+    /// the `r` rows either side), made and read back while in the thread's cache instead of a
+    /// whole-image `hsum` written and read again from memory.
+    band_hsum: BandScratch,
     /// Per column: the number of pixels of its clipped horizontal box window.
     box_n: Vec<f32>,
     /// The denoised image D (row-major, UV counts).
@@ -142,6 +166,7 @@ impl UvPreprocessor {
             grid_h,
             hsum: vec![0.0; width * height],
             hcnt: vec![0.0; width * height],
+            band_hsum: BandScratch::new(rayon::current_num_threads(), (ROWS_PER_TASK + 2 * r).min(height) * width),
             box_n,
             den: vec![0.0; width * height],
             block_level: vec![f32::NAN; cells],
@@ -215,19 +240,30 @@ impl UvPreprocessor {
         }
         let simd = self.simd;
         let rows = ROWS_PER_TASK * w;
+        if all_finite {
+            // Every window is full of finite pixels: its count is the clipped window's area. Per
+            // task the box sums of its rows and their halo into this thread's band (the halo rows
+            // are summed again by the neighbouring task: the same sums), then the columns.
+            let (bands, box_n) = (&self.band_hsum.0, &self.box_n);
+            self.den.par_chunks_mut(rows).enumerate().for_each(|(t, out)| {
+                let first = t * ROWS_PER_TASK;
+                let (lo, hi) = (first.saturating_sub(r), (first + out.len() / w + r).min(h));
+                // This thread's band: uncontended (a task waits for nothing while it holds it);
+                // under a pool of more threads than bands the lock serialises a shared one.
+                let slot = rayon::current_thread_index().unwrap_or(0) % bands.len().max(1);
+                let Some(band) = bands.get(slot) else { return };
+                let mut band = band.lock().unwrap_or_else(|e| e.into_inner());
+                let Some(band) = band.get_mut(..(hi - lo) * w) else { return };
+                simd::box_rows(simd, &intensity[lo * w..hi * w], band, (w, r), true);
+                simd::box_columns(simd, band, box_n, (first, h, lo), r, out);
+            });
+            return;
+        }
         self.hsum
             .par_chunks_mut(rows)
             .zip(intensity.par_chunks(rows))
             .for_each(|(dst, src)| simd::box_rows(simd, src, dst, (w, r), all_finite));
-        let (hsum, box_n) = (&self.hsum, &self.box_n);
-        if all_finite {
-            // Every window is full of finite pixels: its count is the clipped window's area.
-            self.den
-                .par_chunks_mut(rows)
-                .enumerate()
-                .for_each(|(t, out)| simd::box_columns(simd, hsum, box_n, (t * ROWS_PER_TASK, h), r, out));
-            return;
-        }
+        let hsum = &self.hsum;
         self.hcnt.par_chunks_mut(rows).zip(intensity.par_chunks(rows)).for_each(|(dst, src)| {
             for (d, s) in dst.chunks_exact_mut(w).zip(src.chunks_exact(w)) {
                 box_row_counts(s, d, r);
@@ -538,14 +574,17 @@ pub(super) fn box_rows(src: &[f32], dst: &mut [f32], (width, r): (usize, usize),
 }
 
 /// The denoised rows of an image without NaN: per row of `out` (from image row `first`, of
-/// `height`), the vertical sum of the horizontal box sums `hsum` over the clipped window of
-/// radius `r`, divided by the window's area (`box_n`: per column, the horizontal extent).
+/// `height`), the vertical sum of the horizontal box sums `hsum` (from image row `base`, at
+/// most `first - r`) over the clipped window of radius `r`, divided by the window's area
+/// (`box_n`: per column, the horizontal extent).
 #[inline(always)]
-pub(super) fn box_columns(hsum: &[f32], box_n: &[f32], (first, height): (usize, usize), r: usize, out: &mut [f32]) {
+pub(super) fn box_columns(hsum: &[f32], box_n: &[f32], (first, height, base): (usize, usize, usize), r: usize, out: &mut [f32]) {
     let w = box_n.len();
     for (k, o) in out.chunks_exact_mut(w).enumerate() {
         let v = first + k;
         let (lo, hi) = (v.saturating_sub(r), (v + r).min(height - 1));
+        // Rows of `hsum` from here.
+        let Some((lo, hi)) = lo.checked_sub(base).zip(hi.checked_sub(base)) else { continue };
         // A whole window of radius 1-3 (the default is 2): one pass, its rows unrolled.
         if hi + 1 - lo == 2 * r + 1 && (hi + 1) * w <= hsum.len() {
             let rows = &hsum[lo * w..(hi + 1) * w];
@@ -879,7 +918,7 @@ mod tests {
                 }
             }
             let mut got = vec![0.0f32; w * h];
-            box_columns(&hsum, &box_n, (0, h), r, &mut got);
+            box_columns(&hsum, &box_n, (0, h, 0), r, &mut got);
             assert_eq!(got.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), want.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), "r={r}");
         }
     }
