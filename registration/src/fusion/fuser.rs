@@ -13,7 +13,7 @@ const PASS_B_ROWS: usize = 8;
 
 use sensors::{RgbdFrame, Rig, SyncedFrame, ThermalFrame, UndistortLut, UvFrame};
 
-use super::align::{ProjectedRow, TargetCamera, MAX_TARGET_PIXELS, NOT_IN_VIEW};
+use super::align::{footprint_row, TargetCamera, MAX_TARGET_PIXELS, NOT_IN_VIEW};
 use super::config::FusionConfig;
 use super::error::{FusionError, Result};
 use super::highlight::{ThresholdPicker, Thresholds};
@@ -171,19 +171,24 @@ pub struct Fuser {
     uv_pre: Option<UvPreprocessor>,
     picker: ThresholdPicker,
     /// Pass 1's projection of each RGB pixel into the thermal / UV camera, read by pass 2
-    /// instead of projecting again (see `align::ProjectedRow`): per RGB row, the planes a and b
-    /// (`2 * width` values) and the footprint codes (`width`). Pass 2 recomputes the depth z
-    /// (`TargetCamera::depth_row`: 7 operations, cheaper than a plane read from memory).
+    /// instead of projecting again: per RGB row, the planes u (NaN where not valid) and v
+    /// (`2 * width` values, `TargetCamera::project_row_uv`). Pass 2 decodes them into the
+    /// footprint codes and weights (`align::footprint_row`, a few operations a point,
+    /// cheaper than a third plane written and read back from memory) and recomputes the depth z
+    /// (`TargetCamera::depth_row`: 7 operations).
     proj_th: Vec<f32>,
     proj_uv: Vec<f32>,
-    codes_th: Vec<u32>,
-    codes_uv: Vec<u32>,
     /// Per splat slot of pass 1 (rayon thread): one row of splat indices (used right after they are computed).
     splat_rows: Vec<u32>,
     /// Per splat slot of pass 1 (rayon thread): one row of target-camera depths (used right after they are computed).
     z_rows: Vec<f32>,
     /// Per task of pass 2: one row of thermal and one of UV target-camera depths.
     z_rows_b: Vec<f32>,
+    /// Per task of pass 2: one row of footprint weights a and one of b (the camera being
+    /// sampled; for the points the row kernels leave to the block path).
+    weights_b: Vec<f32>,
+    /// Per task of pass 2: one row of footprint codes (as `weights_b`).
+    codes_b: Vec<u32>,
     /// Zero-size z-buffers standing in for a camera that is absent from a frame.
     idle_th: ZBuffer,
     idle_uv: ZBuffer,
@@ -232,11 +237,11 @@ impl Fuser {
             picker: ThresholdPicker::new(max_target),
             proj_th: vec![f32::NAN; 2 * width * height],
             proj_uv: vec![f32::NAN; 2 * width * height],
-            codes_th: vec![NOT_IN_VIEW; width * height],
-            codes_uv: vec![NOT_IN_VIEW; width * height],
             splat_rows: vec![NOT_IN_VIEW; bands * width],
             z_rows: vec![f32::NAN; bands * width],
             z_rows_b: vec![f32::NAN; height.div_ceil(PASS_B_ROWS) * 2 * width],
+            weights_b: vec![f32::NAN; height.div_ceil(PASS_B_ROWS) * 2 * width],
+            codes_b: vec![NOT_IN_VIEW; height.div_ceil(PASS_B_ROWS) * width],
             idle_th: ZBuffer::new(0, 0, bands),
             idle_uv: ZBuffer::new(0, 0, bands),
             simd: Simd::detect(),
@@ -321,7 +326,7 @@ impl Fuser {
         let depth_range = valid_depth_bounds(cfg.min_depth_m, cfg.max_depth_m);
         let bands = self.bands;
         let (proj_th, proj_uv, depth_m) = (&mut self.proj_th, &mut self.proj_uv, &mut self.depth_m);
-        let (codes_th, codes_uv, splat_rows, z_rows) = (&mut self.codes_th, &mut self.codes_uv, &mut self.splat_rows, &mut self.z_rows);
+        let (splat_rows, z_rows) = (&mut self.splat_rows, &mut self.z_rows);
         // Eq. 7 thresholds, in parallel with pass A: thermal from the kelvin image, UV from the
         // score of the UV preprocessing.
         let (picker, highlight) = (&mut self.picker, &cfg.highlight);
@@ -357,12 +362,10 @@ impl Fuser {
                     depth_m.par_chunks_mut(task_px),
                     proj_th.par_chunks_mut(2 * task_px),
                     proj_uv.par_chunks_mut(2 * task_px),
-                    codes_th.par_chunks_mut(task_px),
-                    codes_uv.par_chunks_mut(task_px),
                 )
                     .into_par_iter()
                     .enumerate()
-                    .for_each(|(t, (pos, rgb, fl, zv, pth, puv, cth, cuv))| {
+                    .for_each(|(t, (pos, rgb, fl, zv, pth, puv))| {
                         let first = t * task_px;
                         let n = pos.len();
                         // This thread's slot: no other task holds it while this one runs (a task
@@ -385,8 +388,8 @@ impl Fuser {
                             depth_m: zv,
                             splat,
                             z_row,
-                            thermal: th_cam.as_ref().map(|cam| (cam, pth, cth, zth.as_mut_slice())),
-                            uv: uv_cam.as_ref().map(|cam| (cam, puv, cuv, zuv.as_mut_slice())),
+                            thermal: th_cam.as_ref().map(|cam| (cam, pth, zth.as_mut_slice())),
+                            uv: uv_cam.as_ref().map(|cam| (cam, puv, zuv.as_mut_slice())),
                             simd,
                         };
                         simd::pass_a_band(simd, band);
@@ -428,7 +431,6 @@ impl Fuser {
         let (proj_th, proj_uv) = (&self.proj_th, &self.proj_uv);
         let cam_th = self.thermal.as_ref().map(|t| t.camera);
         let cam_uv = self.uv.as_ref().map(|t| t.camera);
-        let (codes_th, codes_uv) = (&self.codes_th, &self.codes_uv);
         let (depth_m, ray_x, ray_y) = (&self.depth_m, &self.ray_x, &self.ray_y);
         let rows = PASS_B_ROWS * w;
         let counts = (
@@ -438,10 +440,12 @@ impl Fuser {
             cloud.uv_score.par_chunks_mut(rows),
             cloud.flags.par_chunks_mut(rows),
             self.z_rows_b.par_chunks_mut(2 * w.max(1)),
+            self.weights_b.par_chunks_mut(2 * w.max(1)),
+            self.codes_b.par_chunks_mut(w.max(1)),
         )
             .into_par_iter()
             .enumerate()
-            .map(|(t, (normal, temperature, uv, uv_score, fl, z_rows))| {
+            .map(|(t, (normal, temperature, uv, uv_score, fl, z_rows, weights, codes))| {
                 let job = PassBRows {
                     first_row: t * PASS_B_ROWS,
                     rows: RowsAround { depth_m, ray_x, ray_y, position, width: w, height: h },
@@ -449,9 +453,10 @@ impl Fuser {
                     normal_jump: jump,
                     tol,
                     thresholds: (thr_t, thr_u),
-                    thermal: th.as_ref().zip(cam_th.as_ref()).map(|(band, cam)| (band, cam, proj_th.as_slice(), codes_th.as_slice())),
-                    uv: uvb.as_ref().zip(cam_uv.as_ref()).map(|(band, cam)| (band, cam, proj_uv.as_slice(), codes_uv.as_slice())),
+                    thermal: th.as_ref().zip(cam_th.as_ref()).map(|(band, cam)| (band, cam, proj_th.as_slice())),
+                    uv: uvb.as_ref().zip(cam_uv.as_ref()).map(|(band, cam)| (band, cam, proj_uv.as_slice())),
                     z_rows,
+                    footprints: (codes, weights),
                     simd,
                     normal,
                     temperature,
@@ -544,8 +549,8 @@ pub(super) fn valid_depth_bounds(min_m: f32, max_m: f32) -> (f32, f32) {
 }
 
 /// A target camera's share of one band of pass A: the camera, the band's projection planes
-/// (`3 * width` values per row) and footprint codes (`width` per row), and the band's z-buffer.
-type BandTarget<'a> = (&'a TargetCamera, &'a mut [f32], &'a mut [u32], &'a mut [f32]);
+/// (u and v: `2 * width` values per row), and the band's z-buffer.
+type BandTarget<'a> = (&'a TargetCamera, &'a mut [f32], &'a mut [f32]);
 
 /// One rayon thread's share of pass 1's scratch: its splat buffer of each target camera and one
 /// row each of splat indices and depths. The splat takes the minimum depth per pixel, which does
@@ -588,9 +593,7 @@ pub(super) struct PassABand<'a> {
 /// AVX2 kernel; the same results bit for bit.
 #[inline(always)]
 pub(super) fn pass_a_band<const ROUND: bool>(band: PassABand<'_>) {
-    let PassABand {
-        width: w, depth_range, depth, colour, ray_x, ray_y, position, rgb, flags: fl, depth_m, splat, z_row, simd, ..
-    } = band;
+    let PassABand { width: w, depth_range, depth, colour, ray_x, ray_y, position, rgb, flags: fl, depth_m, splat, z_row, simd, .. } = band;
     rgb.copy_from_slice(colour);
     // Row by row, so that eqs. 2-3 read the row eq. 1 has just written while it is in L1
     // (a band's depth and rays do not fit in the caches: a second pass read them again from memory).
@@ -605,9 +608,9 @@ pub(super) fn pass_a_band<const ROUND: bool>(band: PassABand<'_>) {
         // Eqs. 2-3 and the splat, per camera.
         let z = &*z;
         for target in [thermal.as_mut(), uv.as_mut()].into_iter().flatten() {
-            let (cam, proj, code, zbuf) = target;
-            let (proj, code) = (&mut proj[2 * w * r..2 * w * (r + 1)], &mut code[w * r..w * (r + 1)]);
-            project_and_splat::<ROUND>(cam, (z, rx, ry), (proj, code), (splat, &mut *z_row), zbuf);
+            let (cam, proj, zbuf) = target;
+            let proj = &mut proj[2 * w * r..2 * w * (r + 1)];
+            project_and_splat::<ROUND>(cam, (z, rx, ry), proj, (splat, &mut *z_row), zbuf);
         }
     }
 }
@@ -636,24 +639,24 @@ pub(super) fn unproject_pixels(
 }
 
 /// Eqs. 2-3 for one RGB row given as (depth, ray x/z, ray y/z): projects each point into a
-/// target camera, storing the planes a, b in `proj` (`2 * width` values) and the footprint
-/// codes in `code` (`width`) for pass B, then splats the depths into a splat buffer `zbuf`
-/// (`splat`, `pz`: scratch for one row of pixel indices and depths).
+/// target camera, storing the planes u, v in `proj` (`2 * width` values) for pass B, then
+/// splats the depths into a splat buffer `zbuf` (`splat`, `pz`: scratch for one row of pixel
+/// indices and depths).
 #[inline(always)]
 fn project_and_splat<const ROUND: bool>(
     camera: &TargetCamera,
     (z, ray_x, ray_y): (&[f32], &[f32], &[f32]),
-    (proj, code): (&mut [f32], &mut [u32]),
+    proj: &mut [f32],
     (splat, pz): (&mut [u32], &mut [f32]),
     zbuf: &mut [f32],
 ) {
     let w = z.len();
-    let (a, b) = proj.split_at_mut(w);
+    let (u, v) = proj.split_at_mut(w);
     // A point out of view goes to the buffer's sink, its last value (`ZBuffer::bands_mut`), beyond
-    // every pixel's index: `project_row_floored` writes the sink's index for it, so that the
+    // every pixel's index: `project_row_uv` writes the sink's index for it, so that the
     // splat itself has no test per point.
     let sink = zbuf.len().checked_sub(1).and_then(|s| u32::try_from(s).ok());
-    camera.project_row_floored::<ROUND>(z, ray_x, ray_y, ProjectedRow { code, splat, a, b, z: pz }, sink.unwrap_or(NOT_IN_VIEW));
+    camera.project_row_uv::<ROUND>((z, ray_x, ray_y), (u, v, &mut *splat, &mut *pz), sink.unwrap_or(NOT_IN_VIEW));
     let Some(sink) = sink else { return };
     let n = splat.len().min(pz.len());
     // A pixel's index is below width * height; a buffer too short for that (not made by
@@ -685,9 +688,9 @@ fn project_and_splat<const ROUND: bool>(
     }
 }
 
-/// A target camera as pass B reads it: its images and z-buffer, the camera (for the depths),
-/// and pass A's projection planes and footprint codes of every RGB pixel.
-type RowsTarget<'a> = (&'a Band<'a>, &'a TargetCamera, &'a [f32], &'a [u32]);
+/// A target camera as pass B reads it: its images and z-buffer, the camera (for the depths and
+/// footprints), and pass A's projection planes (u, v) of every RGB pixel.
+type RowsTarget<'a> = (&'a Band<'a>, &'a TargetCamera, &'a [f32]);
 
 /// Up to [`PASS_B_ROWS`] RGB rows of pass B: the inputs and the rows of the cloud written.
 pub(super) struct PassBRows<'a> {
@@ -709,6 +712,8 @@ pub(super) struct PassBRows<'a> {
     flags: &'a mut [u8],
     /// Scratch: one row of thermal and one of UV target-camera depths.
     z_rows: &'a mut [f32],
+    /// Scratch: one row of footprint codes, and one each of the weights a and b.
+    footprints: (&'a mut [u32], &'a mut [f32]),
     /// The instruction set of the row kernels (for pass B's gathers, [`simd::gather_texels`]).
     simd: Simd,
 }
@@ -717,10 +722,21 @@ pub(super) struct PassBRows<'a> {
 /// through [`simd::pass_b_rows`].
 #[inline(always)]
 pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
-    let PassBRows { first_row, rows: around, normal_step: step, normal_jump: jump, tol, thresholds: (thr_t, thr_u), z_rows, simd, .. } =
-        job;
+    let PassBRows {
+        first_row,
+        rows: around,
+        normal_step: step,
+        normal_jump: jump,
+        tol,
+        thresholds: (thr_t, thr_u),
+        z_rows,
+        footprints,
+        simd,
+        ..
+    } = job;
     let w = around.width;
     let (z_th, z_uv) = z_rows.split_at_mut(w);
+    let (codes, (qa, qb)) = (&mut footprints.0[..w], footprints.1.split_at_mut(w));
     let mut c = Counts::default();
     // The block path's stack planes, made (and zeroed) only if a row needs them (on the
     // baseline, or for a row's tail under AVX2).
@@ -734,7 +750,7 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
     );
     for (k, ((((nrm, temp), uvr), uvs_out), fl)) in rows.0.zip(rows.1).zip(rows.2).zip(rows.3).zip(rows.4).enumerate() {
         let v = first_row + k;
-        let (range, range_codes) = (2 * w * v..2 * w * (v + 1), w * v..w * (v + 1));
+        let range = 2 * w * v..2 * w * (v + 1);
         let (depth_row, rx, ry) =
             (&around.depth_m[w * v..w * (v + 1)], &around.ray_x[w * v..w * (v + 1)], &around.ray_y[w * v..w * (v + 1)]);
         // Summed in u8 lanes over chunks of 255 (32 lanes per AVX2 register; a usize count took
@@ -743,11 +759,16 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
         normals_row(&around, v, (step, jump), simd, nrm, fl);
         // Pixels without valid depth have a NaN projection: never in view.
         match job.thermal {
-            Some((band, cam, proj_th, codes_th)) => {
-                let (qa, qb) = proj_th[range.clone()].split_at(w);
+            Some((band, cam, proj_th)) => {
+                let q = Footprints {
+                    at: (proj_th[range.clone()].split_at(w), cam.footprint_constants()),
+                    code: &mut *codes,
+                    a: &mut *qa,
+                    b: &mut *qb,
+                };
                 let qz = DepthRow { camera: cam, points: (depth_row, rx, ry), z: &mut *z_th };
                 let out = SampleOut { value: temp, score: None, flags: fl, seen_flag: flags::SEEN_THERMAL, high_flag: flags::HOT };
-                let n = sample_row(band, (&codes_th[range_codes.clone()], qa, qb, qz), tol, thr_t, out, (simd, &mut scratch));
+                let n = sample_row(band, (q, qz), tol, thr_t, out, (simd, &mut scratch));
                 c.seen_thermal += n.seen;
                 c.occluded_thermal += n.occluded;
                 c.mixed_thermal += n.mixed;
@@ -756,12 +777,13 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
             None => temp.fill(f32::NAN),
         }
         match job.uv {
-            Some((band, cam, proj_uv, codes_uv)) => {
-                let (qa, qb) = proj_uv[range].split_at(w);
+            Some((band, cam, proj_uv)) => {
+                let q =
+                    Footprints { at: (proj_uv[range].split_at(w), cam.footprint_constants()), code: &mut *codes, a: &mut *qa, b: &mut *qb };
                 let qz = DepthRow { camera: cam, points: (depth_row, rx, ry), z: &mut *z_uv };
                 let out =
                     SampleOut { value: uvr, score: Some(uvs_out), flags: fl, seen_flag: flags::SEEN_UV, high_flag: flags::UV_HIGHLIGHT };
-                let n = sample_row(band, (&codes_uv[range_codes], qa, qb, qz), tol, thr_u, out, (simd, &mut scratch));
+                let n = sample_row(band, (q, qz), tol, thr_u, out, (simd, &mut scratch));
                 c.seen_uv += n.seen;
                 c.occluded_uv += n.occluded + n.mixed;
                 c.uv_highlight += n.high;
@@ -773,6 +795,33 @@ pub(super) fn pass_b_rows(job: PassBRows<'_>) -> Counts {
         }
     }
     c
+}
+
+/// One RGB row's footprints in a target camera: pass A's positions and the camera's constants
+/// (the row kernels decode them in registers), and scratch rows into which the rest of the row
+/// is decoded for the block path (`align::footprint_row`).
+pub(super) struct Footprints<'a> {
+    at: simd::Positions<'a>,
+    code: &'a mut [u32],
+    a: &'a mut [f32],
+    b: &'a mut [f32],
+}
+
+impl Footprints<'_> {
+    /// The points a row has (those with a position and room in the scratch rows).
+    fn len(&self) -> usize {
+        let ((u, v), _) = self.at;
+        u.len().min(v.len()).min(self.code.len()).min(self.a.len()).min(self.b.len())
+    }
+
+    /// The codes and weights of the points from `start` (to [`Self::len`]), decoded.
+    fn decoded_from(&mut self, start: usize) -> (&[u32], &[f32], &[f32]) {
+        let (((u, v), camera), n) = (self.at, self.len());
+        let start = start.min(n);
+        let (code, a, b) = (&mut self.code[start..n], &mut self.a[start..n], &mut self.b[start..n]);
+        footprint_row(camera, (&u[start..n], &v[start..n]), (&mut *code, &mut *a, &mut *b));
+        (code, a, b)
+    }
 }
 
 /// A target camera's images as pass B reads them (see [`texels`]), indexed by the footprint
@@ -870,7 +919,7 @@ impl DepthRow<'_> {
 #[inline(always)]
 fn sample_row(
     band: &Band<'_>,
-    (code, qa, qb, qz): (&[u32], &[f32], &[f32], DepthRow<'_>),
+    (q, qz): (Footprints<'_>, DepthRow<'_>),
     tol: (f32, f32),
     thr: f32,
     out: SampleOut<'_>,
@@ -884,13 +933,13 @@ fn sample_row(
                 score.fill(f32::NAN);
             }
             if edge_test {
-                sample_texels::<true>(texels, (code, qa, qb, qz), tol, thr, (value, fl, flag_bits), (simd, scratch))
+                sample_texels::<true>(texels, (q, qz), tol, thr, (value, fl, flag_bits), (simd, scratch))
             } else {
-                sample_texels::<false>(texels, (code, qa, qb, qz), tol, thr, (value, fl, flag_bits), (simd, scratch))
+                sample_texels::<false>(texels, (q, qz), tol, thr, (value, fl, flag_bits), (simd, scratch))
             }
         }
         Band::Pairs { pairs, near, stride } => {
-            sample_pairs((pairs, near, stride), (code, qa, qb, qz), tol, thr, (value, score, fl, flag_bits), (simd, scratch))
+            sample_pairs((pairs, near, stride), (q, qz), tol, thr, (value, score, fl, flag_bits), (simd, scratch))
         }
     }
 }
@@ -899,13 +948,13 @@ fn sample_row(
 #[inline(always)]
 fn sample_texels<const FAR: bool>(
     texels: &[Texel],
-    (code, qa, qb, mut qz): (&[u32], &[f32], &[f32], DepthRow<'_>),
+    (mut q, mut qz): (Footprints<'_>, DepthRow<'_>),
     tol: (f32, f32),
     thr: f32,
     (value, fl, (seen_flag, high_flag)): (&mut [f32], &mut [u8], (u8, u8)),
     (simd, scratch): (Simd, &mut Option<Scratch>),
 ) -> RowSamples {
-    let n = code.len().min(qa.len()).min(qb.len()).min(qz.z.len()).min(value.len()).min(fl.len());
+    let n = q.len().min(qz.z.len()).min(value.len()).min(fl.len());
     let mut counts = RowSamples::default();
     if texels.is_empty() {
         value.fill(f32::NAN);
@@ -916,7 +965,9 @@ fn sample_texels<const FAR: bool>(
     // registers (`simd::texel_samples`); the rest in blocks through the stack planes.
     let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: FAR };
     let (points, depth) = qz.parts();
-    let (mut start, c) = simd::texel_samples(simd, texels, (&code[..n], &qa[..n], &qb[..n]), (points, depth), (&mut value[..n], &mut fl[..n]), step);
+    let ((u, v), camera) = q.at;
+    let (mut start, c) =
+        simd::texel_samples(simd, texels, ((&u[..n], &v[..n]), camera), (points, depth), (&mut value[..n], &mut fl[..n]), step);
     counts.seen += c.seen;
     counts.occluded += c.occluded;
     counts.mixed += c.mixed;
@@ -925,10 +976,12 @@ fn sample_texels<const FAR: bool>(
         return counts;
     }
     let Scratch { in_view, planes, .. } = scratch.get_or_insert_with(Scratch::new);
-    let qz = qz.depths_from(start);
+    let (from, qz) = (start, qz.depths_from(start));
+    let (code, qa, qb) = q.decoded_from(from);
     while start < n {
         let len = (n - start).min(B);
-        let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
+        let (i, j) = (start - from, start - from + len);
+        let (code, qa, qb, qz) = (&code[i..j], &qa[i..j], &qb[i..j], &qz[start..start + len]);
         // Phase 1: one texel per point as one plane per value (the last texel for a point not
         // in view, masked below; NOT_IN_VIEW is beyond every texel).
         simd::gather_texels(simd, texels, code, in_view, planes);
@@ -1057,7 +1110,7 @@ type PairOut<'a> = (&'a mut [f32], Option<&'a mut [f32]>, &'a mut [u8], (u8, u8)
 #[inline(always)]
 fn sample_pairs(
     (pairs, near_img, stride): PairImages<'_>,
-    (code, qa, qb, mut qz): (&[u32], &[f32], &[f32], DepthRow<'_>),
+    (mut q, mut qz): (Footprints<'_>, DepthRow<'_>),
     tol: (f32, f32),
     thr: f32,
     (value, score, fl, (seen_flag, high_flag)): PairOut<'_>,
@@ -1068,7 +1121,7 @@ fn sample_pairs(
         value.fill(f32::NAN);
         return counts;
     };
-    let n = code.len().min(qa.len()).min(qb.len()).min(qz.z.len()).min(value.len()).min(fl.len()).min(score.len());
+    let n = q.len().min(qz.z.len()).min(value.len()).min(fl.len()).min(score.len());
     // A code c reads pairs[c..c + 2] and pairs[c + stride..c + stride + 2]: valid below `limit`
     // (NOT_IN_VIEW is beyond it).
     let limit = pairs.len().saturating_sub(stride + 1).min(near_img.len());
@@ -1085,8 +1138,15 @@ fn sample_pairs(
     let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: false };
     let images = (near_img, top_row, bottom_row);
     let (points, depth) = qz.parts();
-    let (mut start, c) =
-        simd::pair_samples(simd, images, (&code[..n], &qa[..n], &qb[..n]), (points, depth), (&mut value[..n], &mut score[..n], &mut fl[..n]), step);
+    let ((u, v), camera) = q.at;
+    let (mut start, c) = simd::pair_samples(
+        simd,
+        images,
+        ((&u[..n], &v[..n]), camera),
+        (points, depth),
+        (&mut value[..n], &mut score[..n], &mut fl[..n]),
+        step,
+    );
     counts.seen += c.seen;
     counts.occluded += c.occluded;
     counts.high += c.high;
@@ -1094,10 +1154,12 @@ fn sample_pairs(
         return counts;
     }
     let Scratch { in_view, planes, near } = scratch.get_or_insert_with(Scratch::new);
-    let qz = qz.depths_from(start);
+    let (from, qz) = (start, qz.depths_from(start));
+    let (code, qa, qb) = q.decoded_from(from);
     while start < n {
         let len = (n - start).min(B);
-        let (code, qa, qb, qz) = (&code[start..start + len], &qa[start..start + len], &qb[start..start + len], &qz[start..start + len]);
+        let (i, j) = (start - from, start - from + len);
+        let (code, qa, qb, qz) = (&code[i..j], &qa[i..j], &qb[i..j], &qz[start..start + len]);
         // Phase 1: per point the footprint's nearest depth and its two pixel pairs.
         simd::gather_pairs(simd, (near_img, top_row, bottom_row), code, (in_view, near), planes);
         // Phase 2: the tests and the bilinear arithmetic of `Footprint::sample`, branch-free.
@@ -1136,10 +1198,29 @@ mod tests {
                 [1.0 + rnd(&mut seed), 1.0 + rnd(&mut seed), t[0], t[1], t[2], t[3], t[1] - t[0], t[3] - t[2]]
             })
             .collect();
-        let pairs: Vec<[f32; 2]> = (0..pairs_n).map(|k| [if k % 23 == 0 { f32::NAN } else { 10.0 * rnd(&mut seed) }, 4.0 * rnd(&mut seed) - 1.0]).collect();
+        let pairs: Vec<[f32; 2]> =
+            (0..pairs_n).map(|k| [if k % 23 == 0 { f32::NAN } else { 10.0 * rnd(&mut seed) }, 4.0 * rnd(&mut seed) - 1.0]).collect();
         let near: Vec<f32> = (0..pairs_n - stride - 1).map(|_| 1.0 + rnd(&mut seed)).collect();
-        let code: Vec<u32> = (0..n).map(|k| if k % 11 == 0 { NOT_IN_VIEW } else { (rnd(&mut seed) * 380.0) as u32 }).collect();
-        let (qa, qb): (Vec<f32>, Vec<f32>) = (0..n).map(|_| (rnd(&mut seed), rnd(&mut seed))).unzip();
+        // Positions in a 20 x 18 camera (codes v0 * 21 + u0 up to 375, some beyond the texels):
+        // NaN (not valid), outside the pixel centres, inside.
+        let camera_at = (20.0f32, 19.0f32, 17.0f32);
+        let (u, v): (Vec<f32>, Vec<f32>) = (0..n)
+            .map(|k| {
+                let (u, v) = ((rnd(&mut seed) * 19.0).floor() + rnd(&mut seed), (rnd(&mut seed) * 17.0).floor() + rnd(&mut seed));
+                match k {
+                    _ if k % 11 == 0 => (f32::NAN, v),
+                    _ if k % 13 == 0 => (u, -0.25),
+                    _ if k % 19 == 0 => (19.5, v),
+                    _ => (u, v),
+                }
+            })
+            .unzip();
+        let (mut code, mut qa, mut qb) = (vec![0u32; n], vec![0.0f32; n], vec![0.0f32; n]);
+        macro_rules! q {
+            () => {
+                Footprints { at: ((&u, &v), camera_at), code: &mut code, a: &mut qa, b: &mut qb }
+            };
+        }
         // Points at depths 1-2 m seen by a camera slightly moved and turned from the RGB one.
         let depth: Vec<f32> = (0..n).map(|_| 1.0 + rnd(&mut seed)).collect();
         let (rx, ry): (Vec<f32>, Vec<f32>) = (0..n).map(|_| (0.6 * rnd(&mut seed) - 0.3, 0.4 * rnd(&mut seed) - 0.2)).unzip();
@@ -1160,16 +1241,27 @@ mod tests {
             for far in [false, true] {
                 let (mut value, mut fl, mut scratch) = (vec![0.0f32; n], vec![0x40u8; n], None);
                 let c = if far {
-                    sample_texels::<true>(&texels, (&code, &qa, &qb, qz!()), tol, thr, (&mut value, &mut fl, (1, 2)), (simd, &mut scratch))
+                    sample_texels::<true>(&texels, (q!(), qz!()), tol, thr, (&mut value, &mut fl, (1, 2)), (simd, &mut scratch))
                 } else {
-                    sample_texels::<false>(&texels, (&code, &qa, &qb, qz!()), tol, thr, (&mut value, &mut fl, (1, 2)), (simd, &mut scratch))
+                    sample_texels::<false>(&texels, (q!(), qz!()), tol, thr, (&mut value, &mut fl, (1, 2)), (simd, &mut scratch))
                 };
                 let (mut uv, mut score, mut ufl) = (vec![0.0f32; n], vec![0.0f32; n], vec![0x40u8; n]);
-                let u =
-                    sample_pairs((&pairs, &near, stride), (&code, &qa, &qb, qz!()), tol, 0.5, (&mut uv, Some(&mut score), &mut ufl, (4, 8)), (simd, &mut scratch));
+                let u = sample_pairs(
+                    (&pairs, &near, stride),
+                    (q!(), qz!()),
+                    tol,
+                    0.5,
+                    (&mut uv, Some(&mut score), &mut ufl, (4, 8)),
+                    (simd, &mut scratch),
+                );
                 let mut fl_all = fl.clone();
                 fl_all.extend(&ufl);
-                let got = ([bits(&value), bits(&uv)].concat(), bits(&score), fl_all, [c.seen + 1000 * u.seen, c.occluded + 1000 * u.occluded, c.mixed, c.high + 1000 * u.high]);
+                let got = (
+                    [bits(&value), bits(&uv)].concat(),
+                    bits(&score),
+                    fl_all,
+                    [c.seen + 1000 * u.seen, c.occluded + 1000 * u.occluded, c.mixed, c.high + 1000 * u.high],
+                );
                 assert!(c.seen > 10 && c.occluded > 10 && u.seen > 10 && u.occluded > 10, "{simd:?}: the row exercises the tests");
                 if far {
                     assert!(c.mixed > 0);
@@ -1185,7 +1277,23 @@ mod tests {
     #[test]
     fn the_depth_bounds_keep_exactly_the_valid_depths_in_range() {
         let tiny = f32::from_bits(1);
-        let zs = [f32::NAN, -f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -1.0, -0.0, 0.0, tiny, 1e-30, 0.0999999, 0.1, 0.5, 10.0, 10.000001, f32::MAX];
+        let zs = [
+            f32::NAN,
+            -f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            -1.0,
+            -0.0,
+            0.0,
+            tiny,
+            1e-30,
+            0.0999999,
+            0.1,
+            0.5,
+            10.0,
+            10.000001,
+            f32::MAX,
+        ];
         for (min_m, max_m) in [(0.1f32, 10.0f32), (0.0, 10.0), (0.0, f32::INFINITY), (0.1, f32::INFINITY), (0.0, f32::MAX), (tiny, 1e-30)] {
             let (lo, hi) = valid_depth_bounds(min_m, max_m);
             for z in zs {
