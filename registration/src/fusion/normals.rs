@@ -107,7 +107,11 @@ pub fn normals_row<'a>(
         // that have a depth but no interior normal (counted by the branch-free pass).
         // The rows of each plane around row v, from column 0 (for the vector pass).
         let row = |p: &'a [f32], r: usize| &p[r * w..(r + 1) * w];
-        let rows = [[row(z, up_row), row(z, v), row(z, dn_row)], [row(x, up_row), row(x, v), row(x, dn_row)], [row(y, up_row), row(y, v), row(y, dn_row)]];
+        let rows = [
+            [row(z, up_row), row(z, v), row(z, dn_row)],
+            [row(x, up_row), row(x, v), row(x, dn_row)],
+            [row(y, up_row), row(y, v), row(y, dn_row)],
+        ];
         let mut start = 0;
         while start < n {
             let end = (start + NORMAL_BLOCK).min(n);
@@ -295,13 +299,19 @@ mod tests {
             let points: Vec<[f32; 3]> = (0..w * h).map(|i| [ray_x[i] * depth[i], ray_y[i] * depth[i], depth[i]]).collect();
             let cloud = RowsAround { depth_m: &depth, ray_x: &ray_x, ray_y: &ray_y, position: &points, width: w, height: h };
             // Steps 1-3 take the AVX2 kernel's constant offsets, 4 the portable pass.
-            for (v, simd, step) in (0..h).flat_map(|v| [1, 2, 3, 4].into_iter().flat_map(move |s| [(v, Simd::Baseline, s), (v, Simd::Avx2, s)])) {
+            for (v, simd, step) in
+                (0..h).flat_map(|v| [1, 2, 3, 4].into_iter().flat_map(move |s| [(v, Simd::Baseline, s), (v, Simd::Avx2, s)]))
+            {
                 let (mut row, mut fl) = (vec![[0.0f32; 3]; w], vec![0u8; w]);
                 normals_row(&cloud, v, (step, 0.05), simd, &mut row, &mut fl);
                 for u in 0..w {
                     let want = normal_at(&points, w, h, u, v, step, 0.05);
                     assert_eq!(want.is_some(), fl[u] & flags::HAS_NORMAL != 0, "({u}, {v}) {simd:?} step {step}");
-                    assert_eq!(row[u].map(f32::to_bits), want.unwrap_or([f32::NAN; 3]).map(f32::to_bits), "({u}, {v}) {simd:?} step {step}");
+                    assert_eq!(
+                        row[u].map(f32::to_bits),
+                        want.unwrap_or([f32::NAN; 3]).map(f32::to_bits),
+                        "({u}, {v}) {simd:?} step {step}"
+                    );
                 }
             }
         }

@@ -477,9 +477,10 @@ impl UvPreprocessor {
             row_w: &self.row_w,
         };
         let simd = self.simd;
-        (self.score.par_chunks_mut(ROWS_PER_TASK * w), self.row_grid.par_chunks_mut(2 * gw)).into_par_iter().enumerate().for_each(
-            |(t, (out, row_grid))| simd::score_rows(simd, ScoreRows { first_row: t * ROWS_PER_TASK, ..job }, out, row_grid),
-        );
+        (self.score.par_chunks_mut(ROWS_PER_TASK * w), self.row_grid.par_chunks_mut(2 * gw))
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(t, (out, row_grid))| simd::score_rows(simd, ScoreRows { first_row: t * ROWS_PER_TASK, ..job }, out, row_grid));
     }
 }
 
