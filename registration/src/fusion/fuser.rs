@@ -122,8 +122,6 @@ struct Target {
     far_rows: Vec<f32>,
     /// Thermal: the footprints as pass B reads them (`texels::thermal_texels`).
     tex: Vec<Texel>,
-    /// UV: image and score pixels paired in the padded layout (`texels::uv_pairs`).
-    pairs: Vec<[f32; 2]>,
 }
 
 impl Target {
@@ -137,7 +135,6 @@ impl Target {
             far: Vec::new(),
             far_rows: Vec::new(),
             tex: Vec::new(),
-            pairs: Vec::new(),
         }
     }
 
@@ -311,12 +308,12 @@ impl Fuser {
             }
             None => (None, &mut self.idle_th),
         };
-        let (uv_cam, zb_uv, uv_pairs) = match self.uv.as_mut().filter(|_| use_uv) {
+        let (uv_cam, zb_uv) = match self.uv.as_mut().filter(|_| use_uv) {
             Some(t) => {
                 t.zbuf.clear();
-                (Some(t.camera), &mut t.zbuf, Some(&mut t.pairs))
+                (Some(t.camera), &mut t.zbuf)
             }
-            None => (None, &mut self.idle_uv, None),
+            None => (None, &mut self.idle_uv),
         };
         let (bands_th, bands_uv) = (zb_th.bands_mut(), zb_uv.bands_mut());
         let uv_pre = self.uv_pre.as_mut().filter(|_| use_uv);
@@ -333,11 +330,9 @@ impl Fuser {
         let ((thermal_thr, uv_thr), ()) = rayon::join(
             || {
                 let thermal = thermal_in.map(|t| picker.thermal(highlight, &t.kelvin.data));
-                let uv = match (uv_pre, uv_in, uv_pairs) {
-                    (Some(pre), Some(u), Some(pairs)) => {
+                let uv = match (uv_pre, uv_in) {
+                    (Some(pre), Some(u)) => {
                         pre.process(&u.intensity.data);
-                        let size = (u.intensity.width as usize, u.intensity.height as usize);
-                        texels::uv_pairs(simd, &u.intensity.data, pre.score(), size, pairs);
                         picker.uv(highlight, pre.score())
                     }
                     _ => None,
@@ -418,10 +413,10 @@ impl Fuser {
         // Pass B: normals, visibility test, bilinear sampling, eq. 7 flags.
         let cfg = &self.config;
         let th = thermal_in.zip(self.thermal.as_ref()).map(|(_, t)| Band::Texels { texels: &t.tex, edge_test: edge_radius > 0 });
-        let uvb = uv_in.zip(self.uv.as_ref()).zip(self.uv_pre.as_ref()).map(|((_, t), _)| Band::Pairs {
-            pairs: &t.pairs,
+        let uvb = uv_in.zip(self.uv.as_ref()).zip(self.uv_pre.as_ref()).map(|((u, t), pre)| Band::Pairs {
             near: &t.near,
-            stride: t.camera.stride(),
+            images: (&u.intensity.data, pre.score()),
+            size: (u.intensity.width as usize, u.intensity.height as usize),
         });
         let (step, jump) = (cfg.normal_step_px, cfg.normal_max_jump_rel);
         let tol = (cfg.occlusion_abs_m, cfg.occlusion_rel);
@@ -830,10 +825,9 @@ pub(super) enum Band<'a> {
     /// The thermal camera: one [`Texel`] per footprint (visibility inputs and the four kelvin
     /// pixels); `edge_test`: whether the texels' far depths are used (the mixed-pixel test).
     Texels { texels: &'a [Texel], edge_test: bool },
-    /// The UV camera: `[intensity, score]` per pixel of the padded layout (`stride` = width +
-    /// 1 per row, one row more than the image) and the nearest depth of each footprint (rows
-    /// of `stride`).
-    Pairs { pairs: &'a [[f32; 2]], near: &'a [f32], stride: usize },
+    /// The UV camera: the nearest depth of each footprint (rows of width + 1, indexed by the
+    /// codes), the intensity and score images read in place, and their (width, height).
+    Pairs { near: &'a [f32], images: (&'a [f32], &'a [f32]), size: (usize, usize) },
 }
 
 /// Points per block of [`sample_row`]'s two phases (scratch on the stack: about 6 KB, within L1).
@@ -938,8 +932,8 @@ fn sample_row(
                 sample_texels::<false>(texels, (q, qz), tol, thr, (value, fl, flag_bits), (simd, scratch))
             }
         }
-        Band::Pairs { pairs, near, stride } => {
-            sample_pairs((pairs, near, stride), (q, qz), tol, thr, (value, score, fl, flag_bits), (simd, scratch))
+        Band::Pairs { near, images, size } => {
+            sample_pairs((near, images, size), (q, qz), tol, thr, (value, score, fl, flag_bits), (simd, scratch))
         }
     }
 }
@@ -1098,10 +1092,6 @@ pub(super) fn pair_block(
     RowSamples { seen: seen_n as usize, occluded: occluded_n as usize, mixed: 0, high: high_n as usize }
 }
 
-/// The UV camera's images as [`sample_pairs`] reads them: the pixel pairs, the footprints'
-/// nearest depths and the row stride of both.
-type PairImages<'a> = (&'a [[f32; 2]], &'a [f32], usize);
-
 /// The outputs of [`sample_pairs`]: values, scores (None: nothing is observed), flags, and the
 /// seen and high flag bits.
 type PairOut<'a> = (&'a mut [f32], Option<&'a mut [f32]>, &'a mut [u8], (u8, u8));
@@ -1109,7 +1099,7 @@ type PairOut<'a> = (&'a mut [f32], Option<&'a mut [f32]>, &'a mut [u8], (u8, u8)
 /// [`sample_row`] on UV pixel pairs: the threshold applies to the score.
 #[inline(always)]
 fn sample_pairs(
-    (pairs, near_img, stride): PairImages<'_>,
+    images: simd::UvImages<'_>,
     (mut q, mut qz): (Footprints<'_>, DepthRow<'_>),
     tol: (f32, f32),
     thr: f32,
@@ -1122,21 +1112,18 @@ fn sample_pairs(
         return counts;
     };
     let n = q.len().min(qz.z.len()).min(value.len()).min(fl.len()).min(score.len());
-    // A code c reads pairs[c..c + 2] and pairs[c + stride..c + stride + 2]: valid below `limit`
-    // (NOT_IN_VIEW is beyond it).
-    let limit = pairs.len().saturating_sub(stride + 1).min(near_img.len());
-    if limit == 0 {
+    // A code c is in view below `limit` (NOT_IN_VIEW is beyond it).
+    let (near_img, (data, score_img), (w, h)) = images;
+    let limit = near_img.len();
+    if limit == 0 || w == 0 || h == 0 || data.len() < w * h || score_img.len() < w * h {
         value.fill(f32::NAN);
         score.fill(f32::NAN);
         return counts;
     }
     const B: usize = SAMPLE_BLOCK;
-    // The footprints' top and bottom rows from code c: top_row[c..c + 2], bottom_row[c..c + 2].
-    let (near_img, top_row, bottom_row) = (&near_img[..limit], &pairs[..limit + 1], &pairs[stride..stride + limit + 1]);
     // Under AVX2 the whole row eight points at a time in registers (`simd::pair_samples`), the
     // rest in blocks through the stack planes.
     let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: false };
-    let images = (near_img, top_row, bottom_row);
     let (points, depth) = qz.parts();
     let ((u, v), camera) = q.at;
     let (mut start, c) = simd::pair_samples(
@@ -1160,8 +1147,8 @@ fn sample_pairs(
         let len = (n - start).min(B);
         let (i, j) = (start - from, start - from + len);
         let (code, qa, qb, qz) = (&code[i..j], &qa[i..j], &qb[i..j], &qz[start..start + len]);
-        // Phase 1: per point the footprint's nearest depth and its two pixel pairs.
-        simd::gather_pairs(simd, (near_img, top_row, bottom_row), code, (in_view, near), planes);
+        // Phase 1: per point the footprint's nearest depth and its pixels of both images.
+        simd::gather_pairs(images, code, (in_view, near), planes);
         // Phase 2: the tests and the bilinear arithmetic of `Footprint::sample`, branch-free.
         let (value, score, fl) = (&mut value[start..start + len], &mut score[start..start + len], &mut fl[start..start + len]);
         let step = SampleStep { tol, thr, seen_flag, high_flag, edge_test: false };
@@ -1190,7 +1177,7 @@ mod tests {
     fn the_row_sample_kernels_give_the_block_path_bits() {
         let mut seed = 0x2545_f491_4f6c_dd1du64;
         let n = 203; // 25 groups of 8 and a tail of 3
-        let (texels_n, pairs_n, stride) = (300usize, 420usize, 21usize);
+        let (texels_n, (w, h)) = (300usize, (20usize, 18usize));
         let texels: Vec<Texel> = (0..texels_n)
             .map(|k| {
                 let t: [f32; 4] = std::array::from_fn(|_| 290.0 + 20.0 * rnd(&mut seed));
@@ -1198,11 +1185,11 @@ mod tests {
                 [1.0 + rnd(&mut seed), 1.0 + rnd(&mut seed), t[0], t[1], t[2], t[3], t[1] - t[0], t[3] - t[2]]
             })
             .collect();
-        let pairs: Vec<[f32; 2]> =
-            (0..pairs_n).map(|k| [if k % 23 == 0 { f32::NAN } else { 10.0 * rnd(&mut seed) }, 4.0 * rnd(&mut seed) - 1.0]).collect();
-        let near: Vec<f32> = (0..pairs_n - stride - 1).map(|_| 1.0 + rnd(&mut seed)).collect();
+        let (image, score_img): (Vec<f32>, Vec<f32>) =
+            (0..w * h).map(|k| (if k % 23 == 0 { f32::NAN } else { 10.0 * rnd(&mut seed) }, 4.0 * rnd(&mut seed) - 1.0)).unzip();
+        let near: Vec<f32> = (0..(w + 1) * h).map(|_| 1.0 + rnd(&mut seed)).collect();
         // Positions in a 20 x 18 camera (codes v0 * 21 + u0 up to 375, some beyond the texels):
-        // NaN (not valid), outside the pixel centres, inside.
+        // NaN (not valid), outside the pixel centres, on the last column and row, inside.
         let camera_at = (20.0f32, 19.0f32, 17.0f32);
         let (u, v): (Vec<f32>, Vec<f32>) = (0..n)
             .map(|k| {
@@ -1211,6 +1198,8 @@ mod tests {
                     _ if k % 11 == 0 => (f32::NAN, v),
                     _ if k % 13 == 0 => (u, -0.25),
                     _ if k % 19 == 0 => (19.5, v),
+                    _ if k % 29 == 0 => (19.0, v),
+                    _ if k % 31 == 0 => (u, 17.0),
                     _ => (u, v),
                 }
             })
@@ -1247,7 +1236,7 @@ mod tests {
                 };
                 let (mut uv, mut score, mut ufl) = (vec![0.0f32; n], vec![0.0f32; n], vec![0x40u8; n]);
                 let u = sample_pairs(
-                    (&pairs, &near, stride),
+                    (&near, (&image, &score_img), (w, h)),
                     (q!(), qz!()),
                     tol,
                     0.5,

@@ -154,11 +154,6 @@ dispatch! {
 }
 
 dispatch! {
-    /// One row of UV pixel pairs: [`super::texels::pair_row`].
-    fn pair_row(row: &mut [[f32; 2]], images: (&[f32], &[f32])) = super::texels::pair_row;
-}
-
-dispatch! {
     /// Whether every value is finite: [`super::uv_preprocess::all_finite`].
     fn all_finite(x: &[f32]) -> bool = super::uv_preprocess::all_finite;
 }
@@ -227,6 +222,22 @@ impl FootprintCoefficients {
     #[target_feature(enable = "avx2")]
     #[inline]
     fn of(&self, u: &[f32; 8], v: &[f32; 8]) -> (std::arch::x86_64::__m256i, std::arch::x86_64::__m256, std::arch::x86_64::__m256) {
+        self.with_corner(u, v).0
+    }
+
+    /// [`Self::of`] and the footprints' top-left pixel columns and rows (`u0`, `v0`: whole
+    /// numbers where the code is not NOT_IN_VIEW).
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    #[allow(clippy::type_complexity)]
+    fn with_corner(
+        &self,
+        u: &[f32; 8],
+        v: &[f32; 8],
+    ) -> (
+        (std::arch::x86_64::__m256i, std::arch::x86_64::__m256, std::arch::x86_64::__m256),
+        (std::arch::x86_64::__m256, std::arch::x86_64::__m256),
+    ) {
         use std::arch::x86_64::*;
         #[allow(unsafe_code)]
         // SAFETY: each array holds exactly the 8 f32 its load reads.
@@ -246,7 +257,7 @@ impl FootprintCoefficients {
             _mm256_sub_epi32(_mm256_castps_si256(_mm256_add_ps(idx, _mm256_set1_ps(magic))), _mm256_set1_epi32(magic.to_bits() as i32));
         let not_in_view = _mm256_castsi256_ps(_mm256_set1_epi32(super::align::NOT_IN_VIEW as i32));
         let code = _mm256_castps_si256(_mm256_blendv_ps(not_in_view, _mm256_castsi256_ps(bits), inside));
-        (code, _mm256_sub_ps(u, u0), _mm256_sub_ps(v, v0))
+        ((code, _mm256_sub_ps(u, u0), _mm256_sub_ps(v, v0)), (u0, v0))
     }
 }
 
@@ -503,42 +514,49 @@ pub(super) fn gather_texels<const N: usize>(
     }
 }
 
-/// Pass B's load phase on the UV camera's pixel pairs: per code `c = code[k]` (for
-/// `k < code.len() <= N`), whether it is in view (`c < near_img.len()`), the footprint's nearest
-/// depth `near_img[c]` into `near[k]`, and its pixel pairs `top_row[c..c + 2]`,
-/// `bottom_row[c..c + 2]` as the 8 values `[d00, s00, d01, s01, d10, s10, d11, s11]` into
-/// element `k` of the `planes` (those of the last code for a point not in view: the caller
-/// masks them). As [`gather_texels`]; both rows must hold at least one pair more than
-/// `near_img` holds depths, and `near_img` must not be empty (else nothing is written).
+/// The UV camera's images as pass B reads them: the footprints' nearest depths (indexed by
+/// the footprint codes, rows of `width + 1`), the intensity and score images (`width` x
+/// `height`, row-major) and (width, height).
+pub(super) type UvImages<'a> = (&'a [f32], (&'a [f32], &'a [f32]), (usize, usize));
+
+/// The pixel indices `[i00, i01, i10, i11]` of the footprint whose top-left pixel is (`u0`,
+/// `v0`) in a `w` x `h` image, the right column and bottom row clamped to the image (as
+/// [`super::align::Footprint::at`] clamps them).
+#[inline(always)]
+fn clamped_footprint((u0, v0): (usize, usize), (w, h): (usize, usize)) -> [usize; 4] {
+    let i00 = v0 * w + u0;
+    let right = usize::from(u0 + 1 < w);
+    let i10 = i00 + if v0 + 1 < h { w } else { 0 };
+    [i00, i00 + right, i10, i10 + right]
+}
+
+/// Pass B's load phase on the UV camera's images (the block path: the baseline, a row's tail):
+/// per code `c = code[k]` (for `k < code.len() <= N`), whether it is in view
+/// (`c < near_img.len()`), the footprint's nearest depth `near_img[c]` into `near[k]`, and its
+/// four pixels of the intensity `d` and score `s` images as the 8 values `[d00, s00, d01, s01,
+/// d10, s10, d11, s11]` into element `k` of the `planes` (those of the last code for a point not
+/// in view: the caller masks them). Nothing is written if `near_img` is empty or the images
+/// are smaller than their size.
 #[inline]
 pub(super) fn gather_pairs<const N: usize>(
-    simd: Simd,
-    (near_img, top_row, bottom_row): (&[f32], &[[f32; 2]], &[[f32; 2]]),
+    (near_img, (data, score), (w, h)): UvImages<'_>,
     code: &[u32],
     (in_view, near): (&mut [bool; N], &mut [f32; N]),
     planes: &mut [[f32; N]; ROW_LANES],
 ) {
     let (n, limit) = (code.len().min(N), near_img.len());
-    if limit == 0 || top_row.len() <= limit || bottom_row.len() <= limit {
+    if limit == 0 || w == 0 || h == 0 || data.len() < w * h || score.len() < w * h {
         return;
     }
-    let mut done = 0;
-    #[cfg(target_arch = "x86_64")]
-    if use_avx2(simd) {
-        #[allow(unsafe_code)]
-        // SAFETY: `gather_pairs_avx` requires only that the CPU supports AVX2 (which
-        // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
-        unsafe {
-            done = gather_pairs_avx((near_img, top_row, bottom_row), &code[..n], (in_view, near), planes)
-        };
-    }
-    for k in done..n {
+    let stride = w + 1;
+    for k in 0..n {
         let c = code[k] as usize;
         in_view[k] = c < limit;
         let c = c.min(limit - 1);
         near[k] = near_img[c];
-        let (t0, t1, b0, b1) = (top_row[c], top_row[c + 1], bottom_row[c], bottom_row[c + 1]);
-        for (plane, x) in planes.iter_mut().zip([t0[0], t0[1], t1[0], t1[1], b0[0], b0[1], b1[0], b1[1]]) {
+        let [i00, i01, i10, i11] = clamped_footprint(((c % stride).min(w - 1), (c / stride).min(h - 1)), (w, h));
+        let values = [data[i00], score[i00], data[i01], score[i01], data[i10], score[i10], data[i11], score[i11]];
+        for (plane, x) in planes.iter_mut().zip(values) {
             plane[k] = x;
         }
     }
@@ -735,15 +753,18 @@ fn texel_samples_avx(
 }
 
 /// Pass B's UV samples of one RGB row under AVX2 (where [`use_avx2`] allows it): per group of
-/// 8 points the nearest depths and pixel pairs loaded and transposed as in [`gather_pairs`],
-/// then the tests and the bilinear arithmetic of [`super::fuser::pair_block`] in registers (the
-/// same operations in the same order: the same values, scores, flags and counts bit for bit);
-/// returns how many points it did (a multiple of 8; 0 on the baseline) and their counts. The
-/// images as for [`gather_pairs`].
+/// 8 points the nearest depths and the footprints' pixels read from the intensity and score
+/// images (per point four 64-bit loads, two pixels each, where the footprint lies inside the
+/// image's last column and row; the clamped indices of [`gather_pairs`] in a group with one on
+/// them) and transposed, then the tests and the bilinear arithmetic of
+/// [`super::fuser::pair_block`] in registers (the same operations in the same order: the same
+/// values, scores, flags and counts bit for bit); returns how many points it did (a multiple of
+/// 8; 0 on the baseline, or for an image narrower or shorter than 2 pixels) and their counts.
+/// The images as for [`gather_pairs`].
 #[inline]
 pub(super) fn pair_samples(
     simd: Simd,
-    images: (&[f32], &[[f32; 2]], &[[f32; 2]]),
+    images: UvImages<'_>,
     q: Positions<'_>,
     depth: RowDepth<'_>,
     out: (&mut [f32], &mut [f32], &mut [u8]),
@@ -759,11 +780,59 @@ pub(super) fn pair_samples(
     (0, super::fuser::RowSamples::default())
 }
 
+/// Four registers holding per lane k (k < 4) and k + 4 the values `[x0, x1, x2, x3]` (lane k in
+/// the low 128 bits) as the four planes x0, x1, x2, x3 of the lanes 0-7 (8 shuffles).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn quads_to_planes(r: [std::arch::x86_64::__m256; 4]) -> [std::arch::x86_64::__m256; 4] {
+    use std::arch::x86_64::*;
+    let (t0, t1) = (_mm256_castps_pd(_mm256_unpacklo_ps(r[0], r[1])), _mm256_castps_pd(_mm256_unpackhi_ps(r[0], r[1])));
+    let (t2, t3) = (_mm256_castps_pd(_mm256_unpacklo_ps(r[2], r[3])), _mm256_castps_pd(_mm256_unpackhi_ps(r[2], r[3])));
+    [
+        _mm256_castpd_ps(_mm256_unpacklo_pd(t0, t2)),
+        _mm256_castpd_ps(_mm256_unpackhi_pd(t0, t2)),
+        _mm256_castpd_ps(_mm256_unpacklo_pd(t1, t3)),
+        _mm256_castpd_ps(_mm256_unpackhi_pd(t1, t3)),
+    ]
+}
+
+/// [`pair_samples_avx`]'s footprint pixels for a group with a footprint on the last column or
+/// row (rare: a position exactly on it): the clamped indices of [`clamped_footprint`] from the
+/// top-left pixels (`u0`, `v0`: 0 where not in view), bounds-checked.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[cold]
+#[inline(never)]
+#[allow(clippy::type_complexity)]
+fn edge_quads(
+    (data, score): (&[f32], &[f32]),
+    (w, h): (usize, usize),
+    (u0, v0): (std::arch::x86_64::__m256, std::arch::x86_64::__m256),
+) -> ([std::arch::x86_64::__m256; 4], [std::arch::x86_64::__m256; 4]) {
+    use std::arch::x86_64::*;
+    let (mut cu, mut cv) = ([0.0f32; 8], [0.0f32; 8]);
+    #[allow(unsafe_code)]
+    // SAFETY: `cu` and `cv` hold exactly the 8 f32 each store writes.
+    unsafe {
+        _mm256_storeu_ps(cu.as_mut_ptr(), u0);
+        _mm256_storeu_ps(cv.as_mut_ptr(), v0);
+    }
+    let (mut dr, mut sr) = ([_mm256_setzero_ps(); 4], [_mm256_setzero_ps(); 4]);
+    let corner = |k: usize| clamped_footprint(((cu[k] as usize).min(w - 1), (cv[k] as usize).min(h - 1)), (w, h));
+    for k in 0..4 {
+        let ([a00, a01, a10, a11], [b00, b01, b10, b11]) = (corner(k), corner(k + 4));
+        dr[k] = _mm256_setr_ps(data[a00], data[a01], data[a10], data[a11], data[b00], data[b01], data[b10], data[b11]);
+        sr[k] = _mm256_setr_ps(score[a00], score[a01], score[a10], score[a11], score[b00], score[b01], score[b10], score[b11]);
+    }
+    (dr, sr)
+}
+
 /// [`pair_samples`] under AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn pair_samples_avx(
-    (near_img, top_row, bottom_row): (&[f32], &[[f32; 2]], &[[f32; 2]]),
+    (near_img, (data, score_img), (w, h)): UvImages<'_>,
     ((qu, qv), camera): Positions<'_>,
     ((qd, qx, qy), (rot, t)): RowDepth<'_>,
     (value, score, fl): (&mut [f32], &mut [f32], &mut [u8]),
@@ -772,12 +841,13 @@ fn pair_samples_avx(
     use std::arch::x86_64::*;
     let mut counts = super::fuser::RowSamples::default();
     let limit = near_img.len();
-    if limit == 0 || top_row.len() <= limit || bottom_row.len() <= limit {
+    // At least 2 x 2 pixels: a lane not in view reads the pixels 0, 1, w and w + 1.
+    if limit == 0 || w < 2 || h < 2 || data.len() < w * h || score_img.len() < w * h {
         return (0, counts);
     }
-    // A code clamped to limit - 1 reads pairs up to limit (see `gather_pairs_avx`).
-    let (top_row, bottom_row) = (&top_row[..limit + 1], &bottom_row[..limit + 1]);
-    let Ok(last32) = u32::try_from(limit - 1) else { return (0, counts) };
+    let (data, score_img) = (&data[..w * h], &score_img[..w * h]);
+    // Below NOT_IN_VIEW: a code in view (at most `last32`) is then a footprint `inside`.
+    let Some(last32) = u32::try_from(limit - 1).ok().filter(|&l| l < super::align::NOT_IN_VIEW) else { return (0, counts) };
     let n = qu.len().min(qv.len()).min(qd.len()).min(qx.len()).min(qy.len());
     let n = n.min(value.len()).min(score.len()).min(fl.len());
     let m = 8 * (n / 8);
@@ -786,34 +856,81 @@ fn pair_samples_avx(
     let (tol0, tol1, thr_v) = (_mm256_set1_ps(tol.0), _mm256_set1_ps(tol.1), _mm256_set1_ps(thr));
     let (nan, abs_mask, inf) = (_mm256_set1_ps(f32::NAN), _mm256_set1_ps(f32::from_bits(0x7fff_ffff)), _mm256_set1_ps(f32::INFINITY));
     let last_v = _mm256_set1_epi32(last32 as i32);
+    // The image's width, and its last column and row, as f32 (exact: below 2^24, as the codes).
+    let (wf, umax, vmax) = (_mm256_set1_ps(w as f32), _mm256_set1_ps((w - 1) as f32), _mm256_set1_ps((h - 1) as f32));
     let (mut n_seen, mut n_occluded, mut n_high) = (_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256());
     let points = qd[..m].chunks_exact(8).zip(qx[..m].chunks_exact(8).zip(qy[..m].chunks_exact(8)));
     let groups = qu[..m].chunks_exact(8).zip(qv[..m].chunks_exact(8)).zip(points);
     let outs = value[..m].chunks_exact_mut(8).zip(score[..m].chunks_exact_mut(8).zip(fl[..m].chunks_exact_mut(8)));
     for (((u, v), z), (value, (score, fl))) in groups.zip(outs) {
         let (Ok(fl), Ok(u), Ok(v)) = (<&mut [u8; 8]>::try_from(fl), <&[f32; 8]>::try_from(u), <&[f32; 8]>::try_from(v)) else { continue };
-        let (c, a, b) = footprint_of.of(u, v);
+        let ((c, a, b), (u0, v0)) = footprint_of.with_corner(u, v);
+        let clamped = _mm256_min_epu32(c, last_v);
+        let in_view = _mm256_castsi256_ps(_mm256_cmpeq_epi32(clamped, c));
+        // The top-left pixel (0, 0 where not in view: and with the mask) and whether the
+        // footprint reaches the last column or row (whose neighbours are clamped).
+        let (u0, v0) = (_mm256_and_ps(u0, in_view), _mm256_and_ps(v0, in_view));
+        let edge = _mm256_or_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(u0, umax), _mm256_cmp_ps::<_CMP_GE_OQ>(v0, vmax));
+        let i00 = _mm256_cvttps_epi32(_mm256_add_ps(_mm256_mul_ps(v0, wf), u0));
+        let (mut idx, mut code) = ([0u32; 8], [0u32; 8]);
+        let mut near = [0.0f32; 8];
         #[allow(unsafe_code)]
-        // SAFETY: each code is clamped to limit - 1 first: near_img has `limit` values and both
-        // rows `limit + 1` pairs, so the depth and the pairs c, c + 1 (the 4 contiguous f32 of
-        // each 128-bit load) are in bounds.
-        let (r, near, in_view, z) = unsafe {
-            let clamped = _mm256_min_epu32(c, last_v);
-            let in_view = _mm256_castsi256_ps(_mm256_cmpeq_epi32(clamped, c));
-            let mut idx = [0u32; 8];
-            _mm256_storeu_si256(idx.as_mut_ptr().cast(), clamped);
-            let mut r = [_mm256_setzero_ps(); 8];
-            let mut near = [0.0f32; 8];
-            for ((r, &i), near) in r.iter_mut().zip(&idx).zip(near.iter_mut()) {
-                let i = i as usize;
-                *near = *near_img.get_unchecked(i);
-                let (t, b) = (_mm_loadu_ps(top_row.as_ptr().add(i).cast()), _mm_loadu_ps(bottom_row.as_ptr().add(i).cast()));
-                *r = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(t), b);
+        // SAFETY: `idx` and `code` hold exactly the 8 u32 each store writes. Each code is
+        // clamped to limit - 1 and near_img has `limit` values.
+        unsafe {
+            _mm256_storeu_si256(idx.as_mut_ptr().cast(), i00);
+            _mm256_storeu_si256(code.as_mut_ptr().cast(), clamped);
+            for (near, &c) in near.iter_mut().zip(&code) {
+                *near = *near_img.get_unchecked(c as usize);
             }
-            (r, _mm256_loadu_ps(near.as_ptr()), in_view, depth_of.of(z))
+        }
+        // Per lane k (k < 4) and k + 4, the footprints' pixels `[p00, p01, p10, p11]` of the
+        // intensity (`dr`) and the score (`sr`) image, lane k in the low 128 bits.
+        let (dr, sr) = if _mm256_movemask_ps(edge) == 0 {
+            #[allow(unsafe_code)]
+            // SAFETY: without an edge lane, each lane's top-left pixel is 0 (not in view) or
+            // (u0, v0) with u0 <= w - 2 and v0 <= h - 2 (in view: a code below NOT_IN_VIEW is
+            // `inside`, whole u0, v0 from 0; not on the last column or row): i00 + w + 1 <=
+            // w * h - 1 (with w, h >= 2 also for i00 = 0), so the two f32 each 64-bit read
+            // takes at i00 and i00 + w lie in `data` and `score_img` (unaligned reads:
+            // `_mm_loadl_epi64` and `read_unaligned`).
+            unsafe {
+                // The four pixels of the footprint at top-left `i` of an image: two f32 from i,
+                // two from i + w.
+                macro_rules! quad {
+                    ($p:expr, $i:expr) => {{
+                        let top = _mm_loadl_epi64($p.as_ptr().add($i).cast());
+                        let bottom = std::ptr::read_unaligned($p.as_ptr().add($i + w).cast::<i64>());
+                        _mm_castsi128_ps(_mm_insert_epi64::<1>(top, bottom))
+                    }};
+                }
+                macro_rules! lanes {
+                    ($p:expr) => {
+                        [
+                            _mm256_set_m128(quad!($p, idx[4] as usize), quad!($p, idx[0] as usize)),
+                            _mm256_set_m128(quad!($p, idx[5] as usize), quad!($p, idx[1] as usize)),
+                            _mm256_set_m128(quad!($p, idx[6] as usize), quad!($p, idx[2] as usize)),
+                            _mm256_set_m128(quad!($p, idx[7] as usize), quad!($p, idx[3] as usize)),
+                        ]
+                    };
+                }
+                (lanes!(data), lanes!(score_img))
+            }
+        } else {
+            edge_quads((data, score_img), (w, h), (u0, v0))
         };
-        // [d00, s00, d01, s01, d10, s10, d11, s11], one plane per value.
-        let [d00, s00, d01, s01, d10, s10, d11, s11] = transpose8(r);
+        let (near, z) = (
+            {
+                #[allow(unsafe_code)]
+                // SAFETY: `near` holds exactly the 8 f32 the load reads.
+                unsafe {
+                    _mm256_loadu_ps(near.as_ptr())
+                }
+            },
+            depth_of.of(z),
+        );
+        // d00, d01, d10, d11 and s00, ..., one plane per value.
+        let ([d00, d01, d10, d11], [s00, s01, s10, s11]) = (quads_to_planes(dr), quads_to_planes(sr));
         let margin = _mm256_add_ps(tol0, _mm256_mul_ps(tol1, z));
         let visible = _mm256_cmp_ps::<_CMP_LE_OQ>(z, _mm256_add_ps(near, margin));
         macro_rules! bilinear {
@@ -954,48 +1071,6 @@ const LANE_BYTES: [u64; 256] = {
     }
     t
 };
-
-/// [`gather_pairs`] for the first multiple of 8 codes under AVX2; returns how many it did.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn gather_pairs_avx<const N: usize>(
-    (near_img, top_row, bottom_row): (&[f32], &[[f32; 2]], &[[f32; 2]]),
-    code: &[u32],
-    (in_view, near): (&mut [bool; N], &mut [f32; N]),
-    planes: &mut [[f32; N]; ROW_LANES],
-) -> usize {
-    use std::arch::x86_64::*;
-    let limit = near_img.len();
-    if limit == 0 || top_row.len() <= limit || bottom_row.len() <= limit {
-        return 0;
-    }
-    // Rows cut to one pair more than the depths, and whole groups in chunks of 8, so that no
-    // index is checked per point (a code clamped to limit - 1 reads pairs up to limit).
-    let (top_row, bottom_row) = (&top_row[..limit + 1], &bottom_row[..limit + 1]);
-    let Ok(last32) = u32::try_from(limit - 1) else { return 0 };
-    let m = 8 * (code.len().min(N) / 8);
-    let groups = code[..m].chunks_exact(8).zip(in_view[..m].chunks_exact_mut(8).zip(near[..m].chunks_exact_mut(8)));
-    for (g, (codes, (views, nears))) in groups.enumerate() {
-        let first = 8 * g;
-        let clamped = clamp_codes(codes, last32, views);
-        let mut r = [_mm256_setzero_ps(); 8];
-        for ((r, &c), near) in r.iter_mut().zip(&clamped).zip(nears.iter_mut()) {
-            let c = c as usize;
-            #[allow(unsafe_code)]
-            // SAFETY: c <= limit - 1 (`clamp_codes`): near_img has `limit` values and both rows
-            // `limit + 1` pairs, so c and the pairs c, c + 1 (exactly the 4 contiguous f32 each
-            // 128-bit load reads) are in bounds.
-            unsafe {
-                *near = *near_img.get_unchecked(c);
-                let (top, bottom) = (top_row.as_ptr().add(c).cast::<f32>(), bottom_row.as_ptr().add(c).cast::<f32>());
-                let (t, b) = (_mm_loadu_ps(top), _mm_loadu_ps(bottom));
-                *r = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(t), b);
-            }
-        }
-        store_columns(transpose8(r), first, planes);
-    }
-    m
-}
 
 /// The most keys [`sort_keys`] sorts with the AVX2 network (more go to `sort_unstable`).
 pub(super) const SORT_NETWORK_KEYS: usize = 64;
@@ -1336,43 +1411,51 @@ mod tests {
     #[test]
     fn both_paths_gather_the_same_planes() {
         let texels: Vec<[f32; 8]> = (0..29).map(|k| std::array::from_fn(|j| (k * 8 + j) as f32 * 0.5 - 3.0)).collect();
-        let pairs: Vec<[f32; 2]> = (0..31).map(|k| [k as f32 * 1.5, -(k as f32)]).collect();
-        let near_img: Vec<f32> = (0..23).map(|k| 1.0 + k as f32 * 0.25).collect();
         // In view, past the end (masked: any pixel may be read), and the last codes.
         let code: Vec<u32> = (0..37u32).map(|k| [k % 29, 28, 3, u32::MAX, 22, 23, 7][k as usize % 7]).collect();
-        let (top_row, bottom_row) = (&pairs[..24], &pairs[5..29]);
         for n in [0, 5, 8, 16, 37] {
             let mut want_t = ([false; 40], [[f32::NAN; 40]; 8]);
-            let mut want_p = ([false; 40], [f32::NAN; 40], [[f32::NAN; 40]; 8]);
             for simd in [Simd::Baseline, Simd::Avx2] {
                 let (mut in_view, mut planes) = ([false; 40], [[f32::NAN; 40]; 8]);
                 gather_texels(simd, &texels, &code[..n], &mut in_view, &mut planes);
-                let (mut in_view_p, mut near, mut planes_p) = ([false; 40], [f32::NAN; 40], [[f32::NAN; 40]; 8]);
-                gather_pairs(simd, (&near_img, top_row, bottom_row), &code[..n], (&mut in_view_p, &mut near), &mut planes_p);
                 for k in 0..n {
                     let c = code[k] as usize;
                     assert_eq!(in_view[k], c < texels.len(), "{simd:?} n={n} k={k}");
-                    assert_eq!(in_view_p[k], c < near_img.len(), "{simd:?} n={n} k={k}");
                     if c < texels.len() {
                         assert!((0..8).all(|j| planes[j][k].to_bits() == texels[c][j].to_bits()), "{simd:?} n={n} k={k}");
                     }
-                    if c < near_img.len() {
-                        let row = [top_row[c], top_row[c + 1], bottom_row[c], bottom_row[c + 1]].concat();
-                        assert_eq!(near[k], near_img[c]);
-                        assert!((0..8).all(|j| planes_p[j][k].to_bits() == row[j].to_bits()), "{simd:?} n={n} k={k}");
-                    }
                 }
-                assert!(planes.iter().chain(&planes_p).all(|p| p[n..].iter().all(|x| x.is_nan())), "{simd:?} n={n}: past the codes");
+                assert!(planes.iter().all(|p| p[n..].iter().all(|x| x.is_nan())), "{simd:?} n={n}: past the codes");
                 // Both paths give the same planes, masked points included.
                 if simd == Simd::Baseline {
                     want_t = (in_view, planes);
-                    want_p = (in_view_p, near, planes_p);
                 } else {
                     let bits = |p: &[[f32; 40]; 8]| p.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
                     assert!(want_t.0 == in_view && bits(&want_t.1) == bits(&planes), "n={n}");
-                    assert!(want_p.0 == in_view_p && bits(&want_p.2) == bits(&planes_p), "n={n}");
-                    assert_eq!(want_p.1.map(f32::to_bits), near.map(f32::to_bits));
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn the_uv_gather_reads_the_clamped_footprints_pixels() {
+        let (w, h) = (7usize, 5usize);
+        let data: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 29) as f32 * 0.5 + 280.0).collect();
+        let score: Vec<f32> = (0..w * h).map(|i| ((i * 11) % 13) as f32 - 6.0).collect();
+        let near_img: Vec<f32> = (0..(w + 1) * h).map(|k| 1.0 + k as f32 * 0.25).collect();
+        // Every top-left pixel of the image (the padding column included: not a footprint, but
+        // in range) and NOT_IN_VIEW.
+        let code: Vec<u32> = (0..(w + 1) * h).map(|c| c as u32).chain([super::super::align::NOT_IN_VIEW]).collect();
+        for block in code.chunks(16) {
+            let (mut in_view, mut near, mut planes) = ([false; 16], [f32::NAN; 16], [[f32::NAN; 16]; 8]);
+            gather_pairs((&near_img, (&data, &score), (w, h)), block, (&mut in_view, &mut near), &mut planes);
+            for (k, &c) in block.iter().enumerate() {
+                assert_eq!(in_view[k], (c as usize) < near_img.len(), "code {c}");
+                let Some(fp) = super::super::align::Footprint::from_code(c, w, h, 0.0, 0.0) else { continue };
+                let [i00, i01, i10, i11] = fp.idx;
+                let want = [data[i00], score[i00], data[i01], score[i01], data[i10], score[i10], data[i11], score[i11]];
+                assert_eq!(near[k], near_img[c as usize], "code {c}");
+                assert!((0..8).all(|j| planes[j][k].to_bits() == want[j].to_bits()), "code {c}");
             }
         }
     }

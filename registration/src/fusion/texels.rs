@@ -1,11 +1,11 @@
-//! Pass B's copies of a target camera's images laid out so that one point's bilinear
-//! footprint is read with one or two contiguous loads instead of six to nine scattered ones.
+//! Pass B's copy of the thermal camera's image laid out so that one point's bilinear footprint
+//! is read with one contiguous load instead of six to nine scattered ones.
 //!
-//! Both layouts are indexed by the footprint codes of `align::TargetCamera::project_row`: the
-//! top-left pixel's index `v * (width + 1) + u` in a layout padded by one column (and, for the
-//! pairs, one row), so that a footprint on the last column or row reads its missing neighbours
-//! from the padding, which repeats the last column and row (as [`super::align::Footprint::at`]
-//! clamps them). The values are copies: sampling them gives the same results bit for bit.
+//! The layout is indexed by the footprint codes of `align::TargetCamera::project_row`: the
+//! top-left pixel's index `v * (width + 1) + u` in a layout padded by one column, so that a
+//! footprint on the last column reads its missing neighbours from the repeated last column (as
+//! [`super::align::Footprint::at`] clamps them). The values are copies: sampling them gives the
+//! same results bit for bit. (The UV images are read in place: `simd::pair_samples`.)
 
 use rayon::prelude::*;
 
@@ -79,52 +79,20 @@ pub(super) fn texel_row<const FAR: bool>(row: &mut [Texel], (near, far): (&[f32]
     last[0] = texel(w - 1, (top[w - 1], top[w - 1], bottom[w - 1], bottom[w - 1]));
 }
 
-/// Into `out` (resized to `(width + 1) * (height + 1)`): per pixel of the padded layout,
-/// `[data, score]` of a `width` x `height` image and its score image, the last column and row
-/// repeated into the padding. A footprint with top-left code `c` reads `out[c..c + 2]` (top
-/// row) and `out[c + width + 1..c + width + 3]` (bottom row). The rows run on `simd`.
-pub(super) fn uv_pairs(simd: Simd, data: &[f32], score: &[f32], (width, height): (usize, usize), out: &mut Vec<[f32; 2]>) {
-    let (w, h) = (width, height);
-    let stride = w + 1;
-    out.resize(stride * (h + 1), [f32::NAN; 2]);
-    if w == 0 || h == 0 || data.len() < w * h || score.len() < w * h {
-        out.fill([f32::NAN; 2]);
-        return;
-    }
-    out.par_chunks_mut(CHUNK_ROWS * stride).enumerate().for_each(|(t, rows)| {
-        for (k, row) in rows.chunks_exact_mut(stride).enumerate() {
-            let v = (t * CHUNK_ROWS + k).min(h - 1);
-            let (d, s) = (&data[v * w..(v + 1) * w], &score[v * w..(v + 1) * w]);
-            simd::pair_row(simd, &mut row[..w], (d, s));
-            row[w] = [d[w - 1], s[w - 1]];
-        }
-    });
-}
-
-/// One row of [`uv_pairs`]: `[data, score]` per pixel.
-#[inline(always)]
-pub(super) fn pair_row(row: &mut [[f32; 2]], (data, score): (&[f32], &[f32])) {
-    for ((o, &x), &y) in row.iter_mut().zip(data).zip(score) {
-        *o = [x, y];
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::fusion::align::Footprint;
 
     #[test]
-    fn texels_and_pairs_hold_the_footprints_pixels() {
+    fn texels_hold_the_footprints_pixels() {
         let (w, h) = (7usize, 5usize);
         let data: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 29) as f32 * 0.5 + 280.0).collect();
-        let score: Vec<f32> = (0..w * h).map(|i| ((i * 11) % 13) as f32 - 6.0).collect();
         let near: Vec<f32> = (0..w * h).map(|i| 1.0 + i as f32 * 0.01).collect();
         let far: Vec<f32> = (0..w * h).map(|i| 2.0 + i as f32 * 0.01).collect();
         for simd in [Simd::Baseline, Simd::Avx2] {
-            let (mut tex, mut pairs) = (Vec::new(), Vec::new());
+            let mut tex = Vec::new();
             thermal_texels(simd, &data, &near, Some(&far), (w, h), &mut tex);
-            uv_pairs(simd, &data, &score, (w, h), &mut pairs);
             let s = w + 1;
             for v in 0..h {
                 for u in 0..w {
@@ -133,9 +101,6 @@ mod tests {
                     let [i00, i01, i10, i11] = fp.idx;
                     let (d00, d01, d10, d11) = (data[i00], data[i01], data[i10], data[i11]);
                     assert_eq!(tex[c], [near[i00], far[i00], d00, d01, d10, d11, d01 - d00, d11 - d10], "({u}, {v})");
-                    let (top, bottom) = ([pairs[c], pairs[c + 1]], [pairs[c + s], pairs[c + s + 1]]);
-                    assert_eq!(top, [[data[i00], score[i00]], [data[i01], score[i01]]], "({u}, {v})");
-                    assert_eq!(bottom, [[data[i10], score[i10]], [data[i11], score[i11]]], "({u}, {v})");
                 }
             }
             // No far image: 0 (no point is farther than it).
