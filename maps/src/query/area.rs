@@ -816,6 +816,16 @@ mod tests {
     use super::*;
     use crate::query::test_maps::*;
 
+    /// A xorshift64 generator from `seed` (non-zero): the tests' reproducible random numbers.
+    fn xorshift(mut seed: u64) -> impl FnMut() -> u64 {
+        move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        }
+    }
+
     /// A 20 x 20 patch facing -z, in the layers `zs`.
     fn patch(zs: &[i32]) -> Vec<VoxelIndex> {
         zs.iter().flat_map(|&z| (0..20).flat_map(move |y| (0..20).map(move |x| [x - 6, y - 3, z]))).collect()
@@ -849,13 +859,7 @@ mod tests {
         // A slab 3-6 voxels thick over 4 x 4 x 3 blocks, so that columns along every axis cross
         // block faces, with random normals (a few unknown) and one block of a single normal;
         // three subsets by the stored normals.
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let mut next = xorshift(0x9e37_79b9_7f4a_7c15u64);
         let (mut vs, mut ns) = (Vec::new(), Vec::new());
         for z in -8..16 {
             for y in -16..16 {
@@ -894,13 +898,7 @@ mod tests {
     fn no_set_of_voxels_exceeds_its_maximum_surface_area() {
         // Sets of 1-40 voxels, scattered (each voxel its own crossing) or in a line, with the
         // normals that weigh a crossing most (the cube diagonals) and random ones.
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let mut next = xorshift(0x2545_f491_4f6c_dd1du64);
         let s3 = 1.0 / 3f32.sqrt();
         let diagonals: Vec<[f32; 3]> = (0..8).map(|i| [0, 1, 2].map(|k| if i >> k & 1 == 1 { -s3 } else { s3 })).collect();
         let mut tightest = 0f64;
