@@ -1263,6 +1263,70 @@ mod tests {
         }
     }
 
+    /// The UV kernel's window path (every footprint of a group within 8 pixels of the first
+    /// lane's, as along an RGB row) against the block path, with groups that take it (a sweep at
+    /// ~1 pixel a point, one crossing from the end of a row to the next) and groups that must
+    /// not (a span of 8 or more pixels, a lane out of view, a lane on the last column, a window
+    /// that would read past the image's last pixel).
+    #[test]
+    fn the_uv_window_path_gives_the_block_path_bits() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let (w, h) = (20usize, 18usize);
+        let (image, score_img): (Vec<f32>, Vec<f32>) =
+            (0..w * h).map(|k| (if k % 37 == 0 { f32::NAN } else { 10.0 * rnd(&mut seed) }, 4.0 * rnd(&mut seed) - 1.0)).unzip();
+        let near: Vec<f32> = (0..(w + 1) * h).map(|_| 1.0 + 0.6 * rnd(&mut seed)).collect();
+        let camera_at = (20.0f32, 19.0f32, 17.0f32);
+        // Per group of 8: the first position and the step along u (v drifts by 0.02 a point).
+        let groups: [((f32, f32), f32); 11] = [
+            ((0.3, 2.4), 0.97),
+            ((5.1, 7.9), 1.0),
+            ((2.0, 0.0), 0.5),
+            ((0.0, 3.5), 1.3),   // 9.1 pixels: no window
+            ((11.2, 16.5), 0.9), // the last two rows, read up to the image's last pixel
+            ((12.1, 16.2), 0.8), // a window would read past the last pixel: no window
+            ((10.6, 15.2), 1.02),
+            ((12.4, 9.3), 1.05), // past the last column: a lane out of view
+            ((3.7, 12.0), 0.0),  // one footprint, 8 times
+            ((11.0, 4.1), 1.0),  // the last lane on the last column
+            ((1.0, 6.6), 0.8),
+        ];
+        let (mut u, mut v): (Vec<f32>, Vec<f32>) =
+            groups.iter().flat_map(|&((u0, v0), du)| (0..8).map(move |k| (u0 + du * k as f32, v0 + 0.02 * k as f32))).unzip();
+        // A group crossing from the end of row 5 to the start of row 6 (top-left indices 116 to
+        // 122, codes 121 to 128).
+        u.extend([16.2, 17.5, 18.1, 18.9, 0.4, 1.2, 2.1, 2.7]);
+        v.extend([5.3, 5.4, 5.2, 5.6, 6.1, 6.3, 6.2, 6.5]);
+        let n = u.len();
+        let (mut code, mut qa, mut qb) = (vec![0u32; n], vec![0.0f32; n], vec![0.0f32; n]);
+        let depth: Vec<f32> = (0..n).map(|_| 1.0 + rnd(&mut seed)).collect();
+        let (rx, ry): (Vec<f32>, Vec<f32>) = (0..n).map(|_| (0.6 * rnd(&mut seed) - 0.3, 0.4 * rnd(&mut seed) - 0.2)).unzip();
+        let pose = nalgebra::Isometry3::new(nalgebra::Vector3::new(-0.05, -0.015, 0.0), nalgebra::Vector3::new(-0.008, 0.012, 0.003));
+        let camera = TargetCamera::new(&sensors::PinholeCamera::ideal(20, 18, 19.0, 19.0, 10.0, 9.0), &pose);
+        let mut z_row = vec![f32::NAN; n];
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let mut want = None;
+        for simd in [Simd::Baseline, Simd::Avx2] {
+            let (mut uv, mut score, mut fl, mut scratch) = (vec![0.0f32; n], vec![0.0f32; n], vec![0x40u8; n], None);
+            let c = sample_pairs(
+                (&near, (&image, &score_img), (w, h)),
+                (
+                    Footprints { at: ((&u, &v), camera_at), code: &mut code, a: &mut qa, b: &mut qb },
+                    DepthRow { camera: &camera, points: (&depth, &rx, &ry), z: &mut z_row },
+                ),
+                (0.02, 0.01),
+                0.5,
+                (&mut uv, Some(&mut score), &mut fl, (4, 8)),
+                (simd, &mut scratch),
+            );
+            assert!(c.seen > 20 && c.occluded > 5 && c.high > 5, "{simd:?}: the groups exercise the tests: {c:?}");
+            let got = (bits(&uv), bits(&score), fl, [c.seen, c.occluded, c.high]);
+            match &want {
+                Some(w) => assert_eq!(w, &got, "{simd:?}"),
+                None => want = Some(got),
+            }
+        }
+    }
+
     #[test]
     fn the_depth_bounds_keep_exactly_the_valid_depths_in_range() {
         let tiny = f32::from_bits(1);

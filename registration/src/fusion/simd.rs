@@ -754,9 +754,10 @@ fn texel_samples_avx(
 
 /// Pass B's UV samples of one RGB row under AVX2 (where [`use_avx2`] allows it): per group of
 /// 8 points the nearest depths and the footprints' pixels read from the intensity and score
-/// images (per point four 64-bit loads, two pixels each, where the footprint lies inside the
-/// image's last column and row; the clamped indices of [`gather_pairs`] in a group with one on
-/// them) and transposed, then the tests and the bilinear arithmetic of
+/// images (where every footprint lies within 8 pixels of the first one's, as along an RGB row,
+/// one load and one lane permute per plane, [`window_of`]; else per point four 64-bit loads, two
+/// pixels each, where the footprint lies inside the image's last column and row, the clamped
+/// indices of [`gather_pairs`] in a group with one on them, and transposed), then the tests and the bilinear arithmetic of
 /// [`super::fuser::pair_block`] in registers (the same operations in the same order: the same
 /// values, scores, flags and counts bit for bit); returns how many points it did (a multiple of
 /// 8; 0 on the baseline, or for an image narrower or shorter than 2 pixels) and their counts.
@@ -828,6 +829,37 @@ fn edge_quads(
     (dr, sr)
 }
 
+/// [`pair_samples_avx`]'s window test of one group: where every lane is in view, none has a
+/// footprint on the last column or row, and every top-left pixel index `i00` (and footprint code
+/// `code`) lies 0 to 7 above the first lane's, that first index and the lanes' offsets from it
+/// (the same for the codes), the reads in bounds of `width`-wide images of `pixels` values and a
+/// nearest-depth image of `codes` values; None otherwise (the group gathers its pixels lane by
+/// lane).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+#[allow(clippy::type_complexity)]
+fn window_of(
+    in_view: std::arch::x86_64::__m256,
+    edge: std::arch::x86_64::__m256,
+    (i00, code): (std::arch::x86_64::__m256i, std::arch::x86_64::__m256i),
+    (width, pixels, codes): (usize, usize, usize),
+) -> Option<((usize, std::arch::x86_64::__m256i), (usize, std::arch::x86_64::__m256i))> {
+    use std::arch::x86_64::*;
+    if _mm256_movemask_ps(in_view) != 0xff || _mm256_movemask_ps(edge) != 0 {
+        return None;
+    }
+    // In view: both non-negative (below 2^23).
+    let (base, base_c) = (_mm256_cvtsi256_si32(i00), _mm256_cvtsi256_si32(code));
+    let (off, off_c) = (_mm256_sub_epi32(i00, _mm256_set1_epi32(base)), _mm256_sub_epi32(code, _mm256_set1_epi32(base_c)));
+    // Both offsets 0..=7 (as unsigned: a negative one has high bits) where their or is.
+    if _mm256_testz_si256(_mm256_or_si256(off, off_c), _mm256_set1_epi32(!7)) == 0 {
+        return None;
+    }
+    let (base, base_c) = (base as u32 as usize, base_c as u32 as usize);
+    (base + width + 9 <= pixels && base_c + 8 <= codes).then_some(((base, off), (base_c, off_c)))
+}
+
 /// [`pair_samples`] under AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
@@ -872,65 +904,81 @@ fn pair_samples_avx(
         let (u0, v0) = (_mm256_and_ps(u0, in_view), _mm256_and_ps(v0, in_view));
         let edge = _mm256_or_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(u0, umax), _mm256_cmp_ps::<_CMP_GE_OQ>(v0, vmax));
         let i00 = _mm256_cvttps_epi32(_mm256_add_ps(_mm256_mul_ps(v0, wf), u0));
-        let (mut idx, mut code) = ([0u32; 8], [0u32; 8]);
-        let mut near = [0.0f32; 8];
-        #[allow(unsafe_code)]
-        // SAFETY: `idx` and `code` hold exactly the 8 u32 each store writes. Each code is
-        // clamped to limit - 1 and near_img has `limit` values.
-        unsafe {
-            _mm256_storeu_si256(idx.as_mut_ptr().cast(), i00);
-            _mm256_storeu_si256(code.as_mut_ptr().cast(), clamped);
-            for (near, &c) in near.iter_mut().zip(&code) {
-                *near = *near_img.get_unchecked(c as usize);
-            }
-        }
-        // Per lane k (k < 4) and k + 4, the footprints' pixels `[p00, p01, p10, p11]` of the
-        // intensity (`dr`) and the score (`sr`) image, lane k in the low 128 bits.
-        let (dr, sr) = if _mm256_movemask_ps(edge) == 0 {
-            #[allow(unsafe_code)]
-            // SAFETY: without an edge lane, each lane's top-left pixel is 0 (not in view) or
-            // (u0, v0) with u0 <= w - 2 and v0 <= h - 2 (in view: a code below NOT_IN_VIEW is
-            // `inside`, whole u0, v0 from 0; not on the last column or row): i00 + w + 1 <=
-            // w * h - 1 (with w, h >= 2 also for i00 = 0), so the two f32 each 64-bit read
-            // takes at i00 and i00 + w lie in `data` and `score_img` (unaligned reads:
-            // `_mm_loadl_epi64` and `read_unaligned`).
-            unsafe {
-                // The four pixels of the footprint at top-left `i` of an image: two f32 from i,
-                // two from i + w.
-                macro_rules! quad {
-                    ($p:expr, $i:expr) => {{
-                        let top = _mm_loadl_epi64($p.as_ptr().add($i).cast());
-                        let bottom = std::ptr::read_unaligned($p.as_ptr().add($i + w).cast::<i64>());
-                        _mm_castsi128_ps(_mm_insert_epi64::<1>(top, bottom))
-                    }};
+        let z = depth_of.of(z);
+        // The nearest depths and the footprints' pixels d00, d01, d10, d11 and s00, ..., one
+        // plane per value.
+        let (near, [d00, d01, d10, d11], [s00, s01, s10, s11]) = match window_of(in_view, edge, (i00, c), (w, w * h, limit)) {
+            // Every footprint's top-left pixel (and nearest depth) within 8 values of the first
+            // lane's: one load and one lane permute per plane.
+            Some(((base, off), (base_c, off_c))) => {
+                #[allow(unsafe_code)]
+                // SAFETY: `window_of` checked base + w + 9 <= w * h (the last read is base + w + 1
+                // + 7 of `data` and `score_img`, both w * h long) and base_c + 8 <= limit
+                // (`near_img`'s length).
+                unsafe {
+                    let plane = |p: *const f32, k: usize, off: __m256i| _mm256_permutevar8x32_ps(_mm256_loadu_ps(p.add(k)), off);
+                    let (pd, ps) = (data.as_ptr().add(base), score_img.as_ptr().add(base));
+                    (
+                        plane(near_img.as_ptr(), base_c, off_c),
+                        [plane(pd, 0, off), plane(pd, 1, off), plane(pd, w, off), plane(pd, w + 1, off)],
+                        [plane(ps, 0, off), plane(ps, 1, off), plane(ps, w, off), plane(ps, w + 1, off)],
+                    )
                 }
-                macro_rules! lanes {
-                    ($p:expr) => {
-                        [
-                            _mm256_set_m128(quad!($p, idx[4] as usize), quad!($p, idx[0] as usize)),
-                            _mm256_set_m128(quad!($p, idx[5] as usize), quad!($p, idx[1] as usize)),
-                            _mm256_set_m128(quad!($p, idx[6] as usize), quad!($p, idx[2] as usize)),
-                            _mm256_set_m128(quad!($p, idx[7] as usize), quad!($p, idx[3] as usize)),
-                        ]
-                    };
-                }
-                (lanes!(data), lanes!(score_img))
             }
-        } else {
-            edge_quads((data, score_img), (w, h), (u0, v0))
-        };
-        let (near, z) = (
-            {
+            None => {
+                let (mut idx, mut code) = ([0u32; 8], [0u32; 8]);
+                let mut near = [0.0f32; 8];
+                #[allow(unsafe_code)]
+                // SAFETY: `idx` and `code` hold exactly the 8 u32 each store writes. Each code is
+                // clamped to limit - 1 and near_img has `limit` values.
+                unsafe {
+                    _mm256_storeu_si256(idx.as_mut_ptr().cast(), i00);
+                    _mm256_storeu_si256(code.as_mut_ptr().cast(), clamped);
+                    for (near, &c) in near.iter_mut().zip(&code) {
+                        *near = *near_img.get_unchecked(c as usize);
+                    }
+                }
+                // Per lane k (k < 4) and k + 4, the footprints' pixels `[p00, p01, p10, p11]` of the
+                // intensity (`dr`) and the score (`sr`) image, lane k in the low 128 bits.
+                let (dr, sr) = if _mm256_movemask_ps(edge) == 0 {
+                    #[allow(unsafe_code)]
+                    // SAFETY: without an edge lane, each lane's top-left pixel is 0 (not in view) or
+                    // (u0, v0) with u0 <= w - 2 and v0 <= h - 2 (in view: a code below NOT_IN_VIEW is
+                    // `inside`, whole u0, v0 from 0; not on the last column or row): i00 + w + 1 <=
+                    // w * h - 1 (with w, h >= 2 also for i00 = 0), so the two f32 each 64-bit read
+                    // takes at i00 and i00 + w lie in `data` and `score_img` (unaligned reads:
+                    // `_mm_loadl_epi64` and `read_unaligned`).
+                    unsafe {
+                        // The four pixels of the footprint at top-left `i` of an image: two f32 from i,
+                        // two from i + w.
+                        macro_rules! quad {
+                            ($p:expr, $i:expr) => {{
+                                let top = _mm_loadl_epi64($p.as_ptr().add($i).cast());
+                                let bottom = std::ptr::read_unaligned($p.as_ptr().add($i + w).cast::<i64>());
+                                _mm_castsi128_ps(_mm_insert_epi64::<1>(top, bottom))
+                            }};
+                        }
+                        macro_rules! lanes {
+                            ($p:expr) => {
+                                [
+                                    _mm256_set_m128(quad!($p, idx[4] as usize), quad!($p, idx[0] as usize)),
+                                    _mm256_set_m128(quad!($p, idx[5] as usize), quad!($p, idx[1] as usize)),
+                                    _mm256_set_m128(quad!($p, idx[6] as usize), quad!($p, idx[2] as usize)),
+                                    _mm256_set_m128(quad!($p, idx[7] as usize), quad!($p, idx[3] as usize)),
+                                ]
+                            };
+                        }
+                        (lanes!(data), lanes!(score_img))
+                    }
+                } else {
+                    edge_quads((data, score_img), (w, h), (u0, v0))
+                };
                 #[allow(unsafe_code)]
                 // SAFETY: `near` holds exactly the 8 f32 the load reads.
-                unsafe {
-                    _mm256_loadu_ps(near.as_ptr())
-                }
-            },
-            depth_of.of(z),
-        );
-        // d00, d01, d10, d11 and s00, ..., one plane per value.
-        let ([d00, d01, d10, d11], [s00, s01, s10, s11]) = (quads_to_planes(dr), quads_to_planes(sr));
+                let near = unsafe { _mm256_loadu_ps(near.as_ptr()) };
+                (near, quads_to_planes(dr), quads_to_planes(sr))
+            }
+        };
         let margin = _mm256_add_ps(tol0, _mm256_mul_ps(tol1, z));
         let visible = _mm256_cmp_ps::<_CMP_LE_OQ>(z, _mm256_add_ps(near, margin));
         macro_rules! bilinear {
