@@ -391,20 +391,29 @@ impl Fuser {
                     });
             },
         );
+        // Between the passes, the thermal camera's filters and texels beside the UV camera's
+        // footprint minimum (each small, with parallel sections of a few tasks: side by side
+        // the two threads do not wait at each other's ends).
         let edge_radius = self.config.thermal_edge_radius_px;
-        if let Some((t, f)) = self.thermal.as_mut().filter(|_| use_th).zip(thermal_in) {
-            t.zbuf.merge();
-            t.zbuf.nearest_in_footprint(simd, t.camera.width, &mut t.near);
-            if edge_radius > 0 {
-                t.zbuf.farthest_near_footprint(simd, edge_radius, &mut t.far, &mut t.far_rows);
-            }
-            let far = (edge_radius > 0).then_some(t.far.as_slice());
-            texels::thermal_texels(simd, &f.kelvin.data, &t.near, far, (t.camera.width, t.camera.height), &mut t.tex);
-        }
-        if let Some(t) = self.uv.as_mut().filter(|_| use_uv) {
-            t.zbuf.merge();
-            t.zbuf.nearest_in_footprint(simd, t.camera.stride(), &mut t.near);
-        }
+        let (thermal, uv) = (self.thermal.as_mut().filter(|_| use_th).zip(thermal_in), self.uv.as_mut().filter(|_| use_uv));
+        rayon::join(
+            || {
+                if let Some((t, f)) = thermal {
+                    t.zbuf.merge();
+                    t.zbuf.nearest_in_footprint(simd, t.camera.width, &mut t.near);
+                    if edge_radius > 0 {
+                        t.zbuf.farthest_near_footprint(simd, edge_radius, &mut t.far, &mut t.far_rows);
+                    }
+                    let far = (edge_radius > 0).then_some(t.far.as_slice());
+                    texels::thermal_texels(simd, &f.kelvin.data, &t.near, far, (t.camera.width, t.camera.height), &mut t.tex);
+                }
+            },
+            || {
+                if let Some(t) = uv {
+                    t.zbuf.merged_nearest_in_footprint(simd, t.camera.stride(), &mut t.near);
+                }
+            },
+        );
         if let Some((thermal_k, ambient_k)) = thermal_thr {
             (thresholds.thermal_k, thresholds.ambient_k) = (thermal_k, ambient_k);
         }

@@ -184,6 +184,11 @@ dispatch! {
 }
 
 dispatch! {
+    /// Footprint minimum of the rows of two z-buffer bands: [`super::visibility::min_quads2`].
+    fn min_quads2(bands: (&[f32], &[f32]), at: (usize, usize, usize), out: &mut [f32]) = super::visibility::min_quads2;
+}
+
+dispatch! {
     /// Horizontal farthest-depth filter: [`super::visibility::max_rows`].
     fn max_rows(depths: &[f32], width: usize, window: (usize, usize), out: &mut [f32]) = super::visibility::max_rows;
 }

@@ -135,6 +135,26 @@ impl ZBuffer {
             .for_each(|(t, dst)| simd::min_quads(simd, depths, (w, stride, t * CHUNK_ROWS), dst));
     }
 
+    /// [`Self::merge`] then [`Self::nearest_in_footprint`] into `out`, the same values; with two
+    /// bands in one pass that reads both (no merged band written and read back), else as the
+    /// two calls (band 0 then holds the merge, as after [`Self::merge`]).
+    pub fn merged_nearest_in_footprint(&mut self, simd: Simd, stride: usize, out: &mut Vec<f32>) {
+        let [first, second] = self.bands.as_slice() else {
+            self.merge();
+            return self.nearest_in_footprint(simd, stride, out);
+        };
+        let (w, h) = (self.width, self.height);
+        let stride = stride.max(w);
+        out.resize(stride * h, f32::INFINITY);
+        if w == 0 || h == 0 {
+            return;
+        }
+        let (a, b) = (&first[..w * h], &second[..w * h]);
+        out.par_chunks_mut(CHUNK_ROWS * stride)
+            .enumerate()
+            .for_each(|(t, dst)| simd::min_quads2(simd, (a, b), (w, stride, t * CHUNK_ROWS), dst));
+    }
+
     /// The nearest depth recorded at a pixel (infinity if none), after [`Self::merge`].
     pub fn nearest(&self, iu: usize, iv: usize) -> f32 {
         self.bands[0][iv * self.width + iu]
@@ -178,6 +198,32 @@ pub(super) fn min_quads(depths: &[f32], (width, stride, first): (usize, usize, u
             *o = min_of(min_of(a, b), min_of(c, d));
         }
         o[w - 1] = min_of(min_of(r0[w - 1], r0[w - 1]), min_of(r1[w - 1], r1[w - 1]));
+    }
+}
+
+/// [`min_quads`] of the per-pixel minimum of two bands `a` and `b` (of `width`-wide rows), without
+/// forming it: per footprint the minimum over its four pixels of each band, then of the two
+/// (the same value: the bands hold no NaN).
+#[inline(always)]
+pub(super) fn min_quads2((a, b): (&[f32], &[f32]), (width, stride, first): (usize, usize, usize), out: &mut [f32]) {
+    let w = width;
+    let h = a.len().min(b.len()) / w;
+    for (k, o) in out.chunks_exact_mut(stride).enumerate() {
+        let (o, pad) = o.split_at_mut(w);
+        pad.fill(f32::INFINITY);
+        let (v0, v1) = (first + k, (first + k + 1).min(h - 1));
+        let (a0, a1) = (&a[v0 * w..(v0 + 1) * w], &a[v1 * w..(v1 + 1) * w]);
+        let (b0, b1) = (&b[v0 * w..(v0 + 1) * w], &b[v1 * w..(v1 + 1) * w]);
+        let quads = o[..w - 1].iter_mut().zip(a0.iter().zip(&a0[1..]).zip(a1.iter().zip(&a1[1..])));
+        let quads = quads.zip(b0.iter().zip(&b0[1..]).zip(b1.iter().zip(&b1[1..])));
+        for ((o, ((&a00, &a01), (&a10, &a11))), ((&b00, &b01), (&b10, &b11))) in quads {
+            let qa = min_of(min_of(a00, a01), min_of(a10, a11));
+            let qb = min_of(min_of(b00, b01), min_of(b10, b11));
+            *o = min_of(qa, qb);
+        }
+        let qa = min_of(min_of(a0[w - 1], a0[w - 1]), min_of(a1[w - 1], a1[w - 1]));
+        let qb = min_of(min_of(b0[w - 1], b0[w - 1]), min_of(b1[w - 1], b1[w - 1]));
+        o[w - 1] = min_of(qa, qb);
     }
 }
 
@@ -295,6 +341,36 @@ mod tests {
         // Radius 0 is the z-buffer itself, with 0 where no point landed.
         zb.farthest_within(0, &mut far, &mut rows);
         assert_eq!((far[3], far[7]), (1.4, 0.0));
+    }
+
+    #[test]
+    fn the_two_band_footprint_minimum_is_the_merged_ones() {
+        // Two ragged bands (each pixel splatted into one, both or none), in several row tasks.
+        let (w, h) = (37usize, 41usize);
+        let mut zb = ZBuffer::new(w, h, 2);
+        for i in 0..w * h {
+            let (u, v, z) = ((i % w) as f32, (i / w) as f32, 1.0 + ((i * 37) % 23) as f32 * 0.05);
+            if i % 3 != 0 {
+                splat(&mut zb.bands_mut()[i % 2], w, u, v, z);
+            }
+            if i % 7 == 0 {
+                splat(&mut zb.bands_mut()[1 - i % 2], w, u, v, z - 0.01);
+            }
+        }
+        for simd in [Simd::Baseline, Simd::Avx2] {
+            let (mut fused, mut want) = (Vec::new(), Vec::new());
+            zb.clone().merged_nearest_in_footprint(simd, w + 3, &mut fused);
+            let mut merged = zb.clone();
+            merged.merge();
+            merged.nearest_in_footprint(simd, w + 3, &mut want);
+            assert_eq!(fused.len(), (w + 3) * h);
+            assert!(want.iter().any(|x| x.is_finite()) && want.iter().any(|x| x.is_infinite()));
+            assert_eq!(
+                fused.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                want.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                "{simd:?}"
+            );
+        }
     }
 
     #[test]
