@@ -614,7 +614,7 @@ pub(super) fn pass_a_band<const ROUND: bool>(band: PassABand<'_>) {
         for target in [thermal.as_mut(), uv.as_mut()].into_iter().flatten() {
             let (cam, proj, zbuf) = target;
             let proj = &mut proj[2 * w * r..2 * w * (r + 1)];
-            project_and_splat::<ROUND>(cam, (z, rx, ry), proj, (splat, &mut *z_row), zbuf);
+            project_and_splat::<ROUND>(simd, cam, (z, rx, ry), proj, (splat, &mut *z_row), zbuf);
         }
     }
 }
@@ -648,6 +648,7 @@ pub(super) fn unproject_pixels(
 /// indices and depths).
 #[inline(always)]
 fn project_and_splat<const ROUND: bool>(
+    simd: Simd,
     camera: &TargetCamera,
     (z, ray_x, ray_y): (&[f32], &[f32], &[f32]),
     proj: &mut [f32],
@@ -671,6 +672,11 @@ fn project_and_splat<const ROUND: bool>(
         }
     }
     let (splat, pz) = (&splat[..n], &pz[..n]);
+    #[allow(unsafe_code)]
+    // SAFETY: every index is at most sink = zbuf.len() - 1 (as below).
+    if unsafe { simd::splat_row(simd, zbuf, splat, pz) } {
+        return;
+    }
     // Four points per step (fewer loop branches); stored unconditionally: a select (one `minss`)
     // instead of a data-dependent branch.
     let splat_one = |zbuf: &mut [f32], i: u32, z: f32| {

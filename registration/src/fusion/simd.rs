@@ -672,6 +672,82 @@ pub(super) fn texel_samples(
     (0, super::fuser::RowSamples::default())
 }
 
+/// Pass A's splat of one row of points into a z-buffer `zbuf` (per point its pixel index `idx`
+/// and depth `z`: the buffer keeps the smaller of its value and the depth, as
+/// `*d = if z < *d { z } else { *d }`) under AVX2, where [`use_avx2`] allows it (else false:
+/// nothing done). A group of 8 points on 8 consecutive pixels (as where the camera samples about
+/// one pixel per RGB pixel along a row) takes one vector minimum; the others point by point.
+///
+/// # Safety
+/// Every index of `idx[..min(idx.len(), z.len())]` must be below `zbuf.len()`.
+#[inline]
+#[allow(unsafe_code)]
+pub(super) unsafe fn splat_row(simd: Simd, zbuf: &mut [f32], idx: &[u32], z: &[f32]) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2(simd) {
+        #[allow(unsafe_code)]
+        // SAFETY: `splat_row_avx` requires that the CPU supports AVX2 (which `use_avx2` has
+        // just confirmed) and this function's own contract, passed on.
+        unsafe {
+            splat_row_avx(zbuf, idx, z)
+        };
+        return true;
+    }
+    false
+}
+
+/// [`splat_row`] under AVX2 (the same contract).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(unsafe_code)]
+unsafe fn splat_row_avx(zbuf: &mut [f32], idx: &[u32], z: &[f32]) {
+    use std::arch::x86_64::*;
+    let n = idx.len().min(z.len());
+    let m = 8 * (n / 8);
+    let len = zbuf.len();
+    let iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    let one = |zbuf: &mut [f32], i: u32, z: f32| {
+        #[allow(unsafe_code)]
+        // SAFETY: i < zbuf.len() by the contract.
+        let d = unsafe { zbuf.get_unchecked_mut(i as usize) };
+        *d = if z < *d { z } else { *d };
+    };
+    // Groups off the consecutive pattern in a row, and groups left to do point by point before
+    // the next try (a camera with several points a pixel, as the thermal one, never matches).
+    let (mut misses, mut skip) = (0u32, 0u32);
+    for (i8, z8) in idx[..m].chunks_exact(8).zip(z[..m].chunks_exact(8)) {
+        if skip == 0 {
+            #[allow(unsafe_code)]
+            // SAFETY: `i8` and `z8` hold exactly the 8 values each load reads; the vector
+            // minimum reads and writes zbuf[base..base + 8], base + 8 <= len checked.
+            unsafe {
+                let iv = _mm256_loadu_si256(i8.as_ptr().cast());
+                let first = _mm256_cvtsi256_si32(iv);
+                let consecutive = _mm256_cmpeq_epi32(iv, _mm256_add_epi32(_mm256_set1_epi32(first), iota));
+                let base = first as u32 as usize;
+                if _mm256_movemask_epi8(consecutive) == -1 && base + 8 <= len {
+                    let p = zbuf.as_mut_ptr().add(base);
+                    _mm256_storeu_ps(p, _mm256_min_ps(_mm256_loadu_ps(z8.as_ptr()), _mm256_loadu_ps(p)));
+                    misses = 0;
+                    continue;
+                }
+            }
+            misses += 1;
+            if misses == 4 {
+                (misses, skip) = (0, 16);
+            }
+        } else {
+            skip -= 1;
+        }
+        for (&i, &z) in i8.iter().zip(z8) {
+            one(zbuf, i, z);
+        }
+    }
+    for (&i, &z) in idx[m..n].iter().zip(&z[m..n]) {
+        one(zbuf, i, z);
+    }
+}
+
 /// [`texel_samples`] under AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
@@ -1375,6 +1451,43 @@ mod tests {
                 ((s as i64).rem_euclid(modulus) - modulus / 2) as i32
             })
             .collect()
+    }
+
+    #[test]
+    fn the_row_splat_keeps_the_nearest_depth_per_pixel_as_point_by_point() {
+        // A 40 x 3 buffer and its sink; rows of points: runs along consecutive pixels (some
+        // from the last pixels of the buffer), repeats of a pixel, jumps, points at the sink.
+        let len = 40 * 3 + 1;
+        let mut idx: Vec<u32> = (0..8).chain(3..11).chain(112..120).collect(); // runs; the last ends at the last pixel
+        idx.extend([113, 114, 115, 116, 117, 118, 119, 120]); // the sink last: point by point
+        idx.extend([5, 5, 6, 7, 7, 8, 9, 10]); // a repeat
+        idx.extend([20, 22, 24, 26, 28, 30, 32, 34]); // every other pixel
+        idx.extend([120; 8]); // all at the sink
+        for k in 0..40 {
+            idx.extend((0..8).map(|j| (40 + k + j) as u32)); // many runs in a row (after misses)
+        }
+        idx.extend([7, 8, 9]); // a tail
+        let keys = random_keys(7, idx.len(), 1 << 20);
+        let z: Vec<f32> = keys.iter().map(|&k| 0.5 + (k.unsigned_abs() % 4096) as f32 / 1024.0).collect();
+        let mut want = vec![f32::INFINITY; len];
+        want[3] = 1.0; // a depth already there, nearer than some points
+        let mut got = want.clone();
+        for (&i, &z) in idx.iter().zip(&z) {
+            let d = &mut want[i as usize];
+            *d = if z < *d { z } else { *d };
+        }
+        #[allow(unsafe_code)]
+        // SAFETY: every index is below len.
+        let done = unsafe { splat_row(Simd::Avx2, &mut got, &idx, &z) };
+        if done {
+            assert_eq!(got.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), want.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+        } else {
+            assert!(!Simd::Avx2.effective().eq(&Simd::Avx2));
+        }
+        #[allow(unsafe_code)]
+        // SAFETY: as above.
+        let baseline = unsafe { splat_row(Simd::Baseline, &mut got, &idx, &z) };
+        assert!(!baseline, "the baseline leaves the row to the caller");
     }
 
     #[test]
