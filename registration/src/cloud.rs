@@ -71,6 +71,11 @@ impl FusedCloud {
         reset(&mut self.uv, n, f32::NAN);
         reset(&mut self.uv_score, n, f32::NAN);
         reset(&mut self.flags, n, 0);
+        // The arrays on huge pages, also across their boundaries (see `huge_pages`).
+        use crate::huge_pages::{collapse, span};
+        let (p, nrm, c) = (span(&self.position), span(&self.normal), span(&self.rgb));
+        let (t, u, s, f) = (span(&self.temperature), span(&self.uv), span(&self.uv_score), span(&self.flags));
+        collapse(vec![p, nrm, c, t, u, s, f]);
         self.thermal_skew_s = None;
         self.uv_skew_s = None;
     }

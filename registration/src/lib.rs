@@ -6,6 +6,7 @@
 
 pub mod cloud;
 pub mod fusion;
+mod huge_pages;
 pub mod odometry;
 pub mod ply;
 

@@ -24,6 +24,7 @@ use super::texels::{self, Texel};
 use super::uv_preprocess::UvPreprocessor;
 use super::visibility::ZBuffer;
 use crate::cloud::{flags, FusedCloud};
+use crate::huge_pages::{collapse, span};
 
 /// The images of one frame to fuse: an RGB-D frame and the thermal / UV frames paired with it.
 #[derive(Debug, Clone, Copy)]
@@ -131,7 +132,8 @@ impl Target {
             cam_from_rgb: rc.cam_from_rgb,
             camera,
             zbuf: ZBuffer::new(camera.width, camera.height, bands),
-            near: Vec::new(),
+            // Sized for the (larger) padded layout of `nearest_in_footprint`: allocated once, here.
+            near: vec![f32::INFINITY; camera.stride() * camera.height],
             far: Vec::new(),
             far_rows: Vec::new(),
             tex: Vec::new(),
@@ -220,7 +222,7 @@ impl Fuser {
             });
         }
         let lut: UndistortLut = rig.rgb.camera.undistort_lut();
-        Ok(Fuser {
+        let fuser = Fuser {
             config: config.clone(),
             width,
             height,
@@ -242,7 +244,18 @@ impl Fuser {
             idle_th: ZBuffer::new(0, 0, bands),
             idle_uv: ZBuffer::new(0, 0, bands),
             simd: Simd::detect(),
-        })
+        };
+        // The long-lived planes on huge pages, also across their boundaries (`huge_pages`).
+        let mut spans = vec![span(&fuser.ray_x), span(&fuser.ray_y), span(&fuser.depth_m), span(&fuser.proj_th), span(&fuser.proj_uv)];
+        for t in [fuser.thermal.as_ref(), fuser.uv.as_ref()].into_iter().flatten() {
+            spans.extend(t.zbuf.spans());
+            spans.push(span(&t.near));
+        }
+        if let Some(pre) = fuser.uv_pre.as_ref() {
+            spans.extend(pre.spans());
+        }
+        collapse(spans);
+        Ok(fuser)
     }
 
     /// The configuration in use.

@@ -192,6 +192,12 @@ impl UvPreprocessor {
         }
     }
 
+    /// The large images' memory, for [`crate::huge_pages::collapse`].
+    pub(crate) fn spans(&self) -> [(usize, usize); 4] {
+        use crate::huge_pages::span;
+        [span(&self.hsum), span(&self.hcnt), span(&self.den), span(&self.score)]
+    }
+
     /// Runs the row kernels on `simd` where the CPU has it (same results bit for bit).
     pub fn set_simd(&mut self, simd: Simd) {
         self.simd = simd.effective();

@@ -28,6 +28,11 @@ impl ZBuffer {
         ZBuffer { width, height, bands: (0..bands.max(1)).map(|_| vec![f32::INFINITY; width * height + 1]).collect() }
     }
 
+    /// The bands' memory, for [`crate::huge_pages::collapse`].
+    pub(crate) fn spans(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        self.bands.iter().map(|b| crate::huge_pages::span(b))
+    }
+
     /// Image width in pixels.
     pub fn width(&self) -> usize {
         self.width
