@@ -838,11 +838,11 @@ fn texel_samples_avx(
 /// images (where every footprint lies within 8 pixels of the first one's, as along an RGB row,
 /// one load and one lane permute per plane, [`window_of`]; else per point four 64-bit loads, two
 /// pixels each, where the footprint lies inside the image's last column and row, the clamped
-/// indices of [`gather_pairs`] in a group with one on them, and transposed), then the tests and the bilinear arithmetic of
-/// [`super::fuser::pair_block`] in registers (the same operations in the same order: the same
-/// values, scores, flags and counts bit for bit); returns how many points it did (a multiple of
-/// 8; 0 on the baseline, or for an image narrower or shorter than 2 pixels) and their counts.
-/// The images as for [`gather_pairs`].
+/// indices of [`gather_pairs`] in a group with one on them, and transposed), then the tests and
+/// the bilinear arithmetic of [`super::fuser::pair_block`] in registers (the same operations in
+/// the same order: the same values, scores, flags and counts bit for bit); returns how many
+/// points it did (a multiple of 8; 0 on the baseline, or for an image narrower or shorter than 2
+/// pixels) and their counts. The images as for [`gather_pairs`].
 #[inline]
 pub(super) fn pair_samples(
     simd: Simd,

@@ -140,9 +140,10 @@ impl ZBuffer {
             .for_each(|(t, dst)| simd::min_quads(simd, depths, (w, stride, t * CHUNK_ROWS), dst));
     }
 
-    /// [`Self::merge`] then [`Self::nearest_in_footprint`] into `out`, the same values; with two
-    /// bands in one pass that reads both (no merged band written and read back), else as the
-    /// two calls (band 0 then holds the merge, as after [`Self::merge`]).
+    /// [`Self::nearest_in_footprint`]'s values after a [`Self::merge`], into `out`: with two bands
+    /// in one pass that reads both (no merged band written and read back; band 0 is then left
+    /// unmerged, so [`Self::depths`], [`Self::nearest`] and [`Self::is_visible`] want a
+    /// [`Self::merge`] first), else as the two calls.
     pub fn merged_nearest_in_footprint(&mut self, simd: Simd, stride: usize, out: &mut Vec<f32>) {
         let [first, second] = self.bands.as_slice() else {
             self.merge();
