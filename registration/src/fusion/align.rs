@@ -110,24 +110,10 @@ impl TargetCamera {
     /// trusted field of view.
     #[inline(always)]
     pub fn project(&self, p: [f32; 3]) -> Option<[f32; 3]> {
-        let r = &self.r;
-        let x = r[0][0] * p[0] + r[0][1] * p[1] + r[0][2] * p[2] + self.t[0];
-        let y = r[1][0] * p[0] + r[1][1] * p[1] + r[1][2] * p[2] + self.t[1];
-        let z = r[2][0] * p[0] + r[2][1] * p[1] + r[2][2] * p[2] + self.t[2];
-        if !(z > 0.0) {
-            return None;
+        match self.project_unmasked(p) {
+            (q, true) => Some(q),
+            _ => None,
         }
-        let iz = 1.0 / z;
-        let (xn, yn) = (x * iz, y * iz);
-        let r2 = xn * xn + yn * yn;
-        if r2 > self.r2_max {
-            return None;
-        }
-        let [k1, k2, p1, p2, k3] = self.k;
-        let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
-        let xd = xn * radial + 2.0 * p1 * xn * yn + p2 * (r2 + 2.0 * xn * xn);
-        let yd = yn * radial + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xn * yn;
-        Some([self.fx * xd + self.cx, self.fy * yd + self.cy, z])
     }
 
     /// [`Self::project`] without branches: `[u, v, z]`, or NaN in all three where `project`
@@ -144,18 +130,26 @@ impl TargetCamera {
     /// camera and inside the trusted field of view); the values are meaningless when it is not.
     #[inline(always)]
     fn project_unmasked(&self, p: [f32; 3]) -> ([f32; 3], bool) {
-        let r = &self.r;
-        let x = r[0][0] * p[0] + r[0][1] * p[1] + r[0][2] * p[2] + self.t[0];
-        let y = r[1][0] * p[0] + r[1][1] * p[1] + r[1][2] * p[2] + self.t[1];
-        let z = r[2][0] * p[0] + r[2][1] * p[1] + r[2][2] * p[2] + self.t[2];
+        // Eq. 2 and the distortion by fused multiply-adds (one rounding each, fewer operations
+        // and shorter dependency chains), the same in every SIMD path (`simd`).
+        let (x, y, z) = (self.axis(0, p), self.axis(1, p), self.axis(2, p));
         let iz = 1.0 / z;
         let (xn, yn) = (x * iz, y * iz);
-        let r2 = xn * xn + yn * yn;
+        let r2 = xn.mul_add(xn, yn * yn);
         let [k1, k2, p1, p2, k3] = self.k;
-        let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
-        let xd = xn * radial + 2.0 * p1 * xn * yn + p2 * (r2 + 2.0 * xn * xn);
-        let yd = yn * radial + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xn * yn;
-        ([self.fx * xd + self.cx, self.fy * yd + self.cy, z], z > 0.0 && r2 <= self.r2_max)
+        let radial = r2.mul_add(r2.mul_add(r2.mul_add(k3, k2), k1), 1.0);
+        let xy2 = 2.0 * xn * yn;
+        let xd = xn.mul_add(radial, p1.mul_add(xy2, p2 * (2.0 * xn).mul_add(xn, r2)));
+        let yd = yn.mul_add(radial, p2.mul_add(xy2, p1 * (2.0 * yn).mul_add(yn, r2)));
+        ([self.fx.mul_add(xd, self.cx), self.fy.mul_add(yd, self.cy), z], z > 0.0 && r2 <= self.r2_max)
+    }
+
+    /// Coordinate `i` of cam_from_rgb applied to `p` (metres): `r[i][0] * p[0] + (r[i][1] *
+    /// p[1] + (r[i][2] * p[2] + t[i]))`, each product added by one fused multiply-add.
+    #[inline(always)]
+    fn axis(&self, i: usize, p: [f32; 3]) -> f32 {
+        let r = &self.r[i];
+        r[0].mul_add(p[0], r[1].mul_add(p[1], r[2].mul_add(p[2], self.t[i])))
     }
 
     /// Eqs. 1-3 for one row of RGB pixels given by depth (metres, NaN without valid depth) and
@@ -249,15 +243,14 @@ impl TargetCamera {
     /// that pass B recomputes it instead of reading it back from memory.
     #[inline(always)]
     pub fn depth_row(&self, depth_m: &[f32], ray_x: &[f32], ray_y: &[f32], out: &mut [f32]) {
-        let r = &self.r[2];
         for (((o, &d), &x), &y) in out.iter_mut().zip(depth_m).zip(ray_x).zip(ray_y) {
-            let p = [x * d, y * d, d];
-            *o = r[0] * p[0] + r[1] * p[1] + r[2] * p[2] + self.t[2];
+            *o = self.axis(2, [x * d, y * d, d]);
         }
     }
 
     /// The third rotation row and translation of cam_from_rgb (metres): [`Self::depth_row`]'s
-    /// `r[0] * x * d + r[1] * y * d + r[2] * d + t`, for kernels that compute it in registers.
+    /// `r[0] * (x * d) + (r[1] * (y * d) + (r[2] * d + t))` (fused multiply-adds), for kernels
+    /// that compute it in registers.
     pub(super) fn depth_coefficients(&self) -> ([f32; 3], f32) {
         (self.r[2], self.t[2])
     }

@@ -174,7 +174,7 @@ pub struct Fuser {
     /// (`2 * width` values, `TargetCamera::project_row_uv`). Pass 2 decodes them into the
     /// footprint codes and weights (`align::footprint_row`, a few operations a point,
     /// cheaper than a third plane written and read back from memory) and recomputes the depth z
-    /// (`TargetCamera::depth_row`: 7 operations).
+    /// (`TargetCamera::depth_row`: 2 multiplications and 3 fused multiply-adds).
     proj_th: Vec<f32>,
     proj_uv: Vec<f32>,
     /// Per splat slot of pass 1 (rayon thread): one row of splat indices (used right after they are computed).

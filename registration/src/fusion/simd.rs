@@ -1,11 +1,14 @@
 //! Runtime dispatch of the fuser's row kernels to AVX2.
 //!
-//! The workspace builds for baseline x86-64 (SSE2, 4 f32 lanes). Where the CPU has AVX2, [`run`]
-//! executes a kernel inside a `#[target_feature(enable = "avx2")]` function, so that the
-//! compiler vectorises the kernel's loops over 8 lanes. FMA is *not* enabled: Rust never
-//! contracts `a * b + c`, and every other f32 operation (add, mul, div, sqrt, compare, min)
-//! rounds the same in SSE2 and AVX2, so both paths give the same results bit for bit
-//! (asserted by `registration/tests/fusion_simd.rs`).
+//! The workspace builds for baseline x86-64 (SSE2, 4 f32 lanes). Where the CPU has AVX2 and FMA
+//! (as every x86 CPU with AVX2 but a few VIA ones), [`run`] executes a kernel inside a
+//! `#[target_feature(enable = "avx2,fma")]` function, so that the compiler vectorises the
+//! kernel's loops over 8 lanes. Rust never contracts `a * b + c`: a fused multiply-add is used
+//! only where the code asks for one (`f32::mul_add`, `_mm256_fmadd_ps`: the projection of
+//! eqs. 2-3 and the depth along the target camera's axis), and rounds once in both paths (the
+//! baseline calls libm's `fmaf`, exact but slower); every other f32 operation (add, mul, div,
+//! sqrt, compare, min) rounds the same in SSE2 and AVX2, so both paths give the same results
+//! bit for bit (asserted by `registration/tests/fusion_simd.rs`).
 //!
 //! [`Simd::detect`] picks AVX2 when the CPU has it, unless the environment variable
 //! `SPECTRAMAP_SIMD=baseline` forces the baseline path (for comparisons; any other value, or
@@ -43,12 +46,12 @@ impl Simd {
     }
 }
 
-/// Whether this CPU has AVX2 (cached by the standard library after the first call).
+/// Whether this CPU has AVX2 and FMA (cached by the standard library after the first call).
 #[inline]
 fn avx2_available() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        std::arch::is_x86_feature_detected!("avx2")
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -63,7 +66,7 @@ fn use_avx2(simd: Simd) -> bool {
 }
 
 /// Defines `$name(simd, args..)`, which runs the `#[inline(always)]` kernel `$kernel(args..)`
-/// inlined into a `#[target_feature(enable = "avx2")]` function where [`use_avx2`] allows it,
+/// inlined into a `#[target_feature(enable = "avx2,fma")]` function where [`use_avx2`] allows it,
 /// and as built otherwise. (A kernel passed as a closure to one generic AVX2 function would
 /// not do: the optimiser may leave a large closure out of line, compiled without AVX2.)
 macro_rules! dispatch {
@@ -73,14 +76,14 @@ macro_rules! dispatch {
         pub(super) fn $name(simd: Simd, $($arg: $ty),*) $(-> $ret)? {
             #[cfg(target_arch = "x86_64")]
             {
-                #[target_feature(enable = "avx2")]
+                #[target_feature(enable = "avx2,fma")]
                 fn avx2($($arg: $ty),*) $(-> $ret)? {
                     $kernel($($arg),*)
                 }
                 if use_avx2(simd) {
                     #[allow(unsafe_code)]
-                    // SAFETY: `avx2` requires only that the CPU supports AVX2, which `use_avx2`
-                    // has just confirmed with `is_x86_feature_detected!("avx2")`.
+                    // SAFETY: `avx2` requires only that the CPU supports AVX2 and FMA, which `use_avx2`
+                    // has just confirmed with `is_x86_feature_detected!`.
                     let r = unsafe { avx2($($arg),*) };
                     return r;
                 }
@@ -96,14 +99,14 @@ macro_rules! dispatch {
 pub(super) fn pass_a_band(simd: Simd, band: super::fuser::PassABand<'_>) {
     #[cfg(target_arch = "x86_64")]
     {
-        #[target_feature(enable = "avx2")]
+        #[target_feature(enable = "avx2,fma")]
         fn avx2(band: super::fuser::PassABand<'_>) {
             super::fuser::pass_a_band::<true>(band)
         }
         if use_avx2(simd) {
             #[allow(unsafe_code)]
-            // SAFETY: `avx2` requires only that the CPU supports AVX2, which `use_avx2` has
-            // just confirmed with `is_x86_feature_detected!("avx2")`.
+            // SAFETY: `avx2` requires only that the CPU supports AVX2 and FMA, which `use_avx2` has
+            // just confirmed with `is_x86_feature_detected!`.
             unsafe {
                 avx2(band)
             };
@@ -216,7 +219,7 @@ struct FootprintCoefficients {
 
 #[cfg(target_arch = "x86_64")]
 impl FootprintCoefficients {
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,fma")]
     #[inline]
     fn new((wf, umax, vmax): (f32, f32, f32)) -> Self {
         use std::arch::x86_64::*;
@@ -224,7 +227,7 @@ impl FootprintCoefficients {
     }
 
     /// The codes (NOT_IN_VIEW where not sampleable) and weights of 8 positions, 8 values each.
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,fma")]
     #[inline]
     fn of(&self, u: &[f32; 8], v: &[f32; 8]) -> (std::arch::x86_64::__m256i, std::arch::x86_64::__m256, std::arch::x86_64::__m256) {
         self.with_corner(u, v).0
@@ -232,7 +235,7 @@ impl FootprintCoefficients {
 
     /// [`Self::of`] and the footprints' top-left pixel columns and rows (`u0`, `v0`: whole
     /// numbers where the code is not NOT_IN_VIEW).
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,fma")]
     #[inline]
     #[allow(clippy::type_complexity)]
     fn with_corner(
@@ -281,8 +284,8 @@ pub(super) fn unproject_row(
     #[cfg(target_arch = "x86_64")]
     if use_avx2(simd) {
         #[allow(unsafe_code)]
-        // SAFETY: `unproject_row_avx` requires only that the CPU supports AVX2 (which
-        // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
+        // SAFETY: `unproject_row_avx` requires only that the CPU supports AVX2 and FMA (which
+        // `use_avx2` has just confirmed with `is_x86_feature_detected!`).
         return unsafe { unproject_row_avx(depth, rays, bounds, out) };
     }
     0
@@ -290,7 +293,7 @@ pub(super) fn unproject_row(
 
 /// [`unproject_row`] under AVX2.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn unproject_row_avx(
     depth: &[f32],
     (ray_x, ray_y): (&[f32], &[f32]),
@@ -346,8 +349,8 @@ pub(super) fn normals_block(
     #[cfg(target_arch = "x86_64")]
     if use_avx2(simd) {
         #[allow(unsafe_code)]
-        // SAFETY: `normals_block_avx` requires only that the CPU supports AVX2 (which
-        // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
+        // SAFETY: `normals_block_avx` requires only that the CPU supports AVX2 and FMA (which
+        // `use_avx2` has just confirmed with `is_x86_feature_detected!`).
         return unsafe {
             match step {
                 1 => normals_block_avx::<1>(rows, start, max_jump_rel, (block, block_flags), fallback),
@@ -363,7 +366,7 @@ pub(super) fn normals_block(
 /// [`normals_block`] under AVX2 for the step `S` (a constant, so that the neighbours are fixed
 /// offsets from 9 row pointers).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn normals_block_avx<const S: usize>(
     rows: &[[&[f32]; 3]; 3],
     start: usize,
@@ -457,7 +460,7 @@ fn normals_block_avx<const S: usize>(
 /// Stores 8 points given as their x, y and z lanes into `dst` interleaved (`[x0, y0, z0], [x1,
 /// ...]`) by 9 shuffles: in-lane shuffles into the six 4-value runs, then 128-bit permutes.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 #[inline]
 fn interleave3([x, y, z]: [std::arch::x86_64::__m256; 3], dst: &mut [[f32; 3]; 8]) {
     use std::arch::x86_64::*;
@@ -504,8 +507,8 @@ pub(super) fn gather_texels<const N: usize>(
     #[cfg(target_arch = "x86_64")]
     if use_avx2(simd) {
         #[allow(unsafe_code)]
-        // SAFETY: `gather_texels_avx` requires only that the CPU supports AVX2 (which
-        // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
+        // SAFETY: `gather_texels_avx` requires only that the CPU supports AVX2 and FMA (which
+        // `use_avx2` has just confirmed with `is_x86_feature_detected!`).
         unsafe {
             done = gather_texels_avx(texels, &code[..n], in_view, planes)
         };
@@ -570,7 +573,7 @@ pub(super) fn gather_pairs<const N: usize>(
 /// The 8x8 transpose of eight rows of 8 f32: column `j` of the result holds element `j` of
 /// every row (24 shuffles).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 #[inline]
 fn transpose8(r: [std::arch::x86_64::__m256; 8]) -> [std::arch::x86_64::__m256; 8] {
     use std::arch::x86_64::*;
@@ -604,7 +607,7 @@ fn transpose8(r: [std::arch::x86_64::__m256; 8]) -> [std::arch::x86_64::__m256; 
 
 /// Stores the 8 columns of one group of 8 points at `first..first + 8` of the planes.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 #[inline]
 fn store_columns<const N: usize>(columns: [std::arch::x86_64::__m256; 8], first: usize, planes: &mut [[f32; N]; ROW_LANES]) {
     for (plane, c) in planes.iter_mut().zip(columns) {
@@ -619,7 +622,7 @@ fn store_columns<const N: usize>(columns: [std::arch::x86_64::__m256; 8], first:
 
 /// [`gather_texels`] for the first multiple of 8 codes under AVX2; returns how many it did.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn gather_texels_avx<const N: usize>(
     texels: &[[f32; ROW_LANES]],
     code: &[u32],
@@ -665,8 +668,8 @@ pub(super) fn texel_samples(
     #[cfg(target_arch = "x86_64")]
     if use_avx2(simd) {
         #[allow(unsafe_code)]
-        // SAFETY: `texel_samples_avx` requires only that the CPU supports AVX2 (which
-        // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
+        // SAFETY: `texel_samples_avx` requires only that the CPU supports AVX2 and FMA (which
+        // `use_avx2` has just confirmed with `is_x86_feature_detected!`).
         return unsafe { texel_samples_avx(texels, q, depth, out, step) };
     }
     (0, super::fuser::RowSamples::default())
@@ -686,7 +689,7 @@ pub(super) unsafe fn splat_row(simd: Simd, zbuf: &mut [f32], idx: &[u32], z: &[f
     #[cfg(target_arch = "x86_64")]
     if use_avx2(simd) {
         #[allow(unsafe_code)]
-        // SAFETY: `splat_row_avx` requires that the CPU supports AVX2 (which `use_avx2` has
+        // SAFETY: `splat_row_avx` requires that the CPU supports AVX2 and FMA (which `use_avx2` has
         // just confirmed) and this function's own contract, passed on.
         unsafe {
             splat_row_avx(zbuf, idx, z)
@@ -698,7 +701,7 @@ pub(super) unsafe fn splat_row(simd: Simd, zbuf: &mut [f32], idx: &[u32], z: &[f
 
 /// [`splat_row`] under AVX2 (the same contract).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 #[allow(unsafe_code)]
 unsafe fn splat_row_avx(zbuf: &mut [f32], idx: &[u32], z: &[f32]) {
     use std::arch::x86_64::*;
@@ -750,7 +753,7 @@ unsafe fn splat_row_avx(zbuf: &mut [f32], idx: &[u32], z: &[f32]) {
 
 /// [`texel_samples`] under AVX2.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn texel_samples_avx(
     texels: &[[f32; ROW_LANES]],
     ((qu, qv), camera): Positions<'_>,
@@ -855,8 +858,8 @@ pub(super) fn pair_samples(
     #[cfg(target_arch = "x86_64")]
     if use_avx2(simd) {
         #[allow(unsafe_code)]
-        // SAFETY: `pair_samples_avx` requires only that the CPU supports AVX2 (which
-        // `use_avx2` has just confirmed with `is_x86_feature_detected!("avx2")`).
+        // SAFETY: `pair_samples_avx` requires only that the CPU supports AVX2 and FMA (which
+        // `use_avx2` has just confirmed with `is_x86_feature_detected!`).
         return unsafe { pair_samples_avx(images, q, depth, out, step) };
     }
     (0, super::fuser::RowSamples::default())
@@ -865,7 +868,7 @@ pub(super) fn pair_samples(
 /// Four registers holding per lane k (k < 4) and k + 4 the values `[x0, x1, x2, x3]` (lane k in
 /// the low 128 bits) as the four planes x0, x1, x2, x3 of the lanes 0-7 (8 shuffles).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 #[inline]
 fn quads_to_planes(r: [std::arch::x86_64::__m256; 4]) -> [std::arch::x86_64::__m256; 4] {
     use std::arch::x86_64::*;
@@ -883,7 +886,7 @@ fn quads_to_planes(r: [std::arch::x86_64::__m256; 4]) -> [std::arch::x86_64::__m
 /// row (rare: a position exactly on it): the clamped indices of [`clamped_footprint`] from the
 /// top-left pixels (`u0`, `v0`: 0 where not in view), bounds-checked.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 #[cold]
 #[inline(never)]
 #[allow(clippy::type_complexity)]
@@ -917,7 +920,7 @@ fn edge_quads(
 /// nearest-depth image of `codes` values; None otherwise (the group gathers its pixels lane by
 /// lane).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 #[inline]
 #[allow(clippy::type_complexity)]
 fn window_of(
@@ -943,7 +946,7 @@ fn window_of(
 
 /// [`pair_samples`] under AVX2.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn pair_samples_avx(
     (near_img, (data, score_img), (w, h)): UvImages<'_>,
     ((qu, qv), camera): Positions<'_>,
@@ -1109,7 +1112,7 @@ struct DepthCoefficients {
 
 #[cfg(target_arch = "x86_64")]
 impl DepthCoefficients {
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,fma")]
     #[inline]
     fn new(r: [f32; 3], t: f32) -> Self {
         use std::arch::x86_64::*;
@@ -1117,8 +1120,9 @@ impl DepthCoefficients {
     }
 
     /// The depths of 8 points given as (depth, ray x/z, ray y/z), 8 values each:
-    /// `r[0] * (x * d) + r[1] * (y * d) + r[2] * d + t` in that order, as `depth_row`.
-    #[target_feature(enable = "avx2")]
+    /// `r[0] * (x * d) + (r[1] * (y * d) + (r[2] * d + t))`, each product added by one fused
+    /// multiply-add, as `depth_row`.
+    #[target_feature(enable = "avx2,fma")]
     #[inline]
     fn of(&self, (d, (x, y)): (&[f32], (&[f32], &[f32]))) -> std::arch::x86_64::__m256 {
         use std::arch::x86_64::*;
@@ -1128,14 +1132,14 @@ impl DepthCoefficients {
         #[allow(unsafe_code)]
         // SAFETY: each array holds exactly the 8 f32 its load reads.
         let (d, x, y) = unsafe { (_mm256_loadu_ps(d.as_ptr()), _mm256_loadu_ps(x.as_ptr()), _mm256_loadu_ps(y.as_ptr())) };
-        let sum = _mm256_add_ps(_mm256_mul_ps(self.r[0], _mm256_mul_ps(x, d)), _mm256_mul_ps(self.r[1], _mm256_mul_ps(y, d)));
-        _mm256_add_ps(_mm256_add_ps(sum, _mm256_mul_ps(self.r[2], d)), self.t)
+        let inner = _mm256_fmadd_ps(self.r[2], d, self.t);
+        _mm256_fmadd_ps(self.r[0], _mm256_mul_ps(x, d), _mm256_fmadd_ps(self.r[1], _mm256_mul_ps(y, d), inner))
     }
 }
 
 /// The sum of the 8 u32 lanes of `v`.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 #[inline]
 fn lane_total(v: std::arch::x86_64::__m256i) -> usize {
     let mut lanes = [0u32; 8];
@@ -1151,7 +1155,7 @@ fn lane_total(v: std::arch::x86_64::__m256i) -> usize {
 /// whether it was in range (`code <= last`); one vector compare for the 8 instead of a compare,
 /// a flag store and a conditional move per code.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 #[inline]
 fn clamp_codes(codes: &[u32], last: u32, views: &mut [bool]) -> [u32; 8] {
     use std::arch::x86_64::*;
@@ -1213,8 +1217,8 @@ pub(super) fn sort_keys(simd: Simd, keys: &mut [i32]) {
     if use_avx2(simd) && keys.len() <= SORT_NETWORK_KEYS {
         if keys.len() > 1 {
             #[allow(unsafe_code)]
-            // SAFETY: `sort64_avx` requires only that the CPU supports AVX2 (which `use_avx2`
-            // has just confirmed with `is_x86_feature_detected!("avx2")`).
+            // SAFETY: `sort64_avx` requires only that the CPU supports AVX2 and FMA (which `use_avx2`
+            // has just confirmed with `is_x86_feature_detected!`).
             unsafe {
                 sort64_avx(keys)
             };
@@ -1237,7 +1241,7 @@ enum Direction {
 /// One stage of [`sort64_avx`]: compare-exchange of the rows that differ in bit `bit` of the
 /// row index, lane by lane.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 #[inline]
 fn network_stage(rows: &mut [std::arch::x86_64::__m256i; 8], bit: usize, dir: Direction) {
     use std::arch::x86_64::*;
@@ -1263,7 +1267,7 @@ fn network_stage(rows: &mut [std::arch::x86_64::__m256i; 8], bit: usize, dir: Di
 
 /// The 8x8 transpose of eight rows of 8 i32 ([`transpose8`]; shuffles only).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 #[inline]
 fn transpose8_i32(r: [std::arch::x86_64::__m256i; 8]) -> [std::arch::x86_64::__m256i; 8] {
     use std::arch::x86_64::*;
@@ -1276,7 +1280,7 @@ fn transpose8_i32(r: [std::arch::x86_64::__m256i; 8]) -> [std::arch::x86_64::__m
 /// as the row index ("transposed"), the others on the rows transposed back, so that every
 /// stage is whole-row `min` / `max` (and, where the direction depends on a lane, a blend).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn sort64_avx(keys: &mut [i32]) {
     use std::arch::x86_64::*;
     let n = keys.len().min(SORT_NETWORK_KEYS);
@@ -1332,8 +1336,8 @@ pub(super) fn merge3_keys(simd: Simd, lists: [&[i32]; 3], out: &mut [i32]) -> Op
     #[cfg(target_arch = "x86_64")]
     {
         #[allow(unsafe_code)]
-        // SAFETY: `merge3_avx` requires only that the CPU supports AVX2 (which `use_avx2`
-        // has just confirmed with `is_x86_feature_detected!("avx2")`).
+        // SAFETY: `merge3_avx` requires only that the CPU supports AVX2 and FMA (which `use_avx2`
+        // has just confirmed with `is_x86_feature_detected!`).
         unsafe {
             merge3_avx(lists, &mut out[..n])
         };
@@ -1346,7 +1350,7 @@ pub(super) fn merge3_keys(simd: Simd, lists: [&[i32]; 3], out: &mut [i32]) -> Op
 /// Loads at most 64 sorted keys as 8 rows (key i at row i / 8, lane i % 8), `i32::MAX` after
 /// them.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 #[inline]
 fn load_padded(keys: &[i32], rows: &mut [std::arch::x86_64::__m256i]) {
     let mut buf = [i32::MAX; SORT_NETWORK_KEYS];
@@ -1372,7 +1376,7 @@ fn load_padded(keys: &[i32], rows: &mut [std::arch::x86_64::__m256i]) {
 /// half-cleaners of distance `4 rows` ... 1 row as whole-row `min` / `max`, then those of
 /// distance 4, 2, 1 keys on each group of 8 rows transposed. All ascending.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 #[inline]
 fn merge_rows_avx<const R: usize>(rows: &mut [std::arch::x86_64::__m256i; R]) {
     use std::arch::x86_64::*;
@@ -1406,7 +1410,7 @@ fn merge_rows_avx<const R: usize>(rows: &mut [std::arch::x86_64::__m256i; R]) {
 
 /// [`merge3_keys`] under AVX2: `out` holds exactly the lists' total length.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn merge3_avx(lists: [&[i32]; 3], out: &mut [i32]) {
     use std::arch::x86_64::*;
     let mut rows = [_mm256_setzero_si256(); 32];
