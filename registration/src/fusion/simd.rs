@@ -1,16 +1,17 @@
 //! Runtime dispatch of the fuser's row kernels to AVX2.
 //!
 //! The workspace builds for baseline x86-64 (SSE2, 4 f32 lanes). Where the CPU has AVX2 and FMA
-//! (as every x86 CPU with AVX2 but a few VIA ones), [`run`] executes a kernel inside a
-//! `#[target_feature(enable = "avx2,fma")]` function, so that the compiler vectorises the
-//! kernel's loops over 8 lanes. Rust never contracts `a * b + c`: a fused multiply-add is used
-//! only where the code asks for one (`f32::mul_add`, `_mm256_fmadd_ps`: the projection of
-//! eqs. 2-3 and the depth along the target camera's axis), and rounds once in both paths (the
-//! baseline calls libm's `fmaf`, exact but slower); every other f32 operation (add, mul, div,
-//! sqrt, compare, min) rounds the same in SSE2 and AVX2, so both paths give the same results
-//! bit for bit (asserted by `registration/tests/fusion_simd.rs`).
+//! (Intel from Haswell, AMD from Excavator; a CPU without FMA takes the baseline path), [`run`]
+//! executes a kernel inside a `#[target_feature(enable = "avx2,fma")]` function, so that the
+//! compiler vectorises the kernel's loops over 8 lanes. Rust never contracts `a * b + c`: a
+//! fused multiply-add is used only where the code asks for one (`f32::mul_add`,
+//! `_mm256_fmadd_ps`: the projection of eqs. 2-3 and the depth along the target camera's axis),
+//! and rounds once in both paths (the x86 baseline calls libm's `fmaf`: exact, but pass A there
+//! is about 3.5x slower; aarch64 has the instruction); every other f32 operation (add, mul,
+//! div, sqrt, compare, min) rounds the same in SSE2 and AVX2, so both paths give the same
+//! results bit for bit (asserted by `registration/tests/fusion_simd.rs`).
 //!
-//! [`Simd::detect`] picks AVX2 when the CPU has it, unless the environment variable
+//! [`Simd::detect`] picks AVX2 (with FMA) when the CPU has it, unless the environment variable
 //! `SPECTRAMAP_SIMD=baseline` forces the baseline path (for comparisons; any other value, or
 //! none, means "the best available"). `Fuser::set_simd` overrides the choice per fuser.
 
@@ -19,7 +20,7 @@
 pub enum Simd {
     /// The build's target (baseline x86-64: SSE2), on every CPU.
     Baseline,
-    /// AVX2 (8 f32 lanes), used only where the CPU has it (otherwise as `Baseline`).
+    /// AVX2 and FMA (8 f32 lanes), used only where the CPU has both (otherwise as `Baseline`).
     Avx2,
 }
 
@@ -37,7 +38,7 @@ impl Simd {
     }
 
     /// The instruction set the kernels actually run on when `self` is asked for (`Baseline`
-    /// where the CPU lacks AVX2).
+    /// where the CPU lacks AVX2 or FMA).
     pub fn effective(self) -> Simd {
         match self {
             Simd::Avx2 if avx2_available() => Simd::Avx2,
