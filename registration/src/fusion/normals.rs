@@ -72,9 +72,10 @@ pub struct RowsAround<'a> {
 /// The normals of row `v` of an organised cloud into `out` (NaN where [`normal_at`] gives
 /// none), adding [`flags::HAS_NORMAL`] to `flags` where there is one; bit for bit
 /// [`normal_at`]. Over the interior (and the rows within `step` of the top or bottom, with the
-/// one-sided vertical difference), a branch-free pass takes plain central differences where all
-/// four neighbours lie on the pixel's surface; the other pixels take [`normal_at`]. `simd`: the
-/// instruction set of that pass ([`simd::normals_block`]; the same bits on every one).
+/// one-sided vertical difference), a branch-free pass takes central differences with each
+/// neighbour off the pixel's surface replaced by the pixel itself ([`normal_at`]'s one-sided
+/// difference); the border columns take [`normal_at`]. `simd`: the instruction set of that pass
+/// ([`simd::normals_block`]; the same bits on every one).
 #[inline(always)]
 pub fn normals_row<'a>(
     cloud: &RowsAround<'a>,
@@ -103,9 +104,9 @@ pub fn normals_row<'a>(
         let (yc, yl, yr, yu, yd) = (plane(y, c), plane(y, l), plane(y, r), plane(y, up), plane(y, dn));
         let inner = &mut out[s..w - s];
         let inner_flags = &mut flags[s..w - s];
-        // In blocks: the branch-free pass, then the general path only for a block's pixels
-        // that have a depth but no interior normal (counted by the branch-free pass).
-        // The rows of each plane around row v, from column 0 (for the vector pass).
+        // In blocks: the branch-free pass, which gives `normal_at`'s normal (or none) for every
+        // interior pixel. The rows of each plane around row v, from column 0 (for the vector
+        // pass).
         let row = |p: &'a [f32], r: usize| &p[r * w..(r + 1) * w];
         let rows = [
             [row(z, up_row), row(z, v), row(z, dn_row)],
@@ -115,11 +116,10 @@ pub fn normals_row<'a>(
         let mut start = 0;
         while start < n {
             let end = (start + NORMAL_BLOCK).min(n);
-            let mut fallback = 0u32;
             let m = end - start;
             let (block, block_flags) = (&mut inner[start..start + m], &mut inner_flags[start..start + m]);
             // Under AVX2 eight pixels at a time, the rest here (the same bits).
-            let done = simd::normals_block(simd, (&rows, s), start, max_jump_rel, block, block_flags, &mut fallback);
+            let done = simd::normals_block(simd, (&rows, s), start, max_jump_rel, block, block_flags);
             if done < m {
                 fn sub(p: &[f32], start: usize, m: usize) -> &[f32] {
                     &p[start..start + m]
@@ -130,15 +130,7 @@ pub fn normals_row<'a>(
                     x: [sub(xc), sub(xl), sub(xr), sub(xu), sub(xd)],
                     y: [sub(yc), sub(yl), sub(yr), sub(yu), sub(yd)],
                 };
-                fallback += interior_normals(&planes, max_jump_rel, &mut block[done..], &mut block_flags[done..]);
-            }
-            if fallback > 0 {
-                for k in start..end {
-                    if inner[k][0].is_nan() && cloud.depth_m[v * w + s + k].is_finite() {
-                        inner[k] = general(s + k);
-                        inner_flags[k] |= if inner[k][0].is_nan() { 0 } else { flags::HAS_NORMAL };
-                    }
-                }
+                interior_normals(&planes, max_jump_rel, &mut block[done..], &mut block_flags[done..]);
             }
             start = end;
         }
@@ -166,27 +158,30 @@ pub(crate) struct InteriorPlanes<'a> {
     pub(crate) y: [&'a [f32]; 5],
 }
 
-/// The branch-free pass of [`normals_row`] over one block: per pixel the normal from plain
-/// central differences where all four neighbours lie on its surface (NaN otherwise, and
-/// [`flags::HAS_NORMAL`] added where there is one); returns the number of pixels with a depth
-/// but no normal here (they take [`normal_at`]). [`simd::normals_block`] computes the same bits
-/// eight pixels at a time.
+/// The branch-free pass of [`normals_row`] over one block of interior pixels: per pixel
+/// [`normal_at`]'s normal, bit for bit (central differences, a neighbour off the pixel's surface
+/// replaced by the pixel itself; NaN where there is none), and [`flags::HAS_NORMAL`] added where
+/// there is one. [`simd::normals_block`] computes the same bits eight pixels at a time.
 #[inline(always)]
-pub(crate) fn interior_normals(planes: &InteriorPlanes<'_>, max_jump_rel: f32, block: &mut [[f32; 3]], block_flags: &mut [u8]) -> u32 {
+pub(crate) fn interior_normals(planes: &InteriorPlanes<'_>, max_jump_rel: f32, block: &mut [[f32; 3]], block_flags: &mut [u8]) {
     let [zc, zl, zr, zu, zd] = planes.z;
     let [xc, xl, xr, xu, xd] = planes.x;
     let [yc, yl, yr, yu, yd] = planes.y;
     let m = block.len().min(block_flags.len()).min(zc.len());
-    let mut fallback = 0;
     for k in 0..m {
         let zp = zc[k];
         let p = [xc[k] * zp, yc[k] * zp, zp];
         let point = |x: &[f32], y: &[f32], z: &[f32]| [x[k] * z[k], y[k] * z[k], z[k]];
         let (left, right, up, down) = (point(xl, yl, zl), point(xr, yr, zr), point(xu, yu, zu), point(xd, yd, zd));
         let max_jump = max_jump_rel * zp;
-        // False for a NaN depth on either side, so such pixels take the general path.
+        // False for a NaN depth on either side. A neighbour off the pixel's surface is replaced
+        // by the pixel itself (`normal_at`'s one-sided difference); none where both neighbours
+        // along a direction are off.
         let on = |q: [f32; 3]| (q[2] - zp).abs() <= max_jump;
-        let ok = on(right) & on(left) & on(down) & on(up);
+        let (on_r, on_l, on_d, on_u) = (on(right), on(left), on(down), on(up));
+        let ok = (on_r | on_l) & (on_d | on_u);
+        let or_p = |q: [f32; 3], on: bool| if on { q } else { p };
+        let (right, left, down, up) = (or_p(right, on_r), or_p(left, on_l), or_p(down, on_d), or_p(up, on_u));
         let dx = [right[0] - left[0], right[1] - left[1], right[2] - left[2]];
         let dy = [down[0] - up[0], down[1] - up[1], down[2] - up[2]];
         let nrm = match facing_unit_normal(p, dx, dy) {
@@ -195,9 +190,7 @@ pub(crate) fn interior_normals(planes: &InteriorPlanes<'_>, max_jump_rel: f32, b
         };
         block[k] = nrm;
         block_flags[k] |= if nrm[0].is_nan() { 0 } else { flags::HAS_NORMAL };
-        fallback += (nrm[0].is_nan() & zp.is_finite()) as u32;
     }
-    fallback
 }
 
 /// [`normal_at`] for a pixel near the image border whose neighbours inside the image all lie on
@@ -314,6 +307,47 @@ mod tests {
                     );
                 }
             }
+        }
+        // Dense edges and holes: every combination of neighbours on and off the pixel's surface
+        // (a depth jump on about a third of the pixels, a hole on a tenth), steps 1-4, both paths.
+        {
+            let (w, h) = (203usize, 11usize);
+            let mut state = 0x9e37_79b9_7f4a_7c15u64;
+            let mut rnd = || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 40) as u32 % 1000
+            };
+            let depth: Vec<f32> = (0..w * h)
+                .map(|i| match rnd() {
+                    0..=99 => f32::NAN,
+                    100..=399 => 1.3 + 0.001 * (i % w) as f32,
+                    _ => 1.0 + 0.0015 * (i % w) as f32 + 0.0007 * (i / w) as f32,
+                })
+                .collect();
+            let ray_x: Vec<f32> = (0..w * h).map(|i| ((i % w) as f32 - 100.0) * 0.003).collect();
+            let ray_y: Vec<f32> = (0..w * h).map(|i| ((i / w) as f32 - 5.0) * 0.003).collect();
+            let points: Vec<[f32; 3]> = (0..w * h).map(|i| [ray_x[i] * depth[i], ray_y[i] * depth[i], depth[i]]).collect();
+            let cloud = RowsAround { depth_m: &depth, ray_x: &ray_x, ray_y: &ray_y, position: &points, width: w, height: h };
+            let (mut with, mut without) = (0, 0);
+            for (v, simd, step) in
+                (0..h).flat_map(|v| [1, 2, 3, 4].into_iter().flat_map(move |s| [(v, Simd::Baseline, s), (v, Simd::Avx2, s)]))
+            {
+                let (mut row, mut fl) = (vec![[0.0f32; 3]; w], vec![0u8; w]);
+                normals_row(&cloud, v, (step, 0.05), simd, &mut row, &mut fl);
+                for u in 0..w {
+                    let want = normal_at(&points, w, h, u, v, step, 0.05);
+                    (with, without) = if want.is_some() { (with + 1, without) } else { (with, without + 1) };
+                    assert_eq!(
+                        row[u].map(f32::to_bits),
+                        want.unwrap_or([f32::NAN; 3]).map(f32::to_bits),
+                        "({u}, {v}) {simd:?} step {step}"
+                    );
+                    assert_eq!(want.is_some(), fl[u] & flags::HAS_NORMAL != 0, "({u}, {v}) {simd:?} step {step}");
+                }
+            }
+            assert!(with > 5000 && without > 1000, "{with} with a normal, {without} without");
         }
         // Corner pixel: one-sided differences still work.
         assert!(normal_at(&pos, w, h, 0, 0, 2, 0.05).is_some());

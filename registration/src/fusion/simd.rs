@@ -335,8 +335,8 @@ pub(super) type NormalRows<'a, 'b> = (&'b [[&'a [f32]; 3]; 3], usize);
 /// The branch-free pass of the normals over one block under AVX2 (where [`use_avx2`] allows it,
 /// for steps 1 to 3): bit for bit [`super::normals::interior_normals`] on the first multiple of 8
 /// pixels of `block` (interior pixel k at column `start + k + step`; the same operations in the
-/// same order, `-1 / len` as the negated `1 / len`, which rounds the same), adding their fallback
-/// count to `fallback`; returns how many pixels it did (0 otherwise).
+/// same order, `-1 / len` as the negated `1 / len`, which rounds the same); returns how many
+/// pixels it did (0 otherwise).
 #[inline]
 pub(super) fn normals_block(
     simd: Simd,
@@ -345,7 +345,6 @@ pub(super) fn normals_block(
     max_jump_rel: f32,
     block: &mut [[f32; 3]],
     block_flags: &mut [u8],
-    fallback: &mut u32,
 ) -> usize {
     #[cfg(target_arch = "x86_64")]
     if use_avx2(simd) {
@@ -354,9 +353,9 @@ pub(super) fn normals_block(
         // `use_avx2` has just confirmed with `is_x86_feature_detected!`).
         return unsafe {
             match step {
-                1 => normals_block_avx::<1>(rows, start, max_jump_rel, (block, block_flags), fallback),
-                2 => normals_block_avx::<2>(rows, start, max_jump_rel, (block, block_flags), fallback),
-                3 => normals_block_avx::<3>(rows, start, max_jump_rel, (block, block_flags), fallback),
+                1 => normals_block_avx::<1>(rows, start, max_jump_rel, (block, block_flags)),
+                2 => normals_block_avx::<2>(rows, start, max_jump_rel, (block, block_flags)),
+                3 => normals_block_avx::<3>(rows, start, max_jump_rel, (block, block_flags)),
                 _ => 0,
             }
         };
@@ -373,7 +372,6 @@ fn normals_block_avx<const S: usize>(
     start: usize,
     max_jump_rel: f32,
     (block, block_flags): (&mut [[f32; 3]], &mut [u8]),
-    fallback: &mut u32,
 ) -> usize {
     use std::arch::x86_64::*;
     let m = 8 * (block.len().min(block_flags.len()) / 8);
@@ -387,9 +385,7 @@ fn normals_block_avx<const S: usize>(
         return 0;
     }
     let (jump_rel, nan, zero) = (_mm256_set1_ps(max_jump_rel), _mm256_set1_ps(f32::NAN), _mm256_setzero_ps());
-    let (abs_mask, sign, one, inf) =
-        (_mm256_set1_ps(f32::from_bits(0x7fff_ffff)), _mm256_set1_ps(-0.0), _mm256_set1_ps(1.0), _mm256_set1_ps(f32::INFINITY));
-    let mut count = _mm256_setzero_si256();
+    let (abs_mask, sign, one) = (_mm256_set1_ps(f32::from_bits(0x7fff_ffff)), _mm256_set1_ps(-0.0), _mm256_set1_ps(1.0));
     // No closures below: a closure does not inherit `target_feature`, and its intrinsics would be
     // calls.
     for (g, (nrm, fl)) in block[..m].chunks_exact_mut(8).zip(block_flags[..m].chunks_exact_mut(8)).enumerate() {
@@ -420,7 +416,22 @@ fn normals_block_avx<const S: usize>(
                 _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_and_ps(_mm256_sub_ps($q[2], zp), abs_mask), max_jump)
             };
         }
-        let ok = _mm256_and_ps(_mm256_and_ps(_mm256_and_ps(on!(right), on!(left)), on!(down)), on!(up));
+        let (on_r, on_l, on_d, on_u) = (on!(right), on!(left), on!(down), on!(up));
+        let all = _mm256_and_ps(_mm256_and_ps(_mm256_and_ps(on_r, on_l), on_d), on_u);
+        // A neighbour off the pixel's surface (across a depth edge, or without depth) is
+        // replaced by the pixel itself: `normal_at`'s one-sided difference; no normal where both
+        // neighbours along a direction are off. Most groups have all four neighbours on.
+        let (ok, [right, left, down, up]) = if _mm256_movemask_ps(all) == 0xff {
+            (all, [right, left, down, up])
+        } else {
+            let ok = _mm256_and_ps(_mm256_or_ps(on_r, on_l), _mm256_or_ps(on_d, on_u));
+            macro_rules! or_p {
+                ($q:expr, $on:expr) => {
+                    [_mm256_blendv_ps(p[0], $q[0], $on), _mm256_blendv_ps(p[1], $q[1], $on), _mm256_blendv_ps(p[2], $q[2], $on)]
+                };
+            }
+            (ok, [or_p!(right, on_r), or_p!(left, on_l), or_p!(down, on_d), or_p!(up, on_u)])
+        };
         let dx = [_mm256_sub_ps(right[0], left[0]), _mm256_sub_ps(right[1], left[1]), _mm256_sub_ps(right[2], left[2])];
         let dy = [_mm256_sub_ps(down[0], up[0]), _mm256_sub_ps(down[1], up[1]), _mm256_sub_ps(down[2], up[2])];
         macro_rules! cross {
@@ -444,17 +455,7 @@ fn normals_block_avx<const S: usize>(
         let missing = _mm256_cmp_ps::<_CMP_UNORD_Q>(out[0], out[0]);
         let has = !_mm256_movemask_ps(missing) as usize & 0xff;
         *fl = (u64::from_le_bytes(*fl) | (LANE_BYTES[has] * crate::cloud::flags::HAS_NORMAL as u64)).to_le_bytes();
-        // The fallback pixels (no normal, finite depth) counted per lane: minus the all-ones masks.
-        let finite = _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_and_ps(zp, abs_mask), inf);
-        count = _mm256_sub_epi32(count, _mm256_castps_si256(_mm256_and_ps(missing, finite)));
     }
-    let mut lanes = [0u32; 8];
-    #[allow(unsafe_code)]
-    // SAFETY: `lanes` holds exactly the 8 u32 the store writes.
-    unsafe {
-        _mm256_storeu_si256(lanes.as_mut_ptr().cast(), count)
-    };
-    *fallback += lanes.iter().sum::<u32>();
     m
 }
 
