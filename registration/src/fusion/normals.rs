@@ -237,6 +237,29 @@ pub(crate) fn facing_unit_normal(p: [f32; 3], dx: [f32; 3], dy: [f32; 3]) -> Opt
 mod tests {
     use super::*;
 
+    /// Asserts that `normals_row` gives `normal_at`'s normals bit for bit (and the flag) on every
+    /// row of the cloud made from `depth` and the rays, for steps 1-4 (1-3 take the AVX2 kernel's
+    /// constant offsets, 4 the portable pass) on both paths; returns how many pixels have a
+    /// normal and how many have none.
+    fn rows_match_normal_at(depth: &[f32], (ray_x, ray_y): (&[f32], &[f32]), (w, h): (usize, usize)) -> (usize, usize) {
+        // The points exactly as pass 1 makes them from depth and rays.
+        let points: Vec<[f32; 3]> = (0..w * h).map(|i| [ray_x[i] * depth[i], ray_y[i] * depth[i], depth[i]]).collect();
+        let cloud = RowsAround { depth_m: depth, ray_x, ray_y, position: &points, width: w, height: h };
+        let (mut with, mut without) = (0, 0);
+        for (v, simd, step) in (0..h).flat_map(|v| [1, 2, 3, 4].into_iter().flat_map(move |s| [(v, Simd::Baseline, s), (v, Simd::Avx2, s)]))
+        {
+            let (mut row, mut fl) = (vec![[0.0f32; 3]; w], vec![0u8; w]);
+            normals_row(&cloud, v, (step, 0.05), simd, &mut row, &mut fl);
+            for u in 0..w {
+                let want = normal_at(&points, w, h, u, v, step, 0.05);
+                (with, without) = if want.is_some() { (with + 1, without) } else { (with, without + 1) };
+                assert_eq!(want.is_some(), fl[u] & flags::HAS_NORMAL != 0, "({u}, {v}) {simd:?} step {step}");
+                assert_eq!(row[u].map(f32::to_bits), want.unwrap_or([f32::NAN; 3]).map(f32::to_bits), "({u}, {v}) {simd:?} step {step}");
+            }
+        }
+        (with, without)
+    }
+
     #[test]
     fn plane_normal_faces_the_camera_and_edges_are_skipped() {
         // A plane z = 2 + 0.5 x seen by a unit-focal camera on a 9x9 grid.
@@ -289,24 +312,7 @@ mod tests {
             }
             let ray_x: Vec<f32> = (0..w * h).map(|i| ((i % w) as f32 - 200.0) * 0.002).collect();
             let ray_y: Vec<f32> = (0..w * h).map(|i| ((i / w) as f32 - 3.0) * 0.004).collect();
-            let points: Vec<[f32; 3]> = (0..w * h).map(|i| [ray_x[i] * depth[i], ray_y[i] * depth[i], depth[i]]).collect();
-            let cloud = RowsAround { depth_m: &depth, ray_x: &ray_x, ray_y: &ray_y, position: &points, width: w, height: h };
-            // Steps 1-3 take the AVX2 kernel's constant offsets, 4 the portable pass.
-            for (v, simd, step) in
-                (0..h).flat_map(|v| [1, 2, 3, 4].into_iter().flat_map(move |s| [(v, Simd::Baseline, s), (v, Simd::Avx2, s)]))
-            {
-                let (mut row, mut fl) = (vec![[0.0f32; 3]; w], vec![0u8; w]);
-                normals_row(&cloud, v, (step, 0.05), simd, &mut row, &mut fl);
-                for u in 0..w {
-                    let want = normal_at(&points, w, h, u, v, step, 0.05);
-                    assert_eq!(want.is_some(), fl[u] & flags::HAS_NORMAL != 0, "({u}, {v}) {simd:?} step {step}");
-                    assert_eq!(
-                        row[u].map(f32::to_bits),
-                        want.unwrap_or([f32::NAN; 3]).map(f32::to_bits),
-                        "({u}, {v}) {simd:?} step {step}"
-                    );
-                }
-            }
+            rows_match_normal_at(&depth, (&ray_x, &ray_y), (w, h));
         }
         // Dense edges and holes: every combination of neighbours on and off the pixel's surface
         // (a depth jump on about a third of the pixels, a hole on a tenth), steps 1-4, both paths.
@@ -328,25 +334,7 @@ mod tests {
                 .collect();
             let ray_x: Vec<f32> = (0..w * h).map(|i| ((i % w) as f32 - 100.0) * 0.003).collect();
             let ray_y: Vec<f32> = (0..w * h).map(|i| ((i / w) as f32 - 5.0) * 0.003).collect();
-            let points: Vec<[f32; 3]> = (0..w * h).map(|i| [ray_x[i] * depth[i], ray_y[i] * depth[i], depth[i]]).collect();
-            let cloud = RowsAround { depth_m: &depth, ray_x: &ray_x, ray_y: &ray_y, position: &points, width: w, height: h };
-            let (mut with, mut without) = (0, 0);
-            for (v, simd, step) in
-                (0..h).flat_map(|v| [1, 2, 3, 4].into_iter().flat_map(move |s| [(v, Simd::Baseline, s), (v, Simd::Avx2, s)]))
-            {
-                let (mut row, mut fl) = (vec![[0.0f32; 3]; w], vec![0u8; w]);
-                normals_row(&cloud, v, (step, 0.05), simd, &mut row, &mut fl);
-                for u in 0..w {
-                    let want = normal_at(&points, w, h, u, v, step, 0.05);
-                    (with, without) = if want.is_some() { (with + 1, without) } else { (with, without + 1) };
-                    assert_eq!(
-                        row[u].map(f32::to_bits),
-                        want.unwrap_or([f32::NAN; 3]).map(f32::to_bits),
-                        "({u}, {v}) {simd:?} step {step}"
-                    );
-                    assert_eq!(want.is_some(), fl[u] & flags::HAS_NORMAL != 0, "({u}, {v}) {simd:?} step {step}");
-                }
-            }
+            let (with, without) = rows_match_normal_at(&depth, (&ray_x, &ray_y), (w, h));
             assert!(with > 5000 && without > 1000, "{with} with a normal, {without} without");
         }
         // Corner pixel: one-sided differences still work.
